@@ -1,0 +1,33 @@
+# uav_isac_ros: set-up, tests, demo and benchmarks. Every target creates .venv first.
+PYTHON ?= python3
+VENV := .venv
+PY := $(VENV)/bin/python
+STAMP := $(VENV)/.installed
+
+.PHONY: venv test demo bench reproduce plan clean
+
+venv: $(STAMP)
+
+$(STAMP): setup.py constraints.txt package.xml
+	$(PYTHON) -m venv $(VENV)
+	$(VENV)/bin/pip install --quiet --upgrade "pip>=24" "setuptools>=70,<81" wheel
+	$(VENV)/bin/pip install --quiet -c constraints.txt -e ".[ros,test]"
+	touch $(STAMP)
+
+test: venv
+	$(PY) -m pytest -q
+
+demo: venv
+	$(PY) examples/run_demo.py
+
+bench: venv
+	$(PY) bench/bench_methods.py
+
+reproduce: venv
+	$(PY) -m uav_isac_ros.reproduce --output docs
+
+plan: venv
+	$(VENV)/bin/uav-isac-plan config/paper.yaml --output plan.json --plot plan.png
+
+clean:
+	rm -rf $(VENV) build *.egg-info .pytest_cache

@@ -1,0 +1,48 @@
+"""ament_python package definition for uav_isac_ros.
+
+Installs two Python packages: ``uav_isac_ros`` (the ROS-free planning core and
+the thin ROS nodes) and ``msg_adapters`` (pure core <-> ROS message
+conversions). ``setup.cfg`` puts the console scripts in ``lib/uav_isac_ros`` for
+``ros2 run`` when colcon builds it; ``pip install`` puts them in the venv's bin.
+"""
+from glob import glob
+
+from setuptools import find_packages, setup
+
+PACKAGE = "uav_isac_ros"
+
+setup(
+    name=PACKAGE,
+    version="0.1.0",
+    packages=find_packages(include=[PACKAGE, f"{PACKAGE}.*", "msg_adapters", "msg_adapters.*"]),
+    data_files=[
+        ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
+        (f"share/{PACKAGE}", ["package.xml"]),
+        (f"share/{PACKAGE}/config", sorted(glob("config/*.yaml"))),
+    ],
+    python_requires=">=3.10",
+    install_requires=[
+        "numpy>=1.26,<3",
+        "scipy>=1.11,<2",
+        "cvxpy>=1.5,<2",
+        "clarabel>=0.7,<1",
+        "pyyaml>=6,<7",
+        "matplotlib>=3.7,<4",
+    ],
+    extras_require={
+        "ros": ["ros-jazzy-rclpy[fastrtps]>=7.1,<8", "ros-jazzy-common-interfaces>=5.3,<6"],
+        "test": ["pytest>=8,<10", "hypothesis>=6.100,<7"],
+    },
+    zip_safe=True,
+    maintainer="uav_isac_ros developers",
+    maintainer_email="dev@uav-isac.invalid",
+    description="UAV ISAC trajectory planner with on-demand sensing guarantees (ROS 2 Jazzy).",
+    license="Apache-2.0",
+    entry_points={
+        "console_scripts": [
+            "planner = uav_isac_ros.planner_node:main",
+            "sensing = uav_isac_ros.sensing_node:main",
+            "uav-isac-plan = uav_isac_ros.cli:main",
+        ],
+    },
+)

@@ -1,0 +1,143 @@
+"""Shared state of one planning run: model, Omega, audit, solver, clock, progress.
+
+Every method (``scp.py``, ``baselines.py``) plans through a ``PlanContext``, so
+the exact check, the reference set F, the iteration records and the time limit
+work the same way whichever method runs.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Callable, Optional
+
+import numpy as np
+
+from .crb import crb_m2
+from .deployment import Omega
+from .model import Model
+from .reference_targets import RegionAudit
+from .scenario import Scenario
+from .schedule import best_schedule
+from .subproblem import Subproblem, SubproblemSettings
+from .verify import CheckReport, exact_check
+
+
+@dataclass(frozen=True)
+class IterationRecord:
+    """One line of progress: what the CLI prints and the node publishes."""
+
+    iteration: int
+    phase: str  # "feasibility", "scp" or "polish"
+    min_throughput_bits_per_hz: float
+    max_crb_m2: float
+    elapsed_s: float
+    solve_s: float
+    crb_rows: int
+    reference_targets: int
+    solver_status: str
+    accepted: bool
+    note: str = ""
+
+    def to_dict(self) -> dict:
+        """Plain JSON types; NaN (no throughput yet, in the feasibility phase) becomes None."""
+        out = {k: getattr(self, k) for k in self.__dataclass_fields__}
+        return {k: (None if isinstance(v, float) and v != v else v) for k, v in out.items()}
+
+
+ProgressCallback = Callable[[IterationRecord], None]
+
+
+@dataclass
+class Iterate:
+    """An exactly checked trajectory with its schedule and objective."""
+
+    xy_m: np.ndarray
+    schedule: np.ndarray  # the shares returned to the user
+    local_schedule: np.ndarray  # the shares the next surrogate is built around
+    throughput_bits_per_hz: np.ndarray
+    check: CheckReport
+
+    @property
+    def min_throughput(self) -> float:
+        return float(np.min(self.throughput_bits_per_hz))
+
+
+class PlanTimeout(Exception):
+    """The time limit was reached."""
+
+
+@dataclass
+class PlanContext:
+    scenario: Scenario
+    progress: Optional[ProgressCallback] = None
+    settings: SubproblemSettings = field(default_factory=SubproblemSettings)
+
+    def __post_init__(self) -> None:
+        self.t0 = time.perf_counter()
+        self.model = Model.from_scenario(self.scenario)
+        self.users_m = self.scenario.users_m
+        self.omega = Omega.of(self.scenario.region, self.model.detection_radius_m)
+        self.audit = RegionAudit(self.scenario.region)
+        self.sub = Subproblem(self.model, self.users_m, self.omega, self.settings)
+        self.rng = np.random.default_rng(self.scenario.random_seed)
+        self.records: list[IterationRecord] = []
+        self.reference_m = np.empty((0, 2))
+        self.solve_s = 0.0
+
+    # -- clock --------------------------------------------------------------------------------------
+    @property
+    def elapsed_s(self) -> float:
+        return time.perf_counter() - self.t0
+
+    def remaining_s(self) -> float:
+        return self.scenario.time_limit_s - self.elapsed_s
+
+    def check_time(self) -> None:
+        if self.remaining_s() <= 0.0:
+            raise PlanTimeout()
+
+    # -- exact evaluation ---------------------------------------------------------------------------
+    def check(self, xy_m: np.ndarray) -> CheckReport:
+        return exact_check(self.model, self.audit, xy_m)
+
+    def slot_rates(self, xy_m: np.ndarray) -> np.ndarray:
+        """delta*R_{n,k}, (N, K)."""
+        return self.model.slot_s * self.model.rates_bits_per_s_hz(xy_m, self.users_m)
+
+    def iterate(self, xy_m: np.ndarray, schedule: np.ndarray, optimal_schedule: bool, check: CheckReport | None = None) -> Iterate:
+        """Evaluate a trajectory exactly; with ``optimal_schedule`` the shares are the LP optimum."""
+        check = check if check is not None else self.check(xy_m)
+        returned = best_schedule(self.slot_rates(xy_m))[0] if optimal_schedule else schedule
+        u = self.model.throughput_bits_per_hz(xy_m, returned, self.users_m)
+        return Iterate(np.asarray(xy_m, float), returned, schedule, u, check)
+
+    # -- reference targets F ------------------------------------------------------------------------
+    def add_reference(self, points_m: np.ndarray) -> np.ndarray:
+        """Add points to F (skipping near-duplicates); returns their indices in F."""
+        idx = []
+        tol = 0.25 * self.audit.spacing_m
+        for p in np.atleast_2d(points_m):
+            if self.reference_m.shape[0]:
+                d = np.linalg.norm(self.reference_m - p, axis=1)
+                j = int(np.argmin(d))
+                if d[j] <= tol:
+                    idx.append(j)
+                    continue
+            self.reference_m = np.vstack((self.reference_m, p))
+            idx.append(self.reference_m.shape[0] - 1)
+        return np.asarray(idx, int)
+
+    def reference_crb(self, xy_m: np.ndarray) -> np.ndarray:
+        """Exact Phi at every point of F for every start slot, (N, |F|)."""
+        if self.reference_m.shape[0] == 0:
+            return np.empty((self.model.num_slots, 0))
+        return crb_m2(self.model, xy_m, self.reference_m)
+
+    # -- progress -----------------------------------------------------------------------------------
+    def record(self, iteration: int, phase: str, it: Iterate | None, max_crb_m2: float, solve_s: float, rows: int,
+               status: str, accepted: bool, note: str = "") -> None:
+        rec = IterationRecord(iteration, phase, it.min_throughput if it is not None else float("nan"), float(max_crb_m2),
+                              self.elapsed_s, solve_s, rows, int(self.reference_m.shape[0]), status, accepted, note)
+        self.records.append(rec)
+        if self.progress is not None:
+            self.progress(rec)

@@ -1,0 +1,58 @@
+"""Algorithm 1, steps a to e: the feasibility phase (P3) by iterating (P4).
+
+Starting from the initial circle, each iteration minimizes the largest convex
+upper bound of the normalised CRB rows over F (``Subproblem.solve_p4``); once the
+exact whole-region CRB holds, the trajectory is a feasible start for (P2). If the
+exact worst CRB stops falling while it is still above the limit, (P1) is
+declared infeasible and the reason names the CRB limit.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .context import PlanContext
+from .rows import RowSelector
+
+
+class Infeasible(Exception):
+    """(P1) has no feasible point that the method can find; the message is the reason."""
+
+
+class SolverFailure(Exception):
+    """The convex solver failed before any feasible trajectory was found."""
+
+
+def feasibility_phase(ctx: PlanContext, xy0_m: np.ndarray, selector: RowSelector, max_iterations: int = 60,
+                      stall_tolerance: float = 1e-3, patience: int = 3) -> np.ndarray:
+    """Return a trajectory that passes the exact check, or raise ``Infeasible``/``SolverFailure``."""
+    xi = ctx.model.crb_max_m2
+    xy = np.asarray(xy0_m, float)
+    chk = ctx.check(xy)
+    ctx.record(0, "feasibility", None, chk.worst.max_crb_m2, 0.0, 0, "initial", True, "initial circle")
+    if chk.ok:
+        return xy
+    if not (chk.speed_ok and chk.detection_ok):
+        raise SolverFailure("initial trajectory fails the exact check: " + "; ".join(chk.failures()))
+    stall = 0
+    for it in range(1, max_iterations + 1):
+        ctx.check_time()
+        rows = selector.rows_for(xy, chk.worst)
+        res = ctx.sub.solve_p4(xy, rows, ctx.remaining_s())
+        if not res.ok:
+            raise SolverFailure(f"feasibility subproblem (P4) failed: {res.status}")
+        cand = ctx.check(res.xy_m)
+        improved = cand.speed_ok and cand.detection_ok and cand.worst.max_crb_m2 < chk.worst.max_crb_m2
+        ctx.record(it, "feasibility", None, cand.worst.max_crb_m2, res.solve_s, rows.size, res.status, improved)
+        selector.violations(cand.worst)
+        if improved:
+            gain = (chk.worst.max_crb_m2 - cand.worst.max_crb_m2) / chk.worst.max_crb_m2
+            stall = 0 if gain > stall_tolerance else stall + 1
+            xy, chk = res.xy_m, cand
+            if chk.ok:
+                return xy
+        else:
+            stall += 1
+        if stall >= patience:
+            break
+    raise Infeasible(f"CRB limit cannot be met: crb_max_m2 = {xi:g} m^2, but the feasibility phase (P3/P4) stalled at a "
+                     f"whole-region max CRB of {chk.worst.max_crb_m2:.4g} m^2 after {it} iterations")

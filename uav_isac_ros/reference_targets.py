@@ -1,0 +1,173 @@
+"""Reference target sets F (Section III-B) and the whole-region worst-case search.
+
+Two ways to pick the finite set F that stands for the whole region D:
+
+* ``paper_reference_targets``: the seed's randomized procedure. Random feasible
+  trajectories (speed and Omega, not the CRB) are tested at random points of D;
+  a point is added to F when some trajectory that passes every point of F fails
+  at it. Rounds repeat with fresh samples until F stops growing. It gives a
+  representation "with sufficiently high probability", not a guarantee.
+* ``RegionAudit``: the certified search used by every method before a trajectory
+  is accepted. For every start slot it finds the worst point of D (dense grid
+  plus the boundary, then projected pattern search), so a trajectory is accepted
+  only when the exact CRB holds over D; the worst points it finds become new
+  members of F.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .crb import crb_for_windows, crb_m2
+from .deployment import Omega
+from .model import Model
+from .regions import Region
+
+_DIRECTIONS = np.array([[1, 0], [-1, 0], [0, 1], [0, -1], [1, 1], [1, -1], [-1, 1], [-1, -1]], float) / np.array(
+    [[1], [1], [1], [1], [np.sqrt(2)], [np.sqrt(2)], [np.sqrt(2)], [np.sqrt(2)]])
+
+
+@dataclass(frozen=True)
+class WorstCase:
+    """The largest exact CRB over D for every start slot."""
+
+    per_slot_crb_m2: np.ndarray  # (N,)
+    per_slot_point_m: np.ndarray  # (N, 2)
+
+    @property
+    def max_crb_m2(self) -> float:
+        return float(np.max(self.per_slot_crb_m2))
+
+    def violations(self, crb_limit_m2: float) -> np.ndarray:
+        """Start slots whose worst point exceeds the limit."""
+        return np.flatnonzero(self.per_slot_crb_m2 > crb_limit_m2)
+
+
+class RegionAudit:
+    """Whole-region worst-case CRB search for one region (samples built once)."""
+
+    def __init__(self, region: Region, spacing_m: float | None = None, top_k: int = 3, target_samples: int = 2500):
+        self.region = region
+        if spacing_m is None:
+            lo, hi = region.bounding_box()
+            spacing_m = float(np.sqrt(np.prod(hi - lo) / target_samples))
+        self.spacing_m = float(spacing_m)
+        self.samples_m = region.dense_samples(self.spacing_m)
+        self.top_k = top_k
+
+    def worst(self, model: Model, xy_m: np.ndarray, refine_above_m2: float = 0.0) -> WorstCase:
+        """Worst point of D per start slot.
+
+        Grid candidates whose CRB is at least ``refine_above_m2`` are refined by
+        pattern search (all of them by default); the others keep their grid value,
+        which is then a lower estimate of that slot's maximum.
+        """
+        phi = crb_m2(model, xy_m, self.samples_m)  # (N, S)
+        n = phi.shape[0]
+        k = min(self.top_k, phi.shape[1])
+        top = np.argsort(-phi, axis=1)[:, :k]  # (N, k)
+        slots = np.repeat(np.arange(n), k)
+        pts = self.samples_m[top.ravel()]
+        val = phi[slots, top.ravel()]
+        sel = np.flatnonzero(val >= refine_above_m2)
+        if sel.size:
+            pts[sel], val[sel] = self._refine(model, xy_m, slots[sel], pts[sel], val[sel])
+        best = val.reshape(n, k).argmax(axis=1)
+        rows = np.arange(n) * k + best
+        return WorstCase(val[rows], pts[rows])
+
+    def _refine(self, model, xy_m, slots, pts, val, min_step_fraction: float = 1e-4):
+        """Projected pattern search, vectorized over all candidates (maximizes Phi).
+
+        A successful move doubles the step (up to the grid spacing), a failed one
+        halves it; the search ends when every step is below ``min_step_fraction``
+        of the spacing (0.2 mm for the paper's region).
+        """
+        step = np.full(pts.shape[0], self.spacing_m)
+        active = np.arange(pts.shape[0])
+        while active.size:
+            p, sl = pts[active], slots[active]
+            cand = p[:, None, :] + step[active, None, None] * _DIRECTIONS[None, :, :]
+            cand = self.region.project(cand.reshape(-1, 2)).reshape(cand.shape)
+            cval = crb_for_windows(model, xy_m, np.repeat(sl, 8), cand.reshape(-1, 2)).reshape(-1, 8)
+            cval = np.where(np.isnan(cval), -np.inf, cval)
+            j = np.argmax(cval, axis=1)
+            r = np.arange(active.size)
+            better = cval[r, j] > val[active]
+            pts[active[better]] = cand[r[better], j[better]]
+            val[active[better]] = cval[r[better], j[better]]
+            step[active] = np.where(better, np.minimum(2.0 * step[active], self.spacing_m), 0.5 * step[active])
+            active = active[step[active] > self.spacing_m * min_step_fraction]
+        return pts, val
+
+
+def random_trajectories(model: Model, omega: Omega, rng: np.random.Generator, count: int) -> np.ndarray:
+    """Random closed trajectories that meet the speed limit and stay in Omega, (count, N, 2).
+
+    Each is a randomly placed, rotated and phased ellipse with two random higher
+    harmonics, shrunk toward a point of Omega until both constraints hold.
+    """
+    c0, r0 = omega.chebyshev()
+    n = model.num_slots
+    ang = 2.0 * np.pi * np.arange(n) / n
+    out = np.empty((count, n, 2))
+    for i in range(count):
+        rr = r0 * np.sqrt(rng.uniform(0.0, 0.7))
+        th = rng.uniform(0.0, 2.0 * np.pi)
+        center = c0 + rr * np.array([np.cos(th), np.sin(th)])
+        a, b = rng.uniform(0.05, 1.2, 2) * r0
+        phase, rot = rng.uniform(0.0, 2.0 * np.pi, 2)
+        direction = rng.choice([-1.0, 1.0])
+        t = direction * ang + phase
+        curve = np.column_stack((a * np.cos(t), b * np.sin(t)))
+        for h in (2, 3):
+            amp = rng.normal(0.0, 0.15 * r0, 2)
+            curve += np.column_stack((amp[0] * np.cos(h * t + rng.uniform(0, 6.3)), amp[1] * np.sin(h * t + rng.uniform(0, 6.3))))
+        rot_m = np.array([[np.cos(rot), -np.sin(rot)], [np.sin(rot), np.cos(rot)]])
+        q = curve @ rot_m.T
+        step = model.step_lengths_m(q).max()
+        lam = min(1.0, 0.999 * model.max_step_m / step) if step > 0 else 1.0
+        lo, hi = 0.0, lam
+        if not np.all(omega.contains(center + hi * q)):
+            for _ in range(40):
+                mid = 0.5 * (lo + hi)
+                lo, hi = (mid, hi) if np.all(omega.contains(center + mid * q)) else (lo, mid)
+            hi = lo
+        out[i] = center + hi * q
+    return out
+
+
+def paper_reference_targets(model: Model, region: Region, omega: Omega, rng: np.random.Generator, num_points: int = 200,
+                            num_trajectories: int = 100, patience: int = 5, max_rounds: int = 60) -> np.ndarray:
+    """F by the randomized procedure of Section III-B; (|F|, 2) in metres.
+
+    Per round: fresh random points Gamma_l and trajectories Gamma_t; drop the
+    trajectories that fail at a point of F; then, point by point, add s to F if a
+    remaining trajectory fails at s (and drop those trajectories, which now fail
+    at F). Stop when F has not grown for ``patience`` rounds.
+    """
+    xi = model.crb_max_m2
+    f_pts = np.empty((0, 2))
+    quiet = 0
+    for _ in range(max_rounds):
+        pts = region.sample_uniform(num_points, rng)
+        trajs = random_trajectories(model, omega, rng, num_trajectories)
+        if f_pts.shape[0]:
+            keep = np.array([np.all(crb_m2(model, q, f_pts) <= xi) for q in trajs])
+            trajs = trajs[keep]
+        grew = False
+        if trajs.shape[0]:
+            # fails[j, i]: trajectory j violates at point i for some start slot
+            fails = np.stack([np.any(crb_m2(model, q, pts) > xi, axis=0) for q in trajs])
+            alive = np.ones(trajs.shape[0], bool)
+            for i in range(pts.shape[0]):
+                hit = alive & fails[:, i]
+                if np.any(hit):
+                    f_pts = np.vstack((f_pts, pts[i]))
+                    alive &= ~hit
+                    grew = True
+        quiet = 0 if grew else quiet + 1
+        if quiet >= patience:
+            break
+    return f_pts

@@ -1,0 +1,89 @@
+"""PlanResult: what every method returns, and its PLAN.json form (CONTRACT section 2)."""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Optional
+
+import numpy as np
+
+from .context import IterationRecord
+from .deployment import Omega
+from .scenario import Scenario
+
+STATUSES = ("converged", "iteration_limit", "time_limit", "infeasible", "failed")
+EXIT_CODES = {"converged": 0, "iteration_limit": 0, "time_limit": 0, "infeasible": 3, "failed": 4}
+
+
+@dataclass
+class PlanResult:
+    """The outcome of one plan. A trajectory is present only if it passed the exact check."""
+
+    status: str
+    method: str
+    scenario: Scenario
+    omega: Omega
+    reason: str = ""
+    xy_m: Optional[np.ndarray] = None
+    schedule: Optional[np.ndarray] = None
+    throughput_bits_per_hz: Optional[np.ndarray] = None
+    per_slot_max_crb_m2: Optional[np.ndarray] = None
+    per_slot_worst_point_m: Optional[np.ndarray] = None
+    min_echo_snr_db: float = float("nan")
+    reference_targets_m: np.ndarray = field(default_factory=lambda: np.empty((0, 2)))
+    iterations: list[IterationRecord] = field(default_factory=list)
+    elapsed_s: float = 0.0
+    rejected_max_crb_m2: Optional[float] = None  # largest whole-region CRB of a candidate the exact check refused
+
+    @property
+    def feasible(self) -> bool:
+        return self.xy_m is not None
+
+    @property
+    def exit_code(self) -> int:
+        return EXIT_CODES[self.status]
+
+    @property
+    def min_throughput_bits_per_hz(self) -> float:
+        return float(np.min(self.throughput_bits_per_hz)) if self.feasible else float("nan")
+
+    @property
+    def max_crb_m2(self) -> float:
+        return float(np.max(self.per_slot_max_crb_m2)) if self.feasible else float("nan")
+
+    @property
+    def scp_iterations(self) -> int:
+        return sum(1 for r in self.iterations if r.phase == "scp" and r.accepted and r.iteration > 0)
+
+    @property
+    def slot_s(self) -> float:
+        return self.scenario.period_s / self.scenario.num_slots
+
+    def summary(self) -> str:
+        """One line: what the CLI prints last and the ROS service answers."""
+        if not self.feasible:
+            return f"{self.status}: {self.reason}"
+        return (f"{self.status}: min throughput {self.min_throughput_bits_per_hz:.4f} bits/Hz, "
+                f"whole-region max CRB {self.max_crb_m2:.4f} m^2 (limit {self.scenario.crb_max_m2:g}), "
+                f"{self.scp_iterations} iterations, {self.elapsed_s:.2f} s")
+
+    def to_json_dict(self) -> dict:
+        """PLAN.json; for an infeasible or failed plan only ``status`` and ``reason``."""
+        if not self.feasible:
+            return {"status": self.status, "reason": self.reason}
+        return {
+            "status": self.status,
+            "reason": self.reason,
+            "method": self.method,
+            "scenario": self.scenario.to_dict(),
+            "trajectory": {"x_m": self.xy_m[:, 0].tolist(), "y_m": self.xy_m[:, 1].tolist(),
+                           "altitude_m": self.scenario.altitude_m, "slot_s": self.slot_s},
+            "schedule": self.schedule.tolist(),
+            "throughput_bits_per_hz": self.throughput_bits_per_hz.tolist(),
+            "min_throughput_bits_per_hz": self.min_throughput_bits_per_hz,
+            "max_crb_m2": self.max_crb_m2,
+            "per_slot_max_crb_m2": self.per_slot_max_crb_m2.tolist(),
+            "min_echo_snr_db": self.min_echo_snr_db,
+            "reference_targets_m": self.reference_targets_m.tolist(),
+            "iterations": [r.to_dict() for r in self.iterations],
+            "elapsed_s": self.elapsed_s,
+        }

@@ -1,0 +1,65 @@
+"""Which CRB windows (m, s) enter a convex subproblem.
+
+``paper``: every start slot for every point of F (the full P2 of the seed).
+``lazy``: only windows whose exact CRB at the local point is at least
+``threshold * xi`` (near-binding), plus windows the exact check has seen violated
+(forced). ``lazy`` also grows F with the near-binding worst points of the whole-region
+search. Both add the points where a candidate failed the exact check and re-solve
+with those windows (for ``paper`` this is the one departure from the seed, which
+keeps F fixed: without it a published trajectory could violate the CRB off F).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .context import PlanContext
+from .reference_targets import WorstCase
+from .surrogates import CrbRows
+
+
+class RowSelector:
+    def __init__(self, ctx: PlanContext, lazy: bool, threshold: float = 0.5, represent: float = 0.98):
+        self.ctx = ctx
+        self.lazy = lazy
+        self.threshold = threshold
+        self.represent = represent
+
+    def add_worst(self, xy_m: np.ndarray, worst: WorstCase) -> None:
+        """Add each slot's worst point to F unless F already represents that slot (near-binding only)."""
+        xi = self.ctx.model.crb_max_m2
+        near = np.flatnonzero(worst.per_slot_crb_m2 >= self.threshold * xi)
+        if near.size == 0:
+            return
+        phi_f = self.ctx.reference_crb(xy_m)
+        have = phi_f.max(axis=1) if phi_f.shape[1] else np.zeros(phi_f.shape[0])
+        need = near[have[near] < self.represent * worst.per_slot_crb_m2[near]]
+        if need.size:
+            self.ctx.add_reference(worst.per_slot_point_m[need])
+
+    def violations(self, worst: WorstCase) -> set[tuple[int, int]]:
+        """Add the points where the exact check failed to F; returns their windows (m, index in F)."""
+        viol = worst.violations(self.ctx.model.crb_max_m2)
+        if viol.size == 0:
+            return set()
+        idx = self.ctx.add_reference(worst.per_slot_point_m[viol])
+        return set(zip(viol.tolist(), idx.tolist()))
+
+    def rows_for(self, xy_m: np.ndarray, worst: WorstCase, forced: set[tuple[int, int]] = frozenset()) -> CrbRows:
+        """The windows of the subproblem built around the local point ``xy_m``.
+
+        ``forced`` windows (seen violated by a candidate of this iteration) enter
+        whatever their CRB at the local point.
+        """
+        if self.lazy:
+            self.add_worst(xy_m, worst)
+        ctx = self.ctx
+        n, f = ctx.model.num_slots, ctx.reference_m.shape[0]
+        if not self.lazy:
+            m, s = np.tile(np.arange(n), f), np.repeat(np.arange(f), n)
+        else:
+            phi = ctx.reference_crb(xy_m)
+            mask = phi >= self.threshold * ctx.model.crb_max_m2
+            for m_, s_ in forced:
+                mask[m_, s_] = True
+            m, s = np.nonzero(mask)
+        return ctx.sub.rows(ctx.reference_m, m, s)

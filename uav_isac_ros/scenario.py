@@ -1,0 +1,240 @@
+"""The scenario schema: loading, validation and the effective-scenario dict.
+
+One scenario holds the model parameters (Section V of the seed), the ground users
+and the sensing regions, with the keys of ``shared/CONTRACT.md`` section 1. Every
+error is a ``ScenarioError`` (a ``ValueError``) whose ``key`` names the offending
+key, raised before any solving.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Mapping, Optional
+
+import numpy as np
+import yaml
+
+from .regions import Circle, Polygon, Region
+
+METHODS = ("default", "paper", "taylor-adaptive", "taylor-fixed")
+
+
+class ScenarioError(ValueError):
+    """Bad scenario input; ``key`` names the key (dotted path for nested items)."""
+
+    def __init__(self, key: str, problem: str):
+        self.key = key
+        self.problem = problem
+        super().__init__(f"scenario key '{key}': {problem}")
+
+
+# name -> (kind, lower bound or None, lower bound inclusive, description with unit)
+SCALAR_KEYS: dict[str, tuple[str, Optional[float], bool, str]] = {
+    "altitude_m": ("float", 0.0, False, "UAV altitude H [m]"),
+    "period_s": ("float", 0.0, False, "trajectory period T [s]"),
+    "num_slots": ("int", 3, True, "number of slots N per period"),
+    "max_speed_mps": ("float", 0.0, False, "maximum UAV speed V [m/s]"),
+    "localization_slots": ("int", 3, True, "echo slots L per localization (>= 3)"),
+    "transmit_power_dbm": ("float", None, True, "transmit power P [dBm]"),
+    "channel_gain_db": ("float", None, True, "reference channel gain beta at 1 m [dB]"),
+    "comm_noise_dbm": ("float", None, True, "communication noise power sigma^2 [dBm]"),
+    "sensing_noise_dbm": ("float", None, True, "sensing noise power sigma_0^2 [dBm]"),
+    "rcs_gain_db": ("float", None, True, "radar cross section times receive gain sigma_r*G_r [dB]"),
+    "range_noise_scale": ("float", 0.0, False, "range-noise scale alpha_t (variance = alpha_t / SNR)"),
+    "crb_max_m2": ("float", 0.0, False, "localization CRB limit xi_l [m^2]"),
+    "detection_radius_m": ("float", 0.0, False, "horizontal detection radius d0_bar [m]"),
+    "detection_snr_db": ("float", None, True, "echo-SNR detection threshold xi_d [dB]"),
+    "frame_id": ("str", None, True, "frame of every coordinate"),
+    "random_seed": ("int", 0, True, "seed of every random draw"),
+    "method": ("str", None, True, "planning method: " + ", ".join(METHODS)),
+    "max_iterations": ("int", 1, True, "SCP iteration cap"),
+    "tolerance": ("float", 0.0, False, "relative objective improvement that stops SCP"),
+    "time_limit_s": ("float", 0.0, False, "wall-clock limit of one plan [s]"),
+}
+DETECTION_KEYS = ("detection_radius_m", "detection_snr_db")
+SOLVER_DEFAULTS: dict[str, Any] = {"method": "default", "max_iterations": 100, "tolerance": 1e-4, "time_limit_s": 120.0}
+REQUIRED_KEYS = tuple(k for k in SCALAR_KEYS if k not in DETECTION_KEYS and k not in SOLVER_DEFAULTS)
+LIST_KEYS = ("users", "sensing_regions")
+
+
+def check_scalar(key: str, value: Any) -> Any:
+    """Validate one scalar key; return the value in its canonical type."""
+    kind, lower, inclusive, _ = SCALAR_KEYS[key]
+    if kind == "str":
+        if not isinstance(value, str) or not value.strip():
+            raise ScenarioError(key, f"must be a non-empty string, got {value!r}")
+        if key == "method" and value not in METHODS:
+            raise ScenarioError(key, f"must be one of {', '.join(METHODS)}, got {value!r}")
+        return value
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ScenarioError(key, f"must be a{'n integer' if kind == 'int' else ' number'}, got {value!r}")
+    if kind == "int":
+        if isinstance(value, float) and not value.is_integer():
+            raise ScenarioError(key, f"must be an integer, got {value!r}")
+        value = int(value)
+    else:
+        value = float(value)
+        if not math.isfinite(value):
+            raise ScenarioError(key, f"must be a finite number, got {value!r}")
+    if lower is not None and (value < lower or (value == lower and not inclusive)):
+        raise ScenarioError(key, f"must be {'>=' if inclusive else '>'} {lower:g}, got {value!r}")
+    return value
+
+
+def _point(key: str, value: Any) -> tuple[float, float]:
+    if isinstance(value, (str, bytes)) or not hasattr(value, "__len__") or len(value) != 2:
+        raise ScenarioError(key, f"must be a point [x, y] in metres, got {value!r}")
+    out = []
+    for c in value:
+        if isinstance(c, bool) or not isinstance(c, (int, float)) or not math.isfinite(float(c)):
+            raise ScenarioError(key, f"must be two finite numbers [x, y], got {value!r}")
+        out.append(float(c))
+    return out[0], out[1]
+
+
+def parse_users(value: Any, key: str = "users") -> np.ndarray:
+    if not isinstance(value, (list, tuple)) or len(value) == 0:
+        raise ScenarioError(key, "needs at least one ground user [x, y]")
+    return np.array([_point(f"{key}[{i}]", u) for i, u in enumerate(value)], dtype=float)
+
+
+def parse_region_part(value: Any, key: str):
+    if not isinstance(value, Mapping) or len(value) != 1 or next(iter(value)) not in ("circle", "polygon"):
+        raise ScenarioError(key, f"must be {{circle: {{center: [x, y], radius: r}}}} or {{polygon: [[x, y], ...]}}, got {value!r}")
+    kind, body = next(iter(value.items()))
+    if kind == "circle":
+        if not isinstance(body, Mapping) or set(body) != {"center", "radius"}:
+            raise ScenarioError(f"{key}.circle", f"needs exactly the keys center and radius, got {body!r}")
+        center = _point(f"{key}.circle.center", body["center"])
+        r = body["radius"]
+        if isinstance(r, bool) or not isinstance(r, (int, float)) or not math.isfinite(float(r)) or float(r) <= 0:
+            raise ScenarioError(f"{key}.circle.radius", f"must be a finite number > 0, got {r!r}")
+        return Circle(center, float(r))
+    if not isinstance(body, (list, tuple)):
+        raise ScenarioError(f"{key}.polygon", f"must be a list of [x, y] vertices, got {body!r}")
+    verts = [_point(f"{key}.polygon[{i}]", v) for i, v in enumerate(body)]
+    try:
+        return Polygon(tuple(verts))
+    except ValueError as exc:
+        raise ScenarioError(f"{key}.polygon", str(exc)) from None
+
+
+def parse_regions(value: Any, key: str = "sensing_regions") -> Region:
+    if not isinstance(value, (list, tuple)) or len(value) == 0:
+        raise ScenarioError(key, "needs at least one circle or polygon")
+    return Region([parse_region_part(v, f"{key}[{i}]") for i, v in enumerate(value)])
+
+
+def region_to_list(region: Region) -> list[dict]:
+    out: list[dict] = []
+    for part in region.parts:
+        if isinstance(part, Circle):
+            out.append({"circle": {"center": list(part.center_m), "radius": part.radius_m}})
+        else:
+            out.append({"polygon": [list(v) for v in part.vertices_m]})
+    return out
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A validated scenario. Build it with ``Scenario.from_dict`` or ``load_scenario``."""
+
+    altitude_m: float
+    period_s: float
+    num_slots: int
+    max_speed_mps: float
+    localization_slots: int
+    transmit_power_dbm: float
+    channel_gain_db: float
+    comm_noise_dbm: float
+    sensing_noise_dbm: float
+    rcs_gain_db: float
+    range_noise_scale: float
+    crb_max_m2: float
+    frame_id: str
+    random_seed: int
+    users_m: np.ndarray = field(repr=False)
+    region: Region = field(repr=False)
+    detection_radius_m: Optional[float] = None
+    detection_snr_db: Optional[float] = None
+    method: str = SOLVER_DEFAULTS["method"]
+    max_iterations: int = SOLVER_DEFAULTS["max_iterations"]
+    tolerance: float = SOLVER_DEFAULTS["tolerance"]
+    time_limit_s: float = SOLVER_DEFAULTS["time_limit_s"]
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> "Scenario":
+        if not isinstance(data, Mapping):
+            raise ScenarioError("<root>", f"the scenario must be a mapping of keys, got {type(data).__name__}")
+        unknown = sorted(set(data) - set(SCALAR_KEYS) - set(LIST_KEYS))
+        if unknown:
+            raise ScenarioError(unknown[0], "unknown key (allowed: " + ", ".join(list(SCALAR_KEYS) + list(LIST_KEYS)) + ")")
+        for key in REQUIRED_KEYS + LIST_KEYS:
+            if key not in data:
+                raise ScenarioError(key, "missing (required)")
+        det = [k for k in DETECTION_KEYS if data.get(k) is not None]
+        if len(det) != 1:
+            raise ScenarioError(DETECTION_KEYS[0], f"give exactly one of {' or '.join(DETECTION_KEYS)}, got {len(det)}")
+        values = {k: check_scalar(k, data[k]) for k in SCALAR_KEYS if data.get(k) is not None}
+        for k, v in SOLVER_DEFAULTS.items():
+            values.setdefault(k, v)
+        if values["localization_slots"] > values["num_slots"]:
+            raise ScenarioError("localization_slots", f"must be <= num_slots ({values['num_slots']}), got {values['localization_slots']}")
+        users = parse_users(data["users"])
+        region = parse_regions(data["sensing_regions"])
+        sc = cls(users_m=users, region=region, **values)
+        sc.check_detection()
+        return sc
+
+    def check_detection(self) -> None:
+        """The SNR threshold must be reachable directly below the UAV (d_max > H)."""
+        if self.detection_snr_db is not None:
+            from .model import max_detection_distance_m
+
+            d_max = max_detection_distance_m(self)
+            if d_max <= self.altitude_m:
+                raise ScenarioError("detection_snr_db", f"threshold {self.detection_snr_db:g} dB is not reachable even straight below the UAV "
+                                    f"(max detection distance {d_max:.3g} m <= altitude {self.altitude_m:g} m)")
+
+    def with_updates(self, **changes: Any) -> "Scenario":
+        """A validated copy with some keys changed (same names as ``from_dict``)."""
+        d = self.to_dict()
+        if "detection_snr_db" in changes and changes["detection_snr_db"] is not None:
+            d.pop("detection_radius_m", None)
+        if "detection_radius_m" in changes and changes["detection_radius_m"] is not None:
+            d.pop("detection_snr_db", None)
+        d.update(changes)
+        return Scenario.from_dict(d)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The effective scenario: every key, plain YAML/JSON types."""
+        out: dict[str, Any] = {}
+        for f in dataclasses.fields(self):
+            if f.name in ("users_m", "region"):
+                continue
+            v = getattr(self, f.name)
+            if v is None:
+                continue
+            out[f.name] = v
+        out["users"] = [[float(a), float(b)] for a, b in self.users_m]
+        out["sensing_regions"] = region_to_list(self.region)
+        return out
+
+    @property
+    def num_users(self) -> int:
+        return int(self.users_m.shape[0])
+
+
+def load_scenario(path: str | Path) -> Scenario:
+    """Read and validate a scenario YAML file."""
+    try:
+        text = Path(path).read_text()
+    except OSError as exc:
+        raise ScenarioError("<file>", f"cannot read {path}: {exc.strerror}") from None
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        raise ScenarioError("<file>", f"{path} is not valid YAML: {exc}") from None
+    return Scenario.from_dict(data if data is not None else {})

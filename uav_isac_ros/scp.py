@@ -1,0 +1,205 @@
+"""The planner: Algorithm 1 of the seed and the project's faster variant.
+
+``plan(scenario)`` runs, for every method: Omega (Lemma 1) -> initial circle
+(step a) -> feasibility phase (steps b to e) -> the method's iterations, and
+returns a ``PlanResult`` whose trajectory passed the exact check.
+
+Methods (CONTRACT section 2):
+
+* ``paper``: (P2) over every start slot of every point of F at every iteration,
+  F from the seed's randomized procedure, shares a from (P2), a0 = 1/K.
+* ``default``: the same surrogates and guarantees, but (i) lazy CRB windows: only
+  near-binding windows enter (P2), and a candidate that fails the whole-region
+  check is re-solved with the failing windows; (ii) F certified by the
+  whole-region search; (iii) after each step, extrapolated steps
+  ``z_r + beta*(z* - z_r)`` (trajectory projected onto speed and Omega, shares
+  clipped to the simplex) are tried and kept only if they pass the exact check
+  and raise the exact objective; (iv) once the iterations stop, the shares are
+  replaced by the exact LP optimum for the final trajectory (``schedule.py``),
+  which can only raise the objective.
+
+The iterations themselves always judge a point by the exact objective at its own
+shares, so the sequence a method reports never decreases.
+* ``taylor-adaptive``, ``taylor-fixed``: the Section V benchmarks (``baselines.py``).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Optional
+
+import numpy as np
+
+from .context import Iterate, PlanContext, PlanTimeout, ProgressCallback
+from .feasibility import Infeasible, SolverFailure, feasibility_phase
+from .initialization import initial_circle
+from .reference_targets import paper_reference_targets
+from .result import PlanResult
+from .rows import RowSelector
+from .scenario import METHODS, Scenario
+from .subproblem import project_trajectory
+from .verify import exact_check, min_echo_snr
+
+
+@dataclass(frozen=True)
+class MethodConfig:
+    name: str
+    certified_reference: bool  # F from the whole-region search (else the seed's randomized procedure)
+    lazy_rows: bool
+    optimal_schedule: bool
+    extrapolation: tuple[float, ...] = ()
+
+
+PROPOSED = {
+    "default": MethodConfig("default", certified_reference=True, lazy_rows=True, optimal_schedule=True,
+                            extrapolation=(1.5, 2.0, 3.0, 4.0, 6.0, 8.0, 12.0, 16.0)),
+    "paper": MethodConfig("paper", certified_reference=False, lazy_rows=False, optimal_schedule=False),
+}
+MAX_ROW_ROUNDS = 12  # re-solves of one iteration with the windows the exact check saw violated
+LAZY_THRESHOLD = 0.9  # default: a window enters (P2) when its exact CRB at the local point is >= 0.9 * xi
+
+
+def plan(scenario: Scenario, method: Optional[str] = None, progress: Optional[ProgressCallback] = None,
+         initial_xy_m: Optional[np.ndarray] = None) -> PlanResult:
+    """Plan a trajectory and schedule for the scenario (the core entry point)."""
+    method = method or scenario.method
+    if method not in METHODS:
+        raise ValueError(f"unknown method {method!r} (choose one of {', '.join(METHODS)})")
+    ctx = PlanContext(scenario, progress)
+    c0, r0 = ctx.omega.chebyshev()
+    if r0 < 0.0:
+        return _result(ctx, method, "infeasible", reason=(
+            f"empty deployment region: no UAV position is within the detection radius {ctx.model.detection_radius_m:.4g} m "
+            f"of every point of the sensing regions (detection constraint, Lemma 1)"))
+    lazy = PROPOSED[method].lazy_rows if method in PROPOSED else False
+    selector = RowSelector(ctx, lazy=lazy, threshold=LAZY_THRESHOLD)
+    try:
+        certified = PROPOSED[method].certified_reference if method in PROPOSED else False
+        if not certified:
+            ctx.add_reference(paper_reference_targets(ctx.model, scenario.region, ctx.omega, ctx.rng))
+        xy0 = _warm_start(ctx, initial_xy_m)
+        if xy0 is None:
+            xy0 = feasibility_phase(ctx, initial_circle(ctx), selector)
+        if method in PROPOSED:
+            best, status, notes = _proposed(ctx, PROPOSED[method], selector, xy0)
+        else:
+            from .baselines import taylor
+
+            best, status, notes = taylor(ctx, method, xy0)
+    except Infeasible as exc:
+        return _result(ctx, method, "infeasible", reason=str(exc))
+    except SolverFailure as exc:
+        return _result(ctx, method, "failed", reason=str(exc))
+    except PlanTimeout:
+        return _result(ctx, method, "failed", reason=f"time limit of {scenario.time_limit_s:g} s reached before a feasible trajectory was found")
+    return _final(ctx, method, status, best, notes)
+
+
+def _warm_start(ctx: PlanContext, xy_m: Optional[np.ndarray]) -> Optional[np.ndarray]:
+    if xy_m is None:
+        return None
+    xy = np.asarray(xy_m, float)
+    if xy.shape != (ctx.model.num_slots, 2) or not np.all(np.isfinite(xy)):
+        return None
+    chk = ctx.check(xy)
+    ctx.record(0, "feasibility", None, chk.worst.max_crb_m2, 0.0, 0, "warm start", chk.ok,
+               "warm start accepted" if chk.ok else "warm start refused: " + "; ".join(chk.failures()))
+    return xy if chk.ok else None
+
+
+def _proposed(ctx: PlanContext, cfg: MethodConfig, selector: RowSelector, xy0: np.ndarray):
+    """Steps e to h of Algorithm 1, then the optional schedule polish; returns (iterate, status, rejected CRB)."""
+    best, status, rejected = _iterations(ctx, cfg, selector, xy0)
+    if cfg.optimal_schedule:
+        polished = ctx.iterate(best.xy_m, best.local_schedule, True, best.check)
+        if polished.min_throughput > best.min_throughput:
+            best = polished
+            ctx.record(ctx.records[-1].iteration, "polish", best, best.check.worst.max_crb_m2, 0.0, 0, "lp", True,
+                       "schedule polish (exact LP)")
+    return best, status, rejected
+
+
+def _iterations(ctx: PlanContext, cfg: MethodConfig, selector: RowSelector, xy0: np.ndarray):
+    k = ctx.scenario.num_users
+    a0 = np.full((ctx.model.num_slots, k), 1.0 / k)
+    cur = ctx.iterate(xy0, a0, optimal_schedule=False)
+    ctx.record(0, "scp", cur, cur.check.worst.max_crb_m2, 0.0, 0, "initial", True)
+    tol = ctx.scenario.tolerance
+    rejected = None
+    for r in range(1, ctx.scenario.max_iterations + 1):
+        try:
+            ctx.check_time()
+        except PlanTimeout:
+            return cur, "time_limit", rejected
+        forced: set[tuple[int, int]] = set()
+        rows = selector.rows_for(cur.xy_m, cur.check.worst)
+        cand, res, solve_s, note = None, None, 0.0, ""
+        for _ in range(MAX_ROW_ROUNDS):
+            res = ctx.sub.solve_p2(cur.xy_m, cur.local_schedule, rows, max(ctx.remaining_s(), 0.05))
+            solve_s += res.solve_s
+            if not res.ok:
+                note = f"subproblem {res.status}"
+                break
+            chk = ctx.check(res.xy_m)
+            if chk.ok:
+                cand = ctx.iterate(res.xy_m, res.schedule, False, chk)
+                break
+            if not (chk.speed_ok and chk.detection_ok):
+                note = "candidate refused: " + "; ".join(chk.failures())
+                break
+            rejected = max(rejected or 0.0, chk.worst.max_crb_m2)
+            forced |= selector.violations(chk.worst)
+            rows = selector.rows_for(cur.xy_m, cur.check.worst, forced)
+            note = f"re-solved with {rows.size} windows"
+        else:
+            note = "candidate still violates the CRB after re-solving"
+            cand = None
+        if cand is not None and cfg.extrapolation:
+            cand = _extrapolate(ctx, cfg, selector, cur, cand)
+        if cand is None or cand.min_throughput < cur.min_throughput:
+            ctx.record(r, "scp", cand or cur, (cand or cur).check.worst.max_crb_m2, solve_s, rows.size,
+                       res.status if res is not None else "", False, note or "no improvement of the exact objective")
+            return cur, "converged", rejected
+        gain = (cand.min_throughput - cur.min_throughput) / max(abs(cur.min_throughput), 1e-12)
+        cur = cand
+        ctx.record(r, "scp", cur, cur.check.worst.max_crb_m2, solve_s, rows.size, res.status, True, note)
+        if gain < tol:
+            return cur, "converged", rejected
+    return cur, "iteration_limit", rejected
+
+
+def _extrapolate(ctx: PlanContext, cfg: MethodConfig, selector: RowSelector, cur: Iterate, cand: Iterate) -> Iterate:
+    """Longer steps along z* - z_r, each projected and exactly checked; the best one wins."""
+    best = cand
+    for beta in cfg.extrapolation:
+        xy = project_trajectory(ctx.sub, cur.xy_m + beta * (cand.xy_m - cur.xy_m))
+        if xy is None:
+            break
+        a = np.clip(cur.local_schedule + beta * (cand.local_schedule - cur.local_schedule), 0.0, None)
+        a /= a.sum(axis=1, keepdims=True)
+        if ctx.model.throughput_bits_per_hz(xy, a, ctx.users_m).min() <= best.min_throughput:
+            break  # no better: skip the exact check
+        chk = ctx.check(xy)
+        if not chk.ok:
+            selector.violations(chk.worst)  # remember where it failed (F), but do not constrain the next step
+            break
+        best = ctx.iterate(xy, a, False, chk)
+    return best
+
+
+def _result(ctx: PlanContext, method: str, status: str, reason: str = "") -> PlanResult:
+    return PlanResult(status=status, method=method, scenario=ctx.scenario, omega=ctx.omega, reason=reason,
+                      reference_targets_m=ctx.reference_m.copy(), iterations=list(ctx.records), elapsed_s=ctx.elapsed_s)
+
+
+def _final(ctx: PlanContext, method: str, status: str, best: Iterate, rejected: Optional[float]) -> PlanResult:
+    """Re-check the chosen trajectory with every slot's maximum refined, then package it."""
+    chk = exact_check(ctx.model, ctx.audit, best.xy_m, refine_above_m2=0.0)
+    if not chk.ok:  # cannot happen unless the grid missed a maximum by > 10 %; never publish it
+        return _result(ctx, method, "failed", reason="final exact check failed: " + "; ".join(chk.failures()))
+    res = _result(ctx, method, status)
+    res.xy_m, res.schedule, res.throughput_bits_per_hz = best.xy_m, best.schedule, best.throughput_bits_per_hz
+    res.per_slot_max_crb_m2 = chk.worst.per_slot_crb_m2
+    res.per_slot_worst_point_m = chk.worst.per_slot_point_m
+    res.min_echo_snr_db = float(10.0 * np.log10(min_echo_snr(ctx.model, ctx.scenario.region, best.xy_m).min()))
+    res.rejected_max_crb_m2 = rejected
+    return res

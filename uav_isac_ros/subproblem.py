@@ -1,0 +1,139 @@
+"""The convex subproblems (P2) and (P4) at a local point, built from whole arrays.
+
+(P2) maximizes the concave objective bound ``min_k sum_n f_{n,k}`` subject to the
+speed limit, Omega, the schedule simplex and the normalised CRB rows
+``g1 - xi*g2 <= 0`` of the given windows (m, s). (P4) minimizes the largest CRB
+row over the trajectory alone (the feasibility phase). Both are solved by
+Clarabel in the scaled length unit of ``surrogates.Scaled``.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from typing import Optional
+
+import cvxpy as cp
+import numpy as np
+
+from . import surrogates as sg
+from .deployment import Omega
+from .model import Model
+
+ACCEPTED_STATUSES = (cp.OPTIMAL, cp.OPTIMAL_INACCURATE)
+
+
+@dataclass(frozen=True)
+class SubproblemResult:
+    status: str
+    xy_m: Optional[np.ndarray]
+    schedule: Optional[np.ndarray]
+    value: float
+    solve_s: float
+    build_s: float
+    num_rows: int
+
+    @property
+    def ok(self) -> bool:
+        return self.status in ACCEPTED_STATUSES and self.xy_m is not None
+
+
+@dataclass(frozen=True)
+class SubproblemSettings:
+    margin: float = 1e-6  # relative shrink of speed, Omega and CRB limits (solver tolerance)
+    a_floor: float = 1e-6  # A3 floor (ERRATA 5), relative to a share of 1
+    psi_floor: float = 1e-6  # E4 floor (ERRATA 5), relative to t1*t2
+
+
+class Subproblem:
+    """Builds and solves (P2)/(P4) for one scenario."""
+
+    def __init__(self, model: Model, users_m: np.ndarray, omega: Omega, settings: SubproblemSettings = SubproblemSettings(),
+                 unit_m: float | None = None):
+        self.model = model
+        self.sc = sg.Scaled.of(model, unit_m)
+        self.users = np.asarray(users_m, float) / self.sc.unit_m
+        self.omega = omega
+        self.settings = settings
+
+    # -- pieces ---------------------------------------------------------------------------------
+    def _trajectory_constraints(self, x: cp.Variable, y: cp.Variable) -> list[cp.Constraint]:
+        n = self.model.num_slots
+        nxt = (np.arange(n) + 1) % n
+        step = self.model.max_step_m / self.sc.unit_m * (1.0 - self.settings.margin)
+        return [cp.norm(cp.vstack([x[nxt] - x, y[nxt] - y]), 2, axis=0) <= step,
+                self.omega.cvxpy_constraint(x, y, self.sc.unit_m, self.settings.margin)]
+
+    def rows(self, targets_m: np.ndarray, start_slot: np.ndarray, target_index: np.ndarray) -> sg.CrbRows:
+        return sg.crb_rows(self.model.num_slots, self.model.localization_slots, np.asarray(targets_m, float) / self.sc.unit_m,
+                           start_slot, target_index)
+
+    def crb_expression(self, ops: sg.CvxpyOps, rows: sg.CrbRows, xy_r_m: np.ndarray, x, y) -> cp.Expression:
+        """The normalised CRB rows (value ``Phi_r/xi - 1`` at r, minus the margin)."""
+        k = sg.crb_coeffs(self.sc, rows, np.asarray(xy_r_m, float) / self.sc.unit_m, self.settings.psi_floor)
+        xi = self.model.crb_max_m2 / self.sc.unit_m**2
+        return sg.crb_row_values(ops, self.sc, rows, k, x, y, xi, xi * (1.0 - self.settings.margin))
+
+    def _solve(self, prob: cp.Problem, time_limit_s: float | None) -> tuple[str, float]:
+        opts = {}
+        if time_limit_s is not None:
+            opts["time_limit"] = max(float(time_limit_s), 0.05)
+        t0 = time.perf_counter()
+        try:
+            prob.solve(solver=cp.CLARABEL, **opts)
+            status = prob.status
+        except cp.error.SolverError as exc:  # numerical failure inside the solver
+            status = f"solver_error: {exc}"
+        return status, time.perf_counter() - t0
+
+    # -- problems -------------------------------------------------------------------------------
+    def solve_p2(self, xy_r_m: np.ndarray, a_r: np.ndarray, rows: sg.CrbRows | None, time_limit_s: float | None = None) -> SubproblemResult:
+        """(P2) at the local point (xy_r, a_r): returns the maximizer in metres and shares."""
+        t0 = time.perf_counter()
+        n, k = a_r.shape
+        x, y = cp.Variable(n), cp.Variable(n)
+        a = cp.Variable((n, k), nonneg=True)
+        tau = cp.Variable()
+        coeffs = sg.objective_coeffs(self.sc, self.users, np.asarray(xy_r_m) / self.sc.unit_m, a_r, self.settings.a_floor)
+        ops = sg.CvxpyOps()
+        f = sg.objective_terms(ops, self.sc, self.users, x, y, a, coeffs)
+        cons = self._trajectory_constraints(x, y) + [cp.sum(a, axis=1) == 1, cp.sum(f, axis=0) >= tau]
+        if rows is not None and rows.size:
+            cons.append(self.crb_expression(ops, rows, xy_r_m, x, y) <= 0)
+        prob = cp.Problem(cp.Maximize(tau), cons + ops.constraints)
+        build = time.perf_counter() - t0
+        status, solve_s = self._solve(prob, time_limit_s)
+        ok = status in ACCEPTED_STATUSES and x.value is not None
+        xy = np.column_stack((x.value, y.value)) * self.sc.unit_m if ok else None
+        sched = None
+        if ok:
+            sched = np.clip(a.value, 0.0, None)
+            sched /= sched.sum(axis=1, keepdims=True)
+        return SubproblemResult(status, xy, sched, float(tau.value) if ok else np.nan, solve_s, build, 0 if rows is None else rows.size)
+
+    def solve_p4(self, xy_r_m: np.ndarray, rows: sg.CrbRows, time_limit_s: float | None = None) -> SubproblemResult:
+        """(P4): minimize the largest normalised CRB row over speed and Omega."""
+        t0 = time.perf_counter()
+        n = self.model.num_slots
+        x, y = cp.Variable(n), cp.Variable(n)
+        tau = cp.Variable()
+        ops = sg.CvxpyOps()
+        cons = self._trajectory_constraints(x, y) + [self.crb_expression(ops, rows, xy_r_m, x, y) <= tau]
+        prob = cp.Problem(cp.Minimize(tau), cons + ops.constraints)
+        build = time.perf_counter() - t0
+        status, solve_s = self._solve(prob, time_limit_s)
+        ok = status in ACCEPTED_STATUSES and x.value is not None
+        xy = np.column_stack((x.value, y.value)) * self.sc.unit_m if ok else None
+        return SubproblemResult(status, xy, None, float(tau.value) if ok else np.nan, solve_s, build, rows.size)
+
+
+def project_trajectory(sub: Subproblem, xy_m: np.ndarray) -> Optional[np.ndarray]:
+    """The nearest trajectory (least squares) that meets the speed limit and stays in Omega."""
+    n = sub.model.num_slots
+    x, y = cp.Variable(n), cp.Variable(n)
+    u = sub.sc.unit_m
+    prob = cp.Problem(cp.Minimize(cp.sum_squares(x - xy_m[:, 0] / u) + cp.sum_squares(y - xy_m[:, 1] / u)),
+                      sub._trajectory_constraints(x, y))
+    status, _ = sub._solve(prob, None)
+    if status not in ACCEPTED_STATUSES or x.value is None:
+        return None
+    return np.column_stack((x.value, y.value)) * u

@@ -1,0 +1,89 @@
+"""The exact check every trajectory passes before it leaves the core.
+
+Independent of the convex surrogates: it evaluates the constraints of (OP) with
+the exact formulas of Section II. Speed (eq. 1, cyclic), detection at every point
+of D in every slot (``eq:detect_con``, via the farthest point of D) and the CRB
+for every start slot over the whole region (``eq:local_con``, via ``RegionAudit``).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .model import Model
+from .reference_targets import RegionAudit, WorstCase
+from .regions import Region
+
+
+def farthest_distance_m(region: Region, xy_m: np.ndarray) -> np.ndarray:
+    """max_{s in D} |q_n - s| per slot: a polygon's farthest point is a vertex, a circle's is radial."""
+    xy = np.atleast_2d(np.asarray(xy_m, float))
+    far = np.zeros(xy.shape[0])
+    for c in region.circles:
+        far = np.maximum(far, np.linalg.norm(xy - np.asarray(c.center_m), axis=1) + c.radius_m)
+    for p in region.polygons:
+        far = np.maximum(far, np.linalg.norm(xy[:, None, :] - p.vertices[None, :, :], axis=-1).max(axis=1))
+    return far
+
+
+def min_echo_snr(model: Model, region: Region, xy_m: np.ndarray) -> np.ndarray:
+    """The smallest echo SNR over D in every slot (``eq:snr_detect`` at the farthest point), linear."""
+    return model.radar_m4 / (farthest_distance_m(region, xy_m) ** 2 + model.altitude_m**2) ** 2
+
+
+@dataclass(frozen=True)
+class CheckReport:
+    max_step_m: float
+    max_step_limit_m: float
+    min_snr: float
+    snr_threshold: float
+    worst: WorstCase
+    crb_limit_m2: float
+
+    @property
+    def speed_ok(self) -> bool:
+        return self.max_step_m <= self.max_step_limit_m
+
+    @property
+    def detection_ok(self) -> bool:
+        return self.min_snr >= self.snr_threshold
+
+    @property
+    def crb_ok(self) -> bool:
+        return self.worst.max_crb_m2 <= self.crb_limit_m2
+
+    @property
+    def ok(self) -> bool:
+        return self.speed_ok and self.detection_ok and self.crb_ok
+
+    def failures(self) -> list[str]:
+        out = []
+        if not self.speed_ok:
+            out.append(f"speed: step {self.max_step_m:.6g} m > {self.max_step_limit_m:.6g} m")
+        if not self.detection_ok:
+            out.append(f"detection: echo SNR {10 * math.log10(self.min_snr):.4f} dB < {10 * math.log10(self.snr_threshold):.4f} dB")
+        if not self.crb_ok:
+            out.append(f"CRB: {self.worst.max_crb_m2:.6g} m^2 > {self.crb_limit_m2:.6g} m^2")
+        return out
+
+
+def exact_check(model: Model, audit: RegionAudit, xy_m: np.ndarray, refine_above_m2: float | None = None) -> CheckReport:
+    """Check speed, detection over D and the CRB over D for every start slot.
+
+    ``refine_above_m2`` limits the pattern-search refinement to grid candidates
+    at least that large (default: 90 % of the CRB limit, which is where a
+    refinement can change the verdict); pass 0 to refine every slot's maximum.
+    """
+    if refine_above_m2 is None:
+        refine_above_m2 = 0.9 * model.crb_max_m2
+    xy = np.asarray(xy_m, float)
+    return CheckReport(
+        max_step_m=float(model.step_lengths_m(xy).max()),
+        max_step_limit_m=model.max_step_m,
+        min_snr=float(min_echo_snr(model, audit.region, xy).min()),
+        snr_threshold=model.detection_snr_threshold,
+        worst=audit.worst(model, xy, refine_above_m2=refine_above_m2),
+        crb_limit_m2=model.crb_max_m2,
+    )
