@@ -1,9 +1,9 @@
 """Which CRB windows (m, s) enter a convex subproblem.
 
 ``paper``: every start slot for every point of F (the full P2 of the seed).
-``lazy``: only windows whose exact CRB at the local point is at least
-``threshold * xi`` (near-binding), plus windows the exact check has seen violated
-(forced). ``lazy`` also grows F with the near-binding worst points of the whole-region
+``lazy``: per start slot, at most ``max_per_slot`` spatially separated points of
+F whose exact CRB at the local point is at least ``threshold * xi`` (near-binding),
+plus the windows the exact check saw violated in this iteration (forced). ``lazy`` also grows F with the near-binding worst points of the whole-region
 search. Both add the points where a candidate failed the exact check and re-solve
 with those windows (for ``paper`` this is the one departure from the seed, which
 keeps F fixed: without it a published trajectory could violate the CRB off F).
@@ -18,11 +18,14 @@ from .surrogates import CrbRows
 
 
 class RowSelector:
-    def __init__(self, ctx: PlanContext, lazy: bool, threshold: float = 0.5, represent: float = 0.98):
+    def __init__(self, ctx: PlanContext, lazy: bool, threshold: float = 0.9, represent: float = 0.98,
+                 max_per_slot: int = 2, separation_fraction: float = 0.1):
         self.ctx = ctx
         self.lazy = lazy
         self.threshold = threshold
         self.represent = represent
+        self.max_per_slot = max_per_slot
+        self.separation_m = separation_fraction * ctx.scenario.region.diameter_m()
 
     def add_worst(self, xy_m: np.ndarray, worst: WorstCase) -> None:
         """Add each slot's worst point to F unless F already represents that slot (near-binding only)."""
@@ -57,9 +60,24 @@ class RowSelector:
         if not self.lazy:
             m, s = np.tile(np.arange(n), f), np.repeat(np.arange(f), n)
         else:
-            phi = ctx.reference_crb(xy_m)
-            mask = phi >= self.threshold * ctx.model.crb_max_m2
+            mask = self._thin(ctx.reference_crb(xy_m))
             for m_, s_ in forced:
                 mask[m_, s_] = True
             m, s = np.nonzero(mask)
         return ctx.sub.rows(ctx.reference_m, m, s)
+
+    def _thin(self, phi: np.ndarray) -> np.ndarray:
+        """Per start slot, the near-binding points of F, worst first, at most ``max_per_slot``,
+        each at least ``separation_m`` from the ones already taken (neighbours give almost
+        the same constraint; the exact check forces any window this leaves out and violates)."""
+        mask = np.zeros(phi.shape, bool)
+        pts = self.ctx.reference_m
+        for m in range(phi.shape[0]):
+            taken: list[int] = []
+            for j in np.argsort(-phi[m]):
+                if phi[m, j] < self.threshold * self.ctx.model.crb_max_m2 or len(taken) >= self.max_per_slot:
+                    break
+                if all(np.linalg.norm(pts[j] - pts[i]) >= self.separation_m for i in taken):
+                    taken.append(j)
+            mask[m, taken] = True
+        return mask

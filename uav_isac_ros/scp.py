@@ -51,11 +51,10 @@ class MethodConfig:
 
 PROPOSED = {
     "default": MethodConfig("default", certified_reference=True, lazy_rows=True, optimal_schedule=True,
-                            extrapolation=(1.5, 2.0, 3.0, 4.0, 6.0, 8.0, 12.0, 16.0)),
+                            extrapolation=(1.25, 1.5, 2.0, 3.0, 4.0, 6.0, 8.0, 12.0, 16.0)),
     "paper": MethodConfig("paper", certified_reference=False, lazy_rows=False, optimal_schedule=False),
 }
 MAX_ROW_ROUNDS = 12  # re-solves of one iteration with the windows the exact check saw violated
-LAZY_THRESHOLD = 0.9  # default: a window enters (P2) when its exact CRB at the local point is >= 0.9 * xi
 
 
 def plan(scenario: Scenario, method: Optional[str] = None, progress: Optional[ProgressCallback] = None,
@@ -71,7 +70,7 @@ def plan(scenario: Scenario, method: Optional[str] = None, progress: Optional[Pr
             f"empty deployment region: no UAV position is within the detection radius {ctx.model.detection_radius_m:.4g} m "
             f"of every point of the sensing regions (detection constraint, Lemma 1)"))
     lazy = PROPOSED[method].lazy_rows if method in PROPOSED else False
-    selector = RowSelector(ctx, lazy=lazy, threshold=LAZY_THRESHOLD)
+    selector = RowSelector(ctx, lazy=lazy)
     try:
         certified = PROPOSED[method].certified_reference if method in PROPOSED else False
         if not certified:

@@ -1,0 +1,97 @@
+"""The two benchmark schemes of Section V ("Adj/Fix gradient descend").
+
+Both replace the CRB constraint of (P1) by its first-order Taylor expansion at
+the local point, ``Phi_r + grad Phi_r . (q - q_r) <= xi`` for every start slot and
+every point of F (the approach of the seed's refs [Jing_1, Gu_1]), keep the
+objective bound of Section IV-A, solve the convex problem, and move from the
+local point toward its solution z*:
+
+* ``taylor-adaptive``: the step ``alpha`` in {1, 1/2, ..., 1/16} with the best
+  exact objective among the steps that pass the exact check;
+* ``taylor-fixed``: a fixed step ``alpha = 0.25``.
+
+The linearisation is not a bound, so z* may violate the CRB. As the seed
+describes, an iteration whose step fails is where the scheme stops ("interrupted");
+here "fails" means the exact whole-region check, which every returned trajectory
+must pass. The largest whole-region CRB of a refused step is reported
+(``PlanResult.rejected_max_crb_m2``): by how much the Taylor model overshot.
+"""
+from __future__ import annotations
+
+import cvxpy as cp
+import numpy as np
+
+from . import surrogates as sg
+from .context import Iterate, PlanContext, PlanTimeout
+from .crb import crb_gradient
+
+ADAPTIVE_STEPS = (1.0, 0.5, 0.25, 0.125, 0.0625)
+FIXED_STEP = 0.25
+
+
+def taylor_step(ctx: PlanContext, cur: Iterate) -> tuple[np.ndarray | None, np.ndarray | None, str, float]:
+    """Solve the Taylor-linearised (P2) at ``cur``: returns (xy*, a*, status, solve seconds)."""
+    sub, sc, model = ctx.sub, ctx.sub.sc, ctx.model
+    n, k = cur.local_schedule.shape
+    u = sc.unit_m
+    x, y = cp.Variable(n), cp.Variable(n)
+    a = cp.Variable((n, k), nonneg=True)
+    tau = cp.Variable()
+    ops = sg.CvxpyOps()
+    coeffs = sg.objective_coeffs(sc, sub.users, cur.xy_m / u, cur.local_schedule, sub.settings.a_floor)
+    f = sg.objective_terms(ops, sc, sub.users, x, y, a, coeffs)
+    cons = sub._trajectory_constraints(x, y) + [cp.sum(a, axis=1) == 1, cp.sum(f, axis=0) >= tau] + ops.constraints
+    if ctx.reference_m.shape[0]:
+        phi, gx, gy = crb_gradient(model, cur.xy_m, ctx.reference_m)  # (N, S), (N, S, N)
+        xi = model.crb_max_m2
+        # (Phi_r + g.(q - q_r)) / xi <= 1, rows (m, s), in scaled units
+        gxr, gyr = gx.reshape(-1, n) * u / xi, gy.reshape(-1, n) * u / xi
+        const = phi.reshape(-1) / xi - gxr @ (cur.xy_m[:, 0] / u) - gyr @ (cur.xy_m[:, 1] / u)
+        cons.append(gxr @ x + gyr @ y + const <= 1.0 - sub.settings.margin)
+    prob = cp.Problem(cp.Maximize(tau), cons)
+    status, solve_s = sub._solve(prob, max(ctx.remaining_s(), 0.05))
+    if status not in ("optimal", "optimal_inaccurate") or x.value is None:
+        return None, None, status, solve_s
+    sched = np.clip(a.value, 0.0, None)
+    sched /= sched.sum(axis=1, keepdims=True)
+    return np.column_stack((x.value, y.value)) * u, sched, status, solve_s
+
+
+def taylor(ctx: PlanContext, method: str, xy0: np.ndarray):
+    """Iterate a Taylor benchmark from a feasible start; returns (iterate, status, rejected CRB)."""
+    k = ctx.scenario.num_users
+    cur = ctx.iterate(xy0, np.full((ctx.model.num_slots, k), 1.0 / k), False)
+    ctx.record(0, "scp", cur, cur.check.worst.max_crb_m2, 0.0, 0, "initial", True)
+    steps = ADAPTIVE_STEPS if method == "taylor-adaptive" else (FIXED_STEP,)
+    rows = ctx.model.num_slots * ctx.reference_m.shape[0]
+    rejected = None
+    for r in range(1, ctx.scenario.max_iterations + 1):
+        try:
+            ctx.check_time()
+        except PlanTimeout:
+            return cur, "time_limit", rejected
+        xy_s, a_s, status, solve_s = taylor_step(ctx, cur)
+        if xy_s is None:
+            ctx.record(r, "scp", cur, cur.check.worst.max_crb_m2, solve_s, rows, status, False, f"subproblem {status}")
+            return cur, "converged", rejected
+        best = None
+        for alpha in steps:
+            xy = cur.xy_m + alpha * (xy_s - cur.xy_m)
+            a = cur.local_schedule + alpha * (a_s - cur.local_schedule)
+            chk = ctx.check(xy)
+            if not chk.ok:
+                rejected = max(rejected or 0.0, chk.worst.max_crb_m2)
+                continue
+            trial = ctx.iterate(xy, a, False, chk)
+            if best is None or trial.min_throughput > best.min_throughput:
+                best = trial
+        if best is None or best.min_throughput <= cur.min_throughput:
+            note = "interrupted: every step fails the exact check" if best is None else "no improvement of the exact objective"
+            ctx.record(r, "scp", cur, cur.check.worst.max_crb_m2, solve_s, rows, status, False, note)
+            return cur, "converged", rejected
+        gain = (best.min_throughput - cur.min_throughput) / max(abs(cur.min_throughput), 1e-12)
+        cur = best
+        ctx.record(r, "scp", cur, cur.check.worst.max_crb_m2, solve_s, rows, status, True)
+        if gain < ctx.scenario.tolerance:
+            return cur, "converged", rejected
+    return cur, "iteration_limit", rejected

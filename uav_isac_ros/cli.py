@@ -1,0 +1,63 @@
+"""``uav-isac-plan``: plan a scenario offline (CONTRACT section 2).
+
+    uav-isac-plan SCENARIO.yaml [--output PLAN.json] [--plot PLAN.png] [--method M] [--quiet]
+
+Exit codes: 0 planned; 2 bad input; 3 infeasible (PLAN.json then holds only
+``status`` and ``reason``); 4 solver failure with no feasible trajectory.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import Optional, Sequence
+
+from .context import IterationRecord
+from .scenario import METHODS, ScenarioError, load_scenario
+
+
+def progress_line(rec: IterationRecord) -> str:
+    """One line per iteration: iteration, min throughput, max CRB, elapsed."""
+    u = "      -     " if rec.min_throughput_bits_per_hz != rec.min_throughput_bits_per_hz else f"{rec.min_throughput_bits_per_hz:12.4f}"
+    flag = "" if rec.accepted else "  (not accepted)"
+    note = f"  {rec.note}" if rec.note else ""
+    return (f"[{rec.phase:>11}] iter {rec.iteration:3d}  min throughput {u} bits/Hz  max CRB {rec.max_crb_m2:9.4f} m^2  "
+            f"windows {rec.crb_rows:4d}  elapsed {rec.elapsed_s:7.2f} s{flag}{note}")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="uav-isac-plan", description="Plan a UAV ISAC trajectory and schedule that guarantees "
+                                "detection and localization (CRB) over the whole sensing region.")
+    p.add_argument("scenario", help="scenario YAML file (see config/paper.yaml)")
+    p.add_argument("--output", "-o", metavar="PLAN.json", help="write the plan as JSON")
+    p.add_argument("--plot", metavar="PLAN.png", help="write a figure of the plan")
+    p.add_argument("--method", choices=METHODS, help="planning method (default: the scenario's 'method', else 'default')")
+    p.add_argument("--quiet", "-q", action="store_true", help="no per-iteration progress on stderr")
+    return p
+
+
+def main(argv: Optional[Sequence[str]] = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        scenario = load_scenario(args.scenario)
+    except ScenarioError as exc:
+        print(f"uav-isac-plan: bad input: {exc}", file=sys.stderr)
+        return 2
+    from .scp import plan  # imported here so that bad input is refused before cvxpy loads
+
+    progress = None if args.quiet else (lambda rec: print(progress_line(rec), file=sys.stderr, flush=True))
+    result = plan(scenario, method=args.method, progress=progress)
+    if args.output and result.status != "failed":
+        Path(args.output).write_text(json.dumps(result.to_json_dict(), indent=1) + "\n")
+    if args.plot and result.feasible:
+        from .plotting import plot_plan
+
+        plot_plan(result, args.plot)
+    stream = sys.stdout if result.feasible else sys.stderr
+    print(result.summary(), file=stream)
+    return result.exit_code
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
