@@ -1,0 +1,112 @@
+"""ROS parameter descriptors and checks for the scenario's scalar keys (pure: messages and dicts only).
+
+Every scalar key of ``uav_isac_ros.scenario.SCALAR_KEYS`` becomes a ROS parameter
+of the same name. The descriptor carries the description with its unit, the
+lower bound as a range, and the exact bound (``> 0`` or ``>= 3``) in
+``additional_constraints``. Validation is the core's ``check_scalar``.
+
+``detection_snr_db`` is special: the contract wants exactly one of
+``detection_radius_m`` and ``detection_snr_db``. As ROS parameters both exist;
+``detection_snr_db`` is ``NaN`` (unused) by default, and a finite value makes it
+the detection threshold, with ``detection_radius_m`` then ignored.
+"""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any, Mapping, Optional
+
+import yaml
+from rcl_interfaces.msg import FloatingPointRange as RosFloatingPointRange
+from rcl_interfaces.msg import IntegerRange as RosIntegerRange
+from rcl_interfaces.msg import ParameterDescriptor as RosParameterDescriptor
+from rcl_interfaces.msg import ParameterType as RosParameterType
+
+from uav_isac_ros.scenario import SCALAR_KEYS, SOLVER_DEFAULTS, ScenarioError, check_scalar
+
+INT64_MAX = 2**63 - 1
+MODEL_KEYS = tuple(k for k in SCALAR_KEYS if k not in SOLVER_DEFAULTS)  # what both nodes need
+PLANNER_KEYS = tuple(SCALAR_KEYS)  # the planner also takes the solver keys
+_TYPES = {"float": RosParameterType.PARAMETER_DOUBLE, "int": RosParameterType.PARAMETER_INTEGER,
+          "str": RosParameterType.PARAMETER_STRING}
+
+
+def scalar_descriptor(key: str) -> RosParameterDescriptor:
+    """The descriptor of one scenario key: type, description with unit, range where one applies."""
+    kind, lower, inclusive, description = SCALAR_KEYS[key]
+    d = RosParameterDescriptor(name=key, type=_TYPES[kind], description=description)
+    if key == "detection_snr_db":
+        d.additional_constraints = "NaN (default): use detection_radius_m; a finite value overrides detection_radius_m"
+    elif lower is not None:
+        d.additional_constraints = f"{'>=' if inclusive else '>'} {lower:g}"
+        if kind == "int":
+            d.integer_range = [RosIntegerRange(from_value=int(lower), to_value=INT64_MAX, step=1)]
+        else:
+            d.floating_point_range = [RosFloatingPointRange(from_value=float(lower), to_value=math.inf, step=0.0)]
+    elif key == "method":
+        d.additional_constraints = description.split(": ", 1)[1]
+    return d
+
+
+def flag_descriptor(name: str, description: str) -> RosParameterDescriptor:
+    return RosParameterDescriptor(name=name, type=RosParameterType.PARAMETER_BOOL, description=description)
+
+
+def positive_descriptor(name: str, description: str) -> RosParameterDescriptor:
+    d = RosParameterDescriptor(name=name, type=RosParameterType.PARAMETER_DOUBLE, description=description,
+                               additional_constraints="> 0")
+    d.floating_point_range = [RosFloatingPointRange(from_value=0.0, to_value=math.inf, step=0.0)]
+    return d
+
+
+def load_params_file(path: str | Path, node_name: Optional[str] = None) -> dict[str, Any]:
+    """The ``ros__parameters`` of a ROS 2 parameter file: ``/**`` first, then ``node_name``'s own section."""
+    data = yaml.safe_load(Path(path).read_text()) or {}
+    if not isinstance(data, Mapping):
+        raise ValueError(f"{path}: a ROS 2 parameter file maps node names to {{ros__parameters: ...}}")
+    out: dict[str, Any] = {}
+    for section in ("/**", node_name, f"/{node_name}" if node_name else None):
+        body = data.get(section) if section else None
+        if isinstance(body, Mapping) and isinstance(body.get("ros__parameters"), Mapping):
+            out.update(body["ros__parameters"])
+    if not out:
+        raise ValueError(f"{path}: no '/**: ros__parameters:' section")
+    return out
+
+
+def parameter_defaults(params: Mapping[str, Any], keys: tuple[str, ...]) -> dict[str, Any]:
+    """Defaults for the declared keys: the file's values, the core's solver defaults, NaN for an unset detection_snr_db."""
+    out: dict[str, Any] = {}
+    for key in keys:
+        kind = SCALAR_KEYS[key][0]
+        if key in params:
+            value = params[key]
+            out[key] = float(value) if kind == "float" and isinstance(value, int) and not isinstance(value, bool) else value
+        elif key in SOLVER_DEFAULTS:
+            out[key] = SOLVER_DEFAULTS[key]
+        elif key == "detection_snr_db":
+            out[key] = math.nan
+        else:
+            raise ValueError(f"parameter file has no value for '{key}'")
+    return out
+
+
+def check_parameter(key: str, value: Any) -> Optional[str]:
+    """``None`` if ``value`` is valid for the scenario key, else the reason (naming the key)."""
+    if key == "detection_snr_db" and isinstance(value, float) and math.isnan(value):
+        return None
+    try:
+        check_scalar(key, value)
+    except ScenarioError as exc:
+        return str(exc)
+    return None
+
+
+def scenario_values(values: Mapping[str, Any]) -> dict[str, Any]:
+    """Parameter values as scenario keys: exactly one detection key (a finite detection_snr_db wins)."""
+    out = dict(values)
+    snr = out.pop("detection_snr_db", math.nan)
+    if isinstance(snr, (int, float)) and not math.isnan(snr):
+        out.pop("detection_radius_m", None)
+        out["detection_snr_db"] = float(snr)
+    return out
