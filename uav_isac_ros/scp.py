@@ -36,7 +36,6 @@ from .reference_targets import paper_reference_targets
 from .result import PlanResult
 from .rows import RowSelector
 from .scenario import METHODS, Scenario
-from .subproblem import project_trajectory
 from .verify import exact_check, min_echo_snr
 
 
@@ -170,7 +169,7 @@ def _extrapolate(ctx: PlanContext, cfg: MethodConfig, selector: RowSelector, cur
     """Longer steps along z* - z_r, each projected and exactly checked; the best one wins."""
     best = cand
     for beta in cfg.extrapolation:
-        xy = project_trajectory(ctx.sub, cur.xy_m + beta * (cand.xy_m - cur.xy_m))
+        xy = ctx.sub.project(cur.xy_m + beta * (cand.xy_m - cur.xy_m))
         if xy is None:
             break
         a = np.clip(cur.local_schedule + beta * (cand.local_schedule - cur.local_schedule), 0.0, None)

@@ -54,6 +54,8 @@ class Subproblem:
         self.users = np.asarray(users_m, float) / self.sc.unit_m
         self.omega = omega
         self.settings = settings
+        self._comm: Optional[_CommProblem] = None
+        self._proj: Optional[_Projection] = None
 
     # -- pieces ---------------------------------------------------------------------------------
     def _trajectory_constraints(self, x: cp.Variable, y: cp.Variable) -> list[cp.Constraint]:
@@ -79,7 +81,10 @@ class Subproblem:
             opts["time_limit"] = max(float(time_limit_s), 0.05)
         t0 = time.perf_counter()
         try:
-            prob.solve(solver=cp.CLARABEL, **opts)
+            # warm_start=False: CVXPY would otherwise reuse the Clarabel solver through
+            # ``update()`` for a re-solved parametrized problem, which returned wrong
+            # solutions here (tau above the exact objective) after a parameter change.
+            prob.solve(solver=cp.CLARABEL, warm_start=False, **opts)
             status = prob.status
         except cp.error.SolverError as exc:  # numerical failure inside the solver
             status = f"solver_error: {exc}"
@@ -87,8 +92,14 @@ class Subproblem:
 
     # -- problems -------------------------------------------------------------------------------
     def solve_p2(self, xy_r_m: np.ndarray, a_r: np.ndarray, rows: sg.CrbRows | None, time_limit_s: float | None = None) -> SubproblemResult:
-        """(P2) at the local point (xy_r, a_r): returns the maximizer in metres and shares."""
+        """(P2) at the local point (xy_r, a_r): returns the maximizer in metres and shares.
+
+        Without CRB windows the problem is a compiled-once DPP problem whose
+        coefficients are parameters; with windows it is built for them.
+        """
         t0 = time.perf_counter()
+        if rows is None or rows.size == 0:
+            return self._solve_comm(xy_r_m, a_r, time_limit_s)
         n, k = a_r.shape
         x, y = cp.Variable(n), cp.Variable(n)
         a = cp.Variable((n, k), nonneg=True)
@@ -110,6 +121,34 @@ class Subproblem:
             sched /= sched.sum(axis=1, keepdims=True)
         return SubproblemResult(status, xy, sched, float(tau.value) if ok else np.nan, solve_s, build, 0 if rows is None else rows.size)
 
+    def _solve_comm(self, xy_r_m: np.ndarray, a_r: np.ndarray, time_limit_s: float | None) -> SubproblemResult:
+        t0 = time.perf_counter()
+        if self._comm is None:
+            self._comm = _CommProblem(self, *a_r.shape)
+        c = self._comm
+        coeffs = sg.objective_coeffs(self.sc, self.users, np.asarray(xy_r_m) / self.sc.unit_m, a_r, self.settings.a_floor)
+        c.quad_a.value, c.quad_t.value, c.lin.value = coeffs.quad_a, coeffs.quad_t, coeffs.lin
+        build = time.perf_counter() - t0
+        status, solve_s = self._solve(c.prob, time_limit_s)
+        ok = status in ACCEPTED_STATUSES and c.x.value is not None
+        if not ok:
+            return SubproblemResult(status, None, None, np.nan, solve_s, build, 0)
+        sched = np.clip(c.a.value, 0.0, None)
+        sched /= sched.sum(axis=1, keepdims=True)
+        return SubproblemResult(status, np.column_stack((c.x.value, c.y.value)) * self.sc.unit_m, sched, float(c.tau.value),
+                                solve_s, build, 0)
+
+    def project(self, xy_m: np.ndarray) -> Optional[np.ndarray]:
+        """The nearest trajectory (least squares) that meets the speed limit and stays in Omega."""
+        if self._proj is None:
+            self._proj = _Projection(self)
+        p = self._proj
+        p.px.value, p.py.value = xy_m[:, 0] / self.sc.unit_m, xy_m[:, 1] / self.sc.unit_m
+        status, _ = self._solve(p.prob, None)
+        if status not in ACCEPTED_STATUSES or p.x.value is None:
+            return None
+        return np.column_stack((p.x.value, p.y.value)) * self.sc.unit_m
+
     def solve_p4(self, xy_r_m: np.ndarray, rows: sg.CrbRows, time_limit_s: float | None = None) -> SubproblemResult:
         """(P4): minimize the largest normalised CRB row over speed and Omega."""
         t0 = time.perf_counter()
@@ -126,14 +165,28 @@ class Subproblem:
         return SubproblemResult(status, xy, None, float(tau.value) if ok else np.nan, solve_s, build, rows.size)
 
 
-def project_trajectory(sub: Subproblem, xy_m: np.ndarray) -> Optional[np.ndarray]:
-    """The nearest trajectory (least squares) that meets the speed limit and stays in Omega."""
-    n = sub.model.num_slots
-    x, y = cp.Variable(n), cp.Variable(n)
-    u = sub.sc.unit_m
-    prob = cp.Problem(cp.Minimize(cp.sum_squares(x - xy_m[:, 0] / u) + cp.sum_squares(y - xy_m[:, 1] / u)),
-                      sub._trajectory_constraints(x, y))
-    status, _ = sub._solve(prob, None)
-    if status not in ACCEPTED_STATUSES or x.value is None:
-        return None
-    return np.column_stack((x.value, y.value)) * u
+class _CommProblem:
+    """(P2) without CRB windows, compiled once: the objective coefficients are parameters (DPP)."""
+
+    def __init__(self, sub: Subproblem, n: int, k: int):
+        self.x, self.y = cp.Variable(n), cp.Variable(n)
+        self.a = cp.Variable((n, k), nonneg=True)
+        self.tau = cp.Variable()
+        self.quad_a = cp.Parameter((n, k), nonneg=True)
+        self.quad_t = cp.Parameter((n, k), nonneg=True)
+        self.lin = cp.Parameter((n, k))
+        ops = sg.CvxpyOps()
+        f = sg.objective_terms(ops, sub.sc, sub.users, self.x, self.y, self.a, sg.ObjectiveCoeffs(self.quad_a, self.quad_t, self.lin))
+        cons = sub._trajectory_constraints(self.x, self.y) + [cp.sum(self.a, axis=1) == 1, cp.sum(f, axis=0) >= self.tau]
+        self.prob = cp.Problem(cp.Maximize(self.tau), cons + ops.constraints)
+
+
+class _Projection:
+    """Least-squares projection onto the speed limit and Omega, compiled once (DPP)."""
+
+    def __init__(self, sub: Subproblem):
+        n = sub.model.num_slots
+        self.x, self.y = cp.Variable(n), cp.Variable(n)
+        self.px, self.py = cp.Parameter(n), cp.Parameter(n)
+        self.prob = cp.Problem(cp.Minimize(cp.sum_squares(self.x - self.px) + cp.sum_squares(self.y - self.py)),
+                               sub._trajectory_constraints(self.x, self.y))
