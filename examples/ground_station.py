@@ -1,0 +1,231 @@
+#!/usr/bin/env python3
+"""A launch-free ground station for the uav_isac_ros planner and sensing nodes.
+
+Copy it and adapt it. It uses standard ROS 2 messages only:
+
+1. publishes the users and sensing regions of a scenario file (default: the
+   reference scenario ``config/paper.yaml``) on the latched ``users`` and
+   ``sensing_regions`` topics; circles are sent as circumscribed polygons, so the
+   guarantee over the polygon covers the disc;
+2. calls ``<ns>/planner/plan`` (std_srvs/Trigger) and waits for the latched
+   ``trajectory`` (nav_msgs/Path) of that plan;
+3. sends detection and localization requests (geometry_msgs/PointStamped) at a
+   few points and times, prints the answers as a table, and asks
+   ``<ns>/sensing/check_region`` for the whole-region audit;
+4. saves a plot of the planned trajectory (default ``demo_out/demo_plan.png``).
+
+Start the nodes first (three terminals, or ``make demo`` which does all of it)::
+
+    .venv/bin/planner --ros-args --params-file config/params.yaml
+    .venv/bin/sensing --ros-args --params-file config/params.yaml
+    .venv/bin/python examples/ground_station.py
+
+Exit code 0 on success, 1 with a message on stderr otherwise.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+from typing import Callable, Optional
+
+import numpy as np
+import rclpy
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PointStamped, PolygonInstanceStamped, PolygonStamped, PoseArray, PoseWithCovarianceStamped
+from nav_msgs.msg import Path as PathMsg
+from std_msgs.msg import Float64MultiArray
+from std_srvs.srv import Trigger
+
+from msg_adapters.conversions import (boundary_from_ros, path_from_ros, point_to_ros, points_from_ros, region_to_ros,
+                                      schedule_from_ros, time_from_ros, users_to_ros)
+from msg_adapters.diagnostics import diagnostic_values
+from uav_isac_ros.paths import default_scenario_path
+from uav_isac_ros.plotting import save_layout
+from uav_isac_ros.scenario import load_scenario
+
+
+class GroundStationError(RuntimeError):
+    """Something the ground station waited for did not happen."""
+
+
+def latched(depth: int = 1) -> QoSProfile:
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth, reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+class GroundStation:
+    """Publishers, subscriptions and clients of one ground station node (spun by ``spin_until``)."""
+
+    def __init__(self, node: Node):
+        self.node = node
+        self.pub_users = node.create_publisher(PoseArray, "users", latched(1))
+        self.pub_regions = node.create_publisher(PolygonInstanceStamped, "sensing_regions", latched(32))
+        self.pub_detection = node.create_publisher(PointStamped, "detection_requests", 10)
+        self.pub_localization = node.create_publisher(PointStamped, "localization_requests", 10)
+        self.latest: dict[str, object] = {}
+        self.results: list = []
+        self.estimates: list = []
+        for name, kind in (("trajectory", PathMsg), ("schedule", Float64MultiArray), ("deployment_region", PolygonStamped),
+                           ("reference_targets", PoseArray)):
+            node.create_subscription(kind, name, lambda msg, n=name: self.latest.__setitem__(n, msg), latched(1))
+        node.create_subscription(DiagnosticArray, "detection_results", self.results.append, 50)
+        node.create_subscription(DiagnosticArray, "localization_results", self.results.append, 50)
+        node.create_subscription(PoseWithCovarianceStamped, "localization_estimates", self.estimates.append, 50)
+        self.plan_client = node.create_client(Trigger, "planner/plan")
+        self.check_client = node.create_client(Trigger, "sensing/check_region")
+
+    def spin_until(self, done: Callable[[], bool], timeout_s: float, what: str) -> None:
+        deadline = time.monotonic() + timeout_s
+        while not done():
+            if time.monotonic() > deadline:
+                raise GroundStationError(f"timed out after {timeout_s:g} s waiting for {what}")
+            rclpy.spin_once(self.node, timeout_sec=0.05)
+
+    def spin_for(self, seconds: float) -> None:
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            rclpy.spin_once(self.node, timeout_sec=0.05)
+
+    def call(self, client, timeout_s: float) -> Trigger.Response:
+        if not client.wait_for_service(timeout_sec=min(timeout_s, 15.0)):
+            raise GroundStationError(f"service {client.srv_name} is not available (is the node running?)")
+        future = client.call_async(Trigger.Request())
+        self.spin_until(future.done, timeout_s, f"the answer of {client.srv_name}")
+        return future.result()
+
+
+def publish_scenario(gs: GroundStation, scenario, timeout_s: float) -> None:
+    """Publish users and regions, and wait until every matched subscriber acknowledged them."""
+    stamp = gs.node.get_clock().now().nanoseconds
+    gs.spin_until(lambda: gs.pub_users.get_subscription_count() >= 1 and gs.pub_regions.get_subscription_count() >= 1,
+                  timeout_s, "a subscriber of users and sensing_regions (the planner)")
+    gs.pub_users.publish(users_to_ros(scenario.users_m, scenario.frame_id, stamp))
+    for msg in region_to_ros(scenario.region, scenario.frame_id, stamp):
+        gs.pub_regions.publish(msg)
+    for pub in (gs.pub_users, gs.pub_regions):
+        if not pub.wait_for_all_acked(rclpy.duration.Duration(seconds=timeout_s)):
+            raise GroundStationError(f"{pub.topic_name}: not acknowledged by its subscribers")
+
+
+def request_plan(gs: GroundStation, timeout_s: float) -> tuple[str, object]:
+    """Call ~/plan (retrying while the planner has not processed the inputs yet) and wait for that plan's Path."""
+    requested_ns = gs.node.get_clock().now().nanoseconds
+    deadline = time.monotonic() + timeout_s
+    while True:
+        response = gs.call(gs.plan_client, max(deadline - time.monotonic(), 1.0))
+        if response.success:
+            break
+        if not response.message.startswith(("no users", "no region", "busy")) or time.monotonic() > deadline:
+            raise GroundStationError(f"plan failed: {response.message}")
+        gs.spin_for(0.2)
+    gs.spin_until(lambda: "trajectory" in gs.latest and time_from_ros(gs.latest["trajectory"].header.stamp) >= requested_ns,
+                  10.0, "the trajectory of the plan")
+    return response.message, gs.latest["trajectory"]
+
+
+def ask(gs: GroundStation, traj, targets, offsets_s, timeout_s: float) -> list[dict]:
+    """Send a detection and a localization request per (target, time) and collect both answers."""
+    pending = []
+    for (x, y) in targets:
+        for dt in offsets_s:
+            pending.append(((float(x), float(y)), traj.start_ns + int(round(dt * 1e9)), dt))
+    traj_stamp = f"{traj.start_ns // 1_000_000_000}.{traj.start_ns % 1_000_000_000:09d}"
+    answers: dict[tuple, dict] = {}
+    deadline = time.monotonic() + timeout_s
+    while len(answers) < 2 * len(pending):
+        for (xy, t_ns, dt) in pending:
+            for kind, pub in (("detection", gs.pub_detection), ("localization", gs.pub_localization)):
+                if (kind, xy, t_ns) not in answers:
+                    pub.publish(point_to_ros(xy, traj_frame(gs), t_ns))
+        gs.results.clear()
+        end = time.monotonic() + 1.0
+        while time.monotonic() < end and len(answers) < 2 * len(pending):
+            rclpy.spin_once(gs.node, timeout_sec=0.05)
+            for arr in list(gs.results):
+                st = arr.status[0]
+                v = diagnostic_values(st)
+                kind = st.name.split(": ")[1]
+                key = (kind, (float(v["target_x_m"]), float(v["target_y_m"])), time_from_ros(arr.header.stamp))
+                if v.get("trajectory_stamp") == traj_stamp:  # answered with this plan's trajectory
+                    answers[key] = dict(v, message=st.message, level=int.from_bytes(st.level, "little"))
+            gs.results.clear()
+        if time.monotonic() > deadline:
+            raise GroundStationError(f"timed out waiting for sensing answers ({len(answers)} of {2 * len(pending)})")
+    rows = []
+    for (xy, t_ns, dt) in pending:
+        rows.append({"x": xy[0], "y": xy[1], "dt": dt, "det": answers[("detection", xy, t_ns)],
+                     "loc": answers[("localization", xy, t_ns)]})
+    return rows
+
+
+def traj_frame(gs: GroundStation) -> str:
+    return gs.latest["trajectory"].header.frame_id
+
+
+def print_table(rows: list[dict]) -> None:
+    head = f"{'x [m]':>8} {'y [m]':>8} {'t-start [s]':>11} {'slot':>4} {'SNR [dB]':>9} {'thr [dB]':>8} {'detected':>8} " \
+           f"{'slots':>14} {'CRB [m^2]':>10} {'limit':>6} {'satisfied':>9} {'in D':>5}"
+    print(head)
+    print("-" * len(head))
+    for r in rows:
+        d, loc = r["det"], r["loc"]
+        print(f"{r['x']:8.1f} {r['y']:8.1f} {r['dt']:11.1f} {d['slot']:>4} {float(d['snr_db']):9.2f} {float(d['threshold_db']):8.2f} "
+              f"{d['detected']:>8} {loc['slots']:>14} {float(loc['crb_m2']):10.4f} {float(loc['crb_max_m2']):6g} "
+              f"{loc['satisfied']:>9} {d['inside_region']:>5}")
+
+
+def main(argv: Optional[list[str]] = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--scenario", default=str(default_scenario_path()), help="scenario YAML (users and regions)")
+    parser.add_argument("--namespace", default="", help="namespace of the nodes, e.g. /uav1")
+    parser.add_argument("--plot", default="demo_out/demo_plan.png", help="where to save the plot")
+    parser.add_argument("--timeout", type=float, default=60.0, help="seconds to wait for each step")
+    args, ros_args = parser.parse_known_args(argv)
+    scenario = load_scenario(args.scenario)
+    rclpy.init(args=ros_args)
+    node = Node("ground_station", namespace=args.namespace or None)
+    try:
+        gs = GroundStation(node)
+        publish_scenario(gs, scenario, args.timeout)
+        print(f"published {scenario.num_users} users and {len(scenario.region.parts)} regions from {args.scenario}")
+        summary, path_msg = request_plan(gs, args.timeout)
+        print(f"plan: {summary}")
+        traj = path_from_ros(path_msg)
+        print(f"trajectory: {traj.num_slots} poses, slot {traj.slot_s:g} s, altitude {traj.altitude_m:g} m, "
+              f"period start {traj.start_ns / 1e9:.3f} s")
+        lo, hi = scenario.region.bounding_box()
+        center = 0.5 * (lo + hi)
+        targets = [center, np.array([hi[0], center[1]]), hi + np.array([100.0, 50.0])]  # centre, right edge, outside
+        offsets = [0.0, 3.5 * traj.slot_s, traj.period_s + 10.0 * traj.slot_s]
+        rows = ask(gs, traj, targets, offsets, args.timeout)
+        print_table(rows)
+        audit = gs.call(gs.check_client, args.timeout)
+        print(f"check_region: {audit.message}")
+        gs.spin_until(lambda: all(k in gs.latest for k in ("schedule", "deployment_region", "reference_targets")), 10.0,
+                      "schedule, deployment_region and reference_targets")
+        out = save_layout(args.plot, f"uav_isac_ros ground station: {summary.split(',')[0]}", xy_m=traj.xy_m,
+                          users_m=scenario.users_m, region=scenario.region,
+                          omega_boundary_m=boundary_from_ros(gs.latest["deployment_region"]),
+                          reference_m=points_from_ros(gs.latest["reference_targets"]),
+                          schedule=schedule_from_ros(gs.latest["schedule"]))
+        print(f"plot: {out}")
+        if not audit.success:
+            raise GroundStationError(f"the whole-region audit failed: {audit.message}")
+        return 0
+    except (GroundStationError, ValueError) as exc:
+        print(f"ground station: {exc}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        return 130
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == "__main__":
+    sys.exit(main())
