@@ -1,0 +1,132 @@
+"""Helpers of the ROS tests: a background executor in an isolated context, deadline waits, node processes."""
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+from typing import Any, Callable, Optional
+
+import rclpy
+from rclpy.executors import MultiThreadedExecutor
+from rclpy.node import Node
+
+ROOT = Path(__file__).resolve().parents[2]
+BIN = Path(sys.executable).parent
+PARAMS = ROOT / "config" / "params.yaml"
+PAPER = ROOT / "config" / "paper.yaml"
+
+
+def wait_until(predicate: Callable[[], Any], timeout_s: float, what: str, poll_s: float = 0.02) -> Any:
+    """Poll ``predicate`` (the executor spins in its own thread) until truthy; fail naming ``what``."""
+    deadline = time.monotonic() + timeout_s
+    while True:
+        value = predicate()
+        if value:
+            return value
+        if time.monotonic() > deadline:
+            raise AssertionError(f"timed out after {timeout_s:g} s waiting for {what}")
+        time.sleep(poll_s)
+
+
+class Spinner:
+    """An isolated rclpy context with a MultiThreadedExecutor spinning in a background thread."""
+
+    def __init__(self, num_threads: int = 6):
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context)
+        self.executor = MultiThreadedExecutor(num_threads=num_threads, context=self.context)
+        self.nodes: list[Node] = []
+        self._thread = threading.Thread(target=self.executor.spin, daemon=True)
+        self._thread.start()
+
+    def add(self, node: Node) -> Node:
+        self.nodes.append(node)
+        self.executor.add_node(node)
+        return node
+
+    def node(self, name: str) -> Node:
+        return self.add(rclpy.create_node(name, context=self.context))
+
+    def close(self) -> None:
+        self.executor.shutdown(timeout_sec=10.0)
+        for node in reversed(self.nodes):
+            node.destroy_node()
+        rclpy.try_shutdown(context=self.context)
+        self._thread.join(timeout=10.0)
+
+
+class Collector:
+    """Messages of one subscription, thread-safe."""
+
+    def __init__(self, node: Node, msg_type, topic: str, qos):
+        self._lock = threading.Lock()
+        self._msgs: list = []
+        self.sub = node.create_subscription(msg_type, topic, self._cb, qos)
+
+    def _cb(self, msg) -> None:
+        with self._lock:
+            self._msgs.append(msg)
+
+    @property
+    def messages(self) -> list:
+        with self._lock:
+            return list(self._msgs)
+
+    def clear(self) -> None:
+        with self._lock:
+            self._msgs.clear()
+
+    def wait_for(self, predicate: Callable[[Any], bool], timeout_s: float, what: str):
+        """The first message satisfying ``predicate``."""
+        def find():
+            for m in self.messages:
+                if predicate(m):
+                    return m
+            return None
+        return wait_until(find, timeout_s, what)
+
+
+def call(client, request, timeout_s: float, what: str = ""):
+    assert client.wait_for_service(timeout_sec=min(timeout_s, 20.0)), f"service {client.srv_name} not available"
+    future = client.call_async(request)
+    wait_until(future.done, timeout_s, what or f"the answer of {client.srv_name}")
+    return future.result()
+
+
+class NodeProcess:
+    """A console-script node (venv bin) in a subprocess, its output in a log file."""
+
+    def __init__(self, name: str, args: list[str], log_dir: Path, env: Optional[dict] = None, exe: Optional[Path] = None):
+        self.name = name
+        self.log = log_dir / f"{name}.log"
+        exe = exe or BIN / name
+        assert exe.exists(), f"{exe} missing: run `make venv` (it installs the console scripts)"
+        with open(self.log, "w") as fh:
+            self.proc = subprocess.Popen([str(exe), *args], stdout=fh, stderr=subprocess.STDOUT,
+                                         env=env or dict(os.environ), cwd=ROOT)
+
+    def text(self) -> str:
+        return self.log.read_text()
+
+    def alive(self) -> bool:
+        return self.proc.poll() is None
+
+    def wait_for_log(self, needle: str, timeout_s: float) -> None:
+        wait_until(lambda: needle in self.text() or not self.alive(), timeout_s, f"'{needle}' in {self.log}")
+        assert needle in self.text(), f"{self.name} exited with {self.proc.returncode} before '{needle}':\n{self.text()[-3000:]}"
+
+    def stop(self, timeout_s: float = 15.0) -> int:
+        """SIGINT and wait; the exit code (killed and -9 if it did not stop)."""
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGINT)
+            try:
+                self.proc.wait(timeout=timeout_s)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait()
+                return -9
+        return self.proc.returncode
