@@ -29,9 +29,18 @@ def window_matrix(num_slots: int, window: int) -> np.ndarray:
     return ((n - m) % num_slots < window).astype(float)
 
 
+def window_sum(per_slot: np.ndarray, window: int) -> np.ndarray:
+    """out[m] = sum of per_slot[m], ..., per_slot[m+L-1] (cyclic along axis 0); same as window_matrix @ per_slot."""
+    out = per_slot.copy()
+    for i in range(1, window):
+        out += np.roll(per_slot, -i, axis=0)
+    return out
+
+
 def slot_weights(model: Model, d2_m2: np.ndarray) -> np.ndarray:
     """w = eta/d^6 + 8/d^4 for squared distances d^2 (any shape)."""
-    return model.eta_m2 / d2_m2**3 + 8.0 / d2_m2**2
+    inv = 1.0 / d2_m2
+    return inv * inv * (model.eta_m2 * inv + 8.0)
 
 
 @dataclass(frozen=True)
@@ -65,8 +74,9 @@ def fisher(model: Model, xy_m: np.ndarray, targets_m: np.ndarray) -> Fisher:
     u = xy[:, None, 0] - s[None, :, 0]
     v = xy[:, None, 1] - s[None, :, 1]
     w = slot_weights(model, u * u + v * v + model.altitude_m**2)
-    win = window_matrix(xy.shape[0], model.localization_slots)
-    return Fisher(win @ (w * u * u), win @ (w * v * v), win @ (w * u * v))
+    wu = w * u
+    lw = model.localization_slots
+    return Fisher(window_sum(wu * u, lw), window_sum(w * v * v, lw), window_sum(wu * v, lw))
 
 
 def crb_m2(model: Model, xy_m: np.ndarray, targets_m: np.ndarray) -> np.ndarray:

@@ -65,10 +65,10 @@ class RegionAudit:
         """
         phi = crb_m2(model, xy_m, self.samples_m)  # (N, S)
         n = phi.shape[0]
-        k = min(self.top_k, phi.shape[1])
-        top = np.argsort(-phi, axis=1)[:, :k]  # (N, k)
+        top = self._separated_maxima(phi)  # (N, k) sample indices, distinct local candidates per slot
+        k = top.shape[1]
         slots = np.repeat(np.arange(n), k)
-        pts = self.samples_m[top.ravel()]
+        pts = self.samples_m[top.ravel()].copy()
         val = phi[slots, top.ravel()]
         sel = np.flatnonzero(val >= refine_above_m2)
         if sel.size:
@@ -76,6 +76,21 @@ class RegionAudit:
         best = val.reshape(n, k).argmax(axis=1)
         rows = np.arange(n) * k + best
         return WorstCase(val[rows], pts[rows])
+
+    def _separated_maxima(self, phi: np.ndarray) -> np.ndarray:
+        """Per slot, the grid maximum and up to ``top_k - 1`` further maxima at least four grid
+        spacings from the ones already taken (neighbours of one peak would refine to the same point)."""
+        masked = phi.copy()
+        rows = np.arange(phi.shape[0])
+        picks: list[np.ndarray] = []
+        for _ in range(min(self.top_k, phi.shape[1])):
+            j = np.argmax(masked, axis=1)
+            found = np.isfinite(masked[rows, j])
+            # a slot without a further separated peak repeats its best one (same refined value)
+            picks.append(np.where(found, j, picks[0]) if picks else j)
+            d = np.linalg.norm(self.samples_m[None, :, :] - self.samples_m[j][:, None, :], axis=-1)  # (N, S)
+            masked[d < 4.0 * self.spacing_m] = -np.inf
+        return np.stack(picks, axis=1)
 
     def _refine(self, model, xy_m, slots, pts, val, min_step_fraction: float = 1e-4):
         """Projected pattern search, vectorized over all candidates (maximizes Phi).

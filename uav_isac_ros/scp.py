@@ -11,10 +11,14 @@ Methods (CONTRACT section 2):
 * ``default``: the same surrogates and guarantees, but (i) lazy CRB windows: only
   near-binding windows enter (P2), and a candidate that fails the whole-region
   check is re-solved with the failing windows; (ii) F certified by the
-  whole-region search; (iii) after each step, extrapolated steps
+  whole-region search; (iii) a candidate that fails the check is first cut back
+  to ``z_r + alpha*(z* - z_r)``, alpha in (0.5, 0.25): the concave objective bound
+  is tight at r, so any such point improves the exact objective, and the failing
+  windows enter the next iteration; only if no cut passes is (P2) re-solved;
+  (iv) after each step, extrapolated steps
   ``z_r + beta*(z* - z_r)`` (trajectory projected onto speed and Omega, shares
   clipped to the simplex) are tried and kept only if they pass the exact check
-  and raise the exact objective; (iv) once the iterations stop, the shares are
+  and raise the exact objective; (v) once the iterations stop, the shares are
   replaced by the exact LP optimum for the final trajectory (``schedule.py``),
   which can only raise the objective.
 
@@ -45,12 +49,13 @@ class MethodConfig:
     certified_reference: bool  # F from the whole-region search (else the seed's randomized procedure)
     lazy_rows: bool
     optimal_schedule: bool
-    extrapolation: tuple[float, ...] = ()
+    extrapolation: tuple[float, ...] = ()  # longer steps tried after an accepted step
+    backtrack: tuple[float, ...] = ()  # shorter steps tried before re-solving a candidate that violates the CRB
 
 
 PROPOSED = {
     "default": MethodConfig("default", certified_reference=True, lazy_rows=True, optimal_schedule=True,
-                            extrapolation=(1.25, 1.5, 2.0, 3.0, 4.0, 6.0, 8.0, 12.0, 16.0)),
+                            extrapolation=(1.25, 1.5, 2.0, 3.0, 4.0, 6.0, 8.0, 12.0, 16.0), backtrack=(0.5, 0.25)),
     "paper": MethodConfig("paper", certified_reference=False, lazy_rows=False, optimal_schedule=False),
 }
 MAX_ROW_ROUNDS = 12  # re-solves of one iteration with the windows the exact check saw violated
@@ -123,13 +128,15 @@ def _iterations(ctx: PlanContext, cfg: MethodConfig, selector: RowSelector, xy0:
     ctx.record(0, "scp", cur, cur.check.worst.max_crb_m2, 0.0, 0, "initial", True)
     tol = ctx.scenario.tolerance
     rejected = None
+    carry: set[tuple[int, int]] = set()
     for r in range(1, ctx.scenario.max_iterations + 1):
         try:
             ctx.check_time()
         except PlanTimeout:
             return cur, "time_limit", rejected
-        forced: set[tuple[int, int]] = set()
-        rows = selector.rows_for(cur.xy_m, cur.check.worst)
+        forced: set[tuple[int, int]] = set(carry)
+        carry = set()
+        rows = selector.rows_for(cur.xy_m, cur.check.worst, forced)
         cand, res, solve_s, note = None, None, 0.0, ""
         for _ in range(MAX_ROW_ROUNDS):
             res = ctx.sub.solve_p2(cur.xy_m, cur.local_schedule, rows, max(ctx.remaining_s(), 0.05))
@@ -146,6 +153,17 @@ def _iterations(ctx: PlanContext, cfg: MethodConfig, selector: RowSelector, xy0:
                 break
             rejected = max(rejected or 0.0, chk.worst.max_crb_m2)
             forced |= selector.violations(chk.worst)
+            for alpha in cfg.backtrack:
+                xy_b = cur.xy_m + alpha * (res.xy_m - cur.xy_m)
+                a_b = cur.local_schedule + alpha * (res.schedule - cur.local_schedule)
+                chk_b = ctx.check(xy_b)
+                if chk_b.ok:
+                    cand = ctx.iterate(xy_b, a_b, False, chk_b)
+                    note = f"backtracked to {alpha:g}"
+                    carry = forced
+                    break
+            if cand is not None:
+                break
             rows = selector.rows_for(cur.xy_m, cur.check.worst, forced)
             note = f"re-solved with {rows.size} windows"
         else:
