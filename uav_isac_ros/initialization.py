@@ -14,6 +14,7 @@ import math
 import numpy as np
 
 from .context import PlanContext
+from .schedule import best_schedule
 
 RADIUS_FRACTIONS = (1.0, 0.9, 0.8, 0.7, 0.6, 0.5, 0.4, 0.3, 0.2, 0.1)
 
@@ -29,17 +30,13 @@ def initial_circle(ctx: PlanContext) -> np.ndarray:
     c0, r_omega = ctx.omega.chebyshev()
     r_speed = model.max_step_m / (2.0 * math.sin(math.pi / model.num_slots))
     r_max = max(0.0, min(r_omega, r_speed)) * (1.0 - 1e-3)
-    best, best_key = None, None
+    best, best_key = circle(c0, 0.0, model.num_slots), None  # a point at the centre: inside Omega, within the speed limit
     for frac in RADIUS_FRACTIONS:
         xy = circle(c0, frac * r_max, model.num_slots)
-        chk = ctx.check(xy)
-        if not (chk.speed_ok and chk.detection_ok):
-            continue
-        feasible = chk.crb_ok
-        score = ctx.iterate(xy, None, optimal_schedule=True, check=chk).min_throughput if feasible else -chk.worst.max_crb_m2
-        key = (feasible, score)
-        if best_key is None or key > best_key:
-            best, best_key = xy, key
-    if best is None:  # a single point at the centre is always inside Omega and within the speed limit
-        best = circle(c0, 0.0, model.num_slots)
+        # rank on the grid CRB (no refinement); the feasibility phase checks the chosen circle exactly
+        grid_max = ctx.audit.worst(model, xy, refine_above_m2=np.inf).max_crb_m2
+        feasible = grid_max <= 0.99 * model.crb_max_m2
+        score = best_schedule(ctx.slot_rates(xy))[1] if feasible else -grid_max
+        if best_key is None or (feasible, score) > best_key:
+            best, best_key = xy, (feasible, score)
     return best
