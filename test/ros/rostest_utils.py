@@ -115,9 +115,13 @@ class NodeProcess:
     def alive(self) -> bool:
         return self.proc.poll() is None
 
-    def wait_for_log(self, needle: str, timeout_s: float) -> None:
-        wait_until(lambda: needle in self.text() or not self.alive(), timeout_s, f"'{needle}' in {self.log}")
-        assert needle in self.text(), f"{self.name} exited with {self.proc.returncode} before '{needle}':\n{self.text()[-3000:]}"
+    def wait_for_log(self, needle: str, timeout_s: float, count: int = 1) -> None:
+        """Wait until ``needle`` appears ``count`` times in the node's output."""
+        try:
+            wait_until(lambda: self.text().count(needle) >= count or not self.alive(), timeout_s, f"'{needle}' x{count} in {self.log}")
+        except AssertionError as exc:
+            raise AssertionError(f"{exc}\n--- last output ---\n{self.text()[-3000:]}") from None
+        assert self.text().count(needle) >= count, f"{self.name} exited with {self.proc.returncode}:\n{self.text()[-3000:]}"
 
     def stop(self, timeout_s: float = 15.0) -> int:
         """SIGINT and wait; the exit code (killed and -9 if it did not stop)."""
