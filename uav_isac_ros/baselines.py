@@ -60,7 +60,7 @@ def taylor_step(ctx: PlanContext, cur: Iterate) -> tuple[np.ndarray | None, np.n
 def taylor(ctx: PlanContext, method: str, xy0: np.ndarray):
     """Iterate a Taylor benchmark from a feasible start; returns (iterate, status, rejected CRB)."""
     k = ctx.scenario.num_users
-    cur = ctx.iterate(xy0, np.full((ctx.model.num_slots, k), 1.0 / k), False)
+    cur = ctx.accept(ctx.iterate(xy0, np.full((ctx.model.num_slots, k), 1.0 / k), False))
     ctx.record(0, "scp", cur, cur.check.worst.max_crb_m2, 0.0, 0, "initial", True)
     steps = ADAPTIVE_STEPS if method == "taylor-adaptive" else (FIXED_STEP,)
     rows = ctx.model.num_slots * ctx.reference_m.shape[0]
@@ -90,7 +90,7 @@ def taylor(ctx: PlanContext, method: str, xy0: np.ndarray):
             ctx.record(r, "scp", cur, cur.check.worst.max_crb_m2, solve_s, rows, status, False, note)
             return cur, "converged", rejected
         gain = (best.min_throughput - cur.min_throughput) / max(abs(cur.min_throughput), 1e-12)
-        cur = best
+        cur = ctx.accept(best)
         ctx.record(r, "scp", cur, cur.check.worst.max_crb_m2, solve_s, rows, status, True)
         if gain < ctx.scenario.tolerance:
             return cur, "converged", rejected

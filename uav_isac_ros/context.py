@@ -82,7 +82,7 @@ class PlanContext:
         self.rng = np.random.default_rng(self.scenario.random_seed)
         self.records: list[IterationRecord] = []
         self.reference_m = np.empty((0, 2))
-        self.solve_s = 0.0
+        self.accepted: list[Iterate] = []  # every accepted iterate, oldest first (fallbacks for the final check)
 
     # -- clock --------------------------------------------------------------------------------------
     @property
@@ -103,6 +103,10 @@ class PlanContext:
     def slot_rates(self, xy_m: np.ndarray) -> np.ndarray:
         """delta*R_{n,k}, (N, K)."""
         return self.model.slot_s * self.model.rates_bits_per_s_hz(xy_m, self.users_m)
+
+    def accept(self, it: Iterate) -> Iterate:
+        self.accepted.append(it)
+        return it
 
     def iterate(self, xy_m: np.ndarray, schedule: np.ndarray, optimal_schedule: bool, check: CheckReport | None = None) -> Iterate:
         """Evaluate a trajectory exactly; with ``optimal_schedule`` the shares are the LP optimum."""

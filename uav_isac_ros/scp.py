@@ -124,7 +124,7 @@ def _proposed(ctx: PlanContext, cfg: MethodConfig, selector: RowSelector, xy0: n
 def _iterations(ctx: PlanContext, cfg: MethodConfig, selector: RowSelector, xy0: np.ndarray):
     k = ctx.scenario.num_users
     a0 = np.full((ctx.model.num_slots, k), 1.0 / k)
-    cur = ctx.iterate(xy0, a0, optimal_schedule=False)
+    cur = ctx.accept(ctx.iterate(xy0, a0, optimal_schedule=False))
     ctx.record(0, "scp", cur, cur.check.worst.max_crb_m2, 0.0, 0, "initial", True)
     tol = ctx.scenario.tolerance
     rejected = None
@@ -176,7 +176,7 @@ def _iterations(ctx: PlanContext, cfg: MethodConfig, selector: RowSelector, xy0:
                        res.status if res is not None else "", False, note or "no improvement of the exact objective")
             return cur, "converged", rejected
         gain = (cand.min_throughput - cur.min_throughput) / max(abs(cur.min_throughput), 1e-12)
-        cur = cand
+        cur = ctx.accept(cand)
         ctx.record(r, "scp", cur, cur.check.worst.max_crb_m2, solve_s, rows.size, res.status, True, note)
         if gain < tol:
             return cur, "converged", rejected
@@ -208,14 +208,23 @@ def _result(ctx: PlanContext, method: str, status: str, reason: str = "") -> Pla
 
 
 def _final(ctx: PlanContext, method: str, status: str, best: Iterate, rejected: Optional[float]) -> PlanResult:
-    """Re-check the chosen trajectory with every slot's maximum refined, then package it."""
-    chk = exact_check(ctx.model, ctx.audit, best.xy_m, refine_above_m2=0.0)
-    if not chk.ok:  # cannot happen unless the grid missed a maximum by > 10 %; never publish it
-        return _result(ctx, method, "failed", reason="final exact check failed: " + "; ".join(chk.failures()))
-    res = _result(ctx, method, status)
-    res.xy_m, res.schedule, res.throughput_bits_per_hz = best.xy_m, best.schedule, best.throughput_bits_per_hz
+    """Re-check the chosen trajectory with every slot's maximum refined, then package it.
+
+    The iterations refine only grid maxima near the limit, so in principle a
+    refinement could still push a slot over it; then the previous accepted
+    iterate is tried, and so on. A trajectory that fails is never returned.
+    """
+    candidates = [best] + [it for it in reversed(ctx.accepted) if it is not best]
+    for it in candidates:
+        chk = exact_check(ctx.model, ctx.audit, it.xy_m, refine_above_m2=0.0)
+        if chk.ok:
+            break
+    else:
+        return _result(ctx, method, "failed", reason="no iterate passes the final exact check: " + "; ".join(chk.failures()))
+    res = _result(ctx, method, status, reason="" if it is best else "final check refused the last iterate; returned an earlier one")
+    res.xy_m, res.schedule, res.throughput_bits_per_hz = it.xy_m, it.schedule, it.throughput_bits_per_hz
     res.per_slot_max_crb_m2 = chk.worst.per_slot_crb_m2
     res.per_slot_worst_point_m = chk.worst.per_slot_point_m
-    res.min_echo_snr_db = float(10.0 * np.log10(min_echo_snr(ctx.model, ctx.scenario.region, best.xy_m).min()))
+    res.min_echo_snr_db = float(10.0 * np.log10(min_echo_snr(ctx.model, ctx.scenario.region, it.xy_m).min()))
     res.rejected_max_crb_m2 = rejected
     return res
