@@ -31,7 +31,8 @@ setup(
     ],
     extras_require={
         "ros": ["ros-jazzy-rclpy[fastrtps]>=7.1,<8", "ros-jazzy-common-interfaces>=5.3,<6"],
-        "test": ["pytest>=8,<10", "hypothesis>=6.100,<7"],
+        # colcon: the packaging test builds the package into a temporary install prefix
+        "test": ["pytest>=8,<10", "hypothesis>=6.100,<7", "colcon-common-extensions>=0.3,<0.4"],
     },
     zip_safe=True,
     maintainer="uav_isac_ros developers",

@@ -73,7 +73,7 @@ def taylor(ctx: PlanContext, method: str, xy0: np.ndarray):
         xy_s, a_s, status, solve_s = taylor_step(ctx, cur)
         if xy_s is None:
             ctx.record(r, "scp", cur, cur.check.worst.max_crb_m2, solve_s, rows, status, False, f"subproblem {status}")
-            return cur, "converged", rejected
+            return cur, ("time_limit" if ctx.remaining_s() <= 0.0 else "converged"), rejected
         best = None
         for alpha in steps:
             xy = cur.xy_m + alpha * (xy_s - cur.xy_m)

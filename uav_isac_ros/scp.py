@@ -174,7 +174,7 @@ def _iterations(ctx: PlanContext, cfg: MethodConfig, selector: RowSelector, xy0:
         if cand is None or cand.min_throughput < cur.min_throughput:
             ctx.record(r, "scp", cand or cur, (cand or cur).check.worst.max_crb_m2, solve_s, rows.size,
                        res.status if res is not None else "", False, note or "no improvement of the exact objective")
-            return cur, "converged", rejected
+            return cur, ("time_limit" if ctx.remaining_s() <= 0.0 else "converged"), rejected
         gain = (cand.min_throughput - cur.min_throughput) / max(abs(cur.min_throughput), 1e-12)
         cur = ctx.accept(cand)
         ctx.record(r, "scp", cur, cur.check.worst.max_crb_m2, solve_s, rows.size, res.status, True, note)
