@@ -271,7 +271,7 @@ class PlannerNode(Node):
         self._publish_state("started", diag.OK, f"planning for {scenario.num_users} users, {len(scenario.region.parts)} regions"
                             + (" (warm start)" if initial is not None else ""))
         try:
-            result = plan(scenario, progress=self._on_progress, initial_xy_m=initial)
+            result = plan(scenario, progress=lambda rec: self._on_progress(rec, scenario.crb_max_m2), initial_xy_m=initial)
         except PlanCancelled:
             return False, "cancelled: the node is shutting down"
         except Exception as exc:  # a solver crash must not take the node down
@@ -289,10 +289,9 @@ class PlannerNode(Node):
         self.get_logger().info(f"plan: {message}")
         return True, message
 
-    def _on_progress(self, record) -> None:
+    def _on_progress(self, record, crb_max: float) -> None:
         if self._cancel.is_set():
             raise PlanCancelled()
-        crb_max = self._param("crb_max_m2")
         self._pub_diag.publish(diag.array_to_ros([diag.iteration_status(record, crb_max, self.get_fully_qualified_name())],
                                                  self.get_clock().now().to_msg()))
 

@@ -76,6 +76,8 @@ class SensingNode(Node):
           ``localization_estimates`` (geometry_msgs/PoseWithCovarianceStamped): the target (or, with
             ``simulate_measurements``, its weighted least-squares estimate) with the 2 x 2 CRB matrix as
             the x/y covariance block.
+          Extra keys after the contract's: request_time_s, region_known, trajectory_stamp (and for
+          localization simulated, estimate_x_m, estimate_y_m); see docs/ros_interfaces.md.
           Results are stamped with the request's stamp. Level OK: detected / CRB satisfied; WARN: not;
           ERROR: no active trajectory yet, or a bad request (the message says why).
         Service:

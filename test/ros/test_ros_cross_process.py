@@ -237,11 +237,17 @@ def test_a_second_plan_request_while_planning_is_refused_at_once(world):
     assert first.result().success, first.result().message
 
 
-def test_nodes_stop_cleanly_on_sigint(world):
-    p = world.procs
+def test_nodes_stop_cleanly_on_sigint_even_while_planning(world):
+    w, p = world, world.procs
     assert p.planner.alive() and p.sensing.alive()
+    w.diag.clear()
+    pending = w.plan.call_async(Trigger.Request())
+    wait_until(lambda: any(dg.diagnostic_values(s)["state"] == "started" for m in w.diag.messages for s in m.status), 10.0,
+               "the plan to start")
     p.stopped = True
     codes = (p.planner.stop(), p.sensing.stop())
     assert codes == (0, 0), f"exit codes {codes}\n{p.planner.text()[-2000:]}\n{p.sensing.text()[-2000:]}"
     for proc in (p.planner, p.sensing):
         assert "Traceback" not in proc.text(), proc.text()[-3000:]
+    if pending.done():  # the answer may or may not have left before the node went down
+        assert pending.result().success or pending.result().message.startswith("cancelled"), pending.result().message
