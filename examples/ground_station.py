@@ -27,7 +27,6 @@ from __future__ import annotations
 import argparse
 import sys
 import time
-from pathlib import Path
 from typing import Callable, Optional
 
 import numpy as np

@@ -264,6 +264,18 @@ def test_bad_inputs_are_dropped_with_a_warning_and_the_last_good_state_stays(wor
     np.testing.assert_array_equal(w.planner.active_result.scenario.users_m, w.sc.users_m)
 
 
+def test_an_empty_polygon_removes_its_region(world):
+    w = world
+    w.pub_regions.publish(cv.region_removal_to_ros(0, "map", now_ns(w)))
+    wait_until(lambda: not w.planner._regions and not w.sensing._regions, 10.0, "both nodes to drop region 0")
+    res = call(w.plan, Trigger.Request(), 10.0)
+    assert not res.success and res.message.startswith("no region")
+    res = call(w.check, Trigger.Request(), 10.0)
+    assert not res.success and "no sensing region" in res.message
+    publish_paper_regions(w)
+    wait_until(lambda: sorted(w.planner._regions) == [0] and sorted(w.sensing._regions) == [0], 10.0, "region 0 again")
+
+
 def test_auto_replan_debounces_and_warm_starts(world):
     w = world
     before = cv.time_from_ros(w.path.messages[-1].header.stamp)
