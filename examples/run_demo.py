@@ -6,10 +6,11 @@ Python) started with ``--ros-args --params-file config/params.yaml`` on an
 isolated ROS domain (``ROS_DOMAIN_ID`` from the process id,
 ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``), so a demo never talks to other
 ROS 2 processes on the network. Node logs go to ``demo_out/planner.log`` and
-``demo_out/sensing.log``. Exit code 0 on success; otherwise a message says what failed.
+``demo_out/sensing.log`` (``--out DIR`` to change the folder). Exit code 0 on success; otherwise a message says what failed.
 """
 from __future__ import annotations
 
+import argparse
 import os
 import signal
 import subprocess
@@ -18,7 +19,6 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
-OUT = ROOT / "demo_out"
 BIN = Path(sys.executable).parent
 PARAMS = ROOT / "config" / "params.yaml"
 
@@ -32,11 +32,11 @@ def isolated_env() -> dict[str, str]:
     return env
 
 
-def start_node(name: str, env: dict[str, str]) -> tuple[subprocess.Popen, Path]:
+def start_node(name: str, env: dict[str, str], out: Path) -> tuple[subprocess.Popen, Path]:
     exe = BIN / name
     if not exe.exists():
         raise RuntimeError(f"{exe} not found: run `make venv` first (it installs the console scripts)")
-    log = OUT / f"{name}.log"
+    log = out / f"{name}.log"
     with open(log, "w") as fh:
         proc = subprocess.Popen([str(exe), "--ros-args", "--params-file", str(PARAMS)], stdout=fh, stderr=subprocess.STDOUT,
                                 env=env, cwd=ROOT)
@@ -57,17 +57,20 @@ def stop_node(proc: subprocess.Popen, name: str, timeout_s: float = 10.0) -> str
     return "" if code == 0 else f"{name} exited with code {code} after SIGINT"
 
 
-def main() -> int:
-    OUT.mkdir(exist_ok=True)
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description="start planner and sensing, run the ground station, stop them")
+    parser.add_argument("--out", type=Path, default=ROOT / "demo_out", help="folder of the plot and the node logs")
+    out = parser.parse_args(argv).out.resolve()
+    out.mkdir(parents=True, exist_ok=True)
     env = isolated_env()
-    print(f"demo: ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']}, discovery LOCALHOST; logs in {OUT}")
+    print(f"demo: ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']}, discovery LOCALHOST; logs in {out}")
     t0 = time.monotonic()
     nodes = []
     problems = []
     try:
         for name in ("planner", "sensing"):
-            nodes.append((name, *start_node(name, env)))
-        gs = subprocess.run([sys.executable, str(ROOT / "examples" / "ground_station.py"), "--plot", str(OUT / "demo_plan.png"),
+            nodes.append((name, *start_node(name, env, out)))
+        gs = subprocess.run([sys.executable, str(ROOT / "examples" / "ground_station.py"), "--plot", str(out / "demo_plan.png"),
                              "--timeout", "40"], env=env, cwd=ROOT, timeout=90)
         if gs.returncode != 0:
             problems.append(f"ground station exited with code {gs.returncode}")
@@ -84,7 +87,7 @@ def main() -> int:
             print("\n".join(log.read_text().splitlines()[-15:]), file=sys.stderr)
         print("demo FAILED: " + "; ".join(problems), file=sys.stderr)
         return 1
-    print(f"demo OK in {time.monotonic() - t0:.1f} s: nodes stopped cleanly; plot {OUT / 'demo_plan.png'}")
+    print(f"demo OK in {time.monotonic() - t0:.1f} s: nodes stopped cleanly; plot {out / 'demo_plan.png'}")
     return 0
 
 
