@@ -97,15 +97,15 @@ def validate_polygon(vertices_m: Sequence[Sequence[float]]) -> np.ndarray:
     edges = np.roll(v, -1, axis=0) - v
     if np.any(np.linalg.norm(edges, axis=1) == 0.0):
         raise ValueError("polygon has a repeated consecutive vertex")
-    extent = float(np.max(np.ptp(v, axis=0)))
-    if abs(polygon_area(v)) <= 1e-9 * extent**2:
-        raise ValueError("polygon is degenerate (zero area)")
     for i in range(n):
         for j in range(i + 1, n):
             if j == i + 1 or (i == 0 and j == n - 1):
                 continue  # adjacent edges share a vertex
             if _segments_intersect(v[i], v[(i + 1) % n], v[j], v[(j + 1) % n]):
                 raise ValueError(f"polygon is self-intersecting (edges {i} and {j} cross)")
+    extent = float(np.max(np.ptp(v, axis=0)))
+    if abs(polygon_area(v)) <= 1e-9 * extent**2:
+        raise ValueError("polygon is degenerate (zero area)")
     return v
 
 
