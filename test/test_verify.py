@@ -1,0 +1,57 @@
+"""The exact check (``verify.exact_check``): each constraint of (OP) is checked and reported."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from uav_isac_ros.crb import crb_m2
+from uav_isac_ros.initialization import circle
+from uav_isac_ros.model import Model
+from uav_isac_ros.reference_targets import RegionAudit
+from uav_isac_ros.verify import exact_check
+
+
+@pytest.fixture(scope="module")
+def setup(small_scenario):
+    model = Model.from_scenario(small_scenario)
+    return model, RegionAudit(small_scenario.region)
+
+
+def test_feasible_circle_passes(setup):
+    model, audit = setup
+    xy = circle(np.zeros(2), 30.0, model.num_slots)  # steps 18.5 m < 40 m, inside Omega (100 m)
+    chk = exact_check(model, audit, xy, refine_above_m2=0.0)
+    assert chk.speed_ok and chk.detection_ok
+    assert chk.crb_ok == (chk.worst.max_crb_m2 <= model.crb_max_m2)
+    assert chk.max_step_m == pytest.approx(2 * 30.0 * np.sin(np.pi / model.num_slots))
+    assert chk.worst.max_crb_m2 >= crb_m2(model, xy, audit.samples_m).max()
+
+
+def test_speed_violation_is_reported(setup):
+    model, audit = setup
+    xy = circle(np.zeros(2), 30.0, model.num_slots)
+    xy[3] += [35.0, 0.0]  # one long step (the closing step n = N -> 1 counts too)
+    chk = exact_check(model, audit, xy)
+    assert not chk.speed_ok and not chk.ok
+    assert any(f.startswith("speed") for f in chk.failures())
+    # a straight pass with 5 m steps: every step is fine except the closing one q_N -> q_1 (45 m > 40 m)
+    xy2 = np.column_stack((5.0 * np.arange(model.num_slots) - 22.5, np.full(model.num_slots, 30.0)))
+    chk2 = exact_check(model, audit, xy2)
+    assert not chk2.speed_ok and chk2.max_step_m == pytest.approx(45.0)
+
+
+def test_detection_violation_is_reported(setup):
+    model, audit = setup
+    xy = circle(np.array([95.0, 0.0]), 10.0, model.num_slots)  # partly outside Omega (radius 100 m)
+    chk = exact_check(model, audit, xy)
+    assert not chk.detection_ok and not chk.ok
+    assert any(f.startswith("detection") for f in chk.failures())
+
+
+def test_crb_violation_is_reported(setup):
+    model, audit = setup
+    xy = circle(np.zeros(2), 1.0, model.num_slots)  # a tiny loop: poor geometry, large CRB
+    chk = exact_check(model, audit, xy)
+    assert chk.worst.max_crb_m2 > model.crb_max_m2
+    assert not chk.crb_ok and not chk.ok
+    assert any(f.startswith("CRB") for f in chk.failures())
