@@ -139,9 +139,10 @@ def test_erratum_a1_tangent_is_a_lower_bound_and_printed_a1_is_not_a_tangent(sc,
         if valid:
             assert -a1 * t + a2 <= g(t) + 1e-9 * abs(g(t))
         else:
-            # just right of t_r the printed line is above the function: not a lower bound
+            # just right of t_r the printed line is above the function: not a lower bound. The excess is
+            # (1 - ln2^2) * A1 * t_r * 1e-3 ~ 1e-4 of g, the curvature term ~1e-7 of g, round-off ~1e-15
             tt = t_r * (1.0 + 1e-3)
-            assert -a1 * tt + a2 > g(tt) + 1e-6 * abs(g(tt)) * 1e-3
+            assert -a1 * tt + a2 > g(tt) * (1 + 1e-6)
 
 
 @HSET
