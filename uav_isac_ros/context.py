@@ -6,6 +6,7 @@ work the same way whichever method runs.
 """
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 from typing import Callable, Optional
@@ -27,7 +28,7 @@ class IterationRecord:
     """One line of progress: what the CLI prints and the node publishes."""
 
     iteration: int
-    phase: str  # "feasibility", "scp" or "polish"
+    phase: str  # "feasibility", "scp", "polish" or "final"
     min_throughput_bits_per_hz: float
     max_crb_m2: float
     elapsed_s: float
@@ -39,9 +40,10 @@ class IterationRecord:
     note: str = ""
 
     def to_dict(self) -> dict:
-        """Plain JSON types; NaN (no throughput yet, in the feasibility phase) becomes None."""
+        """Strict JSON types: a non-finite number (no throughput yet in the feasibility phase, or an
+        infinite CRB of a trajectory whose echoes cannot localize) becomes None."""
         out = {k: getattr(self, k) for k in self.__dataclass_fields__}
-        return {k: (None if isinstance(v, float) and v != v else v) for k, v in out.items()}
+        return {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in out.items()}
 
 
 ProgressCallback = Callable[[IterationRecord], None]

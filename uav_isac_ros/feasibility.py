@@ -1,6 +1,6 @@
 """Algorithm 1, steps a to e: the feasibility phase (P3) by iterating (P4).
 
-Starting from the initial circle, each iteration minimizes the largest convex
+Starting from the initial loop, each iteration minimizes the largest convex
 upper bound of the normalised CRB rows over F (``Subproblem.solve_p4``); once the
 exact whole-region CRB holds, the trajectory is a feasible start for (P2). If the
 exact worst CRB stops falling while it is still above the limit, (P1) is
@@ -28,7 +28,7 @@ def feasibility_phase(ctx: PlanContext, xy0_m: np.ndarray, selector: RowSelector
     xi = ctx.model.crb_max_m2
     xy = np.asarray(xy0_m, float)
     chk = ctx.check(xy)
-    ctx.record(0, "feasibility", None, chk.worst.max_crb_m2, 0.0, 0, "initial", True, "initial circle")
+    ctx.record(0, "feasibility", None, chk.worst.max_crb_m2, 0.0, 0, "initial", True, "initial loop")
     if chk.ok:
         return xy
     if not (chk.speed_ok and chk.detection_ok):
@@ -54,5 +54,6 @@ def feasibility_phase(ctx: PlanContext, xy0_m: np.ndarray, selector: RowSelector
             stall += 1
         if stall >= patience:
             break
-    raise Infeasible(f"CRB limit cannot be met: crb_max_m2 = {xi:g} m^2, but the feasibility phase (P3/P4) stalled at a "
-                     f"whole-region max CRB of {chk.worst.max_crb_m2:.4g} m^2 after {it} iterations")
+    raise Infeasible(f"CRB limit cannot be met: crb_max_m2 = {xi:g} m^2, but the feasibility phase (P3/P4, a local method "
+                     f"started from the best circle or star polygon) stalled at a whole-region max CRB of "
+                     f"{chk.worst.max_crb_m2:.4g} m^2 after {it} iterations")

@@ -8,6 +8,7 @@ key, raised before any solving.
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -137,9 +138,12 @@ def region_to_list(region: Region) -> list[dict]:
     return out
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Scenario:
-    """A validated scenario. Build it with ``Scenario.from_dict`` or ``load_scenario``."""
+    """A validated scenario. Build it with ``Scenario.from_dict`` or ``load_scenario``.
+
+    Two scenarios are equal when their effective dicts (``to_dict``) are equal.
+    """
 
     altitude_m: float
     period_s: float
@@ -221,6 +225,12 @@ class Scenario:
         out["users"] = [[float(a), float(b)] for a, b in self.users_m]
         out["sensing_regions"] = region_to_list(self.region)
         return out
+
+    def __eq__(self, other: object) -> bool:
+        return isinstance(other, Scenario) and self.to_dict() == other.to_dict()
+
+    def __hash__(self) -> int:
+        return hash(json.dumps(self.to_dict(), sort_keys=True))
 
     @property
     def num_users(self) -> int:

@@ -1,7 +1,7 @@
 """The planner: Algorithm 1 of the seed and the project's faster variant.
 
-``plan(scenario)`` runs, for every method: Omega (Lemma 1) -> initial circle
-(step a) -> feasibility phase (steps b to e) -> the method's iterations, and
+``plan(scenario)`` runs, for every method: Omega (Lemma 1) -> initial loop
+(step a: a circle, or a star polygon when no circle meets the CRB) -> feasibility phase (steps b to e) -> the method's iterations, and
 returns a ``PlanResult`` whose trajectory passed the exact check.
 
 Methods (CONTRACT section 2):
@@ -35,7 +35,7 @@ import numpy as np
 
 from .context import Iterate, PlanContext, PlanTimeout, ProgressCallback
 from .feasibility import Infeasible, SolverFailure, feasibility_phase
-from .initialization import initial_circle
+from .initialization import initial_trajectory
 from .reference_targets import paper_reference_targets
 from .result import PlanResult
 from .rows import RowSelector
@@ -81,7 +81,7 @@ def plan(scenario: Scenario, method: Optional[str] = None, progress: Optional[Pr
             ctx.add_reference(paper_reference_targets(ctx.model, scenario.region, ctx.omega, ctx.rng))
         xy0 = _warm_start(ctx, initial_xy_m)
         if xy0 is None:
-            xy0 = feasibility_phase(ctx, initial_circle(ctx), selector)
+            xy0 = feasibility_phase(ctx, initial_trajectory(ctx), selector)
         if method in PROPOSED:
             best, status, notes = _proposed(ctx, PROPOSED[method], selector, xy0)
         else:
@@ -221,6 +221,9 @@ def _final(ctx: PlanContext, method: str, status: str, best: Iterate, rejected: 
             break
     else:
         return _result(ctx, method, "failed", reason="no iterate passes the final exact check: " + "; ".join(chk.failures()))
+    if it is not best:
+        ctx.record(ctx.records[-1].iteration, "final", it, chk.worst.max_crb_m2, 0.0, 0, "", True,
+                   "the final check refused the last iterate; returned an earlier accepted one")
     res = _result(ctx, method, status, reason="" if it is best else "final check refused the last iterate; returned an earlier one")
     res.xy_m, res.schedule, res.throughput_bits_per_hz = it.xy_m, it.schedule, it.throughput_bits_per_hz
     res.per_slot_max_crb_m2 = chk.worst.per_slot_crb_m2

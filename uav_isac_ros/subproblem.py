@@ -9,6 +9,7 @@ Clarabel in the scaled length unit of ``surrogates.Scaled``.
 from __future__ import annotations
 
 import time
+import warnings
 from dataclasses import dataclass
 from typing import Optional
 
@@ -81,10 +82,13 @@ class Subproblem:
             opts["time_limit"] = max(float(time_limit_s), 0.05)
         t0 = time.perf_counter()
         try:
-            # warm_start=False: CVXPY would otherwise reuse the Clarabel solver through
-            # ``update()`` for a re-solved parametrized problem, which returned wrong
-            # solutions here (tau above the exact objective) after a parameter change.
-            prob.solve(solver=cp.CLARABEL, warm_start=False, **opts)
+            with warnings.catch_warnings():
+                # "optimal_inaccurate" is handled (recorded per iteration; the exact check decides)
+                warnings.filterwarnings("ignore", message="Solution may be inaccurate")
+                # warm_start=False: CVXPY would otherwise reuse the Clarabel solver through
+                # ``update()`` for a re-solved parametrized problem, which returned wrong
+                # solutions here (tau above the exact objective) after a parameter change.
+                prob.solve(solver=cp.CLARABEL, warm_start=False, **opts)
             status = prob.status
         except cp.error.SolverError as exc:  # numerical failure inside the solver
             status = f"solver_error: {exc}"
