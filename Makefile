@@ -10,7 +10,7 @@ venv: $(STAMP)
 
 $(STAMP): setup.py constraints.txt package.xml
 	$(PYTHON) -m venv $(VENV)
-	$(VENV)/bin/pip install --quiet --upgrade "pip>=24" "setuptools>=70,<81" wheel
+	$(VENV)/bin/pip install --quiet --upgrade "pip>=24" "setuptools>=70,<80" wheel
 	$(VENV)/bin/pip install --quiet -c constraints.txt -e ".[ros,test]"
 	touch $(STAMP)
 
