@@ -118,10 +118,11 @@ class PlanContext:
         return Iterate(np.asarray(xy_m, float), returned, schedule, u, check)
 
     # -- reference targets F ------------------------------------------------------------------------
-    def add_reference(self, points_m: np.ndarray) -> np.ndarray:
-        """Add points to F (skipping near-duplicates); returns their indices in F."""
+    def add_reference(self, points_m: np.ndarray, tolerance_m: float | None = None) -> np.ndarray:
+        """Add points to F, skipping any within ``tolerance_m`` (default a quarter of the audit's
+        grid spacing) of a point already in F; returns their indices in F."""
         idx = []
-        tol = 0.25 * self.audit.spacing_m
+        tol = 0.25 * self.audit.spacing_m if tolerance_m is None else tolerance_m
         for p in np.atleast_2d(points_m):
             if self.reference_m.shape[0]:
                 d = np.linalg.norm(self.reference_m - p, axis=1)

@@ -66,6 +66,8 @@ STYLES = {
 FIGURES = ("detection_st", "crb_st", "convergence", "optimized_crb", "crb_value", "trajectory",
            "targeted_region_value", "reference_miss")
 DETECTION_ONLY_XI = 1e6  # a CRB limit no trajectory in Omega comes near: only detection and speed bind
+SPEED_ONLY_D0_M = 1000.0  # with this detection radius Omega holds the whole area: only the speed limit binds
+SPEED_ONLY = "speed-only"
 MONOTONE_TOL = 1e-3  # relative tolerance of "grows"/"falls" across a sweep (SCP stops at 1e-4 per iteration)
 
 
@@ -82,7 +84,7 @@ class Settings:
     radius_sweep: tuple[float, ...] = (20.0, 30.0, 40.0, 50.0, 60.0, 70.0, 80.0, 90.0, 100.0)
     convergence_xis: tuple[float, ...] = (2.5, 5.0)
     trajectory_xis: tuple[float, ...] = (2.5, 10.0)
-    inset_xis: tuple[float, ...] = (2.5, 5.0, 10.0)
+    inset_xis: tuple[float, ...] = (1.0, 2.5, 5.0)
     reference_seeds: int = 5  # randomized F drawn with seeds 0..n-1 per xi (crb_st)
     miss_xis: tuple[float, ...] = (2.5, 5.0, 10.0, 20.0)
     miss_seeds: int = 3  # randomized F per xi for the miss-rate experiment
@@ -92,6 +94,7 @@ class Settings:
     time_limit_s: dict = field(default_factory=lambda: {"paper": 900.0, "default": 300.0,
                                                         "taylor-adaptive": 300.0, "taylor-fixed": 300.0})
     dense_audit_samples: int = 10000  # re-audit of every published trajectory on a 4x denser grid
+    truth_samples: int = 40000  # the miss-rate experiment's reference audit (16x denser than the core's)
 
     @classmethod
     def full(cls) -> "Settings":
@@ -105,7 +108,7 @@ class Settings:
             xi_sweep=(2.5, 5.0), radius_sweep=(30.0, 50.0), convergence_xis=(2.5, 5.0), trajectory_xis=(2.5, 5.0),
             inset_xis=(2.5, 5.0), reference_seeds=2, miss_xis=(2.5, 5.0), miss_seeds=1, miss_trajectories=120,
             time_limit_s={"paper": 6.0, "default": 6.0, "taylor-adaptive": 6.0, "taylor-fixed": 6.0},
-            dense_audit_samples=2500,
+            dense_audit_samples=2500, truth_samples=5000,
         )
 
 
@@ -182,6 +185,7 @@ def _plan(job: dict) -> dict:
             "per_slot_max_crb_m2": res.per_slot_max_crb_m2.tolist(),
             "xy_m": res.xy_m.tolist(), "schedule": res.schedule.tolist(),
             "omega_slack_m": float(-res.omega.max_violation_m(res.xy_m).max()),
+            "min_step_over_limit": float(model.step_lengths_m(res.xy_m).min() / model.max_step_m),
         })
         if job["method"].startswith("taylor") and last is not None and not last.accepted and not res.reason:
             # (a non-empty reason means the final check returned an earlier iterate: no refused step to re-derive)
@@ -246,12 +250,22 @@ def _whole_region_max(model, audit, xy_m: np.ndarray, xi: float) -> tuple[float,
     return audit.worst(model, xy_m, refine_above_m2=0.9 * xi).max_crb_m2, True
 
 
-def _miss(job: dict) -> dict:
-    """Random feasible trajectories that pass the CRB at every point of F: how many violate it elsewhere in D?
+MISS_SETS = ("randomized", "check", "certified")  # randomized F; the core's whole-region check; certified F used alone
 
-    Trajectories meet the speed limit and stay in Omega (``random_trajectories``);
-    "pass F" means ``Phi <= xi`` for every start slot at every point of F; the
-    whole-region check is the grid-plus-pattern-search audit of the core.
+
+def _miss(job: dict) -> dict:
+    """How often does a certificate accept a random feasible trajectory that violates the CRB somewhere in D?
+
+    Trajectories meet the speed limit and stay in Omega (``random_trajectories``).
+    Three certificates are compared on the same trajectories:
+
+    * ``randomized``: ``Phi <= xi`` for every start slot at every point of the seed's randomized F;
+    * ``check``: the core's whole-region check (the acceptance rule of ``verify.exact_check``);
+    * ``certified``: the certified F of a ``default`` plan used alone like the randomized F.
+
+    The truth is a grid value above xi on the core's grid (a proven violation;
+    the value is a lower estimate of the maximum), else the maximum over a 16x
+    denser grid with every slot's maxima refined.
     """
     from .crb import crb_m2
     from .deployment import Omega
@@ -263,28 +277,29 @@ def _miss(job: dict) -> dict:
     model = Model.from_scenario(sc)
     omega = Omega.of(sc.region, model.detection_radius_m)
     audit = RegionAudit(sc.region)
-    sets = {"randomized": paper_reference_targets(model, sc.region, omega, np.random.default_rng(job["seed"])),
-            "certified": np.asarray(job["certified_reference_m"], float).reshape(-1, 2)}
+    truth = RegionAudit(sc.region, target_samples=job["truth_samples"])
+    f_sets = {"randomized": paper_reference_targets(model, sc.region, omega, np.random.default_rng(job["seed"])),
+              "certified": np.asarray(job["certified_reference_m"], float).reshape(-1, 2)}
     trajs = random_trajectories(model, omega, np.random.default_rng(10_000 + job["seed"]), job["count"])
-    stats = {k: {"reference_size": int(f.shape[0]), "drawn": int(trajs.shape[0]), "pass_reference": 0, "violate_region": 0,
-                 "max_crb_m2": None, "max_crb_exact": True, "crb_of_violators_m2": []} for k, f in sets.items()}
-    cache: dict[int, tuple[float, bool]] = {}
-    for i, q in enumerate(trajs):
-        for k, f in sets.items():
-            if f.shape[0] and np.nanmax(crb_m2(model, q, f)) > xi:
+    stats = {k: {"reference_size": int(f_sets[k].shape[0]) if k in f_sets else None, "drawn": int(trajs.shape[0]),
+                 "accepted": 0, "violate_region": 0, "max_crb_m2": None, "crb_of_violators_m2": []} for k in MISS_SETS}
+    for q in trajs:
+        grid_max = float(np.nanmax(crb_m2(model, q, audit.samples_m)))
+        ok = {k: not (f.shape[0] and np.nanmax(crb_m2(model, q, f)) > xi) for k, f in f_sets.items()}
+        ok["check"] = grid_max <= xi and audit.worst(model, q, refine_above_m2=0.9 * xi).max_crb_m2 <= xi
+        if not any(ok.values()):
+            continue
+        true_max = grid_max if grid_max > xi else truth.worst(model, q, refine_above_m2=0.0).max_crb_m2
+        for k in MISS_SETS:
+            if not ok[k]:
                 continue
             st = stats[k]
-            st["pass_reference"] += 1
-            if i not in cache:
-                cache[i] = _whole_region_max(model, audit, q, xi)
-            val, exact = cache[i]
-            if val > xi:
+            st["accepted"] += 1
+            if true_max > xi:
                 st["violate_region"] += 1
-                st["crb_of_violators_m2"].append(val)
-                if st["max_crb_m2"] is None or val > st["max_crb_m2"]:
-                    st["max_crb_m2"], st["max_crb_exact"] = val, exact
-    return {"xi": xi, "seed": job["seed"], "stats": stats,
-            "randomized_reference_m": sets["randomized"].tolist()}
+                st["crb_of_violators_m2"].append(true_max)
+                st["max_crb_m2"] = max(st["max_crb_m2"] or 0.0, true_max)
+    return {"xi": xi, "seed": job["seed"], "stats": stats, "randomized_reference_m": f_sets["randomized"].tolist()}
 
 
 # ---------------------------------------------------------------------------------------------------
@@ -413,6 +428,7 @@ def build_jobs(settings: Settings, base: Scenario) -> tuple[list[dict], dict]:
     for r in settings.radius_sweep:
         add_plan(_key(xi0, r), base.with_updates(sensing_regions=disc(r)), METHOD_ORDER)
     add_plan(_key(DETECTION_ONLY_XI, r0), base.with_updates(crb_max_m2=DETECTION_ONLY_XI), ("paper", "default"))
+    add_plan(SPEED_ONLY, base.with_updates(crb_max_m2=DETECTION_ONLY_XI, detection_radius_m=SPEED_ONLY_D0_M), ("paper", "default"))
     det = detection_scenarios(settings, base)
     for p in settings.detection_powers_dbm:
         add_plan(f"detection,P={p:g}", det[p], ("default",))
@@ -435,7 +451,8 @@ def miss_follow_up(settings: Settings, base: Scenario) -> tuple[Callable[[dict, 
         xi = wanted[job["name"]]
         sc = base.with_updates(crb_max_m2=xi).to_dict()
         return [{"kind": "miss", "name": f"xi={xi:g}", "scenario": sc, "seed": s, "count": settings.miss_trajectories,
-                 "certified_reference_m": out["reference_targets_m"], "cost": 30.0} for s in range(settings.miss_seeds)]
+                 "certified_reference_m": out["reference_targets_m"], "truth_samples": settings.truth_samples, "cost": 30.0}
+                for s in range(settings.miss_seeds)]
 
     return follow, len(wanted) * settings.miss_seeds
 
@@ -451,7 +468,8 @@ def run_row(out: dict, **extra) -> dict:
     for k in RUN_FIELDS:
         row[k] = out.get(k)
     row["reference_size"] = len(out.get("reference_targets_m", []))
-    row["omega_slack_m"] = out.get("omega_slack_m")
+    row["omega_slack_m"] = out.get("omega_slack_m")  # distance of the slot closest to Omega's boundary [m]
+    row["min_step_over_limit"] = out.get("min_step_over_limit")  # shortest step / (delta V): 1 = every step at the speed limit
     return row
 
 
@@ -550,24 +568,21 @@ def assemble(settings: Settings, base: Scenario, done: list[tuple[dict, dict]]) 
     for xi in settings.miss_xis:
         sel = sorted((o for o in misses if o["xi"] == xi), key=lambda o: o["seed"])
         agg = {}
-        for k in ("randomized", "certified"):
+        for k in MISS_SETS:
             st = [o["stats"][k] for o in sel]
-            viol = [v for s in st for v in s["crb_of_violators_m2"]]
-            agg[k] = {"reference_sizes": [s["reference_size"] for s in st], "drawn": sum(s["drawn"] for s in st),
-                      "pass_reference": sum(s["pass_reference"] for s in st),
-                      "violate_region": sum(s["violate_region"] for s in st),
+            viol = [v for q in st for v in q["crb_of_violators_m2"]]
+            agg[k] = {"reference_sizes": [q["reference_size"] for q in st], "drawn": sum(q["drawn"] for q in st),
+                      "accepted": sum(q["accepted"] for q in st), "violate_region": sum(q["violate_region"] for q in st),
                       "max_crb_m2": max(viol) if viol else None,
-                      "median_crb_of_violators_m2": float(np.median(viol)) if viol else None,
-                      "per_seed": [{kk: s[kk] for kk in s if kk != "crb_of_violators_m2"} for s in st]}
-        pa = get(xi, r0, "paper")
-        miss_rows.append({"crb_max_m2": xi, **agg,
-                          "paper_plan": {"randomized_reference_size": pa["randomized_reference_size"],
-                                         "final_reference_size": len(pa["reference_targets_m"]),
-                                         "rejected_max_crb_m2": pa["rejected_max_crb_m2"],
-                                         "repaired_iterations": pa["repaired_iterations"]} if pa else None})
+                      "median_crb_of_violators_m2": float(np.median(viol)) if viol else None}
+        miss_rows.append({"crb_max_m2": xi, **agg})
     exp["reference_miss"] = {"inputs": {"crb_max_m2": list(settings.miss_xis), "seeds": settings.miss_seeds,
-                                        "trajectories_per_seed": settings.miss_trajectories},
+                                        "trajectories_per_seed": settings.miss_trajectories,
+                                        "truth_samples": settings.truth_samples},
                              "points": miss_rows}
+    exp["speed_only"] = {"inputs": {"crb_max_m2": DETECTION_ONLY_XI, "detection_radius_m": SPEED_ONLY_D0_M,
+                                    "note": "neither the CRB nor detection can bind: only the speed limit"},
+                         "runs": {m: run_row(o) for m in ("paper", "default") if (o := plans.get((SPEED_ONLY, m)))}}
     all_runs = [dict(run_row(o), name=j["name"], crb_max_m2=j["scenario"]["crb_max_m2"]) for j, o in done if j["kind"] == "plan"]
     all_runs.sort(key=lambda r: (r["name"], METHOD_ORDER.index(r["method"])))
     return {"experiments": exp, "all_runs": all_runs}
@@ -589,10 +604,10 @@ def _mean_dist(xy: Optional[list], sc: Scenario) -> Optional[float]:
 # ---------------------------------------------------------------------------------------------------
 # claims
 # ---------------------------------------------------------------------------------------------------
-CLAIM_IDS = ("monotone_objective", "whole_region_feasible", "benchmarks_stop_early", "benchmarks_exceed",
-             "adj_vs_fix", "grows_with_xi", "saturates", "falls_with_region", "beats_benchmarks_xi",
-             "beats_benchmarks_region", "benchmarks_sensitive_region", "trajectory_shift", "reference_count",
-             "omega_convex_grows", "randomized_reference_misses", "certified_reference_alone",
+CLAIM_IDS = ("monotone_objective", "whole_region_feasible", "benchmarks_stop_early", "benchmarks_exceed", "adj_vs_fix",
+             "grows_with_xi", "saturates", "saturation_cause", "falls_with_region", "beats_benchmarks_xi",
+             "beats_benchmarks_region", "benchmarks_sensitive_region", "trajectory_shift", "omega_convex_grows",
+             "reference_count", "reference_boundary", "randomized_reference_misses", "certified_check_misses",
              "paper_fixed_reference", "published_never_violate", "default_vs_paper")
 
 
@@ -740,24 +755,44 @@ def evaluate_claims(data: dict, settings: Settings) -> list[dict]:
         tail_runs = [r for x, r in sat if x >= sat_xi]
         ys = [_thr(r) for r in tail_runs]
         spread = max(abs(y - d_ref) / d_ref for y in ys)
-        slack_m = [r["omega_slack_m"] for r in tail_runs if r["omega_slack_m"] is not None]
         meas = (f"`paper` converges with the CRB slack (whole-region max CRB < 0.99 xi_l) for every xi_l >= {sat_xi:g}; there "
                 f"the throughput is {min(ys):.2f}-{max(ys):.2f} bits/Hz, within {100 * spread:.2f} % of its detection-only "
-                f"value {d_ref:.2f} (xi_l = {DETECTION_ONLY_XI:g}; `default`: {_thr(det['default']):.2f}) and the "
-                f"trajectories touch Omega (closest slot {_fmt(min(slack_m, default=None), 2)} m inside its boundary): "
-                f"detection binds")
+                f"value {d_ref:.2f} (xi_l = {DETECTION_ONLY_XI:g}; `default`: {_thr(det['default']):.2f})")
         hold = spread <= 0.01
     else:
         meas, hold = ("no sweep point from which on `paper` converges with the CRB slack: the CRB binds (or the run did not "
                       "converge) up to the largest xi_l of the sweep"), False
-    add("saturates", "Min throughput saturates once detection binds (large xi_l: only Omega and the speed limit bind; "
-        "within 1 % of the detection-only value).", meas, hold)
+    add("saturates", "Min throughput saturates once the CRB stops binding (large xi_l; within 1 % of the value without "
+        "a CRB limit).", meas, hold)
+    so = exp["speed_only"]["runs"]
+    if sat_xi is not None and so.get("paper") and math.isfinite(d_ref):
+        tail_runs = [r for x, r in sat if x >= sat_xi]
+        slack_m = min((r["omega_slack_m"] for r in tail_runs if r["omega_slack_m"] is not None), default=float("nan"))
+        step = min((r["min_step_over_limit"] for r in tail_runs if r["min_step_over_limit"] is not None), default=float("nan"))
+        u_so = _thr(so["paper"])
+        gap = (d_ref - u_so) / u_so
+        binds = slack_m < 0.5 and gap < -0.001
+        add("saturation_cause", "At saturation the detection constraint (Omega) is what binds (Section V-C).",
+            f"for xi_l >= {sat_xi:g} the `paper` trajectories stay at least {slack_m:.2f} m inside Omega (0 = on its boundary) "
+            f"and every step is at >= {100 * step:.2f} % of the speed limit; without detection (d0_bar = {SPEED_ONLY_D0_M:g} m, "
+            f"Omega holds the whole area) `paper` reaches {u_so:.2f} bits/Hz (with detection {d_ref:.2f}, {100 * gap:+.2f} %; "
+            f"`default` {_thr(so.get('default')):.2f}). "
+            + ("Detection binds." if binds else "In this scenario the speed limit, not detection, is what binds at saturation."),
+            binds)
+    else:
+        add("saturation_cause", "At saturation the detection constraint (Omega) is what binds (Section V-C).",
+            "no saturated sweep point (see the previous row)", None)
     # falls with region
     s = _sweep(r_runs, "radius_m", "paper")
     h, w, where = _monotone(s, increasing=False)
+    pr_r = [r for r in r_runs if r["method"] == "paper"]
+    om_b = [f"{r['radius_m']:g}" for r in pr_r if r["omega_slack_m"] is not None and r["omega_slack_m"] < 0.5]
+    crb_b = [f"{r['radius_m']:g}" for r in pr_r if r["max_crb_m2"] is not None and r["max_crb_m2"] >= 0.99 * r["crb_max_m2"]]
     add("falls_with_region", f"Min throughput of the proposed scheme falls as the sensing region grows (within {100 * MONOTONE_TOL:g} %).",
         "radius m -> bits/Hz: " + ", ".join(f"{x:g}: {y:.2f}" for x, y in s)
-        + (f"; largest rise {-100 * w:.2f} % ({where})" if w < 0 else "; no rise"), h)
+        + (f"; largest rise {-100 * w:.2f} % ({where})" if w < 0 else "; no rise")
+        + f". Omega binds (a slot within 0.5 m of its boundary) at radius {', '.join(om_b) or 'none'}; the CRB binds "
+          f"(>= 0.99 xi_l) at radius {', '.join(crb_b) or 'none'}", h)
     # dominance
     for cid, runs, key, what in (("beats_benchmarks_xi", xi_runs, "crb_max_m2", "xi_l sweep"),
                                  ("beats_benchmarks_region", r_runs, "radius_m", "region-radius sweep")):
@@ -785,6 +820,9 @@ def evaluate_claims(data: dict, settings: Settings) -> list[dict]:
             f"region, compared with xi_l = {txs[-1]}.",
             f"mean distance of the `paper` trajectory to the region centre: {_fmt(d0, 1)} m at xi_l = {txs[0]}, "
             f"{_fmt(d1, 1)} m at xi_l = {txs[-1]}", d0 is not None and d1 is not None and d0 < d1)
+    else:
+        add("trajectory_shift", "With a stricter CRB the proposed trajectory is pulled toward the sensing region.",
+            "no `paper` trajectory at both limits", None)
     # reference count
     pts = exp["crb_st"]["points"]
     rm = [(p["crb_max_m2"], p["randomized_mean"]) for p in pts]
@@ -802,42 +840,56 @@ def evaluate_claims(data: dict, settings: Settings) -> list[dict]:
     add("omega_convex_grows", "For a non-convex D (two disjoint discs) Omega is convex (Lemma 1) and grows with P.",
         "; ".join(f"P = {p['transmit_power_dbm']:g} dBm: d0_bar {p['detection_radius_m']:.1f} m, area {p['omega_area_m2'] / 1e4:.2f} ha "
                   f"(convex hull {p['omega_hull_area_m2'] / 1e4:.2f} ha)" for p in pw), conv_ok and grows)
+    # reference boundary (crb_st)
+    c0 = exp["crb_st"]["inputs"]["sensing_regions"][0]["circle"]
+    circ = (c0["center"], c0["radius"])
+    for_b = []
+    for k in ("randomized", "certified"):
+        pts_all = [p for ins in exp["crb_st"]["insets"].values() for p in ins[f"{k}_reference_m"]]
+        if pts_all:
+            d = np.linalg.norm(np.asarray(pts_all) - np.asarray(circ[0]), axis=1)
+            for_b.append((k, float(np.mean(d >= 0.9 * circ[1])), len(pts_all)))
+    share = {k: v for k, v, _ in for_b}
+    add("reference_boundary", "Reference targets concentrate near the region boundary, where localization is worst "
+        "(share of F in the outer 10 % of the radius, which is 19 % of the disc's area).",
+        "; ".join(f"{k} F: {100 * v:.0f} % of {n} points (the insets' xi_l)" for k, v, n in for_b),
+        share["certified"] > 0.19 if "certified" in share else None)
     # reference miss
     mp_ = exp["reference_miss"]["points"]
 
-    def miss_text(k: str) -> tuple[str, int, int]:
+    def miss_text(k: str, skip_empty: bool = False) -> tuple[str, int, int]:
         parts, tv, tp = [], 0, 0
         for p in mp_:
             a = p[k]
+            if skip_empty and not any(a["reference_sizes"]):
+                parts.append(f"xi={p['crb_max_m2']:g}: F empty")
+                continue
             tv += a["violate_region"]
-            tp += a["pass_reference"]
-            frac = a["violate_region"] / a["pass_reference"] if a["pass_reference"] else float("nan")
-            parts.append(f"xi={p['crb_max_m2']:g} (|F| {','.join(map(str, a['reference_sizes']))}): {a['violate_region']}/"
-                         f"{a['pass_reference']} of {a['drawn']} ({_fmt(100 * frac, 1)} %), max {_fmt(a['max_crb_m2'], 2)} m^2")
+            tp += a["accepted"]
+            frac = a["violate_region"] / a["accepted"] if a["accepted"] else float("nan")
+            size = f" (|F| {','.join(map(str, a['reference_sizes']))})" if a["reference_sizes"] and a["reference_sizes"][0] is not None else ""
+            parts.append(f"xi={p['crb_max_m2']:g}{size}: {a['violate_region']}/{a['accepted']} of {a['drawn']} "
+                         f"({_fmt(100 * frac, 1)} %)" + (f", up to {_excess(a['max_crb_m2'], p['crb_max_m2'])}" if a["max_crb_m2"] else ""))
         return "; ".join(parts), tv, tp
 
     t, tv, tp = miss_text("randomized")
     add("randomized_reference_misses", "Beyond the paper: the seed's randomized F represents the whole region (a random "
         "feasible trajectory that meets the CRB at every point of F meets it everywhere in D).",
-        f"violating somewhere in D / passing F / drawn: {t}", tp > 0 and tv == 0)
-    t, tv, tp = miss_text("certified")
-    add("certified_reference_alone", "Beyond the paper: the certified F of a `default` plan, used alone the same way, "
-        "represents the whole region (it is not meant to: the guarantee is the whole-region check of every accepted trajectory).",
-        f"violating / passing F / drawn: {t}", tp > 0 and tv == 0)
-    parts, bad = [], 0
-    for r in pr:
-        rej = r["rejected_max_crb_m2"]
-        if rej is not None and rej > _xi_of(r):
-            bad += 1
-    for p in mp_:
-        pp = p["paper_plan"]
-        if pp:
-            parts.append(f"xi={p['crb_max_m2']:g}: |F| {pp['randomized_reference_size']} -> {pp['final_reference_size']}, "
-                         f"{pp['repaired_iterations']} re-solved iterations, worst refused candidate {_excess(pp['rejected_max_crb_m2'], p['crb_max_m2'])}")
+        f"violating somewhere in D / accepted by F / drawn: {t}", tp > 0 and tv == 0)
+    t, tv, tp = miss_text("check")
+    t2, _, _ = miss_text("certified", skip_empty=True)
+    add("certified_check_misses", "Beyond the paper, against the certified procedure: the core's whole-region check "
+        "(which grows the certified F) accepts no random trajectory that exceeds xi_l somewhere in D (16x denser audit).",
+        f"violating / accepted by the check / drawn: {t}. (The certified F of a `default` plan used alone, without the "
+        f"check, is no certificate either: {t2}.)", tp > 0 and tv == 0)
+    bad = [r for r in pr if r["rejected_max_crb_m2"] is not None and r["rejected_max_crb_m2"] > _xi_of(r)]
     add("paper_fixed_reference", "Beyond the paper: the seed's algorithm with its randomized F kept fixed would only accept "
         "trajectories that meet xi_l over the whole region.",
-        f"{bad}/{len(pr)} `paper` runs produced a (P2) candidate that met every CRB constraint at F but failed the whole-region "
-        f"check (the core adds the failing points to F and re-solves); " + "; ".join(parts), bad == 0)
+        f"{len(bad)}/{len(pr)} `paper` runs produced a (P2) candidate that met every CRB constraint at F but failed the "
+        "whole-region check (the core adds the failing points to F and re-solves)" + (": " if bad else "")
+        + "; ".join(f"{r['name']}: |F| {r['randomized_reference_size']} -> {r['reference_size']}, {r['repaired_iterations']} "
+                    f"re-solved iterations, worst candidate {_excess(r['rejected_max_crb_m2'], _xi_of(r))}" for r in bad),
+        not bad)
     feas = [r for r in allr if r["max_crb_m2"] is not None]
     worst_all = max((max(r["max_crb_m2"], r["dense_max_crb_m2"] or 0) / _xi_of(r) for r in feas), default=float("nan"))
     add("published_never_violate", "Beyond the paper: no published trajectory of any method exceeds xi_l anywhere in D "
@@ -853,6 +905,8 @@ def evaluate_claims(data: dict, settings: Settings) -> list[dict]:
         "sweep point, and faster.",
         f"`default` >= `paper` in {wins}/{len(both)} runs (gain {min(gain, default=0):+.2f} % to {max(gain, default=0):+.2f} %); "
         f"total wall time {td_:.0f} s vs {tp_:.0f} s ({tp_ / max(td_, 1e-9):.1f}x faster)", wins == len(both) and td_ < tp_)
+    order = {c: i for i, c in enumerate(CLAIM_IDS)}
+    rows.sort(key=lambda r: order[r["id"]])
     return rows
 
 
@@ -908,7 +962,23 @@ def _draw_discs(ax, plt, regions: list[dict], label: str = "sensing region D") -
 
 
 def _fig_detection(plt, e: dict, base: Scenario):
-    fig, ax = plt.subplots(figsize=(7.5, 7))
+    fig, (ax, axz) = plt.subplots(1, 2, figsize=(13, 6.4), gridspec_kw={"width_ratios": [1.1, 1]})
+    _detection_panel(ax, plt, e, legend=True)
+    _detection_panel(axz, plt, e, legend=False)
+    discs = e["inputs"]["sensing_regions"]
+    lo = np.min([[d["circle"]["center"][0] - d["circle"]["radius"], d["circle"]["center"][1] - d["circle"]["radius"]] for d in discs], axis=0)
+    hi = np.max([[d["circle"]["center"][0] + d["circle"]["radius"], d["circle"]["center"][1] + d["circle"]["radius"]] for d in discs], axis=0)
+    pad = 0.12 * float(np.max(hi - lo))
+    axz.set_xlim(lo[0] - pad, hi[0] + pad)
+    axz.set_ylim(lo[1] - pad, hi[1] + pad)
+    axz.set_title("zoom on D and the reference targets F", fontsize=10)
+    ax.set_title("detection_st: deployment region $\\Omega$ for two disjoint sensing discs\n"
+                 f"(echo-SNR threshold {e['inputs']['detection_snr_db']:.1f} dB, $\\xi_l$ = {e['inputs']['crb_max_m2']:g} m$^2$)", fontsize=10)
+    fig.tight_layout()
+    return fig
+
+
+def _detection_panel(ax, plt, e: dict, legend: bool) -> None:
     fills = ["tab:green", "tab:pink", "tab:purple"]
     for i, p in enumerate(e["powers"]):
         b = np.asarray(p["omega_boundary_m"])
@@ -930,11 +1000,8 @@ def _fig_detection(plt, e: dict, base: Scenario):
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.grid(True, alpha=0.3)
-    ax.legend(fontsize=7, loc="upper left")
-    ax.set_title("detection_st: deployment region $\\Omega$ for two disjoint sensing discs\n"
-                 f"(echo-SNR threshold {e['inputs']['detection_snr_db']:.1f} dB, $\\xi_l$ = {e['inputs']['crb_max_m2']:g} m$^2$)", fontsize=10)
-    fig.tight_layout()
-    return fig
+    if legend:
+        ax.legend(fontsize=7, loc="upper left")
 
 
 def _fig_crb_st(plt, e: dict, base: Scenario):
@@ -1059,15 +1126,35 @@ def _sweep_plot(ax, runs: list[dict], key: str) -> None:
             ax.plot(*zip(*lim), "o", mfc="none", mec="k", ms=11, label=f"{m}: hit the time limit")
 
 
+def _relative_panel(ax, runs: list[dict], key: str) -> None:
+    """Each scheme relative to the best scheme at that point [%], so that sub-percent gaps show."""
+    xs = sorted({r[key] for r in runs})
+    best = {x: max((_thr(r) for r in runs if r[key] == x and math.isfinite(_thr(r))), default=float("nan")) for x in xs}
+    for m in METHOD_ORDER:
+        rr = [r for r in runs if r["method"] == m]
+        st = STYLES[m]
+        ax.plot([r[key] for r in rr], [100 * (_thr(r) / best[r[key]] - 1) for r in rr], color=st["color"], ls=st["ls"],
+                marker=st["marker"], ms=4)
+    ax.set_ylim(-1.0, 0.1)
+    ax.set_ylabel("vs best scheme [%]\n(clipped at -1 %)", fontsize=8)
+    ax.grid(True, alpha=0.3)
+
+
 def _fig_crb_value(plt, e: dict, base: Scenario):
-    fig, ax = plt.subplots(figsize=(7.5, 5))
+    fig, (ax, ax2) = plt.subplots(2, 1, figsize=(7.5, 6.5), sharex=True, gridspec_kw={"height_ratios": [3, 1.2]})
     _sweep_plot(ax, e["runs"], "crb_max_m2")
+    _relative_panel(ax2, e["runs"], "crb_max_m2")
+    ax.set_xscale("log")
+    xs = sorted({r["crb_max_m2"] for r in e["runs"]})
+    ax2.set_xticks(xs)
+    ax2.set_xticklabels([f"{x:g}" for x in xs])
+    ax2.minorticks_off()
     for m, ls in (("paper", ":"), ("default", "-.")):
         d = e["detection_only"].get(m)
         if d and d["min_throughput_bits_per_hz"] is not None:
             ax.axhline(d["min_throughput_bits_per_hz"], color=STYLES[m]["color"], ls=ls, lw=1,
                        label=f"detection only ($\\xi_l$ = $10^6$), {m}")
-    ax.set_xlabel("CRB limit $\\xi_l$ [m$^2$]")
+    ax2.set_xlabel("CRB limit $\\xi_l$ [m$^2$]")
     ax.set_ylabel("min throughput over users [bits/Hz]")
     ax.set_title(f"crb_value: min throughput versus $\\xi_l$ (sensing disc radius {e['inputs']['radius_m']:g} m)", fontsize=10)
     ax.grid(True, alpha=0.3)
@@ -1077,9 +1164,10 @@ def _fig_crb_value(plt, e: dict, base: Scenario):
 
 
 def _fig_region_value(plt, e: dict, base: Scenario):
-    fig, ax = plt.subplots(figsize=(7.5, 5))
+    fig, (ax, ax2) = plt.subplots(2, 1, figsize=(7.5, 6.5), sharex=True, gridspec_kw={"height_ratios": [3, 1.2]})
     _sweep_plot(ax, e["runs"], "radius_m")
-    ax.set_xlabel("sensing-region radius [m]")
+    _relative_panel(ax2, e["runs"], "radius_m")
+    ax2.set_xlabel("sensing-region radius [m]")
     ax.set_ylabel("min throughput over users [bits/Hz]")
     ax.set_title(f"targeted_region_value: min throughput versus region size ($\\xi_l$ = {e['inputs']['crb_max_m2']:g} m$^2$)",
                  fontsize=10)
@@ -1117,21 +1205,22 @@ def _fig_reference_miss(plt, e: dict, base: Scenario):
     fig, ax = plt.subplots(figsize=(7.5, 4.8))
     pts = e["points"]
     x = np.arange(len(pts))
-    for off, k, col in ((-0.18, "randomized", "tab:red"), (0.18, "certified", "0.3")):
-        fr = [100 * p[k]["violate_region"] / p[k]["pass_reference"] if p[k]["pass_reference"] else 0.0 for p in pts]
-        bars = ax.bar(x + off, fr, width=0.36, color=col, alpha=0.8,
-                      label={"randomized": "randomized F (seed's procedure)", "certified": "certified F of a `default` plan, used alone"}[k])
+    for off, k, col, lab in ((-0.18, "randomized", "tab:red", "randomized F (seed's procedure)"),
+                             (0.18, "check", "0.3", "whole-region check (certified; grows the certified F)")):
+        fr = [100 * p[k]["violate_region"] / p[k]["accepted"] if p[k]["accepted"] else 0.0 for p in pts]
+        bars = ax.bar(x + off, fr, width=0.36, color=col, alpha=0.8, label=lab)
         for b, p in zip(bars, pts):
-            ax.annotate(f"{p[k]['violate_region']}/{p[k]['pass_reference']}", (b.get_x() + b.get_width() / 2, b.get_height()),
-                        ha="center", va="bottom", fontsize=7)
+            ax.annotate(f"{p[k]['violate_region']}/{p[k]['accepted']}", (b.get_x() + b.get_width() / 2, b.get_height()),
+                        ha="center", va="bottom", fontsize=8)
     ax.set_xticks(x)
     ax.set_xticklabels([f"{p['crb_max_m2']:g}" for p in pts])
     ax.set_xlabel("CRB limit $\\xi_l$ [m$^2$]")
-    ax.set_ylabel("violate somewhere in D [% of those passing F]")
-    ax.set_title("reference_miss (beyond the paper): random feasible trajectories that meet the CRB at every point of F\n"
-                 "but exceed $\\xi_l$ elsewhere in D (whole-region check); labels: violating/passing", fontsize=9)
+    ax.set_ylabel("exceed $\\xi_l$ somewhere in D [% of accepted]")
+    ax.set_ylim(0, 105)
+    ax.set_title("reference_miss (beyond the paper): random feasible trajectories accepted by each certificate\n"
+                 "that exceed $\\xi_l$ somewhere in D (16x denser audit); labels: violating/accepted", fontsize=9)
     ax.grid(True, axis="y", alpha=0.3)
-    ax.legend(fontsize=8)
+    ax.legend(fontsize=8, loc="upper right")
     fig.tight_layout()
     return fig
 
@@ -1152,11 +1241,19 @@ def write_markdown(data: dict, base: Scenario, path: Path) -> None:
       f"({meta['wall_time_s']:.0f} s) with {meta['workers']} worker processes on {meta['cpu_count']} cores; commit `{meta['commit']}`"
       f"{' (quick CI size, not the paper size)' if meta['quick'] else ''}. The numbers behind every figure are in "
       "[`results.json`](results.json).\n")
+    held = [c for c in data["claims"] if c["holds"] is True]
+    failed = [c for c in data["claims"] if c["holds"] is False]
+    w(f"**Summary.** {len(held)} of {len(data['claims'])} checked claims hold; the table below gives the measured numbers of "
+      "each. Not reproduced, or only in part: " + ("; ".join(f"*{c['claim']}*" for c in failed) if failed else "nothing")
+      + ".\n")
+    from .model import Model
+
     sc = base
     w(f"**Scenario** (`{meta['scenario_file']}`, the paper's Section V parameters): {sc.num_slots} slots over T = {sc.period_s:g} s, "
       f"V = {sc.max_speed_mps:g} m/s, H = {sc.altitude_m:g} m, L = {sc.localization_slots}, P = {sc.transmit_power_dbm:g} dBm, "
       f"beta = {sc.channel_gain_db:g} dB, sigma^2 = sigma_0^2 = {sc.comm_noise_dbm:g} dBm, sigma_r G_r = {sc.rcs_gain_db:g} dB, "
-      f"alpha_t = {sc.range_noise_scale:g}, xi_l = {sc.crb_max_m2:g} m^2 unless varied, d0_bar = 250 m, a sensing disc of radius "
+      f"alpha_t = {sc.range_noise_scale:g}, xi_l = {sc.crb_max_m2:g} m^2 unless varied, d0_bar = "
+      f"{Model.from_scenario(sc).detection_radius_m:g} m, a sensing disc of radius "
       f"{reference_radius(sc):g} m at the centre, {sc.num_users} users at the project's positions (the paper gives none). "
       f"Every plan has an iteration cap of {sc.max_iterations}, a relative stopping tolerance of {sc.tolerance:g} and a time limit "
       f"of {meta['time_limit_s']['paper']:g} s (`paper`) or {meta['time_limit_s']['default']:g} s (others).\n")
@@ -1180,7 +1277,8 @@ def write_markdown(data: dict, base: Scenario, path: Path) -> None:
     w("- **Randomized F**: `paper_reference_targets` (the seed's procedure), seed 0 unless stated (the F the `paper` and "
       "Taylor plans start from). **Certified F**: the F that a `default` plan ends with: the whole-region worst points "
       "that came within 10 % of xi_l, or violated it, at some iterate; it is empty when the CRB never comes near the limit. "
-      "It is not a stand-alone certificate: the guarantee is the whole-region check of every accepted trajectory.")
+      "It is not a stand-alone certificate: the guarantee is the whole-region check of every accepted trajectory "
+      "(the *certified procedure*).")
     w("- **Throughput**: U_k = sum_n a_{n,k} delta R_{n,k} in bits/Hz over one period; the objective is min_k U_k.\n")
     w("## Claims\n")
     w("| claim | measured | holds |\n|---|---|---|")
@@ -1238,12 +1336,14 @@ def _figure_text(name: str, exp: dict, data: dict) -> tuple[str, str]:
                 "objective is non-decreasing (" + claims["monotone_objective"]["measured"] + ")")
     if name == "optimized_crb":
         return ("4. optimized_crb: whole-region CRB per start slot of the final trajectories",
-                "Solid: the final (published) trajectory of each scheme, all below xi_l by construction. Dotted: the benchmark's "
-                "refused step, re-derived from its final iterate (smallest step size that was tried), which exceeds xi_l at "
-                "some start slots: the reason the benchmark stopped. " + claims["benchmarks_exceed"]["measured"] + ".")
+                "Solid: the final (published) trajectory of each scheme, all below xi_l by construction. Dotted (only where a "
+                "benchmark was interrupted): its refused last step, re-derived from its final iterate (the smallest step size "
+                "it tried), which exceeds xi_l at some start slots: the reason the benchmark stopped. "
+                + claims["benchmarks_exceed"]["measured"] + ".")
     if name == "crb_value":
         return ("5. crb_value: min throughput versus xi_l",
-                claims["grows_with_xi"]["measured"] + ". " + claims["saturates"]["measured"] + ". "
+                "Bottom panel: each scheme relative to the best one at that xi_l. " + claims["grows_with_xi"]["measured"] + ". "
+                + claims["saturates"]["measured"] + ". " + claims["saturation_cause"]["measured"] + " "
                 + claims["beats_benchmarks_xi"]["measured"] + ".")
     if name == "trajectory":
         t = claims.get("trajectory_shift")
@@ -1252,17 +1352,19 @@ def _figure_text(name: str, exp: dict, data: dict) -> tuple[str, str]:
                 + (t["measured"] + "." if t else ""))
     if name == "targeted_region_value":
         return ("7. targeted_region_value: min throughput versus the sensing-region radius",
-                claims["falls_with_region"]["measured"] + ". " + claims["beats_benchmarks_region"]["measured"] + ". "
+                "Bottom panel: each scheme relative to the best one at that radius. " + claims["falls_with_region"]["measured"] + ". " + claims["beats_benchmarks_region"]["measured"] + ". "
                 + "Relative drop from the smallest to the largest radius: " + claims["benchmarks_sensitive_region"]["measured"] + ".")
     if name == "reference_miss":
         e = exp[name]
         return ("Beyond the paper: reference_miss (does F represent the whole region?)",
                 f"For each xi_l, {e['inputs']['seeds']} randomized F (seeds 0..{e['inputs']['seeds'] - 1}) and "
                 f"{e['inputs']['trajectories_per_seed']} random feasible trajectories each (speed limit and Omega met, "
-                "`random_trajectories`): among those that meet the CRB at every start slot and every point of F, the share "
-                "that exceeds xi_l somewhere in D by the whole-region search (a grid value above xi_l already proves it; a "
-                "lower estimate of the maximum), next to the same test with the certified F of the `default` plan at that xi_l. "
-                + claims["randomized_reference_misses"]["measured"] + ". " + claims["paper_fixed_reference"]["measured"] + ".")
+                "`random_trajectories`). Red: among those that meet the CRB at every start slot and every point of the "
+                "randomized F, the share that exceeds xi_l somewhere in D. Grey: the same for the trajectories the core's "
+                "whole-region check accepts (the certified procedure). Truth: a value above xi_l on the core's grid (a proven "
+                f"violation) or else the maximum over a {e['inputs']['truth_samples']}-sample grid with every slot's maxima "
+                "refined. " + claims["randomized_reference_misses"]["measured"] + ". "
+                + claims["certified_check_misses"]["measured"] + " In the plans: " + claims["paper_fixed_reference"]["measured"] + ".")
     raise KeyError(name)
 
 

@@ -44,7 +44,9 @@ class RowSelector:
         viol = worst.violations(self.ctx.model.crb_max_m2)
         if viol.size == 0:
             return set()
-        idx = self.ctx.add_reference(worst.per_slot_point_m[viol])
+        # the exact violating point (2 cm tolerance): a neighbour already in F may satisfy its
+        # constraint while the true worst point a few decimetres away still exceeds the limit
+        idx = self.ctx.add_reference(worst.per_slot_point_m[viol], tolerance_m=0.01 * self.ctx.audit.spacing_m)
         return set(zip(viol.tolist(), idx.tolist()))
 
     def rows_for(self, xy_m: np.ndarray, worst: WorstCase, forced: set[tuple[int, int]] = frozenset()) -> CrbRows:

@@ -12,7 +12,7 @@ Methods (CONTRACT section 2):
   near-binding windows enter (P2), and a candidate that fails the whole-region
   check is re-solved with the failing windows; (ii) F certified by the
   whole-region search; (iii) a candidate that fails the check is first cut back
-  to ``z_r + alpha*(z* - z_r)``, alpha in (0.5, 0.25): the concave objective bound
+  to ``z_r + alpha*(z* - z_r)``, alpha in (0.5, 0.25, 0.1): the concave objective bound
   is tight at r, so any such point improves the exact objective, and the failing
   windows enter the next iteration; only if no cut passes is (P2) re-solved;
   (iv) after each step, extrapolated steps
@@ -55,10 +55,10 @@ class MethodConfig:
 
 PROPOSED = {
     "default": MethodConfig("default", certified_reference=True, lazy_rows=True, optimal_schedule=True,
-                            extrapolation=(1.25, 1.5, 2.0, 3.0, 4.0, 6.0, 8.0, 12.0, 16.0), backtrack=(0.5, 0.25)),
+                            extrapolation=(1.25, 1.5, 2.0, 3.0, 4.0, 6.0, 8.0, 12.0, 16.0), backtrack=(0.5, 0.25, 0.1)),
     "paper": MethodConfig("paper", certified_reference=False, lazy_rows=False, optimal_schedule=False),
 }
-MAX_ROW_ROUNDS = 12  # re-solves of one iteration with the windows the exact check saw violated
+MAX_ROW_ROUNDS = 8  # re-solves of one iteration with the windows the exact check saw violated
 
 
 def plan(scenario: Scenario, method: Optional[str] = None, progress: Optional[ProgressCallback] = None,
@@ -152,7 +152,8 @@ def _iterations(ctx: PlanContext, cfg: MethodConfig, selector: RowSelector, xy0:
                 note = "candidate refused: " + "; ".join(chk.failures())
                 break
             rejected = max(rejected or 0.0, chk.worst.max_crb_m2)
-            forced |= selector.violations(chk.worst)
+            new = selector.violations(chk.worst) - forced
+            forced |= new
             for alpha in cfg.backtrack:
                 xy_b = cur.xy_m + alpha * (res.xy_m - cur.xy_m)
                 a_b = cur.local_schedule + alpha * (res.schedule - cur.local_schedule)
@@ -163,6 +164,9 @@ def _iterations(ctx: PlanContext, cfg: MethodConfig, selector: RowSelector, xy0:
                     carry = forced
                     break
             if cand is not None:
+                break
+            if not new:
+                note = "candidate violates the CRB in windows already constrained; a re-solve would repeat it"
                 break
             rows = selector.rows_for(cur.xy_m, cur.check.worst, forced)
             note = f"re-solved with {rows.size} windows"

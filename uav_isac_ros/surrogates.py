@@ -61,6 +61,10 @@ class NumpyOps:
     matmul = staticmethod(lambda a, x: a @ x)
 
     @staticmethod
+    def sum_sq(*terms):
+        return sum(np.square(t) for t in terms)
+
+    @staticmethod
     def epi(x):
         return x
 
@@ -81,6 +85,15 @@ class CvxpyOps:
     maximum = staticmethod(cp.maximum)
     multiply = staticmethod(cp.multiply)
     matmul = staticmethod(lambda a, x: cp.Constant(a) @ x)
+
+    @staticmethod
+    def sum_sq(*terms):
+        """Elementwise sum of squares, as one rotated second-order cone per element
+        (``square`` of each term would cost one cone per term)."""
+        shape = terms[0].shape
+        flat = [cp.vec(t, order="F") for t in terms] if len(shape) > 1 else list(terms)
+        out = cp.quad_over_lin(cp.vstack(flat), 1.0, axis=0)
+        return cp.reshape(out, shape, order="F") if len(shape) > 1 else out
 
     def __init__(self) -> None:
         self.constraints: list[cp.Constraint] = []
@@ -156,7 +169,7 @@ def objective_terms(ops, sc: Scaled, users: np.ndarray, x, y, a, coeffs):
     else:
         dx = np.asarray(x)[:, None] - users[None, :, 0]
         dy = np.asarray(y)[:, None] - users[None, :, 1]
-    t = ops.epi(ops.square(dx) + ops.square(dy) + sc.altitude**2)
+    t = ops.epi(ops.sum_sq(dx, dy) + sc.altitude**2)
     return -ops.multiply(coeffs.quad_a, ops.square(a)) - ops.multiply(coeffs.quad_t, ops.square(t)) + ops.multiply(coeffs.lin, a)
 
 
@@ -311,7 +324,8 @@ def slot_distances(ops, sc: Scaled, rows: CrbRows, k: CrbCoeffs, x, y):
     """t/t_r per slot term (``eq:dist_def`` squared, normalised); 1 at the local point."""
     sx, sy = rows.targets[rows.slot_s, 0], rows.targets[rows.slot_s, 1]
     xn, yn = x[rows.slot_n], y[rows.slot_n]
-    return ops.epi(ops.multiply(k.inv_t_r, ops.square(xn - sx) + ops.square(yn - sy) + sc.altitude**2))
+    c = np.sqrt(k.inv_t_r)
+    return ops.epi(ops.sum_sq(ops.multiply(c, xn - sx), ops.multiply(c, yn - sy)) + k.inv_t_r * sc.altitude**2)
 
 
 def slot_terms(ops, rows: CrbRows, k: CrbCoeffs, x, y, t_hat):
@@ -330,8 +344,8 @@ def pair_terms(ops, rows: CrbRows, k: CrbCoeffs, x, y, t_hat):
     x2 = ops.multiply(inv_rho, x[rows.pair_n2] - sx)
     y2 = ops.multiply(inv_rho, y[rows.pair_n2] - sy)
     x1r, y1r, x2r, y2r = k.z_r
-    h4 = ops.epi(0.5 * (ops.square(x1 + y2) + ops.square(x2) + ops.square(y1)))
-    h5 = ops.epi(0.5 * (ops.square(x1) + ops.square(y2) + ops.square(x2 + y1)))
+    h4 = ops.epi(0.5 * ops.sum_sq(x1 + y2, x2, y1))
+    h5 = ops.epi(0.5 * ops.sum_sq(x1, y2, x2 + y1))
     h4_t = k.h4_r + ops.multiply(x1r + y2r, x1 - x1r + y2 - y2r) + ops.multiply(x2r, x2 - x2r) + ops.multiply(y1r, y1 - y1r)
     h5_t = k.h5_r + ops.multiply(x1r, x1 - x1r) + ops.multiply(x2r + y1r, x2 - x2r + y1 - y1r) + ops.multiply(y2r, y2 - y2r)
     psi_tilde = (4.0 * ops.multiply(k.h4_r, h4_t) - 2.0 * k.h4_r**2 + 4.0 * ops.multiply(k.h5_r, h5_t) - 2.0 * k.h5_r**2
