@@ -250,7 +250,7 @@ def _whole_region_max(model, audit, xy_m: np.ndarray, xi: float) -> tuple[float,
     return audit.worst(model, xy_m, refine_above_m2=0.9 * xi).max_crb_m2, True
 
 
-MISS_SETS = ("randomized", "check", "certified")  # randomized F; the core's whole-region check; certified F used alone
+MISS_SETS = ("randomized", "loop_check", "final_check", "certified")
 
 
 def _miss(job: dict) -> dict:
@@ -260,7 +260,10 @@ def _miss(job: dict) -> dict:
     Three certificates are compared on the same trajectories:
 
     * ``randomized``: ``Phi <= xi`` for every start slot at every point of the seed's randomized F;
-    * ``check``: the core's whole-region check (the acceptance rule of ``verify.exact_check``);
+    * ``loop_check``: the core's whole-region check as the iterations use it (``verify.exact_check``
+      with its default: only grid maxima within 10 % of xi are refined);
+    * ``final_check``: the same check with every slot's maxima refined (``refine_above_m2=0``), the
+      rule every published trajectory passes (``scp._final``);
     * ``certified``: the certified F of a ``default`` plan used alone like the randomized F.
 
     The truth is a grid value above xi on the core's grid (a proven violation;
@@ -286,7 +289,9 @@ def _miss(job: dict) -> dict:
     for q in trajs:
         grid_max = float(np.nanmax(crb_m2(model, q, audit.samples_m)))
         ok = {k: not (f.shape[0] and np.nanmax(crb_m2(model, q, f)) > xi) for k, f in f_sets.items()}
-        ok["check"] = grid_max <= xi and audit.worst(model, q, refine_above_m2=0.9 * xi).max_crb_m2 <= xi
+        ok["loop_check"] = grid_max <= xi and audit.worst(model, q, refine_above_m2=0.9 * xi).max_crb_m2 <= xi
+        # refining more candidates can only raise the maximum, so the final check implies the loop check
+        ok["final_check"] = ok["loop_check"] and audit.worst(model, q, refine_above_m2=0.0).max_crb_m2 <= xi
         if not any(ok.values()):
             continue
         true_max = grid_max if grid_max > xi else truth.worst(model, q, refine_above_m2=0.0).max_crb_m2
@@ -493,7 +498,7 @@ def assemble(settings: Settings, base: Scenario, done: list[tuple[dict, dict]]) 
         sc = Scenario.from_dict(det[p])
         model = Model.from_scenario(sc)
         omega = Omega.of(sc.region, model.detection_radius_m)
-        bnd = omega.boundary_polygon(720)
+        bnd = omega.boundary_polygon(360)
         rnd = next(o for j, o in refs if j["name"] == f"detection,P={p:g}")
         pl = plans[(f"detection,P={p:g}", "default")]
         entries.append({"transmit_power_dbm": p, "detection_radius_m": model.detection_radius_m,
@@ -876,12 +881,16 @@ def evaluate_claims(data: dict, settings: Settings) -> list[dict]:
     add("randomized_reference_misses", "Beyond the paper: the seed's randomized F represents the whole region (a random "
         "feasible trajectory that meets the CRB at every point of F meets it everywhere in D).",
         f"violating somewhere in D / accepted by F / drawn: {t}", tp > 0 and tv == 0)
-    t, tv, tp = miss_text("check")
+    t, tv, tp = miss_text("final_check")
+    t_loop, lv, lp = miss_text("loop_check")
     t2, _, _ = miss_text("certified", skip_empty=True)
-    add("certified_check_misses", "Beyond the paper, against the certified procedure: the core's whole-region check "
-        "(which grows the certified F) accepts no random trajectory that exceeds xi_l somewhere in D (16x denser audit).",
-        f"violating / accepted by the check / drawn: {t}. (The certified F of a `default` plan used alone, without the "
-        f"check, is no certificate either: {t2}.)", tp > 0 and tv == 0)
+    add("certified_check_misses", "Beyond the paper, against the certified procedure: the whole-region check every "
+        "published trajectory passes (every slot's maxima refined) accepts no random trajectory that exceeds xi_l "
+        "somewhere in D (16x denser audit).",
+        f"violating / accepted by the final check / drawn: {t}. The in-iteration check (`exact_check` default: only grid "
+        f"maxima >= 0.9 xi_l refined) is weaker: {t_loop} (narrow CRB ridges between grid points; the final check catches "
+        f"them before anything is published). The certified F of a `default` plan used alone, without the check, is no "
+        f"certificate either: {t2}.", tp > 0 and tv == 0)
     bad = [r for r in pr if r["rejected_max_crb_m2"] is not None and r["rejected_max_crb_m2"] > _xi_of(r)]
     add("paper_fixed_reference", "Beyond the paper: the seed's algorithm with its randomized F kept fixed would only accept "
         "trajectories that meet xi_l over the whole region.",
@@ -1205,10 +1214,11 @@ def _fig_reference_miss(plt, e: dict, base: Scenario):
     fig, ax = plt.subplots(figsize=(7.5, 4.8))
     pts = e["points"]
     x = np.arange(len(pts))
-    for off, k, col, lab in ((-0.18, "randomized", "tab:red", "randomized F (seed's procedure)"),
-                             (0.18, "check", "0.3", "whole-region check (certified; grows the certified F)")):
+    for off, k, col, lab in ((-0.27, "randomized", "tab:red", "randomized F (seed's procedure)"),
+                             (0.0, "loop_check", "0.65", "whole-region check inside the iterations (maxima >= 0.9 $\\xi_l$ refined)"),
+                             (0.27, "final_check", "0.2", "whole-region check before publishing (all maxima refined)")):
         fr = [100 * p[k]["violate_region"] / p[k]["accepted"] if p[k]["accepted"] else 0.0 for p in pts]
-        bars = ax.bar(x + off, fr, width=0.36, color=col, alpha=0.8, label=lab)
+        bars = ax.bar(x + off, fr, width=0.26, color=col, alpha=0.85, label=lab)
         for b, p in zip(bars, pts):
             ax.annotate(f"{p[k]['violate_region']}/{p[k]['accepted']}", (b.get_x() + b.get_width() / 2, b.get_height()),
                         ha="center", va="bottom", fontsize=8)
@@ -1360,10 +1370,11 @@ def _figure_text(name: str, exp: dict, data: dict) -> tuple[str, str]:
                 f"For each xi_l, {e['inputs']['seeds']} randomized F (seeds 0..{e['inputs']['seeds'] - 1}) and "
                 f"{e['inputs']['trajectories_per_seed']} random feasible trajectories each (speed limit and Omega met, "
                 "`random_trajectories`). Red: among those that meet the CRB at every start slot and every point of the "
-                "randomized F, the share that exceeds xi_l somewhere in D. Grey: the same for the trajectories the core's "
-                "whole-region check accepts (the certified procedure). Truth: a value above xi_l on the core's grid (a proven "
+                "randomized F, the share that exceeds xi_l somewhere in D. Light grey: the same for the trajectories the "
+                "core's in-iteration whole-region check accepts; dark grey: for those its final check (the rule of every "
+                "published trajectory, the certified procedure) accepts. Truth: a value above xi_l on the core's grid (a proven "
                 f"violation) or else the maximum over a {e['inputs']['truth_samples']}-sample grid with every slot's maxima "
-                "refined. " + claims["randomized_reference_misses"]["measured"] + ". "
+                "refined; so the counts are lower bounds. " + claims["randomized_reference_misses"]["measured"] + ". "
                 + claims["certified_check_misses"]["measured"] + " In the plans: " + claims["paper_fixed_reference"]["measured"] + ".")
     raise KeyError(name)
 
@@ -1373,7 +1384,7 @@ def _figure_text(name: str, exp: dict, data: dict) -> tuple[str, str]:
 # ---------------------------------------------------------------------------------------------------
 def _git_commit() -> str:
     try:
-        out = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=REPO_ROOT, capture_output=True, text=True, timeout=10)
+        out = subprocess.run(["git", "describe", "--always", "--dirty"], cwd=REPO_ROOT, capture_output=True, text=True, timeout=10)
         return out.stdout.strip() or "unknown"
     except (OSError, subprocess.SubprocessError):
         return "unknown"
