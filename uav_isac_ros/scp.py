@@ -212,15 +212,15 @@ def _result(ctx: PlanContext, method: str, status: str, reason: str = "") -> Pla
 
 
 def _final(ctx: PlanContext, method: str, status: str, best: Iterate, rejected: Optional[float]) -> PlanResult:
-    """Re-check the chosen trajectory with every slot's maximum refined, then package it.
+    """Re-check the chosen trajectory, then package it.
 
-    The iterations refine only grid maxima near the limit, so in principle a
-    refinement could still push a slot over it; then the previous accepted
-    iterate is tried, and so on. A trajectory that fails is never returned.
+    The iterations run the same check, so this only fails if the check is not
+    reproducible; then the previous accepted iterate is tried, and so on. A
+    trajectory that fails is never returned.
     """
     candidates = [best] + [it for it in reversed(ctx.accepted) if it is not best]
     for it in candidates:
-        chk = exact_check(ctx.model, ctx.audit, it.xy_m, refine_above_m2=0.0)
+        chk = exact_check(ctx.model, ctx.audit, it.xy_m)
         if chk.ok:
             break
     else:

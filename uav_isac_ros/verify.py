@@ -69,15 +69,14 @@ class CheckReport:
         return out
 
 
-def exact_check(model: Model, audit: RegionAudit, xy_m: np.ndarray, refine_above_m2: float | None = None) -> CheckReport:
+def exact_check(model: Model, audit: RegionAudit, xy_m: np.ndarray, refine_above_m2: float = 0.0) -> CheckReport:
     """Check speed, detection over D and the CRB over D for every start slot.
 
-    ``refine_above_m2`` limits the pattern-search refinement to grid candidates
-    at least that large (default: 90 % of the CRB limit, which is where a
-    refinement can change the verdict); pass 0 to refine every slot's maximum.
+    Every slot's grid candidates are refined by pattern search (``refine_above_m2``
+    = 0). Refining only candidates near the limit is not safe: a narrow CRB ridge
+    (echo positions nearly collinear with a line through D) can peak far above
+    the limit between grid points whose values are well below it.
     """
-    if refine_above_m2 is None:
-        refine_above_m2 = 0.9 * model.crb_max_m2
     xy = np.asarray(xy_m, float)
     return CheckReport(
         max_step_m=float(model.step_lengths_m(xy).max()),
