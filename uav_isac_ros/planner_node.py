@@ -13,10 +13,8 @@ import threading
 from typing import Any, Optional
 
 import numpy as np
-import rclpy
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
@@ -34,6 +32,7 @@ from msg_adapters.conversions import (boundary_to_ros, path_to_ros, points_to_ro
 from msg_adapters.parameters import (PLANNER_KEYS, check_parameter, flag_descriptor, load_params_file, parameter_defaults,
                                      positive_descriptor, scalar_descriptor, scenario_values)
 
+from .node_main import run_node
 from .paths import default_params_path
 from .regions import Polygon
 from .result import PlanResult
@@ -331,23 +330,7 @@ class PlannerNode(Node):
 
 
 def main(args: Optional[list[str]] = None) -> int:
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = PlannerNode()
-        executor = MultiThreadedExecutor(num_threads=4)
-        executor.add_node(node)
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except Exception as exc:  # bad parameter file, bad override: say which and exit non-zero
-        print(f"planner: cannot start: {exc}", file=sys.stderr)
-        return 2
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run_node(PlannerNode, "planner", num_threads=4, args=args)
 
 
 if __name__ == "__main__":

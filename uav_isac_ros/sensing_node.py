@@ -13,10 +13,8 @@ import threading
 from typing import Any, Optional
 
 import numpy as np
-import rclpy
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
 
 from diagnostic_msgs.msg import DiagnosticArray as RosDiagnosticArray
@@ -35,6 +33,7 @@ from msg_adapters.parameters import (MODEL_KEYS, check_parameter, flag_descripto
 from .crb import crb_for_windows, crb_matrix_m2
 from .localization import simulate_ranges, window_positions, wls_estimate
 from .model import Model
+from .node_main import run_node
 from .paths import default_params_path
 from .planner_node import latched_qos
 from .reference_targets import RegionAudit
@@ -315,23 +314,7 @@ class SensingNode(Node):
 
 
 def main(args: Optional[list[str]] = None) -> int:
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = SensingNode()
-        executor = MultiThreadedExecutor(num_threads=3)
-        executor.add_node(node)
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except Exception as exc:  # bad parameter file, bad override: say which and exit non-zero
-        print(f"sensing: cannot start: {exc}", file=sys.stderr)
-        return 2
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run_node(SensingNode, "sensing", num_threads=3, args=args)
 
 
 if __name__ == "__main__":
