@@ -64,10 +64,15 @@ def save_layout(path: str | Path, title: str, **kw) -> Path:
     plot_layout(ax, **kw)
     ax.set_title(title, fontsize=10)
     ax.legend(loc="upper right", fontsize=7)
+    return save_figure(fig, path, dpi=130)
+
+
+def save_figure(fig, path: str | Path, dpi: int = 120) -> Path:
+    """Lay out, write (creating the folder) and close a figure."""
     fig.tight_layout()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=130)
+    fig.savefig(path, dpi=dpi)
     plt.close(fig)
     return path
 
@@ -96,9 +101,4 @@ def plot_plan(result, path: str | Path, extra_title: str = "") -> Path:
     for ax in axes[1:]:
         ax.grid(True, alpha=0.3)
     fig.suptitle(title + (f" {extra_title}" if extra_title else ""), fontsize=11)
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path)
