@@ -260,10 +260,11 @@ def _miss(job: dict) -> dict:
     Three certificates are compared on the same trajectories:
 
     * ``randomized``: ``Phi <= xi`` for every start slot at every point of the seed's randomized F;
-    * ``loop_check``: the core's whole-region check as the iterations use it (``verify.exact_check``
-      with its default: only grid maxima within 10 % of xi are refined);
-    * ``final_check``: the same check with every slot's maxima refined (``refine_above_m2=0``), the
-      rule every published trajectory passes (``scp._final``);
+    * ``loop_check``: the whole-region check with partial refinement (only grid maxima within 10 % of
+      xi refined), the core's in-iteration rule until commit 9d90f0b, which this experiment showed
+      to miss narrow CRB ridges; kept as the measurement behind that change;
+    * ``final_check``: the core's check (``verify.exact_check``: every slot's maxima refined), which
+      every accepted and every published trajectory passes;
     * ``certified``: the certified F of a ``default`` plan used alone like the randomized F.
 
     The truth is a grid value above xi on the core's grid (a proven violation;
@@ -780,7 +781,7 @@ def evaluate_claims(data: dict, settings: Settings) -> list[dict]:
         add("saturation_cause", "At saturation the detection constraint (Omega) is what binds (Section V-C).",
             f"for xi_l >= {sat_xi:g} the `paper` trajectories stay at least {slack_m:.2f} m inside Omega (0 = on its boundary) "
             f"and every step is at >= {100 * step:.2f} % of the speed limit; without detection (d0_bar = {SPEED_ONLY_D0_M:g} m, "
-            f"Omega holds the whole area) `paper` reaches {u_so:.2f} bits/Hz (with detection {d_ref:.2f}, {100 * gap:+.2f} %; "
+            f"Omega holds the whole area) `paper` reaches {u_so:.2f} bits/Hz (with detection {d_ref:.2f}, i.e. {100 * gap:+.2f} %; "
             f"`default` {_thr(so.get('default')):.2f}). "
             + ("Detection binds." if binds else "In this scenario the speed limit, not detection, is what binds at saturation."),
             binds)
@@ -884,12 +885,13 @@ def evaluate_claims(data: dict, settings: Settings) -> list[dict]:
     t, tv, tp = miss_text("final_check")
     t_loop, lv, lp = miss_text("loop_check")
     t2, _, _ = miss_text("certified", skip_empty=True)
-    add("certified_check_misses", "Beyond the paper, against the certified procedure: the whole-region check every "
-        "published trajectory passes (every slot's maxima refined) accepts no random trajectory that exceeds xi_l "
+    add("certified_check_misses", "Beyond the paper, against the certified procedure: the core's whole-region check "
+        "(every slot's maxima refined; every published trajectory passes it) accepts no random trajectory that exceeds xi_l "
         "somewhere in D (16x denser audit).",
-        f"violating / accepted by the final check / drawn: {t}. The in-iteration check (`exact_check` default: only grid "
-        f"maxima >= 0.9 xi_l refined) is weaker: {t_loop} (narrow CRB ridges between grid points; the final check catches "
-        f"them before anything is published). The certified F of a `default` plan used alone, without the check, is no "
+        f"violating / accepted by the check / drawn: {t}. Partial refinement (only grid maxima >= 0.9 xi_l refined, the "
+        f"core's in-iteration rule until commit 9d90f0b, changed after this measurement) is weaker: {t_loop} (narrow CRB "
+        f"ridges between grid points; the final check, which always refined every slot, caught them before anything was "
+        f"published). The certified F of a `default` plan used alone, without the check, is no "
         f"certificate either: {t2}.", tp > 0 and tv == 0)
     bad = [r for r in pr if r["rejected_max_crb_m2"] is not None and r["rejected_max_crb_m2"] > _xi_of(r)]
     add("paper_fixed_reference", "Beyond the paper: the seed's algorithm with its randomized F kept fixed would only accept "
@@ -1215,8 +1217,8 @@ def _fig_reference_miss(plt, e: dict, base: Scenario):
     pts = e["points"]
     x = np.arange(len(pts))
     for off, k, col, lab in ((-0.27, "randomized", "tab:red", "randomized F (seed's procedure)"),
-                             (0.0, "loop_check", "0.65", "whole-region check inside the iterations (maxima >= 0.9 $\\xi_l$ refined)"),
-                             (0.27, "final_check", "0.2", "whole-region check before publishing (all maxima refined)")):
+                             (0.0, "loop_check", "0.65", "whole-region check, partial refinement (maxima >= 0.9 $\\xi_l$)"),
+                             (0.27, "final_check", "0.2", "whole-region check of the core (every slot refined)")):
         fr = [100 * p[k]["violate_region"] / p[k]["accepted"] if p[k]["accepted"] else 0.0 for p in pts]
         bars = ax.bar(x + off, fr, width=0.26, color=col, alpha=0.85, label=lab)
         for b, p in zip(bars, pts):
@@ -1316,7 +1318,7 @@ def write_markdown(data: dict, base: Scenario, path: Path) -> None:
 
 def _figure_text(name: str, exp: dict, data: dict) -> tuple[str, str]:
     """The heading and the sentences under one figure, from the measured numbers."""
-    claims = {c["id"]: c for c in data["claims"]}
+    claims = {c["id"]: dict(c, measured=c["measured"][:1].upper() + c["measured"][1:]) for c in data["claims"]}
     if name == "detection_st":
         pw = exp[name]["powers"]
         return ("1. detection_st: deployment region Omega for a non-convex sensing region",
@@ -1370,9 +1372,10 @@ def _figure_text(name: str, exp: dict, data: dict) -> tuple[str, str]:
                 f"For each xi_l, {e['inputs']['seeds']} randomized F (seeds 0..{e['inputs']['seeds'] - 1}) and "
                 f"{e['inputs']['trajectories_per_seed']} random feasible trajectories each (speed limit and Omega met, "
                 "`random_trajectories`). Red: among those that meet the CRB at every start slot and every point of the "
-                "randomized F, the share that exceeds xi_l somewhere in D. Light grey: the same for the trajectories the "
-                "core's in-iteration whole-region check accepts; dark grey: for those its final check (the rule of every "
-                "published trajectory, the certified procedure) accepts. Truth: a value above xi_l on the core's grid (a proven "
+                "randomized F, the share that exceeds xi_l somewhere in D. Dark grey: the same for the trajectories the "
+                "core's whole-region check accepts (every slot's maxima refined; the certified procedure). Light grey: the "
+                "same check with partial refinement (only maxima >= 0.9 xi_l), the core's in-iteration rule before this "
+                "experiment. Truth: a value above xi_l on the core's grid (a proven "
                 f"violation) or else the maximum over a {e['inputs']['truth_samples']}-sample grid with every slot's maxima "
                 "refined; so the counts are lower bounds. " + claims["randomized_reference_misses"]["measured"] + ". "
                 + claims["certified_check_misses"]["measured"] + " In the plans: " + claims["paper_fixed_reference"]["measured"] + ".")
