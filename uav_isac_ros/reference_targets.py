@@ -7,11 +7,14 @@ Two ways to pick the finite set F that stands for the whole region D:
   a point is added to F when some trajectory that passes every point of F fails
   at it. Rounds repeat with fresh samples until F stops growing. It gives a
   representation "with sufficiently high probability", not a guarantee.
-* ``RegionAudit``: the certified search used by every method before a trajectory
-  is accepted. For every start slot it finds the worst point of D (dense grid
-  plus the boundary, then projected pattern search), so a trajectory is accepted
-  only when the exact CRB holds over D; the worst points it finds become new
-  members of F.
+* ``RegionAudit``: the whole-region search used by every method before a
+  trajectory is accepted. For every start slot it finds the worst point of D
+  (a dense grid plus the boundary, and the principal line of the window's echoes,
+  then projected pattern search from the separated maxima), so a trajectory is
+  accepted only when the exact CRB holds at the worst point found; those points
+  become new members of F. It is a search, not a proof: a ridge narrower than
+  the grid, far from every candidate, can escape it (docs/results.md measures how
+  often on random trajectories).
 """
 from __future__ import annotations
 
@@ -23,6 +26,8 @@ from .crb import crb_for_windows, crb_m2
 from .deployment import Omega
 from .model import Model
 from .regions import Region
+
+
 
 _DIRECTIONS = np.array([[1, 0], [-1, 0], [0, 1], [0, -1], [1, 1], [1, -1], [-1, 1], [-1, -1]], float) / np.array(
     [[1], [1], [1], [1], [np.sqrt(2)], [np.sqrt(2)], [np.sqrt(2)], [np.sqrt(2)]])
@@ -59,23 +64,56 @@ class RegionAudit:
     def worst(self, model: Model, xy_m: np.ndarray, refine_above_m2: float = 0.0) -> WorstCase:
         """Worst point of D per start slot.
 
-        Grid candidates whose CRB is at least ``refine_above_m2`` are refined by
-        pattern search (all of them by default); the others keep their grid value,
-        which is then a lower estimate of that slot's maximum.
+        Candidates per slot: the grid's separated maxima and the worst point on the
+        principal line of the window's echoes (``_ridge_candidates``). Candidates whose
+        CRB is at least ``refine_above_m2`` (all, by default) are refined by pattern
+        search; the others keep their grid value, a lower estimate of that slot's maximum.
         """
         phi = crb_m2(model, xy_m, self.samples_m)  # (N, S)
         n = phi.shape[0]
         top = self._separated_maxima(phi)  # (N, k) sample indices, distinct local candidates per slot
-        k = top.shape[1]
+        line_pts, line_val = self._ridge_candidates(model, xy_m)  # (N, 2), (N,)
+        k = top.shape[1] + 1
         slots = np.repeat(np.arange(n), k)
-        pts = self.samples_m[top.ravel()].copy()
-        val = phi[slots, top.ravel()]
+        pts = np.concatenate((self.samples_m[top], line_pts[:, None, :]), axis=1).reshape(-1, 2)
+        val = np.concatenate((phi[np.arange(n)[:, None], top], line_val[:, None]), axis=1).ravel()
         sel = np.flatnonzero(val >= refine_above_m2)
         if sel.size:
             pts[sel], val[sel] = self._refine(model, xy_m, slots[sel], pts[sel], val[sel])
         best = val.reshape(n, k).argmax(axis=1)
         rows = np.arange(n) * k + best
         return WorstCase(val[rows], pts[rows])
+
+    def _ridge_candidates(self, model: Model, xy_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Per start slot, the worst point of D on the principal line of the window's echo positions.
+
+        The FIM of a window is singular on a line through L collinear positions, so
+        nearly collinear echoes make the CRB peak on a narrow ridge along their best-fit
+        line, narrower than any fixed grid. Sampling that line at a quarter of the grid
+        spacing puts a candidate on the ridge for the refinement.
+        """
+        xy = np.asarray(xy_m, float)
+        n = xy.shape[0]
+        win = xy[(np.arange(n)[:, None] + np.arange(model.localization_slots)[None, :]) % n]  # (N, L, 2)
+        centre = win.mean(axis=1)
+        _, _, vt = np.linalg.svd(win - centre[:, None, :])
+        direction = vt[:, 0, :]  # (N, 2): principal direction of each window
+        lo, hi = self.region.bounding_box()
+        reach = np.linalg.norm(np.maximum(np.abs(lo - centre), np.abs(hi - centre)), axis=1)  # (N,)
+        t = np.arange(-1.0, 1.0 + 1e-12, self.spacing_m / 4.0 / max(float(reach.max()), 1e-9))
+        pts = centre[:, None, :] + (reach[:, None] * t[None, :])[..., None] * direction[:, None, :]  # (N, T, 2)
+        inside = self.region.contains(pts)
+        val = crb_for_windows(model, xy, np.repeat(np.arange(n), t.size), pts.reshape(-1, 2)).reshape(n, t.size)
+        val = np.where(inside & ~np.isnan(val), val, -np.inf)
+        j = np.argmax(val, axis=1)
+        best_pts, best_val = pts[np.arange(n), j], val[np.arange(n), j]
+        # a window whose line misses D: fall back to the sample nearest its centre (a harmless duplicate)
+        miss = ~np.isfinite(best_val)
+        if np.any(miss):
+            near = np.argmin(np.linalg.norm(self.samples_m[None, :, :] - centre[miss][:, None, :], axis=-1), axis=1)
+            best_pts[miss] = self.samples_m[near]
+            best_val[miss] = crb_for_windows(model, xy, np.flatnonzero(miss), best_pts[miss])
+        return best_pts, best_val
 
     def _separated_maxima(self, phi: np.ndarray) -> np.ndarray:
         """Per slot, the grid maximum and up to ``top_k - 1`` further maxima at least four grid

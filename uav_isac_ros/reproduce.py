@@ -215,7 +215,7 @@ def _refused_step(sc: Scenario, res) -> dict:
     for alpha in (ADAPTIVE_STEPS if res.method == "taylor-adaptive" else (FIXED_STEP,)):
         xy = cur.xy_m + alpha * (xy_s - cur.xy_m)
         a = cur.local_schedule + alpha * (a_s - cur.local_schedule)
-        chk = exact_check(ctx.model, ctx.audit, xy, refine_above_m2=0.0)
+        chk = exact_check(ctx.model, ctx.audit, xy)
         steps.append({"alpha": alpha, "passes_exact_check": chk.ok, "max_crb_m2": chk.worst.max_crb_m2,
                       "per_slot_max_crb_m2": chk.worst.per_slot_crb_m2.tolist(),
                       "min_throughput_bits_per_hz": float(ctx.model.throughput_bits_per_hz(xy, a, ctx.users_m).min())})

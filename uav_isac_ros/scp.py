@@ -188,21 +188,34 @@ def _iterations(ctx: PlanContext, cfg: MethodConfig, selector: RowSelector, xy0:
 
 
 def _extrapolate(ctx: PlanContext, cfg: MethodConfig, selector: RowSelector, cur: Iterate, cand: Iterate) -> Iterate:
-    """Longer steps along z* - z_r, each projected and exactly checked; the best one wins."""
-    best = cand
+    """Longer steps along z* - z_r, projected onto speed and Omega; the longest that raises the
+    exact objective and passes the exact check wins (checks, the costly part, bisect the steps)."""
+    trials = []  # (objective, xy, shares) while the objective keeps rising
+    best_u = cand.min_throughput
     for beta in cfg.extrapolation:
         xy = ctx.sub.project(cur.xy_m + beta * (cand.xy_m - cur.xy_m))
         if xy is None:
             break
         a = np.clip(cur.local_schedule + beta * (cand.local_schedule - cur.local_schedule), 0.0, None)
         a /= a.sum(axis=1, keepdims=True)
-        if ctx.model.throughput_bits_per_hz(xy, a, ctx.users_m).min() <= best.min_throughput:
-            break  # no better: skip the exact check
-        chk = ctx.check(xy)
-        if not chk.ok:
-            selector.violations(chk.worst)  # remember where it failed (F), but do not constrain the next step
+        u = float(ctx.model.throughput_bits_per_hz(xy, a, ctx.users_m).min())
+        if u <= best_u:
             break
-        best = ctx.iterate(xy, a, False, chk)
+        trials.append((u, xy, a))
+        best_u = u
+    # the objective rises along the list; feasibility usually holds up to some step: check the
+    # longest step first (one check when the CRB is slack), then bisect for the longest that passes
+    best, lo, hi = cand, 0, len(trials) - 1
+    probe = hi
+    while lo <= hi:
+        u, xy, a = trials[probe]
+        chk = ctx.check(xy)
+        if chk.ok:
+            best, lo = ctx.iterate(xy, a, False, chk), probe + 1
+        else:
+            selector.violations(chk.worst)  # remember where it failed (F), but do not constrain the next step
+            hi = probe - 1
+        probe = (lo + hi) // 2
     return best
 
 

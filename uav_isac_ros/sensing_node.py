@@ -302,7 +302,7 @@ class SensingNode(Node):
             if self._audit is None or self._audit.region is not region:
                 self._audit = RegionAudit(region)
             audit = self._audit
-        rep = exact_check(model, audit, traj.xy_m, refine_above_m2=0.0)
+        rep = exact_check(model, audit, traj.xy_m)
         worst_slot = int(np.argmax(rep.worst.per_slot_crb_m2))
         wx, wy = rep.worst.per_slot_point_m[worst_slot]
         text = (f"worst CRB {rep.worst.max_crb_m2:.4f} m^2 (limit {rep.crb_limit_m2:g}) at ({wx:.2f}, {wy:.2f}) for start slot "

@@ -72,10 +72,10 @@ class CheckReport:
 def exact_check(model: Model, audit: RegionAudit, xy_m: np.ndarray, refine_above_m2: float = 0.0) -> CheckReport:
     """Check speed, detection over D and the CRB over D for every start slot.
 
-    Every slot's grid candidates are refined by pattern search (``refine_above_m2``
-    = 0). Refining only candidates near the limit is not safe: a narrow CRB ridge
-    (echo positions nearly collinear with a line through D) can peak far above
-    the limit between grid points whose values are well below it.
+    Every slot's candidates are refined (``refine_above_m2`` = 0): refining only
+    candidates near the limit is not safe, because a narrow CRB ridge (echo
+    positions nearly collinear with a line through D) can peak far above the limit
+    between grid points whose values are well below it.
     """
     xy = np.asarray(xy_m, float)
     return CheckReport(
