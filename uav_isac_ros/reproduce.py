@@ -1413,6 +1413,7 @@ def reproduce(output_dir: str | Path, quick: bool = False, workers: int = 2, sce
     """Run every experiment and write figures, results.json and results.md under ``output_dir``; returns the data."""
     t0 = time.perf_counter()
     date = _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
+    commit = _git_commit()  # before any output is rewritten (else the tree reads "dirty")
     settings = Settings.quick_ci() if quick else Settings.full()
     base = base_scenario(settings, Path(scenario_path))
     out = Path(output_dir)
@@ -1424,7 +1425,7 @@ def reproduce(output_dir: str | Path, quick: bool = False, workers: int = 2, sce
     make_figures(data, base, out / "figures")
     data["meta"] = {
         "date_utc": date, "wall_time_s": time.perf_counter() - t0, "quick": quick, "workers": workers,
-        "cpu_count": os.cpu_count(), "commit": _git_commit(), "command": command,
+        "cpu_count": os.cpu_count(), "commit": commit, "command": command,
         "scenario_file": os.path.relpath(Path(scenario_path).resolve(), REPO_ROOT) if Path(scenario_path).resolve().is_relative_to(REPO_ROOT) else str(scenario_path),
         "python": platform.python_version(), "numpy": np.__version__, "settings": _json_safe(asdict(settings)),
         "time_limit_s": settings.time_limit_s, "scenario": base.to_dict(),
