@@ -129,19 +129,29 @@ class Polygon:
     def vertices(self) -> np.ndarray:
         return np.asarray(self.vertices_m, dtype=float)
 
-    def contains(self, points_m: np.ndarray) -> np.ndarray:
-        """Even-odd rule, vectorized over points; points on an edge count as inside."""
-        p = np.asarray(points_m, dtype=float)
-        flat = p.reshape(-1, 2)
+    def _even_odd(self, flat: np.ndarray) -> np.ndarray:
+        """Strictly-inside test by the even-odd rule for (P, 2) points (edges undecided)."""
         v = self.vertices
         a, b = v, np.roll(v, -1, axis=0)
         px, py = flat[:, 0:1], flat[:, 1:2]
         cond = (a[:, 1] > py) != (b[:, 1] > py)
         with np.errstate(divide="ignore", invalid="ignore"):
             x_cross = a[:, 0] + (py - a[:, 1]) * (b[:, 0] - a[:, 0]) / (b[:, 1] - a[:, 1])
-        inside = (np.count_nonzero(cond & (px < x_cross), axis=1) % 2) == 1
-        on_edge = _distance_to_segments(flat, a, b).min(axis=1) <= 1e-9 * max(1.0, float(np.max(np.abs(v))))
-        return (inside | on_edge).reshape(p.shape[:-1])
+        return (np.count_nonzero(cond & (px < x_cross), axis=1) % 2) == 1
+
+    def contains(self, points_m: np.ndarray) -> np.ndarray:
+        """Even-odd rule, vectorized over points; points on an edge count as inside."""
+        p = np.asarray(points_m, dtype=float)
+        flat = p.reshape(-1, 2)
+        inside = self._even_odd(flat)
+        v = self.vertices
+        tol = 1e-9 * max(1.0, float(np.max(np.abs(v))))
+        # only points the even-odd rule puts outside, within the bounding box, can still lie on an edge
+        near = ~inside & np.all((flat >= v.min(0) - tol) & (flat <= v.max(0) + tol), axis=1)
+        rest = np.flatnonzero(near)
+        if rest.size:
+            inside[rest] = _distance_to_segments(flat[rest], v, np.roll(v, -1, axis=0)).min(axis=1) <= tol
+        return inside.reshape(p.shape[:-1])
 
     def boundary(self, spacing_m: float) -> np.ndarray:
         v = self.vertices
@@ -153,15 +163,18 @@ class Polygon:
         return np.vstack(pts)
 
     def project(self, points_m: np.ndarray) -> np.ndarray:
+        """Nearest point of the polygon: inside points unchanged, others to their nearest edge point."""
         p = np.asarray(points_m, dtype=float).reshape(-1, 2)
-        v = self.vertices
-        a, b = v, np.roll(v, -1, axis=0)
-        ab = b - a
-        t = np.clip(((p[:, None, :] - a) * ab).sum(-1) / (ab * ab).sum(-1), 0.0, 1.0)
-        foot = a + t[..., None] * ab
-        d2 = ((p[:, None, :] - foot) ** 2).sum(-1)
-        nearest = foot[np.arange(p.shape[0]), np.argmin(d2, axis=1)]
-        out = np.where(self.contains(p)[:, None], p, nearest)
+        out = p.copy()
+        rest = np.flatnonzero(~self._even_odd(p))
+        if rest.size:
+            v = self.vertices
+            a, ab = v, np.roll(v, -1, axis=0) - v
+            q = p[rest]
+            t = np.clip(((q[:, None, :] - a) * ab).sum(-1) / (ab * ab).sum(-1), 0.0, 1.0)
+            foot = a + t[..., None] * ab
+            d2 = ((q[:, None, :] - foot) ** 2).sum(-1)
+            out[rest] = foot[np.arange(rest.size), np.argmin(d2, axis=1)]
         return out.reshape(np.shape(points_m))
 
 
