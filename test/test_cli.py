@@ -128,10 +128,11 @@ def test_plan_json_types_and_shapes(happy):
     ref = np.array(plan["reference_targets_m"])
     assert ref.size == 0 or ref.shape[1] == 2
     assert len(plan["iterations"]) >= 2
-    for it in plan["iterations"]:
+    for it in plan["iterations"]:  # the SCP iterations: every number present, as the contract shows them
         assert {"min_throughput_bits_per_hz", "max_crb_m2", "elapsed_s"} <= set(it)
-        assert it["min_throughput_bits_per_hz"] is None or isinstance(it["min_throughput_bits_per_hz"], float)
+        assert isinstance(it["min_throughput_bits_per_hz"], float)
         assert isinstance(it["max_crb_m2"], float) and isinstance(it["elapsed_s"], float)
+    assert plan["feasibility_iterations"] and all(it["phase"] == "feasibility" for it in plan["feasibility_iterations"])
     # the effective scenario holds every key and reloads to the same scenario
     sc = Scenario.from_dict(plan["scenario"])
     assert sc.to_dict() == plan["scenario"]
@@ -150,7 +151,7 @@ def test_plot_png_is_written(happy):
 
 def test_progress_one_line_per_iteration_on_stderr(happy):
     lines = [ln for ln in happy["err"].splitlines() if PROGRESS.search(ln)]
-    assert len(lines) == len(happy["plan"]["iterations"])
+    assert len(lines) == len(happy["plan"]["iterations"]) + len(happy["plan"]["feasibility_iterations"])
     assert happy["plan"]["status"] in happy["out"]  # the summary goes to stdout
     assert not PROGRESS.search(happy["out"])
 

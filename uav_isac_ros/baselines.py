@@ -52,7 +52,7 @@ def taylor_step(ctx: PlanContext, cur: Iterate) -> tuple[np.ndarray | None, np.n
     status, solve_s = sub._solve(prob, max(ctx.remaining_s(), 0.05))
     if status not in ("optimal", "optimal_inaccurate") or x.value is None:
         return None, None, status, solve_s
-    sched = np.clip(a.value, 0.0, None)
+    sched = np.clip(a.value, 0.0, None) + 0.0
     sched /= sched.sum(axis=1, keepdims=True)
     return np.column_stack((x.value, y.value)) * u, sched, status, solve_s
 

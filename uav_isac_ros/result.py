@@ -84,6 +84,7 @@ class PlanResult:
             "per_slot_max_crb_m2": self.per_slot_max_crb_m2.tolist(),
             "min_echo_snr_db": self.min_echo_snr_db,
             "reference_targets_m": self.reference_targets_m.tolist(),
-            "iterations": [r.to_dict() for r in self.iterations],
+            "iterations": [r.to_dict() for r in self.iterations if r.phase != "feasibility"],
+            "feasibility_iterations": [r.to_dict() for r in self.iterations if r.phase == "feasibility"],
             "elapsed_s": self.elapsed_s,
         }

@@ -28,6 +28,6 @@ def best_schedule(slot_rates_bits_per_hz: np.ndarray) -> tuple[np.ndarray, float
                   bounds=[(0.0, 1.0)] * (n * k) + [(None, None)], method="highs")
     if res.status != 0:
         raise RuntimeError(f"schedule LP failed: {res.message}")
-    a = np.clip(res.x[:-1].reshape(n, k), 0.0, 1.0)
+    a = np.clip(res.x[:-1].reshape(n, k), 0.0, 1.0) + 0.0  # + 0.0: no -0.0 in the output
     a /= a.sum(axis=1, keepdims=True)
     return a, float(np.min((a * r).sum(axis=0)))

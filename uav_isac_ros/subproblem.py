@@ -121,7 +121,7 @@ class Subproblem:
         xy = np.column_stack((x.value, y.value)) * self.sc.unit_m if ok else None
         sched = None
         if ok:
-            sched = np.clip(a.value, 0.0, None)
+            sched = np.clip(a.value, 0.0, None) + 0.0
             sched /= sched.sum(axis=1, keepdims=True)
         return SubproblemResult(status, xy, sched, float(tau.value) if ok else np.nan, solve_s, build, 0 if rows is None else rows.size)
 
@@ -137,7 +137,7 @@ class Subproblem:
         ok = status in ACCEPTED_STATUSES and c.x.value is not None
         if not ok:
             return SubproblemResult(status, None, None, np.nan, solve_s, build, 0)
-        sched = np.clip(c.a.value, 0.0, None)
+        sched = np.clip(c.a.value, 0.0, None) + 0.0
         sched /= sched.sum(axis=1, keepdims=True)
         return SubproblemResult(status, np.column_stack((c.x.value, c.y.value)) * self.sc.unit_m, sched, float(c.tau.value),
                                 solve_s, build, 0)
