@@ -143,6 +143,7 @@ class Trajectory:
     start_ns: int  # period start (header.stamp)
     slot_s: float
     headings_rad: np.ndarray  # (N,)
+    pose_offsets_ns: Optional[np.ndarray] = None  # (N,) pose stamps - start, as received (whole ns)
 
     @property
     def num_slots(self) -> int:
@@ -153,8 +154,20 @@ class Trajectory:
         return self.num_slots * self.slot_s
 
     def slot_at(self, t_ns: int) -> int:
-        """The slot a time falls in: ``floor(((t - start) mod T) / slot)``."""
-        return slot_index(t_ns, self.start_ns, self.slot_s, self.num_slots)
+        """The slot a time falls in: ``floor(((t - start) mod T) / slot)``.
+
+        With the pose stamps of the Path the slot boundaries are those stamps: they are
+        start + n*slot rounded to whole nanoseconds, so a request stamped exactly at pose n
+        gets slot n even when slot is not a whole number of nanoseconds.
+        """
+        if self.pose_offsets_ns is None:
+            return slot_index(t_ns, self.start_ns, self.slot_s, self.num_slots)
+        period_ns = self.num_slots * self.slot_s * NS_PER_S
+        phase_ns = math.fmod(int(t_ns) - int(self.start_ns), period_ns)
+        if phase_ns < 0:
+            phase_ns += period_ns
+        n = int(np.searchsorted(self.pose_offsets_ns, phase_ns, side="right")) - 1
+        return min(max(n, 0), self.num_slots - 1)
 
 
 def slot_index(t_ns: int, start_ns: int, slot_s: float, num_slots: int) -> int:
@@ -203,7 +216,7 @@ def path_from_ros(msg: RosPath, frame_id: Optional[str] = None, min_poses: int =
     if not (z[0] > 0 and np.allclose(z, z[0], rtol=0, atol=1e-6)):
         raise ValueError(f"trajectory: every pose must have the same altitude z > 0, got {z.min():g}..{z.max():g} m")
     yaw = np.array([heading_from_ros(p.pose.orientation) for p in msg.poses])
-    return Trajectory(xyz[:, :2].copy(), float(z[0]), start, float(slot_ns) / NS_PER_S, yaw)
+    return Trajectory(xyz[:, :2].copy(), float(z[0]), start, float(slot_ns) / NS_PER_S, yaw, stamps)
 
 
 # -- regions: PolygonInstanceStamped <-> core Polygon ----------------------------------------------

@@ -7,7 +7,7 @@ booleans as ``true``/``false``; ``diagnostic_values`` reads them back.
 from __future__ import annotations
 
 import math
-from typing import Any, Mapping, Optional, Sequence
+from typing import TYPE_CHECKING, Any, Mapping, Optional, Sequence
 
 import numpy as np
 from builtin_interfaces.msg import Time as RosTime
@@ -16,9 +16,11 @@ from diagnostic_msgs.msg import DiagnosticStatus as RosDiagnosticStatus
 from diagnostic_msgs.msg import KeyValue as RosKeyValue
 from std_msgs.msg import Header as RosHeader
 
-from uav_isac_ros.context import IterationRecord
 
 from .conversions import stamp_to_text
+
+if TYPE_CHECKING:  # only for annotations: importing the core's context would load the solver
+    from uav_isac_ros.context import IterationRecord
 
 OK = RosDiagnosticStatus.OK
 WARN = RosDiagnosticStatus.WARN

@@ -205,3 +205,28 @@ def test_time_limit_after_a_feasible_start_returns_it_with_exit_0(tmp_path, smal
     assert code == 0 and plan["status"] == "time_limit"
     assert plan["max_crb_m2"] <= small_scenario_dict["crb_max_m2"]
     assert math.isfinite(plan["min_throughput_bits_per_hz"])
+
+
+def test_a_deployment_region_shrunk_to_a_point_is_infeasible_not_a_crash(tmp_path, small_scenario_dict):
+    """d0_bar equal to the region's radius leaves Omega a single point: echoes from one position
+    cannot localize. The answer is exit 3 with a reason, not a solver crash (exit 1)."""
+    small_scenario_dict["detection_radius_m"] = small_scenario_dict["sensing_regions"][0]["circle"]["radius"]
+    code, out, err = _run([_write(tmp_path / "s.yaml", small_scenario_dict), "--quiet", "--output", str(tmp_path / "p.json")])
+    assert code == 3
+    plan = json.loads((tmp_path / "p.json").read_text())
+    assert plan["status"] == "infeasible" and "single point" in plan["reason"]
+
+
+def test_an_unexpected_planner_error_exits_4_with_the_reason_in_plan_json(tmp_path, small_scenario_dict, monkeypatch):
+    import uav_isac_ros.scp as scp
+
+    def broken(*args, **kwargs):
+        raise RuntimeError("boom")
+
+    monkeypatch.setattr(scp, "plan", broken)
+    out_json = tmp_path / "p.json"
+    out_json.write_text('{"status": "converged"}')  # a stale plan from an earlier run must not survive
+    code, out, err = _run([_write(tmp_path / "s.yaml", small_scenario_dict), "--quiet", "--output", str(out_json)])
+    assert code == 4
+    assert json.loads(out_json.read_text()) == {"status": "failed", "reason": "planner failure: RuntimeError: boom"}
+    assert "boom" in err

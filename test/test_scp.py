@@ -82,7 +82,8 @@ def test_accepted_scp_objective_never_decreases(planned):
     assert len(scp) >= 2
     assert np.all(np.diff(scp) >= 0), scp
     # the returned objective is the best accepted one (the schedule polish may only raise it)
-    assert res.min_throughput_bits_per_hz >= scp[-1] - 1e-9 or res.reason
+    if "final check refused" not in res.reason:  # (else an earlier accepted iterate is returned)
+        assert res.min_throughput_bits_per_hz >= scp[-1] - 1e-9
 
 
 def test_returned_trajectory_passes_the_exact_check(planned):
@@ -214,8 +215,8 @@ def test_warm_start_that_fails_the_check_is_refused_and_planning_continues(small
 
 def test_plan_json_is_strict_json_even_when_a_record_has_an_infinite_crb(small_scenario_dict):
     """PLAN.json (``PlanResult.to_json_dict``) must be JSON: no NaN/Infinity constants. A refused warm
-    start whose FIM is singular records max_crb_m2 = inf; ``IterationRecord.to_dict`` maps NaN to None
-    but passes inf through, so ``json.dumps`` writes ``Infinity``."""
+    start whose FIM is singular records max_crb_m2 = inf; ``IterationRecord.to_dict`` must map every
+    non-finite number to None (it once passed inf through, and ``json.dumps`` wrote ``Infinity``)."""
     d = copy.deepcopy(small_scenario_dict)
     d["max_iterations"] = 1
     sc = Scenario.from_dict(d)

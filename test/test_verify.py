@@ -21,8 +21,7 @@ def test_feasible_circle_passes(setup):
     model, audit = setup
     xy = circle(np.zeros(2), 30.0, model.num_slots)  # steps 18.5 m < 40 m, inside Omega (100 m)
     chk = exact_check(model, audit, xy, refine_above_m2=0.0)
-    assert chk.speed_ok and chk.detection_ok
-    assert chk.crb_ok == (chk.worst.max_crb_m2 <= model.crb_max_m2)
+    assert chk.speed_ok and chk.detection_ok and chk.crb_ok and chk.ok and not chk.failures()
     assert chk.max_step_m == pytest.approx(2 * 30.0 * np.sin(np.pi / model.num_slots))
     assert chk.worst.max_crb_m2 >= crb_m2(model, xy, audit.samples_m).max()
 

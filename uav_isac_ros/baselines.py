@@ -22,8 +22,9 @@ import cvxpy as cp
 import numpy as np
 
 from . import surrogates as sg
-from .context import Iterate, PlanContext, PlanTimeout
+from .context import Iterate, Outcome, PlanContext
 from .crb import crb_gradient
+from .schedule import to_simplex
 
 ADAPTIVE_STEPS = (1.0, 0.5, 0.25, 0.125, 0.0625)
 FIXED_STEP = 0.25
@@ -52,35 +53,34 @@ def taylor_step(ctx: PlanContext, cur: Iterate) -> tuple[np.ndarray | None, np.n
     status, solve_s = sub._solve(prob, max(ctx.remaining_s(), 0.05))
     if status not in ("optimal", "optimal_inaccurate") or x.value is None:
         return None, None, status, solve_s
-    sched = np.clip(a.value, 0.0, None) + 0.0
-    sched /= sched.sum(axis=1, keepdims=True)
+    sched = to_simplex(a.value)
     return np.column_stack((x.value, y.value)) * u, sched, status, solve_s
 
 
-def taylor(ctx: PlanContext, method: str, xy0: np.ndarray):
-    """Iterate a Taylor benchmark from a feasible start; returns (iterate, status, rejected CRB)."""
+def taylor(ctx: PlanContext, method: str, xy0: np.ndarray) -> Outcome:
+    """Iterate a Taylor benchmark from a feasible start."""
     k = ctx.scenario.num_users
     cur = ctx.accept(ctx.iterate(xy0, np.full((ctx.model.num_slots, k), 1.0 / k), False))
     ctx.record(0, "scp", cur, cur.check.worst.max_crb_m2, 0.0, 0, "initial", True)
     steps = ADAPTIVE_STEPS if method == "taylor-adaptive" else (FIXED_STEP,)
     rows = ctx.model.num_slots * ctx.reference_m.shape[0]
-    rejected = None
+    out = Outcome(cur, "iteration_limit")
     for r in range(1, ctx.scenario.max_iterations + 1):
-        try:
-            ctx.check_time()
-        except PlanTimeout:
-            return cur, "time_limit", rejected
+        if ctx.remaining_s() <= 0.0:
+            return out.with_status("time_limit")
         xy_s, a_s, status, solve_s = taylor_step(ctx, cur)
         if xy_s is None:
             ctx.record(r, "scp", cur, cur.check.worst.max_crb_m2, solve_s, rows, status, False, f"subproblem {status}")
-            return cur, ("time_limit" if ctx.remaining_s() <= 0.0 else "converged"), rejected
+            if ctx.remaining_s() <= 0.0:
+                return out.with_status("time_limit")
+            return out.with_status("converged", f"stopped at iteration {r}: subproblem failed: {status}")
         best = None
         for alpha in steps:
             xy = cur.xy_m + alpha * (xy_s - cur.xy_m)
             a = cur.local_schedule + alpha * (a_s - cur.local_schedule)
             chk = ctx.check(xy)
             if not chk.ok:
-                rejected = max(rejected or 0.0, chk.worst.max_crb_m2)
+                out.rejected_max_crb_m2 = max(out.rejected_max_crb_m2 or 0.0, chk.worst.max_crb_m2)
                 continue
             trial = ctx.iterate(xy, a, False, chk)
             if best is None or trial.min_throughput > best.min_throughput:
@@ -88,10 +88,10 @@ def taylor(ctx: PlanContext, method: str, xy0: np.ndarray):
         if best is None or best.min_throughput <= cur.min_throughput:
             note = "interrupted: every step fails the exact check" if best is None else "no improvement of the exact objective"
             ctx.record(r, "scp", cur, cur.check.worst.max_crb_m2, solve_s, rows, status, False, note)
-            return cur, "converged", rejected
+            return out.with_status("converged", f"stopped at iteration {r}: {note}" if best is None else "")
         gain = (best.min_throughput - cur.min_throughput) / max(abs(cur.min_throughput), 1e-12)
-        cur = ctx.accept(best)
+        cur = out.best = ctx.accept(best)
         ctx.record(r, "scp", cur, cur.check.worst.max_crb_m2, solve_s, rows, status, True)
         if gain < ctx.scenario.tolerance:
-            return cur, "converged", rejected
-    return cur, "iteration_limit", rejected
+            return out.with_status("converged")
+    return out

@@ -2,8 +2,9 @@
 
     uav-isac-plan SCENARIO.yaml [--output PLAN.json] [--plot PLAN.png] [--method M] [--quiet]
 
-Exit codes: 0 planned; 2 bad input; 3 infeasible (PLAN.json then holds only
-``status`` and ``reason``); 4 solver failure with no feasible trajectory.
+Exit codes: 0 planned; 2 bad input; 3 infeasible; 4 solver failure with no
+feasible trajectory. On 3 and 4, PLAN.json holds only ``status`` (``infeasible``
+or ``failed``) and ``reason``.
 """
 from __future__ import annotations
 
@@ -47,8 +48,15 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     from .scp import plan  # imported here so that bad input is refused before cvxpy loads
 
     progress = None if args.quiet else (lambda rec: print(progress_line(rec), file=sys.stderr, flush=True))
-    result = plan(scenario, method=args.method, progress=progress)
-    if args.output and result.status != "failed":
+    try:
+        result = plan(scenario, method=args.method, progress=progress)
+    except Exception as exc:  # an unexpected failure inside the planner: exit 4, never a traceback exit 1
+        reason = f"planner failure: {type(exc).__name__}: {exc}"
+        if args.output:
+            Path(args.output).write_text(json.dumps({"status": "failed", "reason": reason}, indent=1) + "\n")
+        print(f"failed: {reason}", file=sys.stderr)
+        return 4
+    if args.output:  # also on exit 3 and 4: status and reason only, so no stale plan is left behind
         Path(args.output).write_text(json.dumps(result.to_json_dict(), indent=1) + "\n")
     if args.plot and result.feasible:
         from .plotting import plot_plan

@@ -64,6 +64,19 @@ class Iterate:
         return float(np.min(self.throughput_bits_per_hz))
 
 
+@dataclass
+class Outcome:
+    """How a method's iterations ended: the iterate to return and why they stopped."""
+
+    best: Iterate
+    status: str  # "converged", "iteration_limit" or "time_limit"
+    rejected_max_crb_m2: Optional[float] = None  # largest whole-region CRB of a candidate the exact check refused
+    reason: str = ""  # set when the iterations stopped on something other than the tolerance
+
+    def with_status(self, status: str, reason: str = "") -> "Outcome":
+        return Outcome(self.best, status, self.rejected_max_crb_m2, reason)
+
+
 class PlanTimeout(Exception):
     """The time limit was reached."""
 

@@ -29,6 +29,11 @@ def window_matrix(num_slots: int, window: int) -> np.ndarray:
     return ((n - m) % num_slots < window).astype(float)
 
 
+def window_indices(num_slots: int, window: int, start_slots: np.ndarray) -> np.ndarray:
+    """Slot indices m, ..., m+L-1 (cyclic) of each start slot, shape (len(start_slots), L)."""
+    return (np.asarray(start_slots, int)[..., None] + np.arange(window)) % num_slots
+
+
 def window_sum(per_slot: np.ndarray, window: int) -> np.ndarray:
     """out[m] = sum of per_slot[m], ..., per_slot[m+L-1] (cyclic along axis 0); same as window_matrix @ per_slot."""
     out = per_slot.copy()
@@ -133,7 +138,7 @@ def crb_for_windows(model: Model, xy_m: np.ndarray, start_slots: np.ndarray, poi
     """Phi for paired (start slot, point) rows: ``out[i] = Phi_{points[i]}^[start_slots[i]]``."""
     xy = np.asarray(xy_m, float)
     p = np.asarray(points_m, float).reshape(-1, 2)
-    idx = (np.asarray(start_slots, int)[:, None] + np.arange(model.localization_slots)[None, :]) % xy.shape[0]
+    idx = window_indices(xy.shape[0], model.localization_slots, start_slots)
     u = xy[idx, 0] - p[:, 0:1]
     v = xy[idx, 1] - p[:, 1:2]
     w = slot_weights(model, u * u + v * v + model.altitude_m**2)

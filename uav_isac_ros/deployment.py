@@ -14,7 +14,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import cvxpy as cp
 import numpy as np
 from scipy.spatial import ConvexHull
 
@@ -55,6 +54,8 @@ class Omega:
         """Centre and radius of the largest disc inside Omega; radius < 0 means Omega is empty."""
         if self.centers_m.shape[0] == 1:
             return self.centers_m[0].copy(), float(self.radii_m[0])
+        import cvxpy as cp  # here, not at module level: the sensing node uses Omega without the solver
+
         scale = float(max(np.max(np.abs(self.radii_m)), 1.0))
         c = cp.Variable(2)
         r = cp.Variable()
@@ -79,12 +80,14 @@ class Omega:
         lam = -b + np.sqrt(np.maximum(b**2 - cc, 0.0))
         return c0 + u * lam.min(axis=1, keepdims=True)
 
-    def cvxpy_constraint(self, x: cp.Expression, y: cp.Expression, unit_m: float, margin: float = 0.0) -> cp.Constraint:
+    def cvxpy_constraint(self, x, y, unit_m: float, margin: float = 0.0):
         """q_n in Omega for every slot, vectorized over (slot, disc), in scaled units.
 
         ``margin`` shrinks every disc by that fraction of its radius, so that the
         solver's tolerance cannot leave the exact check outside Omega.
         """
+        import cvxpy as cp
+
         n, j = x.shape[0], self.radii_m.size
         nn = np.repeat(np.arange(n), j)
         jj = np.tile(np.arange(j), n)

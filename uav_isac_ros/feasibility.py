@@ -31,6 +31,9 @@ def feasibility_phase(ctx: PlanContext, xy0_m: np.ndarray, selector: RowSelector
     ctx.record(0, "feasibility", None, chk.worst.max_crb_m2, 0.0, 0, "initial", True, "initial loop")
     if chk.ok:
         return xy
+    if not np.isfinite(chk.worst.max_crb_m2):  # a singular FIM: (P4) has nothing to linearize
+        raise Infeasible(f"CRB limit cannot be met: crb_max_m2 = {xi:g} m^2, and the best initial loop inside the deployment "
+                         f"region gives echoes that cannot localize (singular Fisher information)")
     if not (chk.speed_ok and chk.detection_ok):
         raise SolverFailure("initial trajectory fails the exact check: " + "; ".join(chk.failures()))
     stall = 0

@@ -10,7 +10,9 @@ can meet a CRB limit that no circle meets. Each radius is a fraction of the
 largest that Omega and the speed limit allow (chord ``2*r*sin(pi*k/N) <= delta*V``).
 The pick: the best max-min throughput (exact LP schedule) among candidates whose
 grid CRB meets the limit, else the smallest grid CRB, so that the feasibility
-phase starts as close to feasible as such a loop can.
+phase starts as close to feasible as such a loop can. This step always completes
+(at most 10 * N/2 grid audits, no solver), whatever the time limit: a plan whose
+limit runs out right after it still returns a feasible start when there is one.
 """
 from __future__ import annotations
 

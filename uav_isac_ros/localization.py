@@ -10,12 +10,13 @@ from __future__ import annotations
 
 import numpy as np
 
+from .crb import window_indices
 from .model import Model
 
 
 def window_positions(model: Model, xy_m: np.ndarray, start_slot: int) -> np.ndarray:
     """UAV positions of the L slots start_slot, ..., start_slot+L-1 (cyclic), (L, 2)."""
-    idx = (start_slot + np.arange(model.localization_slots)) % np.asarray(xy_m).shape[0]
+    idx = window_indices(np.asarray(xy_m).shape[0], model.localization_slots, start_slot)
     return np.asarray(xy_m, float)[idx]
 
 

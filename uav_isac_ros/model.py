@@ -103,6 +103,10 @@ class Model:
         """gamma_s(q_n) = radar/d_n(s)^4 (``eq:snr_detect``), linear, shape (N, P)."""
         return self.radar_m4 / self.squared_distance_m2(xy_m, points_m) ** 2
 
+    def echo_snr_at_horizontal_distance(self, horizontal_m: np.ndarray) -> np.ndarray:
+        """gamma = radar/d^4 with d^2 = horizontal^2 + H^2 (``eq:snr_detect``), linear."""
+        return self.radar_m4 / (np.asarray(horizontal_m, float) ** 2 + self.altitude_m**2) ** 2
+
     def step_lengths_m(self, xy_m: np.ndarray) -> np.ndarray:
         """|q_{n+1} - q_n| for n = 1..N, closing the loop (q_{N+1} = q_1)."""
         xy = np.asarray(xy_m, float)

@@ -1,4 +1,4 @@
-"""The ``main()`` both nodes share: init, spin on a multi-threaded executor, shut down cleanly."""
+"""What both nodes share: the latched QoS profile and ``main()`` (init, spin, clean shutdown)."""
 from __future__ import annotations
 
 import sys
@@ -7,6 +7,13 @@ from typing import Callable, Optional
 import rclpy
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+
+def latched_qos(depth: int = 1) -> QoSProfile:
+    """Reliable + transient local: a late subscriber still gets the last ``depth`` messages."""
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth, reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
 def run_node(make_node: Callable[[], Node], name: str, num_threads: int, args: Optional[list[str]] = None) -> int:

@@ -16,7 +16,6 @@ import numpy as np
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from diagnostic_msgs.msg import DiagnosticArray as RosDiagnosticArray
 from geometry_msgs.msg import PolygonInstanceStamped as RosPolygonInstanceStamped
@@ -32,7 +31,7 @@ from msg_adapters.conversions import (boundary_to_ros, path_to_ros, points_to_ro
 from msg_adapters.parameters import (PLANNER_KEYS, check_parameter, flag_descriptor, load_params_file, parameter_defaults,
                                      positive_descriptor, scalar_descriptor, scenario_values)
 
-from .node_main import run_node
+from .node_main import latched_qos, run_node
 from .paths import default_params_path
 from .regions import Polygon
 from .result import PlanResult
@@ -40,12 +39,6 @@ from .scenario import Scenario, ScenarioError
 from .scp import plan
 
 OMEGA_BOUNDARY_POINTS = 90
-
-
-def latched_qos(depth: int = 1) -> QoSProfile:
-    """Reliable + transient local: a late subscriber still gets the last ``depth`` messages."""
-    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth, reliability=ReliabilityPolicy.RELIABLE,
-                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
 class PlanCancelled(Exception):
@@ -207,14 +200,12 @@ class PlannerNode(Node):
             if self._replan_timer is not None:
                 self._replan_timer.cancel()
         try:
-            ok, message = self._plan_once(warm_start=True)
+            ok, message = self._plan_once(warm_start=True, replan=True)
         except Exception as exc:
             self.get_logger().error(f"auto replan failed: {exc!r}")
             return
-        if message == "busy":
-            self._replan_pending = True
-            return
-        self.get_logger().info(f"auto replan: {message}")
+        self.get_logger().info(f"auto replan: {message}" + (" (replans when the running plan ends)" if not ok and
+                                                             message.startswith("busy") else ""))
 
     # -- planning -----------------------------------------------------------------------------------
     def _on_plan(self, request: RosTrigger.Request, response: RosTrigger.Response) -> RosTrigger.Response:
@@ -245,11 +236,19 @@ class PlannerNode(Node):
         except ScenarioError as exc:
             return None, f"bad scenario: {exc}"
 
-    def _plan_once(self, warm_start: bool) -> tuple[bool, str]:
-        """Run one plan unless one is running; returns (success, one-line message)."""
+    def _plan_once(self, warm_start: bool, replan: bool = False) -> tuple[bool, str]:
+        """Run one plan unless one is running; returns (success, one-line message).
+
+        An auto-replan that finds a plan running is not lost: it marks itself pending
+        (before trying the lock, so the running plan's ``finally`` cannot miss it) and
+        the running plan restarts the debounce when it ends.
+        """
+        if replan:
+            self._replan_pending = True
         if not self._plan_lock.acquire(blocking=False):
             self._publish_state("busy", diag.WARN, "plan request refused: a plan is running")
             return False, "busy: a plan is already running"
+        self._replan_pending = False  # this plan takes the latest inputs
         try:
             return self._plan_locked(warm_start)
         finally:

@@ -19,10 +19,11 @@ Two ways to pick the finite set F that stands for the whole region D:
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Callable
 
 import numpy as np
 
-from .crb import crb_for_windows, crb_m2
+from .crb import crb_for_windows, crb_m2, window_indices
 from .deployment import Omega
 from .model import Model
 from .regions import Region
@@ -94,7 +95,7 @@ class RegionAudit:
         """
         xy = np.asarray(xy_m, float)
         n = xy.shape[0]
-        win = xy[(np.arange(n)[:, None] + np.arange(model.localization_slots)[None, :]) % n]  # (N, L, 2)
+        win = xy[window_indices(n, model.localization_slots, np.arange(n))]  # (N, L, 2)
         centre = win.mean(axis=1)
         _, _, vt = np.linalg.svd(win - centre[:, None, :])
         direction = vt[:, 0, :]  # (N, 2): principal direction of each window
@@ -192,7 +193,8 @@ def random_trajectories(model: Model, omega: Omega, rng: np.random.Generator, co
 
 
 def paper_reference_targets(model: Model, region: Region, omega: Omega, rng: np.random.Generator, num_points: int = 200,
-                            num_trajectories: int = 100, patience: int = 5, max_rounds: int = 60) -> np.ndarray:
+                            num_trajectories: int = 100, patience: int = 5, max_rounds: int = 60,
+                            should_stop: Callable[[], bool] = lambda: False) -> np.ndarray:
     """F by the randomized procedure of Section III-B; (|F|, 2) in metres.
 
     Per round: fresh random points Gamma_l and trajectories Gamma_t; drop the
@@ -204,6 +206,8 @@ def paper_reference_targets(model: Model, region: Region, omega: Omega, rng: np.
     f_pts = np.empty((0, 2))
     quiet = 0
     for _ in range(max_rounds):
+        if should_stop():  # e.g. the plan's time limit: F as far as it got
+            break
         pts = region.sample_uniform(num_points, rng)
         trajs = random_trajectories(model, omega, rng, num_trajectories)
         if f_pts.shape[0]:

@@ -187,8 +187,9 @@ def _plan(job: dict) -> dict:
             "omega_slack_m": float(-res.omega.max_violation_m(res.xy_m).max()),
             "min_step_over_limit": float(model.step_lengths_m(res.xy_m).min() / model.max_step_m),
         })
-        if job["method"].startswith("taylor") and last is not None and not last.accepted and not res.reason:
-            # (a non-empty reason means the final check returned an earlier iterate: no refused step to re-derive)
+        if (job["method"].startswith("taylor") and last is not None and not last.accepted
+                and "final check refused" not in res.reason):
+            # (when the final check returned an earlier iterate there is no refused step to re-derive)
             out["refused_step"] = _refused_step(sc, res)
     return out
 

@@ -10,8 +10,7 @@ from .context import IterationRecord
 from .deployment import Omega
 from .scenario import Scenario
 
-STATUSES = ("converged", "iteration_limit", "time_limit", "infeasible", "failed")
-EXIT_CODES = {"converged": 0, "iteration_limit": 0, "time_limit": 0, "infeasible": 3, "failed": 4}
+EXIT_CODES = {"converged": 0, "iteration_limit": 0, "time_limit": 0, "infeasible": 3, "failed": 4}  # status -> CLI exit
 
 
 @dataclass

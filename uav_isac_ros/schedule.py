@@ -2,14 +2,20 @@
 
 With the trajectory fixed, (P1) in the shares a is the LP
 ``max tau  s.t.  sum_n a_{n,k}*delta*R_{n,k} >= tau, sum_k a_{n,k} = 1, a >= 0``.
-The ``default`` method uses it after every trajectory step; it can only raise
-the objective over the shares the convex subproblem returned.
+The ``default`` method replaces the shares of its final trajectory by this
+optimum (it can only raise the objective); the initial loop is ranked with it.
 """
 from __future__ import annotations
 
 import numpy as np
 import scipy.sparse as sp
 from scipy.optimize import linprog
+
+
+def to_simplex(shares: np.ndarray) -> np.ndarray:
+    """Shares clipped at 0 and each row scaled to sum 1 (solver round-off, extrapolated steps)."""
+    a = np.clip(np.asarray(shares, float), 0.0, None) + 0.0  # + 0.0: no -0.0 in the output
+    return a / a.sum(axis=1, keepdims=True)
 
 
 def best_schedule(slot_rates_bits_per_hz: np.ndarray) -> tuple[np.ndarray, float]:
@@ -28,6 +34,5 @@ def best_schedule(slot_rates_bits_per_hz: np.ndarray) -> tuple[np.ndarray, float
                   bounds=[(0.0, 1.0)] * (n * k) + [(None, None)], method="highs")
     if res.status != 0:
         raise RuntimeError(f"schedule LP failed: {res.message}")
-    a = np.clip(res.x[:-1].reshape(n, k), 0.0, 1.0) + 0.0  # + 0.0: no -0.0 in the output
-    a /= a.sum(axis=1, keepdims=True)
+    a = to_simplex(res.x[:-1].reshape(n, k))
     return a, float(np.min((a * r).sum(axis=0)))

@@ -33,13 +33,14 @@ from typing import Optional
 
 import numpy as np
 
-from .context import Iterate, PlanContext, PlanTimeout, ProgressCallback
+from .context import Iterate, Outcome, PlanContext, PlanTimeout, ProgressCallback
 from .feasibility import Infeasible, SolverFailure, feasibility_phase
 from .initialization import initial_trajectory
 from .reference_targets import paper_reference_targets
 from .result import PlanResult
 from .rows import RowSelector
 from .scenario import METHODS, Scenario
+from .schedule import to_simplex
 from .verify import exact_check, min_echo_snr
 
 
@@ -68,33 +69,38 @@ def plan(scenario: Scenario, method: Optional[str] = None, progress: Optional[Pr
     if method not in METHODS:
         raise ValueError(f"unknown method {method!r} (choose one of {', '.join(METHODS)})")
     ctx = PlanContext(scenario, progress)
-    c0, r0 = ctx.omega.chebyshev()
+    _, r0 = ctx.omega.chebyshev()
     if r0 < 0.0:
         return _result(ctx, method, "infeasible", reason=(
             f"empty deployment region: no UAV position is within the detection radius {ctx.model.detection_radius_m:.4g} m "
             f"of every point of the sensing regions (detection constraint, Lemma 1)"))
+    if r0 <= 1e-6 * ctx.model.detection_radius_m:
+        return _result(ctx, method, "infeasible", reason=(
+            f"deployment region is a single point (detection radius {ctx.model.detection_radius_m:.4g} m just reaches "
+            f"every point of the sensing regions): echoes from one position cannot localize, so the CRB limit cannot be met"))
     lazy = PROPOSED[method].lazy_rows if method in PROPOSED else False
     selector = RowSelector(ctx, lazy=lazy)
     try:
         certified = PROPOSED[method].certified_reference if method in PROPOSED else False
         if not certified:
-            ctx.add_reference(paper_reference_targets(ctx.model, scenario.region, ctx.omega, ctx.rng))
+            ctx.add_reference(paper_reference_targets(ctx.model, scenario.region, ctx.omega, ctx.rng,
+                                                      should_stop=lambda: ctx.remaining_s() <= 0.0))
         xy0 = _warm_start(ctx, initial_xy_m)
         if xy0 is None:
             xy0 = feasibility_phase(ctx, initial_trajectory(ctx), selector)
         if method in PROPOSED:
-            best, status, notes = _proposed(ctx, PROPOSED[method], selector, xy0)
+            outcome = _proposed(ctx, PROPOSED[method], selector, xy0)
         else:
             from .baselines import taylor
 
-            best, status, notes = taylor(ctx, method, xy0)
+            outcome = taylor(ctx, method, xy0)
     except Infeasible as exc:
         return _result(ctx, method, "infeasible", reason=str(exc))
     except SolverFailure as exc:
         return _result(ctx, method, "failed", reason=str(exc))
     except PlanTimeout:
         return _result(ctx, method, "failed", reason=f"time limit of {scenario.time_limit_s:g} s reached before a feasible trajectory was found")
-    return _final(ctx, method, status, best, notes)
+    return _final(ctx, method, outcome)
 
 
 def _warm_start(ctx: PlanContext, xy_m: Optional[np.ndarray]) -> Optional[np.ndarray]:
@@ -109,49 +115,51 @@ def _warm_start(ctx: PlanContext, xy_m: Optional[np.ndarray]) -> Optional[np.nda
     return xy if chk.ok else None
 
 
-def _proposed(ctx: PlanContext, cfg: MethodConfig, selector: RowSelector, xy0: np.ndarray):
-    """Steps e to h of Algorithm 1, then the optional schedule polish; returns (iterate, status, rejected CRB)."""
-    best, status, rejected = _iterations(ctx, cfg, selector, xy0)
+def _proposed(ctx: PlanContext, cfg: MethodConfig, selector: RowSelector, xy0: np.ndarray) -> Outcome:
+    """Steps e to h of Algorithm 1, then the optional schedule polish."""
+    out = _iterations(ctx, cfg, selector, xy0)
     if cfg.optimal_schedule:
+        best = out.best
         polished = ctx.iterate(best.xy_m, best.local_schedule, True, best.check)
         if polished.min_throughput > best.min_throughput:
-            best = polished
-            ctx.record(ctx.records[-1].iteration, "polish", best, best.check.worst.max_crb_m2, 0.0, 0, "lp", True,
+            out.best = polished
+            ctx.record(ctx.records[-1].iteration, "polish", polished, polished.check.worst.max_crb_m2, 0.0, 0, "lp", True,
                        "schedule polish (exact LP)")
-    return best, status, rejected
+    return out
 
 
-def _iterations(ctx: PlanContext, cfg: MethodConfig, selector: RowSelector, xy0: np.ndarray):
+def _iterations(ctx: PlanContext, cfg: MethodConfig, selector: RowSelector, xy0: np.ndarray) -> Outcome:
     k = ctx.scenario.num_users
     a0 = np.full((ctx.model.num_slots, k), 1.0 / k)
     cur = ctx.accept(ctx.iterate(xy0, a0, optimal_schedule=False))
     ctx.record(0, "scp", cur, cur.check.worst.max_crb_m2, 0.0, 0, "initial", True)
     tol = ctx.scenario.tolerance
-    rejected = None
+    out = Outcome(cur, "iteration_limit")
     carry: set[tuple[int, int]] = set()
     for r in range(1, ctx.scenario.max_iterations + 1):
-        try:
-            ctx.check_time()
-        except PlanTimeout:
-            return cur, "time_limit", rejected
+        if ctx.remaining_s() <= 0.0:
+            return out.with_status("time_limit")
         forced: set[tuple[int, int]] = set(carry)
         carry = set()
         rows = selector.rows_for(cur.xy_m, cur.check.worst, forced)
-        cand, res, solve_s, note = None, None, 0.0, ""
+        cand, res, solve_s, note, failure = None, None, 0.0, "", ""
         for _ in range(MAX_ROW_ROUNDS):
+            if ctx.remaining_s() <= 0.0:
+                note = "time limit during the iteration"
+                break
             res = ctx.sub.solve_p2(cur.xy_m, cur.local_schedule, rows, max(ctx.remaining_s(), 0.05))
             solve_s += res.solve_s
             if not res.ok:
-                note = f"subproblem {res.status}"
+                note = failure = f"subproblem (P2) failed: {res.status}"
                 break
             chk = ctx.check(res.xy_m)
             if chk.ok:
                 cand = ctx.iterate(res.xy_m, res.schedule, False, chk)
                 break
             if not (chk.speed_ok and chk.detection_ok):
-                note = "candidate refused: " + "; ".join(chk.failures())
+                note = failure = "candidate refused by the exact check: " + "; ".join(chk.failures())
                 break
-            rejected = max(rejected or 0.0, chk.worst.max_crb_m2)
+            out.rejected_max_crb_m2 = max(out.rejected_max_crb_m2 or 0.0, chk.worst.max_crb_m2)
             new = selector.violations(chk.worst) - forced
             forced |= new
             for alpha in cfg.backtrack:
@@ -178,13 +186,15 @@ def _iterations(ctx: PlanContext, cfg: MethodConfig, selector: RowSelector, xy0:
         if cand is None or cand.min_throughput < cur.min_throughput:
             ctx.record(r, "scp", cand or cur, (cand or cur).check.worst.max_crb_m2, solve_s, rows.size,
                        res.status if res is not None else "", False, note or "no improvement of the exact objective")
-            return cur, ("time_limit" if ctx.remaining_s() <= 0.0 else "converged"), rejected
+            if ctx.remaining_s() <= 0.0:
+                return out.with_status("time_limit")
+            return out.with_status("converged", f"stopped at iteration {r}: {failure}" if failure else "")
         gain = (cand.min_throughput - cur.min_throughput) / max(abs(cur.min_throughput), 1e-12)
-        cur = ctx.accept(cand)
+        cur = out.best = ctx.accept(cand)
         ctx.record(r, "scp", cur, cur.check.worst.max_crb_m2, solve_s, rows.size, res.status, True, note)
         if gain < tol:
-            return cur, "converged", rejected
-    return cur, "iteration_limit", rejected
+            return out.with_status("converged")
+    return out
 
 
 def _extrapolate(ctx: PlanContext, cfg: MethodConfig, selector: RowSelector, cur: Iterate, cand: Iterate) -> Iterate:
@@ -196,8 +206,7 @@ def _extrapolate(ctx: PlanContext, cfg: MethodConfig, selector: RowSelector, cur
         xy = ctx.sub.project(cur.xy_m + beta * (cand.xy_m - cur.xy_m))
         if xy is None:
             break
-        a = np.clip(cur.local_schedule + beta * (cand.local_schedule - cur.local_schedule), 0.0, None)
-        a /= a.sum(axis=1, keepdims=True)
+        a = to_simplex(cur.local_schedule + beta * (cand.local_schedule - cur.local_schedule))
         u = float(ctx.model.throughput_bits_per_hz(xy, a, ctx.users_m).min())
         if u <= best_u:
             break
@@ -207,7 +216,7 @@ def _extrapolate(ctx: PlanContext, cfg: MethodConfig, selector: RowSelector, cur
     # longest step first (one check when the CRB is slack), then bisect for the longest that passes
     best, lo, hi = cand, 0, len(trials) - 1
     probe = hi
-    while lo <= hi:
+    while lo <= hi and ctx.remaining_s() > 0.0:
         u, xy, a = trials[probe]
         chk = ctx.check(xy)
         if chk.ok:
@@ -224,13 +233,14 @@ def _result(ctx: PlanContext, method: str, status: str, reason: str = "") -> Pla
                       reference_targets_m=ctx.reference_m.copy(), iterations=list(ctx.records), elapsed_s=ctx.elapsed_s)
 
 
-def _final(ctx: PlanContext, method: str, status: str, best: Iterate, rejected: Optional[float]) -> PlanResult:
+def _final(ctx: PlanContext, method: str, outcome: Outcome) -> PlanResult:
     """Re-check the chosen trajectory, then package it.
 
     The iterations run the same check, so this only fails if the check is not
     reproducible; then the previous accepted iterate is tried, and so on. A
     trajectory that fails is never returned.
     """
+    best = outcome.best
     candidates = [best] + [it for it in reversed(ctx.accepted) if it is not best]
     for it in candidates:
         chk = exact_check(ctx.model, ctx.audit, it.xy_m)
@@ -241,10 +251,11 @@ def _final(ctx: PlanContext, method: str, status: str, best: Iterate, rejected: 
     if it is not best:
         ctx.record(ctx.records[-1].iteration, "final", it, chk.worst.max_crb_m2, 0.0, 0, "", True,
                    "the final check refused the last iterate; returned an earlier accepted one")
-    res = _result(ctx, method, status, reason="" if it is best else "final check refused the last iterate; returned an earlier one")
+    reason = outcome.reason if it is best else "final check refused the last iterate; returned an earlier one"
+    res = _result(ctx, method, outcome.status, reason=reason)
     res.xy_m, res.schedule, res.throughput_bits_per_hz = it.xy_m, it.schedule, it.throughput_bits_per_hz
     res.per_slot_max_crb_m2 = chk.worst.per_slot_crb_m2
     res.per_slot_worst_point_m = chk.worst.per_slot_point_m
     res.min_echo_snr_db = float(10.0 * np.log10(min_echo_snr(ctx.model, ctx.scenario.region, it.xy_m).min()))
-    res.rejected_max_crb_m2 = rejected
+    res.rejected_max_crb_m2 = outcome.rejected_max_crb_m2
     return res

@@ -30,12 +30,11 @@ from msg_adapters.conversions import (Trajectory, estimate_to_ros, path_from_ros
 from msg_adapters.parameters import (MODEL_KEYS, check_parameter, flag_descriptor, load_params_file, parameter_defaults,
                                      scalar_descriptor, scenario_values)
 
-from .crb import crb_for_windows, crb_matrix_m2
+from .crb import crb_for_windows, crb_matrix_m2, window_indices
 from .localization import simulate_ranges, window_positions, wls_estimate
 from .model import Model
-from .node_main import run_node
+from .node_main import latched_qos, run_node
 from .paths import default_params_path
-from .planner_node import latched_qos
 from .reference_targets import RegionAudit
 from .regions import Polygon, Region
 from .scenario import Scenario, ScenarioError
@@ -94,7 +93,6 @@ class SensingNode(Node):
         self._regions: dict[int, Polygon] = {}
         self._region: Optional[Region] = None
         self._audit: Optional[RegionAudit] = None
-        self._pending_model_reset = False
         self._declare_parameters()
         self._rng = np.random.default_rng(self._param("random_seed"))
 
@@ -126,33 +124,44 @@ class SensingNode(Node):
                 reason = check_parameter(p.name, p.value)
                 if reason:
                     return SetParametersResult(successful=False, reason=reason)
+        changes = {p.name: p.value for p in params if p.name in MODEL_KEYS}
+        with self._lock:
+            traj = self._trajectory
+        if changes and traj is not None:
+            # validate against the active trajectory and build its model now, from the new values
+            # (not later from get_parameter, which could still read the old ones)
+            values = {k: self._param(k) for k in MODEL_KEYS}
+            values.update(changes)
+            try:
+                model = self._model_from(values, traj)
+            except ScenarioError as exc:
+                return SetParametersResult(successful=False, reason=f"{exc} (with the active trajectory's "
+                                                                    f"{traj.num_slots} slots)")
+            with self._lock:
+                if self._trajectory is traj:
+                    self._model = model
         if any(p.name == "random_seed" for p in params):
             self._rng = np.random.default_rng([p for p in params if p.name == "random_seed"][0].value)
-        if any(p.name in MODEL_KEYS for p in params) and self._trajectory is not None:
-            self._pending_model_reset = True
         return SetParametersResult(successful=True)
 
     def _param(self, name: str) -> Any:
         return self.get_parameter(name).value
 
     def _build_model(self, traj: Trajectory) -> Model:
-        """The model of the parameters, with the trajectory's N, slot length and altitude (raises ScenarioError)."""
-        values = scenario_values({k: self._param(k) for k in MODEL_KEYS})
+        """The model of the current parameters with the trajectory's N, slot length and altitude (raises ScenarioError)."""
+        return self._model_from({k: self._param(k) for k in MODEL_KEYS}, traj)
+
+    @staticmethod
+    def _model_from(params: dict, traj: Trajectory) -> Model:
+        values = scenario_values(params)
         values.update(num_slots=traj.num_slots, period_s=traj.period_s, altitude_m=traj.altitude_m,
                       users=_PLACEHOLDER_USERS, sensing_regions=_PLACEHOLDER_REGION)
         return Model.from_scenario(Scenario.from_dict(values))
 
     def _current(self) -> tuple[Optional[Trajectory], Optional[Model], Optional[Region]]:
-        """Active trajectory, its model (rebuilt after a parameter change) and the region."""
+        """Active trajectory, its model and the region."""
         with self._lock:
-            traj, model, region = self._trajectory, self._model, self._region
-            if traj is not None and self._pending_model_reset:
-                self._pending_model_reset = False
-                try:
-                    model = self._model = self._build_model(traj)
-                except ScenarioError as exc:
-                    self.get_logger().warning(f"parameters do not fit the active trajectory ({exc}); keeping the previous model")
-        return traj, model, region
+            return self._trajectory, self._model, self._region
 
     # -- inputs -------------------------------------------------------------------------------------
     def _on_trajectory(self, msg: RosPath) -> None:
@@ -171,7 +180,6 @@ class SensingNode(Node):
             self.get_logger().warning(f"trajectory differs from the parameters in {', '.join(differs)}: using the trajectory's values")
         with self._lock:
             self._trajectory, self._model = traj, model
-            self._pending_model_reset = False
         self.get_logger().info(f"active trajectory: {traj.num_slots} slots of {traj.slot_s:g} s at {traj.altitude_m:g} m, "
                                f"period start {traj.start_ns / 1e9:.3f} s")
 
@@ -257,7 +265,7 @@ class SensingNode(Node):
             self.get_logger().warning(f"localization request: {error}")
             return diag.localization_status(diag.ERROR, error, msg.header.stamp, xy, hardware_id=hw), None
         m = traj.slot_at(t_ns)
-        slots = (m + np.arange(model.localization_slots)) % traj.num_slots
+        slots = window_indices(traj.num_slots, model.localization_slots, m)
         crb = float(crb_for_windows(model, traj.xy_m, np.array([m]), xy[None, :])[0])
         satisfied = crb <= model.crb_max_m2
         inside = self._inside(region, xy)

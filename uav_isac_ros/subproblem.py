@@ -19,6 +19,7 @@ import numpy as np
 from . import surrogates as sg
 from .deployment import Omega
 from .model import Model
+from .schedule import to_simplex
 
 ACCEPTED_STATUSES = (cp.OPTIMAL, cp.OPTIMAL_INACCURATE)
 
@@ -90,7 +91,7 @@ class Subproblem:
                 # solutions here (tau above the exact objective) after a parameter change.
                 prob.solve(solver=cp.CLARABEL, warm_start=False, **opts)
             status = prob.status
-        except cp.error.SolverError as exc:  # numerical failure inside the solver
+        except (cp.error.SolverError, ValueError) as exc:  # numerical failure, or non-finite problem data
             status = f"solver_error: {exc}"
         return status, time.perf_counter() - t0
 
@@ -111,9 +112,8 @@ class Subproblem:
         coeffs = sg.objective_coeffs(self.sc, self.users, np.asarray(xy_r_m) / self.sc.unit_m, a_r, self.settings.a_floor)
         ops = sg.CvxpyOps()
         f = sg.objective_terms(ops, self.sc, self.users, x, y, a, coeffs)
-        cons = self._trajectory_constraints(x, y) + [cp.sum(a, axis=1) == 1, cp.sum(f, axis=0) >= tau]
-        if rows is not None and rows.size:
-            cons.append(self.crb_expression(ops, rows, xy_r_m, x, y) <= 0)
+        cons = self._trajectory_constraints(x, y) + [cp.sum(a, axis=1) == 1, cp.sum(f, axis=0) >= tau,
+                                                     self.crb_expression(ops, rows, xy_r_m, x, y) <= 0]
         prob = cp.Problem(cp.Maximize(tau), cons + ops.constraints)
         build = time.perf_counter() - t0
         status, solve_s = self._solve(prob, time_limit_s)
@@ -121,9 +121,8 @@ class Subproblem:
         xy = np.column_stack((x.value, y.value)) * self.sc.unit_m if ok else None
         sched = None
         if ok:
-            sched = np.clip(a.value, 0.0, None) + 0.0
-            sched /= sched.sum(axis=1, keepdims=True)
-        return SubproblemResult(status, xy, sched, float(tau.value) if ok else np.nan, solve_s, build, 0 if rows is None else rows.size)
+            sched = to_simplex(a.value)
+        return SubproblemResult(status, xy, sched, float(tau.value) if ok else np.nan, solve_s, build, rows.size)
 
     def _solve_comm(self, xy_r_m: np.ndarray, a_r: np.ndarray, time_limit_s: float | None) -> SubproblemResult:
         t0 = time.perf_counter()
@@ -137,8 +136,7 @@ class Subproblem:
         ok = status in ACCEPTED_STATUSES and c.x.value is not None
         if not ok:
             return SubproblemResult(status, None, None, np.nan, solve_s, build, 0)
-        sched = np.clip(c.a.value, 0.0, None) + 0.0
-        sched /= sched.sum(axis=1, keepdims=True)
+        sched = to_simplex(c.a.value)
         return SubproblemResult(status, np.column_stack((c.x.value, c.y.value)) * self.sc.unit_m, sched, float(c.tau.value),
                                 solve_s, build, 0)
 

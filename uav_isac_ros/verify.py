@@ -30,7 +30,7 @@ def farthest_distance_m(region: Region, xy_m: np.ndarray) -> np.ndarray:
 
 def min_echo_snr(model: Model, region: Region, xy_m: np.ndarray) -> np.ndarray:
     """The smallest echo SNR over D in every slot (``eq:snr_detect`` at the farthest point), linear."""
-    return model.radar_m4 / (farthest_distance_m(region, xy_m) ** 2 + model.altitude_m**2) ** 2
+    return model.echo_snr_at_horizontal_distance(farthest_distance_m(region, xy_m))
 
 
 @dataclass(frozen=True)

@@ -138,6 +138,17 @@ def test_slot_index_wraps_every_period_and_before_start():
     assert cv.slot_index(start - 1 * cv.NS_PER_S, start, s, 25) == 24  # just before start: last slot
 
 
+@pytest.mark.parametrize("num_slots, period_s", [(30, 100.0), (7, 100.0), (3, 1.0), (25, 100.0)])
+def test_a_request_stamped_at_a_pose_is_answered_for_that_pose(num_slots, period_s):
+    """Pose stamps are whole nanoseconds; a slot of T/N seconds usually is not: a request stamped
+    exactly at pose n must still map to slot n (not n-1, where floor would put it)."""
+    xy = np.column_stack((np.cos(np.arange(num_slots)), np.sin(np.arange(num_slots))))
+    msg = cv.path_to_ros(xy, 20.0, 1_234 * cv.NS_PER_S, period_s / num_slots, "map")
+    traj = cv.path_from_ros(msg, "map")
+    for n, pose in enumerate(msg.poses):
+        assert traj.slot_at(cv.time_from_ros(pose.header.stamp)) == n
+
+
 # -- regions ----------------------------------------------------------------------------------------
 def test_polygon_round_trip_and_by_hand():
     poly = Polygon(((100.0, 0.0), (140.0, 0.0), (140.0, 40.0)))

@@ -23,7 +23,7 @@ from msg_adapters import diagnostics as dg
 from uav_isac_ros.crb import crb_for_windows, crb_matrix_m2
 from uav_isac_ros.deployment import Omega
 from uav_isac_ros.model import Model
-from uav_isac_ros.planner_node import latched_qos
+from uav_isac_ros.node_main import latched_qos
 from uav_isac_ros.reference_targets import RegionAudit
 from uav_isac_ros.scenario import load_scenario
 from uav_isac_ros.verify import exact_check

@@ -25,7 +25,8 @@ from msg_adapters import diagnostics as dg
 from uav_isac_ros.crb import crb_for_windows, crb_matrix_m2
 from uav_isac_ros.model import Model
 from uav_isac_ros.paths import default_params_path
-from uav_isac_ros.planner_node import PlannerNode, latched_qos
+from uav_isac_ros.node_main import latched_qos
+from uav_isac_ros.planner_node import PlannerNode
 from uav_isac_ros.scenario import load_scenario
 from uav_isac_ros.sensing_node import SensingNode
 
@@ -294,6 +295,32 @@ def test_auto_replan_debounces_and_warm_starts(world):
         assert sum(v["state"] == "started" for v in statuses) == 1
         notes = [v["note"] for v in statuses if v["state"] == "planning"]
         assert notes[0].startswith("warm start"), notes
+    finally:
+        assert set_param(w, w.planner_params, "auto_replan", False).successful
+
+
+def test_auto_replan_that_finds_a_plan_running_runs_when_it_ends(world):
+    """A replan whose debounce fires while a plan runs is not lost: it is marked pending and the
+    running plan restarts the debounce when it ends, so a newer trajectory follows."""
+    w = world
+    publish_users(w, w.sc.users_m)
+    publish_paper_regions(w)
+    wait_until(lambda: w.planner._users is not None and w.planner._users.shape == (5, 2) and w.planner._regions,
+               10.0, "the users and the region")
+    assert set_param(w, w.planner_params, "auto_replan_delay_s", 0.3).successful
+    assert set_param(w, w.planner_params, "auto_replan", True).successful
+    try:
+        assert w.plan.wait_for_service(timeout_sec=20.0)
+        running = w.plan.call_async(Trigger.Request())
+        wait_until(w.planner._plan_lock.locked, 20.0, "the plan to start")
+        w.planner._on_replan_timer()  # the debounce fires during the plan: refused as busy, kept pending
+        assert w.planner._replan_pending
+        wait_until(running.done, PLAN_TIMEOUT_S, "the running plan")
+        assert running.result().success, running.result().message
+        after_first = cv.time_from_ros(w.path.messages[-1].header.stamp)
+        w.path.wait_for(lambda m: cv.time_from_ros(m.header.stamp) > after_first, PLAN_TIMEOUT_S,
+                        "the trajectory of the pending replan")
+        assert not w.planner._replan_pending
     finally:
         assert set_param(w, w.planner_params, "auto_replan", False).successful
 
