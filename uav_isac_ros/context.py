@@ -28,7 +28,7 @@ class IterationRecord:
     """One line of progress: what the CLI prints and the node publishes."""
 
     iteration: int
-    phase: str  # "feasibility", "scp", "polish" or "final"
+    phase: str  # "feasibility", "scp" or "final"
     min_throughput_bits_per_hz: float
     max_crb_m2: float
     elapsed_s: float

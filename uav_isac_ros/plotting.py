@@ -93,7 +93,7 @@ def plot_plan(result, path: str | Path, extra_title: str = "") -> Path:
         axes[1].set_xlabel("start slot m")
         axes[1].set_ylabel("max CRB over D [m$^2$]")
         axes[1].legend(fontsize=8)
-    its = [r for r in result.iterations if r.phase in ("scp", "polish")]
+    its = [r for r in result.iterations if r.phase == "scp"]
     if its:
         axes[2].plot([r.elapsed_s for r in its], [r.min_throughput_bits_per_hz for r in its], "o-")
         axes[2].set_xlabel("elapsed [s]")

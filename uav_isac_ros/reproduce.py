@@ -157,7 +157,7 @@ def _plan(job: dict) -> dict:
     sc = Scenario.from_dict(job["scenario"])
     res = plan(sc, method=job["method"])
     recs = [r.to_dict() for r in res.iterations]
-    its = [r for r in res.iterations if r.phase in ("scp", "polish") and r.accepted]
+    its = [r for r in res.iterations if r.phase == "scp" and r.accepted]
     vals = [r.min_throughput_bits_per_hz for r in its]
     decreases = [(b - a) for a, b in zip(vals, vals[1:]) if b < a - 1e-9 * max(1.0, abs(a))]
     last = res.iterations[-1] if res.iterations else None
@@ -1072,7 +1072,7 @@ def _fig_convergence(plt, e: dict, base: Scenario):
             if not recs:
                 continue
             y = [r["min_throughput_bits_per_hz"] for r in recs]
-            x = np.asarray([r["iteration"] for r in recs])  # the polish (default) sits on its last iteration
+            x = np.asarray([r["iteration"] for r in recs])
             st = STYLES[m]
             ax.plot(x, y, color=st["color"], ls=st["ls"], marker=st["marker"], ms=4,
                     label=f"{LABELS[m]}: {ms[m]['iterations']} it" + (", interrupted" if ms[m]["interrupted"] else ""))

@@ -18,12 +18,14 @@ Methods (CONTRACT section 2):
   (iv) after each step, extrapolated steps
   ``z_r + beta*(z* - z_r)`` (trajectory projected onto speed and Omega, shares
   clipped to the simplex) are tried and kept only if they pass the exact check
-  and raise the exact objective; (v) once the iterations stop, the shares are
-  replaced by the exact LP optimum for the final trajectory (``schedule.py``),
-  which can only raise the objective.
+  and raise the exact objective; (v) every iterate's shares are the exact LP
+  optimum for its trajectory (``schedule.py``), which can only raise the
+  objective; the next surrogate is still built around (P2)'s shares (measured:
+  building it around the LP shares, which are mostly 0 or 1, converges to a
+  lower value).
 
-The iterations themselves always judge a point by the exact objective at its own
-shares, so the sequence a method reports never decreases.
+The iterations always judge a point by the exact objective at the shares they
+return, so the sequence a method reports never decreases.
 * ``taylor-adaptive``, ``taylor-fixed``: the Section V benchmarks (``baselines.py``).
 """
 from __future__ import annotations
@@ -49,7 +51,7 @@ class MethodConfig:
     name: str
     certified_reference: bool  # F from the whole-region search (else the seed's randomized procedure)
     lazy_rows: bool
-    optimal_schedule: bool
+    optimal_schedule: bool  # every iterate returns the exact LP shares for its trajectory
     extrapolation: tuple[float, ...] = ()  # longer steps tried after an accepted step
     backtrack: tuple[float, ...] = ()  # shorter steps tried before re-solving a candidate that violates the CRB
 
@@ -116,22 +118,14 @@ def _warm_start(ctx: PlanContext, xy_m: Optional[np.ndarray]) -> Optional[np.nda
 
 
 def _proposed(ctx: PlanContext, cfg: MethodConfig, selector: RowSelector, xy0: np.ndarray) -> Outcome:
-    """Steps e to h of Algorithm 1, then the optional schedule polish."""
-    out = _iterations(ctx, cfg, selector, xy0)
-    if cfg.optimal_schedule:
-        best = out.best
-        polished = ctx.iterate(best.xy_m, best.local_schedule, True, best.check)
-        if polished.min_throughput > best.min_throughput:
-            out.best = polished
-            ctx.record(ctx.records[-1].iteration, "polish", polished, polished.check.worst.max_crb_m2, 0.0, 0, "lp", True,
-                       "schedule polish (exact LP)")
-    return out
+    """Steps e to h of Algorithm 1 (``default`` also takes the exact LP schedule at every iterate)."""
+    return _iterations(ctx, cfg, selector, xy0)
 
 
 def _iterations(ctx: PlanContext, cfg: MethodConfig, selector: RowSelector, xy0: np.ndarray) -> Outcome:
     k = ctx.scenario.num_users
     a0 = np.full((ctx.model.num_slots, k), 1.0 / k)
-    cur = ctx.accept(ctx.iterate(xy0, a0, optimal_schedule=False))
+    cur = ctx.accept(ctx.iterate(xy0, a0, optimal_schedule=cfg.optimal_schedule))
     ctx.record(0, "scp", cur, cur.check.worst.max_crb_m2, 0.0, 0, "initial", True)
     tol = ctx.scenario.tolerance
     out = Outcome(cur, "iteration_limit")
@@ -183,6 +177,8 @@ def _iterations(ctx: PlanContext, cfg: MethodConfig, selector: RowSelector, xy0:
             cand = None
         if cand is not None and cfg.extrapolation:
             cand = _extrapolate(ctx, cfg, selector, cur, cand)
+        if cand is not None and cfg.optimal_schedule:  # exact LP shares; the next surrogate stays around P2's
+            cand = ctx.iterate(cand.xy_m, cand.local_schedule, True, cand.check)
         if cand is None or cand.min_throughput < cur.min_throughput:
             ctx.record(r, "scp", cand or cur, (cand or cur).check.worst.max_crb_m2, solve_s, rows.size,
                        res.status if res is not None else "", False, note or "no improvement of the exact objective")
