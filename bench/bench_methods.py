@@ -27,7 +27,7 @@ XI_VALUES = (2.5, 5.0, 10.0)
 
 def time_to_reach(result, value: float) -> float | None:
     for rec in result.iterations:
-        if rec.phase == "scp" and rec.accepted and rec.min_throughput_bits_per_hz >= value:
+        if rec.phase == "scp" and rec.accepted and rec.best_min_throughput_bits_per_hz >= value:
             return rec.elapsed_s
     return None
 

@@ -80,7 +80,8 @@ def iteration_status(record: IterationRecord, crb_max_m2: float, hardware_id: st
     message = (f"{record.phase} iteration {record.iteration}: min throughput {text}, "
                f"max CRB {record.max_crb_m2:.4g} m^2, {'accepted' if record.accepted else 'rejected'}")
     values = {
-        "iteration": record.iteration, "objective": obj, "max_crb_m2": record.max_crb_m2, "state": "planning",
+        "iteration": record.iteration, "objective": obj, "best_objective": record.best_min_throughput_bits_per_hz,
+        "max_crb_m2": record.max_crb_m2, "state": "planning",
         "phase": record.phase, "crb_max_m2": float(crb_max_m2), "elapsed_s": record.elapsed_s, "solve_s": record.solve_s,
         "crb_rows": record.crb_rows, "reference_targets": record.reference_targets,
         "solver_status": record.solver_status, "accepted": bool(record.accepted), "note": record.note,

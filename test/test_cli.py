@@ -154,6 +154,9 @@ def test_progress_one_line_per_iteration_on_stderr(happy):
     assert len(lines) == len(happy["plan"]["iterations"]) + len(happy["plan"]["feasibility_iterations"])
     assert happy["plan"]["status"] in happy["out"]  # the summary goes to stdout
     assert not PROGRESS.search(happy["out"])
+    # the last record's "best" is what the plan returned
+    last = happy["plan"]["iterations"][-1]
+    assert last["best_min_throughput_bits_per_hz"] == pytest.approx(happy["plan"]["min_throughput_bits_per_hz"], rel=1e-12)
 
 
 def test_quiet_prints_no_progress(happy, tmp_path):

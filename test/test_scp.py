@@ -81,9 +81,12 @@ def test_accepted_scp_objective_never_decreases(planned):
     scp = [r.min_throughput_bits_per_hz for r in res.iterations if r.phase == "scp" and r.accepted]
     assert len(scp) >= 2
     assert np.all(np.diff(scp) >= 0), scp
-    # the returned objective is the last (best) accepted one
-    if "final check refused" not in res.reason:  # (else an earlier accepted iterate is returned)
-        assert res.min_throughput_bits_per_hz == pytest.approx(scp[-1], rel=1e-12)
+    # the objective the plan would return never decreases either, and is what it returns
+    best = [r.best_min_throughput_bits_per_hz for r in res.iterations if r.phase == "scp" and r.accepted]
+    assert np.all(np.diff(best) >= 0), best
+    assert np.all(np.asarray(best) >= np.asarray(scp) - 1e-9)
+    if "final check refused" not in res.reason:  # (else another accepted iterate is returned)
+        assert res.min_throughput_bits_per_hz == pytest.approx(best[-1], rel=1e-12)
 
 
 def test_returned_trajectory_passes_the_exact_check(planned):

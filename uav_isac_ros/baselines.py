@@ -64,7 +64,7 @@ def taylor(ctx: PlanContext, method: str, xy0: np.ndarray) -> Outcome:
     ctx.record(0, "scp", cur, cur.check.worst.max_crb_m2, 0.0, 0, "initial", True)
     steps = ADAPTIVE_STEPS if method == "taylor-adaptive" else (FIXED_STEP,)
     rows = ctx.model.num_slots * ctx.reference_m.shape[0]
-    out = Outcome(cur, "iteration_limit")
+    out = Outcome("iteration_limit")
     for r in range(1, ctx.scenario.max_iterations + 1):
         if ctx.remaining_s() <= 0.0:
             return out.with_status("time_limit")
@@ -90,7 +90,7 @@ def taylor(ctx: PlanContext, method: str, xy0: np.ndarray) -> Outcome:
             ctx.record(r, "scp", cur, cur.check.worst.max_crb_m2, solve_s, rows, status, False, note)
             return out.with_status("converged", f"stopped at iteration {r}: {note}" if best is None else "")
         gain = (best.min_throughput - cur.min_throughput) / max(abs(cur.min_throughput), 1e-12)
-        cur = out.best = ctx.accept(best)
+        cur = ctx.accept(best)
         ctx.record(r, "scp", cur, cur.check.worst.max_crb_m2, solve_s, rows, status, True)
         if gain < ctx.scenario.tolerance:
             return out.with_status("converged")

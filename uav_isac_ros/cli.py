@@ -19,11 +19,15 @@ from .scenario import METHODS, ScenarioError, load_scenario
 
 
 def progress_line(rec: IterationRecord) -> str:
-    """One line per iteration: iteration, min throughput, max CRB, elapsed."""
-    u = "      -     " if rec.min_throughput_bits_per_hz != rec.min_throughput_bits_per_hz else f"{rec.min_throughput_bits_per_hz:12.4f}"
+    """One line per iteration: iteration, min throughput (the iterate's, and the best one's at its
+    returned shares), max CRB, windows, elapsed."""
+    def num(v: float) -> str:
+        return "      -     " if v != v else f"{v:12.4f}"
+
     flag = "" if rec.accepted else "  (not accepted)"
     note = f"  {rec.note}" if rec.note else ""
-    return (f"[{rec.phase:>11}] iter {rec.iteration:3d}  min throughput {u} bits/Hz  max CRB {rec.max_crb_m2:9.4f} m^2  "
+    return (f"[{rec.phase:>11}] iter {rec.iteration:3d}  min throughput {num(rec.min_throughput_bits_per_hz)} bits/Hz  "
+            f"best {num(rec.best_min_throughput_bits_per_hz)}  max CRB {rec.max_crb_m2:9.4f} m^2  "
             f"windows {rec.crb_rows:4d}  elapsed {rec.elapsed_s:7.2f} s{flag}{note}")
 
 

@@ -38,6 +38,9 @@ class IterationRecord:
     solver_status: str
     accepted: bool
     note: str = ""
+    # the objective of the trajectory the planner would return if it stopped now (the best
+    # accepted one, at its returned shares); above min_throughput when ``default`` takes LP shares
+    best_min_throughput_bits_per_hz: float = float("nan")
 
     def to_dict(self) -> dict:
         """Strict JSON types: a non-finite number (no throughput yet in the feasibility phase, or an
@@ -51,12 +54,18 @@ ProgressCallback = Callable[[IterationRecord], None]
 
 @dataclass
 class Iterate:
-    """An exactly checked trajectory with its schedule and objective."""
+    """An exactly checked trajectory with its schedule and objective.
+
+    ``local_schedule`` is the SCP's own shares (the next surrogate is built around
+    them, and ``local_objective`` is what the iterations compare); ``schedule`` is
+    what the user gets: the same shares, or the exact LP optimum for the trajectory.
+    """
 
     xy_m: np.ndarray
     schedule: np.ndarray  # the shares returned to the user
     local_schedule: np.ndarray  # the shares the next surrogate is built around
-    throughput_bits_per_hz: np.ndarray
+    throughput_bits_per_hz: np.ndarray  # exact U_k at ``schedule``
+    local_objective: float  # exact min_k U_k at ``local_schedule``
     check: CheckReport
 
     @property
@@ -66,15 +75,14 @@ class Iterate:
 
 @dataclass
 class Outcome:
-    """How a method's iterations ended: the iterate to return and why they stopped."""
+    """Why a method's iterations ended (the iterate to return is ``PlanContext.best``)."""
 
-    best: Iterate
     status: str  # "converged", "iteration_limit" or "time_limit"
     rejected_max_crb_m2: Optional[float] = None  # largest whole-region CRB of a candidate the exact check refused
     reason: str = ""  # set when the iterations stopped on something other than the tolerance
 
     def with_status(self, status: str, reason: str = "") -> "Outcome":
-        return Outcome(self.best, status, self.rejected_max_crb_m2, reason)
+        return Outcome(status, self.rejected_max_crb_m2, reason)
 
 
 class PlanTimeout(Exception):
@@ -98,6 +106,7 @@ class PlanContext:
         self.records: list[IterationRecord] = []
         self.reference_m = np.empty((0, 2))
         self.accepted: list[Iterate] = []  # every accepted iterate, oldest first (fallbacks for the final check)
+        self.best: Optional[Iterate] = None  # the accepted iterate with the highest returned objective
 
     # -- clock --------------------------------------------------------------------------------------
     @property
@@ -121,14 +130,19 @@ class PlanContext:
 
     def accept(self, it: Iterate) -> Iterate:
         self.accepted.append(it)
+        if self.best is None or it.min_throughput > self.best.min_throughput:
+            self.best = it
         return it
 
     def iterate(self, xy_m: np.ndarray, schedule: np.ndarray, optimal_schedule: bool, check: CheckReport | None = None) -> Iterate:
         """Evaluate a trajectory exactly; with ``optimal_schedule`` the shares are the LP optimum."""
         check = check if check is not None else self.check(xy_m)
-        returned = best_schedule(self.slot_rates(xy_m))[0] if optimal_schedule else schedule
+        u_local = self.model.throughput_bits_per_hz(xy_m, schedule, self.users_m)
+        if not optimal_schedule:
+            return Iterate(np.asarray(xy_m, float), schedule, schedule, u_local, float(u_local.min()), check)
+        returned = best_schedule(self.slot_rates(xy_m))[0]
         u = self.model.throughput_bits_per_hz(xy_m, returned, self.users_m)
-        return Iterate(np.asarray(xy_m, float), returned, schedule, u, check)
+        return Iterate(np.asarray(xy_m, float), returned, schedule, u, float(u_local.min()), check)
 
     # -- reference targets F ------------------------------------------------------------------------
     def add_reference(self, points_m: np.ndarray, tolerance_m: float | None = None) -> np.ndarray:
@@ -156,8 +170,9 @@ class PlanContext:
     # -- progress -----------------------------------------------------------------------------------
     def record(self, iteration: int, phase: str, it: Iterate | None, max_crb_m2: float, solve_s: float, rows: int,
                status: str, accepted: bool, note: str = "") -> None:
-        rec = IterationRecord(iteration, phase, it.min_throughput if it is not None else float("nan"), float(max_crb_m2),
-                              self.elapsed_s, solve_s, rows, int(self.reference_m.shape[0]), status, accepted, note)
+        rec = IterationRecord(iteration, phase, it.local_objective if it is not None else float("nan"), float(max_crb_m2),
+                              self.elapsed_s, solve_s, rows, int(self.reference_m.shape[0]), status, accepted, note,
+                              self.best.min_throughput if self.best is not None else float("nan"))
         self.records.append(rec)
         if self.progress is not None:
             self.progress(rec)

@@ -95,7 +95,7 @@ def plot_plan(result, path: str | Path, extra_title: str = "") -> Path:
         axes[1].legend(fontsize=8)
     its = [r for r in result.iterations if r.phase == "scp"]
     if its:
-        axes[2].plot([r.elapsed_s for r in its], [r.min_throughput_bits_per_hz for r in its], "o-")
+        axes[2].plot([r.elapsed_s for r in its], [r.best_min_throughput_bits_per_hz for r in its], "o-")
         axes[2].set_xlabel("elapsed [s]")
         axes[2].set_ylabel("min throughput [bits/Hz]")
     for ax in axes[1:]:

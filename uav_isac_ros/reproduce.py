@@ -1068,10 +1068,11 @@ def _fig_convergence(plt, e: dict, base: Scenario):
         for m in METHOD_ORDER:
             if m not in ms:
                 continue
-            recs = [r for r in ms[m]["records"] if r["accepted"] and r["min_throughput_bits_per_hz"] is not None]
+            # the value the plan returns if it stops at that iteration (default: at the exact LP shares)
+            recs = [r for r in ms[m]["records"] if r["accepted"] and r["best_min_throughput_bits_per_hz"] is not None]
             if not recs:
                 continue
-            y = [r["min_throughput_bits_per_hz"] for r in recs]
+            y = [r["best_min_throughput_bits_per_hz"] for r in recs]
             x = np.asarray([r["iteration"] for r in recs])
             st = STYLES[m]
             ax.plot(x, y, color=st["color"], ls=st["ls"], marker=st["marker"], ms=4,

@@ -128,7 +128,7 @@ def _iterations(ctx: PlanContext, cfg: MethodConfig, selector: RowSelector, xy0:
     cur = ctx.accept(ctx.iterate(xy0, a0, optimal_schedule=cfg.optimal_schedule))
     ctx.record(0, "scp", cur, cur.check.worst.max_crb_m2, 0.0, 0, "initial", True)
     tol = ctx.scenario.tolerance
-    out = Outcome(cur, "iteration_limit")
+    out = Outcome("iteration_limit")
     carry: set[tuple[int, int]] = set()
     for r in range(1, ctx.scenario.max_iterations + 1):
         if ctx.remaining_s() <= 0.0:
@@ -177,16 +177,19 @@ def _iterations(ctx: PlanContext, cfg: MethodConfig, selector: RowSelector, xy0:
             cand = None
         if cand is not None and cfg.extrapolation:
             cand = _extrapolate(ctx, cfg, selector, cur, cand)
-        if cand is not None and cfg.optimal_schedule:  # exact LP shares; the next surrogate stays around P2's
+        if cand is not None and cfg.optimal_schedule:  # exact LP shares returned; the SCP keeps P2's
             cand = ctx.iterate(cand.xy_m, cand.local_schedule, True, cand.check)
-        if cand is None or cand.min_throughput < cur.min_throughput:
+        if cand is None or cand.local_objective < cur.local_objective:
             ctx.record(r, "scp", cand or cur, (cand or cur).check.worst.max_crb_m2, solve_s, rows.size,
                        res.status if res is not None else "", False, note or "no improvement of the exact objective")
             if ctx.remaining_s() <= 0.0:
                 return out.with_status("time_limit")
             return out.with_status("converged", f"stopped at iteration {r}: {failure}" if failure else "")
-        gain = (cand.min_throughput - cur.min_throughput) / max(abs(cur.min_throughput), 1e-12)
-        cur = out.best = ctx.accept(cand)
+        # stop when neither the SCP's objective nor the returned one (LP shares) gains ``tol``
+        gain = (cand.local_objective - cur.local_objective) / max(abs(cur.local_objective), 1e-12)
+        best_before = ctx.best.min_throughput
+        cur = ctx.accept(cand)
+        gain = max(gain, (ctx.best.min_throughput - best_before) / max(abs(best_before), 1e-12))
         ctx.record(r, "scp", cur, cur.check.worst.max_crb_m2, solve_s, rows.size, res.status, True, note)
         if gain < tol:
             return out.with_status("converged")
@@ -197,7 +200,7 @@ def _extrapolate(ctx: PlanContext, cfg: MethodConfig, selector: RowSelector, cur
     """Longer steps along z* - z_r, projected onto speed and Omega; the longest that raises the
     exact objective and passes the exact check wins (checks, the costly part, bisect the steps)."""
     trials = []  # (objective, xy, shares) while the objective keeps rising
-    best_u = cand.min_throughput
+    best_u = cand.local_objective
     for beta in cfg.extrapolation:
         xy = ctx.sub.project(cur.xy_m + beta * (cand.xy_m - cur.xy_m))
         if xy is None:
@@ -233,10 +236,10 @@ def _final(ctx: PlanContext, method: str, outcome: Outcome) -> PlanResult:
     """Re-check the chosen trajectory, then package it.
 
     The iterations run the same check, so this only fails if the check is not
-    reproducible; then the previous accepted iterate is tried, and so on. A
+    reproducible; then the other accepted iterates are tried, latest first. A
     trajectory that fails is never returned.
     """
-    best = outcome.best
+    best = ctx.best
     candidates = [best] + [it for it in reversed(ctx.accepted) if it is not best]
     for it in candidates:
         chk = exact_check(ctx.model, ctx.audit, it.xy_m)
@@ -245,9 +248,10 @@ def _final(ctx: PlanContext, method: str, outcome: Outcome) -> PlanResult:
     else:
         return _result(ctx, method, "failed", reason="no iterate passes the final exact check: " + "; ".join(chk.failures()))
     if it is not best:
+        ctx.best = it
         ctx.record(ctx.records[-1].iteration, "final", it, chk.worst.max_crb_m2, 0.0, 0, "", True,
-                   "the final check refused the last iterate; returned an earlier accepted one")
-    reason = outcome.reason if it is best else "final check refused the last iterate; returned an earlier one"
+                   "the final check refused the best iterate; returned another accepted one")
+    reason = outcome.reason if it is best else "final check refused the best iterate; returned another accepted one"
     res = _result(ctx, method, outcome.status, reason=reason)
     res.xy_m, res.schedule, res.throughput_bits_per_hz = it.xy_m, it.schedule, it.throughput_bits_per_hz
     res.per_slot_max_crb_m2 = chk.worst.per_slot_crb_m2

@@ -311,11 +311,12 @@ def test_value_text_and_status_round_trip():
 
 
 def test_iteration_status_carries_the_contract_keys():
-    rec = IterationRecord(3, "scp", 12.5, 4.25, 1.5, 0.5, 40, 12, "optimal", True, "")
+    rec = IterationRecord(3, "scp", 12.5, 4.25, 1.5, 0.5, 40, 12, "optimal", True, "", 13.25)
     st = dg.iteration_status(rec, 10.0, "/planner")
     v = dg.diagnostic_values(st)
     assert st.name == "planner: scp" and st.level == dg.OK
     assert (v["iteration"], v["objective"], v["max_crb_m2"], v["state"]) == ("3", "12.5", "4.25", "planning")
+    assert v["best_objective"] == "13.25"
     assert v["crb_rows"] == "40" and v["accepted"] == "true" and v["crb_max_m2"] == "10.0"
     v = dg.diagnostic_values(dg.iteration_status(IterationRecord(0, "feasibility", float("nan"), 9.0, 0, 0, 0, 0, "", False), 10.0))
     assert v["objective"] == "nan" and v["accepted"] == "false"
