@@ -18,14 +18,15 @@ Methods (CONTRACT section 2):
   (iv) after each step, extrapolated steps
   ``z_r + beta*(z* - z_r)`` (trajectory projected onto speed and Omega, shares
   clipped to the simplex) are tried and kept only if they pass the exact check
-  and raise the exact objective; (v) every iterate's shares are the exact LP
-  optimum for its trajectory (``schedule.py``), which can only raise the
-  objective; the next surrogate is still built around (P2)'s shares (measured:
-  building it around the LP shares, which are mostly 0 or 1, converges to a
-  lower value).
+  and raise the exact objective; (v) every accepted trajectory is also valued at
+  the exact LP optimum of its shares (``schedule.py``), and the plan returns the
+  accepted trajectory with the highest such value; the next surrogate is still
+  built around (P2)'s shares (measured: building it around the LP shares, which
+  are mostly 0 or 1, converges to a lower value).
 
-The iterations always judge a point by the exact objective at the shares they
-return, so the sequence a method reports never decreases.
+The iterations judge a point by the exact objective at the SCP's own shares (the
+surrogates are tight there), so that sequence never decreases; the returned value
+(``IterationRecord.best_min_throughput_bits_per_hz``) never decreases by construction.
 * ``taylor-adaptive``, ``taylor-fixed``: the Section V benchmarks (``baselines.py``).
 """
 from __future__ import annotations
@@ -51,7 +52,7 @@ class MethodConfig:
     name: str
     certified_reference: bool  # F from the whole-region search (else the seed's randomized procedure)
     lazy_rows: bool
-    optimal_schedule: bool  # every iterate returns the exact LP shares for its trajectory
+    optimal_schedule: bool  # value every accepted trajectory at its exact LP shares; return the best
     extrapolation: tuple[float, ...] = ()  # longer steps tried after an accepted step
     backtrack: tuple[float, ...] = ()  # shorter steps tried before re-solving a candidate that violates the CRB
 
@@ -118,11 +119,7 @@ def _warm_start(ctx: PlanContext, xy_m: Optional[np.ndarray]) -> Optional[np.nda
 
 
 def _proposed(ctx: PlanContext, cfg: MethodConfig, selector: RowSelector, xy0: np.ndarray) -> Outcome:
-    """Steps e to h of Algorithm 1 (``default`` also takes the exact LP schedule at every iterate)."""
-    return _iterations(ctx, cfg, selector, xy0)
-
-
-def _iterations(ctx: PlanContext, cfg: MethodConfig, selector: RowSelector, xy0: np.ndarray) -> Outcome:
+    """Steps e to h of Algorithm 1 with the method's options (``MethodConfig``)."""
     k = ctx.scenario.num_users
     a0 = np.full((ctx.model.num_slots, k), 1.0 / k)
     cur = ctx.accept(ctx.iterate(xy0, a0, optimal_schedule=cfg.optimal_schedule))
@@ -177,7 +174,7 @@ def _iterations(ctx: PlanContext, cfg: MethodConfig, selector: RowSelector, xy0:
             cand = None
         if cand is not None and cfg.extrapolation:
             cand = _extrapolate(ctx, cfg, selector, cur, cand)
-        if cand is not None and cfg.optimal_schedule:  # exact LP shares returned; the SCP keeps P2's
+        if cand is not None and cfg.optimal_schedule:  # LP shares for the user; the SCP keeps P2's
             cand = ctx.iterate(cand.xy_m, cand.local_schedule, True, cand.check)
         if cand is None or cand.local_objective < cur.local_objective:
             ctx.record(r, "scp", cand or cur, (cand or cur).check.worst.max_crb_m2, solve_s, rows.size,
