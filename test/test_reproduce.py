@@ -107,9 +107,9 @@ def test_progress_bar_writes_one_line_per_update_off_a_terminal():
 
 
 def test_monotone_tolerance():
-    ok, worst, _ = rp._monotone([(1, 100.0), (2, 99.95), (3, 101.0)], increasing=True)
+    ok, worst, _ = rp.monotone([(1, 100.0), (2, 99.95), (3, 101.0)], increasing=True)
     assert ok and worst < 0
-    ok, _, where = rp._monotone([(1, 100.0), (2, 90.0)], increasing=True)
+    ok, _, where = rp.monotone([(1, 100.0), (2, 90.0)], increasing=True)
     assert not ok and "1 -> 2" in where
-    ok, _, _ = rp._monotone([(1, 100.0), (2, math.nan)], increasing=False)
+    ok, _, _ = rp.monotone([(1, 100.0), (2, math.nan)], increasing=False)
     assert not ok

@@ -1,0 +1,93 @@
+"""Running jobs on worker processes with a text progress bar (and follow-up jobs as results arrive)."""
+from __future__ import annotations
+
+import os
+import sys
+import time
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from typing import Callable, Optional
+
+from .jobs import run_job
+
+
+
+class ProgressBar:
+    """A one-line text progress bar on stderr (a line per update when stderr is not a terminal).
+
+    The bar counts jobs; the time left is estimated from the jobs' expected costs
+    (``total_cost``), since the long runs go first.
+    """
+
+    def __init__(self, total: int, enabled: bool = True, stream=None, width: int = 28, total_cost: Optional[float] = None):
+        self.total, self.done, self.enabled, self.width = total, 0, enabled, width
+        self.total_cost = float(total_cost) if total_cost else float(total)
+        self.done_cost = 0.0
+        self.stream = stream or sys.stderr
+        self.tty = bool(getattr(self.stream, "isatty", lambda: False)())
+        self.t0 = time.perf_counter()
+
+    def update(self, label: str, cost: float = 1.0) -> None:
+        self.done += 1
+        self.done_cost += cost
+        if not self.enabled:
+            return
+        frac = self.done / max(self.total, 1)
+        fill = int(round(self.width * frac))
+        el = time.perf_counter() - self.t0
+        cfrac = min(self.done_cost / max(self.total_cost, 1e-9), 1.0)
+        eta = el / cfrac - el if cfrac > 0 else 0.0
+        line = (f"[{'#' * fill}{'.' * (self.width - fill)}] {self.done}/{self.total} {100 * frac:3.0f}% "
+                f"{hms(el)} elapsed, ~{hms(eta)} left | {label}")
+        if self.tty:
+            self.stream.write("\r" + line[:160].ljust(160) + ("\n" if self.done >= self.total else ""))
+        else:
+            self.stream.write(line + "\n")
+        self.stream.flush()
+
+
+def hms(s: float) -> str:
+    s = int(round(s))
+    return f"{s // 3600:d}:{s // 60 % 60:02d}:{s % 60:02d}" if s >= 3600 else f"{s // 60:d}:{s % 60:02d}"
+
+
+def _job_label(job: dict, out: dict) -> str:
+    tail = f"{out.get('wall_time_s', 0.0):.1f} s"
+    if job["kind"] == "plan":
+        return f"{job['name']} {job['method']}: {out['status']} ({tail})"
+    return f"{job['kind']} {job.get('name', '')} seed {job.get('seed', '')} ({tail})"
+
+
+def run_jobs(jobs: list[dict], workers: int, follow_up: Optional[Callable[[dict, dict], list[dict]]] = None,
+             expected_follow_ups: int = 0, progress: bool = True) -> list[tuple[dict, dict]]:
+    """Run independent jobs (longest first) on ``workers`` processes; ``follow_up`` may add jobs as results arrive."""
+    follow_cost = 30.0 * expected_follow_ups
+    bar = ProgressBar(len(jobs) + expected_follow_ups, enabled=progress,
+                      total_cost=sum(j.get("cost", 1.0) for j in jobs) + follow_cost)
+    pending = sorted(jobs, key=lambda j: -j.get("cost", 1.0))
+    done: list[tuple[dict, dict]] = []
+    if workers <= 1:
+        while pending:
+            job = pending.pop(0)
+            out = run_job(job)
+            done.append((job, out))
+            bar.update(_job_label(job, out), job.get("cost", 1.0))
+            if follow_up:
+                pending.extend(follow_up(job, out))
+        return done
+    for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ.setdefault(var, "1")  # one BLAS thread per worker: the workers already use every core
+    import multiprocessing as mp
+
+    # run_job pickles by its module name (uav_isac_ros.reproduce.jobs), even under -m
+    with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn")) as ex:
+        futures = {ex.submit(run_job, j): j for j in pending}
+        while futures:
+            finished, _ = wait(futures, return_when=FIRST_COMPLETED)
+            for fut in finished:
+                job = futures.pop(fut)
+                out = fut.result()
+                done.append((job, out))
+                bar.update(_job_label(job, out), job.get("cost", 1.0))
+                for nj in (follow_up(job, out) if follow_up else []):
+                    futures[ex.submit(run_job, nj)] = nj
+    return done
