@@ -37,6 +37,18 @@ def test_exit_code_and_wall_time(quick_run):
     assert wall < 300.0  # a rot guard, not a benchmark (about a minute on two cores)
 
 
+def test_render_only_rewrites_the_report_and_figures_from_results_json(quick_run, tmp_path):
+    out, _, _, md, _ = quick_run
+    copy = tmp_path / "copy"
+    copy.mkdir()
+    (copy / "results.json").write_text((out / "results.json").read_text())
+    assert rp.main(["--output", str(copy), "--render-only"]) == 0
+    assert (copy / "results.md").read_text() == md  # the same report from the same numbers
+    for name in rp.FIGURES:
+        assert (copy / "figures" / f"{name}.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", name
+    assert rp.main(["--output", str(tmp_path / "empty"), "--render-only"]) == 2  # no results.json: a clear error
+
+
 def test_every_figure_is_a_png(quick_run):
     out = quick_run[0]
     for name in rp.FIGURES:

@@ -1,6 +1,7 @@
 """Reproduce Section V of the seed: every figure, the numbers behind it, and checked claims.
 
     python -m uav_isac_ros.reproduce --output docs [--quick] [--workers 2] [--scenario config/paper.yaml]
+    python -m uav_isac_ros.reproduce --output docs --render-only   # figures and results.md again from results.json
 
 writes ``OUTPUT/figures/*.png`` (one figure per experiment, named as the seed's
 figure labels), ``OUTPUT/results.json`` (inputs and per-run numbers of every
@@ -32,9 +33,9 @@ assembly of their numbers), ``claims``, ``figures``, ``report`` (results.md) and
 ``run`` (``reproduce()`` and the command).
 """
 from .claims import CLAIM_IDS, evaluate_claims, monotone
-from .run import main, reproduce
+from .run import main, render, reproduce
 from .runner import ProgressBar, run_jobs
 from .settings import FIGURES, METHOD_ORDER, Settings
 
 __all__ = ["CLAIM_IDS", "FIGURES", "METHOD_ORDER", "ProgressBar", "Settings", "evaluate_claims", "main", "monotone",
-           "reproduce", "run_jobs"]
+           "render", "reproduce", "run_jobs"]

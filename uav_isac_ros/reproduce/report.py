@@ -110,8 +110,10 @@ def _figure_text(name: str, exp: dict, data: dict) -> tuple[str, str]:
                 "black crosses: certified).")
     if name == "convergence":
         return ("3. convergence: objective per iteration",
-                claims["benchmarks_stop_early"]["measured"] + " " + claims["adj_vs_fix"]["measured"] + " The proposed scheme's "
-                "objective is non-decreasing (" + claims["monotone_objective"]["measured"] + ")")
+                "Each curve is the min throughput the scheme returns if it stops after that iteration; for `default` that is "
+                "at the exact LP shares of its best trajectory so far, so its curve starts above the others from the same "
+                "initial loop. " + claims["benchmarks_stop_early"]["measured"] + " " + claims["adj_vs_fix"]["measured"]
+                + " The proposed scheme's objective is non-decreasing (" + claims["monotone_objective"]["measured"] + ")")
     if name == "optimized_crb":
         return ("4. optimized_crb: whole-region CRB per start slot of the final trajectories",
                 "Solid: the final (published) trajectory of each scheme, all below xi_l by construction. Dotted (only where a "

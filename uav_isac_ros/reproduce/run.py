@@ -1,4 +1,5 @@
-"""Entry points: ``reproduce()`` (the whole pipeline) and the ``python -m uav_isac_ros.reproduce`` command."""
+"""Entry points: ``reproduce()`` (the whole pipeline), ``render()`` (figures and results.md again from
+results.json) and the ``python -m uav_isac_ros.reproduce`` command."""
 from __future__ import annotations
 
 import argparse
@@ -22,6 +23,7 @@ from .figures import make_figures
 from .report import write_markdown
 from .runner import hms, run_jobs
 from .settings import DEFAULT_SCENARIO, FIGURES, REPO_ROOT, Settings, base_scenario
+from ..scenario import Scenario
 
 
 def _git_commit() -> str:
@@ -77,6 +79,20 @@ def reproduce(output_dir: str | Path, quick: bool = False, workers: int = 2, sce
     return data
 
 
+def render(output_dir: str | Path) -> dict:
+    """Rewrite the figures and results.md of ``output_dir`` from its results.json, planning nothing
+    (after a change to a figure or to the report's wording; the numbers stay those of the run)."""
+    out = Path(output_dir)
+    path = out / "results.json"
+    if not path.is_file():
+        raise FileNotFoundError(f"{path} does not exist: run the reproduction first (without --render-only)")
+    data = json.loads(path.read_text())
+    base = Scenario.from_dict(data["meta"]["scenario"])
+    make_figures(data, base, out / "figures")
+    write_markdown(data, base, out / "results.md")
+    return data
+
+
 def main(argv: Optional[Sequence[str]] = None) -> int:
     p = argparse.ArgumentParser(prog="python -m uav_isac_ros.reproduce", description="Reproduce the seed's Section V: figures, "
                                 "results.json and results.md with the checked claims.")
@@ -85,7 +101,17 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     p.add_argument("--workers", type=int, default=2, help="worker processes (default 2)")
     p.add_argument("--scenario", default=str(DEFAULT_SCENARIO), help="reference scenario (default config/paper.yaml)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    p.add_argument("--render-only", action="store_true",
+                   help="rewrite the figures and results.md from OUTPUT/results.json without running anything")
     args = p.parse_args(argv)
+    if args.render_only:
+        try:
+            render(args.output)
+        except FileNotFoundError as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return 2
+        print(f"rewrote {args.output}/results.md and {len(FIGURES)} figures from {args.output}/results.json", file=sys.stderr)
+        return 0
     cmd = "python -m uav_isac_ros.reproduce " + " ".join(argv if argv is not None else sys.argv[1:])
     data = reproduce(args.output, quick=args.quick, workers=args.workers, scenario_path=args.scenario,
                      progress=not args.no_progress, command=cmd.strip())
