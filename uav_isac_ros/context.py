@@ -135,14 +135,17 @@ class PlanContext:
         return it
 
     def iterate(self, xy_m: np.ndarray, schedule: np.ndarray, optimal_schedule: bool, check: CheckReport | None = None) -> Iterate:
-        """Evaluate a trajectory exactly; with ``optimal_schedule`` the shares are the LP optimum."""
+        """Evaluate a trajectory exactly; with ``optimal_schedule`` the returned shares are the LP optimum."""
         check = check if check is not None else self.check(xy_m)
-        u_local = self.model.throughput_bits_per_hz(xy_m, schedule, self.users_m)
-        if not optimal_schedule:
-            return Iterate(np.asarray(xy_m, float), schedule, schedule, u_local, float(u_local.min()), check)
-        returned = best_schedule(self.slot_rates(xy_m))[0]
-        u = self.model.throughput_bits_per_hz(xy_m, returned, self.users_m)
-        return Iterate(np.asarray(xy_m, float), returned, schedule, u, float(u_local.min()), check)
+        u = self.model.throughput_bits_per_hz(xy_m, schedule, self.users_m)
+        it = Iterate(np.asarray(xy_m, float), schedule, schedule, u, float(u.min()), check)
+        return self.with_lp_shares(it) if optimal_schedule else it
+
+    def with_lp_shares(self, it: Iterate) -> Iterate:
+        """The same iterate returning the exact LP shares for its trajectory (its SCP shares and check kept)."""
+        returned = best_schedule(self.slot_rates(it.xy_m))[0]
+        u = self.model.throughput_bits_per_hz(it.xy_m, returned, self.users_m)
+        return Iterate(it.xy_m, returned, it.local_schedule, u, it.local_objective, it.check)
 
     # -- reference targets F ------------------------------------------------------------------------
     def add_reference(self, points_m: np.ndarray, tolerance_m: float | None = None) -> np.ndarray:

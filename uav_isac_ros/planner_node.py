@@ -28,11 +28,9 @@ from std_srvs.srv import Trigger as RosTrigger
 from msg_adapters import diagnostics as diag
 from msg_adapters.conversions import (boundary_to_ros, path_to_ros, points_to_ros, polygon_from_ros, schedule_to_ros,
                                       time_to_ros, users_from_ros)
-from msg_adapters.parameters import (PLANNER_KEYS, check_parameter, flag_descriptor, load_params_file, parameter_defaults,
-                                     positive_descriptor, scalar_descriptor, scenario_values)
+from msg_adapters.parameters import PLANNER_KEYS, check_parameter, flag_descriptor, positive_descriptor, scenario_values
 
-from .node_main import latched_qos, run_node
-from .paths import default_params_path
+from .node_main import DROPPED, convert_input, declare_scenario_parameters, latched_qos, run_node
 from .regions import Polygon
 from .result import PlanResult
 from .scenario import Scenario, ScenarioError
@@ -108,11 +106,8 @@ class PlannerNode(Node):
 
     # -- parameters ---------------------------------------------------------------------------------
     def _declare_parameters(self) -> None:
-        self._defaults_path = default_params_path()
-        defaults = parameter_defaults(load_params_file(self._defaults_path, self.get_name()), PLANNER_KEYS)
         self.add_on_set_parameters_callback(self._on_set_parameters)
-        for key in PLANNER_KEYS:
-            self.declare_parameter(key, defaults[key], scalar_descriptor(key))
+        self._defaults_path = declare_scenario_parameters(self, PLANNER_KEYS)
         self.declare_parameter("auto_replan", False, flag_descriptor(
             "auto_replan", "replan when users or sensing regions change (after auto_replan_delay_s)"))
         self.declare_parameter("auto_replan_delay_s", 1.0, positive_descriptor(
@@ -149,13 +144,8 @@ class PlannerNode(Node):
 
     # -- inputs -------------------------------------------------------------------------------------
     def _on_users(self, msg: RosPoseArray) -> None:
-        try:
-            users = users_from_ros(msg, self._param("frame_id"))
-        except ValueError as exc:
-            self.get_logger().warning(f"dropped a users message: {exc}; keeping the previous users")
-            return
-        except Exception as exc:  # never raise out of a callback
-            self.get_logger().error(f"users callback failed: {exc!r}")
+        users = convert_input(self, "users", "users", lambda: users_from_ros(msg, self._param("frame_id")))
+        if users is DROPPED:
             return
         with self._state_lock:
             changed = self._users is None or not np.array_equal(self._users, users)
@@ -165,14 +155,10 @@ class PlannerNode(Node):
             self._input_changed()
 
     def _on_region(self, msg: RosPolygonInstanceStamped) -> None:
-        try:
-            region_id, polygon = polygon_from_ros(msg, self._param("frame_id"))
-        except ValueError as exc:
-            self.get_logger().warning(f"dropped a sensing_regions message: {exc}; keeping the previous regions")
+        parsed = convert_input(self, "sensing_regions", "regions", lambda: polygon_from_ros(msg, self._param("frame_id")))
+        if parsed is DROPPED:
             return
-        except Exception as exc:
-            self.get_logger().error(f"sensing_regions callback failed: {exc!r}")
-            return
+        region_id, polygon = parsed
         with self._state_lock:
             before = self._regions.get(region_id)
             if polygon is None:

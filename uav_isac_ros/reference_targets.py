@@ -72,7 +72,13 @@ class RegionAudit:
         """
         phi = crb_m2(model, xy_m, self.samples_m)  # (N, S)
         n = phi.shape[0]
-        top = self._separated_maxima(phi)  # (N, k) sample indices, distinct local candidates per slot
+        # (N, k) sample indices, distinct local candidates per slot; a slot whose grid maximum is below
+        # ``refine_above_m2`` refines none of its grid candidates, so its best one is the grid maximum
+        j = np.argmax(phi, axis=1)
+        top = np.repeat(j[:, None], min(self.top_k, phi.shape[1]), axis=1)
+        rows = np.flatnonzero(phi[np.arange(n), j] >= refine_above_m2)
+        if rows.size:
+            top[rows] = self._separated_maxima(phi[rows])
         line_pts, line_val = self._ridge_candidates(model, xy_m)  # (N, 2), (N,)
         k = top.shape[1] + 1
         slots = np.repeat(np.arange(n), k)

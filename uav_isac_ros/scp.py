@@ -175,7 +175,7 @@ def _proposed(ctx: PlanContext, cfg: MethodConfig, selector: RowSelector, xy0: n
         if cand is not None and cfg.extrapolation:
             cand = _extrapolate(ctx, cfg, selector, cur, cand)
         if cand is not None and cfg.optimal_schedule:  # LP shares for the user; the SCP keeps P2's
-            cand = ctx.iterate(cand.xy_m, cand.local_schedule, True, cand.check)
+            cand = ctx.with_lp_shares(cand)
         if cand is None or cand.local_objective < cur.local_objective:
             ctx.record(r, "scp", cand or cur, (cand or cur).check.worst.max_crb_m2, solve_s, rows.size,
                        res.status if res is not None else "", False, note or "no improvement of the exact objective")

@@ -27,14 +27,12 @@ from std_srvs.srv import Trigger as RosTrigger
 from msg_adapters import diagnostics as diag
 from msg_adapters.conversions import (Trajectory, estimate_to_ros, path_from_ros, point_from_ros, polygon_from_ros,
                                       regions_from_polygons, stamp_to_text, time_to_ros)
-from msg_adapters.parameters import (MODEL_KEYS, check_parameter, flag_descriptor, load_params_file, parameter_defaults,
-                                     scalar_descriptor, scenario_values)
+from msg_adapters.parameters import MODEL_KEYS, check_parameter, flag_descriptor, scenario_values
 
 from .crb import crb_for_windows, crb_matrix_m2, window_indices
 from .localization import simulate_ranges, window_positions, wls_estimate
 from .model import Model
-from .node_main import latched_qos, run_node
-from .paths import default_params_path
+from .node_main import DROPPED, convert_input, declare_scenario_parameters, latched_qos, run_node
 from .reference_targets import RegionAudit
 from .regions import Polygon, Region
 from .scenario import Scenario, ScenarioError
@@ -110,11 +108,8 @@ class SensingNode(Node):
 
     # -- parameters ---------------------------------------------------------------------------------
     def _declare_parameters(self) -> None:
-        self._defaults_path = default_params_path()
-        defaults = parameter_defaults(load_params_file(self._defaults_path, self.get_name()), MODEL_KEYS)
         self.add_on_set_parameters_callback(self._on_set_parameters)
-        for key in MODEL_KEYS:
-            self.declare_parameter(key, defaults[key], scalar_descriptor(key))
+        self._defaults_path = declare_scenario_parameters(self, MODEL_KEYS)
         self.declare_parameter("simulate_measurements", False, flag_descriptor(
             "simulate_measurements", "publish the WLS estimate from simulated noisy ranges instead of the true point"))
 
@@ -165,15 +160,14 @@ class SensingNode(Node):
 
     # -- inputs -------------------------------------------------------------------------------------
     def _on_trajectory(self, msg: RosPath) -> None:
-        try:
+        def convert():
             traj = path_from_ros(msg, self._param("frame_id"))
-            model = self._build_model(traj)
-        except ValueError as exc:  # ScenarioError is a ValueError
-            self.get_logger().warning(f"dropped a trajectory message: {exc}; keeping the previous trajectory")
+            return traj, self._build_model(traj)
+
+        parsed = convert_input(self, "trajectory", "trajectory", convert)
+        if parsed is DROPPED:
             return
-        except Exception as exc:  # never raise out of a callback
-            self.get_logger().error(f"trajectory callback failed: {exc!r}")
-            return
+        traj, model = parsed
         differs = [k for k, v in (("num_slots", traj.num_slots), ("period_s", traj.period_s), ("altitude_m", traj.altitude_m))
                    if not math.isclose(float(self._param(k)), float(v), rel_tol=1e-6)]
         if differs:
@@ -184,14 +178,10 @@ class SensingNode(Node):
                                f"period start {traj.start_ns / 1e9:.3f} s")
 
     def _on_region(self, msg: RosPolygonInstanceStamped) -> None:
-        try:
-            region_id, polygon = polygon_from_ros(msg, self._param("frame_id"))
-        except ValueError as exc:
-            self.get_logger().warning(f"dropped a sensing_regions message: {exc}; keeping the previous regions")
+        parsed = convert_input(self, "sensing_regions", "regions", lambda: polygon_from_ros(msg, self._param("frame_id")))
+        if parsed is DROPPED:
             return
-        except Exception as exc:
-            self.get_logger().error(f"sensing_regions callback failed: {exc!r}")
-            return
+        region_id, polygon = parsed
         with self._lock:
             if polygon is None:
                 self._regions.pop(region_id, None)
