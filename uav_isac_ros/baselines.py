@@ -54,7 +54,7 @@ def taylor_step(ctx: PlanContext, cur: Iterate) -> tuple[np.ndarray | None, np.n
     if status not in ("optimal", "optimal_inaccurate") or x.value is None:
         return None, None, status, solve_s
     sched = to_simplex(a.value)
-    return np.column_stack((x.value, y.value)) * u, sched, status, solve_s
+    return sub.trajectory_m(x.value, y.value), sched, status, solve_s
 
 
 def taylor(ctx: PlanContext, method: str, xy0: np.ndarray) -> Outcome:

@@ -89,11 +89,17 @@ class PlanTimeout(Exception):
     """The time limit was reached."""
 
 
+class PlanStopped(PlanTimeout):
+    """The caller's ``should_stop`` returned True (a cancelled plan)."""
+
+
 @dataclass
 class PlanContext:
     scenario: Scenario
     progress: Optional[ProgressCallback] = None
     settings: SubproblemSettings = field(default_factory=SubproblemSettings)
+    fixed_start_m: Optional[np.ndarray] = None  # q_0 of every trajectory (a continuous plan switch), metres
+    should_stop: Optional[Callable[[], bool]] = None  # polled with the clock: True cancels the plan
 
     def __post_init__(self) -> None:
         self.t0 = time.perf_counter()
@@ -101,7 +107,12 @@ class PlanContext:
         self.users_m = self.scenario.users_m
         self.omega = Omega.of(self.scenario.region, self.model.detection_radius_m)
         self.audit = RegionAudit(self.scenario.region)
-        self.sub = Subproblem(self.model, self.users_m, self.omega, self.settings)
+        if self.fixed_start_m is not None:
+            self.fixed_start_m = np.asarray(self.fixed_start_m, float).reshape(2)
+        self.sub = Subproblem(self.model, self.users_m, self.omega, self.settings, fixed_start_m=self.fixed_start_m)
+        self.stopped = False  # set once ``should_stop`` returned True
+        self.start_label = "cold"  # the start the running iterations came from ("warm" or "cold")
+        self.best_start = ""  # the start of ``best``
         self.rng = np.random.default_rng(self.scenario.random_seed)
         self.records: list[IterationRecord] = []
         self.reference_m = np.empty((0, 2))
@@ -114,15 +125,19 @@ class PlanContext:
         return time.perf_counter() - self.t0
 
     def remaining_s(self) -> float:
+        """Seconds left of the time limit; 0 once the caller's ``should_stop`` said stop."""
+        if self.stopped or (self.should_stop is not None and self.should_stop()):
+            self.stopped = True
+            return 0.0
         return self.scenario.time_limit_s - self.elapsed_s
 
     def check_time(self) -> None:
         if self.remaining_s() <= 0.0:
-            raise PlanTimeout()
+            raise PlanStopped() if self.stopped else PlanTimeout()
 
     # -- exact evaluation ---------------------------------------------------------------------------
     def check(self, xy_m: np.ndarray) -> CheckReport:
-        return exact_check(self.model, self.audit, xy_m)
+        return exact_check(self.model, self.audit, xy_m, fixed_start_m=self.fixed_start_m)
 
     def slot_rates(self, xy_m: np.ndarray) -> np.ndarray:
         """delta*R_{n,k}, (N, K)."""
@@ -131,7 +146,7 @@ class PlanContext:
     def accept(self, it: Iterate) -> Iterate:
         self.accepted.append(it)
         if self.best is None or it.min_throughput > self.best.min_throughput:
-            self.best = it
+            self.best, self.best_start = it, self.start_label
         return it
 
     def iterate(self, xy_m: np.ndarray, schedule: np.ndarray, optimal_schedule: bool, check: CheckReport | None = None) -> Iterate:

@@ -8,7 +8,10 @@ visits N/gcd points gcd times). Consecutive echoes from far-apart positions give
 the L-slot windows more angular diversity than a circle can, so a star polygon
 can meet a CRB limit that no circle meets. Each radius is a fraction of the
 largest that Omega and the speed limit allow (chord ``2*r*sin(pi*k/N) <= delta*V``).
-The pick: the best max-min throughput (exact LP schedule) among candidates whose
+With a fixed start (a continuous plan switch), every loop is placed so that its
+first pose is that point, centred toward the Chebyshev centre; loops that leave
+Omega are skipped (the smallest ones shrink onto the fixed start, which is in
+Omega). The pick: the best max-min throughput (exact LP schedule) among candidates whose
 grid CRB meets the limit, else the smallest grid CRB, so that the feasibility
 phase starts as close to feasible as such a loop can. This step always completes
 (at most 10 * N/2 grid audits, no solver), whatever the time limit: a plan whose
@@ -26,10 +29,20 @@ from .schedule import best_schedule
 RADIUS_FRACTIONS = (1.0, 0.9, 0.8, 0.7, 0.6, 0.5, 0.4, 0.3, 0.2, 0.1)
 
 
-def regular_loop(center_m: np.ndarray, radius_m: float, num_slots: int, step: int = 1) -> np.ndarray:
-    """q_n = c + r*(cos, sin)(2*pi*step*n/N): the circle for step 1, a star polygon for step > 1."""
-    ang = 2.0 * np.pi * step * np.arange(num_slots) / num_slots
+def regular_loop(center_m: np.ndarray, radius_m: float, num_slots: int, step: int = 1, phase_rad: float = 0.0) -> np.ndarray:
+    """q_n = c + r*(cos, sin)(phase + 2*pi*step*n/N): the circle for step 1, a star polygon for step > 1."""
+    ang = phase_rad + 2.0 * np.pi * step * np.arange(num_slots) / num_slots
     return np.asarray(center_m) + radius_m * np.column_stack((np.cos(ang), np.sin(ang)))
+
+
+def loop_through(start_m: np.ndarray, toward_m: np.ndarray, radius_m: float, num_slots: int, step: int = 1) -> np.ndarray:
+    """The regular loop whose first pose is ``start_m``, centred on the ray from it toward ``toward_m``."""
+    d = np.asarray(toward_m, float) - np.asarray(start_m, float)
+    phase = math.atan2(-d[1], -d[0]) if np.linalg.norm(d) > 0 else 0.0
+    center = np.asarray(start_m, float) - radius_m * np.array([math.cos(phase), math.sin(phase)])
+    xy = regular_loop(center, radius_m, num_slots, step, phase)
+    xy[0] = start_m
+    return xy
 
 
 def circle(center_m: np.ndarray, radius_m: float, num_slots: int) -> np.ndarray:
@@ -39,11 +52,18 @@ def circle(center_m: np.ndarray, radius_m: float, num_slots: int) -> np.ndarray:
 def _best(ctx: PlanContext, steps) -> tuple[np.ndarray, tuple[bool, float]]:
     model = ctx.model
     c0, r_omega = ctx.omega.chebyshev()
-    best, best_key = circle(c0, 0.0, model.num_slots), (False, -np.inf)  # the centre: in Omega, within the speed limit
+    pin = ctx.fixed_start_m
+    # the centre (or the fixed start): in Omega, within the speed limit
+    best, best_key = circle(c0 if pin is None else pin, 0.0, model.num_slots), (False, -np.inf)
     for k in steps:
         r_max = max(0.0, min(r_omega, model.max_step_m / (2.0 * math.sin(math.pi * k / model.num_slots)))) * (1.0 - 1e-3)
         for frac in RADIUS_FRACTIONS:
-            xy = regular_loop(c0, frac * r_max, model.num_slots, k)
+            if pin is None:
+                xy = regular_loop(c0, frac * r_max, model.num_slots, k)
+            else:
+                xy = loop_through(pin, c0, frac * r_max, model.num_slots, k)
+                if not np.all(ctx.omega.contains(xy[1:])):
+                    continue
             # rank on the grid CRB (no refinement); the feasibility phase checks the chosen loop exactly
             grid_max = ctx.audit.worst(model, xy, refine_above_m2=np.inf).max_crb_m2
             feasible = grid_max <= 0.99 * model.crb_max_m2

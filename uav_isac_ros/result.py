@@ -10,7 +10,8 @@ from .context import IterationRecord
 from .deployment import Omega
 from .scenario import Scenario
 
-EXIT_CODES = {"converged": 0, "iteration_limit": 0, "time_limit": 0, "infeasible": 3, "failed": 4}  # status -> CLI exit
+EXIT_CODES = {"converged": 0, "iteration_limit": 0, "time_limit": 0, "infeasible": 3, "failed": 4,
+              "cancelled": 4}  # status -> CLI exit
 
 
 @dataclass
@@ -32,6 +33,7 @@ class PlanResult:
     iterations: list[IterationRecord] = field(default_factory=list)
     elapsed_s: float = 0.0
     rejected_max_crb_m2: Optional[float] = None  # largest whole-region CRB of a candidate the exact check refused
+    start: str = ""  # where the returned trajectory's iterations started: "warm" (the caller's) or "cold"
 
     @property
     def feasible(self) -> bool:
@@ -85,5 +87,6 @@ class PlanResult:
             "reference_targets_m": self.reference_targets_m.tolist(),
             "iterations": [r.to_dict() for r in self.iterations if r.phase != "feasibility"],
             "feasibility_iterations": [r.to_dict() for r in self.iterations if r.phase == "feasibility"],
+            "start": self.start,
             "elapsed_s": self.elapsed_s,
         }

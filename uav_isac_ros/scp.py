@@ -32,11 +32,11 @@ surrogates are tight there), so that sequence never decreases; the returned valu
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Optional
+from typing import Callable, Optional
 
 import numpy as np
 
-from .context import Iterate, Outcome, PlanContext, PlanTimeout, ProgressCallback
+from .context import Iterate, Outcome, PlanContext, PlanStopped, PlanTimeout, ProgressCallback
 from .feasibility import Infeasible, SolverFailure, feasibility_phase
 from .initialization import initial_trajectory
 from .reference_targets import paper_reference_targets
@@ -66,12 +66,25 @@ MAX_ROW_ROUNDS = 8  # re-solves of one iteration with the windows the exact chec
 
 
 def plan(scenario: Scenario, method: Optional[str] = None, progress: Optional[ProgressCallback] = None,
-         initial_xy_m: Optional[np.ndarray] = None) -> PlanResult:
-    """Plan a trajectory and schedule for the scenario (the core entry point)."""
+         initial_xy_m: Optional[np.ndarray] = None, fixed_start_m: Optional[np.ndarray] = None,
+         should_stop: Optional[Callable[[], bool]] = None) -> PlanResult:
+    """Plan a trajectory and schedule for the scenario (the core entry point).
+
+    ``initial_xy_m``: a warm start (N, 2); when it passes the exact check the method runs from it
+    *and* from the cold start, and the better plan wins (``PlanResult.start`` says which).
+    ``fixed_start_m``: the first pose of every trajectory (a continuous plan switch: the position
+    the UAV is commanded to at the switch); it must lie in Omega.
+    ``should_stop``: polled with the clock; once it returns True the plan ends with status
+    ``cancelled`` and no trajectory.
+    """
     method = method or scenario.method
     if method not in METHODS:
         raise ValueError(f"unknown method {method!r} (choose one of {', '.join(METHODS)})")
-    ctx = PlanContext(scenario, progress)
+    if fixed_start_m is not None:
+        fixed_start_m = np.asarray(fixed_start_m, float)
+        if fixed_start_m.shape != (2,) or not np.all(np.isfinite(fixed_start_m)):
+            raise ValueError(f"fixed_start_m must be two finite numbers [x, y] in metres, got {fixed_start_m!r}")
+    ctx = PlanContext(scenario, progress, fixed_start_m=fixed_start_m, should_stop=should_stop)
     _, r0 = ctx.omega.chebyshev()
     if r0 < 0.0:
         return _result(ctx, method, "infeasible", reason=(
@@ -81,29 +94,51 @@ def plan(scenario: Scenario, method: Optional[str] = None, progress: Optional[Pr
         return _result(ctx, method, "infeasible", reason=(
             f"deployment region is a single point (detection radius {ctx.model.detection_radius_m:.4g} m just reaches "
             f"every point of the sensing regions): echoes from one position cannot localize, so the CRB limit cannot be met"))
+    if fixed_start_m is not None and not ctx.omega.contains(fixed_start_m)[0]:
+        return _result(ctx, method, "infeasible", reason=(
+            f"fixed start ({fixed_start_m[0]:.3f}, {fixed_start_m[1]:.3f}) m is outside the deployment region "
+            f"(by {ctx.omega.max_violation_m(fixed_start_m)[0]:.3g} m): no trajectory through it meets the detection constraint"))
     lazy = PROPOSED[method].lazy_rows if method in PROPOSED else False
     selector = RowSelector(ctx, lazy=lazy)
+    outcome = None
     try:
         certified = PROPOSED[method].certified_reference if method in PROPOSED else False
         if not certified:
             ctx.add_reference(paper_reference_targets(ctx.model, scenario.region, ctx.omega, ctx.rng,
                                                       should_stop=lambda: ctx.remaining_s() <= 0.0))
-        xy0 = _warm_start(ctx, initial_xy_m)
-        if xy0 is None:
-            xy0 = feasibility_phase(ctx, initial_trajectory(ctx), selector)
-        if method in PROPOSED:
-            outcome = _proposed(ctx, PROPOSED[method], selector, xy0)
-        else:
-            from .baselines import taylor
-
-            outcome = taylor(ctx, method, xy0)
+        warm = _warm_start(ctx, initial_xy_m)
+        if warm is not None:
+            ctx.start_label = "warm"
+            outcome = _run_method(ctx, method, selector, warm)
+            ctx.check_time()
+        ctx.start_label = "cold"
+        cold = feasibility_phase(ctx, initial_trajectory(ctx), selector)
+        cold_outcome = _run_method(ctx, method, selector, cold)
+        outcome = cold_outcome if outcome is None or ctx.best_start == "cold" else outcome
+    except PlanStopped:
+        return _result(ctx, method, "cancelled", reason="cancelled: the caller asked the plan to stop")
     except Infeasible as exc:
-        return _result(ctx, method, "infeasible", reason=str(exc))
+        if outcome is None:
+            return _result(ctx, method, "infeasible", reason=str(exc))
     except SolverFailure as exc:
-        return _result(ctx, method, "failed", reason=str(exc))
+        if outcome is None:
+            return _result(ctx, method, "failed", reason=str(exc))
     except PlanTimeout:
-        return _result(ctx, method, "failed", reason=f"time limit of {scenario.time_limit_s:g} s reached before a feasible trajectory was found")
+        if outcome is None:
+            return _result(ctx, method, "failed", reason=f"time limit of {scenario.time_limit_s:g} s reached before a feasible trajectory was found")
+        outcome = outcome.with_status("time_limit", outcome.reason)
+    if ctx.stopped:
+        return _result(ctx, method, "cancelled", reason="cancelled: the caller asked the plan to stop")
     return _final(ctx, method, outcome)
+
+
+def _run_method(ctx: PlanContext, method: str, selector: RowSelector, xy0: np.ndarray) -> Outcome:
+    """The method's iterations from a feasible start."""
+    if method in PROPOSED:
+        return _proposed(ctx, PROPOSED[method], selector, xy0)
+    from .baselines import taylor
+
+    return taylor(ctx, method, xy0)
 
 
 def _warm_start(ctx: PlanContext, xy_m: Optional[np.ndarray]) -> Optional[np.ndarray]:
@@ -111,6 +146,8 @@ def _warm_start(ctx: PlanContext, xy_m: Optional[np.ndarray]) -> Optional[np.nda
         return None
     xy = np.asarray(xy_m, float)
     if xy.shape != (ctx.model.num_slots, 2) or not np.all(np.isfinite(xy)):
+        ctx.record(0, "feasibility", None, float("nan"), 0.0, 0, "warm start", False,
+                   f"warm start refused: shape {xy.shape} or non-finite values (need ({ctx.model.num_slots}, 2))")
         return None
     chk = ctx.check(xy)
     ctx.record(0, "feasibility", None, chk.worst.max_crb_m2, 0.0, 0, "warm start", chk.ok,
@@ -250,6 +287,7 @@ def _final(ctx: PlanContext, method: str, outcome: Outcome) -> PlanResult:
                    "the final check refused the best iterate; returned another accepted one")
     reason = outcome.reason if it is best else "final check refused the best iterate; returned another accepted one"
     res = _result(ctx, method, outcome.status, reason=reason)
+    res.start = ctx.best_start
     res.xy_m, res.schedule, res.throughput_bits_per_hz = it.xy_m, it.schedule, it.throughput_bits_per_hz
     res.per_slot_max_crb_m2 = chk.worst.per_slot_crb_m2
     res.per_slot_worst_point_m = chk.worst.per_slot_point_m

@@ -50,9 +50,10 @@ class Subproblem:
     """Builds and solves (P2)/(P4) for one scenario."""
 
     def __init__(self, model: Model, users_m: np.ndarray, omega: Omega, settings: SubproblemSettings = SubproblemSettings(),
-                 unit_m: float | None = None):
+                 unit_m: float | None = None, fixed_start_m: np.ndarray | None = None):
         self.model = model
         self.sc = sg.Scaled.of(model, unit_m)
+        self.fixed_start_m = None if fixed_start_m is None else np.asarray(fixed_start_m, float).reshape(2)
         self.users = np.asarray(users_m, float) / self.sc.unit_m
         self.omega = omega
         self.settings = settings
@@ -61,11 +62,23 @@ class Subproblem:
 
     # -- pieces ---------------------------------------------------------------------------------
     def _trajectory_constraints(self, x: cp.Variable, y: cp.Variable) -> list[cp.Constraint]:
+        """Speed (cyclic) and Omega for every slot; with a fixed start, q_0 equals it (it is in Omega,
+        checked exactly by ``plan``, so slot 0 skips the shrunken Omega that could exclude it)."""
         n = self.model.num_slots
         nxt = (np.arange(n) + 1) % n
         step = self.model.max_step_m / self.sc.unit_m * (1.0 - self.settings.margin)
-        return [cp.norm(cp.vstack([x[nxt] - x, y[nxt] - y]), 2, axis=0) <= step,
-                self.omega.cvxpy_constraint(x, y, self.sc.unit_m, self.settings.margin)]
+        cons = [cp.norm(cp.vstack([x[nxt] - x, y[nxt] - y]), 2, axis=0) <= step]
+        if self.fixed_start_m is None:
+            return cons + [self.omega.cvxpy_constraint(x, y, self.sc.unit_m, self.settings.margin)]
+        p = self.fixed_start_m / self.sc.unit_m
+        return cons + [x[0] == p[0], y[0] == p[1], self.omega.cvxpy_constraint(x[1:], y[1:], self.sc.unit_m, self.settings.margin)]
+
+    def trajectory_m(self, x_value: np.ndarray, y_value: np.ndarray) -> np.ndarray:
+        """A solver's (x, y) in metres, (N, 2); a fixed start is set exactly (the solver meets it to its tolerance)."""
+        xy = np.column_stack((x_value, y_value)) * self.sc.unit_m
+        if self.fixed_start_m is not None:
+            xy[0] = self.fixed_start_m
+        return xy
 
     def rows(self, targets_m: np.ndarray, start_slot: np.ndarray, target_index: np.ndarray) -> sg.CrbRows:
         return sg.crb_rows(self.model.num_slots, self.model.localization_slots, np.asarray(targets_m, float) / self.sc.unit_m,
@@ -118,7 +131,7 @@ class Subproblem:
         build = time.perf_counter() - t0
         status, solve_s = self._solve(prob, time_limit_s)
         ok = status in ACCEPTED_STATUSES and x.value is not None
-        xy = np.column_stack((x.value, y.value)) * self.sc.unit_m if ok else None
+        xy = self.trajectory_m(x.value, y.value) if ok else None
         sched = None
         if ok:
             sched = to_simplex(a.value)
@@ -137,7 +150,7 @@ class Subproblem:
         if not ok:
             return SubproblemResult(status, None, None, np.nan, solve_s, build, 0)
         sched = to_simplex(c.a.value)
-        return SubproblemResult(status, np.column_stack((c.x.value, c.y.value)) * self.sc.unit_m, sched, float(c.tau.value),
+        return SubproblemResult(status, self.trajectory_m(c.x.value, c.y.value), sched, float(c.tau.value),
                                 solve_s, build, 0)
 
     def project(self, xy_m: np.ndarray) -> Optional[np.ndarray]:
@@ -149,7 +162,7 @@ class Subproblem:
         status, _ = self._solve(p.prob, None)
         if status not in ACCEPTED_STATUSES or p.x.value is None:
             return None
-        return np.column_stack((p.x.value, p.y.value)) * self.sc.unit_m
+        return self.trajectory_m(p.x.value, p.y.value)
 
     def solve_p4(self, xy_r_m: np.ndarray, rows: sg.CrbRows, time_limit_s: float | None = None) -> SubproblemResult:
         """(P4): minimize the largest normalised CRB row over speed and Omega."""
@@ -163,7 +176,7 @@ class Subproblem:
         build = time.perf_counter() - t0
         status, solve_s = self._solve(prob, time_limit_s)
         ok = status in ACCEPTED_STATUSES and x.value is not None
-        xy = np.column_stack((x.value, y.value)) * self.sc.unit_m if ok else None
+        xy = self.trajectory_m(x.value, y.value) if ok else None
         return SubproblemResult(status, xy, None, float(tau.value) if ok else np.nan, solve_s, build, rows.size)
 
 

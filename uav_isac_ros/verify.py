@@ -16,6 +16,8 @@ from .model import Model
 from .reference_targets import RegionAudit, WorstCase
 from .regions import Region
 
+FIXED_START_TOLERANCE_M = 1e-6  # a pinned first pose is set exactly; this only absorbs rounding
+
 
 def farthest_distance_m(region: Region, xy_m: np.ndarray) -> np.ndarray:
     """max_{s in D} |q_n - s| per slot: a polygon's farthest point is a vertex, a circle's is radial."""
@@ -41,6 +43,11 @@ class CheckReport:
     snr_threshold: float
     worst: WorstCase
     crb_limit_m2: float
+    start_offset_m: float = 0.0  # |q_0 - fixed start| when the plan pins its first pose, else 0
+
+    @property
+    def start_ok(self) -> bool:
+        return self.start_offset_m <= FIXED_START_TOLERANCE_M
 
     @property
     def speed_ok(self) -> bool:
@@ -56,7 +63,7 @@ class CheckReport:
 
     @property
     def ok(self) -> bool:
-        return self.speed_ok and self.detection_ok and self.crb_ok
+        return self.speed_ok and self.detection_ok and self.crb_ok and self.start_ok
 
     def failures(self) -> list[str]:
         out = []
@@ -66,11 +73,15 @@ class CheckReport:
             out.append(f"detection: echo SNR {10 * math.log10(self.min_snr):.4f} dB < {10 * math.log10(self.snr_threshold):.4f} dB")
         if not self.crb_ok:
             out.append(f"CRB: {self.worst.max_crb_m2:.6g} m^2 > {self.crb_limit_m2:.6g} m^2")
+        if not self.start_ok:
+            out.append(f"fixed start: first pose {self.start_offset_m:.3g} m from the fixed start")
         return out
 
 
-def exact_check(model: Model, audit: RegionAudit, xy_m: np.ndarray, refine_above_m2: float = 0.0) -> CheckReport:
-    """Check speed, detection over D and the CRB over D for every start slot.
+def exact_check(model: Model, audit: RegionAudit, xy_m: np.ndarray, refine_above_m2: float = 0.0,
+                fixed_start_m: np.ndarray | None = None) -> CheckReport:
+    """Check speed, detection over D and the CRB over D for every start slot (and, with
+    ``fixed_start_m``, that the first pose is that point: a continuous plan switch).
 
     Every slot's candidates are refined (``refine_above_m2`` = 0): refining only
     candidates near the limit is not safe, because a narrow CRB ridge (echo
@@ -85,4 +96,5 @@ def exact_check(model: Model, audit: RegionAudit, xy_m: np.ndarray, refine_above
         snr_threshold=model.detection_snr_threshold,
         worst=audit.worst(model, xy, refine_above_m2=refine_above_m2),
         crb_limit_m2=model.crb_max_m2,
+        start_offset_m=0.0 if fixed_start_m is None else float(np.linalg.norm(xy[0] - np.asarray(fixed_start_m, float))),
     )
