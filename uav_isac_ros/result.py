@@ -53,7 +53,7 @@ class PlanResult:
 
     @property
     def scp_iterations(self) -> int:
-        return sum(1 for r in self.iterations if r.phase == "scp" and r.accepted and r.iteration > 0)
+        return sum(1 for r in self.iterations if r.phase in ("scp", "nlp") and r.accepted and r.iteration > 0)
 
     @property
     def slot_s(self) -> float:

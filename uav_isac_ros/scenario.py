@@ -19,7 +19,7 @@ import yaml
 
 from .regions import Circle, Polygon, Region
 
-METHODS = ("default", "paper", "taylor-adaptive", "taylor-fixed")
+METHODS = ("default", "scp", "paper", "taylor-adaptive", "taylor-fixed")
 
 
 class ScenarioError(ValueError):

@@ -58,7 +58,7 @@ class MethodConfig:
 
 
 PROPOSED = {
-    "default": MethodConfig("default", certified_reference=True, lazy_rows=True, optimal_schedule=True,
+    "scp": MethodConfig("scp", certified_reference=True, lazy_rows=True, optimal_schedule=True,
                             extrapolation=(1.25, 1.5, 2.0, 3.0, 4.0, 6.0, 8.0, 12.0, 16.0), backtrack=(0.5, 0.25, 0.1)),
     "paper": MethodConfig("paper", certified_reference=False, lazy_rows=False, optimal_schedule=False),
 }
@@ -98,6 +98,8 @@ def plan(scenario: Scenario, method: Optional[str] = None, progress: Optional[Pr
         return _result(ctx, method, "infeasible", reason=(
             f"fixed start ({fixed_start_m[0]:.3f}, {fixed_start_m[1]:.3f}) m is outside the deployment region "
             f"(by {ctx.omega.max_violation_m(fixed_start_m)[0]:.3g} m): no trajectory through it meets the detection constraint"))
+    if method == "default":
+        return _plan_default(ctx, initial_xy_m)
     lazy = PROPOSED[method].lazy_rows if method in PROPOSED else False
     selector = RowSelector(ctx, lazy=lazy)
     outcome = None
@@ -130,6 +132,39 @@ def plan(scenario: Scenario, method: Optional[str] = None, progress: Optional[Pr
     if ctx.stopped:
         return _result(ctx, method, "cancelled", reason="cancelled: the caller asked the plan to stop")
     return _final(ctx, method, outcome)
+
+
+def _plan_default(ctx: PlanContext, initial_xy_m: Optional[np.ndarray]) -> PlanResult:
+    """``default``: the NLP method (``nlp/``); the warm start is one of its starts."""
+    from .nlp import plan_nlp  # CasADi loads only for this method
+
+    warm = None
+    if initial_xy_m is not None:
+        warm = np.asarray(initial_xy_m, float)
+        if warm.shape != (ctx.model.num_slots, 2) or not np.all(np.isfinite(warm)):
+            ctx.record(0, "feasibility", None, float("nan"), 0.0, 0, "warm start", False,
+                       f"warm start refused: shape {warm.shape} or non-finite values (need ({ctx.model.num_slots}, 2))")
+            warm = None
+        elif ctx.fixed_start_m is not None and np.linalg.norm(warm[0] - ctx.fixed_start_m) > 1e-6:
+            ctx.record(0, "feasibility", None, float("nan"), 0.0, 0, "warm start", False,
+                       "warm start refused: its first pose is not the fixed start")
+            warm = None
+    try:
+        outcome = plan_nlp(ctx, warm)
+    except PlanStopped:
+        return _result(ctx, "default", "cancelled", reason="cancelled: the caller asked the plan to stop")
+    except (Infeasible, SolverFailure, PlanTimeout) as exc:
+        if ctx.best is None:
+            status = "infeasible" if isinstance(exc, Infeasible) else "failed"
+            reason = str(exc) if not isinstance(exc, PlanTimeout) else (
+                f"time limit of {ctx.scenario.time_limit_s:g} s reached before a feasible trajectory was found")
+            return _result(ctx, "default", status, reason=reason)
+        outcome = Outcome("time_limit" if isinstance(exc, PlanTimeout) else "converged", reason=str(exc))
+    if ctx.stopped:
+        return _result(ctx, "default", "cancelled", reason="cancelled: the caller asked the plan to stop")
+    if ctx.best is None:
+        return _result(ctx, "default", "failed", reason="no start gave a trajectory that passes the exact check")
+    return _final(ctx, "default", outcome)
 
 
 def _run_method(ctx: PlanContext, method: str, selector: RowSelector, xy0: np.ndarray) -> Outcome:

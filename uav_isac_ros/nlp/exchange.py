@@ -1,0 +1,134 @@
+"""The semi-infinite exchange from one start: NLP rounds until the exact check accepts and the
+objective stops rising.
+
+Each round constrains, for every start slot, the CRB at the window's local maxima over D
+at the current trajectory, *tracked* (each point follows its maximum as the NLP moves the
+trajectory, ``problem.py``), plus fixed rows at the witnesses of earlier refused
+candidates (kept from round to round). The solution is checked exactly
+(``PlanContext.check``); a refused candidate adds its worst points as witnesses, and the
+segment back to the last accepted iterate is tried at ``BACKTRACK`` fractions before the
+next round. Every accepted iterate is exactly checked; ``PlanContext.best`` keeps the best.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Optional
+
+import numpy as np
+
+from ..context import Iterate, PlanContext
+from ..schedule import best_schedule
+from .instance import CrbRow, Duals, TrajectoryNlp
+from .maxima import Feature, crb_gradient_at_points, features, window_maxima
+
+BACKTRACK = (0.5, 0.25)
+MAX_REFUSED = 4  # refused candidates in a row before the exchange from this start gives up
+MAX_ROUNDS = 30
+NEAR_BINDING = 0.9  # maxima at least this fraction of xi enter F
+MARGIN_GAIN = 1.5  # a refused round's overshoot times this is the next round's margin ...
+MAX_MARGIN = 0.05  # ... up to this
+
+
+@dataclass
+class ExchangeState:
+    """What one start's exchange carries from round to round."""
+
+    label: str
+    xy_m: np.ndarray
+    shares: np.ndarray
+    current: Optional[Iterate] = None  # the last accepted iterate of this start
+    witness_slots: list[int] = field(default_factory=list)
+    witness_points_m: list[np.ndarray] = field(default_factory=list)
+    rounds: int = 0
+    refused: int = 0
+    margin: float = 0.0  # the NLP plans against xi (1 - margin); adapted to the refused rounds' overshoot
+    duals: Optional[Duals] = None  # the last solve's multipliers (its solution is ``xy_m``): a warm start
+
+
+def _rows(ctx: PlanContext, st: ExchangeState) -> list[CrbRow]:
+    """Tracked rows at every window's local maxima (witnesses added to the search) and fixed rows at
+    the witnesses; the maxima come first (they win a slot's capacity)."""
+    model, audit = ctx.model, ctx.audit
+    ws = np.asarray(st.witness_slots, int)
+    wp = np.asarray(st.witness_points_m, float).reshape(-1, 2)
+    slots, pts, val = window_maxima(model, audit, st.xy_m, ws, wp)
+    near = val >= NEAR_BINDING * model.crb_max_m2
+    if np.any(near):  # F: where the NLP constrains the CRB near the limit (published as reference targets)
+        ctx.add_reference(pts[near])
+    grads = crb_gradient_at_points(model, st.xy_m, slots, pts)
+    feats = features(audit.region, pts, grads, tolerance_m=0.02 * audit.spacing_m)
+    rows = [CrbRow(int(m), f, tracked=True) for m, f in zip(slots, feats)]
+    rows += [CrbRow(int(m), Feature("vertex", p.copy()), tracked=False) for m, p in zip(ws, wp)]
+    return rows
+
+
+def run_exchange(ctx: PlanContext, nlp: TrajectoryNlp, xy0_m: np.ndarray, label: str,
+                 deadline_s: float, tolerance: float) -> Optional[Iterate]:
+    """Exchange rounds from ``xy0_m`` until converged, refused too often, or ``deadline_s`` (plan clock).
+
+    The margin below xi starts at the NLP's own and adapts: a refused candidate that overshoots
+    the limit by v (relative) raises it to ``MARGIN_GAIN * v`` for the next round (the tracked
+    points' first-order error is of that size); each accepted round halves the excess again.
+    Returns the best accepted iterate of this start (None if none passed the check).
+    """
+    xy0 = np.asarray(xy0_m, float)
+    shares0, _ = best_schedule(ctx.slot_rates(xy0))
+    st = ExchangeState(label, xy0, shares0, margin=nlp.margin)
+    chk = ctx.check(xy0)
+    if chk.ok:
+        st.current = ctx.accept(ctx.iterate(xy0, shares0, optimal_schedule=False, check=chk))
+    ctx.record(0, "nlp", st.current, chk.worst.max_crb_m2, 0.0, 0, "start", chk.ok,
+               f"{label}: start" + ("" if chk.ok else " (not feasible: " + "; ".join(chk.failures()) + ")"))
+    t_ref = max(float(ctx.model.throughput_bits_per_hz(xy0, shares0, ctx.users_m).min()), 1.0)
+    while st.rounds < MAX_ROUNDS and st.refused <= MAX_REFUSED:
+        left = deadline_s - ctx.elapsed_s
+        if ctx.remaining_s() <= 0.0 or left <= 0.0:
+            break
+        st.rounds += 1
+        rows = _rows(ctx, st)
+        sol = nlp.solve(st.xy_m, st.shares, rows, t_ref, time_limit_s=min(left, ctx.remaining_s()),
+                        should_stop=lambda: ctx.remaining_s() <= 0.0, margin=st.margin, warm=st.duals)
+        chk = ctx.check(sol.xy_m)
+        note = f"{label}: IPOPT {sol.status}, {sol.iterations} it, {sol.rows_used} rows" + (
+            f", slack {sol.slack:.3g}" if sol.slack > 1e-9 else "") + (", warm" if st.duals is not None else "")
+        if chk.ok:
+            it = ctx.iterate(sol.xy_m, sol.shares, optimal_schedule=True, check=chk)
+            base = st.current.min_throughput if st.current is not None else -np.inf
+            gain = (it.min_throughput - base) / max(abs(base), 1e-12) if np.isfinite(base) else np.inf
+            if gain <= 0.0:
+                ctx.record(st.rounds, "nlp", it, chk.worst.max_crb_m2, sol.solve_s, sol.rows_used, sol.status, False,
+                           note + "; no improvement: converged")
+                break
+            st.current = ctx.accept(it)
+            st.xy_m, st.shares, st.duals, st.refused = sol.xy_m, sol.shares, sol.duals, 0
+            st.margin = nlp.margin + 0.5 * (st.margin - nlp.margin)
+            ctx.record(st.rounds, "nlp", it, chk.worst.max_crb_m2, sol.solve_s, sol.rows_used, sol.status, True, note)
+            if gain < tolerance:
+                break
+            continue
+        # refused: its worst points become witnesses; try the segment back to the accepted iterate
+        st.refused += 1
+        over = chk.worst.max_crb_m2 / ctx.model.crb_max_m2 - 1.0
+        if chk.speed_ok and chk.detection_ok and 0.0 < over < MAX_MARGIN:
+            st.margin = min(MAX_MARGIN, max(st.margin, MARGIN_GAIN * over))
+        viol = chk.worst.violations(ctx.model.crb_max_m2)
+        st.witness_slots += viol.tolist()
+        st.witness_points_m += [p.copy() for p in chk.worst.per_slot_point_m[viol]]
+        ctx.record(st.rounds, "nlp", None, chk.worst.max_crb_m2, sol.solve_s, sol.rows_used, sol.status, False,
+                   note + "; refused: " + "; ".join(chk.failures()))
+        base_xy, base_shares = st.xy_m, st.shares
+        st.xy_m, st.shares, st.duals = sol.xy_m, sol.shares, sol.duals  # continue from the candidate: its maxima are tracked next
+        if st.current is None:
+            continue
+        for alpha in BACKTRACK:
+            xy_b = base_xy + alpha * (sol.xy_m - base_xy)
+            chk_b = ctx.check(xy_b)
+            if not chk_b.ok:
+                continue
+            it = ctx.iterate(xy_b, base_shares + alpha * (sol.shares - base_shares), optimal_schedule=True, check=chk_b)
+            if it.min_throughput > st.current.min_throughput:
+                st.current = ctx.accept(it)
+                ctx.record(st.rounds, "nlp", it, chk_b.worst.max_crb_m2, 0.0, sol.rows_used, "backtrack", True,
+                           f"{label}: backtracked to {alpha:g} of the refused step")
+                break
+    return st.current

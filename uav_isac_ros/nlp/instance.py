@@ -1,0 +1,211 @@
+"""One scenario's NLP: parameter values, bounds and CRB rows for the solver of ``problem.py``.
+
+``TrajectoryNlp.solve`` takes a start (trajectory and shares), the CRB rows (which window,
+which point, tracked or fixed) and an optional trust region, builds the solver for exactly
+those rows, and runs IPOPT. It never decides feasibility: the caller checks every
+solution exactly.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from typing import Callable, Optional
+
+import numpy as np
+
+from ..crb import crb_for_windows
+from ..deployment import Omega
+from ..model import Model
+from ..surrogates import default_unit_m
+from .maxima import Feature
+from .problem import STEP_MARGIN, Layout, build
+from .tracking import arc_maps, point_maps
+
+
+@dataclass(frozen=True)
+class CrbRow:
+    """One CRB constraint: window ``slot`` at the point ``feature.point_m``; a tracked row's point
+    follows the window's local maximum along the feature's free coordinates."""
+
+    slot: int
+    feature: Feature
+    tracked: bool = True
+
+
+@dataclass(frozen=True)
+class Duals:
+    """A solve's multipliers, to warm-start the next round (rows matched by slot and position)."""
+
+    lam_x: np.ndarray  # bound multipliers of every variable (the variables do not change with the rows)
+    lam_fixed: np.ndarray  # constraint multipliers of the throughput, simplex, speed and Omega blocks
+    rows: tuple[CrbRow, ...]  # the rows in the order of the layout (linear, then arc)
+    lam_rows: np.ndarray
+
+
+@dataclass(frozen=True)
+class NlpSolution:
+    status: str  # IPOPT's return status
+    success: bool
+    xy_m: np.ndarray
+    shares: np.ndarray
+    min_throughput_bits_per_hz: float  # the NLP's own value of tau (not checked)
+    slack: float  # the CRB rows' elastic slack rho (log units): 0 when the NLP met every row
+    iterations: int
+    solve_s: float
+    build_s: float  # time to build the graph and the solver for these rows
+    rows_used: int
+    duals: Optional[Duals] = None
+
+
+class TrajectoryNlp:
+    """The NLP of one scenario (users, Omega, model constants) in the scaled unit."""
+
+    def __init__(self, model: Model, users_m: np.ndarray, omega: Omega, margin: float,
+                 fixed_start_m: Optional[np.ndarray] = None, max_iterations: int = 3000, penalty: float = 10.0):
+        self.model = model
+        self.unit_m = default_unit_m(model)
+        self.users_m = np.asarray(users_m, float)
+        self.omega = omega
+        self.margin = margin
+        self.fixed_start_m = None if fixed_start_m is None else np.asarray(fixed_start_m, float)
+        self.max_iterations = max_iterations
+        self.penalty = penalty  # weight of the CRB rows' elastic slack (log units) against tau (t_ref units)
+
+    def _scalars(self, t_ref: float, margin: Optional[float] = None) -> np.ndarray:
+        u, m = self.unit_m, self.model
+        margin = self.margin if margin is None else margin
+        return np.array([t_ref, m.crb_max_m2 * (1.0 - margin) / u**2, m.g0_m2 / u**2, m.altitude_m / u,
+                         m.eta_m2 / u**2, m.slot_s, m.max_step_m / u, self.penalty])
+
+    def solve(self, xy_m: np.ndarray, shares: np.ndarray, rows: list[CrbRow], t_ref: float,
+              time_limit_s: float, should_stop: Callable[[], bool] = lambda: False,
+              trust_region_m: Optional[float] = None, margin: Optional[float] = None,
+              warm: Optional[Duals] = None) -> NlpSolution:
+        """Run IPOPT from (xy_m, shares) with the given CRB rows, against xi (1 - margin); ``warm``:
+        the multipliers of a previous round (whose solution should be this start)."""
+        margin = self.margin if margin is None else margin
+        u, model = self.unit_m, self.model
+        xy = np.asarray(xy_m, float)
+        linear = [r for r in rows if not (r.tracked and r.feature.kind == "arc")]
+        arcs = [r for r in rows if r.tracked and r.feature.kind == "arc"]
+        lay = Layout(model.num_slots, self.users_m.shape[0], model.localization_slots, self.omega.radii_m.size,
+                     tuple(int(r.slot) for r in linear), tuple(int(r.slot) for r in arcs))
+        comp = build(lay, self.max_iterations, warm_start=warm is not None)
+        n, k = lay.n, lay.k
+        z0 = np.zeros(lay.num_variables)
+        lbx, ubx = np.full(lay.num_variables, -np.inf), np.full(lay.num_variables, np.inf)
+        z0[lay.x], z0[lay.y] = xy[:, 0] / u, xy[:, 1] / u
+        z0[lay.a] = np.asarray(shares, float).ravel()
+        lbx[lay.a], ubx[lay.a] = 0.0, 1.0
+        lbx[lay.rho] = 0.0
+        z0[lay.tau] = float(model.throughput_bits_per_hz(xy, shares, self.users_m).min()) / t_ref
+        if trust_region_m is not None:
+            for sl in (lay.x, lay.y):
+                lbx[sl], ubx[sl] = z0[sl] - trust_region_m / u, z0[sl] + trust_region_m / u
+        p = np.zeros(lay.num_parameters)
+        p[lay.p_scalars] = self._scalars(t_ref, margin)
+        p[lay.p_users] = np.concatenate((self.users_m[:, 0], self.users_m[:, 1])) / u
+        p[lay.p_discs] = np.concatenate((self.omega.centers_m[:, 0] / u, self.omega.centers_m[:, 1] / u,
+                                         self.omega.radii_m / u))
+        lbg, ubg = np.full(lay.num_constraints, -np.inf), np.zeros(lay.num_constraints)
+        lbg[lay.g_throughput], ubg[lay.g_throughput] = 0.0, np.inf
+        lbg[lay.g_simplex], ubg[lay.g_simplex] = 1.0, 1.0
+        ubg[lay.g_speed] = 1.0 - STEP_MARGIN
+        ubg[lay.g_omega] = 1.0 - STEP_MARGIN
+        if self.fixed_start_m is not None:
+            for sl, c in ((lay.x, 0), (lay.y, 1)):
+                lbx[sl.start] = ubx[sl.start] = z0[sl.start] = self.fixed_start_m[c] / u
+            ubg[lay.g_omega.start:lay.g_omega.start + lay.discs] = np.inf  # slot 0 is the fixed start, in Omega
+        p[lay.p_linear] = self._linear_params(xy, linear).ravel()
+        p[lay.p_arc] = self._arc_params(xy, arcs).ravel()
+        if rows:  # start the slack at the largest row violation (log units), so the start meets every row
+            pts = np.array([r.feature.point_m for r in rows], float)
+            phi = crb_for_windows(model, xy, np.array([r.slot for r in rows], int), pts)
+            worst = float(np.nanmax(np.log(np.maximum(phi, 1e-300) / (model.crb_max_m2 * (1.0 - margin)))))
+            z0[lay.rho] = max(0.0, worst if np.isfinite(worst) else 50.0)
+        deadline = time.perf_counter() + max(time_limit_s, 0.0)
+        comp.hook.should_stop = lambda: should_stop() or time.perf_counter() > deadline
+        args = dict(x0=z0, p=p, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
+        ordered = tuple(linear + arcs)
+        if warm is not None:
+            lam_g0 = np.zeros(lay.num_constraints)
+            lam_g0[:lay.g_linear.start] = warm.lam_fixed
+            lam_g0[lay.g_linear.start:] = _match_rows(ordered, warm.rows, warm.lam_rows)
+            args.update(lam_x0=warm.lam_x, lam_g0=lam_g0)
+        t0 = time.perf_counter()
+        sol = comp.solver(**args)
+        stats = comp.solver.stats()
+        solve_s = time.perf_counter() - t0
+        z = np.asarray(sol["x"], float).ravel()
+        out_xy = np.column_stack((z[lay.x], z[lay.y])) * u
+        if self.fixed_start_m is not None:
+            out_xy[0] = self.fixed_start_m
+        a = np.clip(z[lay.a].reshape(n, k), 0.0, None)
+        a = a / np.maximum(a.sum(axis=1, keepdims=True), 1e-300)
+        lam_g = np.asarray(sol["lam_g"], float).ravel()
+        duals = Duals(np.asarray(sol["lam_x"], float).ravel(), lam_g[:lay.g_linear.start].copy(), ordered,
+                      lam_g[lay.g_linear.start:].copy())
+        return NlpSolution(str(stats.get("return_status", "")), bool(stats.get("success", False)), out_xy, a,
+                           float(z[lay.tau]) * t_ref, float(z[lay.rho]), int(stats.get("iter_count", 0)), solve_s, comp.build_s,
+                           len(rows), duals)
+
+    def _windows(self, xy: np.ndarray, slots: np.ndarray) -> np.ndarray:
+        """Each row's window coordinates [x of the L slots, y of them] in the scaled unit, (R, 2L)."""
+        n, l = self.model.num_slots, self.model.localization_slots
+        w = (slots[:, None] + np.arange(l)) % n
+        return np.concatenate((xy[w, 0], xy[w, 1]), axis=1) / self.unit_m
+
+    def _linear_params(self, xy: np.ndarray, rows: list[CrbRow]) -> np.ndarray:
+        """(R, 2 + 4L): o, B (x row, y row) per row; B from ``tracking.point_maps`` (0 for fixed points)."""
+        l = self.model.localization_slots
+        if not rows:
+            return np.zeros((0, 2 + 4 * l))
+        u, sc = self.unit_m, self._scalars(1.0)
+        slots = np.array([r.slot for r in rows], int)
+        pts = np.array([r.feature.point_m for r in rows], float) / u
+        kinds = np.array([r.feature.kind if r.tracked else "fixed" for r in rows], dtype=object)
+        dirs = np.array([r.feature.direction if r.feature.direction is not None else np.zeros(2) for r in rows], float)
+        qw = self._windows(xy, slots)
+        b = point_maps(qw, pts, kinds, dirs, sc[3], sc[4])  # (R, 2, 2L)
+        out = np.empty((len(rows), 2 + 4 * l))
+        out[:, 0:2] = pts - np.einsum("rij,rj->ri", b, qw)
+        out[:, 2:2 + 2 * l], out[:, 2 + 2 * l:2 + 4 * l] = b[:, 0, :], b[:, 1, :]
+        return out
+
+    def _arc_params(self, xy: np.ndarray, rows: list[CrbRow]) -> np.ndarray:
+        """(R, 4 + 2L): c, rho, theta_0, b per row; b from ``tracking.arc_maps``."""
+        l = self.model.localization_slots
+        if not rows:
+            return np.zeros((0, 4 + 2 * l))
+        u, sc = self.unit_m, self._scalars(1.0)
+        slots = np.array([r.slot for r in rows], int)
+        cen = np.array([r.feature.center_m for r in rows], float) / u
+        rad = np.array([r.feature.radius_m for r in rows], float) / u
+        pts = np.array([r.feature.point_m for r in rows], float) / u
+        th0 = np.arctan2(pts[:, 1] - cen[:, 1], pts[:, 0] - cen[:, 0])
+        qw = self._windows(xy, slots)
+        b = arc_maps(qw, th0, cen, rad, sc[3], sc[4])  # (R, 2L)
+        out = np.empty((len(rows), 4 + 2 * l))
+        out[:, 0:2], out[:, 2] = cen, rad
+        out[:, 3] = th0 - (b * qw).sum(1)
+        out[:, 4:4 + 2 * l] = b
+        return out
+
+
+def _match_rows(new: tuple[CrbRow, ...], old: tuple[CrbRow, ...], lam_old: np.ndarray, match_m: float = 1.0) -> np.ndarray:
+    """Multipliers for the new rows: the old row of the same slot and kind nearest to each new row's
+    point (within ``match_m``) hands over its multiplier; unmatched rows start at 0."""
+    out = np.zeros(len(new))
+    if not new or not old:
+        return out
+    kind = lambda r: r.tracked and r.feature.kind == "arc"  # noqa: E731 (the two row blocks)
+    s_new = np.array([r.slot for r in new]), np.array([kind(r) for r in new])
+    s_old = np.array([r.slot for r in old]), np.array([kind(r) for r in old])
+    p_new = np.array([r.feature.point_m for r in new], float)
+    p_old = np.array([r.feature.point_m for r in old], float)
+    d = np.linalg.norm(p_new[:, None, :] - p_old[None, :, :], axis=-1)
+    d[(s_new[0][:, None] != s_old[0][None, :]) | (s_new[1][:, None] != s_old[1][None, :])] = np.inf
+    j = np.argmin(d, axis=1)
+    hit = d[np.arange(len(new)), j] <= match_m
+    out[hit] = lam_old[j[hit]]
+    return out
