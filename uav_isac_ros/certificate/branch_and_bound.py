@@ -1,0 +1,206 @@
+"""``certify``: a vectorized branch and bound of ``max_{s in D} Phi^[m](s)`` for every start slot m.
+
+Squares covering the bounding box of D are bounded (``bounds.cell_bounds``) for every start slot at
+once; each level keeps the cells whose bound cannot yet be discarded and splits them in four. The
+loop is over levels only: all cells of all slots of a level are one array.
+
+* Decide mode (``limit_m2``): a cell is discarded when its upper bound is <= the limit; a slot is
+  *proven* when no cell is left, *violated* as soon as a point of D with Phi > limit is seen (a
+  witness: the slot stops there, so a far-from-feasible trajectory is refused after a level or two).
+* Gap mode (``tolerance``): a cell is discarded when its bound is <= ``LB (1 + tolerance)``, LB the
+  best value seen at a point of D; the slot ends with ``UB - LB <= tolerance * LB``.
+* Both: a cell is discarded only below both thresholds, so the slot ends decided *and* within the
+  tolerance (what PLAN.json reports).
+
+Points of D seen: the centres of the cells inside D or on its boundary, and the projections onto D
+of boundary cells' centres that lie outside. A slot whose cells would exceed the cell budget, or
+that needs cells smaller than ``MIN_HALF_FRACTION`` of the region (a maximum within the safety
+factor of the limit), is *undecided*: never proven.
+"""
+from __future__ import annotations
+
+import time
+from typing import Optional, Union
+
+import numpy as np
+
+from ..crb import crb_for_windows
+from ..model import Model
+from ..regions import Region
+from .bounds import cell_bounds
+from .geometry import BOUNDARY, INSIDE, OUTSIDE, RegionCells
+from .result import PROVEN, UNCHECKED, UNDECIDED, VIOLATED, Certificate
+from .terms import EPS, crb_bounds, window_positions
+
+CELLS_PER_SLOT = 4000  # default cell budget per start slot checked (the paper's plans use 200 to 400)
+INITIAL_CELLS_PER_SIDE = 4  # the first level: about 4 x 4 squares over the bounding box of D
+MIN_HALF_FRACTION = 1e-7
+USE_LEVEL = True  # smallest cell half-width, relative to the region's extent
+_CHILDREN = np.array([[-0.5, -0.5], [0.5, -0.5], [-0.5, 0.5], [0.5, 0.5]])
+
+
+def certify(model: Model, region: Union[Region, RegionCells], xy_m: np.ndarray, limit_m2: Optional[float] = None,
+            tolerance: Optional[float] = None, cell_budget: Optional[int] = None,
+            slots: Optional[np.ndarray] = None) -> Certificate:
+    """Bound the whole-region CRB of every start slot of the trajectory ``xy_m`` (N, 2).
+
+    Give ``limit_m2`` (decide mode), ``tolerance`` (gap mode), or both; ``slots`` restricts the
+    work to those start slots (the others are ``"unchecked"``). ``cell_budget``: the most cells
+    bounded in all (default ``CELLS_PER_SLOT`` per slot checked); slots still open when the next level
+    would exceed it (the ones with most cells first) are ``"undecided"``. ``region`` may be a prepared
+    ``RegionCells`` to save its set-up when the same region is certified many times.
+    """
+    t0 = time.perf_counter()
+    xy = np.asarray(xy_m, float)
+    n = model.num_slots
+    if xy.shape != (n, 2) or not np.all(np.isfinite(xy)):
+        raise ValueError(f"trajectory must be {n} finite [x, y] positions (num_slots = {n}), got shape {xy.shape}")
+    if limit_m2 is None and tolerance is None:
+        raise ValueError("certify needs limit_m2 (decide mode), tolerance (gap mode), or both")
+    if limit_m2 is not None and not (np.isfinite(limit_m2) and limit_m2 > 0.0):
+        raise ValueError(f"limit_m2 must be a finite number > 0, got {limit_m2!r}")
+    if tolerance is not None and not (np.isfinite(tolerance) and tolerance > 0.0):
+        raise ValueError(f"tolerance must be a finite number > 0, got {tolerance!r}")
+    todo = np.arange(n) if slots is None else np.unique(np.asarray(slots, int).ravel())
+    if todo.size == 0 or todo.min() < 0 or todo.max() >= n:
+        raise ValueError(f"slots must be start slots in 0..{n - 1}, got {slots!r}")
+    cell_budget = CELLS_PER_SLOT * todo.size if cell_budget is None else cell_budget
+    if isinstance(cell_budget, bool) or int(cell_budget) != cell_budget or cell_budget < 1:
+        raise ValueError(f"cell_budget must be a positive integer, got {cell_budget!r}")
+    geo = region if isinstance(region, RegionCells) else RegionCells(region)
+
+    ns = todo.size
+    lower = np.full(ns, -np.inf)
+    witness = np.full((ns, 2), np.nan)
+    witness_half = np.full(ns, np.nan)  # half-width of the cell the witness came from
+    upper_done = np.full(ns, -np.inf)  # largest bound of the discarded cells
+    status = np.full(ns, UNDECIDED, dtype=object)
+    open_ = np.ones(ns, bool)
+    q_all = window_positions(model, xy, np.arange(n))  # (N, L, 2)
+    limit = np.inf if limit_m2 is None else float(limit_m2)
+
+    centres, half = _initial_grid(geo)
+    cell_slot = np.repeat(np.arange(ns), centres.shape[0])
+    centres = np.tile(centres, (ns, 1))
+    half_min = MIN_HALF_FRACTION * geo.scale_m
+    used = 0
+    while cell_slot.size:
+        kind, cut = geo.classify(centres, half)
+        keep = kind != OUTSIDE
+        if not np.all(keep):
+            centres, cell_slot, kind = centres[keep], cell_slot[keep], kind[keep]
+            cut = type(cut)(cut.active[keep], cut.a[keep], cut.b[keep])
+        if not cell_slot.size:
+            break
+        used += cell_slot.size
+        grow = 8.0 * EPS * (float(np.max(np.abs(centres))) + half)  # rounded child centres still cover the parent
+        thr0 = np.full(ns, limit)
+        if tolerance is not None:
+            thr0 = np.minimum(thr0, lower * (1.0 + tolerance))
+        cb = cell_bounds(model, q_all[todo[cell_slot]], centres, half * (1.0 + 1e-12) + grow, cut,
+                         level_m2=thr0[cell_slot] if USE_LEVEL else None)
+
+        # points of D seen: centres inside D, else their projection onto D
+        in_d = kind == INSIDE
+        bnd = np.flatnonzero(kind == BOUNDARY)
+        pts = centres.copy()
+        val = np.where(in_d, cb.centre_lower_m2, -np.inf)
+        if bnd.size:
+            inside = geo.region.contains(centres[bnd])
+            val[bnd[inside]] = cb.centre_lower_m2[bnd[inside]]
+            out = bnd[~inside]
+            if out.size:
+                pts[out] = geo.region.project(centres[out])
+                val[out] = crb_bounds(model, xy, todo[cell_slot[out]], pts[out])[0]
+        best, arg = _segment_argmax(cell_slot, val, ns)
+        better = best > lower
+        lower[better], witness[better], witness_half[better] = best[better], pts[arg[better]], half
+
+        live = cb.upper_m2 > -np.inf  # -inf: the cut leaves no point of D in the cell
+        thr = np.full(ns, limit)
+        if tolerance is not None:
+            thr = np.minimum(thr, lower * (1.0 + tolerance))
+        drop = cb.upper_m2 <= thr[cell_slot]
+        if cb.below_level is not None:
+            cb_up = np.where(cb.below_level, np.minimum(cb.upper_m2, thr0[cell_slot]), cb.upper_m2)
+            drop |= cb.below_level
+            cb = type(cb)(cb_up, cb.centre_lower_m2, cb.centre_upper_m2, cb.below_level)
+        upper_done = np.maximum(upper_done, _segment_max(cell_slot[drop & live], cb.upper_m2[drop & live], ns))
+        rest = live & ~drop
+        rest_upper = _segment_max(cell_slot[rest], cb.upper_m2[rest], ns)
+        count = np.bincount(cell_slot[rest], minlength=ns)
+
+        viol = open_ & (lower > limit)
+        done = open_ & ~viol & (count == 0)
+        status[viol], status[done] = VIOLATED, PROVEN
+        stop = viol | done
+        if half * 0.5 < half_min:  # no finer cells: what is left cannot be decided
+            stop = open_.copy()
+        elif used + 4 * int(count[open_ & ~stop].sum()) > cell_budget:
+            stop |= _over_budget(count, open_ & ~stop, cell_budget - used)
+        upper_done[stop & ~done] = np.maximum(upper_done[stop & ~done], rest_upper[stop & ~done])
+        open_ &= ~stop
+
+        keep = rest & open_[cell_slot]
+        centres = (centres[keep][:, None, :] + half * _CHILDREN[None, :, :]).reshape(-1, 2)
+        cell_slot = np.repeat(cell_slot[keep], 4)
+        half *= 0.5
+
+    per_upper = np.full(n, np.inf)
+    per_lower = np.full(n, -np.inf)
+    per_witness = np.full((n, 2), np.nan)
+    per_status = np.full(n, UNCHECKED, dtype="<U9")
+    per_half = np.full(n, np.nan)
+    per_half[todo] = witness_half
+    # a slot's bound covers every cell it discarded; never below its own lower bound
+    # the reported value at the witness is the project's Phi (``crb.py``); the decisions above used its
+    # rigorous lower bound, which is below it by rounding only
+    seen = np.flatnonzero(np.isfinite(witness[:, 0]))
+    value = np.full(ns, -np.inf)
+    value[seen] = crb_for_windows(model, xy, todo[seen], witness[seen])
+    value = np.where(np.isnan(value), np.inf, value)
+    per_upper[todo] = np.maximum(upper_done, value)
+    per_lower[todo], per_witness[todo], per_status[todo] = value, witness, status.astype("<U9")
+    return Certificate(per_upper, per_lower, per_witness, per_status, None if limit_m2 is None else float(limit_m2),
+                       None if tolerance is None else float(tolerance), used, time.perf_counter() - t0, per_half)
+
+
+def _initial_grid(geo: RegionCells) -> tuple[np.ndarray, float]:
+    """Square cells of one size covering the bounding box of D."""
+    lo, hi = geo.bounding_box()
+    ext = hi - lo
+    half = 0.5 * float(max(ext.max(), 1e-9)) / INITIAL_CELLS_PER_SIDE
+    k = np.maximum(np.ceil(ext / (2.0 * half) - 1e-9), 1).astype(int)
+    start = 0.5 * (lo + hi) - half * (k - 1)
+    gx, gy = np.meshgrid(start[0] + 2.0 * half * np.arange(k[0]), start[1] + 2.0 * half * np.arange(k[1]))
+    return np.column_stack((gx.ravel(), gy.ravel())), half
+
+
+def _segment_max(keys: np.ndarray, vals: np.ndarray, n: int) -> np.ndarray:
+    out = np.full(n, -np.inf)
+    if keys.size:
+        np.maximum.at(out, keys, vals)
+    return out
+
+
+def _segment_argmax(keys: np.ndarray, vals: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Per key, the largest value and the index of one row that has it (-inf, 0 for absent keys)."""
+    best = np.full(n, -np.inf)
+    arg = np.zeros(n, int)
+    if keys.size:
+        order = np.lexsort((vals, keys))
+        ks = keys[order]
+        last = order[np.r_[ks[1:] != ks[:-1], True]]
+        best[keys[last]] = vals[last]
+        arg[keys[last]] = last
+    return best, arg
+
+
+def _over_budget(count: np.ndarray, open_: np.ndarray, remaining: int) -> np.ndarray:
+    """Slots to stop because the next level would exceed the budget: the ones with most cells first."""
+    idx = np.flatnonzero(open_)
+    order = idx[np.argsort(count[idx], kind="stable")]  # fewest cells first keep going
+    fits = np.cumsum(4 * count[order]) <= remaining
+    stop = np.zeros(count.size, bool)
+    stop[order[~fits]] = True
+    return stop

@@ -1,0 +1,57 @@
+"""Interval arithmetic on numpy arrays: an interval is a pair ``(lo, hi)`` of arrays.
+
+Only what the cell bounds need: sums, products, scaling, reciprocal of a positive interval and
+the magnitude. No directed rounding: the bounds built from these carry a relative safety factor
+instead (``bounds.SAFETY``), far above the accumulated rounding of these few operations.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+Interval = tuple[np.ndarray, np.ndarray]
+
+
+def add(x: Interval, y: Interval) -> Interval:
+    return x[0] + y[0], x[1] + y[1]
+
+
+def sub(x: Interval, y: Interval) -> Interval:
+    return x[0] - y[1], x[1] - y[0]
+
+
+def mul(x: Interval, y: Interval) -> Interval:
+    """Product of two signed intervals (the extremes are among the four corner products)."""
+    a, b, c, d = x[0] * y[0], x[0] * y[1], x[1] * y[0], x[1] * y[1]
+    return np.minimum(np.minimum(a, b), np.minimum(c, d)), np.maximum(np.maximum(a, b), np.maximum(c, d))
+
+
+def mul_pos(x: Interval, p: Interval) -> Interval:
+    """Product of a signed interval x and a non-negative interval p."""
+    return np.minimum(x[0] * p[0], x[0] * p[1]), np.maximum(x[1] * p[0], x[1] * p[1])
+
+
+def scale(x: Interval, k: np.ndarray) -> Interval:
+    """k * x for a (point) array k of any sign."""
+    a, b = k * x[0], k * x[1]
+    return np.minimum(a, b), np.maximum(a, b)
+
+
+def reciprocal_pos(x: Interval) -> Interval:
+    """1/x for a positive interval."""
+    return 1.0 / x[1], 1.0 / x[0]
+
+
+def magnitude(x: Interval) -> np.ndarray:
+    """max |x| over the interval."""
+    return np.maximum(np.abs(x[0]), np.abs(x[1]))
+
+
+def square(x: Interval) -> Interval:
+    """x^2 (exact range: 0 when the interval contains 0)."""
+    lo2, hi2 = x[0] * x[0], x[1] * x[1]
+    low = np.where((x[0] <= 0.0) & (x[1] >= 0.0), 0.0, np.minimum(lo2, hi2))
+    return low, np.maximum(lo2, hi2)
+
+
+def sum_last(x: Interval) -> Interval:
+    return x[0].sum(-1), x[1].sum(-1)
