@@ -91,6 +91,16 @@ class RegionAudit:
         rows = np.arange(n) * k + best
         return WorstCase(val[rows], pts[rows])
 
+    def refine(self, model: Model, xy_m: np.ndarray, start_slots: np.ndarray, points_m: np.ndarray,
+               values_m2: np.ndarray, initial_step_m: float | np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Local maxima of Phi over D by projected pattern search from the given points (one per row of
+        ``start_slots``), e.g. the certificate's best points; returns new arrays (points, values).
+
+        ``initial_step_m`` (scalar or per row, at most the grid spacing): the first compass step; a
+        point known to within a few centimetres of its maximum needs far fewer rounds from a short step."""
+        return self._refine(model, np.asarray(xy_m, float), np.asarray(start_slots, int), np.array(points_m, float),
+                            np.array(values_m2, float), initial_step_m=initial_step_m)
+
     def _ridge_candidates(self, model: Model, xy_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Per start slot, the worst point of D on the principal line of the window's echo positions.
 
@@ -137,7 +147,8 @@ class RegionAudit:
             masked[d < 4.0 * self.spacing_m] = -np.inf
         return np.stack(picks, axis=1)
 
-    def _refine(self, model, xy_m, slots, pts, val, min_step_fraction: float = 1e-4):
+    def _refine(self, model, xy_m, slots, pts, val, min_step_fraction: float = 1e-4,
+                initial_step_m: float | np.ndarray | None = None):
         """Projected pattern search with an accelerating pattern move, vectorized over all
         candidates (maximizes Phi).
 
@@ -151,6 +162,8 @@ class RegionAudit:
         per-slot maxima to 1e-12 relative).
         """
         step = np.full(pts.shape[0], self.spacing_m)
+        if initial_step_m is not None:
+            step = np.minimum(step, np.broadcast_to(np.asarray(initial_step_m, float), step.shape))
         last = np.zeros_like(pts)  # last successful displacement per candidate
         active = np.arange(pts.shape[0])
         k = _DIRECTIONS.shape[0] + 1
