@@ -23,7 +23,11 @@ def test_feasible_circle_passes(setup):
     chk = exact_check(model, audit, xy, refine_above_m2=0.0)
     assert chk.speed_ok and chk.detection_ok and chk.crb_ok and chk.ok and not chk.failures()
     assert chk.max_step_m == pytest.approx(2 * 30.0 * np.sin(np.pi / model.num_slots))
-    assert chk.worst.max_crb_m2 >= crb_m2(model, xy, audit.samples_m).max()
+    grid = crb_m2(model, xy, audit.samples_m).max(axis=1)
+    # the proven bound is above every sampled value; the worst point found is a local maximum
+    # (pattern search from the certificate's best point), so at least the grid's to rounding
+    assert np.all(chk.certificate.per_slot_upper_bound_m2 >= grid)
+    assert np.all(chk.worst.per_slot_crb_m2 >= grid * (1 - 1e-12))
 
 
 def test_speed_violation_is_reported(setup):

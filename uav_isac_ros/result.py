@@ -6,6 +6,7 @@ from typing import Optional
 
 import numpy as np
 
+from .certificate import Certificate
 from .context import IterationRecord
 from .deployment import Omega
 from .scenario import Scenario
@@ -15,7 +16,14 @@ EXIT_CODES = {"converged": 0, "iteration_limit": 0, "time_limit": 0, "infeasible
 
 @dataclass
 class PlanResult:
-    """The outcome of one plan. A trajectory is present only if it passed the exact check."""
+    """The outcome of one plan. A trajectory is present only if it passed the exact check.
+
+    ``certificate``: the gap-mode certificate of the returned trajectory (proven upper bound of the
+    CRB over D per start slot, within ``tolerance`` of a value attained at a point of D).
+    ``per_slot_max_crb_m2`` is its lower bound per start slot: the largest CRB found at a point of D
+    (``per_slot_worst_point_m``), so ``max_crb_m2`` is a value the CRB takes in D and the true
+    maximum lies between it and ``certificate.per_slot_upper_bound_m2``.
+    """
 
     status: str
     method: str
@@ -32,6 +40,7 @@ class PlanResult:
     iterations: list[IterationRecord] = field(default_factory=list)
     elapsed_s: float = 0.0
     rejected_max_crb_m2: Optional[float] = None  # largest whole-region CRB of a candidate the exact check refused
+    certificate: Optional[Certificate] = None
 
     @property
     def feasible(self) -> bool:
@@ -61,8 +70,9 @@ class PlanResult:
         """One line: what the CLI prints last and the ROS service answers."""
         if not self.feasible:
             return f"{self.status}: {self.reason}"
+        bound = f"proven <= {self.certificate.max_upper_bound_m2:.4f}, " if self.certificate is not None else ""
         return (f"{self.status}: min throughput {self.min_throughput_bits_per_hz:.4f} bits/Hz, "
-                f"whole-region max CRB {self.max_crb_m2:.4f} m^2 (limit {self.scenario.crb_max_m2:g}), "
+                f"whole-region max CRB {self.max_crb_m2:.4f} m^2 ({bound}limit {self.scenario.crb_max_m2:g}), "
                 f"{self.scp_iterations} iterations, {self.elapsed_s:.2f} s")
 
     def to_json_dict(self) -> dict:
@@ -81,6 +91,7 @@ class PlanResult:
             "min_throughput_bits_per_hz": self.min_throughput_bits_per_hz,
             "max_crb_m2": self.max_crb_m2,
             "per_slot_max_crb_m2": self.per_slot_max_crb_m2.tolist(),
+            "certificate": self.certificate.to_json_dict() if self.certificate is not None else None,
             "min_echo_snr_db": self.min_echo_snr_db,
             "reference_targets_m": self.reference_targets_m.tolist(),
             "iterations": [r.to_dict() for r in self.iterations if r.phase != "feasibility"],

@@ -63,6 +63,7 @@ PROPOSED = {
     "paper": MethodConfig("paper", certified_reference=False, lazy_rows=False, optimal_schedule=False),
 }
 MAX_ROW_ROUNDS = 8  # re-solves of one iteration with the windows the exact check saw violated
+CERTIFICATE_TOLERANCE = 1e-3  # gap of the returned plan's certificate (CONTRACT section 4)
 
 
 def plan(scenario: Scenario, method: Optional[str] = None, progress: Optional[ProgressCallback] = None,
@@ -230,16 +231,17 @@ def _result(ctx: PlanContext, method: str, status: str, reason: str = "") -> Pla
 
 
 def _final(ctx: PlanContext, method: str, outcome: Outcome) -> PlanResult:
-    """Re-check the chosen trajectory, then package it.
+    """Re-check the chosen trajectory, then package it with its certificate.
 
-    The iterations run the same check, so this only fails if the check is not
-    reproducible; then the other accepted iterates are tried, latest first. A
-    trajectory that fails is never returned.
+    The final check is the same decision as the iterations' (decide mode) and also closes the
+    certificate's gap to ``CERTIFICATE_TOLERANCE`` (PLAN.json ``certificate``, ``max_crb_m2``). The
+    iterations run the same decision, so this only fails if it is not reproducible; then the other
+    accepted iterates are tried, latest first. A trajectory that fails is never returned.
     """
     best = ctx.best
     candidates = [best] + [it for it in reversed(ctx.accepted) if it is not best]
-    for it in candidates:
-        chk = exact_check(ctx.model, ctx.audit, it.xy_m)
+    for it in candidates:  # decide and close the gap in one certificate (PLAN.json ``certificate``)
+        chk = exact_check(ctx.model, ctx.audit, it.xy_m, tolerance=CERTIFICATE_TOLERANCE)
         if chk.ok:
             break
     else:
@@ -251,8 +253,9 @@ def _final(ctx: PlanContext, method: str, outcome: Outcome) -> PlanResult:
     reason = outcome.reason if it is best else "final check refused the best iterate; returned another accepted one"
     res = _result(ctx, method, outcome.status, reason=reason)
     res.xy_m, res.schedule, res.throughput_bits_per_hz = it.xy_m, it.schedule, it.throughput_bits_per_hz
-    res.per_slot_max_crb_m2 = chk.worst.per_slot_crb_m2
-    res.per_slot_worst_point_m = chk.worst.per_slot_point_m
+    res.certificate = chk.certificate
+    res.per_slot_max_crb_m2 = chk.certificate.per_slot_lower_bound_m2
+    res.per_slot_worst_point_m = chk.certificate.per_slot_witness_m
     res.min_echo_snr_db = float(10.0 * np.log10(min_echo_snr(ctx.model, ctx.scenario.region, it.xy_m).min()))
     res.rejected_max_crb_m2 = outcome.rejected_max_crb_m2
     return res
