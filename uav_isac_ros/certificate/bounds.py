@@ -45,7 +45,7 @@ class CellBounds:
     upper_m2: np.ndarray
     centre_lower_m2: np.ndarray
     centre_upper_m2: np.ndarray
-    below_level: np.ndarray | None = None  # (C,) bool: Phi <= level_m2 proven on the cell (trace - level det <= 0)
+    below_level: np.ndarray  # (C,) bool: Phi <= level_m2 proven on the cell (trace - level det <= 0)
 
 
 def cell_bounds(model: Model, q_m: np.ndarray, centres_m: np.ndarray, half_m: float, cut: Cut | None = None,
@@ -121,7 +121,7 @@ def cell_bounds(model: Model, q_m: np.ndarray, centres_m: np.ndarray, half_m: fl
         lin = _linear_max(grads, r, verts)
         upper = np.where(pos_det, np.minimum(tr[1] / d_lo, centre_hi + lin), np.inf)
         upper = np.where(verts.empty, -np.inf, upper)  # -inf: the cut leaves no point of the cell
-        below = None
+        below = np.zeros(p.shape[0], bool)
         if level_m2 is not None:
             lam = np.asarray(level_m2, float)
             ok = np.isfinite(lam) & (lam > 0.0)

@@ -27,7 +27,7 @@ import numpy as np
 from ..crb import crb_for_windows
 from ..model import Model
 from ..regions import Region
-from .bounds import cell_bounds
+from .bounds import SAFETY, cell_bounds
 from .geometry import BOUNDARY, INSIDE, OUTSIDE, RegionCells
 from .result import PROVEN, UNCHECKED, UNDECIDED, VIOLATED, Certificate
 from .terms import EPS, crb_bounds, window_positions
@@ -35,7 +35,7 @@ from .terms import EPS, crb_bounds, window_positions
 CELLS_PER_SLOT = 4000  # default cell budget per start slot checked (the paper's plans use 200 to 400)
 INITIAL_CELLS_PER_SIDE = 4  # the first level: about 4 x 4 squares over the bounding box of D
 MIN_HALF_FRACTION = 1e-7
-USE_LEVEL = True  # smallest cell half-width, relative to the region's extent
+MIN_TOLERANCE = 10.0 * SAFETY  # a smaller gap cannot close: every bound is inflated by the safety factor  # smallest cell half-width, relative to the region's extent
 _CHILDREN = np.array([[-0.5, -0.5], [0.5, -0.5], [-0.5, 0.5], [0.5, 0.5]])
 
 
@@ -46,8 +46,8 @@ def certify(model: Model, region: Union[Region, RegionCells], xy_m: np.ndarray, 
 
     Give ``limit_m2`` (decide mode), ``tolerance`` (gap mode), or both; ``slots`` restricts the
     work to those start slots (the others are ``"unchecked"``). ``cell_budget``: the most cells
-    bounded in all (default ``CELLS_PER_SLOT`` per slot checked); slots still open when the next level
-    would exceed it (the ones with most cells first) are ``"undecided"``. ``region`` may be a prepared
+    bounded in all (default ``CELLS_PER_SLOT`` per slot checked; the first level is always bounded);
+    slots still open when the next level would exceed it (those with most cells first) are ``"undecided"``. ``region`` may be a prepared
     ``RegionCells`` to save its set-up when the same region is certified many times.
     """
     t0 = time.perf_counter()
@@ -59,8 +59,9 @@ def certify(model: Model, region: Union[Region, RegionCells], xy_m: np.ndarray, 
         raise ValueError("certify needs limit_m2 (decide mode), tolerance (gap mode), or both")
     if limit_m2 is not None and not (np.isfinite(limit_m2) and limit_m2 > 0.0):
         raise ValueError(f"limit_m2 must be a finite number > 0, got {limit_m2!r}")
-    if tolerance is not None and not (np.isfinite(tolerance) and tolerance > 0.0):
-        raise ValueError(f"tolerance must be a finite number > 0, got {tolerance!r}")
+    if tolerance is not None and not (np.isfinite(tolerance) and tolerance >= MIN_TOLERANCE):
+        raise ValueError(f"tolerance must be a finite number >= {MIN_TOLERANCE:g} (the bounds carry a relative safety "
+                         f"factor of {SAFETY:g}), got {tolerance!r}")
     todo = np.arange(n) if slots is None else np.unique(np.asarray(slots, int).ravel())
     if todo.size == 0 or todo.min() < 0 or todo.max() >= n:
         raise ValueError(f"slots must be start slots in 0..{n - 1}, got {slots!r}")
@@ -79,55 +80,35 @@ def certify(model: Model, region: Union[Region, RegionCells], xy_m: np.ndarray, 
     q_all = window_positions(model, xy, np.arange(n))  # (N, L, 2)
     limit = np.inf if limit_m2 is None else float(limit_m2)
 
+    def threshold(low: np.ndarray) -> np.ndarray:
+        """Per slot: a cell whose bound is at most this is discarded."""
+        return np.minimum(limit, low * (1.0 + tolerance)) if tolerance is not None else np.full(ns, limit)
+
     centres, half = _initial_grid(geo)
     cell_slot = np.repeat(np.arange(ns), centres.shape[0])
     centres = np.tile(centres, (ns, 1))
     half_min = MIN_HALF_FRACTION * geo.scale_m
     used = 0
-    while cell_slot.size:
+    while np.any(open_):
         kind, cut = geo.classify(centres, half)
         keep = kind != OUTSIDE
-        if not np.all(keep):
-            centres, cell_slot, kind = centres[keep], cell_slot[keep], kind[keep]
-            cut = type(cut)(cut.active[keep], cut.a[keep], cut.b[keep])
-        if not cell_slot.size:
-            break
+        centres, cell_slot, kind, cut = centres[keep], cell_slot[keep], kind[keep], cut.subset(keep)
         used += cell_slot.size
-        grow = 8.0 * EPS * (float(np.max(np.abs(centres))) + half)  # rounded child centres still cover the parent
-        thr0 = np.full(ns, limit)
-        if tolerance is not None:
-            thr0 = np.minimum(thr0, lower * (1.0 + tolerance))
-        cb = cell_bounds(model, q_all[todo[cell_slot]], centres, half * (1.0 + 1e-12) + grow, cut,
-                         level_m2=thr0[cell_slot] if USE_LEVEL else None)
+        grow = 8.0 * EPS * (float(np.max(np.abs(centres), initial=0.0)) + half)  # rounded child centres cover the parent
+        level = threshold(lower)[cell_slot]
+        cb = cell_bounds(model, q_all[todo[cell_slot]], centres, half * (1.0 + 1e-12) + grow, cut, level_m2=level)
 
-        # points of D seen: centres inside D, else their projection onto D
-        in_d = kind == INSIDE
-        bnd = np.flatnonzero(kind == BOUNDARY)
-        pts = centres.copy()
-        val = np.where(in_d, cb.centre_lower_m2, -np.inf)
-        if bnd.size:
-            inside = geo.region.contains(centres[bnd])
-            val[bnd[inside]] = cb.centre_lower_m2[bnd[inside]]
-            out = bnd[~inside]
-            if out.size:
-                pts[out] = geo.region.project(centres[out])
-                val[out] = crb_bounds(model, xy, todo[cell_slot[out]], pts[out])[0]
+        pts, val = _points_of_d(model, geo, xy, todo[cell_slot], centres, kind, cb.centre_lower_m2)
         best, arg = _segment_argmax(cell_slot, val, ns)
         better = best > lower
         lower[better], witness[better], witness_half[better] = best[better], pts[arg[better]], half
 
+        # discard a cell when Phi <= threshold is proven on it (by its bound, or by trace - level det <= 0)
+        upper = np.where(cb.below_level, np.minimum(cb.upper_m2, level), cb.upper_m2)
         live = cb.upper_m2 > -np.inf  # -inf: the cut leaves no point of D in the cell
-        thr = np.full(ns, limit)
-        if tolerance is not None:
-            thr = np.minimum(thr, lower * (1.0 + tolerance))
-        drop = cb.upper_m2 <= thr[cell_slot]
-        if cb.below_level is not None:
-            cb_up = np.where(cb.below_level, np.minimum(cb.upper_m2, thr0[cell_slot]), cb.upper_m2)
-            drop |= cb.below_level
-            cb = type(cb)(cb_up, cb.centre_lower_m2, cb.centre_upper_m2, cb.below_level)
-        upper_done = np.maximum(upper_done, _segment_max(cell_slot[drop & live], cb.upper_m2[drop & live], ns))
+        drop = live & (cb.below_level | (upper <= threshold(lower)[cell_slot]))
         rest = live & ~drop
-        rest_upper = _segment_max(cell_slot[rest], cb.upper_m2[rest], ns)
+        upper_done = np.maximum(upper_done, _segment_max(cell_slot[drop], upper[drop], ns))
         count = np.bincount(cell_slot[rest], minlength=ns)
 
         viol = open_ & (lower > limit)
@@ -138,7 +119,8 @@ def certify(model: Model, region: Union[Region, RegionCells], xy_m: np.ndarray, 
             stop = open_.copy()
         elif used + 4 * int(count[open_ & ~stop].sum()) > cell_budget:
             stop |= _over_budget(count, open_ & ~stop, cell_budget - used)
-        upper_done[stop & ~done] = np.maximum(upper_done[stop & ~done], rest_upper[stop & ~done])
+        # a slot that stops with cells left: its bound covers them too
+        upper_done = np.where(stop, np.maximum(upper_done, _segment_max(cell_slot[rest], upper[rest], ns)), upper_done)
         open_ &= ~stop
 
         keep = rest & open_[cell_slot]
@@ -152,9 +134,8 @@ def certify(model: Model, region: Union[Region, RegionCells], xy_m: np.ndarray, 
     per_status = np.full(n, UNCHECKED, dtype="<U9")
     per_half = np.full(n, np.nan)
     per_half[todo] = witness_half
-    # a slot's bound covers every cell it discarded; never below its own lower bound
     # the reported value at the witness is the project's Phi (``crb.py``); the decisions above used its
-    # rigorous lower bound, which is below it by rounding only
+    # rigorous lower bound, below it by rounding only. A slot's bound covers every cell it discarded.
     seen = np.flatnonzero(np.isfinite(witness[:, 0]))
     value = np.full(ns, -np.inf)
     value[seen] = crb_for_windows(model, xy, todo[seen], witness[seen])
@@ -163,6 +144,23 @@ def certify(model: Model, region: Union[Region, RegionCells], xy_m: np.ndarray, 
     per_lower[todo], per_witness[todo], per_status[todo] = value, witness, status.astype("<U9")
     return Certificate(per_upper, per_lower, per_witness, per_status, None if limit_m2 is None else float(limit_m2),
                        None if tolerance is None else float(tolerance), used, time.perf_counter() - t0, per_half)
+
+
+def _points_of_d(model: Model, geo: RegionCells, xy_m: np.ndarray, start_slots: np.ndarray, centres_m: np.ndarray,
+                 kind: np.ndarray, centre_lower_m2: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per cell, a point of D and a rigorous lower bound of Phi there (-inf for none): the centre if it
+    lies in D, else its projection onto D (boundary cells)."""
+    pts = centres_m.copy()
+    val = np.where(kind == INSIDE, centre_lower_m2, -np.inf)
+    bnd = np.flatnonzero(kind == BOUNDARY)
+    if bnd.size:
+        inside = geo.region.contains(centres_m[bnd])
+        val[bnd[inside]] = centre_lower_m2[bnd[inside]]
+        out = bnd[~inside]
+        if out.size:
+            pts[out] = geo.region.project(centres_m[out])
+            val[out] = crb_bounds(model, xy_m, start_slots[out], pts[out])[0]
+    return pts, val
 
 
 def _initial_grid(geo: RegionCells) -> tuple[np.ndarray, float]:

@@ -37,6 +37,9 @@ class Cut:
     a: np.ndarray  # (C, 2)
     b: np.ndarray  # (C,)
 
+    def subset(self, keep: np.ndarray) -> "Cut":
+        return Cut(self.active[keep], self.a[keep], self.b[keep])
+
 
 class RegionCells:
     """The parts of D as arrays, for classifying many cells at once."""
