@@ -44,6 +44,7 @@ setup(
             "planner = uav_isac_ros.planner_node:main",
             "sensing = uav_isac_ros.sensing_node:main",
             "uav-isac-plan = uav_isac_ros.cli:main",
+            "uav-isac-verify = uav_isac_ros.verify_cli:main",
         ],
     },
 )
