@@ -3,7 +3,9 @@
 Nothing here imports ROS: test/ros/ has its own conftest, and this file is also
 loaded for it (pytest applies a conftest to every directory below it), so it only
 defines fixtures and never changes global state (no hypothesis profile, no
-environment variables).
+environment variables). One fixture is autouse: ``_every_published_plan_is_proven``
+wraps the planner's packaging step (``scp._final``, restored after each test) and
+fails the test if a plan with a trajectory lacks a proven certificate.
 
 The helpers below are *independent* of the core: the exact FIM and CRB are built
 from the measurement model of ``eq:local_d`` with explicit 2 x 2 matrices and
@@ -69,6 +71,28 @@ def _paper_scenario_dict() -> dict:
         "users": [[-150.0, 140.0], [160.0, 150.0], [175.0, -60.0], [60.0, -170.0], [-170.0, -110.0]],
         "sensing_regions": [{"circle": {"center": [0.0, 0.0], "radius": 50.0}}],
     }
+
+
+@pytest.fixture(autouse=True)
+def _every_published_plan_is_proven(monkeypatch):
+    """CONTRACT section 4: every plan with a trajectory carries ``certificate.proven`` and every
+    per-slot upper bound <= crb_max_m2; checked on every plan a test makes in this process (plans
+    made before a test starts, in module-scoped fixtures, are checked by their tests)."""
+    import uav_isac_ros.scp as scp
+
+    final = scp._final
+
+    def checked(ctx, method, outcome):
+        res = final(ctx, method, outcome)
+        if res.feasible:
+            cert = res.certificate
+            assert cert is not None and cert.proven, f"published plan without a proven certificate ({method})"
+            assert np.all(cert.per_slot_upper_bound_m2 <= ctx.model.crb_max_m2), cert.per_slot_upper_bound_m2
+            assert cert.tolerance == scp.CERTIFICATE_TOLERANCE
+            assert res.max_crb_m2 == pytest.approx(cert.max_lower_bound_m2, rel=0, abs=0)
+        return res
+
+    monkeypatch.setattr(scp, "_final", checked)
 
 
 @pytest.fixture

@@ -125,6 +125,12 @@ def test_plan_json_types_and_shapes(happy):
     assert u.shape == (k,)
     assert plan["min_throughput_bits_per_hz"] == pytest.approx(u.min())
     assert 0 < plan["max_crb_m2"] <= data["crb_max_m2"]
+    cert = plan["certificate"]  # CONTRACT section 4: proven, every upper bound within the limit
+    assert cert["proven"] is True and cert["tolerance"] == 1e-3 and cert["cells"] > 0
+    ub, lb = np.array(cert["per_slot_upper_bound_m2"]), np.array(cert["per_slot_lower_bound_m2"])
+    assert ub.shape == lb.shape == (n,) and np.array(cert["per_slot_witness_m"]).shape == (n, 2)
+    assert np.all(ub <= data["crb_max_m2"]) and np.all(lb <= ub) and np.all(ub <= lb * (1 + 1e-3))
+    assert plan["max_crb_m2"] == lb.max() and plan["per_slot_max_crb_m2"] == cert["per_slot_lower_bound_m2"]
     ref = np.array(plan["reference_targets_m"])
     assert ref.size == 0 or ref.shape[1] == 2
     assert len(plan["iterations"]) >= 2

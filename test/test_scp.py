@@ -94,6 +94,11 @@ def test_returned_trajectory_passes_the_exact_check(planned):
     model = Model.from_scenario(sc)
     chk = exact_check(model, RegionAudit(sc.region), res.xy_m, refine_above_m2=0.0)
     assert chk.ok, chk.failures()
+    cert = res.certificate  # the published certificate: proven, within the tolerance, at the limit at most
+    assert cert.proven and res.to_json_dict()["certificate"]["proven"] is True
+    assert np.all(cert.per_slot_upper_bound_m2 <= sc.crb_max_m2)
+    assert np.all(cert.per_slot_upper_bound_m2 <= cert.per_slot_lower_bound_m2 * (1 + cert.tolerance))
+    assert np.array_equal(res.per_slot_max_crb_m2, cert.per_slot_lower_bound_m2)
 
 
 def test_returned_trajectory_passes_brute_force_and_max_crb_is_the_whole_region_max(planned, physics):
@@ -105,6 +110,8 @@ def test_returned_trajectory_passes_brute_force_and_max_crb_is_the_whole_region_
     assert res.max_crb_m2 <= phi.max() * (1 + 1e-3)
     assert np.all(res.per_slot_max_crb_m2 >= phi.max(axis=1) * (1 - 1e-9))
     assert res.max_crb_m2 <= sc.crb_max_m2
+    # the proven bound is above the grid everywhere
+    assert np.all(res.certificate.per_slot_upper_bound_m2 >= phi.max(axis=1))
 
 
 def test_result_beats_the_initial_circle(planned):
