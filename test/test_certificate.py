@@ -204,3 +204,21 @@ def test_with_points_raises_lower_bounds_only_and_keeps_the_proof(small):
     assert np.all(chk.certificate.per_slot_lower_bound_m2 == chk.worst.per_slot_crb_m2)
     assert np.all(chk.worst.per_slot_crb_m2 <= chk.certificate.per_slot_upper_bound_m2)
     assert chk.certificate.proven and np.all(chk.certificate.per_slot_status == cert.per_slot_status)
+
+
+def test_far_from_the_origin_the_certificate_is_the_same(small_scenario_dict):
+    """UTM-like coordinates (5e5 m, 4e6 m): same bounds as at the origin (cell sizes follow the region, not
+    the coordinates), up to the rounding of the larger numbers."""
+    off = np.array([5.0e5, 4.0e6])
+    near = Scenario.from_dict(small_scenario_dict)
+    d = dict(small_scenario_dict, sensing_regions=[{"circle": {"center": off.tolist(), "radius": 20.0}}],
+             users=(np.asarray(small_scenario_dict["users"]) + off).tolist())
+    far = Scenario.from_dict(d)
+    model = Model.from_scenario(near)
+    xy = circle(np.zeros(2), 30.0, model.num_slots)
+    a = certify(model, near.region, xy, limit_m2=model.crb_max_m2, tolerance=TOL)
+    b = certify(model, far.region, xy + off, limit_m2=model.crb_max_m2, tolerance=TOL)
+    assert a.proven and b.proven
+    assert b.per_slot_lower_bound_m2 == pytest.approx(a.per_slot_lower_bound_m2, rel=2 * TOL)
+    assert b.per_slot_upper_bound_m2 == pytest.approx(a.per_slot_upper_bound_m2, rel=2 * TOL)
+    assert b.cells <= 2 * a.cells

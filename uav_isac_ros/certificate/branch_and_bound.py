@@ -87,7 +87,7 @@ def certify(model: Model, region: Union[Region, RegionCells], xy_m: np.ndarray, 
     centres, half = _initial_grid(geo)
     cell_slot = np.repeat(np.arange(ns), centres.shape[0])
     centres = np.tile(centres, (ns, 1))
-    half_min = MIN_HALF_FRACTION * geo.scale_m
+    half_min = max(MIN_HALF_FRACTION * geo.extent_m, 1e4 * EPS * geo.scale_m)  # finer cells: rounding, not geometry
     used = 0
     while np.any(open_):
         kind, cut = geo.classify(centres, half)

@@ -47,7 +47,8 @@ class RegionCells:
     def __init__(self, region: Region):
         self.region = region
         lo, hi = region.bounding_box()
-        self.scale_m = float(max(np.max(np.abs(lo)), np.max(np.abs(hi)), np.max(hi - lo), 1.0))
+        self.extent_m = float(np.max(hi - lo))
+        self.scale_m = float(max(np.max(np.abs(lo)), np.max(np.abs(hi)), self.extent_m, 1.0))  # for rounding slack
         self.tol_m = _REL * self.scale_m
         self.circles = [(np.asarray(c.center_m, float), float(c.radius_m)) for c in region.parts if isinstance(c, Circle)]
         self.polygons = []
