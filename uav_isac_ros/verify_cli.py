@@ -179,9 +179,10 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     ub = max(math.inf if v is None else v for v in cert["per_slot_upper_bound_m2"])
     lb = max(math.inf if v is None else v for v in cert["per_slot_lower_bound_m2"])
     bound = f"in [{lb:.6g}, {ub:.6g}] m^2"
+    speed, det = report["speed"], report["detection"]
     print(f"{report['status']}: whole-region max CRB {bound} (limit {scenario.crb_max_m2:g} m^2, {cert['cells']} cells, "
-          f"{cert['elapsed_s']:.3f} s); max step {report['speed']['max_step_m']:.4g} m (limit {report['speed']['max_step_limit_m']:.4g}); "
-          f"min echo SNR {report['detection']['min_echo_snr_db']:.3f} dB (threshold {report['detection']['threshold_db']:.3f})")
+          f"{cert['elapsed_s']:.3f} s); max step {speed['max_step_m']:.4g} m (limit {speed['max_step_limit_m']:.4g}); "
+          f"min echo SNR {det['min_echo_snr_db']:.3f} dB (threshold {det['threshold_db']:.3f})")
     if args.json:
         Path(args.json).write_text(json.dumps(report, indent=1, allow_nan=False) + "\n")
     return report["exit_code"]

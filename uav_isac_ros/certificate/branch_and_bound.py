@@ -4,7 +4,8 @@ Squares covering the bounding box of D are bounded (``bounds.cell_bounds``) for 
 once; each level keeps the cells whose bound cannot yet be discarded and splits them in four. The
 loop is over levels only: all cells of all slots of a level are one array.
 
-* Decide mode (``limit_m2``): a cell is discarded when its upper bound is <= the limit; a slot is
+* Decide mode (``limit_m2``): a cell is discarded when its upper bound is <= the limit, or when
+  ``trace - limit * det <= 0`` is proven on it (``bounds.cell_bounds``, ``level_m2``); a slot is
   *proven* when no cell is left, *violated* as soon as a point of D with Phi > limit is seen (a
   witness: the slot stops there, so a far-from-feasible trajectory is refused after a level or two).
 * Gap mode (``tolerance``): a cell is discarded when its bound is <= ``LB (1 + tolerance)``, LB the
@@ -13,7 +14,8 @@ loop is over levels only: all cells of all slots of a level are one array.
   tolerance (what PLAN.json reports).
 
 Points of D seen: the centres of the cells inside D or on its boundary, and the projections onto D
-of boundary cells' centres that lie outside. A slot whose cells would exceed the cell budget, or
+of boundary cells' centres that lie outside. Decisions use a rigorous lower bound of Phi at such a
+point; the value reported for the witness is the project's Phi there (``crb.crb_for_windows``). A slot whose cells would exceed the cell budget, or
 that needs cells smaller than ``MIN_HALF_FRACTION`` of the region (a maximum within the safety
 factor of the limit), is *undecided*: never proven.
 """
@@ -32,10 +34,10 @@ from .geometry import BOUNDARY, INSIDE, OUTSIDE, RegionCells
 from .result import PROVEN, UNCHECKED, UNDECIDED, VIOLATED, Certificate
 from .terms import EPS, crb_bounds, window_positions
 
-CELLS_PER_SLOT = 4000  # default cell budget per start slot checked (the paper's plans use 200 to 400)
+CELLS_PER_SLOT = 4000  # default cell budget per start slot checked (the reference plans use 20 to 450)
 INITIAL_CELLS_PER_SIDE = 4  # the first level: about 4 x 4 squares over the bounding box of D
-MIN_HALF_FRACTION = 1e-7
-MIN_TOLERANCE = 10.0 * SAFETY  # a smaller gap cannot close: every bound is inflated by the safety factor  # smallest cell half-width, relative to the region's extent
+MIN_HALF_FRACTION = 1e-7  # smallest cell half-width, relative to the extent of D
+MIN_TOLERANCE = 10.0 * SAFETY  # a smaller gap cannot close: every bound is inflated by the safety factor
 _CHILDREN = np.array([[-0.5, -0.5], [0.5, -0.5], [-0.5, 0.5], [0.5, 0.5]])
 
 
@@ -47,8 +49,9 @@ def certify(model: Model, region: Union[Region, RegionCells], xy_m: np.ndarray, 
     Give ``limit_m2`` (decide mode), ``tolerance`` (gap mode), or both; ``slots`` restricts the
     work to those start slots (the others are ``"unchecked"``). ``cell_budget``: the most cells
     bounded in all (default ``CELLS_PER_SLOT`` per slot checked; the first level is always bounded);
-    slots still open when the next level would exceed it (those with most cells first) are ``"undecided"``. ``region`` may be a prepared
-    ``RegionCells`` to save its set-up when the same region is certified many times.
+    slots still open when the next level would exceed it (those with most cells first) are
+    ``"undecided"``. ``region`` may be a prepared ``RegionCells`` (its set-up saved when the same
+    region is certified many times).
     """
     t0 = time.perf_counter()
     xy = np.asarray(xy_m, float)
