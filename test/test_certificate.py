@@ -98,10 +98,9 @@ def test_slots_with_and_without_a_violation_in_one_trajectory(small, physics):
     sc, model = small
     xy = circle(np.zeros(2), 30.0, model.num_slots)
     xy[3:5] = [[5.0, 0.5], [5.2, 0.6]]  # two slots hover near the centre: the windows using them degrade
-    steps_ok = True  # (the speed limit is not this test's business)
     cert = certify(model, sc.region, xy, limit_m2=model.crb_max_m2, tolerance=TOL)
     grid = _grid_max(sc, model, xy, physics)
-    assert steps_ok and np.all(cert.per_slot_upper_bound_m2 >= grid)
+    assert np.all(cert.per_slot_upper_bound_m2 >= grid)
     assert np.all(cert.per_slot_status[grid > model.crb_max_m2] == VIOLATED)
     ok = cert.per_slot_status == PROVEN
     assert 0 < ok.sum() < model.num_slots

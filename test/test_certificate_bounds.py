@@ -176,22 +176,29 @@ def test_cell_bound_is_at_least_phi_at_every_sampled_point_of_the_cell(base_mode
     assert cb.centre_lower_m2[0] <= exact_crb(q, p, h, eta) <= cb.centre_upper_m2[0]
 
 
-def test_cell_bound_converges_to_the_maximum_at_second_order(paper_model):
-    """Near an interior maximum the bound's excess over the maximum falls ~4x per halving of the cell."""
+def test_cell_bound_converges_at_second_order_inside_d_and_on_its_rim(paper_model):
+    """The bound's excess over the cell's maximum falls about 4x per halving of the cell (first-order
+    bounds halve it): at a point inside D, and at the rim maximum of a disc, where the cut matters."""
     q = np.array([[60.0, 0.0], [40.0, 45.0], [-5.0, 60.0], [-48.0, 35.0], [-60.0, -5.0]])
     model = replace(paper_model, num_slots=5)
-    # the maximum of Phi near the window's centre (a fine grid, then this point as the cell centre)
-    g = np.linspace(-10, 10, 401)
-    grid = np.array(np.meshgrid(g, g)).reshape(2, -1).T
-    phi = crb_for_windows(model, q, np.zeros(len(grid), int), grid)
-    c = grid[np.argmax(phi)]
-    excess = []
-    for r in (2.0, 1.0, 0.5, 0.25):
-        cb = cell_bounds(model, q[None], c[None], r)
-        pts = _cell_points(c, r, np.random.default_rng(0), 2000)
-        excess.append(cb.upper_m2[0] / crb_for_windows(model, q, np.zeros(len(pts), int), pts).max() - 1.0)
-    ratios = np.array(excess[:-1]) / np.array(excess[1:])
-    assert np.all(ratios > 3.0), (excess, ratios)
+    region = Region([Circle((0.0, 0.0), 30.0)])
+    cells = RegionCells(region)
+    ang = np.linspace(0.0, 2.0 * np.pi, 3601)
+    rim = 30.0 * np.column_stack((np.cos(ang), np.sin(ang)))
+    rim_max = rim[np.argmax(crb_for_windows(model, q, np.zeros(len(rim), int), rim))]
+    t = np.linspace(-1.0, 1.0, 81)
+    square = np.array(np.meshgrid(t, t)).reshape(2, -1).T
+    for c in (np.array([3.0, -7.0]), rim_max):
+        excess = []
+        for r in (1.0, 0.5, 0.25, 0.125):
+            kind, cut = cells.classify(c[None], r)
+            pts = np.vstack((c + r * square, region.boundary(r / 200.0)))
+            pts = pts[np.all(np.abs(pts - c) <= r, axis=1) & region.contains(pts)]
+            cell_max = crb_for_windows(model, q, np.zeros(len(pts), int), pts).max()
+            excess.append(cell_bounds(model, q[None], c[None], r, cut).upper_m2[0] / cell_max - 1.0)
+        assert kind[0] == (INSIDE if c is not rim_max else BOUNDARY) and cut.active[0] == (c is rim_max)
+        ratios = np.array(excess[:-1]) / np.array(excess[1:])
+        assert np.all(excess) and np.all(ratios > 3.0), (c, excess, ratios)
 
 
 def test_cell_whose_window_is_collinear_with_a_point_has_no_finite_bound(paper_model):
