@@ -28,6 +28,8 @@ from .model import Model
 from .reference_targets import RegionAudit, WorstCase
 from .regions import Region
 
+FIXED_START_TOLERANCE_M = 1e-6  # a pinned first pose is set exactly; this only absorbs rounding
+
 
 def farthest_distance_m(region: Region, xy_m: np.ndarray) -> np.ndarray:
     """max_{s in D} |q_n - s| per slot: a polygon's farthest point is a vertex, a circle's is radial."""
@@ -54,6 +56,11 @@ class CheckReport:
     worst: WorstCase  # per start slot: the largest CRB seen at a point of D, and that point
     crb_limit_m2: float
     certificate: Certificate  # the judge of the CRB (decide mode at crb_limit_m2)
+    start_offset_m: float = 0.0  # |q_0 - fixed start| when the plan pins its first pose, else 0
+
+    @property
+    def start_ok(self) -> bool:
+        return self.start_offset_m <= FIXED_START_TOLERANCE_M
 
     @property
     def speed_ok(self) -> bool:
@@ -75,7 +82,7 @@ class CheckReport:
 
     @property
     def ok(self) -> bool:
-        return self.speed_ok and self.detection_ok and self.crb_ok
+        return self.speed_ok and self.detection_ok and self.crb_ok and self.start_ok
 
     def failures(self) -> list[str]:
         out = []
@@ -94,6 +101,8 @@ class CheckReport:
             out.append(f"CRB: undecided within the certificate's cell budget ({cert.cells} cells) for start slots "
                        f"{undecided.tolist()}: whole-region max in [{cert.per_slot_lower_bound_m2[undecided].max():.9g}, "
                        f"{cert.per_slot_upper_bound_m2[undecided].max():.9g}] m^2, limit {self.crb_limit_m2:.9g} m^2")
+        if not self.start_ok:
+            out.append(f"fixed start: first pose {self.start_offset_m:.3g} m from the fixed start")
         return out
 
 
@@ -114,8 +123,10 @@ def worst_points(audit: RegionAudit, model: Model, xy_m: np.ndarray, cert: Certi
 
 
 def exact_check(model: Model, audit: RegionAudit, xy_m: np.ndarray, refine_above_m2: float = 0.0,
-                tolerance: Optional[float] = None, cell_budget: Optional[int] = None) -> CheckReport:
-    """Check speed, detection over D and the proven CRB over D for every start slot.
+                fixed_start_m: np.ndarray | None = None, tolerance: Optional[float] = None,
+                cell_budget: Optional[int] = None) -> CheckReport:
+    """Check speed, detection over D and the proven CRB over D for every start slot (and, with
+    ``fixed_start_m``, that the first pose is that point: a continuous plan switch).
 
     The CRB is judged by ``certify(..., limit_m2=crb_max_m2)`` (decide mode); with ``tolerance``
     the same call also closes the gap (UB - LB <= tolerance LB per slot: the final check of a
@@ -133,4 +144,5 @@ def exact_check(model: Model, audit: RegionAudit, xy_m: np.ndarray, refine_above
         worst=worst,
         crb_limit_m2=model.crb_max_m2,
         certificate=cert.with_points(worst.per_slot_crb_m2, worst.per_slot_point_m),
+        start_offset_m=0.0 if fixed_start_m is None else float(np.linalg.norm(xy[0] - np.asarray(fixed_start_m, float))),
     )
