@@ -121,12 +121,14 @@ def planning_ratios(baseline: str, repeat: int) -> list[dict]:
             for x, (wall, *_rest) in json.loads(out).items():
                 times[which][str(float(x)).rstrip("0").rstrip(".")].append(wall)
     rows = []
-    print("\n| xi_l [m^2] | before [s] (median) | after [s] (median) | after / before |")
+    print("\n| xi_l [m^2] | before [s] (median, best) | after [s] (median, best) | after / before (medians, bests) |")
     print("|---|---|---|---|")
     for x in xis:
         old, new = statistics.median(times["old"][x]), statistics.median(times["new"][x])
-        rows.append({"xi_l_m2": float(x), "before_s": times["old"][x], "after_s": times["new"][x], "ratio": new / old})
-        print(f"| {x} | {old:.2f} | {new:.2f} | {new / old:.2f} |")
+        old_b, new_b = min(times["old"][x]), min(times["new"][x])
+        rows.append({"xi_l_m2": float(x), "before_s": times["old"][x], "after_s": times["new"][x], "ratio": new / old,
+                     "ratio_best": new_b / old_b})
+        print(f"| {x} | {old:.2f}, {old_b:.2f} | {new:.2f}, {new_b:.2f} | {new / old:.2f}, {new_b / old_b:.2f} |")
     return rows
 
 
