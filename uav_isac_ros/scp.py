@@ -278,7 +278,7 @@ def _final(ctx: PlanContext, method: str, outcome: Outcome) -> PlanResult:
     best = ctx.best
     candidates = [best] + [it for it in reversed(ctx.accepted) if it is not best]
     for it in candidates:  # decide and close the gap in one certificate (PLAN.json ``certificate``)
-        chk = exact_check(ctx.model, ctx.audit, it.xy_m, tolerance=CERTIFICATE_TOLERANCE)
+        chk = exact_check(ctx.model, ctx.audit, it.xy_m, fixed_start_m=ctx.fixed_start_m, tolerance=CERTIFICATE_TOLERANCE)
         if chk.ok:
             break
     else:
