@@ -92,14 +92,15 @@ class RegionAudit:
         return WorstCase(val[rows], pts[rows])
 
     def refine(self, model: Model, xy_m: np.ndarray, start_slots: np.ndarray, points_m: np.ndarray,
-               values_m2: np.ndarray, initial_step_m: float | np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+               values_m2: np.ndarray, initial_step_m: float | np.ndarray | None = None,
+               max_rounds: int | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Local maxima of Phi over D by projected pattern search from the given points (one per row of
         ``start_slots``), e.g. the certificate's best points; returns new arrays (points, values).
 
         ``initial_step_m`` (scalar or per row, at most the grid spacing): the first compass step; a
         point known to within a few centimetres of its maximum needs far fewer rounds from a short step."""
         return self._refine(model, np.asarray(xy_m, float), np.asarray(start_slots, int), np.array(points_m, float),
-                            np.array(values_m2, float), initial_step_m=initial_step_m)
+                            np.array(values_m2, float), initial_step_m=initial_step_m, max_rounds=max_rounds)
 
     def _ridge_candidates(self, model: Model, xy_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Per start slot, the worst point of D on the principal line of the window's echo positions.
@@ -148,7 +149,7 @@ class RegionAudit:
         return np.stack(picks, axis=1)
 
     def _refine(self, model, xy_m, slots, pts, val, min_step_fraction: float = 1e-4,
-                initial_step_m: float | np.ndarray | None = None):
+                initial_step_m: float | np.ndarray | None = None, max_rounds: int | None = None):
         """Projected pattern search with an accelerating pattern move, vectorized over all
         candidates (maximizes Phi).
 
@@ -159,7 +160,11 @@ class RegionAudit:
         ``min_step_fraction`` of the spacing (0.2 mm for the paper's region). The pattern
         move lets a candidate run along a narrow oblique ridge in a few dozen rounds where
         compass moves alone zig-zag for hundreds (measured: 6.5x fewer rounds, the same
-        per-slot maxima to 1e-12 relative).
+        per-slot maxima to 1e-12 relative). ``max_rounds`` caps the rounds where only candidates are
+        wanted (not the audit's maxima): near a singular FIM
+        (echoes collinear with a line through D) the CRB grows without bound along the line and a
+        candidate would climb it for thousands of rounds; the values found are still values at
+        points of D (a search result, never a bound).
         """
         step = np.full(pts.shape[0], self.spacing_m)
         if initial_step_m is not None:
@@ -167,7 +172,9 @@ class RegionAudit:
         last = np.zeros_like(pts)  # last successful displacement per candidate
         active = np.arange(pts.shape[0])
         k = _DIRECTIONS.shape[0] + 1
-        while active.size:
+        rounds = 0
+        while active.size and (max_rounds is None or rounds < max_rounds):
+            rounds += 1
             p, sl = pts[active], slots[active]
             cand = np.concatenate((p[:, None, :] + step[active, None, None] * _DIRECTIONS[None, :, :],
                                    (p + 2.0 * last[active])[:, None, :]), axis=1)

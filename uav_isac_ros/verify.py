@@ -106,6 +106,9 @@ class CheckReport:
         return out
 
 
+REFINE_ROUNDS = 400  # the pattern search of ``worst`` (candidates for F, not the verdict) stops there
+
+
 def worst_points(audit: RegionAudit, model: Model, xy_m: np.ndarray, cert: Certificate,
                  refine_above_m2: float = 0.0) -> WorstCase:
     """Per start slot, the certificate's best point of D, refined by pattern search where its value is at
@@ -116,7 +119,7 @@ def worst_points(audit: RegionAudit, model: Model, xy_m: np.ndarray, cert: Certi
     if sel.size:
         half = cert.per_slot_witness_half_m
         step = None if half is None else 2.0 * np.nan_to_num(half[sel], nan=audit.spacing_m)
-        p, v = audit.refine(model, xy_m, sel, pts[sel], val[sel], initial_step_m=step)
+        p, v = audit.refine(model, xy_m, sel, pts[sel], val[sel], initial_step_m=step, max_rounds=REFINE_ROUNDS)
         better = v > val[sel]
         val[sel[better]], pts[sel[better]] = v[better], p[better]
     return WorstCase(val, pts)

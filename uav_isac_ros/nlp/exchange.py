@@ -27,6 +27,7 @@ MAX_ROUNDS = 30
 NEAR_BINDING = 0.9  # maxima at least this fraction of xi enter F
 MARGIN_GAIN = 1.5  # a refused round's overshoot times this is the next round's margin ...
 MAX_MARGIN = 0.05  # ... up to this
+MARGIN_DECAY = 0.1  # an accepted round keeps this fraction of the raised margin
 
 
 @dataclass
@@ -45,7 +46,7 @@ class ExchangeState:
     duals: Optional[Duals] = None  # the last solve's multipliers (its solution is ``xy_m``): a warm start
 
 
-def _rows(ctx: PlanContext, st: ExchangeState) -> list[CrbRow]:
+def tracked_rows(ctx: PlanContext, st: ExchangeState) -> list[CrbRow]:
     """Tracked rows at every window's local maxima (witnesses added to the search) and fixed rows at
     the witnesses; the maxima come first (they win a slot's capacity)."""
     model, audit = ctx.model, ctx.audit
@@ -63,29 +64,33 @@ def _rows(ctx: PlanContext, st: ExchangeState) -> list[CrbRow]:
 
 
 def run_exchange(ctx: PlanContext, nlp: TrajectoryNlp, xy0_m: np.ndarray, label: str,
-                 deadline_s: float, tolerance: float) -> Optional[Iterate]:
+                 deadline_s: float, tolerance: float, shares0: Optional[np.ndarray] = None,
+                 duals0: Optional[Duals] = None, t_ref: Optional[float] = None) -> Optional[Iterate]:
     """Exchange rounds from ``xy0_m`` until converged, refused too often, or ``deadline_s`` (plan clock).
 
     The margin below xi starts at the NLP's own and adapts: a refused candidate that overshoots
     the limit by v (relative) raises it to ``MARGIN_GAIN * v`` for the next round (the tracked
-    points' first-order error is of that size); each accepted round halves the excess again.
-    Returns the best accepted iterate of this start (None if none passed the check).
+    points' first-order error is of that size); each accepted round keeps ``MARGIN_DECAY`` of the excess.
+    ``shares0``, ``duals0``, ``t_ref``: the NLP's shares and multipliers at ``xy0_m`` (the end of a
+    continuation path) and their throughput scale, a warm start for the first round. Returns the best accepted iterate of this start (None
+    if none passed the check).
     """
     xy0 = np.asarray(xy0_m, float)
-    shares0, _ = best_schedule(ctx.slot_rates(xy0))
-    st = ExchangeState(label, xy0, shares0, margin=nlp.margin)
+    lp_shares, _ = best_schedule(ctx.slot_rates(xy0))
+    st = ExchangeState(label, xy0, lp_shares if shares0 is None else shares0, margin=nlp.margin, duals=duals0)
     chk = ctx.check(xy0)
     if chk.ok:
-        st.current = ctx.accept(ctx.iterate(xy0, shares0, optimal_schedule=False, check=chk))
+        st.current = ctx.accept(ctx.iterate(xy0, lp_shares, optimal_schedule=False, check=chk))
     ctx.record(0, "nlp", st.current, chk.worst.max_crb_m2, 0.0, 0, "start", chk.ok,
                f"{label}: start" + ("" if chk.ok else " (not feasible: " + "; ".join(chk.failures()) + ")"))
-    t_ref = max(float(ctx.model.throughput_bits_per_hz(xy0, shares0, ctx.users_m).min()), 1.0)
+    if t_ref is None:
+        t_ref = max(float(ctx.model.throughput_bits_per_hz(xy0, lp_shares, ctx.users_m).min()), 1.0)
     while st.rounds < MAX_ROUNDS and st.refused <= MAX_REFUSED:
         left = deadline_s - ctx.elapsed_s
         if ctx.remaining_s() <= 0.0 or left <= 0.0:
             break
         st.rounds += 1
-        rows = _rows(ctx, st)
+        rows = tracked_rows(ctx, st)
         sol = nlp.solve(st.xy_m, st.shares, rows, t_ref, time_limit_s=min(left, ctx.remaining_s()),
                         should_stop=lambda: ctx.remaining_s() <= 0.0, margin=st.margin, warm=st.duals)
         chk = ctx.check(sol.xy_m)
@@ -101,7 +106,7 @@ def run_exchange(ctx: PlanContext, nlp: TrajectoryNlp, xy0_m: np.ndarray, label:
                 break
             st.current = ctx.accept(it)
             st.xy_m, st.shares, st.duals, st.refused = sol.xy_m, sol.shares, sol.duals, 0
-            st.margin = nlp.margin + 0.5 * (st.margin - nlp.margin)
+            st.margin = nlp.margin + MARGIN_DECAY * (st.margin - nlp.margin)
             ctx.record(st.rounds, "nlp", it, chk.worst.max_crb_m2, sol.solve_s, sol.rows_used, sol.status, True, note)
             if gain < tolerance:
                 break

@@ -36,10 +36,11 @@ class CrbRow:
 class Duals:
     """A solve's multipliers, to warm-start the next round (rows matched by slot and position)."""
 
-    lam_x: np.ndarray  # bound multipliers of every variable (the variables do not change with the rows)
+    lam_x: np.ndarray  # bound multipliers of the trajectory, shares and tau (the same in every layout)
     lam_fixed: np.ndarray  # constraint multipliers of the throughput, simplex, speed and Omega blocks
     rows: tuple[CrbRow, ...]  # the rows in the order of the layout (linear, then arc)
-    lam_rows: np.ndarray
+    lam_rows: np.ndarray  # the rows' constraint multipliers
+    lam_slack: np.ndarray  # the bound multipliers of the rows' slacks
 
 
 @dataclass(frozen=True)
@@ -49,7 +50,7 @@ class NlpSolution:
     xy_m: np.ndarray
     shares: np.ndarray
     min_throughput_bits_per_hz: float  # the NLP's own value of tau (not checked)
-    slack: float  # the CRB rows' elastic slack rho (log units): 0 when the NLP met every row
+    slack: float  # the largest elastic slack of a CRB row (log units): 0 when the NLP met every row
     iterations: int
     solve_s: float
     build_s: float  # time to build the graph and the solver for these rows
@@ -118,20 +119,24 @@ class TrajectoryNlp:
             ubg[lay.g_omega.start:lay.g_omega.start + lay.discs] = np.inf  # slot 0 is the fixed start, in Omega
         p[lay.p_linear] = self._linear_params(xy, linear).ravel()
         p[lay.p_arc] = self._arc_params(xy, arcs).ravel()
-        if rows:  # start the slack at the largest row violation (log units), so the start meets every row
-            pts = np.array([r.feature.point_m for r in rows], float)
-            phi = crb_for_windows(model, xy, np.array([r.slot for r in rows], int), pts)
-            worst = float(np.nanmax(np.log(np.maximum(phi, 1e-300) / (model.crb_max_m2 * (1.0 - margin)))))
-            z0[lay.rho] = max(0.0, worst if np.isfinite(worst) else 50.0)
+        ordered = tuple(linear + arcs)
+        if ordered:  # each slack starts at its row's violation (log units), so the start meets every row
+            pts = np.array([r.feature.point_m for r in ordered], float)
+            phi = crb_for_windows(model, xy, np.array([r.slot for r in ordered], int), pts)
+            over = np.log(np.maximum(phi, 1e-300) / (model.crb_max_m2 * (1.0 - margin)))
+            z0[lay.rho] = np.clip(np.nan_to_num(over, nan=50.0, posinf=50.0), 0.0, 50.0)
         deadline = time.perf_counter() + max(time_limit_s, 0.0)
         comp.hook.should_stop = lambda: should_stop() or time.perf_counter() > deadline
         args = dict(x0=z0, p=p, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
-        ordered = tuple(linear + arcs)
         if warm is not None:
             lam_g0 = np.zeros(lay.num_constraints)
             lam_g0[:lay.g_linear.start] = warm.lam_fixed
-            lam_g0[lay.g_linear.start:] = _match_rows(ordered, warm.rows, warm.lam_rows)
-            args.update(lam_x0=warm.lam_x, lam_g0=lam_g0)
+            match = _match_rows(ordered, warm.rows)
+            lam_g0[lay.g_linear.start:] = np.where(match >= 0, warm.lam_rows[match], 0.0)
+            lam_x0 = np.zeros(lay.num_variables)
+            lam_x0[:lay.num_fixed_variables] = warm.lam_x
+            lam_x0[lay.rho] = np.where(match >= 0, warm.lam_slack[match], 0.0)
+            args.update(lam_x0=lam_x0, lam_g0=lam_g0)
         t0 = time.perf_counter()
         sol = comp.solver(**args)
         stats = comp.solver.stats()
@@ -143,10 +148,11 @@ class TrajectoryNlp:
         a = np.clip(z[lay.a].reshape(n, k), 0.0, None)
         a = a / np.maximum(a.sum(axis=1, keepdims=True), 1e-300)
         lam_g = np.asarray(sol["lam_g"], float).ravel()
-        duals = Duals(np.asarray(sol["lam_x"], float).ravel(), lam_g[:lay.g_linear.start].copy(), ordered,
-                      lam_g[lay.g_linear.start:].copy())
+        lam_x = np.asarray(sol["lam_x"], float).ravel()
+        duals = Duals(lam_x[:lay.num_fixed_variables].copy(), lam_g[:lay.g_linear.start].copy(), ordered,
+                      lam_g[lay.g_linear.start:].copy(), lam_x[lay.rho].copy())
         return NlpSolution(str(stats.get("return_status", "")), bool(stats.get("success", False)), out_xy, a,
-                           float(z[lay.tau]) * t_ref, float(z[lay.rho]), int(stats.get("iter_count", 0)), solve_s, comp.build_s,
+                           float(z[lay.tau]) * t_ref, float(z[lay.rho].max(initial=0.0)), int(stats.get("iter_count", 0)), solve_s, comp.build_s,
                            len(rows), duals)
 
     def _windows(self, xy: np.ndarray, slots: np.ndarray) -> np.ndarray:
@@ -192,20 +198,20 @@ class TrajectoryNlp:
         return out
 
 
-def _match_rows(new: tuple[CrbRow, ...], old: tuple[CrbRow, ...], lam_old: np.ndarray, match_m: float = 1.0) -> np.ndarray:
-    """Multipliers for the new rows: the old row of the same slot and kind nearest to each new row's
-    point (within ``match_m``) hands over its multiplier; unmatched rows start at 0."""
-    out = np.zeros(len(new))
+def _match_rows(new: tuple[CrbRow, ...], old: tuple[CrbRow, ...], match_m: float = 1.0) -> np.ndarray:
+    """For each new row, the index of the old row of the same slot and kind nearest to its point
+    (within ``match_m``), whose multipliers it takes over; -1 where none matches."""
+    out = np.full(len(new), -1)
     if not new or not old:
         return out
     kind = lambda r: r.tracked and r.feature.kind == "arc"  # noqa: E731 (the two row blocks)
-    s_new = np.array([r.slot for r in new]), np.array([kind(r) for r in new])
-    s_old = np.array([r.slot for r in old]), np.array([kind(r) for r in old])
+    slot_new, kind_new = np.array([r.slot for r in new]), np.array([kind(r) for r in new])
+    slot_old, kind_old = np.array([r.slot for r in old]), np.array([kind(r) for r in old])
     p_new = np.array([r.feature.point_m for r in new], float)
     p_old = np.array([r.feature.point_m for r in old], float)
     d = np.linalg.norm(p_new[:, None, :] - p_old[None, :, :], axis=-1)
-    d[(s_new[0][:, None] != s_old[0][None, :]) | (s_new[1][:, None] != s_old[1][None, :])] = np.inf
+    d[(slot_new[:, None] != slot_old[None, :]) | (kind_new[:, None] != kind_old[None, :])] = np.inf
     j = np.argmin(d, axis=1)
     hit = d[np.arange(len(new)), j] <= match_m
-    out[hit] = lam_old[j[hit]]
+    out[hit] = j[hit]
     return out

@@ -44,11 +44,15 @@ def _upper(h: ca.SX) -> ca.SX:
 
 
 def _fim(qw: ca.SX, sx, sy, alt, eta, window: int):
+    """Trace and determinant of the FIM; the determinant in the Cauchy-Binet form
+    ``sum_{i<j} w_i w_j (u_i v_j - u_j v_i)^2`` (non-negative terms: no cancellation, never below 0)."""
     u, v = qw[:window] - sx, qw[window:] - sy
     t = u * u + v * v + alt**2
     w = eta / t**3 + 8.0 / t**2
-    a, b, c = ca.sum1(w * u * u), ca.sum1(w * v * v), ca.sum1(w * u * v)
-    return a + b, a * b - c * c
+    i, j = np.triu_indices(window, 1)
+    i, j = i.tolist(), j.tolist()
+    cross = u[i] * v[j] - u[j] * v[i]
+    return ca.sum1(w * (u * u + v * v)), ca.sum1(w[i] * w[j] * cross * cross)
 
 
 @lru_cache(maxsize=16)
@@ -73,16 +77,38 @@ def slot_kernel(num_users: int) -> Kernel:
                   ca.Function("slot_hess", [v] + params + [lam], [hess_out]), 2 + k)
 
 
+@lru_cache(maxsize=16)
+def _crb_core(window: int) -> ca.Function:
+    """f(xi) = log trace J - log det J in the window's offsets xi = (u_1..u_L, v_1..v_L) from the
+    target, with its gradient and Hessian (the chain rule to q_w is done per row kind below)."""
+    xi = ca.SX.sym("xi", 2 * window)
+    alt, eta = ca.SX.sym("alt"), ca.SX.sym("eta")
+    tr, det = _fim(xi, 0.0, 0.0, alt, eta, window)
+    f = ca.log(tr) - ca.log(det)
+    h, g = ca.hessian(f, xi)
+    return ca.Function("crb_core", [xi, alt, eta], [f, g, h])
+
+
 def _row_kernel(name: str, window: int, point) -> Kernel:
+    """A CRB row's value ``f(xi(q_w)) - log xi_lim`` and its derivatives in q_w by the chain rule.
+
+    The offsets move with the target point, which moves with the window: J = d xi/d q_w =
+    I - U V^T with U = [1_L 0; 0 1_L] (every offset shifts with the point) and V (2L x 2) from
+    the row kind (``point.offsets``). So the gradient is ``g - V (U^T g)`` and the Hessian
+    ``H - V P - P^T V^T + V (P U) V^T`` with P = U^T H (block sums), plus the kind's
+    second-order term: a few hundred operations on top of the core's H, not a dense product."""
     qw = ca.SX.sym("qw", 2 * window)
     prm = ca.SX.sym("prm", point.width(window))
-    alt, eta, xi, lam = (ca.SX.sym(n) for n in ("alt", "eta", "xi", "lam"))
-    sx, sy = point.position(qw, prm, window)
-    tr, det = _fim(qw, sx, sy, alt, eta, window)
-    val = ca.log(tr) - ca.log(det) - ca.log(xi)
-    grad = ca.gradient(val, qw)
-    hess = _upper(ca.hessian(lam * val, qw)[0])
-    params = [prm, alt, eta, xi]
+    alt, eta, xi_lim, lam = (ca.SX.sym(n) for n in ("alt", "eta", "xi", "lam"))
+    off, v, curv = point.offsets(qw, prm, window)  # xi (2L), V (2L x 2), second-order term (callable)
+    f, g, h = _crb_core(window)(off, alt, eta)
+    val = f - ca.log(xi_lim)
+    ut = lambda m: ca.vertcat(ca.sum1(m[:window, :]), ca.sum1(m[window:, :]))  # noqa: E731 (U^T m)
+    grad = g - ca.mtimes(v, ut(g))
+    p_ = ut(h)  # (2, 2L)
+    q_ = ut(p_.T)  # (2, 2): P U (H symmetric)
+    hess = _upper(lam * (h - ca.mtimes(v, p_) - ca.mtimes(p_.T, v.T) + ca.mtimes([v, q_, v.T]) + curv(g)))
+    params = [prm, alt, eta, xi_lim]
     return Kernel(ca.Function(f"{name}_value", [qw] + params, [val]),
                   ca.Function(f"{name}_jac", [qw] + params, [grad]),
                   ca.Function(f"{name}_hess", [qw] + params + [lam], [hess]), 2 * window)
@@ -96,9 +122,13 @@ class LinearPoint:
         return 2 + 4 * window
 
     @staticmethod
-    def position(qw, prm, window: int):
+    def offsets(qw, prm, window: int):
+        """xi = q_w - (s_x 1, s_y 1); V = B^T (the point's derivative); no second-order term."""
         two_l = 2 * window
-        return prm[0] + ca.dot(prm[2:2 + two_l], qw), prm[1] + ca.dot(prm[2 + two_l:2 + 2 * two_l], qw)
+        bx, by = prm[2:2 + two_l].T, prm[2 + two_l:2 + 2 * two_l].T  # (1, 2L) each
+        sx, sy = prm[0] + ca.mtimes(bx, qw), prm[1] + ca.mtimes(by, qw)
+        off = qw - ca.vertcat(ca.repmat(sx, window, 1), ca.repmat(sy, window, 1))
+        return off, ca.horzcat(bx.T, by.T), lambda g: ca.SX.zeros(two_l, two_l)
 
 
 class ArcPoint:
@@ -109,9 +139,18 @@ class ArcPoint:
         return 4 + 2 * window
 
     @staticmethod
-    def position(qw, prm, window: int):
-        th = prm[3] + ca.dot(prm[4:4 + 2 * window], qw)
-        return prm[0] + prm[2] * ca.cos(th), prm[1] + prm[2] * ca.sin(th)
+    def offsets(qw, prm, window: int):
+        """xi = q_w - (c + rho e(theta)) per slot; ds/dq_w = rho (-sin th, cos th) b, so V = b^T rho (-sin, cos);
+        the second-order term is (rho cos th sum g_u + rho sin th sum g_v) b b^T."""
+        two_l = 2 * window
+        b = prm[4:4 + two_l].T  # (1, 2L)
+        th = prm[3] + ca.mtimes(b, qw)
+        c, s = ca.cos(th), ca.sin(th)
+        sx, sy = prm[0] + prm[2] * c, prm[1] + prm[2] * s
+        off = qw - ca.vertcat(ca.repmat(sx, window, 1), ca.repmat(sy, window, 1))
+        v = ca.mtimes(b.T, ca.horzcat(-prm[2] * s, prm[2] * c))  # (2L, 2)
+        curv = lambda g: prm[2] * (c * ca.sum1(g[:window]) + s * ca.sum1(g[window:])) * ca.mtimes(b.T, b)  # noqa: E731
+        return off, v, curv
 
 
 @lru_cache(maxsize=16)

@@ -20,6 +20,8 @@ from ..model import Model
 from ..reference_targets import RegionAudit
 from ..regions import Region, polygon_area
 
+REFINE_ROUNDS = 400  # pattern-search rounds per candidate (a climb along a singular ridge stops there)
+
 
 @dataclass(frozen=True)
 class Feature:
@@ -54,7 +56,7 @@ def window_maxima(model: Model, audit: RegionAudit, xy_m: np.ndarray, extra_slot
         pts = np.vstack((pts, audit.region.project(np.asarray(extra_points_m, float).reshape(-1, 2))))
     val = crb_for_windows(model, xy, slots, pts)
     val = np.where(np.isnan(val), -np.inf, val)
-    pts, val = audit._refine(model, xy, slots, pts.copy(), val.copy())
+    pts, val = audit.refine(model, xy, slots, pts, val, max_rounds=REFINE_ROUNDS)
     sep = 0.05 * audit.spacing_m if separation_m is None else separation_m
     order = np.lexsort((-val, slots))  # by slot, best first
     keep: list[int] = []

@@ -2,19 +2,20 @@
 
 Variables, in the length unit of ``surrogates.Scaled`` (0.4 d0_bar) so positions are O(1):
 trajectory X, Y (N each), shares A (N x K, row-major), the normalised min throughput tau and
-an elastic slack rho >= 0 of the CRB rows. With t_ref a throughput scale and w a penalty::
+an elastic slack rho_r >= 0 per CRB row. With t_ref a throughput scale and w a penalty::
 
-    max tau - w rho
+    max tau - w sum_r rho_r
     s.t. sum_n a_{n,k} delta log2(1 + g0/d_{n,k}^2) / t_ref - tau >= 0   for every user k   (eq:op_obj)
          sum_k a_{n,k} = 1, 0 <= a <= 1                                                    (eq:op_a)
          |q_{n+1} - q_n|^2 / (delta V)^2 <= 1 (cyclic)                                     (eq:speed)
          |q_n - c_j|^2 / r_j^2 <= 1 for every disc of Omega                                 (Lemma 1)
-         log(Theta_a + Theta_b) - log(Theta_a Theta_b - Theta_c^2) - log xi' <= rho        (eq:crb)
+         log(Theta_a + Theta_b) - log(det J) - log xi' <= rho_r at each CRB row r          (eq:crb)
 
-The CRB row is ``log Phi <= log xi' + rho``: the log keeps rows scaled alike far from and
-near the limit (the conditioning note of ERRATA), and the slack keeps the NLP feasible from
-a start that violates the CRB (elastic mode: an exact penalty, rho = 0 at a solution of
-(OP) once w exceeds the rows' multipliers). ``xi' = xi (1 - margin)``. A row's point moves
+The CRB row is ``log Phi <= log xi' + rho_r``: the log keeps rows scaled alike far from and
+near the limit (the conditioning note of ERRATA), det J is taken in its Cauchy-Binet form
+(``kernels._fim``: a sum of non-negative terms), and the slacks keep the NLP feasible from a
+start that violates the CRB (the l1 elastic mode: an exact penalty, every rho_r = 0 at a
+solution of (OP) once w exceeds the rows' multipliers). ``xi' = xi (1 - margin)``. A row's point moves
 with its window (``kernels.LinearPoint``, ``kernels.ArcPoint``, ``tracking.py``).
 
 The graph is MX: every term is a ``map`` of a small SX kernel over whole arrays of slots or
@@ -69,12 +70,21 @@ class Layout:
         return 2 * self.n + self.n * self.k
 
     @property
-    def rho(self) -> int:
+    def num_rows(self) -> int:
+        return len(self.linear_slots) + len(self.arc_slots)
+
+    @property
+    def rho(self) -> slice:  # one slack per CRB row, in the order of the rows (linear, then arc)
+        return slice(self.tau + 1, self.tau + 1 + self.num_rows)
+
+    @property
+    def num_fixed_variables(self) -> int:
+        """Trajectory, shares and tau: the variables every layout of the same scenario shares."""
         return self.tau + 1
 
     @property
     def num_variables(self) -> int:
-        return self.rho + 1
+        return self.rho.stop
 
     # constraints
     @property
@@ -229,6 +239,7 @@ def build(lay: Layout, max_iterations: int = 3000, warm_start: bool = False) -> 
     lam_f = ca.MX.sym("lam_f")
     t_ref, xi, g0, alt, eta, slot_s, step, penalty = (p[i] for i in range(len(SCALARS)))
     x, y, tau, rho = z[lay.x], z[lay.y], z[lay.tau], z[lay.rho]
+    row_offset = 0  # the slack of the next row block
     a_kn = ca.reshape(z[lay.a], k, n)  # column n: the shares of slot n
     users = p[lay.p_users]
     discs = ca.reshape(p[lay.p_discs], j, 3)  # columns cx, cy, r
@@ -301,10 +312,11 @@ def build(lay: Layout, max_iterations: int = 3000, warm_start: bool = False) -> 
         cols = lay.window_columns(rows_slots)  # (R, 2L)
         qw = ca.reshape(z[cols.ravel().tolist()], 2 * l, r)  # column r: the row's window coordinates
         prm_r = ca.reshape(p[p_slice], point.width(l), r)
-        g_blocks.append(ker.value.map(r)(qw, prm_r, alt, eta, xi).T - rho)
+        g_blocks.append(ker.value.map(r)(qw, prm_r, alt, eta, xi).T - rho[row_offset:row_offset + r])
         grow = g_slice.start + np.arange(r)
         jac.add(np.repeat(grow[:, None], 2 * l, 1), cols, ker.jacobian.map(r)(qw, prm_r, alt, eta, xi).T)
-        jac.add(grow, lay.rho, ca.MX(-np.ones(r)))
+        jac.add(grow, lay.rho.start + row_offset + np.arange(r), ca.MX(-np.ones(r)))
+        row_offset += r
         iu, ju = triu_indices(2 * l)
         hr = ker.hessian.map(r)(qw, prm_r, alt, eta, xi, lam_g[g_slice].T)  # (#triu, R)
         hess.add(cols[:, iu], cols[:, ju], hr.T)
@@ -328,5 +340,5 @@ def build(lay: Layout, max_iterations: int = 3000, warm_start: bool = False) -> 
     }
     if warm_start:
         opts.update(WARM_START_OPTIONS)
-    solver = ca.nlpsol("op", "ipopt", {"x": z, "p": p, "f": -tau + penalty * rho, "g": g}, opts)
+    solver = ca.nlpsol("op", "ipopt", {"x": z, "p": p, "f": -tau + penalty * ca.sum1(rho), "g": g}, opts)
     return Compiled(lay, solver, hook, time.perf_counter() - t0)

@@ -122,9 +122,6 @@ def starts(model: Model, omega: Omega, users_m: np.ndarray, warm_m: Optional[np.
         out.append(("warm", np.asarray(warm_m, float)))
     out.append(("tour", user_tour(model, omega, users_m)))
     out.append(("circle", circle_start(model, omega)))
-    star = star_start(model, omega)
-    if star is not None:
-        out.append(("star", star))
     if fixed_start_m is not None:
         out = [(name, q if name == "warm" else pin(model, omega, q, fixed_start_m)) for name, q in out]
     return out
