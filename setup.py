@@ -26,6 +26,7 @@ setup(
         "scipy>=1.11,<2",
         "cvxpy>=1.5,<2",
         "clarabel>=0.7,<1",
+        "casadi>=3.6,<4",  # the default method's NLP (IPOPT with exact derivatives, bundled in the wheel)
         "pyyaml>=6,<7",
         "matplotlib>=3.7,<4",
     ],

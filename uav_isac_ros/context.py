@@ -17,6 +17,7 @@ from .crb import crb_m2
 from .deployment import Omega
 from .model import Model
 from .reference_targets import RegionAudit
+from .regions import canonical_region
 from .scenario import Scenario
 from .schedule import best_schedule
 from .subproblem import Subproblem, SubproblemSettings
@@ -105,8 +106,9 @@ class PlanContext:
         self.t0 = time.perf_counter()
         self.model = Model.from_scenario(self.scenario)
         self.users_m = self.scenario.users_m
-        self.omega = Omega.of(self.scenario.region, self.model.detection_radius_m)
-        self.audit = RegionAudit(self.scenario.region)
+        self.region = canonical_region(self.scenario.region)  # the description does not change the plan
+        self.omega = Omega.of(self.region, self.model.detection_radius_m)
+        self.audit = RegionAudit(self.region)
         if self.fixed_start_m is not None:
             self.fixed_start_m = np.asarray(self.fixed_start_m, float).reshape(2)
         self.sub = Subproblem(self.model, self.users_m, self.omega, self.settings, fixed_start_m=self.fixed_start_m)

@@ -252,3 +252,20 @@ class Region:
         cands = np.stack([part.project(p) for part in self.parts])  # (parts, n, 2)
         d2 = ((cands - p) ** 2).sum(-1)
         return cands[np.argmin(d2, axis=0), np.arange(p.shape[0])].reshape(np.shape(points_m))
+
+
+def canonical_region(region: Region) -> Region:
+    """The same set D, described one way: every polygon counter-clockwise from its lowest-leftmost
+    vertex, circles and polygons sorted. The planner works on this form, so its result does not
+    depend on how the region was written down (vertex order, orientation, first vertex, order of
+    the parts): the samples, the hull of Omega and every search see the same description."""
+    polys = []
+    for p in region.polygons:
+        v = p.vertices
+        if polygon_area(v) < 0:
+            v = v[::-1]
+        first = int(np.lexsort((v[:, 1], v[:, 0]))[0])
+        polys.append(Polygon(tuple(map(tuple, np.roll(v, -first, axis=0)))))
+    circles = sorted(region.circles, key=lambda c: (c.center_m, c.radius_m))
+    polys.sort(key=lambda p: (p.vertices_m[0], len(p.vertices_m), p.vertices_m))
+    return Region(circles + polys)

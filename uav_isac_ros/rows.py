@@ -25,7 +25,7 @@ class RowSelector:
         self.threshold = threshold
         self.represent = represent
         self.max_per_slot = max_per_slot
-        self.separation_m = separation_fraction * ctx.scenario.region.diameter_m()
+        self.separation_m = separation_fraction * ctx.region.diameter_m()
 
     def add_worst(self, xy_m: np.ndarray, worst: WorstCase) -> None:
         """Add each slot's worst point to F unless F already represents that slot (near-binding only)."""

@@ -107,7 +107,7 @@ def plan(scenario: Scenario, method: Optional[str] = None, progress: Optional[Pr
     try:
         certified = PROPOSED[method].certified_reference if method in PROPOSED else False
         if not certified:
-            ctx.add_reference(paper_reference_targets(ctx.model, scenario.region, ctx.omega, ctx.rng,
+            ctx.add_reference(paper_reference_targets(ctx.model, ctx.region, ctx.omega, ctx.rng,
                                                       should_stop=lambda: ctx.remaining_s() <= 0.0))
         warm = _warm_start(ctx, initial_xy_m)
         if warm is not None:
@@ -329,6 +329,6 @@ def _final(ctx: PlanContext, method: str, outcome: Outcome) -> PlanResult:
     res.certificate = chk.certificate
     res.per_slot_max_crb_m2 = chk.certificate.per_slot_lower_bound_m2
     res.per_slot_worst_point_m = chk.certificate.per_slot_witness_m
-    res.min_echo_snr_db = float(10.0 * np.log10(min_echo_snr(ctx.model, ctx.scenario.region, it.xy_m).min()))
+    res.min_echo_snr_db = float(10.0 * np.log10(min_echo_snr(ctx.model, ctx.region, it.xy_m).min()))
     res.rejected_max_crb_m2 = outcome.rejected_max_crb_m2
     return res

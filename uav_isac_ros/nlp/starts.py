@@ -121,7 +121,8 @@ def starts(model: Model, omega: Omega, users_m: np.ndarray, warm_m: Optional[np.
     if warm_m is not None:
         out.append(("warm", np.asarray(warm_m, float)))
     out.append(("tour", user_tour(model, omega, users_m)))
-    out.append(("circle", circle_start(model, omega)))
+    star = star_start(model, omega)
+    out.append(("star", star) if star is not None else ("circle", circle_start(model, omega)))
     if fixed_start_m is not None:
         out = [(name, q if name == "warm" else pin(model, omega, q, fixed_start_m)) for name, q in out]
     return out
