@@ -22,6 +22,7 @@ demo: venv
 
 bench: venv
 	$(PY) bench/bench_methods.py
+	$(PY) bench/bench_scale.py --stretch
 	$(PY) bench/bench_certificate.py
 
 reproduce: venv

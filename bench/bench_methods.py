@@ -1,11 +1,12 @@
-"""Benchmark of the four methods on the reference scenario (``make bench``).
+"""Benchmark of every method on the reference scenario (``make bench``).
 
-For xi_l in {2.5, 5, 10} m^2 it plans ``config/paper.yaml`` with every method, one
-after the other in this process, and prints each method's final min throughput,
-whole-region max CRB, accepted iterations and wall time; then, per xi_l, how long
-``default`` took to first reach ``paper``'s final value (from its iteration
-records) and the ratio to ``paper``'s wall time, and ``default``'s gap to the best
-value any method reached. Results also go to ``bench/results.json``.
+For xi_l in {2.5, 5, 10} m^2 it plans ``config/paper.yaml`` with every method (``default``:
+the NLP; ``scp``: the lazy-window SCP; ``paper``; the two Taylor benchmarks), one after the
+other in this process, and prints each method's final min throughput, whole-region max CRB,
+accepted iterations and wall time; then, per xi_l, how long ``default`` took to first reach
+``paper``'s final value (from its iteration records) and the ratio to ``paper``'s wall time,
+and ``default``'s gap to the best value any method reached. Results also go to
+``bench/results.json``. The scale suite is ``bench_scale.py``.
 Ratios are measured in one run on one machine; absolute seconds depend on the machine.
 """
 from __future__ import annotations
@@ -27,7 +28,7 @@ XI_VALUES = (2.5, 5.0, 10.0)
 
 def time_to_reach(result, value: float) -> float | None:
     for rec in result.iterations:
-        if rec.phase == "scp" and rec.accepted and rec.best_min_throughput_bits_per_hz >= value:
+        if rec.phase in ("scp", "nlp") and rec.accepted and rec.best_min_throughput_bits_per_hz >= value:
             return rec.elapsed_s
     return None
 

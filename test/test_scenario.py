@@ -57,7 +57,7 @@ def test_valid_scenario_types_and_defaults(small_scenario_dict):
     assert isinstance(sc.region.parts[0], Circle)
     assert sc.method == "default" and sc.tolerance > 0 and sc.time_limit_s > 0
     assert sc.max_iterations == 15
-    assert "default" in METHODS and set(METHODS) == {"default", "paper", "taylor-adaptive", "taylor-fixed"}
+    assert "default" in METHODS and set(METHODS) == {"default", "scp", "paper", "taylor-adaptive", "taylor-fixed"}
     # integers for float keys and integral floats for int keys are accepted
     sc2 = Scenario.from_dict(_set(_set(small_scenario_dict, "altitude_m", 20), "num_slots", 10.0))
     assert sc2.altitude_m == 20.0 and sc2.num_slots == 10 and isinstance(sc2.num_slots, int)

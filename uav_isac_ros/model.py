@@ -1,7 +1,6 @@
 """The SI system model of Section II, built once from a scenario.
 
-dB and dBm are converted here and nowhere else. The model holds the derived
-constants and the exact formulas every other module checks against:
+The model holds the derived constants and the exact formulas every other module checks against:
 
 * ``g0_m2 = beta*P/sigma^2``: the communication SNR is ``g0/d^2`` (Section II-A).
 * ``radar_m4 = sigma_r*G_r*beta*P/sigma_0^2``: the echo SNR is ``radar/d^4``
@@ -10,33 +9,23 @@ constants and the exact formulas every other module checks against:
   (ERRATA 4: eta has units of m^2).
 * ``detection_radius_m``: the horizontal detection radius d0_bar of Section
   III-A, given directly or from the SNR threshold xi_d.
+
+The dB conversions are in ``units.py``.
 """
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .scenario import Scenario
+from .units import db_to_linear, dbm_to_watt, max_detection_distance_m, radar_constant_m4
 
+if TYPE_CHECKING:  # the model needs only a scenario's attributes; no import cycle with scenario.py
+    from .scenario import Scenario
 
-def db_to_linear(db: float) -> float:
-    return 10.0 ** (db / 10.0)
-
-
-def dbm_to_watt(dbm: float) -> float:
-    return 10.0 ** (dbm / 10.0) / 1000.0
-
-
-def radar_constant_m4(sc: Scenario) -> float:
-    """sigma_r*G_r*beta*P/sigma_0^2: echo SNR times d^4 (``eq:snr_detect``)."""
-    return db_to_linear(sc.rcs_gain_db) * db_to_linear(sc.channel_gain_db) * dbm_to_watt(sc.transmit_power_dbm) / dbm_to_watt(sc.sensing_noise_dbm)
-
-
-def max_detection_distance_m(sc: Scenario) -> float:
-    """The largest slant distance at which the echo SNR reaches xi_d (Section III-A)."""
-    return (radar_constant_m4(sc) / db_to_linear(sc.detection_snr_db)) ** 0.25
+__all__ = ["Model", "db_to_linear", "dbm_to_watt", "max_detection_distance_m", "radar_constant_m4"]
 
 
 @dataclass(frozen=True)

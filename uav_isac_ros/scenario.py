@@ -18,6 +18,7 @@ import numpy as np
 import yaml
 
 from .regions import Circle, Polygon, Region
+from .units import max_detection_distance_m
 
 METHODS = ("default", "scp", "paper", "taylor-adaptive", "taylor-fixed")
 
@@ -195,8 +196,6 @@ class Scenario:
     def check_detection(self) -> None:
         """The SNR threshold must be reachable directly below the UAV (d_max > H)."""
         if self.detection_snr_db is not None:
-            from .model import max_detection_distance_m
-
             d_max = max_detection_distance_m(self)
             if d_max <= self.altitude_m:
                 raise ScenarioError("detection_snr_db", f"threshold {self.detection_snr_db:g} dB is not reachable even straight below the UAV "

@@ -5,12 +5,15 @@ the previous one's primal-dual point with the CRB rows at the local maxima of th
 trajectory, lets the loop first settle where the users are (a loose limit barely binds) and
 then deform continuously as the limit tightens. Measured on the scale scenarios, the local
 optimum the exchange then reaches from the end of the path varies much less with the start
-than from the start itself (``docs/results.md``). Nothing on the path is accepted: its end is
-only where the exchange (``exchange.py``, judged by the exact check) begins.
+than from the start itself. Nothing on the path is accepted: its end is only where the
+exchange (``exchange.py``, judged by the exact check) begins. Paths from different starts
+often join (a loose limit barely binds, so they reach the same loop); a path that joins an
+earlier one stops there.
 """
 from __future__ import annotations
 
-from typing import Callable, Optional
+from dataclasses import dataclass, field
+from typing import Callable, Optional, Sequence
 
 import numpy as np
 
@@ -20,28 +23,54 @@ from .exchange import ExchangeState, tracked_rows
 from .instance import Duals, TrajectoryNlp
 
 SCHEDULE = (16.0, 4.0, 1.5)  # CRB limits of the path, as multiples of xi
+SAME_LOOP = 0.01  # two loops closer than this fraction of delta*V (RMS, best cyclic shift) are the same
+
+
+@dataclass
+class PathEnd:
+    """Where a continuation path ended, and what the exchange needs to start warm from there."""
+
+    xy_m: np.ndarray
+    shares: np.ndarray
+    duals: Optional[Duals]
+    t_ref: float
+    stage_loops: list[np.ndarray] = field(default_factory=list)  # the trajectory after each stage
+    same_as: Optional[int] = None  # an earlier path that this one joined (its index), if any
+
+
+def same_loop(a_m: np.ndarray, b_m: np.ndarray, tolerance_m: float) -> bool:
+    """Whether two closed loops of N poses coincide up to where the period starts (the RMS distance
+    of their poses under the best cyclic shift is at most ``tolerance_m``)."""
+    n = a_m.shape[0]
+    shifted = b_m[(np.arange(n)[:, None] + np.arange(n)[None, :]) % n]  # (shift, pose, 2)
+    rms = np.sqrt(((shifted - a_m[None, :, :]) ** 2).sum(-1).mean(1))
+    return bool(rms.min() <= tolerance_m)
 
 
 def continuation(ctx: PlanContext, nlp: TrajectoryNlp, xy0_m: np.ndarray, label: str,
-                 should_stop: Callable[[], bool], schedule: tuple[float, ...] = SCHEDULE
-                 ) -> tuple[np.ndarray, np.ndarray, Optional[Duals], float]:
-    """The end of the path from ``xy0_m``: trajectory, shares, the last solve's multipliers and the
-    throughput scale they belong to (the exchange's warm start); the start itself (no multipliers)
-    if the path is cut short at once."""
+                 should_stop: Callable[[], bool], schedule: tuple[float, ...] = SCHEDULE,
+                 earlier: Sequence[PathEnd] = ()) -> PathEnd:
+    """The path from ``xy0_m``; it stops early where, after some stage, it is on the loop an
+    ``earlier`` path had after the same stage (from there on it would retrace that path)."""
     xy = np.asarray(xy0_m, float)
     shares, value = best_schedule(ctx.slot_rates(xy))
-    t_ref = max(value, 1.0)
-    duals = None
+    end = PathEnd(xy, shares, None, max(value, 1.0))
+    tol_m = SAME_LOOP * ctx.model.max_step_m
     for i, factor in enumerate(schedule):
         if should_stop():
             break
-        rows = tracked_rows(ctx, ExchangeState(label, xy, shares))
-        sol = nlp.solve(xy, shares, rows, t_ref, time_limit_s=max(ctx.remaining_s(), 0.0), should_stop=should_stop,
-                        margin=1.0 - factor, warm=duals)
+        rows = tracked_rows(ctx, ExchangeState(label, end.xy_m, end.shares))
+        sol = nlp.solve(end.xy_m, end.shares, rows, end.t_ref, time_limit_s=max(ctx.remaining_s(), 0.0),
+                        should_stop=should_stop, margin=1.0 - factor, warm=end.duals)
         if not np.all(np.isfinite(sol.xy_m)):
             break
-        xy, shares, duals = sol.xy_m, sol.shares, sol.duals
+        end.xy_m, end.shares, end.duals = sol.xy_m, sol.shares, sol.duals
+        end.stage_loops.append(sol.xy_m)
         ctx.record(i + 1, "nlp", None, float("nan"), sol.solve_s, sol.rows_used, sol.status, False,
                    f"{label}: continuation at {factor:g} xi, IPOPT {sol.status}, {sol.iterations} it, "
                    f"min throughput {sol.min_throughput_bits_per_hz:.4f} (not checked)")
-    return xy, shares, duals, t_ref
+        end.same_as = next((j for j, e in enumerate(earlier)
+                            if len(e.stage_loops) > i and same_loop(sol.xy_m, e.stage_loops[i], tol_m)), None)
+        if end.same_as is not None:
+            break
+    return end

@@ -22,12 +22,13 @@ from .instance import CrbRow, Duals, TrajectoryNlp
 from .maxima import Feature, crb_gradient_at_points, features, window_maxima
 
 BACKTRACK = (0.5, 0.25)
-MAX_REFUSED = 4  # refused candidates in a row before the exchange from this start gives up
+MAX_REFUSED = 3  # refused candidates in a row that did not cut the overshoot, before this start gives up
+PROGRESS = 0.7  # a refused round that leaves at most this fraction of the smallest overshoot so far is progress
 MAX_ROUNDS = 30
 NEAR_BINDING = 0.9  # maxima at least this fraction of xi enter F
 MARGIN_GAIN = 1.5  # a refused round's overshoot times this is the next round's margin ...
 MAX_MARGIN = 0.05  # ... up to this
-MARGIN_DECAY = 0.1  # an accepted round keeps this fraction of the raised margin
+MARGIN_DECAY = 0.0  # an accepted round keeps this fraction of the raised margin (0: back to the base)
 
 
 @dataclass
@@ -41,7 +42,8 @@ class ExchangeState:
     witness_slots: list[int] = field(default_factory=list)
     witness_points_m: list[np.ndarray] = field(default_factory=list)
     rounds: int = 0
-    refused: int = 0
+    refused: int = 0  # refused rounds in a row that made no progress on the overshoot
+    least_over: float = np.inf  # the smallest log overshoot (log max CRB / xi) of a refused round so far
     margin: float = 0.0  # the NLP plans against xi (1 - margin); adapted to the refused rounds' overshoot
     duals: Optional[Duals] = None  # the last solve's multipliers (its solution is ``xy_m``): a warm start
 
@@ -65,14 +67,17 @@ def tracked_rows(ctx: PlanContext, st: ExchangeState) -> list[CrbRow]:
 
 def run_exchange(ctx: PlanContext, nlp: TrajectoryNlp, xy0_m: np.ndarray, label: str,
                  deadline_s: float, tolerance: float, shares0: Optional[np.ndarray] = None,
-                 duals0: Optional[Duals] = None, t_ref: Optional[float] = None) -> Optional[Iterate]:
+                 duals0: Optional[Duals] = None, t_ref: Optional[float] = None,
+                 stop_below: Optional[float] = None) -> Optional[Iterate]:
     """Exchange rounds from ``xy0_m`` until converged, refused too often, or ``deadline_s`` (plan clock).
 
     The margin below xi starts at the NLP's own and adapts: a refused candidate that overshoots
     the limit by v (relative) raises it to ``MARGIN_GAIN * v`` for the next round (the tracked
     points' first-order error is of that size); each accepted round keeps ``MARGIN_DECAY`` of the excess.
     ``shares0``, ``duals0``, ``t_ref``: the NLP's shares and multipliers at ``xy0_m`` (the end of a
-    continuation path) and their throughput scale, a warm start for the first round. Returns the best accepted iterate of this start (None
+    continuation path) and their throughput scale, a warm start for the first round. ``stop_below``:
+    stop once a round solved at the base margin is accepted without exceeding this value (a
+    second try from the best plan that does not beat it). Returns the best accepted iterate of this start (None
     if none passed the check).
     """
     xy0 = np.asarray(xy0_m, float)
@@ -85,7 +90,7 @@ def run_exchange(ctx: PlanContext, nlp: TrajectoryNlp, xy0_m: np.ndarray, label:
                f"{label}: start" + ("" if chk.ok else " (not feasible: " + "; ".join(chk.failures()) + ")"))
     if t_ref is None:
         t_ref = max(float(ctx.model.throughput_bits_per_hz(xy0, lp_shares, ctx.users_m).min()), 1.0)
-    while st.rounds < MAX_ROUNDS and st.refused <= MAX_REFUSED:
+    while st.rounds < MAX_ROUNDS and st.refused < MAX_REFUSED:
         left = deadline_s - ctx.elapsed_s
         if ctx.remaining_s() <= 0.0 or left <= 0.0:
             break
@@ -105,15 +110,20 @@ def run_exchange(ctx: PlanContext, nlp: TrajectoryNlp, xy0_m: np.ndarray, label:
                            note + "; no improvement: converged")
                 break
             st.current = ctx.accept(it)
-            st.xy_m, st.shares, st.duals, st.refused = sol.xy_m, sol.shares, sol.duals, 0
+            at_base = st.margin <= nlp.margin
+            st.xy_m, st.shares, st.duals, st.refused, st.least_over = sol.xy_m, sol.shares, sol.duals, 0, np.inf
             st.margin = nlp.margin + MARGIN_DECAY * (st.margin - nlp.margin)
             ctx.record(st.rounds, "nlp", it, chk.worst.max_crb_m2, sol.solve_s, sol.rows_used, sol.status, True, note)
-            if gain < tolerance:
+            if gain < tolerance or (stop_below is not None and at_base and it.min_throughput <= stop_below):
                 break
             continue
-        # refused: its worst points become witnesses; try the segment back to the accepted iterate
-        st.refused += 1
+        # refused: its worst points become witnesses; try the segment back to the accepted iterate.
+        # Rounds that keep cutting the overshoot (a maximum being chased down) do not count as refusals.
         over = chk.worst.max_crb_m2 / ctx.model.crb_max_m2 - 1.0
+        log_over = float(np.log1p(over)) if np.isfinite(over) and over > -1.0 else np.inf
+        if not (chk.speed_ok and chk.detection_ok) or not log_over <= PROGRESS * st.least_over:
+            st.refused += 1
+        st.least_over = min(st.least_over, log_over)
         if chk.speed_ok and chk.detection_ok and 0.0 < over < MAX_MARGIN:
             st.margin = min(MAX_MARGIN, max(st.margin, MARGIN_GAIN * over))
         viol = chk.worst.violations(ctx.model.crb_max_m2)

@@ -4,8 +4,12 @@ For each start (``starts.py``: the warm start, a tour through the users, the cir
 NLP first follows a continuation path at relaxed CRB limits (``continuation.py``; not for the
 warm start, which is already where the plan is), then the semi-infinite exchange
 (``exchange.py``) runs until its objective stops rising; every accepted iterate passed the
-exact check and the best of all starts is returned. Each start gets at most an equal share
-of the time left. If no
+exact check and the best of all starts is returned. Then the best plan is relaxed and
+tightened again (``RELAX``: one continuation stage at twice the limit from the best plan,
+then the exchange), as long as that raises the objective (at most ``RELAX_ROUNDS`` times):
+the exchange stops at a local optimum whose binding windows the relaxed solve may trade for
+others, and measured on the scale scenarios this gained 0.2 to 1 % in one or two seconds.
+Each start gets at most an equal share of the time left. If no
 start yields an accepted iterate, the seed's feasibility phase (P3/P4) provides a feasible
 start and the exchange runs from it.
 """
@@ -19,12 +23,14 @@ from ..context import Outcome, PlanContext
 from ..feasibility import feasibility_phase
 from ..initialization import initial_trajectory
 from ..rows import RowSelector
-from .continuation import continuation
+from .continuation import PathEnd, continuation
 from .exchange import run_exchange
 from .instance import TrajectoryNlp
 from .starts import starts
 
 MARGIN = 2e-4  # the NLP plans against xi (1 - MARGIN); the exact check judges against xi
+RELAX = (2.0,)  # the re-relaxation of the best plan: continuation at these multiples of xi
+RELAX_ROUNDS = 2
 
 
 def plan_nlp(ctx: PlanContext, warm_xy_m: Optional[np.ndarray] = None) -> Outcome:
@@ -32,6 +38,7 @@ def plan_nlp(ctx: PlanContext, warm_xy_m: Optional[np.ndarray] = None) -> Outcom
     nlp = TrajectoryNlp(ctx.model, ctx.users_m, ctx.omega, MARGIN, fixed_start_m=ctx.fixed_start_m, max_iterations=1000)
     tol = ctx.scenario.tolerance
     todo = starts(ctx.model, ctx.omega, ctx.users_m, warm_xy_m, ctx.fixed_start_m)
+    paths: list[PathEnd] = []  # the continuation paths of the earlier starts
     for i, (label, xy0) in enumerate(todo):
         if ctx.remaining_s() <= 0.0:
             break
@@ -41,8 +48,25 @@ def plan_nlp(ctx: PlanContext, warm_xy_m: Optional[np.ndarray] = None) -> Outcom
         if label == "warm":
             run_exchange(ctx, nlp, xy0, label, deadline_s=deadline, tolerance=tol)
             continue
-        xy, shares, duals, t_ref = continuation(ctx, nlp, xy0, label, stop)
-        run_exchange(ctx, nlp, xy, label, deadline_s=deadline, tolerance=tol, shares0=shares, duals0=duals, t_ref=t_ref)
+        end = continuation(ctx, nlp, xy0, label, stop, earlier=paths)
+        paths.append(end)
+        if end.same_as is not None:  # from here it would retrace an earlier start's path and exchange
+            ctx.record(0, "nlp", None, float("nan"), 0.0, 0, "skipped", False,
+                       f"{label}: its continuation path joined the path from {todo[end.same_as + (1 if todo[0][0] == 'warm' else 0)][0]}")
+            continue
+        run_exchange(ctx, nlp, end.xy_m, label, deadline_s=deadline, tolerance=tol, shares0=end.shares,
+                     duals0=end.duals, t_ref=end.t_ref)
+    for _ in range(RELAX_ROUNDS):
+        if ctx.best is None or ctx.remaining_s() <= 0.0:
+            break
+        before = ctx.best.min_throughput
+        ctx.start_label = ctx.best_start
+        stop = lambda: ctx.remaining_s() <= 0.0  # noqa: E731
+        end = continuation(ctx, nlp, ctx.best.xy_m, "relaxed best", stop, schedule=RELAX)
+        run_exchange(ctx, nlp, end.xy_m, "relaxed best", deadline_s=ctx.scenario.time_limit_s, tolerance=tol,
+                     shares0=end.shares, duals0=end.duals, t_ref=end.t_ref, stop_below=before)
+        if ctx.best.min_throughput <= before * (1.0 + tol):
+            break
     if ctx.best is None and ctx.remaining_s() > 0.0:
         ctx.start_label = "cold"
         xy0 = feasibility_phase(ctx, initial_trajectory(ctx), RowSelector(ctx, lazy=True))

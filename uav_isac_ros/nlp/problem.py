@@ -334,9 +334,12 @@ def build(lay: Layout, max_iterations: int = 3000, warm_start: bool = False) -> 
         "ipopt.print_level": 0,
         "ipopt.sb": "yes",
         "ipopt.max_iter": max_iterations,
-        "ipopt.tol": 1e-8,
-        "ipopt.acceptable_tol": 1e-6,
+        "ipopt.tol": 1e-6,
+        "ipopt.acceptable_tol": 1e-5,
         "ipopt.mu_strategy": "adaptive",
+        # without a floor the adaptive barrier fell to 1e-11 mid-solve and MUMPS refactored with huge
+        # fill-in (200 slots, 20 users: 0.4 s per iteration instead of 0.02 s)
+        "ipopt.mu_min": 1e-7,
     }
     if warm_start:
         opts.update(WARM_START_OPTIONS)

@@ -1,0 +1,110 @@
+"""Benchmark at scale (``make bench``): ``default`` (the NLP) beside ``scp`` on the shared scale scenarios.
+
+Every (scenario, method) is planned in a fresh child process, one after the other, which reports
+its wall time, peak resident memory (``ru_maxrss``), status, min throughput and the proven
+whole-region max CRB (the certificate's upper bound) as one JSON line. The scenarios are
+``../shared/scenarios/scale_*.yaml`` (the paper's parameters, 4 s slots, 50 or 100 slots, 8 or
+10 users) and, with ``--stretch``, a generated 200-slot, 20-user scenario. Results go to
+``bench/scale_results.json``. Compare methods as ratios of one run; the machine is noisy.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import subprocess
+import sys
+from datetime import date
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+ROOT = Path(__file__).resolve().parents[1]
+SHARED = ROOT.parent / "shared" / "scenarios"
+SCALE_NAMES = ("scale_n50_k8_xi10", "scale_n50_k8_xi2.5", "scale_n100_k10_xi10", "scale_n100_k10_xi2.5")
+METHODS = ("default", "scp")
+
+CHILD = r"""
+import json, resource, sys, time
+from uav_isac_ros.scenario import load_scenario
+from uav_isac_ros.scp import plan
+sc = load_scenario(sys.argv[1])
+t0 = time.perf_counter()
+res = plan(sc, method=sys.argv[2])
+wall = time.perf_counter() - t0
+cert = res.certificate
+print(json.dumps({"status": res.status, "min_throughput_bits_per_hz": res.min_throughput_bits_per_hz if res.feasible else None,
+                  "max_crb_m2": res.max_crb_m2 if res.feasible else None,
+                  "proven_max_crb_m2": cert.max_upper_bound_m2 if cert is not None else None,
+                  "proven": bool(cert is not None and cert.proven), "iterations": res.scp_iterations, "wall_s": wall,
+                  "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0, "reason": res.reason}))
+"""
+
+
+def stretch_scenario(path: Path, num_slots: int = 200, num_users: int = 20, xi_m2: float = 10.0) -> Path:
+    """The paper's parameters with ``num_slots`` slots of 4 s and ``num_users`` users drawn (seed 0)
+    in the paper's 400 m x 400 m area."""
+    base = yaml.safe_load((SHARED / "scale_n100_k10_xi10.yaml").read_text())
+    rng = np.random.default_rng(0)
+    base.update(num_slots=num_slots, period_s=4.0 * num_slots, crb_max_m2=xi_m2,
+                users=np.round(rng.uniform(-200.0, 200.0, (num_users, 2)), 1).tolist())
+    path.write_text(yaml.safe_dump(base))
+    return path
+
+
+def run(scenario: Path, method: str, timeout_s: float) -> dict:
+    try:
+        out = subprocess.run([sys.executable, "-c", CHILD, str(scenario), method], capture_output=True, text=True,
+                             timeout=timeout_s, cwd=ROOT)
+    except subprocess.TimeoutExpired:
+        return {"status": f"killed after {timeout_s:g} s"}
+    lines = [ln for ln in out.stdout.splitlines() if ln.startswith("{")]
+    if out.returncode != 0 or not lines:
+        return {"status": f"crashed (exit {out.returncode}): {out.stderr.strip().splitlines()[-1:]}"}
+    return json.loads(lines[-1])
+
+
+def fmt(v, spec: str) -> str:
+    return "-" if v is None else format(v, spec)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--scenarios", nargs="*", default=list(SCALE_NAMES))
+    ap.add_argument("--methods", nargs="*", default=list(METHODS))
+    ap.add_argument("--stretch", action="store_true", help="also the generated 200-slot, 20-user scenario")
+    ap.add_argument("--timeout", type=float, default=900.0, help="kill a child after this many seconds")
+    ap.add_argument("--output", default=str(Path(__file__).with_name("scale_results.json")))
+    args = ap.parse_args(argv)
+    paths = [(n, SHARED / f"{n}.yaml") for n in args.scenarios]
+    if args.stretch:
+        paths.append(("stretch_n200_k20_xi10", stretch_scenario(Path(__file__).with_name("stretch_n200_k20_xi10.yaml"))))
+    print(f"# scale benchmark, {date.today().isoformat()}, {platform.machine()}, python {platform.python_version()}")
+    print("| scenario | method | status | min throughput [bits/Hz] | proven max CRB [m^2] | iterations | wall [s] | peak RSS [MB] |")
+    print("|---|---|---|---|---|---|---|---|")
+    rows = []
+    for name, path in paths:
+        for m in args.methods:
+            r = run(path, m, args.timeout)
+            r.update(scenario=name, method=m)
+            rows.append(r)
+            print(f"| {name} | {m} | {r['status']} | {fmt(r.get('min_throughput_bits_per_hz'), '.2f')} | "
+                  f"{fmt(r.get('proven_max_crb_m2'), '.4f')} | {fmt(r.get('iterations'), 'd')} | {fmt(r.get('wall_s'), '.1f')} | "
+                  f"{fmt(r.get('peak_rss_mb'), '.0f')} |", flush=True)
+    by = {(r["scenario"], r["method"]): r for r in rows}
+    if set(args.methods) >= {"default", "scp"}:
+        print()
+        print("| scenario | default / scp throughput | scp wall / default wall |")
+        print("|---|---|---|")
+        for name, _ in paths:
+            d, s = by[(name, "default")], by[(name, "scp")]
+            if d.get("min_throughput_bits_per_hz") and s.get("min_throughput_bits_per_hz"):
+                print(f"| {name} | {d['min_throughput_bits_per_hz'] / s['min_throughput_bits_per_hz']:.3f} | "
+                      f"{s['wall_s'] / d['wall_s']:.1f}x |")
+    Path(args.output).write_text(json.dumps({"date": date.today().isoformat(), "runs": rows}, indent=1) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
