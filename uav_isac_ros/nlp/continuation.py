@@ -39,10 +39,13 @@ class PathEnd:
 
 
 def same_loop(a_m: np.ndarray, b_m: np.ndarray, tolerance_m: float) -> bool:
-    """Whether two closed loops of N poses coincide up to where the period starts (the RMS distance
-    of their poses under the best cyclic shift is at most ``tolerance_m``)."""
+    """Whether two closed loops of N poses coincide up to where the period starts and the direction
+    of travel ((OP) is the same problem for the loop flown backwards: the same windows, the same
+    rates): the RMS distance of the poses under the best cyclic shift of either direction is at
+    most ``tolerance_m``."""
     n = a_m.shape[0]
-    shifted = b_m[(np.arange(n)[:, None] + np.arange(n)[None, :]) % n]  # (shift, pose, 2)
+    idx = (np.arange(n)[:, None] + np.arange(n)[None, :]) % n  # (shift, pose)
+    shifted = np.concatenate((b_m[idx], b_m[::-1][idx]))  # (2 N, N, 2)
     rms = np.sqrt(((shifted - a_m[None, :, :]) ** 2).sum(-1).mean(1))
     return bool(rms.min() <= tolerance_m)
 

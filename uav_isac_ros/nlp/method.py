@@ -9,6 +9,8 @@ tightened again (``RELAX``: one continuation stage at twice the limit from the b
 then the exchange), as long as that raises the objective (at most ``RELAX_ROUNDS`` times):
 the exchange stops at a local optimum whose binding windows the relaxed solve may trade for
 others, and measured on the scale scenarios this gained 0.2 to 1 % in one or two seconds.
+Once the best plan leaves the CRB slack, the remaining starts and the re-relaxation are
+skipped: (OP) is then the communication problem alone, whose optimum the tour reaches.
 Each start gets at most an equal share of the time left. If no
 start yields an accepted iterate, the seed's feasibility phase (P3/P4) provides a feasible
 start and the exchange runs from it.
@@ -31,6 +33,12 @@ from .starts import starts
 MARGIN = 2e-4  # the NLP plans against xi (1 - MARGIN); the exact check judges against xi
 RELAX = (2.0,)  # the re-relaxation of the best plan: continuation at these multiples of xi
 RELAX_ROUNDS = 2
+SLACK = 0.99  # a best plan whose CRB stays below this fraction of xi has the CRB inactive: no more starts
+
+
+def _crb_slack(ctx: PlanContext) -> bool:
+    """The best plan so far leaves the CRB slack (below ``SLACK`` xi at every point of D)."""
+    return ctx.best is not None and ctx.best.check.worst.max_crb_m2 < SLACK * ctx.model.crb_max_m2
 
 
 def plan_nlp(ctx: PlanContext, warm_xy_m: Optional[np.ndarray] = None) -> Outcome:
@@ -41,6 +49,11 @@ def plan_nlp(ctx: PlanContext, warm_xy_m: Optional[np.ndarray] = None) -> Outcom
     paths: list[PathEnd] = []  # the continuation paths of the earlier starts
     for i, (label, xy0) in enumerate(todo):
         if ctx.remaining_s() <= 0.0:
+            break
+        if label != "warm" and _crb_slack(ctx):
+            ctx.record(0, "nlp", None, float("nan"), 0.0, 0, "skipped", False,
+                       f"{label}: skipped: the CRB does not bind at the best plan, which is then the communication optimum "
+                       f"the tour reaches")
             break
         deadline = ctx.elapsed_s + ctx.remaining_s() / (len(todo) - i)
         stop = lambda deadline=deadline: ctx.remaining_s() <= 0.0 or ctx.elapsed_s > deadline  # noqa: E731
@@ -57,7 +70,7 @@ def plan_nlp(ctx: PlanContext, warm_xy_m: Optional[np.ndarray] = None) -> Outcom
         run_exchange(ctx, nlp, end.xy_m, label, deadline_s=deadline, tolerance=tol, shares0=end.shares,
                      duals0=end.duals, t_ref=end.t_ref)
     for _ in range(RELAX_ROUNDS):
-        if ctx.best is None or ctx.remaining_s() <= 0.0:
+        if ctx.best is None or ctx.remaining_s() <= 0.0 or _crb_slack(ctx):
             break
         before = ctx.best.min_throughput
         ctx.start_label = ctx.best_start
