@@ -164,6 +164,9 @@ def _plan_default(ctx: PlanContext, initial_xy_m: Optional[np.ndarray]) -> PlanR
     if ctx.stopped:
         return _result(ctx, "default", "cancelled", reason="cancelled: the caller asked the plan to stop")
     if ctx.best is None:
+        if outcome.status == "time_limit":
+            return _result(ctx, "default", "failed", reason=(
+                f"time limit of {ctx.scenario.time_limit_s:g} s reached before a feasible trajectory was found"))
         return _result(ctx, "default", "failed", reason="no start gave a trajectory that passes the exact check")
     return _final(ctx, "default", outcome)
 

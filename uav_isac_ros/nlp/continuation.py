@@ -50,6 +50,11 @@ def same_loop(a_m: np.ndarray, b_m: np.ndarray, tolerance_m: float) -> bool:
     return bool(rms.min() <= tolerance_m)
 
 
+def _simple_constraints_hold(ctx: PlanContext, xy_m: np.ndarray) -> bool:
+    return bool(ctx.model.step_lengths_m(xy_m).max() <= ctx.model.max_step_m * (1.0 + 1e-6)
+                and np.all(ctx.omega.max_violation_m(xy_m) <= 1e-6 * ctx.model.detection_radius_m))
+
+
 def continuation(ctx: PlanContext, nlp: TrajectoryNlp, xy0_m: np.ndarray, label: str,
                  should_stop: Callable[[], bool], schedule: tuple[float, ...] = SCHEDULE,
                  earlier: Sequence[PathEnd] = ()) -> PathEnd:
@@ -65,8 +70,8 @@ def continuation(ctx: PlanContext, nlp: TrajectoryNlp, xy0_m: np.ndarray, label:
         rows = tracked_rows(ctx, ExchangeState(label, end.xy_m, end.shares))
         sol = nlp.solve(end.xy_m, end.shares, rows, end.t_ref, time_limit_s=max(ctx.remaining_s(), 0.0),
                         should_stop=should_stop, margin=1.0 - factor, warm=end.duals)
-        if not np.all(np.isfinite(sol.xy_m)):
-            break
+        if not (sol.success and np.all(np.isfinite(sol.xy_m)) and _simple_constraints_hold(ctx, sol.xy_m)):
+            break  # IPOPT did not converge (or it left the speed limit or Omega): the path ends where it was
         end.xy_m, end.shares, end.duals = sol.xy_m, sol.shares, sol.duals
         end.stage_loops.append(sol.xy_m)
         ctx.record(i + 1, "nlp", None, float("nan"), sol.solve_s, sol.rows_used, sol.status, False,

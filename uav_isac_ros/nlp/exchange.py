@@ -7,7 +7,9 @@ trajectory, ``problem.py``), plus fixed rows at the witnesses of earlier refused
 candidates (kept from round to round). The solution is checked exactly
 (``PlanContext.check``); a refused candidate adds its worst points as witnesses, and the
 segment back to the last accepted iterate is tried at ``BACKTRACK`` fractions before the
-next round. Every accepted iterate is exactly checked; ``PlanContext.best`` keeps the best.
+next round, which starts from the candidate when IPOPT converged and only the CRB failed,
+and from the same point within a trust region when IPOPT did not converge (or its point
+broke the speed limit or left Omega). Every accepted iterate is exactly checked; ``PlanContext.best`` keeps the best.
 """
 from __future__ import annotations
 
@@ -29,6 +31,7 @@ NEAR_BINDING = 0.9  # maxima at least this fraction of xi enter F
 MARGIN_GAIN = 1.5  # a refused round's overshoot times this is the next round's margin ...
 MAX_MARGIN = 0.05  # ... up to this
 MARGIN_DECAY = 0.0  # an accepted round keeps this fraction of the raised margin (0: back to the base)
+TRUST_SHRINK = 0.5  # after a solve that broke the speed limit or left Omega: trust region = this times its step
 
 
 @dataclass
@@ -46,6 +49,7 @@ class ExchangeState:
     least_over: float = np.inf  # the smallest log overshoot (log max CRB / xi) of a refused round so far
     margin: float = 0.0  # the NLP plans against xi (1 - margin); adapted to the refused rounds' overshoot
     duals: Optional[Duals] = None  # the last solve's multipliers (its solution is ``xy_m``): a warm start
+    trust_m: Optional[float] = None  # a trust region on the trajectory after IPOPT failed to converge
 
 
 def tracked_rows(ctx: PlanContext, st: ExchangeState) -> list[CrbRow]:
@@ -97,10 +101,17 @@ def run_exchange(ctx: PlanContext, nlp: TrajectoryNlp, xy0_m: np.ndarray, label:
         st.rounds += 1
         rows = tracked_rows(ctx, st)
         sol = nlp.solve(st.xy_m, st.shares, rows, t_ref, time_limit_s=min(left, ctx.remaining_s()),
-                        should_stop=lambda: ctx.remaining_s() <= 0.0, margin=st.margin, warm=st.duals)
-        chk = ctx.check(sol.xy_m)
+                        should_stop=lambda: ctx.remaining_s() <= 0.0, margin=st.margin, warm=st.duals,
+                        trust_region_m=st.trust_m)
         note = f"{label}: IPOPT {sol.status}, {sol.iterations} it, {sol.rows_used} rows" + (
             f", slack {sol.slack:.3g}" if sol.slack > 1e-9 else "") + (", warm" if st.duals is not None else "")
+        if not (np.all(np.isfinite(sol.xy_m)) and np.all(np.isfinite(sol.shares))):  # a failed solve: nothing to check
+            st.refused += 1
+            st.duals = None  # start the next round cold, from where this one started
+            ctx.record(st.rounds, "nlp", None, float("nan"), sol.solve_s, sol.rows_used, sol.status, False,
+                       note + "; no finite solution: nothing to check")
+            continue
+        chk = ctx.check(sol.xy_m)
         if chk.ok:
             it = ctx.iterate(sol.xy_m, sol.shares, optimal_schedule=True, check=chk)
             base = st.current.min_throughput if st.current is not None else -np.inf
@@ -112,6 +123,7 @@ def run_exchange(ctx: PlanContext, nlp: TrajectoryNlp, xy0_m: np.ndarray, label:
             st.current = ctx.accept(it)
             at_base = st.margin <= nlp.margin
             st.xy_m, st.shares, st.duals, st.refused, st.least_over = sol.xy_m, sol.shares, sol.duals, 0, np.inf
+            st.trust_m = None
             st.margin = nlp.margin + MARGIN_DECAY * (st.margin - nlp.margin)
             ctx.record(st.rounds, "nlp", it, chk.worst.max_crb_m2, sol.solve_s, sol.rows_used, sol.status, True, note)
             if gain < tolerance or (stop_below is not None and at_base and it.min_throughput <= stop_below):
@@ -121,7 +133,7 @@ def run_exchange(ctx: PlanContext, nlp: TrajectoryNlp, xy0_m: np.ndarray, label:
         # Rounds that keep cutting the overshoot (a maximum being chased down) do not count as refusals.
         over = chk.worst.max_crb_m2 / ctx.model.crb_max_m2 - 1.0
         log_over = float(np.log1p(over)) if np.isfinite(over) and over > -1.0 else np.inf
-        if not (chk.speed_ok and chk.detection_ok) or not log_over <= PROGRESS * st.least_over:
+        if not (sol.success and chk.speed_ok and chk.detection_ok) or not log_over <= PROGRESS * st.least_over:
             st.refused += 1
         st.least_over = min(st.least_over, log_over)
         if chk.speed_ok and chk.detection_ok and 0.0 < over < MAX_MARGIN:
@@ -132,7 +144,13 @@ def run_exchange(ctx: PlanContext, nlp: TrajectoryNlp, xy0_m: np.ndarray, label:
         ctx.record(st.rounds, "nlp", None, chk.worst.max_crb_m2, sol.solve_s, sol.rows_used, sol.status, False,
                    note + "; refused: " + "; ".join(chk.failures()))
         base_xy, base_shares = st.xy_m, st.shares
-        st.xy_m, st.shares, st.duals = sol.xy_m, sol.shares, sol.duals  # continue from the candidate: its maxima are tracked next
+        if sol.success and chk.speed_ok and chk.detection_ok:  # IPOPT converged, only the CRB fails: continue from the
+            # candidate (its maxima are tracked next)
+            st.xy_m, st.shares, st.duals = sol.xy_m, sol.shares, sol.duals
+        else:  # IPOPT did not converge (or it left the speed limit or Omega): retry from here within a trust region
+            step_m = float(np.linalg.norm(sol.xy_m - base_xy, axis=1).max())
+            st.trust_m = TRUST_SHRINK * (step_m if st.trust_m is None else min(st.trust_m, step_m))
+            st.duals = None
         if st.current is None:
             continue
         for alpha in BACKTRACK:

@@ -132,13 +132,22 @@ class TrajectoryNlp:
             lam_g0 = np.zeros(lay.num_constraints)
             lam_g0[:lay.g_linear.start] = warm.lam_fixed
             match = _match_rows(ordered, warm.rows)
-            lam_g0[lay.g_linear.start:] = np.where(match >= 0, warm.lam_rows[match], 0.0)
+            hit = match >= 0
+            lam_rows, lam_slack = np.zeros(len(ordered)), np.zeros(len(ordered))
+            lam_rows[hit], lam_slack[hit] = warm.lam_rows[match[hit]], warm.lam_slack[match[hit]]
+            lam_g0[lay.g_linear.start:] = lam_rows
             lam_x0 = np.zeros(lay.num_variables)
             lam_x0[:lay.num_fixed_variables] = warm.lam_x
-            lam_x0[lay.rho] = np.where(match >= 0, warm.lam_slack[match], 0.0)
+            lam_x0[lay.rho] = lam_slack
             args.update(lam_x0=lam_x0, lam_g0=lam_g0)
         t0 = time.perf_counter()
-        sol = comp.solver(**args)
+        try:
+            sol = comp.solver(**args)
+        except RuntimeError as exc:  # CasADi raises when an evaluation inside IPOPT fails: a failed solve, not a crash
+            reason = str(exc).strip().splitlines()[-1][:200] if str(exc).strip() else type(exc).__name__
+            nan_xy = np.full((n, 2), np.nan)
+            return NlpSolution(f"error: {reason}", False, nan_xy, np.full((n, k), np.nan), float("nan"), float("nan"), 0,
+                               time.perf_counter() - t0, comp.build_s, len(rows), None)
         stats = comp.solver.stats()
         solve_s = time.perf_counter() - t0
         z = np.asarray(sol["x"], float).ravel()

@@ -121,16 +121,16 @@ def features(region: Region, points_m: np.ndarray, gradients: np.ndarray, tolera
         je = np.argmin(de, axis=1)
         rows = np.arange(m)
         de_min = de[rows, je]
-        rising = (g * outward[je]).sum(1) > 0
-        at_vertex = (t[rows, je] <= 0.0) | (t[rows, je] >= 1.0)
-        hit = (de_min <= dist) & (rising | at_vertex)
-        dist[hit] = de_min[hit]
-        kind[hit] = np.where(at_vertex[hit], "vertex", "edge")
-        foot[hit] = f[rows, je][hit]
-        direction[hit] = unit[je][hit]
-        dv = np.linalg.norm(p[:, None, :] - v, axis=-1)  # a maximum next to a vertex: the vertex
+        dv = np.linalg.norm(p[:, None, :] - v, axis=-1)  # (M, V)
         jv = np.argmin(dv, axis=1)
-        near_v = dv[rows, jv] <= np.minimum(dist, tolerance_m)
-        kind[near_v], foot[near_v], dist[near_v] = "vertex", v[jv][near_v], dv[rows, jv][near_v]
+        dv_min = dv[rows, jv]
+        # a maximum within the tolerance of a vertex is the vertex (it cannot move along either edge)
+        at_vertex = (dv_min <= tolerance_m) & (dv_min <= np.maximum(dist, de_min))
+        kind[at_vertex], foot[at_vertex], dist[at_vertex] = "vertex", v[jv][at_vertex], dv_min[at_vertex]
+        rising = (g * outward[je]).sum(1) > 0
+        on_edge = ~at_vertex & (de_min <= dist) & rising
+        dist[on_edge], kind[on_edge] = de_min[on_edge], "edge"
+        foot[on_edge] = f[rows, je][on_edge]
+        direction[on_edge] = unit[je][on_edge]
     return [Feature(str(kind[i]), foot[i].copy(), direction[i].copy() if kind[i] == "edge" else None,
                     center[i].copy() if kind[i] == "arc" else None, float(radius[i])) for i in range(m)]

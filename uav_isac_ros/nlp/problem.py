@@ -26,8 +26,6 @@ set of rows costs milliseconds, so each exchange round builds exactly the rows i
 """
 from __future__ import annotations
 
-import math
-import threading
 import time
 from dataclasses import dataclass
 
@@ -331,6 +329,8 @@ def build(lay: Layout, max_iterations: int = 3000, warm_start: bool = False) -> 
         "hess_lag": hess_fun,
         "iteration_callback": hook,
         "print_time": False,
+        "show_eval_warnings": False,  # NaN in a trial point is IPOPT's to handle (it cuts the step), not the user's
+        "calc_lam_p": False,  # no multipliers of the parameters (and no warning when they cannot be computed)
         "ipopt.print_level": 0,
         "ipopt.sb": "yes",
         "ipopt.max_iter": max_iterations,

@@ -65,8 +65,9 @@ def user_tour(model: Model, omega: Omega, users_m: np.ndarray) -> np.ndarray:
     ang = np.arctan2(proj[:, 1] - centroid[1], proj[:, 0] - centroid[0])
     order = np.lexsort((np.linalg.norm(proj - centroid, axis=1), ang))
     pts = proj[order]
-    if pts.shape[0] == 1:  # one user: a small circle through it
-        return regular_loop(pts[0], model.max_step_m * model.num_slots / (2 * math.pi) * 0.5, model.num_slots)
+    if pts.shape[0] == 1:  # one user: a circle about it (half the largest the speed limit allows), fitted into Omega
+        loop = regular_loop(pts[0], 0.5 * model.max_step_m / (2.0 * math.sin(math.pi / model.num_slots)), model.num_slots)
+        return _fit(model, omega, loop, pts[0])
     loop = _zigzag(_resample(pts, model.num_slots), ZIGZAG * model.max_step_m)
     return _fit(model, omega, loop, c0)
 
