@@ -511,3 +511,48 @@ def test_trust_region_and_fixed_start_bounds(small_scenario_dict, recorded):
     assert np.all(np.isinf(ubg[lay.g_omega.start:lay.g_omega.start + lay.discs]))  # slot 0 is the pin
     assert np.all(ubg[lay.g_omega.start + lay.discs:lay.g_omega.stop] == 1 - STEP_MARGIN)
     assert np.array_equal(sol.xy_m[0], pin)
+
+
+def test_warm_start_multipliers_follow_their_rows(small_scenario_dict, recorded):
+    """A warm-started solve takes the previous multipliers: the fixed blocks as they were, each CRB row from
+    the old row of the same slot and kind within 1 m (its slack's bound multiplier too), 0 for a new row."""
+    sc, model = _small(small_scenario_dict)
+    omega = Omega.of(sc.region, model.detection_radius_m)
+    xy, shares, rows = _start_and_rows(sc, model, np.random.default_rng(9))
+    nlp = TrajectoryNlp(model, sc.users_m, omega, 1e-3, max_iterations=5)
+    first = nlp.solve(xy, shares, rows, 40.0, time_limit_s=30.0)
+    old = first.duals
+    assert old is not None and old.rows == tuple(rows[i] for i in (0, 1, 3, 4, 2))
+    moved = CrbRow(rows[0].slot, Feature("interior", rows[0].feature.point_m + np.array([0.3, 0.4])))  # 0.5 m away
+    new = CrbRow(7, Feature("interior", np.array([1.0, 1.0])))
+    far = CrbRow(rows[1].slot, Feature("edge", rows[1].feature.point_m + np.array([3.0, 0.0]), direction=np.array([1.0, 0.0])))
+    second = [rows[2], new, moved, far]  # arc (tracked), then linear rows
+    nlp.solve(first.xy_m, first.shares, second, 40.0, time_limit_s=30.0, warm=old)
+    rec = recorded[-1]
+    lay, a = rec.comp.layout, rec.args
+    lam_g0, lam_x0 = np.asarray(a["lam_g0"], float), np.asarray(a["lam_x0"], float)
+    np.testing.assert_array_equal(lam_g0[:lay.g_linear.start], old.lam_fixed)
+    np.testing.assert_array_equal(lam_x0[:lay.num_fixed_variables], old.lam_x)
+    # layout order: linear (new, moved, far), then arc (rows[2]); old order: rows 0, 1, 3, 4 linear, then rows[2]
+    expect_idx = [-1, 0, -1, 4]
+    for r, j in enumerate(expect_idx):
+        want_g = 0.0 if j < 0 else old.lam_rows[j]
+        want_x = 0.0 if j < 0 else old.lam_slack[j]
+        assert lam_g0[lay.g_linear.start + r] == want_g
+        assert lam_x0[lay.rho.start + r] == want_x
+
+
+@pytest.mark.xfail(strict=True, raises=IndexError, reason=(
+    "nlp/instance.py line 135: warm-starting from a solve that had no CRB rows (window_maxima found no finite "
+    "maximum, e.g. a hovering start) with rows now present indexes the empty warm.lam_rows with -1 "
+    "(np.where(match >= 0, warm.lam_rows[match], 0.0) evaluates both branches): IndexError out of plan(); "
+    "test_scp's hovering warm-start tests fail the same way"))
+def test_warm_start_from_a_solve_without_rows(small_scenario_dict):
+    sc, model = _small(small_scenario_dict)
+    omega = Omega.of(sc.region, model.detection_radius_m)
+    xy, shares, rows = _start_and_rows(sc, model, np.random.default_rng(10))
+    nlp = TrajectoryNlp(model, sc.users_m, omega, 1e-3, max_iterations=3)
+    first = nlp.solve(xy, shares, [], 40.0, time_limit_s=30.0)
+    assert first.duals.rows == ()
+    sol = nlp.solve(first.xy_m, first.shares, rows, 40.0, time_limit_s=30.0, warm=first.duals)
+    assert sol.rows_used == len(rows) and np.all(np.isfinite(sol.xy_m))
