@@ -25,7 +25,7 @@ from uav_isac_ros.crb import crb_for_windows
 from uav_isac_ros.deployment import Omega
 from uav_isac_ros.model import Model
 from uav_isac_ros.nlp import instance as nlp_instance
-from uav_isac_ros.nlp.instance import CrbRow, TrajectoryNlp
+from uav_isac_ros.nlp.instance import CrbRow, TrajectoryNlp, MATCH_STEPS
 from uav_isac_ros.nlp.kernels import arc_row_kernel, linear_row_kernel, slot_kernel, triu_indices
 from uav_isac_ros.nlp.maxima import Feature
 from uav_isac_ros.nlp.problem import SCALARS, STEP_MARGIN, Layout, build
@@ -515,7 +515,8 @@ def test_trust_region_and_fixed_start_bounds(small_scenario_dict, recorded):
 
 def test_warm_start_multipliers_follow_their_rows(small_scenario_dict, recorded):
     """A warm-started solve takes the previous multipliers: the fixed blocks as they were, each CRB row from
-    the old row of the same slot and kind within 1 m (its slack's bound multiplier too), 0 for a new row."""
+    the old row of the same slot and kind within MATCH_STEPS * delta*V (its slack's bound multiplier too), 0 for a
+    new row."""
     sc, model = _small(small_scenario_dict)
     omega = Omega.of(sc.region, model.detection_radius_m)
     xy, shares, rows = _start_and_rows(sc, model, np.random.default_rng(9))
@@ -525,7 +526,8 @@ def test_warm_start_multipliers_follow_their_rows(small_scenario_dict, recorded)
     assert old is not None and old.rows == tuple(rows[i] for i in (0, 1, 3, 4, 2))
     moved = CrbRow(rows[0].slot, Feature("interior", rows[0].feature.point_m + np.array([0.3, 0.4])))  # 0.5 m away
     new = CrbRow(7, Feature("interior", np.array([1.0, 1.0])))
-    far = CrbRow(rows[1].slot, Feature("edge", rows[1].feature.point_m + np.array([3.0, 0.0]), direction=np.array([1.0, 0.0])))
+    beyond = 3.0 * MATCH_STEPS * model.max_step_m  # farther than a row hands its multipliers
+    far = CrbRow(rows[1].slot, Feature("edge", rows[1].feature.point_m + np.array([beyond, 0.0]), direction=np.array([1.0, 0.0])))
     second = [rows[2], new, moved, far]  # arc (tracked), then linear rows
     nlp.solve(first.xy_m, first.shares, second, 40.0, time_limit_s=30.0, warm=old)
     rec = recorded[-1]
@@ -542,11 +544,6 @@ def test_warm_start_multipliers_follow_their_rows(small_scenario_dict, recorded)
         assert lam_x0[lay.rho.start + r] == want_x
 
 
-@pytest.mark.xfail(strict=True, raises=IndexError, reason=(
-    "nlp/instance.py line 135: warm-starting from a solve that had no CRB rows (window_maxima found no finite "
-    "maximum, e.g. a hovering start) with rows now present indexes the empty warm.lam_rows with -1 "
-    "(np.where(match >= 0, warm.lam_rows[match], 0.0) evaluates both branches): IndexError out of plan(); "
-    "test_scp's hovering warm-start tests fail the same way"))
 def test_warm_start_from_a_solve_without_rows(small_scenario_dict):
     sc, model = _small(small_scenario_dict)
     omega = Omega.of(sc.region, model.detection_radius_m)

@@ -104,12 +104,9 @@ def test_every_other_method_returns_a_checked_plan(small, method):
 
 @pytest.mark.parametrize("user, radius", [
     ((30.0, 10.0), 30.0),
-    pytest.param((45.0, 0.0), 20.0, marks=pytest.mark.xfail(strict=True, reason=(
-        "default stalls far from the known optimum: one user at (45, 0), a 20 m disc, xi_l = 1e6 m^2 (small "
-        "scenario) ends 'converged' at 0.9601 of T log2(1 + g0/H^2) with poses up to 20 m from the user, after "
-        "19 s; scp reaches 0.99993 in 2.2 s. The continuation ends at the hover (451.53 bits/Hz, CRB 1.4e11 "
-        "at the exact check), then most exchange rounds end Restoration_Failed / Maximum_Iterations_Exceeded"))),
-], ids=["user-30-10-disc-30", "user-45-0-disc-20"])
+    ((45.0, 0.0), 20.0),
+    ((0.0, 0.0), 20.0),  # the user inside D: the hover is above a point of the region
+], ids=["user-30-10-disc-30", "user-45-0-disc-20", "user-in-disc-20"])
 def test_one_user_loose_crb_hovers_over_the_user(small_scenario_dict, user, radius):
     """Only detection binds (xi_l = 1e6 m^2): the optimum hovers over the user (a vanishing loop keeps the FIM
     regular), so U <= T log2(1 + g0/H^2) and default must come within 0.1 % of it."""
@@ -184,7 +181,8 @@ def test_ipopt_stopped_at_once_still_gives_a_checked_plan(small, monkeypatch):
 
 def test_ipopt_failing_with_garbage_falls_back_to_the_feasibility_phase(small, monkeypatch):
     """Every solve 'fails' with a trajectory far outside Omega (as a failed restoration can): nothing from
-    IPOPT passes the check, the plan falls back to the seed's feasibility phase and returns its checked start."""
+    IPOPT passes the check and no path adopts it; the plan returns a checked start (one of the loops, or the
+    seed's feasibility phase when none of them passes), never the garbage."""
     calls = []
 
     def garbage(self, xy_m, shares, rows, t_ref, time_limit_s, **kwargs):
@@ -197,18 +195,15 @@ def test_ipopt_failing_with_garbage_falls_back_to_the_feasibility_phase(small, m
     res = plan(small, method="default")
     _assert_checked(res)
     assert calls
-    notes = [r.note for r in res.iterations]
-    assert any(r.phase == "feasibility" for r in res.iterations)  # the fallback ran
-    assert any("feasibility phase: start" in n for n in notes)
+    starts_ok = [r for r in res.iterations if r.phase == "nlp" and r.iteration == 0 and r.accepted]
+    if not starts_ok:  # no loop passed the check: the fallback ran
+        assert any(r.phase == "feasibility" for r in res.iterations)
     refused = [r for r in res.iterations if r.phase == "nlp" and r.solver_status == "Restoration_Failed" and "refused" in r.note]
     assert refused and all("IPOPT Restoration_Failed" in r.note and "detection" in r.note for r in refused)
+    assert not any(r.accepted for r in res.iterations if r.solver_status == "Restoration_Failed")
     assert not np.allclose(res.xy_m, _far_loop(Model.from_scenario(small), small.num_slots))
 
 
-@pytest.mark.xfail(strict=True, raises=RuntimeError, reason=(
-    "nlp: an exception from the IPOPT solve (CasADi raises RuntimeError when a call fails) is not caught: "
-    "continuation.py calls nlp.solve (line 39) and exchange.py run_exchange (line 94) without a try, and "
-    "scp._plan_default catches only Infeasible/SolverFailure/PlanTimeout, so plan() raises instead of falling back"))
 def test_ipopt_raising_falls_back_and_says_why(small, monkeypatch):
     def boom(self, *args, **kwargs):
         raise RuntimeError("Error in Function::call for 'op' [IpoptInterface] at .../casadi/core/function.cpp")
@@ -219,11 +214,6 @@ def test_ipopt_raising_falls_back_and_says_why(small, monkeypatch):
     assert any("IpoptInterface" in r.note or "RuntimeError" in r.note for r in res.iterations)
 
 
-@pytest.mark.xfail(strict=True, raises=ValueError, reason=(
-    "nlp/exchange.py run_exchange (line 96): a solve whose trajectory is not finite (IPOPT "
-    "Invalid_Number_Detected with NaN in x) goes straight to ctx.check, where certificate.certify raises "
-    "ValueError('trajectory must be 10 finite [x, y] positions ...') out of plan(); continuation.py checks "
-    "isfinite, the exchange does not"))
 def test_ipopt_returning_nan_is_refused_and_planning_goes_on(small, monkeypatch):
     def nan(self, xy_m, shares, rows, t_ref, time_limit_s, **kwargs):
         bad = np.full((self.model.num_slots, 2), np.nan)
@@ -265,11 +255,6 @@ def test_time_limit_holds_and_ipopt_is_bounded_by_it(small, monkeypatch):
         assert res.status == "failed" and res.exit_code == 4 and res.reason
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "scp._plan_default: when the time limit ends the plan before any start ran, the reason is 'no start gave a "
-    "trajectory that passes the exact check', not the time limit (the other methods say 'time limit of ... s "
-    "reached before a feasible trajectory was found'; plan_nlp returns Outcome('time_limit') but "
-    "_plan_default ignores it when ctx.best is None)"))
 def test_a_time_limit_too_short_for_any_plan_is_a_clear_failure(small):
     res = plan(small.with_updates(time_limit_s=1e-3), method="default")
     assert res.status == "failed" and not res.feasible and res.exit_code == 4

@@ -324,10 +324,6 @@ def test_features_several_parts_the_nearest_boundary_wins():
     assert np.allclose(f[2].point_m, (9.0, 0.0))  # the polygon's left edge, rising outward (-x)
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "maxima.features: a maximum 1e-6 m from a convex corner, rising out through both edges, is classified "
-    "'edge' (on the nearer edge) instead of 'vertex'; the vertex snap `near_v = dv <= min(dist, tol)` "
-    "compares with the edge distance just set for that point, which is never larger than the vertex distance"))
 @pytest.mark.parametrize("vertices", [RECT, RECT[::-1]], ids=["ccw", "cw"])
 def test_features_a_maximum_next_to_a_corner_is_the_vertex(vertices):
     region = Region([Polygon(tuple(vertices))])

@@ -20,7 +20,7 @@ import numpy as np
 from ..context import PlanContext
 from ..schedule import best_schedule
 from .exchange import ExchangeState, tracked_rows
-from .instance import Duals, TrajectoryNlp
+from .instance import Duals, TrajectoryNlp, solve_or_fail
 
 SCHEDULE = (16.0, 4.0, 1.5)  # CRB limits of the path, as multiples of xi
 SAME_LOOP = 0.01  # two loops closer than this fraction of delta*V (RMS, best cyclic shift) are the same
@@ -68,7 +68,7 @@ def continuation(ctx: PlanContext, nlp: TrajectoryNlp, xy0_m: np.ndarray, label:
         if should_stop():
             break
         rows = tracked_rows(ctx, ExchangeState(label, end.xy_m, end.shares))
-        sol = nlp.solve(end.xy_m, end.shares, rows, end.t_ref, time_limit_s=max(ctx.remaining_s(), 0.0),
+        sol = solve_or_fail(nlp, end.xy_m, end.shares, rows, end.t_ref, time_limit_s=max(ctx.remaining_s(), 0.0),
                         should_stop=should_stop, margin=1.0 - factor, warm=end.duals)
         if not (sol.success and np.all(np.isfinite(sol.xy_m)) and _simple_constraints_hold(ctx, sol.xy_m)):
             break  # IPOPT did not converge (or it left the speed limit or Omega): the path ends where it was

@@ -20,7 +20,7 @@ import numpy as np
 
 from ..context import Iterate, PlanContext
 from ..schedule import best_schedule
-from .instance import CrbRow, Duals, TrajectoryNlp
+from .instance import CrbRow, Duals, TrajectoryNlp, solve_or_fail
 from .maxima import Feature, crb_gradient_at_points, features, window_maxima
 
 BACKTRACK = (0.5, 0.25)
@@ -94,13 +94,14 @@ def run_exchange(ctx: PlanContext, nlp: TrajectoryNlp, xy0_m: np.ndarray, label:
                f"{label}: start" + ("" if chk.ok else " (not feasible: " + "; ".join(chk.failures()) + ")"))
     if t_ref is None:
         t_ref = max(float(ctx.model.throughput_bits_per_hz(xy0, lp_shares, ctx.users_m).min()), 1.0)
-    while st.rounds < MAX_ROUNDS and st.refused < MAX_REFUSED:
+    max_rounds = min(MAX_ROUNDS, ctx.scenario.max_iterations)  # the scenario's iteration cap, per start
+    while st.rounds < max_rounds and st.refused < MAX_REFUSED:
         left = deadline_s - ctx.elapsed_s
         if ctx.remaining_s() <= 0.0 or left <= 0.0:
             break
         st.rounds += 1
         rows = tracked_rows(ctx, st)
-        sol = nlp.solve(st.xy_m, st.shares, rows, t_ref, time_limit_s=min(left, ctx.remaining_s()),
+        sol = solve_or_fail(nlp, st.xy_m, st.shares, rows, t_ref, time_limit_s=min(left, ctx.remaining_s()),
                         should_stop=lambda: ctx.remaining_s() <= 0.0, margin=st.margin, warm=st.duals,
                         trust_region_m=st.trust_m)
         note = f"{label}: IPOPT {sol.status}, {sol.iterations} it, {sol.rows_used} rows" + (

@@ -22,6 +22,9 @@ from .problem import STEP_MARGIN, Layout, build
 from .tracking import arc_maps, point_maps
 
 
+MATCH_STEPS = 0.25  # a warm start hands a row's multipliers to a new row of its slot within this many delta*V
+
+
 @dataclass(frozen=True)
 class CrbRow:
     """One CRB constraint: window ``slot`` at the point ``feature.point_m``; a tracked row's point
@@ -56,6 +59,24 @@ class NlpSolution:
     build_s: float  # time to build the graph and the solver for these rows
     rows_used: int
     duals: Optional[Duals] = None
+
+
+def failed_solution(status: str, num_slots: int, num_users: int, rows_used: int, solve_s: float = 0.0) -> NlpSolution:
+    """A solve that produced nothing to check (the solver raised): non-finite, and its status says why."""
+    return NlpSolution(status, False, np.full((num_slots, 2), np.nan), np.full((num_slots, num_users), np.nan),
+                       float("nan"), float("nan"), 0, solve_s, 0.0, rows_used, None)
+
+
+def solve_or_fail(nlp: "TrajectoryNlp", *args, **kwargs) -> NlpSolution:
+    """``nlp.solve``, with an error raised by the solver (CasADi raises ``RuntimeError`` when an evaluation
+    inside IPOPT fails) turned into a failed solution whose status names it: the caller records it and
+    carries on from where it was."""
+    try:
+        return nlp.solve(*args, **kwargs)
+    except RuntimeError as exc:
+        text = str(exc).strip().splitlines()
+        return failed_solution(f"error: {type(exc).__name__}: {text[-1][:200] if text else ''}", nlp.model.num_slots,
+                               nlp.users_m.shape[0], len(args[2]) if len(args) > 2 else 0)
 
 
 class TrajectoryNlp:
@@ -131,7 +152,7 @@ class TrajectoryNlp:
         if warm is not None:
             lam_g0 = np.zeros(lay.num_constraints)
             lam_g0[:lay.g_linear.start] = warm.lam_fixed
-            match = _match_rows(ordered, warm.rows)
+            match = _match_rows(ordered, warm.rows, MATCH_STEPS * model.max_step_m)
             hit = match >= 0
             lam_rows, lam_slack = np.zeros(len(ordered)), np.zeros(len(ordered))
             lam_rows[hit], lam_slack[hit] = warm.lam_rows[match[hit]], warm.lam_slack[match[hit]]
@@ -141,13 +162,7 @@ class TrajectoryNlp:
             lam_x0[lay.rho] = lam_slack
             args.update(lam_x0=lam_x0, lam_g0=lam_g0)
         t0 = time.perf_counter()
-        try:
-            sol = comp.solver(**args)
-        except RuntimeError as exc:  # CasADi raises when an evaluation inside IPOPT fails: a failed solve, not a crash
-            reason = str(exc).strip().splitlines()[-1][:200] if str(exc).strip() else type(exc).__name__
-            nan_xy = np.full((n, 2), np.nan)
-            return NlpSolution(f"error: {reason}", False, nan_xy, np.full((n, k), np.nan), float("nan"), float("nan"), 0,
-                               time.perf_counter() - t0, comp.build_s, len(rows), None)
+        sol = comp.solver(**args)
         stats = comp.solver.stats()
         solve_s = time.perf_counter() - t0
         z = np.asarray(sol["x"], float).ravel()
@@ -207,7 +222,7 @@ class TrajectoryNlp:
         return out
 
 
-def _match_rows(new: tuple[CrbRow, ...], old: tuple[CrbRow, ...], match_m: float = 1.0) -> np.ndarray:
+def _match_rows(new: tuple[CrbRow, ...], old: tuple[CrbRow, ...], match_m: float) -> np.ndarray:
     """For each new row, the index of the old row of the same slot and kind nearest to its point
     (within ``match_m``), whose multipliers it takes over; -1 where none matches."""
     out = np.full(len(new), -1)
