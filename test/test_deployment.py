@@ -14,7 +14,7 @@ import zlib
 import numpy as np
 import pytest
 
-from uav_isac_ros.deployment import Omega
+from uav_isac_ros.deployment import Omega, essential_discs
 from uav_isac_ros.model import Model
 from uav_isac_ros.scenario import Scenario, parse_regions
 from uav_isac_ros.verify import farthest_distance_m, min_echo_snr
@@ -203,3 +203,78 @@ def test_unreachable_detection_threshold_is_refused(small_scenario_dict):
     with pytest.raises(ScenarioError) as exc:
         Scenario.from_dict(d)
     assert exc.value.key == "detection_snr_db"
+
+
+# -- pruning: Omega keeps only the discs that shape it ------------------------------------------
+
+
+def _near_boundary_points(omega, rng, count=720):
+    """Points on rays from the Chebyshev centre just inside and just outside the boundary."""
+    c0, _ = omega.chebyshev()
+    b = omega.boundary_polygon(count)
+    pts = [c0 + (b - c0) * (1.0 + s) for s in (-1e-4, -1e-7, -1e-10, 1e-10, 1e-7, 1e-4)]
+    return np.vstack(pts + [b])
+
+
+def _random_parts(rng):
+    parts = []
+    for _ in range(rng.integers(1, 4)):
+        c = rng.uniform(-40, 40, 2)
+        if rng.random() < 0.4:
+            parts.append({"circle": {"center": c.tolist(), "radius": float(rng.uniform(2, 20))}})
+        else:
+            n = int(rng.integers(3, 40))
+            ang = 2 * np.pi * (np.arange(n) + rng.uniform(0.1, 0.9, n)) / n
+            r = rng.uniform(5, 25, n)
+            parts.append({"polygon": np.column_stack((c[0] + r * np.cos(ang), c[1] + r * np.sin(ang))).tolist()})
+    return parts
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_pruned_omega_equals_the_full_one_on_random_and_near_boundary_points(seed):
+    rng = np.random.default_rng(seed)
+    region = parse_regions(_random_parts(rng))
+    d0 = float(rng.uniform(60, 140))
+    full, pruned = Omega.of(region, d0, prune=False), Omega.of(region, d0)
+    assert pruned.radii_m.size <= full.radii_m.size
+    if full.chebyshev()[1] <= 0:
+        assert pruned.radii_m.size == full.radii_m.size  # empty or a point: nothing pruned
+        return
+    lo, hi = region.bounding_box()
+    q = np.vstack((rng.uniform(lo - d0, hi + d0, size=(20000, 2)), _near_boundary_points(full, rng)))
+    np.testing.assert_array_equal(pruned.contains(q), full.contains(q))
+    # the kept discs are the ones that shape the boundary: on it, the full violation is zero
+    assert np.abs(full.max_violation_m(pruned.boundary_polygon(360))).max() <= 1e-6 * d0
+
+
+def test_pruning_drops_the_discs_that_contain_the_others_intersection():
+    """Two discs of radius 10 at distance 12, and a third of radius 10 centred between them: the
+    lens of the first two lies inside the third (its points are within 8 of the midpoint)."""
+    centers = np.array([[-6.0, 0.0], [6.0, 0.0], [0.0, 0.0], [0.0, 1.0]])
+    radii = np.array([10.0, 10.0, 10.0, 30.0])
+    assert essential_discs(centers, radii).tolist() == [0, 1]
+    # the lens has corners (0, +-8): a disc of radius 10 centred at (0, -2.01) cuts a sliver off it
+    # (kept), one centred at (0, -1.99) contains it (dropped)
+    assert essential_discs(np.array([[-6.0, 0.0], [6.0, 0.0], [0.0, -2.01]]), np.full(3, 10.0)).tolist() == [0, 1, 2]
+    assert essential_discs(np.array([[-6.0, 0.0], [6.0, 0.0], [0.0, -1.99]]), np.full(3, 10.0)).tolist() == [0, 1]
+
+
+@pytest.mark.parametrize("centers, radii", [
+    ([[0.0, 0.0], [30.0, 0.0], [15.0, 40.0]], [10.0, 10.0, 10.0]),  # pairwise disjoint: empty
+    ([[0.0, 0.0], [20.0, 0.0], [10.0, 50.0]], [10.0, 10.0, 60.0]),  # two touch at one point
+    ([[0.0, 0.0], [5.0, 0.0], [9.0, 0.0]], [4.0, 4.0, -1.0]),  # a negative radius (circle larger than d0)
+])
+def test_nothing_is_pruned_from_an_empty_or_degenerate_omega(centers, radii):
+    assert essential_discs(np.array(centers), np.array(radii)).tolist() == [0, 1, 2]
+
+
+def test_a_1000_vertex_polygon_keeps_few_discs_and_the_same_omega():
+    rng = np.random.default_rng(3)
+    n = 1000
+    ang = 2 * np.pi * (np.arange(n) + rng.uniform(0.1, 0.9, n)) / n
+    r = rng.uniform(30, 50, n)
+    region = parse_regions([{"polygon": np.column_stack((r * np.cos(ang), r * np.sin(ang))).tolist()}])
+    full, pruned = Omega.of(region, 250.0, prune=False), Omega.of(region, 250.0)
+    assert pruned.radii_m.size < full.radii_m.size <= 60  # the hull already drops most vertices
+    q = np.vstack((rng.uniform(-300, 300, size=(20000, 2)), _near_boundary_points(full, rng)))
+    np.testing.assert_array_equal(pruned.contains(q), full.contains(q))

@@ -188,3 +188,94 @@ def test_bounding_box_and_diameter():
     lo, hi = region.bounding_box()
     assert lo == pytest.approx([-5.0, -5.0]) and hi == pytest.approx([20.0, 8.0])
     assert region.diameter_m() == pytest.approx(np.hypot(25.0, 13.0))
+
+
+# -- many vertices: the vectorized validation and the indexed geometry -------------------------
+
+
+def _reference_first_crossing(v):
+    """The O(n^2) scalar check the vectorized one replaced: first (i, j) of touching non-adjacent edges."""
+    def orient(a, b, c):
+        val = (b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0])
+        scale = max(1.0, abs(b[0] - a[0]) + abs(b[1] - a[1])) * max(1.0, abs(c[0] - a[0]) + abs(c[1] - a[1]))
+        return 0 if abs(val) <= 1e-12 * scale else (1 if val > 0 else -1)
+
+    def on_seg(a, b, c):
+        return (min(a[0], b[0]) - 1e-12 <= c[0] <= max(a[0], b[0]) + 1e-12
+                and min(a[1], b[1]) - 1e-12 <= c[1] <= max(a[1], b[1]) + 1e-12)
+
+    n = len(v)
+    for i in range(n):
+        for j in range(i + 1, n):
+            if j == i + 1 or (i == 0 and j == n - 1):
+                continue
+            p1, p2, q1, q2 = v[i], v[(i + 1) % n], v[j], v[(j + 1) % n]
+            o1, o2, o3, o4 = orient(p1, p2, q1), orient(p1, p2, q2), orient(q1, q2, p1), orient(q1, q2, p2)
+            if (o1 != o2 and o3 != o4) or (o1 == 0 and on_seg(p1, p2, q1)) or (o2 == 0 and on_seg(p1, p2, q2)) or (
+                    o3 == 0 and on_seg(q1, q2, p1)) or (o4 == 0 and on_seg(q1, q2, p2)):
+                return i, j
+    return None
+
+
+def _star(n, seed, r_lo=30.0, r_hi=50.0):
+    rng = np.random.default_rng(seed)
+    ang = 2 * np.pi * (np.arange(n) + rng.uniform(0.1, 0.9, n)) / n
+    r = rng.uniform(r_lo, r_hi, n)
+    return np.column_stack((r * np.cos(ang), r * np.sin(ang)))
+
+
+def _lobes(n):
+    ang = np.linspace(0.0, 2 * np.pi, n, endpoint=False)
+    r = 40.0 + 8.0 * np.sin(5 * ang)
+    return np.column_stack((r * np.cos(ang), r * np.sin(ang)))
+
+
+@HSET
+@given(n=st.integers(3, 14), seed=st.integers(0, 2**31 - 1), grid=st.booleans())
+def test_self_intersection_check_equals_the_pairwise_reference(n, seed, grid):
+    """Random vertex lists (most cross; on a coarse grid many touch or overlap collinearly)."""
+    rng = np.random.default_rng(seed)
+    v = rng.integers(0, 4, size=(n, 2)).astype(float) if grid else rng.uniform(-10, 10, size=(n, 2))
+    if np.any(np.all(v == np.roll(v, -1, axis=0), axis=1)):
+        return  # repeated consecutive vertex: refused before the crossing test
+    ref = _reference_first_crossing(v)
+    if ref is None:
+        try:
+            validate_polygon(v)
+        except ValueError as exc:
+            assert "self-intersecting" not in str(exc)
+    else:
+        with pytest.raises(ValueError, match=rf"self-intersecting \(edges {ref[0]} and {ref[1]} cross\)"):
+            validate_polygon(v)
+
+
+def test_a_1000_vertex_polygon_is_accepted_and_a_crossing_in_it_is_named():
+    v = _star(1000, 3)
+    assert validate_polygon(v).shape == (1000, 2)
+    bad = v.copy()
+    bad[[400, 401]] = bad[[401, 400]]  # swapping two neighbours makes edges 399 and 401 cross
+    assert _reference_first_crossing(bad[395:407]) is not None
+    with pytest.raises(ValueError, match=r"self-intersecting \(edges 399 and 401 cross\)"):
+        validate_polygon(bad)
+
+
+@pytest.mark.parametrize("verts", [_star(1000, 3), _lobes(1000), _star(200, 5, 10.0, 60.0)], ids=["star", "lobes", "spiky"])
+def test_indexed_geometry_of_large_polygons_equals_testing_every_edge(verts, monkeypatch):
+    """contains, project and boundary of a polygon past DIRECT_EDGES give exactly the all-edges results."""
+    from uav_isac_ros import regions
+
+    fast = Polygon(tuple(map(tuple, verts)))
+    rng = np.random.default_rng(11)
+    lo, hi = verts.min(0) - 15, verts.max(0) + 15
+    b = fast.boundary(0.7)
+    near = b[rng.choice(b.shape[0], 500, replace=False)]
+    pts = np.vstack((rng.uniform(lo, hi, size=(1500, 2)), near, verts, 1.002 * near, 0.998 * near, near + 1e-10,
+                     rng.uniform(lo - 200, hi + 200, size=(200, 2))))
+    got_in, got_proj = fast.contains(pts), fast.project(pts)
+    monkeypatch.setattr(regions._Edges, "DIRECT_EDGES", 10**9)
+    slow = Polygon(fast.vertices_m)
+    assert slow._edges.direct and not fast._edges.direct
+    np.testing.assert_array_equal(got_in, slow.contains(pts))
+    np.testing.assert_array_equal(got_proj, slow.project(pts))
+    np.testing.assert_array_equal(b, slow.boundary(0.7))
+    assert got_in.any() and (~got_in).any()

@@ -10,7 +10,8 @@ the *extreme* points of D, which ``deployment.py`` takes from ``Circle`` and
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Sequence, Union
+from functools import cached_property
+from typing import Optional, Sequence, Union
 
 import numpy as np
 
@@ -59,22 +60,69 @@ class Circle:
         return Polygon(tuple(map(tuple, v)))
 
 
-def _segments_intersect(p1, p2, q1, q2) -> bool:
-    """Closed-segment intersection test (touching counts)."""
+def _orientations(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
+    """Sign of the turn a -> b -> c per row (-1, 0, 1), zero within a relative tolerance of 1e-12."""
+    ab, ac = b - a, c - a
+    v = ab[:, 0] * ac[:, 1] - ab[:, 1] * ac[:, 0]
+    scale = np.maximum(1.0, np.abs(ab).sum(1)) * np.maximum(1.0, np.abs(ac).sum(1))
+    return np.where(np.abs(v) <= 1e-12 * scale, 0, np.sign(v)).astype(np.int8)
 
-    def orient(a, b, c):
-        v = (b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0])
-        scale = max(1.0, abs(b[0] - a[0]) + abs(b[1] - a[1])) * max(1.0, abs(c[0] - a[0]) + abs(c[1] - a[1]))
-        return 0 if abs(v) <= 1e-12 * scale else (1 if v > 0 else -1)
 
-    def on_seg(a, b, c):
-        return min(a[0], b[0]) - 1e-12 <= c[0] <= max(a[0], b[0]) + 1e-12 and min(a[1], b[1]) - 1e-12 <= c[1] <= max(a[1], b[1]) + 1e-12
+def _on_segments(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
+    """Whether c lies in the bounding box of segment a-b (with a 1e-12 slack), per row."""
+    return np.all((np.minimum(a, b) - 1e-12 <= c) & (c <= np.maximum(a, b) + 1e-12), axis=1)
 
-    o1, o2, o3, o4 = orient(p1, p2, q1), orient(p1, p2, q2), orient(q1, q2, p1), orient(q1, q2, p2)
-    if o1 != o2 and o3 != o4:
-        return True
-    return (o1 == 0 and on_seg(p1, p2, q1)) or (o2 == 0 and on_seg(p1, p2, q2)) or (
-        o3 == 0 and on_seg(q1, q2, p1)) or (o4 == 0 and on_seg(q1, q2, p2))
+
+def _segments_intersect(p1: np.ndarray, p2: np.ndarray, q1: np.ndarray, q2: np.ndarray) -> np.ndarray:
+    """Closed-segment intersection test (touching counts), vectorized over rows of (m, 2) arrays."""
+    o1, o2 = _orientations(p1, p2, q1), _orientations(p1, p2, q2)
+    o3, o4 = _orientations(q1, q2, p1), _orientations(q1, q2, p2)
+    proper = (o1 != o2) & (o3 != o4)
+    touch = ((o1 == 0) & _on_segments(p1, p2, q1)) | ((o2 == 0) & _on_segments(p1, p2, q2)) | (
+        (o3 == 0) & _on_segments(q1, q2, p1)) | ((o4 == 0) & _on_segments(q1, q2, p2))
+    return proper | touch
+
+
+def _candidate_edge_pairs(lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Pairs (i, j), i < j, of edges whose bounding boxes (lo, hi: (n, 2)) overlap: a sweep.
+
+    Edges sorted by their lower end along one axis; each edge pairs with the later ones whose
+    lower end is not past its upper end (``searchsorted``); the other axis then filters the
+    pairs. The sweep runs along the axis that gives fewer pairs. The boxes are widened by a
+    relative 1e-9, so every pair the exact test could flag is a candidate.
+    """
+    slack = 1e-9 * max(1.0, float(np.max(np.abs(hi))), float(np.max(np.abs(lo))))
+    lo, hi = lo - slack, hi + slack
+    n = lo.shape[0]
+    first = np.arange(1, n + 1)
+    sweeps = []
+    for axis in (0, 1):
+        order = np.argsort(lo[:, axis], kind="stable")
+        stop = np.searchsorted(lo[order, axis], hi[order, axis], side="right")  # sorted k < stop[s] start before s ends
+        counts = np.maximum(stop - first, 0)
+        sweeps.append((int(counts.sum()), axis, order, counts))
+    total, axis, order, counts = min(sweeps, key=lambda t: t[0])
+    if total == 0:
+        return np.empty(0, int), np.empty(0, int)
+    i, j = order[np.repeat(np.arange(n), counts)], order[_ranges(first, counts)]
+    other = 1 - axis
+    keep = (lo[i, other] <= hi[j, other]) & (lo[j, other] <= hi[i, other])
+    i, j = i[keep], j[keep]
+    return np.minimum(i, j), np.maximum(i, j)
+
+
+def _first_crossing(v: np.ndarray) -> Optional[tuple[int, int]]:
+    """The first pair (i, j), i < j, of non-adjacent edges of the closed polygon ``v`` that touch, or None."""
+    n = v.shape[0]
+    a, b = v, np.roll(v, -1, axis=0)
+    i, j = _candidate_edge_pairs(np.minimum(a, b), np.maximum(a, b))
+    adjacent = (j == i + 1) | ((i == 0) & (j == n - 1))
+    i, j = i[~adjacent], j[~adjacent]
+    hit = _segments_intersect(a[i], b[i], a[j], b[j])
+    if not np.any(hit):
+        return None
+    first = np.lexsort((j[hit], i[hit]))[0]
+    return int(i[hit][first]), int(j[hit][first])
 
 
 def validate_polygon(vertices_m: Sequence[Sequence[float]]) -> np.ndarray:
@@ -93,16 +141,12 @@ def validate_polygon(vertices_m: Sequence[Sequence[float]]) -> np.ndarray:
         raise ValueError(f"polygon needs at least 3 vertices, got {v.shape[0]}")
     if not np.all(np.isfinite(v)):
         raise ValueError("polygon vertices must be finite numbers")
-    n = v.shape[0]
     edges = np.roll(v, -1, axis=0) - v
     if np.any(np.linalg.norm(edges, axis=1) == 0.0):
         raise ValueError("polygon has a repeated consecutive vertex")
-    for i in range(n):
-        for j in range(i + 1, n):
-            if j == i + 1 or (i == 0 and j == n - 1):
-                continue  # adjacent edges share a vertex
-            if _segments_intersect(v[i], v[(i + 1) % n], v[j], v[(j + 1) % n]):
-                raise ValueError(f"polygon is self-intersecting (edges {i} and {j} cross)")
+    crossing = _first_crossing(v)  # adjacent edges share a vertex and are not compared
+    if crossing is not None:
+        raise ValueError(f"polygon is self-intersecting (edges {crossing[0]} and {crossing[1]} cross)")
     extent = float(np.max(np.ptp(v, axis=0)))
     if abs(polygon_area(v)) <= 1e-9 * extent**2:
         raise ValueError("polygon is degenerate (zero area)")
@@ -127,40 +171,47 @@ class Polygon:
 
     @property
     def vertices(self) -> np.ndarray:
-        return np.asarray(self.vertices_m, dtype=float)
+        return self._edges.a.copy()
+
+    @cached_property
+    def _edges(self) -> "_Edges":
+        return _Edges(np.asarray(self.vertices_m, dtype=float))
 
     def _even_odd(self, flat: np.ndarray) -> np.ndarray:
         """Strictly-inside test by the even-odd rule for (P, 2) points (edges undecided)."""
-        v = self.vertices
-        a, b = v, np.roll(v, -1, axis=0)
-        px, py = flat[:, 0:1], flat[:, 1:2]
+        e = self._edges
+        pt, ed = e.pairs_spanning(flat[:, 1])
+        a, b = e.a[ed], e.b[ed]
+        px, py = flat[pt, 0], flat[pt, 1]
         cond = (a[:, 1] > py) != (b[:, 1] > py)
         with np.errstate(divide="ignore", invalid="ignore"):
             x_cross = a[:, 0] + (py - a[:, 1]) * (b[:, 0] - a[:, 0]) / (b[:, 1] - a[:, 1])
-        return (np.count_nonzero(cond & (px < x_cross), axis=1) % 2) == 1
+        return (np.bincount(pt[cond & (px < x_cross)], minlength=flat.shape[0]) % 2) == 1
 
     def contains(self, points_m: np.ndarray) -> np.ndarray:
         """Even-odd rule, vectorized over points; points on an edge count as inside."""
         p = np.asarray(points_m, dtype=float)
         flat = p.reshape(-1, 2)
         inside = self._even_odd(flat)
-        v = self.vertices
-        tol = 1e-9 * max(1.0, float(np.max(np.abs(v))))
+        e = self._edges
+        tol = e.tol
         # only points the even-odd rule puts outside, within the bounding box, can still lie on an edge
-        near = ~inside & np.all((flat >= v.min(0) - tol) & (flat <= v.max(0) + tol), axis=1)
+        near = ~inside & np.all((flat >= e.lo - tol) & (flat <= e.hi + tol), axis=1)
         rest = np.flatnonzero(near)
         if rest.size:
-            inside[rest] = _distance_to_segments(flat[rest], v, np.roll(v, -1, axis=0)).min(axis=1) <= tol
+            pt, ed = e.pairs_spanning(flat[rest, 1])
+            ok = np.all((flat[rest][pt] >= e.box_lo[ed] - tol) & (flat[rest][pt] <= e.box_hi[ed] + tol), axis=1)
+            pt, ed = pt[ok], ed[ok]
+            d = _distance_to_segment_pairs(flat[rest][pt], e.a[ed], e.b[ed])
+            inside[rest[np.unique(pt[d <= tol])]] = True
         return inside.reshape(p.shape[:-1])
 
     def boundary(self, spacing_m: float) -> np.ndarray:
-        v = self.vertices
-        pts = []
-        for a, b in zip(v, np.roll(v, -1, axis=0)):
-            n = max(1, int(np.ceil(np.linalg.norm(b - a) / spacing_m)))
-            t = np.arange(n)[:, None] / n
-            pts.append(a + t * (b - a))
-        return np.vstack(pts)
+        e = self._edges
+        counts = np.maximum(1, np.ceil(np.linalg.norm(e.ab, axis=1) / spacing_m).astype(int))
+        edge = np.repeat(np.arange(counts.size), counts)
+        t = (np.arange(counts.sum()) - np.repeat(np.cumsum(counts) - counts, counts)) / counts[edge]
+        return e.a[edge] + t[:, None] * e.ab[edge]
 
     def project(self, points_m: np.ndarray) -> np.ndarray:
         """Nearest point of the polygon: inside points unchanged, others to their nearest edge point."""
@@ -168,21 +219,128 @@ class Polygon:
         out = p.copy()
         rest = np.flatnonzero(~self._even_odd(p))
         if rest.size:
-            v = self.vertices
-            a, ab = v, np.roll(v, -1, axis=0) - v
-            q = p[rest]
-            t = np.clip(((q[:, None, :] - a) * ab).sum(-1) / (ab * ab).sum(-1), 0.0, 1.0)
-            foot = a + t[..., None] * ab
-            d2 = ((q[:, None, :] - foot) ** 2).sum(-1)
-            out[rest] = foot[np.arange(rest.size), np.argmin(d2, axis=1)]
+            out[rest] = self._edges.nearest_points(p[rest])
         return out.reshape(np.shape(points_m))
 
 
-def _distance_to_segments(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    ab = b - a
-    t = np.clip(((p[:, None, :] - a) * ab).sum(-1) / (ab * ab).sum(-1), 0.0, 1.0)
-    foot = a + t[..., None] * ab
-    return np.sqrt(((p[:, None, :] - foot) ** 2).sum(-1))
+class _Edges:
+    """The edges of a polygon with two indexes that keep the geometry near O(points) for
+    polygons with many vertices: horizontal strips (the edges whose y-range meets each strip)
+    for the even-odd rule and the on-edge test; for the nearest edge, a k-d tree of the edge
+    midpoints (the nearest midpoint's edge bounds the distance) and square cells listing the
+    edges that meet them (only the edges within that bound are measured). The results are
+    exactly those of testing every edge."""
+
+    DIRECT_EDGES = 48  # up to this many edges every point is tested against every edge
+
+    def __init__(self, v: np.ndarray):
+        self.a, self.b = v, np.roll(v, -1, axis=0)
+        self.ab = self.b - self.a
+        self.n = v.shape[0]
+        self.lo, self.hi = v.min(0), v.max(0)
+        self.tol = 1e-9 * max(1.0, float(np.max(np.abs(v))))
+        self.box_lo, self.box_hi = np.minimum(self.a, self.b), np.maximum(self.a, self.b)
+        self.direct = self.n <= self.DIRECT_EDGES
+        if not self.direct:
+            self._strips()
+            self._grid()
+            from scipy.spatial import cKDTree
+
+            self.mid = 0.5 * (self.a + self.b)
+            self.half = 0.5 * np.linalg.norm(self.ab, axis=1)
+            self.tree = cKDTree(self.mid)
+
+    def _strips(self) -> None:
+        k = self.n
+        self.y0 = self.lo[1] - 2.0 * self.tol
+        self.h = max((self.hi[1] + 2.0 * self.tol - self.y0) / k, 1e-300)
+        self.k = k
+        first = self._strip(self.box_lo[:, 1] - self.tol)
+        last = self._strip(self.box_hi[:, 1] + self.tol)
+        counts = last - first + 1
+        edge = np.repeat(np.arange(self.n), counts)
+        strip = _ranges(first, counts)
+        order = np.argsort(strip, kind="stable")
+        self.strip_edges = edge[order]
+        self.strip_ptr = np.searchsorted(strip[order], np.arange(k + 1))
+
+    def _strip(self, y: np.ndarray) -> np.ndarray:
+        return np.clip(np.floor((y - self.y0) / self.h), 0, self.k - 1).astype(int)
+
+    def pairs_spanning(self, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(point, edge) index pairs that include every edge whose y-range (+ tol) contains the point's y."""
+        m = y.shape[0]
+        if self.direct:
+            return np.repeat(np.arange(m), self.n), np.tile(np.arange(self.n), m)
+        s = self._strip(y)
+        start = self.strip_ptr[s]
+        counts = self.strip_ptr[s + 1] - start
+        return np.repeat(np.arange(m), counts), self.strip_edges[_ranges(start, counts)]
+
+    def _grid(self) -> None:
+        """Square cells (about one per edge) listing the edges whose box (+ tol) meets them, row by row."""
+        ext = np.maximum(self.hi - self.lo, 1e-300) + 4.0 * self.tol
+        self.cell = float(ext.max() / np.ceil(np.sqrt(self.n)))  # at most n cells
+        self.origin = self.lo - 2.0 * self.tol
+        self.dims = np.maximum(np.ceil(ext / self.cell).astype(int), 1)
+        c0, c1 = self._cells(self.box_lo - self.tol), self._cells(self.box_hi + self.tol)
+        nx, ny = c1[:, 0] - c0[:, 0] + 1, c1[:, 1] - c0[:, 1] + 1
+        edge = np.repeat(np.arange(self.n), nx * ny)
+        local = _ranges(np.zeros(self.n, int), nx * ny)
+        cx, cy = c0[edge, 0] + local % nx[edge], c0[edge, 1] + local // nx[edge]
+        key = cy * self.dims[0] + cx
+        order = np.argsort(key, kind="stable")
+        self.cell_edges = edge[order]
+        self.cell_ptr = np.searchsorted(key[order], np.arange(self.dims[0] * self.dims[1] + 1))
+
+    def _cells(self, xy: np.ndarray) -> np.ndarray:
+        return np.clip(np.floor((xy - self.origin) / self.cell), 0, self.dims - 1).astype(int)
+
+    def pairs_near(self, q: np.ndarray, radius: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(point, edge) pairs that include every edge meeting the square of half side ``radius``
+        around the point (an edge may appear more than once)."""
+        c0, c1 = self._cells(q - radius[:, None]), self._cells(q + radius[:, None])
+        rows = c1[:, 1] - c0[:, 1] + 1
+        pt = np.repeat(np.arange(q.shape[0]), rows)
+        row = c0[pt, 1] + _ranges(np.zeros(q.shape[0], int), rows)
+        start = self.cell_ptr[row * self.dims[0] + c0[pt, 0]]  # the cells of one row are contiguous
+        counts = self.cell_ptr[row * self.dims[0] + c1[pt, 0] + 1] - start
+        return np.repeat(pt, counts), self.cell_edges[_ranges(start, counts)]
+
+    def nearest_points(self, q: np.ndarray) -> np.ndarray:
+        """The nearest point of the boundary to each point (the lowest edge index on a tie)."""
+        if self.direct:
+            pt, ed = np.repeat(np.arange(q.shape[0]), self.n), np.tile(np.arange(self.n), q.shape[0])
+        else:
+            # the edge of the nearest midpoint is at some distance u; every nearer edge meets
+            # the square of half side u around the point
+            _, near = self.tree.query(q)
+            u = np.sqrt(_squared_distance_pairs(q, self.a[near], self.ab[near])[0]) * (1.0 + 1e-9) + self.tol
+            pt, ed = self.pairs_near(q, u)
+            ok = np.all((self.box_lo[ed] <= q[pt] + u[pt, None]) & (self.box_hi[ed] >= q[pt] - u[pt, None]), axis=1)
+            pt, ed = np.concatenate((pt[ok], np.arange(q.shape[0]))), np.concatenate((ed[ok], near))
+        d2, foot = _squared_distance_pairs(q[pt], self.a[ed], self.ab[ed])
+        order = np.lexsort((ed, d2, pt))
+        pt_sorted = pt[order]
+        first = order[np.r_[True, pt_sorted[1:] != pt_sorted[:-1]]]
+        return foot[first]
+
+
+def _ranges(start: np.ndarray, counts: np.ndarray) -> np.ndarray:
+    """Concatenated ``arange(start[i], start[i] + counts[i])`` for every i."""
+    total = int(counts.sum())
+    return np.repeat(start - np.cumsum(counts) + counts, counts) + np.arange(total)
+
+
+def _squared_distance_pairs(p: np.ndarray, a: np.ndarray, ab: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Squared distance from p[i] to segment a[i] -> a[i] + ab[i], and the nearest point, per row."""
+    t = np.clip(((p - a) * ab).sum(-1) / (ab * ab).sum(-1), 0.0, 1.0)
+    foot = a + t[:, None] * ab
+    return ((p - foot) ** 2).sum(-1), foot
+
+
+def _distance_to_segment_pairs(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    return np.sqrt(_squared_distance_pairs(p, a, b - a)[0])
 
 
 Part = Union[Circle, Polygon]
