@@ -96,6 +96,21 @@ def crb_matrix_m2(model: Model, xy_m: np.ndarray, target_m: np.ndarray, start_sl
     return np.linalg.inv(np.array([[a, c], [c, b]]))
 
 
+def crb_matrices_for_windows(model: Model, xy_m: np.ndarray, start_slots: np.ndarray, points_m: np.ndarray) -> np.ndarray:
+    """The 2 x 2 CRB matrices J^-1 of paired (start slot, point) rows, (P, 2, 2); NaN where the FIM is singular."""
+    xy = np.asarray(xy_m, float)
+    p = np.asarray(points_m, float).reshape(-1, 2)
+    idx = window_indices(xy.shape[0], model.localization_slots, start_slots)
+    u = xy[idx, 0] - p[:, 0:1]
+    v = xy[idx, 1] - p[:, 1:2]
+    w = slot_weights(model, u * u + v * v + model.altitude_m**2)
+    a, b, c = (w * u * u).sum(1), (w * v * v).sum(1), (w * u * v).sum(1)
+    det = a * b - c * c
+    with np.errstate(divide="ignore", invalid="ignore"):
+        inv = np.where(det > 0.0, 1.0 / np.where(det > 0.0, det, 1.0), np.nan)
+    return np.stack((np.stack((b, -c), -1), np.stack((-c, a), -1)), -2) * inv[:, None, None]
+
+
 def crb_gradient(model: Model, xy_m: np.ndarray, targets_m: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Phi and its gradient with respect to the trajectory.
 

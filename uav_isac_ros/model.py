@@ -103,6 +103,11 @@ class Model:
         """gamma_s(q_n) = radar/d_n(s)^4 (``eq:snr_detect``), linear, shape (N, P)."""
         return self.radar_m4 / self.squared_distance_m2(xy_m, points_m) ** 2
 
+    def echo_snr_paired(self, xy_m: np.ndarray, points_m: np.ndarray) -> np.ndarray:
+        """Echo SNR of paired rows: ``out[i]`` for UAV position ``xy_m[i]`` and point ``points_m[i]``, (P,)."""
+        d = np.asarray(xy_m, float).reshape(-1, 2) - np.asarray(points_m, float).reshape(-1, 2)
+        return self.radar_m4 / ((d * d).sum(-1) + self.altitude_m**2) ** 2
+
     def echo_snr_at_horizontal_distance(self, horizontal_m: np.ndarray) -> np.ndarray:
         """gamma = radar/d^4 with d^2 = horizontal^2 + H^2 (``eq:snr_detect``), linear."""
         return self.radar_m4 / (np.asarray(horizontal_m, float) ** 2 + self.altitude_m**2) ** 2

@@ -1,0 +1,88 @@
+"""The commanded position along a periodic trajectory, and the warm start of a plan switch.
+
+A trajectory of N poses with slot length delta and period start t0 (the Path's
+``header.stamp``) commands, at time t, the linear interpolation between pose n and
+pose n+1 (cyclically: pose N-1 goes back to pose 0), with ``n = floor(phase/delta)``
+and ``phase = (t - t0) mod (N*delta)``. Since every pose pair is at most
+``delta*V`` apart, the commanded position never moves faster than V, and since
+Omega is convex it stays in Omega.
+
+A continuous switch at time ts: the new trajectory starts at ts with pose 0 =
+p_old(ts); its warm start is the old loop sampled from ts, ``p_old(ts + n*delta_new)``.
+Times are integer nanoseconds (ROS stamps); nothing here imports ROS.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+NS_PER_S = 1_000_000_000
+
+
+def headings_rad(xy_m: np.ndarray) -> np.ndarray:
+    """Yaw of each pose toward the next one (cyclic: the last points at the first), (N,).
+
+    A pose whose next pose coincides with it keeps the previous heading (0 if none).
+    """
+    xy = np.asarray(xy_m, float)
+    d = np.roll(xy, -1, axis=0) - xy
+    yaw = np.arctan2(d[:, 1], d[:, 0])
+    still = np.hypot(d[:, 0], d[:, 1]) <= 1e-9
+    for n in np.flatnonzero(still):
+        yaw[n] = yaw[n - 1] if n > 0 and not still[n - 1] else 0.0
+    return yaw
+
+
+@dataclass(frozen=True)
+class Loop:
+    """A periodic trajectory in time: poses ``xy_m`` (N, 2), pose n at ``start_ns + n*slot_s``."""
+
+    xy_m: np.ndarray
+    start_ns: int
+    slot_s: float
+
+    @property
+    def num_slots(self) -> int:
+        return int(self.xy_m.shape[0])
+
+    @property
+    def period_ns(self) -> float:
+        return self.num_slots * self.slot_s * NS_PER_S
+
+    def _segment(self, t_ns: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(slot index n, fraction in [0, 1) of the way to pose n+1) for each time."""
+        phase = np.mod(np.asarray(t_ns, dtype=np.int64) - int(self.start_ns), self.period_ns)
+        s = phase / (self.slot_s * NS_PER_S)
+        n = np.minimum(np.floor(s).astype(int), self.num_slots - 1)
+        return n, np.clip(s - n, 0.0, 1.0)
+
+    def position_at(self, t_ns) -> np.ndarray:
+        """The commanded position(s) at integer-nanosecond time(s): (2,) for a scalar, (k, 2) for an array."""
+        n, f = self._segment(np.atleast_1d(t_ns))
+        xy = self.xy_m
+        p = (1.0 - f)[:, None] * xy[n] + f[:, None] * xy[(n + 1) % self.num_slots]
+        return p[0] if np.ndim(t_ns) == 0 else p
+
+    def heading_at(self, t_ns: int) -> float:
+        """The yaw of the segment flown at time t (toward the next pose), radians."""
+        n, _ = self._segment(np.atleast_1d(t_ns))
+        return float(headings_rad(self.xy_m)[n[0]])
+
+    def resampled(self, t0_ns: int, num_slots: int, slot_s: float) -> np.ndarray:
+        """``p(t0 + n*slot_s)`` for n = 0..num_slots-1: this loop seen from t0 with another slot grid, (num_slots, 2).
+
+        With the same slot and N, consecutive samples are chords of this loop over one slot, so
+        they keep its speed limit; every sample is a convex combination of two poses, so it stays
+        in any convex set that holds the poses (Omega).
+        """
+        t = int(t0_ns) + np.round(np.arange(num_slots) * slot_s * NS_PER_S).astype(np.int64)
+        return self.position_at(t)
+
+    def next_time_at_same_phase(self, t_ns: int, not_before_ns: int) -> int:
+        """The first time ``t + k*T`` (k >= 0 whole periods) at or after ``not_before_ns``: the loop is
+        at the same position then."""
+        if t_ns >= not_before_ns:
+            return int(t_ns)
+        k = int(np.ceil((not_before_ns - t_ns) / self.period_ns))
+        return int(t_ns + round(k * self.period_ns))
