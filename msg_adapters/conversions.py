@@ -33,6 +33,7 @@ from std_msgs.msg import Float64MultiArray as RosFloat64MultiArray
 from std_msgs.msg import Header as RosHeader
 from std_msgs.msg import MultiArrayDimension as RosMultiArrayDimension
 
+from uav_isac_ros.loop import Loop, headings_rad
 from uav_isac_ros.regions import Circle, Polygon, Region
 
 NS_PER_S = 1_000_000_000
@@ -92,13 +93,7 @@ def trajectory_headings(xy_m: np.ndarray) -> np.ndarray:
 
     A slot whose next position coincides with it keeps the previous heading (0 if none).
     """
-    xy = np.asarray(xy_m, float)
-    d = np.roll(xy, -1, axis=0) - xy
-    yaw = np.arctan2(d[:, 1], d[:, 0])
-    still = np.hypot(d[:, 0], d[:, 1]) <= 1e-9
-    for n in np.flatnonzero(still):
-        yaw[n] = yaw[n - 1] if n > 0 and not still[n - 1] else 0.0
-    return yaw
+    return headings_rad(xy_m)
 
 
 def pose_to_ros(x_m: float, y_m: float, z_m: float = 0.0, yaw_rad: float = 0.0) -> RosPose:
@@ -152,6 +147,10 @@ class Trajectory:
     @property
     def period_s(self) -> float:
         return self.num_slots * self.slot_s
+
+    def loop(self) -> Loop:
+        """The commanded position in time (linear between poses, cyclic)."""
+        return Loop(self.xy_m, self.start_ns, self.slot_s)
 
     def slot_at(self, t_ns: int) -> int:
         """The slot a time falls in: ``floor(((t - start) mod T) / slot)``.
@@ -217,6 +216,19 @@ def path_from_ros(msg: RosPath, frame_id: Optional[str] = None, min_poses: int =
         raise ValueError(f"trajectory: every pose must have the same altitude z > 0, got {z.min():g}..{z.max():g} m")
     yaw = np.array([heading_from_ros(p.pose.orientation) for p in msg.poses])
     return Trajectory(xyz[:, :2].copy(), float(z[0]), start, float(slot_ns) / NS_PER_S, yaw, stamps)
+
+
+def setpoint_to_ros(xy_m: Sequence[float], altitude_m: float, yaw_rad: float, frame_id: str, stamp_ns: int) -> RosPoseStamped:
+    """The ``setpoint``: the commanded position p(t) at altitude and the heading, stamped t."""
+    msg = RosPoseStamped(header=header_to_ros(frame_id, stamp_ns))
+    msg.pose = pose_to_ros(xy_m[0], xy_m[1], altitude_m, yaw_rad)
+    return msg
+
+
+def setpoint_from_ros(msg: RosPoseStamped) -> tuple[np.ndarray, float, float, int]:
+    """``(xy (2,), z, yaw, stamp ns)`` of a setpoint."""
+    p = msg.pose.position
+    return np.array([p.x, p.y], float), float(p.z), heading_from_ros(msg.pose.orientation), time_from_ros(msg.header.stamp)
 
 
 # -- regions: PolygonInstanceStamped <-> core Polygon ----------------------------------------------

@@ -27,6 +27,7 @@ WARN = RosDiagnosticStatus.WARN
 ERROR = RosDiagnosticStatus.ERROR
 
 PLANNER_STATUS = "planner: scp"
+HEARTBEAT_STATES = ("idle", "running", "waiting", "unconfigured", "inactive", "finalized")  # the 1 Hz planner status
 DETECTION_STATUS = "sensing: detection"
 LOCALIZATION_STATUS = "sensing: localization"
 DETECTION_KEYS = ("slot", "snr_db", "threshold_db", "detected", "inside_region", "target_x_m", "target_y_m", "request_stamp")
@@ -90,10 +91,13 @@ def iteration_status(record: IterationRecord, crb_max_m2: float, hardware_id: st
 
 
 def plan_state_status(state: str, level: bytes, message: str, iteration: int = -1, objective: float = float("nan"),
-                      max_crb_m2: float = float("nan"), hardware_id: str = "") -> RosDiagnosticStatus:
-    """``planner: scp`` at the start or end of a plan (state ``started``, ``done``, ``failed``, ``busy``)."""
-    return status_to_ros(PLANNER_STATUS, level, message,
-                         {"iteration": iteration, "objective": objective, "max_crb_m2": max_crb_m2, "state": state}, hardware_id)
+                      max_crb_m2: float = float("nan"), hardware_id: str = "",
+                      extra: Optional[Mapping[str, Any]] = None) -> RosDiagnosticStatus:
+    """``planner: scp`` for a plan event (state ``started``, ``done``, ``failed``, ``busy``, ``cancelled``) or the
+    1 Hz heartbeat (state ``idle``, ``running``, ``waiting``, or the lifecycle state when not active), then ``extra``."""
+    values = {"iteration": iteration, "objective": objective, "max_crb_m2": max_crb_m2, "state": state}
+    values.update({k: v for k, v in (extra or {}).items() if v is not None})
+    return status_to_ros(PLANNER_STATUS, level, message, values, hardware_id)
 
 
 def detection_status(level: bytes, message: str, request_stamp: RosTime, target_xy_m: Sequence[float],

@@ -17,16 +17,21 @@ from pathlib import Path
 from typing import Any, Mapping, Optional
 
 import yaml
+from builtin_interfaces.msg import Time as RosTime
 from rcl_interfaces.msg import FloatingPointRange as RosFloatingPointRange
 from rcl_interfaces.msg import IntegerRange as RosIntegerRange
+from rcl_interfaces.msg import Parameter as RosParameter
 from rcl_interfaces.msg import ParameterDescriptor as RosParameterDescriptor
+from rcl_interfaces.msg import ParameterEvent as RosParameterEvent
 from rcl_interfaces.msg import ParameterType as RosParameterType
+from rcl_interfaces.msg import ParameterValue as RosParameterValue
 
 from uav_isac_ros.scenario import SCALAR_KEYS, SOLVER_DEFAULTS, ScenarioError, check_scalar
 
 INT64_MAX = 2**63 - 1
 MODEL_KEYS = tuple(k for k in SCALAR_KEYS if k not in SOLVER_DEFAULTS)  # what both nodes need
 PLANNER_KEYS = tuple(SCALAR_KEYS)  # the planner also takes the solver keys
+PLAN_PARAMETERS_TOPIC = "plan_parameters"  # latched: the parameters the active trajectory was planned with
 _TYPES = {"float": RosParameterType.PARAMETER_DOUBLE, "int": RosParameterType.PARAMETER_INTEGER,
           "str": RosParameterType.PARAMETER_STRING}
 
@@ -48,8 +53,9 @@ def scalar_descriptor(key: str) -> RosParameterDescriptor:
     return d
 
 
-def flag_descriptor(name: str, description: str) -> RosParameterDescriptor:
-    return RosParameterDescriptor(name=name, type=RosParameterType.PARAMETER_BOOL, description=description)
+def flag_descriptor(name: str, description: str, read_only: bool = False) -> RosParameterDescriptor:
+    return RosParameterDescriptor(name=name, type=RosParameterType.PARAMETER_BOOL, description=description,
+                                  read_only=read_only)
 
 
 def positive_descriptor(name: str, description: str) -> RosParameterDescriptor:
@@ -110,3 +116,48 @@ def scenario_values(values: Mapping[str, Any]) -> dict[str, Any]:
         out.pop("detection_radius_m", None)
         out["detection_snr_db"] = float(snr)
     return out
+
+
+# -- the parameters of a plan: rcl_interfaces/ParameterEvent <-> dict --------------------------------
+def parameter_value_to_ros(value: Any) -> RosParameterValue:
+    """A typed ParameterValue of a bool, int, float or str (raises ``ValueError`` for anything else)."""
+    if isinstance(value, bool):
+        return RosParameterValue(type=RosParameterType.PARAMETER_BOOL, bool_value=value)
+    if isinstance(value, int):
+        return RosParameterValue(type=RosParameterType.PARAMETER_INTEGER, integer_value=value)
+    if isinstance(value, float):
+        return RosParameterValue(type=RosParameterType.PARAMETER_DOUBLE, double_value=value)
+    if isinstance(value, str):
+        return RosParameterValue(type=RosParameterType.PARAMETER_STRING, string_value=value)
+    raise ValueError(f"a plan parameter must be a bool, int, float or str, got {type(value).__name__}")
+
+
+def parameter_value_from_ros(value: RosParameterValue) -> Any:
+    """The Python value of a bool, integer, double or string ParameterValue."""
+    field = {RosParameterType.PARAMETER_BOOL: "bool_value", RosParameterType.PARAMETER_INTEGER: "integer_value",
+             RosParameterType.PARAMETER_DOUBLE: "double_value", RosParameterType.PARAMETER_STRING: "string_value"}
+    if value.type not in field:
+        raise ValueError(f"plan parameter of type {value.type}: expected bool, integer, double or string")
+    return getattr(value, field[value.type])
+
+
+def plan_parameters_to_ros(values: Mapping[str, Any], node: str, stamp_ns: int) -> RosParameterEvent:
+    """The ``plan_parameters`` message: every scalar value (bool, int, float, str) of ``values`` (e.g.
+    ``Scenario.to_dict()``; lists such as users and regions are left out) as ``new_parameters``,
+    ``stamp`` = the period start of the trajectory planned with them, ``node`` = the planner."""
+    stamp_ns = int(stamp_ns)
+    msg = RosParameterEvent(stamp=RosTime(sec=stamp_ns // 1_000_000_000, nanosec=stamp_ns % 1_000_000_000), node=node)
+    msg.new_parameters = [RosParameter(name=k, value=parameter_value_to_ros(v)) for k, v in values.items()
+                          if isinstance(v, (bool, int, float, str))]
+    return msg
+
+
+def plan_parameters_from_ros(msg: RosParameterEvent) -> tuple[int, dict[str, Any]]:
+    """``(stamp ns, {name: value})`` of a ``plan_parameters`` message (raises ``ValueError`` naming a bad entry)."""
+    out: dict[str, Any] = {}
+    for p in msg.new_parameters:
+        try:
+            out[p.name] = parameter_value_from_ros(p.value)
+        except ValueError as exc:
+            raise ValueError(f"plan_parameters: '{p.name}': {exc}") from None
+    return int(msg.stamp.sec) * 1_000_000_000 + int(msg.stamp.nanosec), out
