@@ -1,5 +1,6 @@
-"""What both nodes share: the latched QoS profile, the scenario parameters, input-message
-conversion that drops a bad message with a warning, and ``main()`` (init, spin, clean shutdown)."""
+"""What both nodes share: the QoS profiles, the scenario parameters, input-message conversion
+that drops a bad message with a warning, taking a burst of pending requests at once, the
+lifecycle helpers (state label, autostart) and ``main()`` (init, spin, clean shutdown)."""
 from __future__ import annotations
 
 import sys
@@ -8,6 +9,7 @@ from typing import Any, Callable, Optional
 
 import rclpy
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.lifecycle import TransitionCallbackReturn
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
@@ -16,12 +18,65 @@ from msg_adapters.parameters import load_params_file, parameter_defaults, scalar
 from .paths import default_params_path
 
 DROPPED = object()  # what ``convert_input`` returns for a message it dropped
+RESULTS_DEPTH = 2000  # answers kept for a slow reader (a burst of 1000 requests fits twice)
+TAKE_AT_ONCE = 256  # requests answered together in one callback (vectorized)
 
 
 def latched_qos(depth: int = 1) -> QoSProfile:
     """Reliable + transient local: a late subscriber still gets the last ``depth`` messages."""
     return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth, reliability=ReliabilityPolicy.RELIABLE,
                       durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+def request_qos() -> QoSProfile:
+    """Reliable, KEEP_ALL, volatile: a request subscription keeps every request until it is answered."""
+    return QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.VOLATILE)
+
+
+def results_qos(depth: int = RESULTS_DEPTH) -> QoSProfile:
+    """Reliable, volatile, a deep KEEP_LAST: answers to a burst wait for a slow reader, and a reader
+    that stopped acknowledging can never block the publisher (KEEP_ALL could)."""
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth, reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.VOLATILE)
+
+
+def take_pending(subscription, limit: int = TAKE_AT_ONCE) -> list:
+    """Up to ``limit`` more messages already waiting on ``subscription``, taken the way the executor
+    takes one (``handle.take_message``), so a burst is answered in vectorized batches instead of one
+    executor round per message. Every message taken is returned exactly once; on any error (an rclpy
+    without this handle API, a destroyed subscription) the messages taken so far are returned."""
+    out: list = []
+    try:
+        with subscription.handle:
+            while len(out) < limit:
+                info = subscription.handle.take_message(subscription.msg_type, subscription.raw)
+                if info is None:
+                    break
+                out.append(info[0])
+    except Exception:  # noqa: BLE001 - a missing API or a destroyed handle: answer what was taken
+        pass
+    return out
+
+
+def lifecycle_state(node: Any) -> str:
+    """The label of a lifecycle node's current state (``unconfigured``, ``inactive``, ``active``, ...)."""
+    try:
+        return str(node._state_machine.current_state[1])  # rclpy keeps it there; there is no public getter
+    except Exception:  # noqa: BLE001
+        return "unknown"
+
+
+def start_lifecycle(node: Any) -> None:
+    """With the ``autostart`` parameter true, configure and activate the node (as Nav2's servers do)."""
+    if not node.get_parameter("autostart").value:
+        node.get_logger().info("autostart is false: the node is unconfigured; configure and activate it with "
+                               f"{node.resolve_service_name('~/change_state')}")
+        return
+    for transition, name in ((node.trigger_configure, "configure"), (node.trigger_activate, "activate")):
+        ret = transition()
+        if ret != TransitionCallbackReturn.SUCCESS:
+            raise RuntimeError(f"autostart: the {name} transition returned {ret.to_label()}")
 
 
 def declare_scenario_parameters(node: Node, keys: tuple[str, ...]) -> Path:

@@ -1,55 +1,93 @@
-"""The planner node: ROS glue around ``uav_isac_ros.scp.plan`` (CONTRACT section 3).
+"""The planner node: ROS glue around ``uav_isac_ros.scp.plan`` (CONTRACT sections 3, 4).
 
-Parameters in, one core call, messages out. Run it with
+Parameters in, one core call, messages out. Every re-plan continues the active
+trajectory: the new one takes over at ``t_s = now + switch_lead_s`` from the
+position the old one commands then (``uav_isac_ros.loop``). Run it with
 ``ros2 run uav_isac_ros planner --ros-args --params-file config/params.yaml``
-(or ``.venv/bin/planner``); without a parameter file the defaults are the
-values of the installed ``config/params.yaml``.
+(or ``.venv/bin/planner``); without a parameter file the defaults are the values
+of the installed ``config/params.yaml``.
 """
 from __future__ import annotations
 
 import math
 import sys
 import threading
+import time
+from dataclasses import dataclass
 from typing import Any, Optional
 
 import numpy as np
+from rcl_interfaces.msg import ParameterEvent as RosParameterEvent
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
-from rclpy.node import Node
+from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 
 from diagnostic_msgs.msg import DiagnosticArray as RosDiagnosticArray
 from geometry_msgs.msg import PolygonInstanceStamped as RosPolygonInstanceStamped
 from geometry_msgs.msg import PolygonStamped as RosPolygonStamped
 from geometry_msgs.msg import PoseArray as RosPoseArray
+from geometry_msgs.msg import PoseStamped as RosPoseStamped
 from nav_msgs.msg import Path as RosPath
 from std_msgs.msg import Float64MultiArray as RosFloat64MultiArray
 from std_srvs.srv import Trigger as RosTrigger
 
 from msg_adapters import diagnostics as diag
 from msg_adapters.conversions import (boundary_to_ros, path_to_ros, points_to_ros, polygon_from_ros, schedule_to_ros,
-                                      time_to_ros, users_from_ros)
-from msg_adapters.parameters import PLANNER_KEYS, check_parameter, flag_descriptor, positive_descriptor, scenario_values
+                                      setpoint_to_ros, stamp_to_text, time_to_ros, users_from_ros)
+from msg_adapters.parameters import (PLAN_PARAMETERS_TOPIC, PLANNER_KEYS, check_parameter, flag_descriptor,
+                                     plan_parameters_to_ros, positive_descriptor, scenario_values)
 
-from .node_main import DROPPED, convert_input, declare_scenario_parameters, latched_qos, run_node
+from .loop import NS_PER_S, Loop
+from .node_main import DROPPED, convert_input, declare_scenario_parameters, latched_qos, lifecycle_state, run_node, \
+    start_lifecycle
 from .regions import Polygon
 from .result import PlanResult
 from .scenario import Scenario, ScenarioError
 from .scp import plan
 
 OMEGA_BOUNDARY_POINTS = 90
+MIN_SWITCH_LEAD_S = 1.0
 
 
-class PlanCancelled(Exception):
-    """The node is shutting down: stop the running plan at its next iteration."""
+@dataclass(frozen=True)
+class Published:
+    """The trajectory on ``trajectory`` now: the plan and when its period started."""
+
+    result: PlanResult
+    loop: Loop
+    frame_id: str
+    altitude_m: float
 
 
-class PlannerNode(Node):
+@dataclass(frozen=True)
+class Outputs:
+    """The messages of one plan, ready to publish."""
+
+    published: Published
+    plan_parameters: RosParameterEvent
+    path: RosPath
+    schedule: RosFloat64MultiArray
+    omega: RosPolygonStamped
+    reference: RosPoseArray
+
+
+@dataclass(frozen=True)
+class Switch:
+    """How a re-plan continues the published trajectory."""
+
+    time_ns: int  # t_s: the new trajectory's period start
+    fixed_start_m: np.ndarray  # p_old(t_s): the new pose 0
+    warm_xy_m: np.ndarray  # the old loop seen from t_s on the new slot grid
+    budget_s: float  # the plan's time limit: it ends before t_s
+
+
+class PlannerNode(LifecycleNode):
     """Plans the UAV trajectory and schedule for the current users, regions and parameters."""
 
     def __init__(self, node_name: str = "planner", **kwargs: Any):
-        """Create the planner.
+        """Create the planner (a managed node: with ``autostart`` it configures and activates itself).
 
-        Subscriptions (latched: reliable + transient local):
+        Subscriptions (latched: reliable + transient local), taken in every lifecycle state:
           ``users`` (geometry_msgs/PoseArray, depth 1): all ground users, replaces the previous set;
             an empty PoseArray is accepted as "no users" (``~/plan`` then fails with "no users").
           ``sensing_regions`` (geometry_msgs/PolygonInstanceStamped, depth 32): one region per
@@ -57,17 +95,26 @@ class PlannerNode(Node):
           A message with a non-finite coordinate, a wrong ``frame_id`` or a polygon the core refuses
           (fewer than 3 vertices, degenerate, self-intersecting) is dropped with a warning naming the
           problem; the previous valid input stays.
-        Service:
-          ``~/plan`` (std_srvs/Trigger): plan with a snapshot of the inputs and parameters; the answer
-            is the one-line summary or the reason of failure; "busy" at once while a plan runs.
-        Publications (latched, depth 1), all stamped with the publication time:
-          ``trajectory`` (nav_msgs/Path): N poses, header.stamp = period start = the time of publication,
-            pose n stamped start + n*slot, z = altitude, orientation = heading toward the next pose.
+        Services:
+          ``~/plan`` (std_srvs/Trigger): plan with a snapshot of the inputs and parameters; a re-plan switches
+            continuously at ``now + switch_lead_s`` and answers after the new trajectory is published;
+            "busy" at once while a plan runs, "inactive" when the node is not active.
+          ``~/cancel`` (std_srvs/Trigger): stop the running plan (it answers "cancelled"; nothing is published).
+          ``~/get_state``, ``~/change_state``, ... (lifecycle_msgs): the managed-node services.
+        Publications (latched, depth 1), all stamped with the trajectory's period start:
+          ``trajectory`` (nav_msgs/Path): N poses, header.stamp = period start, pose n stamped start + n*slot,
+            z = altitude, orientation = heading toward the next pose.
           ``schedule`` (std_msgs/Float64MultiArray): N x K shares, layout dims ``slot``, ``user``.
           ``deployment_region`` (geometry_msgs/PolygonStamped): boundary of Omega.
           ``reference_targets`` (geometry_msgs/PoseArray): the reference target set F.
-          ``/diagnostics`` (diagnostic_msgs/DiagnosticArray, volatile): status ``planner: scp`` at the
-            start of a plan, after every iteration (iteration, objective, max_crb_m2, state, ...) and at its end.
+          ``plan_parameters`` (rcl_interfaces/ParameterEvent): the scenario's scalar parameters the trajectory
+            was planned with, stamp = its period start (the sensing node judges requests with them).
+        Other publications:
+          ``setpoint`` (geometry_msgs/PoseStamped, reliable, depth 10, at ``setpoint_rate_hz`` while active):
+            the commanded position p(now) and heading of the published trajectory.
+          ``/diagnostics`` (diagnostic_msgs/DiagnosticArray, depth 10): status ``planner: scp`` once a second
+            while the node exists (state idle, running, waiting, inactive, unconfigured) and at every plan
+            event (started, planning (one per iteration), done, failed, busy, cancelled).
           On failure nothing but diagnostics is published: the last good outputs stay latched.
         Parameters:
           every scalar scenario key (``msg_adapters.parameters.scalar_descriptor``: description with unit,
@@ -75,24 +122,37 @@ class PlannerNode(Node):
             ``max_iterations``, ``tolerance``, ``time_limit_s`` with the core's defaults, and
             ``detection_snr_db`` (NaN: unused; finite: overrides ``detection_radius_m``); validated on
             set with the core's ``check_scalar``;
-          ``auto_replan`` (bool, false): replan when users or regions change, warm-started from the active
-            trajectory (the core keeps it only if it still passes the exact check);
-          ``auto_replan_delay_s`` (double, 1.0): debounce of ``auto_replan``.
+          ``auto_replan`` (bool, false): replan when users, regions or scenario parameters change;
+          ``auto_replan_delay_s`` (double, 1.0): debounce of ``auto_replan``;
+          ``switch_lead_s`` (double, 5.0, >= 1): a re-plan's new trajectory starts this long after the request;
+            the plan's time limit is cut to half of it (the core may overrun its limit by an iteration);
+          ``setpoint_rate_hz`` (double, 10.0, > 0): rate of ``setpoint``;
+          ``autostart`` (bool, true, read-only): configure and activate at start.
         ``kwargs`` go to ``rclpy.node.Node`` (``context``, ``namespace``, ``parameter_overrides``, ...).
         """
         super().__init__(node_name, **kwargs)
         self._state_lock = threading.Lock()
         self._plan_lock = threading.Lock()
+        self._serving = False
         self._cancel = threading.Event()
+        self._cancel_reason = ""
+        self._shutting_down = False
         self._users: Optional[np.ndarray] = None  # None: never received; (0, 2): the empty set
         self._regions: dict[int, Polygon] = {}
-        self._active: Optional[PlanResult] = None
+        self._published: Optional[Published] = None
+        self._published_late_ms = 0.0  # publication time - period start of the last trajectory
+        self._last_record = None  # the running plan's latest IterationRecord
+        self._last_switch: dict[str, Any] = {"switch": "none"}
+        self._phase = "idle"  # idle, running, waiting (for the switch time)
         self._replan_timer = None
         self._replan_pending = False
+        self._setpoint_timer = None
         self._declare_parameters()
 
         self._plan_group = ReentrantCallbackGroup()  # ~/plan and auto-replan: may run while another is refused
         self._io_group = MutuallyExclusiveCallbackGroup()  # input subscriptions
+        self._cancel_group = MutuallyExclusiveCallbackGroup()  # ~/cancel answers during a plan
+        self._status_group = MutuallyExclusiveCallbackGroup()  # setpoint and the 1 Hz status
         self.create_subscription(RosPoseArray, "users", self._on_users, latched_qos(1), callback_group=self._io_group)
         self.create_subscription(RosPolygonInstanceStamped, "sensing_regions", self._on_region, latched_qos(32),
                                  callback_group=self._io_group)
@@ -100,18 +160,64 @@ class PlannerNode(Node):
         self._pub_schedule = self.create_publisher(RosFloat64MultiArray, "schedule", latched_qos())
         self._pub_omega = self.create_publisher(RosPolygonStamped, "deployment_region", latched_qos())
         self._pub_reference = self.create_publisher(RosPoseArray, "reference_targets", latched_qos())
+        self._pub_plan_parameters = self.create_publisher(RosParameterEvent, PLAN_PARAMETERS_TOPIC, latched_qos())
+        self._pub_setpoint = self.create_publisher(RosPoseStamped, "setpoint", 10)
         self._pub_diag = self.create_publisher(RosDiagnosticArray, "/diagnostics", 10)
         self.create_service(RosTrigger, "~/plan", self._on_plan, callback_group=self._plan_group)
+        self.create_service(RosTrigger, "~/cancel", self._on_cancel, callback_group=self._cancel_group)
+        self.create_timer(1.0, self._publish_heartbeat, callback_group=self._status_group)
         self.get_logger().info(f"planner ready (defaults from {self._defaults_path}); call {self.resolve_service_name('~/plan')}")
+        start_lifecycle(self)
+
+    # -- lifecycle ----------------------------------------------------------------------------------
+    def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
+        reason = self._check_combination({})
+        if reason:
+            self.get_logger().error(f"configure failed: {reason}")
+            return TransitionCallbackReturn.FAILURE
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._serving = True
+        self._start_setpoint()
+        self.get_logger().info(f"active: {self.resolve_service_name('~/plan')} plans")
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._serving = False
+        self._stop_setpoint()
+        self._cancel_running("the planner was deactivated")
+        self.get_logger().info("inactive: ~/plan answers 'inactive'")
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._serving = False
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._serving = False
+        self._stop_setpoint()
+        self._cancel_running("the planner is shutting down")
+        return TransitionCallbackReturn.SUCCESS
 
     # -- parameters ---------------------------------------------------------------------------------
     def _declare_parameters(self) -> None:
         self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.add_post_set_parameters_callback(self._after_set_parameters)
         self._defaults_path = declare_scenario_parameters(self, PLANNER_KEYS)
         self.declare_parameter("auto_replan", False, flag_descriptor(
-            "auto_replan", "replan when users or sensing regions change (after auto_replan_delay_s)"))
+            "auto_replan", "replan when users, sensing regions or scenario parameters change (after auto_replan_delay_s)"))
         self.declare_parameter("auto_replan_delay_s", 1.0, positive_descriptor(
-            "auto_replan_delay_s", "debounce of auto_replan: quiet time after the last input change [s]"))
+            "auto_replan_delay_s", "debounce of auto_replan: quiet time after the last change [s]"))
+        lead = positive_descriptor("switch_lead_s", "a re-plan's trajectory takes over this long after the request; "
+                                                    "the plan's time limit ends before [s]")
+        lead.additional_constraints = f">= {MIN_SWITCH_LEAD_S:g}"
+        lead.floating_point_range[0].from_value = MIN_SWITCH_LEAD_S
+        self.declare_parameter("switch_lead_s", 5.0, lead)
+        self.declare_parameter("setpoint_rate_hz", 10.0, positive_descriptor(
+            "setpoint_rate_hz", "rate of the setpoint topic (commanded position and heading) [Hz]"))
+        self.declare_parameter("autostart", True, flag_descriptor(
+            "autostart", "configure and activate the node at start (lifecycle); read at start only", read_only=True))
         reason = self._check_combination({})
         if reason:
             raise ValueError(reason)
@@ -134,10 +240,23 @@ class PlannerNode(Node):
                 if reason:
                     return SetParametersResult(successful=False, reason=reason)
                 changes[p.name] = p.value
-            elif p.name == "auto_replan_delay_s" and not (isinstance(p.value, float) and math.isfinite(p.value) and p.value > 0):
-                return SetParametersResult(successful=False, reason=f"auto_replan_delay_s must be a finite number > 0, got {p.value!r}")
+            elif p.name in ("auto_replan_delay_s", "setpoint_rate_hz", "switch_lead_s"):
+                low = MIN_SWITCH_LEAD_S if p.name == "switch_lead_s" else 0.0
+                if not (isinstance(p.value, float) and math.isfinite(p.value) and p.value > low
+                        or p.name == "switch_lead_s" and isinstance(p.value, float) and p.value == low):
+                    bound = f">= {low:g}" if p.name == "switch_lead_s" else "> 0"
+                    return SetParametersResult(successful=False,
+                                               reason=f"{p.name} must be a finite number {bound} (a double: write 5.0, "
+                                                      f"not 5), got {p.value!r}")
         reason = self._check_combination(changes)
         return SetParametersResult(successful=reason is None, reason=reason or "")
+
+    def _after_set_parameters(self, params: list) -> None:
+        names = {p.name for p in params}
+        if "setpoint_rate_hz" in names and self._serving:
+            self._start_setpoint()
+        if names & set(PLANNER_KEYS) and self.has_parameter("auto_replan") and self._param("auto_replan"):
+            self._input_changed()
 
     def _param(self, name: str) -> Any:
         return self.get_parameter(name).value
@@ -186,7 +305,7 @@ class PlannerNode(Node):
             if self._replan_timer is not None:
                 self._replan_timer.cancel()
         try:
-            ok, message = self._plan_once(warm_start=True, replan=True)
+            ok, message = self._plan_once(replan=True)
         except Exception as exc:
             self.get_logger().error(f"auto replan failed: {exc!r}")
             return
@@ -196,11 +315,26 @@ class PlannerNode(Node):
     # -- planning -----------------------------------------------------------------------------------
     def _on_plan(self, request: RosTrigger.Request, response: RosTrigger.Response) -> RosTrigger.Response:
         try:
-            response.success, response.message = self._plan_once(warm_start=False)
+            response.success, response.message = self._plan_once()
         except Exception as exc:  # never raise out of a callback
             self.get_logger().error(f"~/plan failed: {exc!r}")
             response.success, response.message = False, f"failed: internal error: {exc!r}"
         return response
+
+    def _on_cancel(self, request: RosTrigger.Request, response: RosTrigger.Response) -> RosTrigger.Response:
+        if self._cancel_running("~/cancel was called"):
+            response.success, response.message = True, "cancelling the running plan (it answers 'cancelled')"
+        else:
+            response.success, response.message = False, "no plan is running"
+        return response
+
+    def _cancel_running(self, reason: str) -> bool:
+        """Ask the running plan (or its wait for the switch time) to stop; False if none runs."""
+        if not self._plan_lock.locked():
+            return False
+        self._cancel_reason = reason
+        self._cancel.set()
+        return True
 
     def _snapshot(self) -> tuple[Optional[Scenario], str]:
         """The scenario of the current inputs and parameters, or the reason there is none."""
@@ -222,93 +356,278 @@ class PlannerNode(Node):
         except ScenarioError as exc:
             return None, f"bad scenario: {exc}"
 
-    def _plan_once(self, warm_start: bool, replan: bool = False) -> tuple[bool, str]:
+    def _plan_once(self, replan: bool = False) -> tuple[bool, str]:
         """Run one plan unless one is running; returns (success, one-line message).
 
         An auto-replan that finds a plan running is not lost: it marks itself pending
         (before trying the lock, so the running plan's ``finally`` cannot miss it) and
         the running plan restarts the debounce when it ends.
         """
+        if not self._serving:
+            state = lifecycle_state(self)
+            self._publish_state("failed", diag.WARN, f"plan request refused: the planner is {state}")
+            return False, (f"inactive: the planner is {state}; activate it "
+                           f"({self.resolve_service_name('~/change_state')})")
         if replan:
             self._replan_pending = True
         if not self._plan_lock.acquire(blocking=False):
             self._publish_state("busy", diag.WARN, "plan request refused: a plan is running")
             return False, "busy: a plan is already running"
         self._replan_pending = False  # this plan takes the latest inputs
+        self._cancel.clear()
+        self._cancel_reason = ""
+        self._phase = "running"
         try:
-            return self._plan_locked(warm_start)
+            return self._plan_locked()
         finally:
+            self._phase = "idle"
+            self._last_record = None
             self._plan_lock.release()
-            if self._replan_pending and not self._cancel.is_set():
+            if self._replan_pending and not self._shutting_down and self._serving:
                 self._replan_pending = False
                 self._input_changed()
 
-    def _plan_locked(self, warm_start: bool) -> tuple[bool, str]:
+    def _switch_for(self, scenario: Scenario, now_ns: int) -> tuple[Optional[Switch], str]:
+        """How this plan continues the published trajectory, or (None, why it does not)."""
+        prev = self._published
+        if prev is None:
+            return None, "first plan"
+        if prev.frame_id != scenario.frame_id:
+            return None, (f"DISCONTINUOUS switch: frame_id changed from '{prev.frame_id}' to '{scenario.frame_id}', "
+                          f"so the new trajectory cannot continue the old one")
+        lead = float(self._param("switch_lead_s"))
+        t_s = now_ns + int(round(lead * NS_PER_S))
+        slot = scenario.period_s / scenario.num_slots
+        budget = 0.5 * lead  # the core checks its limit between iterations: the last one and the final check overrun it
+        return Switch(t_s, prev.loop.position_at(t_s), prev.loop.resampled(t_s, scenario.num_slots, slot), budget), ""
+
+    def _plan_locked(self) -> tuple[bool, str]:
         scenario, reason = self._snapshot()
         if scenario is None:
             self._publish_state("failed", diag.ERROR, reason)
             self.get_logger().warning(f"plan refused: {reason}")
             return False, reason
-        initial = None
-        if warm_start and self._active is not None and self._active.xy_m.shape == (scenario.num_slots, 2):
-            initial = self._active.xy_m
-        self._publish_state("started", diag.OK, f"planning for {scenario.num_users} users, {len(scenario.region.parts)} regions"
-                            + (" (warm start)" if initial is not None else ""))
-        try:
-            result = plan(scenario, progress=lambda rec: self._on_progress(rec, scenario.crb_max_m2), initial_xy_m=initial)
-        except PlanCancelled:
-            return False, "cancelled: the node is shutting down"
-        except Exception as exc:  # a solver crash must not take the node down
-            message = f"failed: solver failure: {exc!r}"
-            self.get_logger().error(message)
-            self._publish_state("failed", diag.ERROR, message)
-            return False, message
+        switch, why = self._switch_for(scenario, self.get_clock().now().nanoseconds)
+        planned = scenario
+        if switch is not None and switch.budget_s < scenario.time_limit_s:
+            planned = scenario.with_updates(time_limit_s=switch.budget_s)
+        what = (f"planning for {scenario.num_users} users, {len(scenario.region.parts)} regions; " +
+                (f"switch at {switch.time_ns / 1e9:.3f} s from ({switch.fixed_start_m[0]:.2f}, {switch.fixed_start_m[1]:.2f}) m,"
+                 f" time limit {planned.time_limit_s:g} s" if switch is not None else why))
+        self._publish_state("started", diag.OK, what)
+        result = self._run(planned, switch)
+        if result is None:
+            return False, f"cancelled: {self._cancel_reason or 'the plan was stopped'}"
+        if switch is not None and not result.feasible and result.status == "infeasible" and "fixed start" in result.reason:
+            why = (f"DISCONTINUOUS switch: no trajectory through the commanded position "
+                   f"({switch.fixed_start_m[0]:.2f}, {switch.fixed_start_m[1]:.2f}) m at the switch ({result.reason}); "
+                   f"planned without it")
+            self.get_logger().warning(why)
+            self._publish_state("started", diag.WARN, why)
+            switch = None
+            result = self._run(scenario, None, warm_xy_m=self._published.loop.resampled(
+                self.get_clock().now().nanoseconds, scenario.num_slots, scenario.period_s / scenario.num_slots))
+            if result is None:
+                return False, f"cancelled: {self._cancel_reason or 'the plan was stopped'}"
         message = result.summary()
         if not result.feasible:
+            if switch is not None and result.status == "failed" and "time limit" in result.reason:
+                message += (f" (the time limit was cut to {planned.time_limit_s:g} s to end before the switch; raise "
+                            f"switch_lead_s)")
             self.get_logger().warning(f"plan failed, keeping the previous outputs: {message}")
             self._publish_state("failed", diag.ERROR, message)
             return False, message
-        self._publish_outputs(result)
-        self._publish_state("done", diag.OK, message, result.scp_iterations, result.min_throughput_bits_per_hz, result.max_crb_m2)
-        self.get_logger().info(f"plan: {message}")
+        start_ns, delayed = self._switch_time(switch)
+        outputs = self._prepare_outputs(result, start_ns if switch is not None else None)
+        if switch is not None:
+            self._phase = "waiting"
+            if not self._wait_until(start_ns):
+                self._publish_state("cancelled", diag.WARN, f"cancelled before the switch: {self._cancel_reason}")
+                return False, f"cancelled: {self._cancel_reason or 'the plan was stopped'}"
+        gap = self._publish_outputs(outputs)
+        switch_text = self._switch_text(switch, why, gap, delayed)
+        message = f"{message}; {result.start or 'cold'} start; {switch_text}"
+        level = diag.WARN if "DISCONTINUOUS" in switch_text else diag.OK
+        self._publish_state("done", level, message, result.scp_iterations, result.min_throughput_bits_per_hz,
+                            result.max_crb_m2, extra={"start": result.start or "cold", **self._last_switch})
+        (self.get_logger().warning if level == diag.WARN else self.get_logger().info)(f"plan: {message}")
         return True, message
 
+    def _run(self, scenario: Scenario, switch: Optional[Switch], warm_xy_m: Optional[np.ndarray] = None
+             ) -> Optional[PlanResult]:
+        """One core call; None if it was cancelled. A solver crash is a failed result, never an exception."""
+        try:
+            result = plan(scenario, progress=lambda rec: self._on_progress(rec, scenario.crb_max_m2),
+                          initial_xy_m=switch.warm_xy_m if switch is not None else warm_xy_m,
+                          fixed_start_m=switch.fixed_start_m if switch is not None else None,
+                          should_stop=self._should_stop)
+        except Exception as exc:  # a solver crash must not take the node down
+            message = f"solver failure: {exc!r}"
+            self.get_logger().error(message)
+            return PlanResult(status="failed", method=scenario.method, scenario=scenario, omega=None, reason=message)
+        if result.status == "cancelled" or self._should_stop():
+            self._publish_state("cancelled", diag.WARN, f"cancelled: {self._cancel_reason}")
+            return None
+        return result
+
+    def _should_stop(self) -> bool:
+        """The core's ``should_stop``: ~/cancel, deactivation, destruction, or the context shutting down (Ctrl-C)."""
+        if not self._cancel.is_set() and not self.context.ok():
+            self._cancel_reason = "the node is shutting down"
+            self._cancel.set()
+        return self._cancel.is_set()
+
+    def _switch_time(self, switch: Optional[Switch]) -> tuple[int, int]:
+        """The period start of the new trajectory and how many old periods it was delayed by (0: on time)."""
+        if switch is None:
+            return 0, 0
+        now = self.get_clock().now().nanoseconds
+        t = self._published.loop.next_time_at_same_phase(switch.time_ns, now + 50_000_000)
+        return t, int(round((t - switch.time_ns) / self._published.loop.period_ns))
+
+    SPIN_LAST_NS = 3_000_000  # the last 3 ms before the switch time are waited without sleeping (timer slack)
+
+    def _wait_until(self, t_ns: int) -> bool:
+        """Wait on the node's clock (sim time too: it is read again at least every 0.1 s) until ``t_ns``;
+        False if cancelled or shut down. (``Clock.sleep_until`` is not used: it can miss its wake-up.)"""
+        clock = self.get_clock()
+        while True:
+            remaining = t_ns - clock.now().nanoseconds
+            if remaining <= 0:
+                return True
+            if self._should_stop():
+                return False
+            if remaining <= self.SPIN_LAST_NS:
+                time.sleep(0)  # the last few ms without sleeping: timers oversleep by about 1 ms
+            else:
+                self._cancel.wait(min((remaining - self.SPIN_LAST_NS) / NS_PER_S, 0.1))
+
+    def _switch_text(self, switch: Optional[Switch], why: str, gap_m: Optional[float], delayed: int) -> str:
+        if switch is None:
+            self._last_switch = {"switch": "discontinuous" if "DISCONTINUOUS" in why else "first"}
+            return why
+        self._last_switch = {"switch": "continuous", "switch_time": stamp_to_text(time_to_ros(switch.time_ns)),
+                             "switch_gap_m": gap_m, "switch_published_after_ms": self._published_late_ms,
+                             "switch_delayed_periods": delayed}
+        late = f", {delayed} period(s) later than asked (the plan overran switch_lead_s)" if delayed else ""
+        return (f"continuous switch at {self._published.loop.start_ns / 1e9:.3f} s{late}: |p_new - p_old| = {gap_m:.3f} m "
+                f"at publication ({self._published_late_ms:.1f} ms after the switch time)")
+
     def _on_progress(self, record, crb_max: float) -> None:
-        if self._cancel.is_set():
-            raise PlanCancelled()
-        self._pub_diag.publish(diag.array_to_ros([diag.iteration_status(record, crb_max, self.get_fully_qualified_name())],
-                                                 self.get_clock().now().to_msg()))
+        self._last_record = record
+        self._publish_diag(diag.iteration_status(record, crb_max, self.get_fully_qualified_name()))
+
+    def _publish_diag(self, status) -> None:
+        """Publish one status; once the context is shut down (Ctrl-C during a plan) there is nothing to publish to."""
+        if not self.context.ok():
+            return
+        try:
+            self._pub_diag.publish(diag.array_to_ros([status], self.get_clock().now().to_msg()))
+        except Exception as exc:  # noqa: BLE001 - the context went down between the check and the publish
+            if self.context.ok():
+                raise
+            self.get_logger().debug(f"diagnostics not published at shutdown: {exc!r}")
 
     def _publish_state(self, state: str, level: bytes, message: str, iteration: int = -1,
-                       objective: float = float("nan"), max_crb_m2: float = float("nan")) -> None:
-        status = diag.plan_state_status(state, level, message, iteration, objective, max_crb_m2, self.get_fully_qualified_name())
-        self._pub_diag.publish(diag.array_to_ros([status], self.get_clock().now().to_msg()))
+                       objective: float = float("nan"), max_crb_m2: float = float("nan"),
+                       extra: Optional[dict] = None) -> None:
+        self._publish_diag(diag.plan_state_status(state, level, message, iteration, objective, max_crb_m2,
+                                                  self.get_fully_qualified_name(), extra=extra))
 
-    def _publish_outputs(self, result: PlanResult) -> None:
-        """Publish a PlanResult (every trajectory in one passed the core's exact check)."""
+    def _prepare_outputs(self, result: PlanResult, start_ns: Optional[int]) -> "Outputs":
+        """The messages of a PlanResult (its trajectory passed the core's exact check) with period start
+        ``start_ns`` (None: now), built ahead so that publishing at the switch time is quick."""
         frame = result.scenario.frame_id
-        start_ns = self.get_clock().now().nanoseconds
-        path = path_to_ros(result.xy_m, result.scenario.altitude_m, start_ns, result.slot_s, frame)
-        schedule = schedule_to_ros(result.schedule)
-        omega = boundary_to_ros(result.omega.boundary_polygon(OMEGA_BOUNDARY_POINTS), frame, start_ns)
-        reference = points_to_ros(result.reference_targets_m, frame, start_ns)
+        start_ns = self.get_clock().now().nanoseconds if start_ns is None else start_ns
+        return Outputs(
+            Published(result, Loop(np.asarray(result.xy_m, float), start_ns, result.slot_s), frame, result.scenario.altitude_m),
+            plan_parameters_to_ros(result.scenario.to_dict(), self.get_fully_qualified_name(), start_ns),
+            path_to_ros(result.xy_m, result.scenario.altitude_m, start_ns, result.slot_s, frame),
+            schedule_to_ros(result.schedule),
+            boundary_to_ros(result.omega.boundary_polygon(OMEGA_BOUNDARY_POINTS), frame, start_ns),
+            points_to_ros(result.reference_targets_m, frame, start_ns))
+
+    def _publish_outputs(self, out: "Outputs") -> Optional[float]:
+        """Publish prepared outputs; returns |p_new - p_old| at the publication time for a switch (None for
+        the first plan or a new frame)."""
+        prev, new = self._published, out.published
+        self._pub_plan_parameters.publish(out.plan_parameters)
+        self._pub_path.publish(out.path)
+        t_pub = self.get_clock().now().nanoseconds
+        self._published_late_ms = (t_pub - new.loop.start_ns) / 1e6
         with self._state_lock:
-            self._active = result
-        self._pub_path.publish(path)
-        self._pub_schedule.publish(schedule)
-        self._pub_omega.publish(omega)
-        self._pub_reference.publish(reference)
-        self.get_logger().info(f"published trajectory ({result.xy_m.shape[0]} poses, period start "
-                               f"{time_to_ros(start_ns).sec}.{time_to_ros(start_ns).nanosec:09d})")
+            self._published = new
+        self._pub_schedule.publish(out.schedule)
+        self._pub_omega.publish(out.omega)
+        self._pub_reference.publish(out.reference)
+        self.get_logger().info(f"published trajectory ({new.loop.num_slots} poses, period start "
+                               f"{stamp_to_text(time_to_ros(new.loop.start_ns))})")
+        if prev is None or prev.frame_id != new.frame_id:
+            return None
+        return float(np.linalg.norm(new.loop.position_at(t_pub) - prev.loop.position_at(t_pub)))
+
+    # -- setpoint and status ------------------------------------------------------------------------
+    def _start_setpoint(self) -> None:
+        self._stop_setpoint()
+        self._setpoint_timer = self.create_timer(1.0 / float(self._param("setpoint_rate_hz")), self._publish_setpoint,
+                                                 callback_group=self._status_group)
+
+    def _stop_setpoint(self) -> None:
+        if self._setpoint_timer is not None:
+            self._setpoint_timer.cancel()
+            self.destroy_timer(self._setpoint_timer)
+            self._setpoint_timer = None
+
+    def _publish_setpoint(self) -> None:
+        pub = self._published
+        if pub is None or not self._serving:
+            return
+        try:
+            now = self.get_clock().now().nanoseconds
+            self._pub_setpoint.publish(setpoint_to_ros(pub.loop.position_at(now), pub.altitude_m, pub.loop.heading_at(now),
+                                                       pub.frame_id, now))
+        except Exception as exc:  # never raise out of a timer
+            self.get_logger().error(f"setpoint failed: {exc!r}")
+
+    def _publish_heartbeat(self) -> None:
+        """``planner: scp`` once a second in every state, so an aggregator never marks the node stale."""
+        try:
+            state = lifecycle_state(self)
+            pub, rec = self._published, self._last_record
+            phase = self._phase if state == "active" else state
+            extra: dict[str, Any] = {"lifecycle_state": state, **self._last_switch}
+            if pub is not None:
+                extra.update(trajectory_stamp=stamp_to_text(time_to_ros(pub.loop.start_ns)), start=pub.result.start or "cold")
+            if rec is not None:
+                iteration, objective, crb = rec.iteration, rec.min_throughput_bits_per_hz, rec.max_crb_m2
+            elif pub is not None:
+                iteration, objective, crb = pub.result.scp_iterations, pub.result.min_throughput_bits_per_hz, pub.result.max_crb_m2
+            else:
+                iteration, objective, crb = -1, float("nan"), float("nan")
+            text = {"idle": "idle" + (" (a trajectory is published)" if pub is not None else " (no trajectory yet)"),
+                    "running": "a plan is running", "waiting": "waiting for the switch time"}.get(
+                phase, f"{state}: ~/plan answers 'inactive'")
+            level = diag.OK if state == "active" else diag.WARN
+            self._publish_state(phase, level, text, iteration, objective, crb, extra=extra)
+        except Exception as exc:  # a status must never take the node down
+            self.get_logger().error(f"status failed: {exc!r}")
 
     @property
     def active_result(self) -> Optional[PlanResult]:
         """The PlanResult whose outputs are published (None before the first successful plan)."""
-        return self._active
+        pub = self._published
+        return pub.result if pub is not None else None
+
+    @property
+    def published(self) -> Optional[Published]:
+        """The published trajectory with its period start (None before the first successful plan)."""
+        return self._published
 
     def destroy_node(self) -> None:
-        """Stop a running plan at its next iteration, wait for it (10 s at most), then destroy."""
-        self._cancel.set()
+        """Stop a running plan at its next poll, wait for it (10 s at most), then destroy."""
+        self._shutting_down = True
+        self._serving = False
+        self._cancel_running("the node is shutting down")
         if self._plan_lock.acquire(timeout=10.0):
             self._plan_lock.release()
         super().destroy_node()

@@ -1,8 +1,9 @@
-"""The sensing node: on-demand detection and localization along the active trajectory (CONTRACT section 3).
+"""The sensing node: on-demand detection and localization along the active trajectory (CONTRACT sections 3, 4).
 
-Answers every request with the core's exact formulas (echo SNR of
-``Model.echo_snr``, CRB of ``crb.crb_for_windows`` / ``crb.crb_matrix_m2``) for
-the slot, or window of L slots, that the request time falls in. Run it with
+Answers every request with the core's exact formulas (echo SNR, CRB of
+``crb.crb_for_windows`` and its 2 x 2 matrix) for the slot, or window of L slots,
+that the request time falls in, judged with the parameters the active trajectory
+was planned with (the planner's latched ``plan_parameters``). Run it with
 ``ros2 run uav_isac_ros sensing --ros-args --params-file config/params.yaml``.
 """
 from __future__ import annotations
@@ -10,12 +11,14 @@ from __future__ import annotations
 import math
 import sys
 import threading
+from dataclasses import dataclass
 from typing import Any, Optional
 
 import numpy as np
+from rcl_interfaces.msg import ParameterEvent as RosParameterEvent
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
-from rclpy.node import Node
+from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 
 from diagnostic_msgs.msg import DiagnosticArray as RosDiagnosticArray
 from geometry_msgs.msg import PointStamped as RosPointStamped
@@ -27,91 +30,157 @@ from std_srvs.srv import Trigger as RosTrigger
 from msg_adapters import diagnostics as diag
 from msg_adapters.conversions import (Trajectory, estimate_to_ros, path_from_ros, point_from_ros, polygon_from_ros,
                                       regions_from_polygons, stamp_to_text, time_to_ros)
-from msg_adapters.parameters import MODEL_KEYS, check_parameter, flag_descriptor, scenario_values
+from msg_adapters.parameters import (MODEL_KEYS, PLAN_PARAMETERS_TOPIC, check_parameter, flag_descriptor,
+                                     plan_parameters_from_ros, scenario_values)
 
-from .crb import crb_for_windows, crb_matrix_m2, window_indices
+from .crb import crb_for_windows, crb_matrices_for_windows, window_indices
 from .localization import simulate_ranges, window_positions, wls_estimate
 from .model import Model
-from .node_main import DROPPED, convert_input, declare_scenario_parameters, latched_qos, run_node
+from .node_main import (DROPPED, convert_input, declare_scenario_parameters, latched_qos, lifecycle_state, request_qos,
+                        results_qos, run_node, start_lifecycle, take_pending)
 from .reference_targets import RegionAudit
 from .regions import Polygon, Region
-from .scenario import Scenario, ScenarioError
+from .scenario import SCALAR_KEYS, SOLVER_DEFAULTS, Scenario, ScenarioError
 from .verify import exact_check
 
 # The sensing model does not depend on the users; Scenario.from_dict needs one, so this stands in.
 _PLACEHOLDER_USERS = [[0.0, 0.0]]
 _PLACEHOLDER_REGION = [{"circle": {"center": [0.0, 0.0], "radius": 1.0}}]
+_PLAN_MODEL_KEYS = tuple(k for k in SCALAR_KEYS if k not in SOLVER_DEFAULTS)  # scenario keys of the sensing model
+NODE_STATUS = "sensing: node"
 
 
 def _db(linear: float) -> float:
     return 10.0 * math.log10(linear) if linear > 0 else -math.inf
 
 
-class SensingNode(Node):
+@dataclass(frozen=True)
+class Active:
+    """The trajectory requests are answered for, with the model and frame it is judged with."""
+
+    trajectory: Trajectory
+    model: Model
+    frame_id: str
+    source: str  # "plan_parameters" (the planner's, for this trajectory) or "own parameters"
+
+
+class SensingNode(LifecycleNode):
     """Detection and localization answers for the active trajectory."""
 
     def __init__(self, node_name: str = "sensing", **kwargs: Any):
-        """Create the sensing node.
+        """Create the sensing node (a managed node: with ``autostart`` it configures and activates itself).
 
         Subscriptions:
-          ``trajectory`` (nav_msgs/Path, latched): the active trajectory. Its pose stamps give the period
-            start and the slot length, its length N and its z the altitude; they override the parameters
-            ``num_slots``, ``period_s`` and ``altitude_m`` (a warning says when they differ). A Path that
-            fails validation (frame, non-finite, non-uniform stamps, L > N) is dropped; the previous stays.
-          ``sensing_regions`` (geometry_msgs/PolygonInstanceStamped, latched, depth 32): the same region
-            topic as the planner, needed for ``inside_region`` and ``~/check_region``.
-          ``detection_requests``, ``localization_requests`` (geometry_msgs/PointStamped): a ground point
-            and the request time ``header.stamp`` (zero: now). RViz: remap ``localization_requests``
-            from ``/clicked_point``.
-        Publications (reliable, depth 10):
+          ``trajectory`` (nav_msgs/Path, latched): the trajectory. Its pose stamps give the period start and
+            the slot length, its length N and its z the altitude. With ``use_plan_parameters`` (default) a Path
+            becomes active together with the ``plan_parameters`` message of the same stamp, and its frame must
+            be theirs; otherwise with this node's parameters and frame. A Path that fails validation
+            (non-finite, non-uniform stamps, L > N, frame) is dropped with a warning; the previous stays.
+          ``plan_parameters`` (rcl_interfaces/ParameterEvent, latched): the parameters the planner planned the
+            trajectory of the same stamp with (``crb_max_m2``, detection, noise, ..., ``frame_id``).
+          ``sensing_regions`` (geometry_msgs/PolygonInstanceStamped, latched, depth 32): the regions, for
+            ``inside_region`` and ``~/check_region``; kept per id with their frame, those in the frame in force
+            are used.
+          ``detection_requests``, ``localization_requests`` (geometry_msgs/PointStamped, reliable, KEEP_ALL):
+            a ground point and the request time ``header.stamp`` (zero: now); every request gets exactly one
+            answer, pending ones are answered together. RViz: remap ``localization_requests`` from ``/clicked_point``.
+        Publications (reliable, KEEP_LAST 2000):
           ``detection_results`` (diagnostic_msgs/DiagnosticArray): status ``sensing: detection`` with slot,
             snr_db, threshold_db, detected, inside_region, target_x_m, target_y_m, request_stamp.
           ``localization_results`` (diagnostic_msgs/DiagnosticArray): status ``sensing: localization`` with
-            start_slot, slots (the L slot indices, comma-separated), crb_m2, crb_max_m2, satisfied,
-            inside_region, target_x_m, target_y_m, request_stamp.
+            start_slot, slots, crb_m2, crb_max_m2, satisfied, inside_region, target_x_m, target_y_m, request_stamp.
           ``localization_estimates`` (geometry_msgs/PoseWithCovarianceStamped): the target (or, with
-            ``simulate_measurements``, its weighted least-squares estimate) with the 2 x 2 CRB matrix as
-            the x/y covariance block.
-          Extra keys after the contract's: request_time_s, region_known, trajectory_stamp (and for
-          localization simulated, estimate_x_m, estimate_y_m); see docs/ros_interfaces.md.
-          Results are stamped with the request's stamp. Level OK: detected / CRB satisfied; WARN: not;
-          ERROR: no active trajectory yet, or a bad request (the message says why).
-        Service:
-          ``~/check_region`` (std_srvs/Trigger): exact audit of the active trajectory over the whole region
-            (worst CRB over every start slot and every point, worst echo SNR, speed): pass or fail.
-        Parameters: the model's scalar scenario keys (defaults from the installed ``config/params.yaml``,
-          validated on set like the planner's) and ``simulate_measurements`` (bool, false): draw noisy ranges
-          from the model (seeded by ``random_seed``) and publish the WLS estimate instead of the true point.
+            ``simulate_measurements``, its WLS estimate) with the 2 x 2 CRB matrix as the x/y covariance block.
+          Extra keys after the contract's: request_time_s, region_known, trajectory_stamp, parameters (and for
+          localization simulated, estimate_x_m, estimate_y_m); see docs/ros_interfaces.md. Results are stamped
+          with the request's stamp. Level OK: detected / satisfied; WARN: not; ERROR: inactive node, no active
+          trajectory, or a bad request (the message says why).
+          ``/diagnostics`` (diagnostic_msgs/DiagnosticArray, 1 Hz while the node exists): status ``sensing: node``.
+        Services:
+          ``~/check_region`` (std_srvs/Trigger): exact audit of the active trajectory over the whole region.
+          ``~/get_state``, ``~/change_state``, ... (lifecycle_msgs): the managed-node services.
+        Parameters: the model's scalar scenario keys (used before any plan and with ``use_plan_parameters``
+          false; defaults from the installed ``config/params.yaml``, validated on set), ``use_plan_parameters``
+          (bool, true), ``simulate_measurements`` (bool, false), ``autostart`` (bool, true, read-only).
         ``kwargs`` go to ``rclpy.node.Node``.
         """
         super().__init__(node_name, **kwargs)
         self._lock = threading.Lock()
-        self._trajectory: Optional[Trajectory] = None
-        self._model: Optional[Model] = None
-        self._regions: dict[int, Polygon] = {}
+        self._serving = False
+        self._active: Optional[Active] = None
+        self._last_path: Optional[Trajectory] = None  # the latest valid Path (waits for its plan parameters)
+        self._last_path_frame = ""
+        self._last_plan: Optional[tuple[int, dict]] = None  # (stamp ns, values) of the latest plan_parameters
+        self._regions: dict[int, tuple[str, Polygon]] = {}
         self._region: Optional[Region] = None
+        self._region_frame = ""
         self._audit: Optional[RegionAudit] = None
+        self._answered = {"detection": 0, "localization": 0}
         self._declare_parameters()
         self._rng = np.random.default_rng(self._param("random_seed"))
+        self._hw = self.get_fully_qualified_name()
 
-        io = MutuallyExclusiveCallbackGroup()
+        inputs = MutuallyExclusiveCallbackGroup()  # trajectory, plan parameters, regions (a 1000-vertex check runs here)
+        det_group, loc_group = MutuallyExclusiveCallbackGroup(), MutuallyExclusiveCallbackGroup()  # answers in order
         self._audit_group = MutuallyExclusiveCallbackGroup()  # the audit must not hold up requests
-        self.create_subscription(RosPath, "trajectory", self._on_trajectory, latched_qos(1), callback_group=io)
-        self.create_subscription(RosPolygonInstanceStamped, "sensing_regions", self._on_region, latched_qos(32), callback_group=io)
-        self.create_subscription(RosPointStamped, "detection_requests", self._on_detection, 10, callback_group=io)
-        self.create_subscription(RosPointStamped, "localization_requests", self._on_localization, 10, callback_group=io)
-        self._pub_detection = self.create_publisher(RosDiagnosticArray, "detection_results", 10)
-        self._pub_localization = self.create_publisher(RosDiagnosticArray, "localization_results", 10)
-        self._pub_estimate = self.create_publisher(RosPoseWithCovarianceStamped, "localization_estimates", 10)
+        status_group = MutuallyExclusiveCallbackGroup()
+        self.create_subscription(RosPath, "trajectory", self._on_trajectory, latched_qos(1), callback_group=inputs)
+        self.create_subscription(RosParameterEvent, PLAN_PARAMETERS_TOPIC, self._on_plan_parameters, latched_qos(1),
+                                 callback_group=inputs)
+        self.create_subscription(RosPolygonInstanceStamped, "sensing_regions", self._on_region, latched_qos(32),
+                                 callback_group=inputs)
+        self._sub_det = self.create_subscription(RosPointStamped, "detection_requests", self._on_detection, request_qos(),
+                                                 callback_group=det_group)
+        self._sub_loc = self.create_subscription(RosPointStamped, "localization_requests", self._on_localization,
+                                                 request_qos(), callback_group=loc_group)
+        self._pub_detection = self.create_publisher(RosDiagnosticArray, "detection_results", results_qos())
+        self._pub_localization = self.create_publisher(RosDiagnosticArray, "localization_results", results_qos())
+        self._pub_estimate = self.create_publisher(RosPoseWithCovarianceStamped, "localization_estimates", results_qos())
+        self._pub_diag = self.create_publisher(RosDiagnosticArray, "/diagnostics", 10)
         self.create_service(RosTrigger, "~/check_region", self._on_check_region, callback_group=self._audit_group)
-        self.get_logger().info(f"sensing ready (defaults from {self._defaults_path}); waiting for {self.resolve_topic_name('trajectory')}")
+        self.create_timer(1.0, self._publish_status, callback_group=status_group)
+        self.get_logger().info(f"sensing ready (defaults from {self._defaults_path}); waiting for "
+                               f"{self.resolve_topic_name('trajectory')}")
+        start_lifecycle(self)
+
+    # -- lifecycle ----------------------------------------------------------------------------------
+    def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self.get_logger().info("configured")
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._serving = True
+        self.get_logger().info("active: answering requests")
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._serving = False
+        self.get_logger().info("inactive: requests are answered with ERROR 'inactive'")
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._serving = False
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._serving = False
+        return TransitionCallbackReturn.SUCCESS
 
     # -- parameters ---------------------------------------------------------------------------------
     def _declare_parameters(self) -> None:
         self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.add_post_set_parameters_callback(self._after_set_parameters)
         self._defaults_path = declare_scenario_parameters(self, MODEL_KEYS)
         self.declare_parameter("simulate_measurements", False, flag_descriptor(
             "simulate_measurements", "publish the WLS estimate from simulated noisy ranges instead of the true point"))
+        self.declare_parameter("use_plan_parameters", True, flag_descriptor(
+            "use_plan_parameters", "judge requests with the parameters the active trajectory was planned with "
+            "(the planner's plan_parameters topic); false: with this node's own parameters"))
+        self.declare_parameter("autostart", True, flag_descriptor(
+            "autostart", "configure and activate the node at start (lifecycle); read at start only", read_only=True))
+        self._own_frame = self._param("frame_id")
+        self._simulate = bool(self._param("simulate_measurements"))
+        self._follow_plan = bool(self._param("use_plan_parameters"))
 
     def _on_set_parameters(self, params: list) -> SetParametersResult:
         for p in params:
@@ -120,65 +189,127 @@ class SensingNode(Node):
                 if reason:
                     return SetParametersResult(successful=False, reason=reason)
         changes = {p.name: p.value for p in params if p.name in MODEL_KEYS}
+        follow = {p.name: p.value for p in params}.get("use_plan_parameters", getattr(self, "_follow_plan", True))
         with self._lock:
-            traj = self._trajectory
-        if changes and traj is not None:
-            # validate against the active trajectory and build its model now, from the new values
-            # (not later from get_parameter, which could still read the old ones)
+            path = self._last_path
+        if changes and path is not None and not follow:
+            # validate against the trajectory and build its model now, from the new values
             values = {k: self._param(k) for k in MODEL_KEYS}
             values.update(changes)
             try:
-                model = self._model_from(values, traj)
+                self._model_from_own(values, path)
             except ScenarioError as exc:
                 return SetParametersResult(successful=False, reason=f"{exc} (with the active trajectory's "
-                                                                    f"{traj.num_slots} slots)")
-            with self._lock:
-                if self._trajectory is traj:
-                    self._model = model
-        if any(p.name == "random_seed" for p in params):
-            self._rng = np.random.default_rng([p for p in params if p.name == "random_seed"][0].value)
+                                                                    f"{path.num_slots} slots)")
+        for p in params:
+            if p.name == "random_seed":
+                self._rng = np.random.default_rng(p.value)
+            elif p.name == "frame_id":
+                self._own_frame = p.value
+            elif p.name == "simulate_measurements":
+                self._simulate = bool(p.value)
+            elif p.name == "use_plan_parameters":
+                self._follow_plan = bool(p.value)
+        if changes and follow and self._active is not None and self._active.source == "plan_parameters":
+            self.get_logger().info(f"{', '.join(changes)} changed: requests stay judged with the parameters the active "
+                                   f"trajectory was planned with (use_plan_parameters is true)")
         return SetParametersResult(successful=True)
+
+    def _after_set_parameters(self, params: list) -> None:
+        """Once set: the active trajectory is judged with the new values if they are the ones in force."""
+        if any(p.name in MODEL_KEYS or p.name == "use_plan_parameters" for p in params):
+            self._reactivate()
 
     def _param(self, name: str) -> Any:
         return self.get_parameter(name).value
 
-    def _build_model(self, traj: Trajectory) -> Model:
-        """The model of the current parameters with the trajectory's N, slot length and altitude (raises ScenarioError)."""
-        return self._model_from({k: self._param(k) for k in MODEL_KEYS}, traj)
-
     @staticmethod
-    def _model_from(params: dict, traj: Trajectory) -> Model:
+    def _model_from_own(params: dict, traj: Trajectory) -> Model:
         values = scenario_values(params)
         values.update(num_slots=traj.num_slots, period_s=traj.period_s, altitude_m=traj.altitude_m,
                       users=_PLACEHOLDER_USERS, sensing_regions=_PLACEHOLDER_REGION)
         return Model.from_scenario(Scenario.from_dict(values))
 
-    def _current(self) -> tuple[Optional[Trajectory], Optional[Model], Optional[Region]]:
-        """Active trajectory, its model and the region."""
-        with self._lock:
-            return self._trajectory, self._model, self._region
+    @staticmethod
+    def _model_from_plan(values: dict, traj: Trajectory) -> Model:
+        """The model of the plan's parameters; they must agree with the Path on N, period and altitude."""
+        for key, got in (("num_slots", traj.num_slots), ("period_s", traj.period_s), ("altitude_m", traj.altitude_m)):
+            if key in values and not math.isclose(float(values[key]), float(got), rel_tol=1e-6):
+                raise ScenarioError(f"plan_parameters: '{key}' is {values[key]}, the trajectory's is {got}")
+        plan = {k: v for k, v in values.items() if k in _PLAN_MODEL_KEYS}
+        plan.update(num_slots=traj.num_slots, period_s=traj.period_s, altitude_m=traj.altitude_m,
+                    users=_PLACEHOLDER_USERS, sensing_regions=_PLACEHOLDER_REGION)
+        return Model.from_scenario(Scenario.from_dict(plan))
 
     # -- inputs -------------------------------------------------------------------------------------
     def _on_trajectory(self, msg: RosPath) -> None:
-        def convert():
-            traj = path_from_ros(msg, self._param("frame_id"))
-            return traj, self._build_model(traj)
+        traj = convert_input(self, "trajectory", "trajectory", lambda: path_from_ros(msg, None))
+        if traj is DROPPED:
+            return
+        with self._lock:
+            self._last_path = traj
+            self._last_path_frame = msg.header.frame_id
+        self._reactivate(announce=True)
 
-        parsed = convert_input(self, "trajectory", "trajectory", convert)
+    def _on_plan_parameters(self, msg: RosParameterEvent) -> None:
+        parsed = convert_input(self, "plan_parameters", "plan parameters", lambda: plan_parameters_from_ros(msg))
         if parsed is DROPPED:
             return
-        traj, model = parsed
-        differs = [k for k, v in (("num_slots", traj.num_slots), ("period_s", traj.period_s), ("altitude_m", traj.altitude_m))
-                   if not math.isclose(float(self._param(k)), float(v), rel_tol=1e-6)]
-        if differs:
-            self.get_logger().warning(f"trajectory differs from the parameters in {', '.join(differs)}: using the trajectory's values")
         with self._lock:
-            self._trajectory, self._model = traj, model
-        self.get_logger().info(f"active trajectory: {traj.num_slots} slots of {traj.slot_s:g} s at {traj.altitude_m:g} m, "
-                               f"period start {traj.start_ns / 1e9:.3f} s")
+            self._last_plan = parsed
+        self._reactivate(announce=True)
+
+    def _reactivate(self, announce: bool = False) -> None:
+        """Make the latest Path active with the parameters it is judged with, if they are known."""
+        with self._lock:
+            traj, plan, frame = self._last_path, self._last_plan, self._last_path_frame
+            current = self._active
+        if traj is None:
+            return
+        try:
+            if self._follow_plan:
+                if plan is None or plan[0] != traj.start_ns:
+                    if announce and (plan is None or plan[0] < traj.start_ns):  # else the Path is on its way
+                        self.get_logger().debug(f"trajectory stamped {traj.start_ns / 1e9:.3f} s waits for its "
+                                               f"{self.resolve_topic_name(PLAN_PARAMETERS_TOPIC)} (same stamp)")
+                    return
+                values = plan[1]
+                if frame != values.get("frame_id", frame):
+                    raise ValueError(f"trajectory: header.frame_id is '{frame}', the plan's frame_id is "
+                                     f"'{values.get('frame_id')}'")
+                active = Active(traj, self._model_from_plan(values, traj), frame, "plan_parameters")
+            else:
+                if frame != self._own_frame:
+                    raise ValueError(f"trajectory: header.frame_id is '{frame}', expected '{self._own_frame}' "
+                                     f"(the frame_id parameter; use_plan_parameters is false)")
+                active = Active(traj, self._model_from_own({k: self._param(k) for k in MODEL_KEYS}, traj), frame,
+                                "own parameters")
+        except ValueError as exc:  # ScenarioError is a ValueError
+            self.get_logger().warning(f"dropped the trajectory stamped {traj.start_ns / 1e9:.3f} s: {exc}; keeping "
+                                      f"the previous one")
+            return
+        if current is not None and current.trajectory is traj and current.source == active.source and \
+                current.model == active.model:
+            return
+        with self._lock:
+            self._active = active
+            self._refresh_region()
+        m = active.model
+        self.get_logger().info(f"active trajectory: {traj.num_slots} slots of {traj.slot_s:g} s at {traj.altitude_m:g} m "
+                               f"in '{active.frame_id}', period start {traj.start_ns / 1e9:.3f} s; judged with "
+                               f"{active.source} (crb_max_m2 {m.crb_max_m2:g})")
+
+    def _refresh_region(self) -> None:
+        """The union of the regions in the frame in force (call with the lock held)."""
+        frame = self._active.frame_id if self._active is not None else self._own_frame
+        polys = {k: p for k, (f, p) in self._regions.items() if f == frame}
+        region = regions_from_polygons(polys)
+        if frame != self._region_frame or region is None or self._region is None or \
+                region.parts != self._region.parts:
+            self._region, self._region_frame, self._audit = region, frame, None
 
     def _on_region(self, msg: RosPolygonInstanceStamped) -> None:
-        parsed = convert_input(self, "sensing_regions", "regions", lambda: polygon_from_ros(msg, self._param("frame_id")))
+        parsed = convert_input(self, "sensing_regions", "regions", lambda: polygon_from_ros(msg, None))
         if parsed is DROPPED:
             return
         region_id, polygon = parsed
@@ -186,100 +317,138 @@ class SensingNode(Node):
             if polygon is None:
                 self._regions.pop(region_id, None)
             else:
-                self._regions[region_id] = polygon
-            self._region = regions_from_polygons(self._regions)
-            self._audit = None
-        self.get_logger().info(f"sensing_regions: {len(self._regions)} regions")
+                self._regions[region_id] = (msg.header.frame_id, polygon)
+            self._refresh_region()
+            frame, count = self._region_frame, len(self._region.parts) if self._region is not None else 0
+        other = "" if polygon is None or msg.header.frame_id == frame else (
+            f" (region {region_id} is in '{msg.header.frame_id}', not in the frame in force '{frame}': kept, used "
+            f"once a trajectory in '{msg.header.frame_id}' is active)")
+        self.get_logger().info(f"sensing_regions: {count} regions in '{frame}'{other}")
 
     # -- requests -----------------------------------------------------------------------------------
-    def _request(self, msg: RosPointStamped):
-        """Common part: (xy, time ns, trajectory, model, region) or an error message."""
-        raw = (msg.point.x, msg.point.y)
-        try:
-            xy, t_ns = point_from_ros(msg, self._param("frame_id"))
-        except ValueError as exc:
-            return raw, None, None, None, None, str(exc)
-        if t_ns == 0:
-            t_ns = self.get_clock().now().nanoseconds
-        traj, model, region = self._current()
-        if traj is None or model is None:
-            return xy, t_ns, None, None, None, (f"no active trajectory: nothing received on {self.resolve_topic_name('trajectory')} "
-                                                f"yet (call the planner's ~/plan)")
-        return xy, t_ns, traj, model, region, ""
-
-    @staticmethod
-    def _inside(region: Optional[Region], xy: np.ndarray) -> bool:
-        return bool(region.contains(xy[None, :])[0]) if region is not None else False
-
     def _on_detection(self, msg: RosPointStamped) -> None:
-        try:
-            status = self._detection(msg)
-        except Exception as exc:  # never raise out of a callback
-            status = diag.detection_status(diag.ERROR, f"internal error: {exc!r}", msg.header.stamp, (msg.point.x, msg.point.y),
-                                           hardware_id=self.get_fully_qualified_name())
-        self._pub_detection.publish(diag.array_to_ros([status], msg.header.stamp, self._param("frame_id")))
-
-    def _detection(self, msg: RosPointStamped):
-        xy, t_ns, traj, model, region, error = self._request(msg)
-        hw = self.get_fully_qualified_name()
-        if error:
-            self.get_logger().warning(f"detection request: {error}")
-            return diag.detection_status(diag.ERROR, error, msg.header.stamp, xy, hardware_id=hw)
-        n = traj.slot_at(t_ns)
-        snr = float(model.echo_snr(traj.xy_m[n:n + 1], xy[None, :])[0, 0])
-        threshold = model.detection_snr_threshold
-        detected = snr >= threshold
-        inside = self._inside(region, xy)
-        message = (f"slot {n}: echo SNR {_db(snr):.2f} dB {'>=' if detected else '<'} {_db(threshold):.2f} dB: "
-                   f"{'detected' if detected else 'not detected'}" + ("" if inside else " (outside the sensing region)"))
-        return diag.detection_status(diag.OK if detected else diag.WARN, message, msg.header.stamp, xy, slot=n, snr_db=_db(snr),
-                                     threshold_db=_db(threshold), detected=detected, inside_region=inside,
-                                     extra={"request_time_s": t_ns / 1e9, "region_known": region is not None,
-                                            "trajectory_stamp": stamp_to_text(time_to_ros(traj.start_ns))}, hardware_id=hw)
+        self._answer_all("detection", [msg] + take_pending(self._sub_det))
 
     def _on_localization(self, msg: RosPointStamped) -> None:
-        estimate = None
-        try:
-            status, estimate = self._localization(msg)
-        except Exception as exc:
-            status = diag.localization_status(diag.ERROR, f"internal error: {exc!r}", msg.header.stamp, (msg.point.x, msg.point.y),
-                                              hardware_id=self.get_fully_qualified_name())
-        self._pub_localization.publish(diag.array_to_ros([status], msg.header.stamp, self._param("frame_id")))
-        if estimate is not None:
-            self._pub_estimate.publish(estimate)
+        self._answer_all("localization", [msg] + take_pending(self._sub_loc))
 
-    def _localization(self, msg: RosPointStamped):
-        xy, t_ns, traj, model, region, error = self._request(msg)
-        hw = self.get_fully_qualified_name()
-        if error:
-            self.get_logger().warning(f"localization request: {error}")
-            return diag.localization_status(diag.ERROR, error, msg.header.stamp, xy, hardware_id=hw), None
-        m = traj.slot_at(t_ns)
-        slots = window_indices(traj.num_slots, model.localization_slots, m)
-        crb = float(crb_for_windows(model, traj.xy_m, np.array([m]), xy[None, :])[0])
-        satisfied = crb <= model.crb_max_m2
-        inside = self._inside(region, xy)
-        extra: dict[str, Any] = {"request_time_s": t_ns / 1e9, "region_known": region is not None,
-                                 "trajectory_stamp": stamp_to_text(time_to_ros(traj.start_ns)),
-                                 "simulated": bool(self._param("simulate_measurements"))}
-        estimate = None
-        if math.isfinite(crb):
-            cov = crb_matrix_m2(model, traj.xy_m, xy, m)
-            cov = 0.5 * (cov + cov.T)
-            point = xy
-            if self._param("simulate_measurements"):
-                positions = window_positions(model, traj.xy_m, m)
-                with self._lock:
-                    measured = simulate_ranges(model, positions, xy, self._rng)
-                point = wls_estimate(model, positions, measured, xy)
-                extra.update(estimate_x_m=float(point[0]), estimate_y_m=float(point[1]))
-            estimate = estimate_to_ros(point, cov, self._param("frame_id"), msg.header.stamp)
-        message = (f"slots {slots[0]}..{slots[-1]}: CRB {crb:.4g} m^2 {'<=' if satisfied else '>'} {model.crb_max_m2:g} m^2: "
-                   f"{'satisfied' if satisfied else 'not satisfied'}" + ("" if inside else " (outside the sensing region)"))
-        status = diag.localization_status(diag.OK if satisfied else diag.WARN, message, msg.header.stamp, xy, start_slot=m,
-                                          slots=slots.tolist(), crb_m2=crb, crb_max_m2=model.crb_max_m2, satisfied=satisfied,
-                                          inside_region=inside, extra=extra, hardware_id=hw)
-        return status, estimate
+    def _answer_all(self, kind: str, msgs: list) -> None:
+        """One answer per request, in order; the valid ones computed together."""
+        frame = self._frame_in_force()
+        try:
+            answers = self._answers(kind, msgs, frame)
+        except Exception as exc:  # never raise out of a callback; still one answer per request
+            self.get_logger().error(f"{kind} requests failed: {exc!r}")
+            answers = [(self._error(kind, m, (m.point.x, m.point.y), f"internal error: {exc!r}"), None) for m in msgs]
+        pub = self._pub_detection if kind == "detection" else self._pub_localization
+        for m, (status, estimate) in zip(msgs, answers):
+            pub.publish(diag.array_to_ros([status], m.header.stamp, frame))
+            if estimate is not None:
+                self._pub_estimate.publish(estimate)
+        self._answered[kind] += len(msgs)
+
+    def _error(self, kind: str, msg: RosPointStamped, xy, text: str):
+        build = diag.detection_status if kind == "detection" else diag.localization_status
+        return build(diag.ERROR, text, msg.header.stamp, xy, hardware_id=self._hw)
+
+    def _frame_in_force(self) -> str:
+        active = self._active
+        return active.frame_id if active is not None else self._own_frame
+
+    def _answers(self, kind: str, msgs: list, frame: str) -> list:
+        """(status, estimate or None) per request; requests must be in ``frame``, the frame in force."""
+        with self._lock:
+            active, region = self._active, self._region
+        if not self._serving:
+            state = lifecycle_state(self)
+            text = (f"inactive: the sensing node is {state}; activate it "
+                    f"({self.resolve_service_name('~/change_state')})")
+            return [(self._error(kind, m, (m.point.x, m.point.y), text), None) for m in msgs]
+        now_ns = self.get_clock().now().nanoseconds
+        out: list = [None] * len(msgs)
+        good, xys, times = [], [], []
+        for i, m in enumerate(msgs):
+            try:
+                xy, t_ns = point_from_ros(m, frame)
+            except ValueError as exc:
+                out[i] = (self._error(kind, m, (m.point.x, m.point.y), str(exc)), None)
+                continue
+            if active is None:
+                out[i] = (self._error(kind, m, xy, f"no active trajectory: nothing received on "
+                                                   f"{self.resolve_topic_name('trajectory')} yet (call the planner's "
+                                                   f"~/plan)" + self._waiting_note()), None)
+                continue
+            good.append(i)
+            xys.append(xy)
+            times.append(t_ns if t_ns else now_ns)
+        if good:
+            pts, traj = np.array(xys), active.trajectory
+            slots = np.array([traj.slot_at(t) for t in times])
+            inside = region.contains(pts) if region is not None else np.zeros(len(good), bool)
+            common = {"region_known": region is not None, "trajectory_stamp": stamp_to_text(time_to_ros(traj.start_ns)),
+                      "parameters": active.source}
+            if kind == "detection":
+                rows = self._detections(active, pts, slots, inside, times, common, [msgs[i] for i in good])
+            else:
+                rows = self._localizations(active, pts, slots, inside, times, common, [msgs[i] for i in good])
+            for i, row in zip(good, rows):
+                out[i] = row
+        return out
+
+    def _waiting_note(self) -> str:
+        with self._lock:
+            traj, plan = self._last_path, self._last_plan
+        if traj is not None and self._follow_plan and (plan is None or plan[0] < traj.start_ns):
+            return f"; a trajectory waits for its {self.resolve_topic_name(PLAN_PARAMETERS_TOPIC)}"
+        return ""
+
+    def _detections(self, active: Active, pts, slots, inside, times, common, msgs) -> list:
+        model, xy = active.model, active.trajectory.xy_m
+        snr = model.echo_snr_paired(xy[slots], pts)
+        thr = model.detection_snr_threshold
+        rows = []
+        for k, m in enumerate(msgs):
+            detected = bool(snr[k] >= thr)
+            text = (f"slot {slots[k]}: echo SNR {_db(snr[k]):.2f} dB {'>=' if detected else '<'} {_db(thr):.2f} dB: "
+                    f"{'detected' if detected else 'not detected'}" + ("" if inside[k] else " (outside the sensing region)"))
+            status = diag.detection_status(diag.OK if detected else diag.WARN, text, m.header.stamp, pts[k],
+                                           slot=int(slots[k]), snr_db=_db(snr[k]), threshold_db=_db(thr), detected=detected,
+                                           inside_region=bool(inside[k]), extra={"request_time_s": times[k] / 1e9, **common},
+                                           hardware_id=self._hw)
+            rows.append((status, None))
+        return rows
+
+    def _localizations(self, active: Active, pts, slots, inside, times, common, msgs) -> list:
+        model, xy = active.model, active.trajectory.xy_m
+        crb = crb_for_windows(model, xy, slots, pts)
+        cov = crb_matrices_for_windows(model, xy, slots, pts)
+        windows = window_indices(xy.shape[0], model.localization_slots, slots)
+        limit = model.crb_max_m2
+        simulate = self._simulate
+        rows = []
+        for k, m in enumerate(msgs):
+            satisfied = bool(crb[k] <= limit)
+            extra: dict[str, Any] = {"request_time_s": times[k] / 1e9, **common, "simulated": simulate}
+            estimate = None
+            if math.isfinite(crb[k]) and np.all(np.isfinite(cov[k])):
+                c = 0.5 * (cov[k] + cov[k].T)
+                point = pts[k]
+                if simulate:
+                    positions = window_positions(model, xy, int(slots[k]))
+                    with self._lock:
+                        measured = simulate_ranges(model, positions, pts[k], self._rng)
+                    point = wls_estimate(model, positions, measured, pts[k])
+                    extra.update(estimate_x_m=float(point[0]), estimate_y_m=float(point[1]))
+                estimate = estimate_to_ros(point, c, active.frame_id, m.header.stamp)
+            w = windows[k]
+            text = (f"slots {w[0]}..{w[-1]}: CRB {crb[k]:.4g} m^2 {'<=' if satisfied else '>'} {limit:g} m^2: "
+                    f"{'satisfied' if satisfied else 'not satisfied'}" + ("" if inside[k] else " (outside the sensing region)"))
+            status = diag.localization_status(diag.OK if satisfied else diag.WARN, text, m.header.stamp, pts[k],
+                                              start_slot=int(slots[k]), slots=w.tolist(), crb_m2=float(crb[k]),
+                                              crb_max_m2=limit, satisfied=satisfied, inside_region=bool(inside[k]),
+                                              extra=extra, hardware_id=self._hw)
+            rows.append((status, estimate))
+        return rows
 
     # -- audit --------------------------------------------------------------------------------------
     def _on_check_region(self, request: RosTrigger.Request, response: RosTrigger.Response) -> RosTrigger.Response:
@@ -291,16 +460,20 @@ class SensingNode(Node):
         return response
 
     def _check_region(self) -> tuple[bool, str]:
-        traj, model, region = self._current()
-        if traj is None or model is None:
+        """The whole-region audit of the active trajectory: one call into the core (``verify.exact_check``)."""
+        if not self._serving:
+            return False, f"fail: inactive (the sensing node is {lifecycle_state(self)})"
+        with self._lock:
+            active, region = self._active, self._region
+        if active is None:
             return False, "fail: no active trajectory (nothing received on trajectory yet)"
         if region is None:
-            return False, "fail: no sensing region (nothing received on sensing_regions yet)"
+            return False, f"fail: no sensing region in '{active.frame_id}' (nothing received on sensing_regions yet)"
         with self._lock:
             if self._audit is None or self._audit.region is not region:
                 self._audit = RegionAudit(region)
             audit = self._audit
-        rep = exact_check(model, audit, traj.xy_m)
+        rep = exact_check(active.model, audit, active.trajectory.xy_m)
         worst_slot = int(np.argmax(rep.worst.per_slot_crb_m2))
         wx, wy = rep.worst.per_slot_point_m[worst_slot]
         text = (f"worst CRB {rep.worst.max_crb_m2:.4f} m^2 (limit {rep.crb_limit_m2:g}) at ({wx:.2f}, {wy:.2f}) for start slot "
@@ -310,9 +483,42 @@ class SensingNode(Node):
             return True, "pass: " + text
         return False, "fail: " + "; ".join(rep.failures()) + "; " + text
 
+    @property
+    def active(self) -> Optional[Active]:
+        """The trajectory requests are answered for, with its model, frame and parameter source (None before one)."""
+        return self._active
+
+    @property
+    def active_trajectory(self) -> Optional[Trajectory]:
+        active = self._active
+        return active.trajectory if active is not None else None
+
+    # -- diagnostics --------------------------------------------------------------------------------
+    def _publish_status(self) -> None:
+        try:
+            with self._lock:
+                active = self._active
+            state = lifecycle_state(self)
+            values: dict[str, Any] = {"state": state, "frame_id": self._frame_in_force(),
+                                      "answered_detection": self._answered["detection"],
+                                      "answered_localization": self._answered["localization"],
+                                      "parameters": active.source if active is not None else "none"}
+            if active is not None:
+                values.update(trajectory_stamp=stamp_to_text(time_to_ros(active.trajectory.start_ns)),
+                              crb_max_m2=active.model.crb_max_m2)
+            waiting = self._waiting_note()
+            level = diag.OK if state == "active" and active is not None and not waiting else diag.WARN
+            text = (f"{state}: " + ("answering for the trajectory stamped "
+                                    f"{active.trajectory.start_ns / 1e9:.3f} s ({active.source})" if active is not None
+                                    else "no active trajectory") + waiting)
+            status = diag.status_to_ros(NODE_STATUS, level, text, values, self._hw)
+            self._pub_diag.publish(diag.array_to_ros([status], self.get_clock().now().to_msg()))
+        except Exception as exc:  # a status must never take the node down
+            self.get_logger().error(f"status failed: {exc!r}")
+
 
 def main(args: Optional[list[str]] = None) -> int:
-    return run_node(SensingNode, "sensing", num_threads=3, args=args)
+    return run_node(SensingNode, "sensing", num_threads=4, args=args)
 
 
 if __name__ == "__main__":

@@ -40,7 +40,8 @@ PLAN_TIMEOUT_S = 60.0
 def world():
     sc = load_scenario(PAPER)
     spinner = Spinner()
-    planner = spinner.add(PlannerNode(context=spinner.context, parameter_overrides=[Parameter("max_iterations", value=3)]))
+    planner = spinner.add(PlannerNode(context=spinner.context, parameter_overrides=[
+        Parameter("max_iterations", value=3), Parameter("switch_lead_s", value=4.0)]))
     sensing = spinner.add(SensingNode(context=spinner.context))
     client = spinner.node("test_client")
     w = SimpleNamespace(
@@ -165,7 +166,8 @@ def test_plan_publishes_latched_outputs_and_refuses_a_concurrent_request(world):
     res = first.result()
     assert res.success, res.message
     result = w.planner.active_result
-    assert res.message == result.summary() and "min throughput" in res.message and "whole-region max CRB" in res.message
+    assert res.message.startswith(result.summary() + "; ") and res.message.endswith("first plan")
+    assert "min throughput" in res.message and "whole-region max CRB" in res.message
 
     # a late subscriber still gets every output (latched)
     late = Collector(w.client, Path, "trajectory", latched_qos())
@@ -179,7 +181,8 @@ def test_plan_publishes_latched_outputs_and_refuses_a_concurrent_request(world):
     ref = cv.points_from_ros(w.reference.wait_for(lambda m: True, 10.0, "reference_targets"), "map")
     np.testing.assert_allclose(ref, result.reference_targets_m)
 
-    statuses = [s for m in w.diag.messages for s in m.status if s.name == "planner: scp"]
+    statuses = [s for m in w.diag.messages for s in m.status if s.name == "planner: scp"
+                and dg.diagnostic_values(s)["state"] not in dg.HEARTBEAT_STATES]
     states = [dg.diagnostic_values(s)["state"] for s in statuses]
     assert states.count("planning") == len(result.iterations) and states[-1] == "done"
     assert "busy" in states
@@ -193,7 +196,7 @@ def test_sensing_answers_are_the_cores_exact_values(world):
     result = w.planner.active_result
     path = w.path.wait_for(lambda m: True, 10.0, "trajectory")
     traj = cv.path_from_ros(path, "map")
-    wait_until(lambda: w.sensing._trajectory is not None and w.sensing._trajectory.start_ns == traj.start_ns, 10.0,
+    wait_until(lambda: w.sensing.active_trajectory is not None and w.sensing.active_trajectory.start_ns == traj.start_ns, 10.0,
                "the sensing node to take the trajectory")
     model = Model.from_scenario(result.scenario)
     for xy, dt_slots in (([0.0, 0.0], 0.5), ([40.0, -20.0], 7.2), ([300.0, 0.0], 30.0)):
@@ -291,7 +294,8 @@ def test_auto_replan_debounces_and_warm_starts(world):
         final = moved + 0.2
         w.path.wait_for(lambda m: cv.time_from_ros(m.header.stamp) > before, PLAN_TIMEOUT_S, "the replanned trajectory")
         np.testing.assert_allclose(w.planner.active_result.scenario.users_m, final)
-        statuses = [dg.diagnostic_values(s) | {"message": s.message} for m in w.diag.messages for s in m.status]
+        statuses = [dg.diagnostic_values(s) | {"message": s.message} for m in w.diag.messages for s in m.status
+                    if s.name == "planner: scp"]
         assert sum(v["state"] == "started" for v in statuses) == 1
         notes = [v["note"] for v in statuses if v["state"] == "planning"]
         assert notes[0].startswith("warm start"), notes
