@@ -78,11 +78,3 @@ class Loop:
         """
         t = int(t0_ns) + np.round(np.arange(num_slots) * slot_s * NS_PER_S).astype(np.int64)
         return self.position_at(t)
-
-    def next_time_at_same_phase(self, t_ns: int, not_before_ns: int) -> int:
-        """The first time ``t + k*T`` (k >= 0 whole periods) at or after ``not_before_ns``: the loop is
-        at the same position then."""
-        if t_ns >= not_before_ns:
-            return int(t_ns)
-        k = int(np.ceil((not_before_ns - t_ns) / self.period_ns))
-        return int(t_ns + round(k * self.period_ns))

@@ -75,6 +75,7 @@ class Outputs:
 class Switch:
     """How a re-plan continues the published trajectory."""
 
+    asked_ns: int  # when the plan was asked for
     time_ns: int  # t_s: the new trajectory's period start
     fixed_start_m: np.ndarray  # p_old(t_s): the new pose 0
     warm_xy_m: np.ndarray  # the old loop seen from t_s on the new slot grid
@@ -124,8 +125,10 @@ class PlannerNode(LifecycleNode):
             set with the core's ``check_scalar``;
           ``auto_replan`` (bool, false): replan when users, regions or scenario parameters change;
           ``auto_replan_delay_s`` (double, 1.0): debounce of ``auto_replan``;
-          ``switch_lead_s`` (double, 5.0, >= 1): a re-plan's new trajectory starts this long after the request;
-            the plan's time limit is cut to half of it (the core may overrun its limit by an iteration);
+          ``switch_lead_s`` (double, 5.0, >= 1): a re-plan's new trajectory starts at least this long after the
+            request; the plan's time limit is half of it, and the lead grows by twice the time recent plans ran
+            past their limit (the core checks it between iterations); a plan that still ends after the switch
+            time publishes nothing and fails (auto_replan retries);
           ``setpoint_rate_hz`` (double, 10.0, > 0): rate of ``setpoint``;
           ``autostart`` (bool, true, read-only): configure and activate at start.
         ``kwargs`` go to ``rclpy.node.Node`` (``context``, ``namespace``, ``parameter_overrides``, ...).
@@ -141,6 +144,7 @@ class PlannerNode(LifecycleNode):
         self._regions: dict[int, Polygon] = {}
         self._published: Optional[Published] = None
         self._published_late_ms = 0.0  # publication time - period start of the last trajectory
+        self._overrun_s = 0.0  # how far recent re-plans ran past their time limit (decays by half per plan)
         self._last_record = None  # the running plan's latest IterationRecord
         self._last_switch: dict[str, Any] = {"switch": "none"}
         self._phase = "idle"  # idle, running, waiting (for the switch time)
@@ -395,11 +399,14 @@ class PlannerNode(LifecycleNode):
         if prev.frame_id != scenario.frame_id:
             return None, (f"DISCONTINUOUS switch: frame_id changed from '{prev.frame_id}' to '{scenario.frame_id}', "
                           f"so the new trajectory cannot continue the old one")
-        lead = float(self._param("switch_lead_s"))
+        # the core checks its time limit between iterations, so a plan ends up to an iteration and the final check
+        # after it: the limit is half of switch_lead_s, and the lead grows to twice the overrun recent plans showed
+        budget = 0.5 * float(self._param("switch_lead_s"))
+        lead = max(float(self._param("switch_lead_s")), budget + 2.0 * self._overrun_s + 0.5 * (self._overrun_s > 0))
         t_s = now_ns + int(round(lead * NS_PER_S))
         slot = scenario.period_s / scenario.num_slots
-        budget = 0.5 * lead  # the core checks its limit between iterations: the last one and the final check overrun it
-        return Switch(t_s, prev.loop.position_at(t_s), prev.loop.resampled(t_s, scenario.num_slots, slot), budget), ""
+        return Switch(now_ns, t_s, prev.loop.position_at(t_s), prev.loop.resampled(t_s, scenario.num_slots, slot),
+                      budget), ""
 
     def _plan_locked(self) -> tuple[bool, str]:
         scenario, reason = self._snapshot()
@@ -407,6 +414,7 @@ class PlannerNode(LifecycleNode):
             self._publish_state("failed", diag.ERROR, reason)
             self.get_logger().warning(f"plan refused: {reason}")
             return False, reason
+        began = time.monotonic()
         switch, why = self._switch_for(scenario, self.get_clock().now().nanoseconds)
         planned = scenario
         if switch is not None and switch.budget_s < scenario.time_limit_s:
@@ -437,20 +445,34 @@ class PlannerNode(LifecycleNode):
             self.get_logger().warning(f"plan failed, keeping the previous outputs: {message}")
             self._publish_state("failed", diag.ERROR, message)
             return False, message
-        start_ns, delayed = self._switch_time(switch)
-        outputs = self._prepare_outputs(result, start_ns if switch is not None else None)
+        took_s = time.monotonic() - began
+        if switch is not None:  # how far past its time limit this plan ran (the next lead allows twice that)
+            self._overrun_s = max(0.5 * self._overrun_s, took_s - planned.time_limit_s, 0.0)
+        outputs = self._prepare_outputs(result, switch.time_ns if switch is not None else None)
         if switch is not None:
+            late_s = (self.get_clock().now().nanoseconds - switch.time_ns) / NS_PER_S
+            if late_s > -0.01:
+                message = (f"failed: the plan ended {late_s:.2f} s after its switch time (it took {took_s:.2f} s; the "
+                           f"lead was {(switch.time_ns - switch.asked_ns) / NS_PER_S:.2f} s): nothing published, the "
+                           f"previous trajectory stays; the next re-plan allows {2 * self._overrun_s:.2f} s more")
+                self.get_logger().warning(message)
+                self._publish_state("failed", diag.ERROR, message)
+                self._replan_pending = self._replan_pending or bool(self._param("auto_replan"))
+                return False, message
             self._phase = "waiting"
-            if not self._wait_until(start_ns):
+            if not self._wait_until(switch.time_ns):
                 self._publish_state("cancelled", diag.WARN, f"cancelled before the switch: {self._cancel_reason}")
                 return False, f"cancelled: {self._cancel_reason or 'the plan was stopped'}"
         gap = self._publish_outputs(outputs)
-        switch_text = self._switch_text(switch, why, gap, delayed)
+        switch_text = self._switch_text(switch, why, gap)
         message = f"{message}; {result.start or 'cold'} start; {switch_text}"
         level = diag.WARN if "DISCONTINUOUS" in switch_text else diag.OK
         self._publish_state("done", level, message, result.scp_iterations, result.min_throughput_bits_per_hz,
                             result.max_crb_m2, extra={"start": result.start or "cold", **self._last_switch})
-        (self.get_logger().warning if level == diag.WARN else self.get_logger().info)(f"plan: {message}")
+        if level == diag.WARN:
+            self.get_logger().warning(f"plan: {message}")
+        else:
+            self.get_logger().info(f"plan: {message}")
         return True, message
 
     def _run(self, scenario: Scenario, switch: Optional[Switch], warm_xy_m: Optional[np.ndarray] = None
@@ -477,14 +499,6 @@ class PlannerNode(LifecycleNode):
             self._cancel.set()
         return self._cancel.is_set()
 
-    def _switch_time(self, switch: Optional[Switch]) -> tuple[int, int]:
-        """The period start of the new trajectory and how many old periods it was delayed by (0: on time)."""
-        if switch is None:
-            return 0, 0
-        now = self.get_clock().now().nanoseconds
-        t = self._published.loop.next_time_at_same_phase(switch.time_ns, now + 50_000_000)
-        return t, int(round((t - switch.time_ns) / self._published.loop.period_ns))
-
     SPIN_LAST_NS = 3_000_000  # the last 3 ms before the switch time are waited without sleeping (timer slack)
 
     def _wait_until(self, t_ns: int) -> bool:
@@ -502,15 +516,14 @@ class PlannerNode(LifecycleNode):
             else:
                 self._cancel.wait(min((remaining - self.SPIN_LAST_NS) / NS_PER_S, 0.1))
 
-    def _switch_text(self, switch: Optional[Switch], why: str, gap_m: Optional[float], delayed: int) -> str:
+    def _switch_text(self, switch: Optional[Switch], why: str, gap_m: Optional[float]) -> str:
         if switch is None:
             self._last_switch = {"switch": "discontinuous" if "DISCONTINUOUS" in why else "first"}
             return why
         self._last_switch = {"switch": "continuous", "switch_time": stamp_to_text(time_to_ros(switch.time_ns)),
                              "switch_gap_m": gap_m, "switch_published_after_ms": self._published_late_ms,
-                             "switch_delayed_periods": delayed}
-        late = f", {delayed} period(s) later than asked (the plan overran switch_lead_s)" if delayed else ""
-        return (f"continuous switch at {self._published.loop.start_ns / 1e9:.3f} s{late}: |p_new - p_old| = {gap_m:.3f} m "
+                             "switch_lead_s": (switch.time_ns - switch.asked_ns) / NS_PER_S}
+        return (f"continuous switch at {self._published.loop.start_ns / 1e9:.3f} s: |p_new - p_old| = {gap_m:.3f} m "
                 f"at publication ({self._published_late_ms:.1f} ms after the switch time)")
 
     def _on_progress(self, record, crb_max: float) -> None:

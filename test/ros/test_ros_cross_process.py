@@ -23,7 +23,7 @@ from msg_adapters import diagnostics as dg
 from uav_isac_ros.crb import crb_for_windows, crb_matrix_m2
 from uav_isac_ros.deployment import Omega
 from uav_isac_ros.model import Model
-from uav_isac_ros.node_main import latched_qos
+from uav_isac_ros.node_main import latched_qos, request_qos, results_qos
 from uav_isac_ros.reference_targets import RegionAudit
 from uav_isac_ros.scenario import load_scenario
 from uav_isac_ros.verify import exact_check
@@ -185,6 +185,40 @@ def test_detection_and_localization_answers_match_the_core(world):
 def test_check_region_audits_the_whole_region(world):
     res = call(world.check, Trigger.Request(), 30.0)
     assert res.success and res.message.startswith("pass: worst CRB")
+
+
+def test_a_burst_of_1000_requests_gets_every_answer_exactly_once(world):
+    """1000 localization and 1000 detection requests published at once by one reliable KEEP_ALL publisher
+    each: every request is answered exactly once (counted after a last request whose answer comes after
+    every other: one publisher, answers in order), with the core's values."""
+    w = world
+    traj, model = w.traj, w.model
+    rng = np.random.default_rng(7)
+    for kind in ("localization", "detection"):
+        pub = w.client.create_publisher(PointStamped, f"{kind}_requests", request_qos())
+        got = Collector(w.client, DiagnosticArray, f"{kind}_results", results_qos())
+        wait_until(lambda: pub.get_subscription_count() >= 1 and got.sub.get_publisher_count() >= 1, 20.0, "discovery")
+        base = traj.start_ns + 3_000_000_000 + (0 if kind == "localization" else 500_000_000)
+        stamps = base + np.arange(1001, dtype=np.int64) * 1000  # unique request times, 1 us apart
+        points = rng.uniform(-80.0, 80.0, size=(1001, 2))
+        for p, t in zip(points, stamps):
+            pub.publish(cv.point_to_ros(p, "map", int(t)))
+        last = int(stamps[-1])
+        got.wait_for(lambda m: cv.time_from_ros(m.header.stamp) == last, 120.0, f"the answer to the last {kind} request")
+        answered = [cv.time_from_ros(m.header.stamp) for m in got.messages]
+        assert len(answered) == 1001 and sorted(answered) == stamps.tolist(), (len(answered), len(set(answered)))
+        by_stamp = {cv.time_from_ros(m.header.stamp): dg.diagnostic_values(m.status[0]) for m in got.messages}
+        for i in (0, 499, 1000):
+            v, xy = by_stamp[int(stamps[i])], points[i]
+            n = traj.slot_at(int(stamps[i]))
+            if kind == "localization":
+                crb = crb_for_windows(model, traj.xy_m, np.array([n]), xy[None, :])[0]
+                assert int(v["start_slot"]) == n and float(v["crb_m2"]) == pytest.approx(crb, rel=1e-9)
+            else:
+                snr = model.echo_snr(traj.xy_m[n:n + 1], xy[None, :])[0, 0]
+                assert int(v["slot"]) == n and float(v["snr_db"]) == pytest.approx(10 * math.log10(snr), abs=1e-9)
+        w.client.destroy_subscription(got.sub)
+        w.client.destroy_publisher(pub)
 
 
 def test_bad_inputs_are_dropped_and_the_node_keeps_its_last_good_state(world):
