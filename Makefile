@@ -22,6 +22,7 @@ demo: venv
 
 bench: venv
 	$(PY) bench/bench_methods.py
+	$(PY) bench/bench_ros.py
 
 reproduce: venv
 	$(PY) -m uav_isac_ros.reproduce --output docs

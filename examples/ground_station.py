@@ -10,8 +10,10 @@ Copy it and adapt it. It uses standard ROS 2 messages only:
 2. calls ``<ns>/planner/plan`` (std_srvs/Trigger) and waits for the latched
    ``trajectory`` (nav_msgs/Path) of that plan;
 3. sends detection and localization requests (geometry_msgs/PointStamped) at a
-   few points and times, prints the answers as a table, and asks
-   ``<ns>/sensing/check_region`` for the whole-region audit;
+   few points and times, matches each answer to its request by ``header.stamp``
+   (the answer carries the request's stamp) and target, keeps only answers given
+   for this plan's trajectory (``trajectory_stamp``), prints them as a table, and
+   asks ``<ns>/sensing/check_region`` for the whole-region audit;
 4. saves a plot of the planned trajectory (default ``demo_out/demo_plan.png``).
 
 Start the nodes first (three terminals, or ``make demo`` which does all of it)::
@@ -53,8 +55,17 @@ class GroundStationError(RuntimeError):
 
 
 def latched(depth: int = 1) -> QoSProfile:
+    """The nodes' inputs and outputs are latched: reliable + transient local. A default-QoS (volatile)
+    publisher of ``users`` or ``sensing_regions`` matches no planner subscription, silently."""
     return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth, reliability=ReliabilityPolicy.RELIABLE,
                       durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+def requests() -> QoSProfile:
+    """Requests and their answers: reliable, KEEP_ALL, so a burst loses nothing on this side either
+    (a depth-10 publisher drops requests it could not deliver yet)."""
+    return QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.VOLATILE)
 
 
 class GroundStation:
@@ -64,17 +75,17 @@ class GroundStation:
         self.node = node
         self.pub_users = node.create_publisher(PoseArray, "users", latched(1))
         self.pub_regions = node.create_publisher(PolygonInstanceStamped, "sensing_regions", latched(32))
-        self.pub_detection = node.create_publisher(PointStamped, "detection_requests", 10)
-        self.pub_localization = node.create_publisher(PointStamped, "localization_requests", 10)
+        self.pub_detection = node.create_publisher(PointStamped, "detection_requests", requests())
+        self.pub_localization = node.create_publisher(PointStamped, "localization_requests", requests())
         self.latest: dict[str, object] = {}
         self.results: list = []
         self.estimates: list = []
         for name, kind in (("trajectory", PathMsg), ("schedule", Float64MultiArray), ("deployment_region", PolygonStamped),
                            ("reference_targets", PoseArray)):
             node.create_subscription(kind, name, lambda msg, n=name: self.latest.__setitem__(n, msg), latched(1))
-        node.create_subscription(DiagnosticArray, "detection_results", self.results.append, 50)
-        node.create_subscription(DiagnosticArray, "localization_results", self.results.append, 50)
-        node.create_subscription(PoseWithCovarianceStamped, "localization_estimates", self.estimates.append, 50)
+        node.create_subscription(DiagnosticArray, "detection_results", self.results.append, requests())
+        node.create_subscription(DiagnosticArray, "localization_results", self.results.append, requests())
+        node.create_subscription(PoseWithCovarianceStamped, "localization_estimates", self.estimates.append, requests())
         self.plan_client = node.create_client(Trigger, "planner/plan")
         self.check_client = node.create_client(Trigger, "sensing/check_region")
 
@@ -119,7 +130,7 @@ def request_plan(gs: GroundStation, timeout_s: float) -> tuple[str, object]:
         response = gs.call(gs.plan_client, max(deadline - time.monotonic(), 1.0))
         if response.success:
             break
-        if not response.message.startswith(("no users", "no region", "busy")) or time.monotonic() > deadline:
+        if not response.message.startswith(("no users", "no region", "busy", "inactive")) or time.monotonic() > deadline:
             raise GroundStationError(f"plan failed: {response.message}")
         gs.spin_for(0.2)
     gs.spin_until(lambda: "trajectory" in gs.latest and time_from_ros(gs.latest["trajectory"].header.stamp) >= requested_ns,

@@ -3,7 +3,7 @@
 
 The nodes are the venv's console scripts (``planner``, ``sensing`` beside this
 Python) started with ``--ros-args --params-file config/params.yaml`` on an
-isolated ROS domain (``ROS_DOMAIN_ID`` from the process id,
+isolated ROS domain (a ``ROS_DOMAIN_ID`` no DDS participant of this machine uses,
 ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``), so a demo never talks to other
 ROS 2 processes on the network. Node logs go to ``demo_out/planner.log`` and
 ``demo_out/sensing.log`` (``--out DIR`` to change the folder). Exit code 0 on success; otherwise a message says what failed.
@@ -20,12 +20,15 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 BIN = Path(sys.executable).parent
+sys.path.insert(0, str(ROOT))
+
+from uav_isac_ros.domain import free_domain_id  # noqa: E402
 PARAMS = ROOT / "config" / "params.yaml"
 
 
 def isolated_env() -> dict[str, str]:
     env = dict(os.environ)
-    env["ROS_DOMAIN_ID"] = str(1 + os.getpid() % 101)
+    env["ROS_DOMAIN_ID"] = str(free_domain_id())
     env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     env.pop("ROS_STATIC_PEERS", None)
     env["PYTHONUNBUFFERED"] = "1"

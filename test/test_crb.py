@@ -162,3 +162,22 @@ def test_fisher_trace_and_det_match_closed_form_sums(paper_model):
         h2 = lambda t1, t2: eta**2 / (t1**3 * t2**3) + 8 * eta / (t1**3 * t2**2) + 8 * eta / (t1**2 * t2**3) + 64 / (t1**2 * t2**2)
         cb = sum(h2(d2[i], d2[j]) * (w[i, 0] * w[j, 1] - w[j, 0] * w[i, 1]) ** 2 for i in range(L) for j in range(i + 1, L))
         assert f.det[m, 0] == pytest.approx(cb, rel=1e-9)
+
+
+def test_paired_crb_matrices_and_echo_snr_equal_the_one_at_a_time_values(paper_model):
+    from uav_isac_ros.crb import crb_for_windows, crb_matrices_for_windows, crb_matrix_m2
+
+    rng = np.random.default_rng(4)
+    ang = np.linspace(0, 2 * np.pi, paper_model.num_slots, endpoint=False)
+    xy = np.column_stack((100 * np.cos(ang), 100 * np.sin(ang)))
+    pts = rng.uniform(-80, 80, size=(9, 2))
+    slots = rng.integers(0, paper_model.num_slots, size=9)
+    mats = crb_matrices_for_windows(paper_model, xy, slots, pts)
+    for k in range(9):
+        np.testing.assert_allclose(mats[k], crb_matrix_m2(paper_model, xy, pts[k], int(slots[k])), rtol=1e-12)
+    np.testing.assert_allclose(np.trace(mats, axis1=1, axis2=2), crb_for_windows(paper_model, xy, slots, pts), rtol=1e-12)
+    snr = paper_model.echo_snr_paired(xy[slots], pts)
+    np.testing.assert_allclose(snr, [paper_model.echo_snr(xy[s:s + 1], pts[k:k + 1])[0, 0] for k, s in enumerate(slots)],
+                               rtol=1e-15)
+    still = np.zeros((paper_model.num_slots, 2))  # every echo from right above the target: the FIM is zero
+    assert np.all(np.isnan(crb_matrices_for_windows(paper_model, still, slots[:2], np.zeros((2, 2)))))

@@ -78,3 +78,10 @@ class Loop:
         """
         t = int(t0_ns) + np.round(np.arange(num_slots) * slot_s * NS_PER_S).astype(np.int64)
         return self.position_at(t)
+
+    def next_pose_time(self, not_before_ns: int) -> int:
+        """The first pose time ``start + n*slot`` (any period) at or after ``not_before_ns``: a switch there
+        makes the re-sampled loop (same slot) the old poses themselves, shifted."""
+        slot_ns = self.slot_s * NS_PER_S
+        k = np.ceil((int(not_before_ns) - int(self.start_ns)) / slot_ns)
+        return int(self.start_ns + round(k * slot_ns))

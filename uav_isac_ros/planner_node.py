@@ -125,8 +125,8 @@ class PlannerNode(LifecycleNode):
             set with the core's ``check_scalar``;
           ``auto_replan`` (bool, false): replan when users, regions or scenario parameters change;
           ``auto_replan_delay_s`` (double, 1.0): debounce of ``auto_replan``;
-          ``switch_lead_s`` (double, 5.0, >= 1): a re-plan's new trajectory starts at least this long after the
-            request; the plan's time limit is half of it, and the lead grows by twice the time recent plans ran
+          ``switch_lead_s`` (double, 5.0, >= 1): a re-plan's new trajectory starts at the first pose time of the
+            old one at least this long after the request; the plan's time limit is half of it, and the lead grows by twice the time recent plans ran
             past their limit (the core checks it between iterations); a plan that still ends after the switch
             time publishes nothing and fails (auto_replan retries);
           ``setpoint_rate_hz`` (double, 10.0, > 0): rate of ``setpoint``;
@@ -403,7 +403,9 @@ class PlannerNode(LifecycleNode):
         # after it: the limit is half of switch_lead_s, and the lead grows to twice the overrun recent plans showed
         budget = 0.5 * float(self._param("switch_lead_s"))
         lead = max(float(self._param("switch_lead_s")), budget + 2.0 * self._overrun_s + 0.5 * (self._overrun_s > 0))
-        t_s = now_ns + int(round(lead * NS_PER_S))
+        # at an old pose time: with the same slot the warm start is then the old poses themselves (it passed the
+        # exact check), where a switch between poses would re-sample chords (a different CRB)
+        t_s = prev.loop.next_pose_time(now_ns + int(round(lead * NS_PER_S)))
         slot = scenario.period_s / scenario.num_slots
         return Switch(now_ns, t_s, prev.loop.position_at(t_s), prev.loop.resampled(t_s, scenario.num_slots, slot),
                       budget), ""

@@ -384,3 +384,51 @@ def test_params_file_errors(tmp_path):
     assert pa.load_params_file(own, "planner") == {"a": 2} and pa.load_params_file(own, "sensing") == {"a": 1}
     with pytest.raises(ValueError, match="no value for 'altitude_m'"):
         pa.parameter_defaults({}, ("altitude_m",))
+
+
+# -- plan parameters, setpoint ----------------------------------------------------------------------
+def test_plan_parameters_round_trip_and_by_hand():
+    from rcl_interfaces.msg import Parameter as RosParameter
+    from rcl_interfaces.msg import ParameterEvent, ParameterValue
+
+    values = load_scenario(PAPER).to_dict()
+    msg = pa.plan_parameters_to_ros(values, "/uav1/planner", 1_700_000_000_000_000_123)
+    stamp, back = pa.plan_parameters_from_ros(msg)
+    assert stamp == 1_700_000_000_000_000_123 and msg.node == "/uav1/planner"
+    assert back == {k: v for k, v in values.items() if isinstance(v, (bool, int, float, str))}
+    assert "users" not in back and "sensing_regions" not in back  # lists are not parameters
+    assert type(back["num_slots"]) is int and type(back["crb_max_m2"]) is float and back["frame_id"] == "map"
+    by_hand = ParameterEvent(stamp=Time(sec=5, nanosec=1), node="/planner", new_parameters=[
+        RosParameter(name="crb_max_m2", value=ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=2.0)),
+        RosParameter(name="frame_id", value=ParameterValue(type=ParameterType.PARAMETER_STRING, string_value="odom")),
+        RosParameter(name="num_slots", value=ParameterValue(type=ParameterType.PARAMETER_INTEGER, integer_value=20)),
+        RosParameter(name="auto", value=ParameterValue(type=ParameterType.PARAMETER_BOOL, bool_value=True))])
+    assert pa.plan_parameters_from_ros(by_hand) == (5_000_000_001, {"crb_max_m2": 2.0, "frame_id": "odom", "num_slots": 20,
+                                                                     "auto": True})
+    by_hand.new_parameters.append(RosParameter(name="xs", value=ParameterValue(
+        type=ParameterType.PARAMETER_DOUBLE_ARRAY, double_array_value=[1.0])))
+    with pytest.raises(ValueError, match="'xs'"):
+        pa.plan_parameters_from_ros(by_hand)
+    with pytest.raises(ValueError, match="bool, int, float or str"):
+        pa.parameter_value_to_ros([1.0])
+
+
+def test_setpoint_round_trip_and_by_hand():
+    msg = cv.setpoint_to_ros([3.0, -4.0], 20.0, 0.5, "map", 2_000_000_001)
+    xy, z, yaw, t = cv.setpoint_from_ros(msg)
+    assert xy.tolist() == [3.0, -4.0] and z == 20.0 and yaw == pytest.approx(0.5) and t == 2_000_000_001
+    assert msg.header.frame_id == "map"
+    by_hand = PoseStamped()
+    by_hand.header.stamp = Time(sec=1, nanosec=2)
+    by_hand.pose.position.x, by_hand.pose.position.y, by_hand.pose.position.z = 1.0, 2.0, 30.0
+    by_hand.pose.orientation = Quaternion(z=1.0, w=0.0)  # yaw pi
+    xy, z, yaw, t = cv.setpoint_from_ros(by_hand)
+    assert xy.tolist() == [1.0, 2.0] and z == 30.0 and abs(yaw) == pytest.approx(math.pi) and t == 1_000_000_002
+
+
+def test_trajectory_loop_is_the_path_in_time():
+    xy = np.array([[0.0, 0.0], [10.0, 0.0], [10.0, 10.0]])
+    traj = cv.path_from_ros(cv.path_to_ros(xy, 20.0, 1_000_000_000, 2.0, "map"), "map")
+    loop = traj.loop()
+    assert loop.start_ns == 1_000_000_000 and loop.slot_s == 2.0
+    np.testing.assert_allclose(loop.position_at(2_000_000_000), [5.0, 0.0])  # half way from pose 0 to pose 1

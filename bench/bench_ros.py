@@ -1,0 +1,332 @@
+"""ROS operations benchmark (``make bench``, after the method benchmark): request bursts, re-plan
+switches, large polygons.
+
+**burst**: starts the sensing node as users run it (a separate process, ``--params-file
+config/params.yaml``) on a free ROS domain with discovery limited to this machine,
+gives it a trajectory (a 25-pose circle of radius 100 m, latched, with the plan's
+parameters on ``plan_parameters``), then publishes ``--burst`` requests as fast as
+one reliable publisher can (history KEEP_ALL) and collects the answers (reliable,
+KEEP_ALL). Prints, per request kind: requests sent, answered, answered more than
+once, lost, answers per second (answers / time from the first request to the last
+answer) and the p50 / p99 latency (answer received - request published).
+
+**replan**: for a few input changes of the reference scenario, the old plan is continued at a
+switch time t_s (``fixed_start_m = p_old(t_s)``, warm start = the old loop from t_s) as the planner
+node does: the objective of the cold start, of the warm start and of the plan returned (the better
+one), against an unpinned cold plan (what a discontinuous switch could reach), with the gap at
+t_s and the largest step over the speed limit's step.
+
+**polygons**: validation and planning times of the reference scenario with its disc replaced by
+polygons of 4 to 1000 vertices, and the Omega discs before and after pruning.
+
+``--source DIR`` runs the sensing node and the polygon timings from another checkout (e.g.
+``git archive main | tar -x -C /tmp/main``) to measure the code before a change; the client is
+always this checkout's. ``--parts`` picks the parts. Results also go to ``bench/results_ros.json``.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from uav_isac_ros.domain import free_domain_id  # noqa: E402
+
+
+def node_env(domain_id: int) -> dict[str, str]:
+    env = dict(os.environ)
+    env.update(ROS_DOMAIN_ID=str(domain_id), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", PYTHONUNBUFFERED="1")
+    env.pop("ROS_STATIC_PEERS", None)
+    return env
+
+
+def start_sensing(source: Path, env: dict, log: Path) -> subprocess.Popen:
+    code = f"import sys; sys.path.insert(0, {str(source)!r}); from uav_isac_ros.sensing_node import main; sys.exit(main())"
+    with open(log, "w") as fh:
+        return subprocess.Popen([sys.executable, "-c", code, "--ros-args", "--params-file", str(ROOT / "config" / "params.yaml")],
+                                stdout=fh, stderr=subprocess.STDOUT, env=env, cwd=source)
+
+
+def percentile(values: list[float], q: float) -> float:
+    import numpy as np
+
+    return float(np.percentile(np.asarray(values), q)) if values else float("nan")
+
+
+def run(args) -> dict:
+    domain = free_domain_id()
+    os.environ.update(node_env(domain))
+    import numpy as np
+    import rclpy
+    from diagnostic_msgs.msg import DiagnosticArray
+    from geometry_msgs.msg import PointStamped
+    from nav_msgs.msg import Path as RosPath
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+    from msg_adapters import conversions as cv
+    from msg_adapters.parameters import PLAN_PARAMETERS_TOPIC, plan_parameters_to_ros
+    from rcl_interfaces.msg import ParameterEvent
+    from uav_isac_ros.scenario import load_scenario
+
+    log = Path(args.log_dir) / "bench_sensing.log"
+    log.parent.mkdir(parents=True, exist_ok=True)
+    proc = start_sensing(Path(args.source).resolve(), node_env(domain), log)
+    rclpy.init()
+    node = rclpy.create_node("bench_client")
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    spin = threading.Thread(target=executor.spin, daemon=True)
+    spin.start()
+    latched = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    all_qos = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE)
+    out: dict = {"burst": args.burst, "source": str(args.source), "domain_id": domain}
+    try:
+        sc = load_scenario(ROOT / "config" / "paper.yaml")
+        ang = np.linspace(0.0, 2 * np.pi, sc.num_slots, endpoint=False)
+        xy = np.column_stack((100.0 * np.cos(ang), 100.0 * np.sin(ang)))
+        start_ns = node.get_clock().now().nanoseconds
+        path = cv.path_to_ros(xy, sc.altitude_m, start_ns, sc.period_s / sc.num_slots, "map")
+        pub_path = node.create_publisher(RosPath, "trajectory", latched)
+        pub_params = node.create_publisher(ParameterEvent, PLAN_PARAMETERS_TOPIC, latched)
+        pub_params.publish(plan_parameters_to_ros(sc.to_dict(), "/planner", start_ns))
+        pub_path.publish(path)
+        for kind in ("localization", "detection"):
+            received: dict[int, list[float]] = {}
+            lock = threading.Lock()
+
+            def on_result(msg, received=received, lock=lock):
+                t = time.perf_counter()
+                with lock:
+                    received.setdefault(cv.time_from_ros(msg.header.stamp), []).append(t)
+
+            pub = node.create_publisher(PointStamped, f"{kind}_requests", all_qos)
+            node.create_subscription(DiagnosticArray, f"{kind}_results", on_result, all_qos)
+            deadline = time.monotonic() + 60.0
+            while pub.get_subscription_count() < 1 or pub_path.get_subscription_count() < 1:
+                if time.monotonic() > deadline or proc.poll() is not None:
+                    raise RuntimeError(f"the sensing node did not come up (see {log})")
+                time.sleep(0.05)
+            # warm-up: wait until the node answers with the trajectory (not "no active trajectory")
+            probe = 1
+            while True:
+                pub.publish(cv.point_to_ros([0.0, 0.0], "map", probe))
+                time.sleep(0.2)
+                with lock:
+                    if probe in received:
+                        break
+                probe += 1
+                if time.monotonic() > deadline:
+                    raise RuntimeError(f"no answer from the sensing node (see {log})")
+            time.sleep(0.5)
+            with lock:
+                received.clear()
+            rng = np.random.default_rng(0)
+            points = rng.uniform(-60.0, 60.0, size=(args.burst, 2))
+            stamps = start_ns + 1_000_000 + np.arange(args.burst, dtype=np.int64) * 1000  # unique, 1 us apart
+            msgs = [cv.point_to_ros(p, "map", int(s)) for p, s in zip(points, stamps)]
+            sent: dict[int, float] = {}
+            t0 = time.perf_counter()
+            for m, s in zip(msgs, stamps):
+                sent[int(s)] = time.perf_counter()
+                pub.publish(m)
+            t_pub = time.perf_counter() - t0
+            last_change, last_count = time.monotonic(), -1
+            while True:
+                with lock:
+                    count = len(received)
+                if count >= args.burst:
+                    break
+                if count != last_count:
+                    last_change, last_count = time.monotonic(), count
+                elif time.monotonic() - last_change > args.idle_s:
+                    break
+                time.sleep(0.02)
+            time.sleep(0.3)  # late duplicates
+            with lock:
+                got = {k: list(v) for k, v in received.items() if k in sent}
+            answers = [v[0] for v in got.values()]
+            latency_ms = [1e3 * (got[k][0] - sent[k]) for k in got]
+            span = (max(answers) - t0) if answers else float("nan")
+            out[kind] = {
+                "sent": args.burst, "answered": len(got), "answered_more_than_once": sum(len(v) > 1 for v in got.values()),
+                "lost": args.burst - len(got), "publish_s": t_pub, "answers_per_s": len(got) / span if answers else 0.0,
+                "latency_p50_ms": percentile(latency_ms, 50), "latency_p99_ms": percentile(latency_ms, 99),
+            }
+    finally:
+        executor.shutdown(timeout_sec=5.0)
+        node.destroy_node()
+        rclpy.try_shutdown()
+        if proc.poll() is None:
+            proc.send_signal(signal.SIGINT)
+            try:
+                proc.wait(timeout=15)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+    return out
+
+
+def _warm_objective(result) -> str:
+    """The best min throughput the warm start's iterations reached (records before the cold start's)."""
+    recs = result.iterations
+    if not recs or not recs[0].note.startswith("warm start accepted"):
+        return "refused"
+    best = float("nan")
+    for rec in recs[1:]:
+        if rec.phase == "feasibility":  # the cold start begins
+            break
+        if rec.phase == "scp" and rec.accepted:
+            best = rec.best_min_throughput_bits_per_hz
+    return f"{best:.4f}"
+
+
+def replan_figures(time_limit_s: float) -> list[dict]:
+    import numpy as np
+
+    from uav_isac_ros.loop import Loop
+    from uav_isac_ros.scenario import load_scenario
+    from uav_isac_ros.scp import plan
+
+    base = load_scenario(ROOT / "config" / "paper.yaml").with_updates(time_limit_s=time_limit_s)
+    users = base.users_m
+    moved = users.copy()
+    moved[0] += (60.0, 0.0)
+    cases = [("same inputs, t_s = 15 s (between poses)", base, base, 15.0),
+             ("same inputs, t_s = 16 s (at pose 4)", base, base, 16.0),
+             ("user 0 moved 60 m", base, base.with_updates(users=moved.tolist()), 16.0),
+             ("5 -> 4 users", base, base.with_updates(users=users[:4].tolist()), 16.0),
+             ("crb_max_m2 10 -> 5", base, base.with_updates(crb_max_m2=5.0), 16.0)]
+    old_plans: dict[int, object] = {}
+    rows = []
+    for name, old_sc, new_sc, ts_s in cases:
+        old = old_plans.setdefault(id(old_sc), plan(old_sc))
+        loop = Loop(np.asarray(old.xy_m), 0, old.slot_s)
+        ts = int(ts_s * 1e9)
+        fixed, warm = loop.position_at(ts), loop.resampled(ts, new_sc.num_slots, new_sc.period_s / new_sc.num_slots)
+        t0 = time.perf_counter()
+        cold = plan(new_sc, fixed_start_m=fixed)
+        t1 = time.perf_counter()
+        chosen = plan(new_sc, initial_xy_m=warm, fixed_start_m=fixed)
+        t2 = time.perf_counter()
+        free = plan(new_sc)
+        step = np.linalg.norm(np.roll(chosen.xy_m, -1, axis=0) - chosen.xy_m, axis=1).max() / (new_sc.max_speed_mps * chosen.slot_s)
+        rows.append({"case": name, "cold": cold.min_throughput_bits_per_hz, "cold_s": t1 - t0,
+                     "warm": _warm_objective(chosen), "chosen": chosen.min_throughput_bits_per_hz, "start": chosen.start,
+                     "chosen_s": t2 - t1, "unpinned": free.min_throughput_bits_per_hz,
+                     "gap_m": float(np.linalg.norm(chosen.xy_m[0] - fixed)), "max_step_ratio": float(step)})
+    return rows
+
+
+POLYGON_SCRIPT = r"""
+import json, sys, time
+import numpy as np
+sys.path.insert(0, sys.argv[1])
+from uav_isac_ros.regions import Polygon
+from uav_isac_ros.scenario import load_scenario
+from uav_isac_ros.scp import plan
+from uav_isac_ros import deployment
+
+def shape(kind, n):
+    ang = np.linspace(0, 2 * np.pi, n, endpoint=False)
+    if kind == "star":
+        rng = np.random.default_rng(1)
+        ang = 2 * np.pi * (np.arange(n) + rng.uniform(0.1, 0.9, n)) / n
+        r = rng.uniform(30, 50, n)
+    elif kind == "lobes":
+        r = 40 + 8 * np.sin(5 * ang)
+    else:
+        r = np.full(n, 50.0)
+    return np.column_stack((r * np.cos(ang), r * np.sin(ang)))
+
+out = []
+sc = load_scenario(sys.argv[2]).with_updates(time_limit_s=float(sys.argv[3]))
+for kind, n in json.loads(sys.argv[4]):
+    v = shape(kind, n)
+    t = time.perf_counter(); Polygon(tuple(map(tuple, v))); val = time.perf_counter() - t
+    s2 = sc.with_updates(sensing_regions=[{"polygon": v.tolist()}])
+    try:
+        full = deployment.Omega.of(s2.region, 250.0, prune=False).radii_m.size
+    except TypeError:  # before pruning existed
+        full = None
+    t = time.perf_counter(); r = plan(s2); wall = time.perf_counter() - t
+    out.append({"polygon": f"{kind} {n}", "validate_s": val, "plan_s": wall, "omega_discs": int(r.omega.radii_m.size),
+                "hull_discs": full, "status": r.status, "min_throughput": r.min_throughput_bits_per_hz})
+print(json.dumps(out))
+"""
+
+POLYGONS = [("regular", 4), ("regular", 32), ("star", 300), ("star", 1000), ("lobes", 1000), ("regular", 1000)]
+
+
+def polygon_figures(source: Path, time_limit_s: float, polygons=POLYGONS) -> list[dict]:
+    run = subprocess.run([sys.executable, "-c", POLYGON_SCRIPT, str(source), str(ROOT / "config" / "paper.yaml"),
+                          str(time_limit_s), json.dumps(polygons)], capture_output=True, text=True, cwd=source)
+    if run.returncode:
+        raise RuntimeError(f"polygon timings failed:\n{run.stderr[-3000:]}")
+    return json.loads(run.stdout.strip().splitlines()[-1])
+
+
+def print_burst(res: dict, burst: int) -> None:
+    print(f"sensing node, burst of {burst} requests from one reliable KEEP_ALL publisher ({res['source']})")
+    print(f"{'kind':<13} {'sent':>5} {'answered':>8} {'twice+':>6} {'lost':>5} {'answers/s':>10} {'p50 [ms]':>9} {'p99 [ms]':>9}")
+    for kind in ("localization", "detection"):
+        r = res[kind]
+        print(f"{kind:<13} {r['sent']:>5} {r['answered']:>8} {r['answered_more_than_once']:>6} {r['lost']:>5} "
+              f"{r['answers_per_s']:>10.0f} {r['latency_p50_ms']:>9.1f} {r['latency_p99_ms']:>9.1f}")
+
+
+def print_replan(rows: list[dict]) -> None:
+    print("\nre-plan continuing the old loop at t_s (min throughput, bits/Hz; pinned at p_old(t_s))")
+    print(f"{'case':<40} {'cold':>9} {'warm':>9} {'returned':>9} {'start':>5} {'unpinned':>9} {'gap [m]':>8} "
+          f"{'step/lim':>8} {'cold [s]':>8} {'both [s]':>8}")
+    for r in rows:
+        print(f"{r['case']:<40} {r['cold']:>9.4f} {r['warm']:>9} {r['chosen']:>9.4f} {r['start']:>5} {r['unpinned']:>9.4f} "
+              f"{r['gap_m']:>8.1e} {r['max_step_ratio']:>8.4f} {r['cold_s']:>8.2f} {r['chosen_s']:>8.2f}")
+
+
+def print_polygons(rows: list[dict], source: str) -> None:
+    print(f"\nlarge polygons: the reference scenario with its disc replaced ({source})")
+    print(f"{'polygon':<14} {'validate [ms]':>13} {'hull discs':>10} {'Omega discs':>11} {'plan [s]':>8} {'status':<16} {'min U':>9}")
+    for r in rows:
+        hull = "" if r["hull_discs"] is None else r["hull_discs"]
+        print(f"{r['polygon']:<14} {1e3 * r['validate_s']:>13.2f} {hull:>10} {r['omega_discs']:>11} {r['plan_s']:>8.2f} "
+              f"{r['status']:<16} {r['min_throughput']:>9.4f}")
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--parts", default="burst,replan,polygons", help="comma-separated: burst, replan, polygons")
+    ap.add_argument("--time-limit", type=float, default=120.0, help="time limit of every plan [s]")
+    ap.add_argument("--burst", type=int, default=1000, help="requests per burst")
+    ap.add_argument("--source", default=str(ROOT), help="checkout whose sensing node runs (default: this one)")
+    ap.add_argument("--idle-s", type=float, default=5.0, help="stop waiting after this long without a new answer")
+    ap.add_argument("--log-dir", default=str(ROOT / "bench"), help="where the node's log goes")
+    ap.add_argument("--output", default=str(ROOT / "bench" / "results_ros.json"))
+    args = ap.parse_args(argv)
+    parts = set(args.parts.split(","))
+    res: dict = {"machine": f"{platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}",
+                 "date": time.strftime("%Y-%m-%d %H:%M"), "source": str(args.source)}
+    if "burst" in parts:
+        res["burst"] = run(args)
+        print_burst(res["burst"], args.burst)
+    if "replan" in parts:
+        res["replan"] = replan_figures(args.time_limit)
+        print_replan(res["replan"])
+    if "polygons" in parts:
+        res["polygons"] = polygon_figures(Path(args.source).resolve(), args.time_limit)
+        print_polygons(res["polygons"], args.source)
+    Path(args.output).write_text(json.dumps(res, indent=2) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
