@@ -180,12 +180,18 @@ class Polygon:
     def _even_odd(self, flat: np.ndarray) -> np.ndarray:
         """Strictly-inside test by the even-odd rule for (P, 2) points (edges undecided)."""
         e = self._edges
-        pt, ed = e.pairs_spanning(flat[:, 1])
-        a, b = e.a[ed], e.b[ed]
-        px, py = flat[pt, 0], flat[pt, 1]
-        cond = (a[:, 1] > py) != (b[:, 1] > py)
+        if e.direct:  # every point against every edge, broadcast (P, n)
+            a, b = e.a, e.b
+            px, py = flat[:, 0:1], flat[:, 1:2]
+        else:  # only the edges of each point's strip, as (point, edge) pairs
+            pt, ed = e.pairs_spanning(flat[:, 1])
+            a, b = e.a[ed], e.b[ed]
+            px, py = flat[pt, 0], flat[pt, 1]
+        cond = (a[..., 1] > py) != (b[..., 1] > py)
         with np.errstate(divide="ignore", invalid="ignore"):
-            x_cross = a[:, 0] + (py - a[:, 1]) * (b[:, 0] - a[:, 0]) / (b[:, 1] - a[:, 1])
+            x_cross = a[..., 0] + (py - a[..., 1]) * (b[..., 0] - a[..., 0]) / (b[..., 1] - a[..., 1])
+        if e.direct:
+            return (np.count_nonzero(cond & (px < x_cross), axis=1) % 2) == 1
         return (np.bincount(pt[cond & (px < x_cross)], minlength=flat.shape[0]) % 2) == 1
 
     def contains(self, points_m: np.ndarray) -> np.ndarray:
@@ -198,7 +204,9 @@ class Polygon:
         # only points the even-odd rule puts outside, within the bounding box, can still lie on an edge
         near = ~inside & np.all((flat >= e.lo - tol) & (flat <= e.hi + tol), axis=1)
         rest = np.flatnonzero(near)
-        if rest.size:
+        if rest.size and e.direct:
+            inside[rest] = _distance_to_segments(flat[rest], e.a, e.b).min(axis=1) <= tol
+        elif rest.size:
             pt, ed = e.pairs_spanning(flat[rest, 1])
             ok = np.all((flat[rest][pt] >= e.box_lo[ed] - tol) & (flat[rest][pt] <= e.box_hi[ed] + tol), axis=1)
             pt, ed = pt[ok], ed[ok]
@@ -268,10 +276,9 @@ class _Edges:
         return np.clip(np.floor((y - self.y0) / self.h), 0, self.k - 1).astype(int)
 
     def pairs_spanning(self, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(point, edge) index pairs that include every edge whose y-range (+ tol) contains the point's y."""
+        """(point, edge) index pairs that include every edge whose y-range (+ tol) contains the point's y
+        (for more than ``DIRECT_EDGES`` edges)."""
         m = y.shape[0]
-        if self.direct:
-            return np.repeat(np.arange(m), self.n), np.tile(np.arange(self.n), m)
         s = self._strip(y)
         start = self.strip_ptr[s]
         counts = self.strip_ptr[s + 1] - start
@@ -309,16 +316,18 @@ class _Edges:
 
     def nearest_points(self, q: np.ndarray) -> np.ndarray:
         """The nearest point of the boundary to each point (the lowest edge index on a tie)."""
-        if self.direct:
-            pt, ed = np.repeat(np.arange(q.shape[0]), self.n), np.tile(np.arange(self.n), q.shape[0])
-        else:
-            # the edge of the nearest midpoint is at some distance u; every nearer edge meets
-            # the square of half side u around the point
-            _, near = self.tree.query(q)
-            u = np.sqrt(_squared_distance_pairs(q, self.a[near], self.ab[near])[0]) * (1.0 + 1e-9) + self.tol
-            pt, ed = self.pairs_near(q, u)
-            ok = np.all((self.box_lo[ed] <= q[pt] + u[pt, None]) & (self.box_hi[ed] >= q[pt] - u[pt, None]), axis=1)
-            pt, ed = np.concatenate((pt[ok], np.arange(q.shape[0]))), np.concatenate((ed[ok], near))
+        if self.direct:  # every point against every edge, broadcast (P, n); argmin takes the lowest edge on a tie
+            t = np.clip(((q[:, None, :] - self.a) * self.ab).sum(-1) / (self.ab * self.ab).sum(-1), 0.0, 1.0)
+            foot = self.a + t[..., None] * self.ab
+            d2 = ((q[:, None, :] - foot) ** 2).sum(-1)
+            return foot[np.arange(q.shape[0]), np.argmin(d2, axis=1)]
+        # the edge of the nearest midpoint is at some distance u; every nearer edge meets the square
+        # of half side u around the point
+        _, near = self.tree.query(q)
+        u = np.sqrt(_squared_distance_pairs(q, self.a[near], self.ab[near])[0]) * (1.0 + 1e-9) + self.tol
+        pt, ed = self.pairs_near(q, u)
+        ok = np.all((self.box_lo[ed] <= q[pt] + u[pt, None]) & (self.box_hi[ed] >= q[pt] - u[pt, None]), axis=1)
+        pt, ed = np.concatenate((pt[ok], np.arange(q.shape[0]))), np.concatenate((ed[ok], near))
         d2, foot = _squared_distance_pairs(q[pt], self.a[ed], self.ab[ed])
         order = np.lexsort((ed, d2, pt))
         pt_sorted = pt[order]
@@ -341,6 +350,14 @@ def _squared_distance_pairs(p: np.ndarray, a: np.ndarray, ab: np.ndarray) -> tup
 
 def _distance_to_segment_pairs(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.sqrt(_squared_distance_pairs(p, a, b - a)[0])
+
+
+def _distance_to_segments(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Distance from every point to every segment a[j] -> b[j], (P, n)."""
+    ab = b - a
+    t = np.clip(((p[:, None, :] - a) * ab).sum(-1) / (ab * ab).sum(-1), 0.0, 1.0)
+    foot = a + t[..., None] * ab
+    return np.sqrt(((p[:, None, :] - foot) ** 2).sum(-1))
 
 
 Part = Union[Circle, Polygon]

@@ -161,10 +161,12 @@ def test_replan_with_the_same_users_switches_continuously(world):
     ts = new.loop.start_ns
     after = w.setpoint.wait_for(lambda m: cv.time_from_ros(m.header.stamp) > ts + 200_000_000, 10.0, "setpoints after the switch")
     pts = [cv.setpoint_from_ros(m) for m in w.setpoint.messages if cv.time_from_ros(m.header.stamp) <= cv.time_from_ros(after.header.stamp)]
-    for xy, z, yaw, t in pts:
-        loop = new.loop if t >= ts else old.loop
-        np.testing.assert_allclose(xy, loop.position_at(t), atol=1e-9)
-        assert z == 20.0 and yaw == pytest.approx(loop.heading_at(t), abs=1e-9)
+    published_ns = ts + int((float(done["switch_published_after_ms"]) + 5.0) * 1e6)  # + the swap after publishing
+    for xy, z, yaw, t in pts:  # the old loop until the new Path is out (t_s plus a few ms), then the new one
+        loops = [new.loop] if t > published_ns else [old.loop] if t < ts else [old.loop, new.loop]
+        assert any(np.allclose(xy, lp.position_at(t), atol=1e-9) and yaw == pytest.approx(lp.heading_at(t), abs=1e-9)
+                   for lp in loops), (t - ts, xy)
+        assert z == 20.0
     steps = [np.linalg.norm(b[0] - a[0]) - 10.0 * (b[3] - a[3]) / 1e9 for a, b in zip(pts, pts[1:])]
     assert max(steps) <= CONTINUITY_M and any(t < ts for *_, t in pts) and any(t >= ts for *_, t in pts)
 
@@ -276,9 +278,16 @@ def test_without_autostart_a_node_waits_unconfigured_until_activated(world):
 def test_the_sensing_node_judges_with_the_planners_crb_limit_and_frame(world):
     w = world
     assert w.sensing.get_parameter("crb_max_m2").value == 10.0
-    assert set_param(w.planner_params, "crb_max_m2", 5.0).successful
+    assert set_param(w.planner_params, "auto_replan_delay_s", 0.3).successful
+    assert set_param(w.planner_params, "auto_replan", True).successful
     try:
-        res, old, new, done, asked = replan(w)
+        old, asked = w.planner.published, now_ns(w)
+        assert set_param(w.planner_params, "crb_max_m2", 5.0).successful  # a parameter change re-plans (auto_replan)
+        wait_until(lambda: w.planner.published is not old, PLAN_TIMEOUT_S, "the re-plan of the parameter change")
+        assert set_param(w.planner_params, "auto_replan", False).successful
+        new = w.planner.published
+        status, done = done_status(w, asked)
+        assert_continuous(w, old, new, done, asked)
         wait_until(lambda: w.sensing.active_trajectory is not None
                    and w.sensing.active_trajectory.start_ns == new.loop.start_ns, 10.0, "the sensing node to take the Path")
         t = new.loop.start_ns + 1
@@ -290,8 +299,10 @@ def test_the_sensing_node_judges_with_the_planners_crb_limit_and_frame(world):
             assert v["crb_max_m2"] == "5.0" and v["parameters"] == "plan_parameters"
             assert v["satisfied"] == ("true" if float(v["crb_m2"]) <= 5.0 else "false")
             t += 1
-        assert float(res.message.split("whole-region max CRB ")[1].split(" ")[0]) <= 5.0
+        assert new.result.scenario.crb_max_m2 == 5.0 and new.result.max_crb_m2 <= 5.0
+        assert float(status.message.split("whole-region max CRB ")[1].split(" ")[0]) <= 5.0
     finally:
+        assert set_param(w.planner_params, "auto_replan", False).successful
         assert set_param(w.planner_params, "crb_max_m2", 10.0).successful
     # a planner switched to another frame: its Path is taken, requests are judged in that frame
     assert set_param(w.planner_params, "frame_id", "odom").successful
