@@ -177,11 +177,12 @@ def test_replan_with_changed_users_switches_continuously_by_auto_replan(world):
     assert set_param(w.planner_params, "auto_replan", True).successful
     try:
         old, asked = w.planner.published, now_ns(w)
-        moved = np.vstack((w.sc.users_m[:3] * 0.9, [[0.0, 150.0]]))  # 5 -> 4 users, moved
+        moved = w.sc.users_m.copy()
+        moved[0] += (60.0, 0.0)  # a user moved 60 m
         publish_inputs(w, moved)
         wait_until(lambda: w.planner.published is not old, PLAN_TIMEOUT_S, "the auto-replanned trajectory")
         new = w.planner.published
-        assert new.result.scenario.num_users == 4
+        np.testing.assert_array_equal(new.result.scenario.users_m, moved)
         assert_continuous(w, old, new, done_status(w, asked)[1], asked)
     finally:
         assert set_param(w.planner_params, "auto_replan", False).successful
