@@ -284,6 +284,12 @@ class SensingNode(LifecycleNode):
                                      f"(the frame_id parameter; use_plan_parameters is false)")
                 active = Active(traj, self._model_from_own({k: self._param(k) for k in MODEL_KEYS}, traj), frame,
                                 "own parameters")
+                differs = [k for k, v in (("num_slots", traj.num_slots), ("period_s", traj.period_s),
+                                          ("altitude_m", traj.altitude_m))
+                           if not math.isclose(float(self._param(k)), float(v), rel_tol=1e-6)]
+                if differs and announce:
+                    self.get_logger().warning(f"trajectory differs from the parameters in {', '.join(differs)}: using "
+                                              f"the trajectory's values")
         except ValueError as exc:  # ScenarioError is a ValueError
             self.get_logger().warning(f"dropped the trajectory stamped {traj.start_ns / 1e9:.3f} s: {exc}; keeping "
                                       f"the previous one")

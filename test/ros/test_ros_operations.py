@@ -301,6 +301,15 @@ def test_the_sensing_node_judges_with_the_planners_crb_limit_and_frame(world):
             assert v["satisfied"] == ("true" if float(v["crb_m2"]) <= 5.0 else "false")
             t += 1
         assert new.result.scenario.crb_max_m2 == 5.0 and new.result.max_crb_m2 <= 5.0
+        # with use_plan_parameters false the sensing node judges with its own crb_max_m2 (10), and back
+        for follow, limit, source in ((False, "10.0", "own parameters"), (True, "5.0", "plan_parameters")):
+            assert set_param(w.sensing_params, "use_plan_parameters", follow).successful
+            wait_until(lambda: w.sensing.active.source == source, 10.0, f"the sensing node to judge with {source}")
+            w.pub_loc.publish(cv.point_to_ros([0.0, 0.0], "map", t))
+            arr = w.loc.wait_for(lambda m: cv.time_from_ros(m.header.stamp) == t, 10.0, "the answer")
+            v = dg.diagnostic_values(arr.status[0])
+            assert (v["crb_max_m2"], v["parameters"]) == (limit, source)
+            t += 1
         assert float(status.message.split("whole-region max CRB ")[1].split(" ")[0]) <= 5.0
     finally:
         assert set_param(w.planner_params, "auto_replan", False).successful
