@@ -1,0 +1,207 @@
+"""``certify``: a vectorized branch and bound of ``max_{s in D} Phi^[m](s)`` for every start slot m.
+
+Squares covering the bounding box of D are bounded (``bounds.cell_bounds``) for every start slot at
+once; each level keeps the cells whose bound cannot yet be discarded and splits them in four. The
+loop is over levels only: all cells of all slots of a level are one array.
+
+* Decide mode (``limit_m2``): a cell is discarded when its upper bound is <= the limit, or when
+  ``trace - limit * det <= 0`` is proven on it (``bounds.cell_bounds``, ``level_m2``); a slot is
+  *proven* when no cell is left, *violated* as soon as a point of D with Phi > limit is seen (a
+  witness: the slot stops there, so a far-from-feasible trajectory is refused after a level or two).
+* Gap mode (``tolerance``): a cell is discarded when its bound is <= ``LB (1 + tolerance)``, LB the
+  best value seen at a point of D; the slot ends with ``UB - LB <= tolerance * LB``.
+* Both: a cell is discarded only below both thresholds, so the slot ends decided *and* within the
+  tolerance (what PLAN.json reports).
+
+Points of D seen: the centres of the cells inside D or on its boundary, and the projections onto D
+of boundary cells' centres that lie outside. Decisions use a rigorous lower bound of Phi at such a
+point; the value reported for the witness is the project's Phi there (``crb.crb_for_windows``). A slot whose cells would exceed the cell budget, or
+that needs cells smaller than ``MIN_HALF_FRACTION`` of the region (a maximum within the safety
+factor of the limit), is *undecided*: never proven.
+"""
+from __future__ import annotations
+
+import time
+from typing import Optional, Union
+
+import numpy as np
+
+from ..crb import crb_for_windows
+from ..model import Model
+from ..regions import Region
+from .bounds import SAFETY, cell_bounds
+from .geometry import BOUNDARY, INSIDE, OUTSIDE, RegionCells
+from .result import PROVEN, UNCHECKED, UNDECIDED, VIOLATED, Certificate
+from .terms import EPS, crb_bounds, window_positions
+
+CELLS_PER_SLOT = 4000  # default cell budget per start slot checked (the reference plans use 20 to 450)
+INITIAL_CELLS_PER_SIDE = 4  # the first level: about 4 x 4 squares over the bounding box of D
+MIN_HALF_FRACTION = 1e-7  # smallest cell half-width, relative to the extent of D
+MIN_TOLERANCE = 10.0 * SAFETY  # a smaller gap cannot close: every bound is inflated by the safety factor
+_CHILDREN = np.array([[-0.5, -0.5], [0.5, -0.5], [-0.5, 0.5], [0.5, 0.5]])
+
+
+def certify(model: Model, region: Union[Region, RegionCells], xy_m: np.ndarray, limit_m2: Optional[float] = None,
+            tolerance: Optional[float] = None, cell_budget: Optional[int] = None,
+            slots: Optional[np.ndarray] = None) -> Certificate:
+    """Bound the whole-region CRB of every start slot of the trajectory ``xy_m`` (N, 2).
+
+    Give ``limit_m2`` (decide mode), ``tolerance`` (gap mode), or both; ``slots`` restricts the
+    work to those start slots (the others are ``"unchecked"``). ``cell_budget``: the most cells
+    bounded in all (default ``CELLS_PER_SLOT`` per slot checked; the first level is always bounded);
+    slots still open when the next level would exceed it (those with most cells first) are
+    ``"undecided"``. ``region`` may be a prepared ``RegionCells`` (its set-up saved when the same
+    region is certified many times).
+    """
+    t0 = time.perf_counter()
+    xy = np.asarray(xy_m, float)
+    n = model.num_slots
+    if xy.shape != (n, 2) or not np.all(np.isfinite(xy)):
+        raise ValueError(f"trajectory must be {n} finite [x, y] positions (num_slots = {n}), got shape {xy.shape}")
+    if limit_m2 is None and tolerance is None:
+        raise ValueError("certify needs limit_m2 (decide mode), tolerance (gap mode), or both")
+    if limit_m2 is not None and not (np.isfinite(limit_m2) and limit_m2 > 0.0):
+        raise ValueError(f"limit_m2 must be a finite number > 0, got {limit_m2!r}")
+    if tolerance is not None and not (np.isfinite(tolerance) and tolerance >= MIN_TOLERANCE):
+        raise ValueError(f"tolerance must be a finite number >= {MIN_TOLERANCE:g} (the bounds carry a relative safety "
+                         f"factor of {SAFETY:g}), got {tolerance!r}")
+    todo = np.arange(n) if slots is None else np.unique(np.asarray(slots, int).ravel())
+    if todo.size == 0 or todo.min() < 0 or todo.max() >= n:
+        raise ValueError(f"slots must be start slots in 0..{n - 1}, got {slots!r}")
+    cell_budget = CELLS_PER_SLOT * todo.size if cell_budget is None else cell_budget
+    if isinstance(cell_budget, bool) or int(cell_budget) != cell_budget or cell_budget < 1:
+        raise ValueError(f"cell_budget must be a positive integer, got {cell_budget!r}")
+    geo = region if isinstance(region, RegionCells) else RegionCells(region)
+
+    ns = todo.size
+    lower = np.full(ns, -np.inf)
+    witness = np.full((ns, 2), np.nan)
+    witness_half = np.full(ns, np.nan)  # half-width of the cell the witness came from
+    upper_done = np.full(ns, -np.inf)  # largest bound of the discarded cells
+    status = np.full(ns, UNDECIDED, dtype=object)
+    open_ = np.ones(ns, bool)
+    q_all = window_positions(model, xy, np.arange(n))  # (N, L, 2)
+    limit = np.inf if limit_m2 is None else float(limit_m2)
+
+    def threshold(low: np.ndarray) -> np.ndarray:
+        """Per slot: a cell whose bound is at most this is discarded."""
+        return np.minimum(limit, low * (1.0 + tolerance)) if tolerance is not None else np.full(ns, limit)
+
+    centres, half = _initial_grid(geo)
+    cell_slot = np.repeat(np.arange(ns), centres.shape[0])
+    centres = np.tile(centres, (ns, 1))
+    half_min = max(MIN_HALF_FRACTION * geo.extent_m, 1e4 * EPS * geo.scale_m)  # finer cells: rounding, not geometry
+    used = 0
+    while np.any(open_):
+        kind, cut = geo.classify(centres, half)
+        keep = kind != OUTSIDE
+        centres, cell_slot, kind, cut = centres[keep], cell_slot[keep], kind[keep], cut.subset(keep)
+        used += cell_slot.size
+        grow = 8.0 * EPS * (float(np.max(np.abs(centres), initial=0.0)) + half)  # rounded child centres cover the parent
+        level = threshold(lower)[cell_slot]
+        cb = cell_bounds(model, q_all[todo[cell_slot]], centres, half * (1.0 + 1e-12) + grow, cut, level_m2=level)
+
+        pts, val = _points_of_d(model, geo, xy, todo[cell_slot], centres, kind, cb.centre_lower_m2)
+        best, arg = _segment_argmax(cell_slot, val, ns)
+        better = best > lower
+        lower[better], witness[better], witness_half[better] = best[better], pts[arg[better]], half
+
+        # discard a cell when Phi <= threshold is proven on it (by its bound, or by trace - level det <= 0)
+        upper = np.where(cb.below_level, np.minimum(cb.upper_m2, level), cb.upper_m2)
+        live = cb.upper_m2 > -np.inf  # -inf: the cut leaves no point of D in the cell
+        drop = live & (cb.below_level | (upper <= threshold(lower)[cell_slot]))
+        rest = live & ~drop
+        upper_done = np.maximum(upper_done, _segment_max(cell_slot[drop], upper[drop], ns))
+        count = np.bincount(cell_slot[rest], minlength=ns)
+
+        viol = open_ & (lower > limit)
+        done = open_ & ~viol & (count == 0)
+        status[viol], status[done] = VIOLATED, PROVEN
+        stop = viol | done
+        if half * 0.5 < half_min:  # no finer cells: what is left cannot be decided
+            stop = open_.copy()
+        elif used + 4 * int(count[open_ & ~stop].sum()) > cell_budget:
+            stop |= _over_budget(count, open_ & ~stop, cell_budget - used)
+        # a slot that stops with cells left: its bound covers them too
+        upper_done = np.where(stop, np.maximum(upper_done, _segment_max(cell_slot[rest], upper[rest], ns)), upper_done)
+        open_ &= ~stop
+
+        keep = rest & open_[cell_slot]
+        centres = (centres[keep][:, None, :] + half * _CHILDREN[None, :, :]).reshape(-1, 2)
+        cell_slot = np.repeat(cell_slot[keep], 4)
+        half *= 0.5
+
+    per_upper = np.full(n, np.inf)
+    per_lower = np.full(n, -np.inf)
+    per_witness = np.full((n, 2), np.nan)
+    per_status = np.full(n, UNCHECKED, dtype="<U9")
+    per_half = np.full(n, np.nan)
+    per_half[todo] = witness_half
+    # the reported value at the witness is the project's Phi (``crb.py``); the decisions above used its
+    # rigorous lower bound, below it by rounding only. A slot's bound covers every cell it discarded.
+    seen = np.flatnonzero(np.isfinite(witness[:, 0]))
+    value = np.full(ns, -np.inf)
+    value[seen] = crb_for_windows(model, xy, todo[seen], witness[seen])
+    value = np.where(np.isnan(value), np.inf, value)
+    per_upper[todo] = np.maximum(upper_done, value)
+    per_lower[todo], per_witness[todo], per_status[todo] = value, witness, status.astype("<U9")
+    return Certificate(per_upper, per_lower, per_witness, per_status, None if limit_m2 is None else float(limit_m2),
+                       None if tolerance is None else float(tolerance), used, time.perf_counter() - t0, per_half)
+
+
+def _points_of_d(model: Model, geo: RegionCells, xy_m: np.ndarray, start_slots: np.ndarray, centres_m: np.ndarray,
+                 kind: np.ndarray, centre_lower_m2: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per cell, a point of D and a rigorous lower bound of Phi there (-inf for none): the centre if it
+    lies in D, else its projection onto D (boundary cells)."""
+    pts = centres_m.copy()
+    val = np.where(kind == INSIDE, centre_lower_m2, -np.inf)
+    bnd = np.flatnonzero(kind == BOUNDARY)
+    if bnd.size:
+        inside = geo.region.contains(centres_m[bnd])
+        val[bnd[inside]] = centre_lower_m2[bnd[inside]]
+        out = bnd[~inside]
+        if out.size:
+            pts[out] = geo.region.project(centres_m[out])
+            val[out] = crb_bounds(model, xy_m, start_slots[out], pts[out])[0]
+    return pts, val
+
+
+def _initial_grid(geo: RegionCells) -> tuple[np.ndarray, float]:
+    """Square cells of one size covering the bounding box of D."""
+    lo, hi = geo.bounding_box()
+    ext = hi - lo
+    half = 0.5 * float(max(ext.max(), 1e-9)) / INITIAL_CELLS_PER_SIDE
+    k = np.maximum(np.ceil(ext / (2.0 * half) - 1e-9), 1).astype(int)
+    start = 0.5 * (lo + hi) - half * (k - 1)
+    gx, gy = np.meshgrid(start[0] + 2.0 * half * np.arange(k[0]), start[1] + 2.0 * half * np.arange(k[1]))
+    return np.column_stack((gx.ravel(), gy.ravel())), half
+
+
+def _segment_max(keys: np.ndarray, vals: np.ndarray, n: int) -> np.ndarray:
+    out = np.full(n, -np.inf)
+    if keys.size:
+        np.maximum.at(out, keys, vals)
+    return out
+
+
+def _segment_argmax(keys: np.ndarray, vals: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Per key, the largest value and the index of one row that has it (-inf, 0 for absent keys)."""
+    best = np.full(n, -np.inf)
+    arg = np.zeros(n, int)
+    if keys.size:
+        order = np.lexsort((vals, keys))
+        ks = keys[order]
+        last = order[np.r_[ks[1:] != ks[:-1], True]]
+        best[keys[last]] = vals[last]
+        arg[keys[last]] = last
+    return best, arg
+
+
+def _over_budget(count: np.ndarray, open_: np.ndarray, remaining: int) -> np.ndarray:
+    """Slots to stop because the next level would exceed the budget: the ones with most cells first."""
+    idx = np.flatnonzero(open_)
+    order = idx[np.argsort(count[idx], kind="stable")]  # fewest cells first keep going
+    fits = np.cumsum(4 * count[order]) <= remaining
+    stop = np.zeros(count.size, bool)
+    stop[order[~fits]] = True
+    return stop
