@@ -24,6 +24,7 @@ bench: venv
 	$(PY) bench/bench_methods.py
 	$(PY) bench/bench_scale.py --stretch
 	$(PY) bench/bench_certificate.py
+	$(PY) bench/bench_ros.py
 
 reproduce: venv
 	$(PY) -m uav_isac_ros.reproduce --output docs
