@@ -134,11 +134,15 @@ def test_plan_json_types_and_shapes(happy):
     ref = np.array(plan["reference_targets_m"])
     assert ref.size == 0 or ref.shape[1] == 2
     assert len(plan["iterations"]) >= 2
-    for it in plan["iterations"]:  # the SCP iterations: every number present, as the contract shows them
+    for it in plan["iterations"]:  # the method's iterations: every number present, as the contract shows them
         assert {"min_throughput_bits_per_hz", "max_crb_m2", "elapsed_s"} <= set(it)
         assert isinstance(it["min_throughput_bits_per_hz"], float)
         assert isinstance(it["max_crb_m2"], float) and isinstance(it["elapsed_s"], float)
-    assert plan["feasibility_iterations"] and all(it["phase"] == "feasibility" for it in plan["feasibility_iterations"])
+        assert it["phase"] in ("nlp", "final")
+    # the NLP's unchecked solves (continuation paths, skipped starts) are kept apart; the seed's feasibility
+    # phase runs only when no start passed the check
+    assert all(it["phase"] == "continuation" for it in plan["continuation_iterations"])
+    assert plan["continuation_iterations"] and all(it["phase"] == "feasibility" for it in plan["feasibility_iterations"])
     # the effective scenario holds every key and reloads to the same scenario
     sc = Scenario.from_dict(plan["scenario"])
     assert sc.to_dict() == plan["scenario"]
@@ -157,7 +161,8 @@ def test_plot_png_is_written(happy):
 
 def test_progress_one_line_per_iteration_on_stderr(happy):
     lines = [ln for ln in happy["err"].splitlines() if PROGRESS.search(ln)]
-    assert len(lines) == len(happy["plan"]["iterations"]) + len(happy["plan"]["feasibility_iterations"])
+    plan = happy["plan"]
+    assert len(lines) == len(plan["iterations"]) + len(plan["feasibility_iterations"]) + len(plan["continuation_iterations"])
     assert happy["plan"]["status"] in happy["out"]  # the summary goes to stdout
     assert not PROGRESS.search(happy["out"])
     # the last record's "best" is what the plan returned

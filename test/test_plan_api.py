@@ -87,7 +87,7 @@ def test_should_stop_cancels_a_running_plan(scenario):
     assert res.status == "cancelled" and res.xy_m is None
 
 
-def test_warm_and_cold_are_both_tried_and_the_better_wins(scenario, cold):
+def test_warm_and_cold_are_both_tried_and_the_better_wins_scp(scenario, cold):
     # a warm start that is feasible but poor: the cold plan's loop shrunk toward its centroid
     c = cold.xy_m.mean(axis=0)
     model = Model.from_scenario(scenario)
@@ -99,13 +99,24 @@ def test_warm_and_cold_are_both_tried_and_the_better_wins(scenario, cold):
             warm = trial
             break
     assert warm is not None
-    res = plan(scenario, initial_xy_m=warm)
+    res = plan(scenario, method="scp", initial_xy_m=warm)
     assert res.feasible and res.start in ("warm", "cold")
     notes = [r.note for r in res.iterations]
     assert "warm start accepted" in notes and "initial loop" in notes  # both starts ran
     # the better of the two runs is returned: at least the cold plan's value (the same cold run, up to F)
-    assert res.min_throughput_bits_per_hz >= 0.999 * cold.min_throughput_bits_per_hz
+    cold_scp = plan(scenario, method="scp")
+    assert res.min_throughput_bits_per_hz >= 0.999 * cold_scp.min_throughput_bits_per_hz
     assert res.to_json_dict()["start"] == res.start
+
+
+def test_default_tries_the_warm_start_and_its_own_starts(scenario, cold):
+    """The NLP takes the warm start as one of its starts (first), then its cold ones; the better plan wins."""
+    c = cold.xy_m.mean(axis=0)
+    res = plan(scenario, initial_xy_m=c + 0.9 * (cold.xy_m - c))
+    assert res.feasible and res.start in ("warm", "cold")
+    labels = [r.note.split(":")[0] for r in res.iterations if r.phase in ("nlp", "continuation")]
+    assert labels[0] == "warm" and "tour" in labels  # the warm start ran first, a cold start after it
+    assert res.min_throughput_bits_per_hz >= cold.min_throughput_bits_per_hz * (1 - 1e-3)
 
 
 def test_warm_start_of_the_wrong_shape_is_refused_with_a_record(scenario):

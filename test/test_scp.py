@@ -78,6 +78,11 @@ def test_every_method_returns_a_feasible_plan(planned):
 
 def test_accepted_scp_objective_never_decreases(planned):
     _, res, _ = planned
+    if res.method == "default":  # the NLP runs from several starts: only the returned objective is monotone
+        best = [r.best_min_throughput_bits_per_hz for r in res.iterations if r.phase == "nlp" and r.accepted]
+        assert len(best) >= 1 and np.all(np.diff(best) >= 0), best
+        assert res.min_throughput_bits_per_hz == pytest.approx(best[-1], rel=1e-12)
+        return
     scp = [r.min_throughput_bits_per_hz for r in res.iterations if r.phase == "scp" and r.accepted]
     assert len(scp) >= 2
     assert np.all(np.diff(scp) >= 0), scp
@@ -116,6 +121,11 @@ def test_returned_trajectory_passes_brute_force_and_max_crb_is_the_whole_region_
 
 def test_result_beats_the_initial_circle(planned):
     _, res, _ = planned
+    if res.method == "default":  # the NLP's starts: the returned plan beats every start that passed the check
+        starts = [r for r in res.iterations if r.phase == "nlp" and r.iteration == 0 and r.accepted]
+        assert all(res.min_throughput_bits_per_hz >= r.best_min_throughput_bits_per_hz * (1 - 1e-12) for r in starts)
+        assert any(r.accepted and r.iteration > 0 for r in res.iterations if r.phase == "nlp")  # an NLP round won
+        return
     initial = [r for r in res.iterations if r.phase == "scp" and r.iteration == 0][0]
     assert res.min_throughput_bits_per_hz > initial.min_throughput_bits_per_hz * 1.02
 
@@ -212,14 +222,17 @@ def test_unknown_method_is_refused(small_scenario):
         plan(small_scenario, method="fastest")
 
 
-def test_warm_start_that_fails_the_check_is_refused_and_planning_continues(small_scenario_dict):
+@pytest.mark.parametrize("method", ["scp", "default"])
+def test_warm_start_that_fails_the_check_is_refused_and_planning_continues(small_scenario_dict, method):
     d = copy.deepcopy(small_scenario_dict)
     d["max_iterations"] = 2
     sc = Scenario.from_dict(d)
     bad = np.zeros((sc.num_slots, 2))  # hovering: singular FIM, CRB = inf
-    res = plan(sc, method="default", initial_xy_m=bad)
+    res = plan(sc, method=method, initial_xy_m=bad)
     assert res.feasible
-    assert any("warm start refused" in r.note for r in res.iterations)
+    # scp refuses it as a start; the NLP starts from it too, but never accepts it
+    refused = "warm start refused" if method == "scp" else "warm: start (not feasible"
+    assert any(refused in r.note and not r.accepted for r in res.iterations)
     assert exact_check(Model.from_scenario(sc), RegionAudit(sc.region), res.xy_m, refine_above_m2=0.0).ok
 
 

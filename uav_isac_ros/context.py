@@ -29,7 +29,7 @@ class IterationRecord:
     """One line of progress: what the CLI prints and the node publishes."""
 
     iteration: int
-    phase: str  # "feasibility", "scp" or "final"
+    phase: str  # "feasibility", "scp", "nlp", "continuation" (NLP solves not checked; skipped starts) or "final"
     min_throughput_bits_per_hz: float
     max_crb_m2: float
     elapsed_s: float

@@ -6,6 +6,7 @@ no display needed.
 """
 from __future__ import annotations
 
+import math
 from pathlib import Path
 from typing import Optional
 
@@ -93,7 +94,7 @@ def plot_plan(result, path: str | Path, extra_title: str = "") -> Path:
         axes[1].set_xlabel("start slot m")
         axes[1].set_ylabel("max CRB over D [m$^2$]")
         axes[1].legend(fontsize=8)
-    its = [r for r in result.iterations if r.phase == "scp"]
+    its = [r for r in result.iterations if r.phase in ("scp", "nlp") and math.isfinite(r.best_min_throughput_bits_per_hz)]
     if its:
         axes[2].plot([r.elapsed_s for r in its], [r.best_min_throughput_bits_per_hz for r in its], "o-")
         axes[2].set_xlabel("elapsed [s]")

@@ -96,8 +96,9 @@ class PlanResult:
             "certificate": self.certificate.to_json_dict() if self.certificate is not None else None,
             "min_echo_snr_db": self.min_echo_snr_db,
             "reference_targets_m": self.reference_targets_m.tolist(),
-            "iterations": [r.to_dict() for r in self.iterations if r.phase != "feasibility"],
+            "iterations": [r.to_dict() for r in self.iterations if r.phase not in ("feasibility", "continuation")],
             "feasibility_iterations": [r.to_dict() for r in self.iterations if r.phase == "feasibility"],
+            "continuation_iterations": [r.to_dict() for r in self.iterations if r.phase == "continuation"],
             "start": self.start,
             "elapsed_s": self.elapsed_s,
         }

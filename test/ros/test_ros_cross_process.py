@@ -144,7 +144,8 @@ def test_plan_and_check_the_path_with_the_exact_core_formulas(world):
     u = model.throughput_bits_per_hz(traj.xy_m, schedule, w.sc.users_m)
     summary_u = float(res.message.split("min throughput ")[1].split(" ")[0])
     assert u.min() == pytest.approx(summary_u, abs=1e-4)
-    states = [dg.diagnostic_values(s)["state"] for m in w.diag.messages for s in m.status if s.name == "planner: scp"]
+    states = [dg.diagnostic_values(s)["state"] for m in w.diag.messages for s in m.status if s.name == "planner: scp"
+              and dg.diagnostic_values(s)["state"] not in dg.HEARTBEAT_STATES]  # the 1 Hz heartbeat may come after
     assert "planning" in states and states[-1] == "done"
     w.traj, w.model, w.region = traj, model, region
 

@@ -188,7 +188,8 @@ def test_plan_publishes_latched_outputs_and_refuses_a_concurrent_request(world):
     assert "busy" in states
     its = [dg.diagnostic_values(s) for s in statuses if dg.diagnostic_values(s)["state"] == "planning"]
     assert [int(v["iteration"]) for v in its] == [r.iteration for r in result.iterations]
-    assert float(its[-1]["max_crb_m2"]) == result.iterations[-1].max_crb_m2
+    last_crb, want = float(its[-1]["max_crb_m2"]), result.iterations[-1].max_crb_m2
+    assert last_crb == want or (math.isnan(last_crb) and math.isnan(want))  # a record of a search step has no CRB
 
 
 def test_sensing_answers_are_the_cores_exact_values(world):
@@ -298,7 +299,7 @@ def test_auto_replan_debounces_and_warm_starts(world):
                     if s.name == "planner: scp"]
         assert sum(v["state"] == "started" for v in statuses) == 1
         notes = [v["note"] for v in statuses if v["state"] == "planning"]
-        assert notes[0].startswith("warm start"), notes
+        assert notes[0].startswith("warm"), notes  # the first record is the warm start's (default: "warm: start")
     finally:
         assert set_param(w, w.planner_params, "auto_replan", False).successful
 

@@ -74,7 +74,7 @@ def continuation(ctx: PlanContext, nlp: TrajectoryNlp, xy0_m: np.ndarray, label:
             break  # IPOPT did not converge (or it left the speed limit or Omega): the path ends where it was
         end.xy_m, end.shares, end.duals = sol.xy_m, sol.shares, sol.duals
         end.stage_loops.append(sol.xy_m)
-        ctx.record(i + 1, "nlp", None, float("nan"), sol.solve_s, sol.rows_used, sol.status, False,
+        ctx.record(i + 1, "continuation", None, float("nan"), sol.solve_s, sol.rows_used, sol.status, False,
                    f"{label}: continuation at {factor:g} xi, IPOPT {sol.status}, {sol.iterations} it, "
                    f"min throughput {sol.min_throughput_bits_per_hz:.4f} (not checked)")
         end.same_as = next((j for j, e in enumerate(earlier)

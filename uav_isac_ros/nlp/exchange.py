@@ -88,9 +88,10 @@ def run_exchange(ctx: PlanContext, nlp: TrajectoryNlp, xy0_m: np.ndarray, label:
     lp_shares, _ = best_schedule(ctx.slot_rates(xy0))
     st = ExchangeState(label, xy0, lp_shares if shares0 is None else shares0, margin=nlp.margin, duals=duals0)
     chk = ctx.check(xy0)
+    start = ctx.iterate(xy0, lp_shares, optimal_schedule=False, check=chk)
     if chk.ok:
-        st.current = ctx.accept(ctx.iterate(xy0, lp_shares, optimal_schedule=False, check=chk))
-    ctx.record(0, "nlp", st.current, chk.worst.max_crb_m2, 0.0, 0, "start", chk.ok,
+        st.current = ctx.accept(start)
+    ctx.record(0, "nlp", start, chk.worst.max_crb_m2, 0.0, 0, "start", chk.ok,
                f"{label}: start" + ("" if chk.ok else " (not feasible: " + "; ".join(chk.failures()) + ")"))
     if t_ref is None:
         t_ref = max(float(ctx.model.throughput_bits_per_hz(xy0, lp_shares, ctx.users_m).min()), 1.0)
@@ -142,7 +143,8 @@ def run_exchange(ctx: PlanContext, nlp: TrajectoryNlp, xy0_m: np.ndarray, label:
         viol = chk.worst.violations(ctx.model.crb_max_m2)
         st.witness_slots += viol.tolist()
         st.witness_points_m += [p.copy() for p in chk.worst.per_slot_point_m[viol]]
-        ctx.record(st.rounds, "nlp", None, chk.worst.max_crb_m2, sol.solve_s, sol.rows_used, sol.status, False,
+        refused_it = ctx.iterate(sol.xy_m, sol.shares, optimal_schedule=False, check=chk)  # its values, for the record
+        ctx.record(st.rounds, "nlp", refused_it, chk.worst.max_crb_m2, sol.solve_s, sol.rows_used, sol.status, False,
                    note + "; refused: " + "; ".join(chk.failures()))
         base_xy, base_shares = st.xy_m, st.shares
         if sol.success and chk.speed_ok and chk.detection_ok:  # IPOPT converged, only the CRB fails: continue from the

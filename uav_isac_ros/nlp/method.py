@@ -25,6 +25,7 @@ from ..context import Outcome, PlanContext
 from ..feasibility import feasibility_phase
 from ..initialization import initial_trajectory
 from ..rows import RowSelector
+from ..schedule import best_schedule
 from .continuation import PathEnd, continuation
 from .exchange import run_exchange
 from .instance import TrajectoryNlp
@@ -51,7 +52,7 @@ def plan_nlp(ctx: PlanContext, warm_xy_m: Optional[np.ndarray] = None) -> Outcom
         if ctx.remaining_s() <= 0.0:
             break
         if label != "warm" and _crb_slack(ctx):
-            ctx.record(0, "nlp", None, float("nan"), 0.0, 0, "skipped", False,
+            ctx.record(0, "continuation", None, float("nan"), 0.0, 0, "skipped", False,
                        f"{label}: skipped: the CRB does not bind at the best plan, which is then the communication optimum "
                        f"the tour reaches")
             break
@@ -64,7 +65,7 @@ def plan_nlp(ctx: PlanContext, warm_xy_m: Optional[np.ndarray] = None) -> Outcom
         end = continuation(ctx, nlp, xy0, label, stop, earlier=paths)
         paths.append(end)
         if end.same_as is not None:  # from here it would retrace an earlier start's path and exchange
-            ctx.record(0, "nlp", None, float("nan"), 0.0, 0, "skipped", False,
+            ctx.record(0, "continuation", None, float("nan"), 0.0, 0, "skipped", False,
                        f"{label}: its continuation path joined the path from {todo[end.same_as + (1 if todo[0][0] == 'warm' else 0)][0]}")
             continue
         run_exchange(ctx, nlp, end.xy_m, label, deadline_s=deadline, tolerance=tol, shares0=end.shares,
@@ -80,10 +81,16 @@ def plan_nlp(ctx: PlanContext, warm_xy_m: Optional[np.ndarray] = None) -> Outcom
                      shares0=end.shares, duals0=end.duals, t_ref=end.t_ref, stop_below=before)
         if ctx.best.min_throughput <= before * (1.0 + tol):
             break
-    if ctx.best is None and ctx.remaining_s() > 0.0:
-        ctx.start_label = "cold"
-        xy0 = feasibility_phase(ctx, initial_trajectory(ctx), RowSelector(ctx, lazy=True))
-        run_exchange(ctx, nlp, xy0, "feasibility phase", deadline_s=ctx.scenario.time_limit_s, tolerance=tol)
+    if ctx.best is None:  # no start gave a checked trajectory: the seed's initial loop (step a always completes,
+        ctx.start_label = "cold"  # whatever the time limit), then its feasibility phase, then the exchange from there
+        xy0 = initial_trajectory(ctx)
+        chk = ctx.check(xy0)
+        if chk.ok:
+            shares0, _ = best_schedule(ctx.slot_rates(xy0))
+            ctx.accept(ctx.iterate(xy0, shares0, optimal_schedule=False, check=chk))
+        if ctx.remaining_s() > 0.0:
+            xy0 = xy0 if chk.ok else feasibility_phase(ctx, xy0, RowSelector(ctx, lazy=True))
+            run_exchange(ctx, nlp, xy0, "feasibility phase", deadline_s=ctx.scenario.time_limit_s, tolerance=tol)
     if ctx.remaining_s() <= 0.0:
         return Outcome("time_limit")
     return Outcome("converged")
