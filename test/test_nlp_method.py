@@ -255,7 +255,23 @@ def test_time_limit_holds_and_ipopt_is_bounded_by_it(small, monkeypatch):
         assert res.status == "failed" and res.exit_code == 4 and res.reason
 
 
-def test_a_time_limit_too_short_for_any_plan_is_a_clear_failure(small):
+def test_a_time_limit_too_short_for_any_nlp_solve_still_ends_clearly(small):
+    """No NLP solve fits in 1 ms: the seed's initial loop (step a always completes) is the plan if it passes the
+    check (status time_limit, checked, exit 0); otherwise the plan fails and the reason names the time limit."""
+    res = plan(small.with_updates(time_limit_s=1e-3), method="default")
+    if res.feasible:
+        _assert_checked(res)
+        assert res.status == "time_limit" and res.exit_code == 0
+        assert not any(r.phase == "nlp" and r.iteration > 0 for r in res.iterations)  # no NLP round ran
+    else:
+        assert res.status == "failed" and res.exit_code == 4 and "time limit" in res.reason, res.reason
+
+
+def test_a_time_limit_with_no_feasible_initial_loop_fails_naming_the_time_limit(small, monkeypatch):
+    import uav_isac_ros.nlp.method as nm
+
+    far = _far_loop(Model.from_scenario(small), small.num_slots)
+    monkeypatch.setattr(nm, "initial_trajectory", lambda ctx: far)  # a loop that never passes the check
     res = plan(small.with_updates(time_limit_s=1e-3), method="default")
     assert res.status == "failed" and not res.feasible and res.exit_code == 4
     assert "time limit" in res.reason, res.reason

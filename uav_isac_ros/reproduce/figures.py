@@ -140,7 +140,7 @@ def _fig_convergence(plt, e: dict, base: Scenario):
             if not recs:
                 continue
             y = [r["best_min_throughput_bits_per_hz"] for r in recs]
-            x = np.asarray([r["iteration"] for r in recs])
+            x = np.arange(len(recs))  # accepted iterations in order (the NLP numbers its rounds per start)
             st = STYLES[m]
             ax.plot(x, y, color=st["color"], ls=st["ls"], marker=st["marker"], ms=4,
                     label=f"{LABELS[m]}: {ms[m]['iterations']} it" + (", interrupted" if ms[m]["interrupted"] else ""))

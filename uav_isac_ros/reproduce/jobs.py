@@ -30,8 +30,10 @@ def _plan(job: dict) -> dict:
     sc = Scenario.from_dict(job["scenario"])
     res = plan(sc, method=job["method"])
     recs = [r.to_dict() for r in res.iterations]
-    its = [r for r in res.iterations if r.phase == "scp" and r.accepted]
-    vals = [r.min_throughput_bits_per_hz for r in its]
+    its = [r for r in res.iterations if r.phase in ("scp", "nlp") and r.accepted]
+    # the SCP's own objective at each accepted iterate; the NLP runs from several starts, so for it the
+    # objective of the plan it would return (which never decreases by construction)
+    vals = [r.best_min_throughput_bits_per_hz if r.phase == "nlp" else r.min_throughput_bits_per_hz for r in its]
     decreases = [(b - a) for a, b in zip(vals, vals[1:]) if b < a - 1e-9 * max(1.0, abs(a))]
     last = res.iterations[-1] if res.iterations else None
     out = {

@@ -41,20 +41,26 @@ def write_markdown(data: dict, base: Scenario, path: Path) -> None:
       "F from the seed's randomized procedure (Section III-B), shares from (P2). One departure: a (P2) candidate that fails the "
       "whole-region check is not accepted; its failing points join F and (P2) is re-solved (counted below: without it the "
       "seed's algorithm would accept trajectories that violate the CRB off F). |")
-    w("| project default | `default` | the same surrogates and guarantees; lazy CRB windows, certified F, extrapolated steps, "
-      "every accepted trajectory valued at its exact LP schedule and the best one returned. |")
+    w("| project default (NLP) | `default` | (OP) as one smooth NLP on the exact model, solved by IPOPT with exact derivatives "
+      "from several starts (a tour through the users, a star polygon), a continuation path at relaxed CRB limits, then "
+      "semi-infinite exchange rounds with every window's local CRB maxima as constraints that move with the trajectory; "
+      "every accepted trajectory passes the exact check and is valued at its exact LP schedule. |")
+    w("| project SCP (scp) | `scp` | the seed's surrogates and guarantees; lazy CRB windows, certified F, extrapolated steps, "
+      "every accepted trajectory valued at its exact LP schedule and the best one returned (the project's default "
+      "before the NLP). |")
     w("| Adj gradient descend | `taylor-adaptive` | first-order Taylor expansion of the CRB at the local point, step in "
       "{1, 1/2, ..., 1/16} with the best exact objective among the steps that pass the exact check. |")
     w("| Fix gradient descend | `taylor-fixed` | the same with a fixed step 1/4. |\n")
-    w("- **Whole-region max CRB**: the largest localization CRB over every start slot and every point of D (grid plus "
-      "boundary, each slot's maxima refined by pattern search). Every published trajectory passed it; each is also "
-      "re-audited on a 4x denser grid (`dense_max_crb_m2`).")
+    w("- **Whole-region max CRB**: the largest localization CRB over every start slot and every point of D, from the "
+      "branch-and-bound certificate (a value attained at a point of D, within 1e-3 of the proven upper bound). Every "
+      "published trajectory is proven below xi_l; each is also re-audited on a 4x denser grid (`dense_max_crb_m2`).")
     w("- **Interrupted**: a benchmark iteration whose every step fails the exact check; the scheme stops there "
       "(the seed's \"interrupted iterations\"). Its refused step's whole-region max CRB is `rejected_max_crb_m2` "
       "(\"exceeds xi_l by how much\"); the core never returns that trajectory.")
     w("- **Randomized F**: `paper_reference_targets` (the seed's procedure), seed 0 unless stated (the F the `paper` and "
-      "Taylor plans start from). **Certified F**: the F that a `default` plan ends with: the whole-region worst points "
-      "that came within 10 % of xi_l, or violated it, at some iterate; it is empty when the CRB never comes near the limit. "
+      "Taylor plans start from). **Certified F**: the F that a `default` plan ends with: the local CRB maxima of D that "
+      "came within 10 % of xi_l at some iterate (the NLP's constrained points); it is empty when the CRB never comes near "
+      "the limit. "
       "It is not a stand-alone certificate: the guarantee is the whole-region check of every accepted trajectory "
       "(the *certified procedure*).")
     w("- **Throughput**: U_k = sum_n a_{n,k} delta R_{n,k} in bits/Hz over one period; the objective is min_k U_k.\n")
@@ -110,9 +116,9 @@ def _figure_text(name: str, exp: dict, data: dict) -> tuple[str, str]:
                 "black crosses: certified).")
     if name == "convergence":
         return ("3. convergence: objective per iteration",
-                "Each curve is the min throughput the scheme returns if it stops after that iteration; for `default` that is "
-                "at the exact LP shares of its best trajectory so far, so its curve starts above the others from the same "
-                "initial loop. " + claims["benchmarks_stop_early"]["measured"] + " " + claims["adj_vs_fix"]["measured"]
+                "Each curve is the min throughput the scheme returns if it stops after that accepted iteration; for `default` "
+                "and `scp` that is at the exact LP shares of the best trajectory so far (`default` counts its accepted "
+                "rounds over all its starts, so its first point is already an NLP solution). " + claims["benchmarks_stop_early"]["measured"] + " " + claims["adj_vs_fix"]["measured"]
                 + " The proposed scheme's objective is non-decreasing (" + claims["monotone_objective"]["measured"] + ")")
     if name == "optimized_crb":
         return ("4. optimized_crb: whole-region CRB per start slot of the final trajectories",

@@ -10,16 +10,18 @@ from ..scenario import Scenario, load_scenario
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
 DEFAULT_SCENARIO = REPO_ROOT / "config" / "paper.yaml"
-METHOD_ORDER = ("paper", "default", "taylor-adaptive", "taylor-fixed")
+METHOD_ORDER = ("paper", "default", "scp", "taylor-adaptive", "taylor-fixed")
 LABELS = {
     "paper": "proposed (paper)",
-    "default": "project default",
+    "default": "project default (NLP)",
+    "scp": "project SCP (scp)",
     "taylor-adaptive": "Adj gradient descend (taylor-adaptive)",
     "taylor-fixed": "Fix gradient descend (taylor-fixed)",
 }
 STYLES = {
     "paper": dict(color="tab:red", marker="o", ls="-"),
     "default": dict(color="black", marker="s", ls="--"),
+    "scp": dict(color="tab:gray", marker="D", ls=":"),
     "taylor-adaptive": dict(color="tab:blue", marker="^", ls="-"),
     "taylor-fixed": dict(color="tab:green", marker="v", ls="-"),
 }
@@ -51,7 +53,7 @@ class Settings:
     miss_trajectories: int = 4000  # random feasible trajectories drawn per (xi, seed)
     detection_discs: tuple[tuple[float, float, float], ...] = ((-60.0, -30.0, 35.0), (70.0, 40.0, 30.0))
     detection_powers_dbm: tuple[float, ...] = (20.0, 30.0)
-    time_limit_s: dict = field(default_factory=lambda: {"paper": 900.0, "default": 300.0,
+    time_limit_s: dict = field(default_factory=lambda: {"paper": 900.0, "default": 300.0, "scp": 300.0,
                                                         "taylor-adaptive": 300.0, "taylor-fixed": 300.0})
     dense_audit_samples: int = 10000  # re-audit of every published trajectory on a 4x denser grid
     truth_samples: int = 40000  # the miss-rate experiment's reference audit (16x denser than the core's)
@@ -67,7 +69,7 @@ class Settings:
             scenario_updates={"num_slots": 8, "localization_slots": 3, "max_iterations": 2},
             xi_sweep=(2.5, 5.0), radius_sweep=(30.0, 50.0), convergence_xis=(2.5, 5.0), trajectory_xis=(2.5, 5.0),
             inset_xis=(2.5, 5.0), reference_seeds=2, miss_xis=(2.5, 5.0), miss_seeds=1, miss_trajectories=120,
-            time_limit_s={"paper": 6.0, "default": 6.0, "taylor-adaptive": 6.0, "taylor-fixed": 6.0},
+            time_limit_s={"paper": 6.0, "default": 6.0, "scp": 6.0, "taylor-adaptive": 6.0, "taylor-fixed": 6.0},
             dense_audit_samples=2500, truth_samples=5000,
         )
 
