@@ -62,7 +62,13 @@ class PlanResult:
 
     @property
     def scp_iterations(self) -> int:
+        """Accepted iterations after the start (for ``default``: accepted NLP rounds)."""
         return sum(1 for r in self.iterations if r.phase in ("scp", "nlp") and r.accepted and r.iteration > 0)
+
+    @property
+    def nlp_solves(self) -> int:
+        """IPOPT solves of ``default`` (continuation stages and exchange rounds, accepted or not)."""
+        return sum(1 for r in self.iterations if r.phase in ("nlp", "continuation") and "IPOPT" in r.note)
 
     @property
     def slot_s(self) -> float:
@@ -75,7 +81,8 @@ class PlanResult:
         bound = f"proven <= {self.certificate.max_upper_bound_m2:.4f}, " if self.certificate is not None else ""
         return (f"{self.status}: min throughput {self.min_throughput_bits_per_hz:.4f} bits/Hz, "
                 f"whole-region max CRB {self.max_crb_m2:.4f} m^2 ({bound}limit {self.scenario.crb_max_m2:g}), "
-                f"{self.scp_iterations} iterations, {self.elapsed_s:.2f} s")
+                + (f"{self.nlp_solves} NLP solves, {self.scp_iterations} accepted" if self.method == "default"
+                   else f"{self.scp_iterations} iterations") + f", {self.elapsed_s:.2f} s")
 
     def to_json_dict(self) -> dict:
         """PLAN.json; for an infeasible or failed plan only ``status`` and ``reason``."""

@@ -44,7 +44,7 @@ from .result import PlanResult
 from .rows import RowSelector
 from .scenario import METHODS, Scenario
 from .schedule import to_simplex
-from .verify import exact_check, min_echo_snr
+from .verify import PUBLISHED_TOLERANCE, exact_check, min_echo_snr
 
 
 @dataclass(frozen=True)
@@ -63,7 +63,7 @@ PROPOSED = {
     "paper": MethodConfig("paper", certified_reference=False, lazy_rows=False, optimal_schedule=False),
 }
 MAX_ROW_ROUNDS = 8  # re-solves of one iteration with the windows the exact check saw violated
-CERTIFICATE_TOLERANCE = 1e-3  # gap of the returned plan's certificate (CONTRACT section 4)
+CERTIFICATE_TOLERANCE = PUBLISHED_TOLERANCE  # gap of the returned plan's certificate (CONTRACT section 4)
 
 
 def plan(scenario: Scenario, method: Optional[str] = None, progress: Optional[ProgressCallback] = None,

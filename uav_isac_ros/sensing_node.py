@@ -41,7 +41,7 @@ from .node_main import (DROPPED, convert_input, declare_scenario_parameters, lat
 from .reference_targets import RegionAudit
 from .regions import Polygon, Region
 from .scenario import SCALAR_KEYS, SOLVER_DEFAULTS, Scenario, ScenarioError
-from .verify import exact_check
+from .verify import PUBLISHED_TOLERANCE, exact_check
 
 # The sensing model does not depend on the users; Scenario.from_dict needs one, so this stands in.
 _PLACEHOLDER_USERS = [[0.0, 0.0]]
@@ -479,12 +479,16 @@ class SensingNode(LifecycleNode):
             if self._audit is None or self._audit.region is not region:
                 self._audit = RegionAudit(region)
             audit = self._audit
-        rep = exact_check(active.model, audit, active.trajectory.xy_m)
+        rep = exact_check(active.model, audit, active.trajectory.xy_m, tolerance=PUBLISHED_TOLERANCE)
+        cert = rep.certificate
         worst_slot = int(np.argmax(rep.worst.per_slot_crb_m2))
         wx, wy = rep.worst.per_slot_point_m[worst_slot]
-        text = (f"worst CRB {rep.worst.max_crb_m2:.4f} m^2 (limit {rep.crb_limit_m2:g}) at ({wx:.2f}, {wy:.2f}) for start slot "
-                f"{worst_slot}, worst echo SNR {_db(rep.min_snr):.2f} dB (threshold {_db(rep.snr_threshold):.2f} dB), "
-                f"max step {rep.max_step_m:.3f} m (limit {rep.max_step_limit_m:.3f} m)")
+        bound = (f"proven <= {cert.max_upper_bound_m2:.4f} m^2 at every point of the region for every start slot"
+                 if cert.proven else f"not proven ({cert.violated_slots.size} start slots violated, "
+                 f"{cert.undecided_slots.size} undecided)")
+        text = (f"worst CRB {rep.worst.max_crb_m2:.4f} m^2 ({bound}; limit {rep.crb_limit_m2:g}) at ({wx:.2f}, {wy:.2f}) "
+                f"for start slot {worst_slot}, worst echo SNR {_db(rep.min_snr):.2f} dB (threshold {_db(rep.snr_threshold):.2f} "
+                f"dB), max step {rep.max_step_m:.3f} m (limit {rep.max_step_limit_m:.3f} m)")
         if rep.ok:
             return True, "pass: " + text
         return False, "fail: " + "; ".join(rep.failures()) + "; " + text

@@ -106,6 +106,7 @@ class CheckReport:
         return out
 
 
+PUBLISHED_TOLERANCE = 1e-3  # the gap of a published certificate (PLAN.json, ~/check_region): CONTRACT section 4
 REFINE_ROUNDS = 400  # the pattern search of ``worst`` (candidates for F, not the verdict) stops there
 
 

@@ -186,6 +186,9 @@ def test_detection_and_localization_answers_match_the_core(world):
 def test_check_region_audits_the_whole_region(world):
     res = call(world.check, Trigger.Request(), 30.0)
     assert res.success and res.message.startswith("pass: worst CRB")
+    bound = float(res.message.split("proven <= ")[1].split(" ")[0])  # the certificate's upper bound, in the answer
+    worst = float(res.message.split("worst CRB ")[1].split(" ")[0])
+    assert worst <= bound <= worst * (1 + 1e-3) + 1e-4 and bound <= 10.0
 
 
 def test_a_burst_of_1000_requests_gets_every_answer_exactly_once(world):
