@@ -22,6 +22,7 @@ from .problem import STEP_MARGIN, Layout, build
 from .tracking import arc_maps, point_maps
 
 
+BUILT_KEPT = 4  # built solvers kept per scenario
 MATCH_STEPS = 0.25  # a warm start hands a row's multipliers to a new row of its slot within this many delta*V
 
 
@@ -92,6 +93,19 @@ class TrajectoryNlp:
         self.fixed_start_m = None if fixed_start_m is None else np.asarray(fixed_start_m, float)
         self.max_iterations = max_iterations
         self.penalty = penalty  # weight of the CRB rows' elastic slack (log units) against tau (t_ref units)
+        self._built: dict = {}  # (layout, warm start) -> Compiled, the most recent last
+
+    def _solver(self, lay: Layout, warm_start: bool):
+        """The built solver of a layout (rows by slot and kind): consecutive rounds often keep their rows'
+        slots, so the last few are kept (every number is a parameter; the structure is the layout)."""
+        key = (lay, warm_start)
+        comp = self._built.pop(key, None)
+        if comp is None:
+            comp = build(lay, self.max_iterations, warm_start=warm_start)
+        self._built[key] = comp  # most recent last
+        while len(self._built) > BUILT_KEPT:
+            self._built.pop(next(iter(self._built)))
+        return comp
 
     def _scalars(self, t_ref: float, margin: Optional[float] = None) -> np.ndarray:
         u, m = self.unit_m, self.model
@@ -112,7 +126,7 @@ class TrajectoryNlp:
         arcs = [r for r in rows if r.tracked and r.feature.kind == "arc"]
         lay = Layout(model.num_slots, self.users_m.shape[0], model.localization_slots, self.omega.radii_m.size,
                      tuple(int(r.slot) for r in linear), tuple(int(r.slot) for r in arcs))
-        comp = build(lay, self.max_iterations, warm_start=warm is not None)
+        comp = self._solver(lay, warm is not None)
         n, k = lay.n, lay.k
         z0 = np.zeros(lay.num_variables)
         lbx, ubx = np.full(lay.num_variables, -np.inf), np.full(lay.num_variables, np.inf)

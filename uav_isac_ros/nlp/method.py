@@ -34,6 +34,8 @@ from .starts import starts
 MARGIN = 2e-4  # the NLP plans against xi (1 - MARGIN); the exact check judges against xi
 RELAX = (2.0,)  # the re-relaxation of the best plan: continuation at these multiples of xi
 RELAX_ROUNDS = 2
+IPOPT_ITERATIONS = 500  # per solve; a continuation stage that needs more ends its path (measured: 100 slots, xi 2.5:
+                        # 30.6 s -> 21.2 s for two starts at 1000 -> 400, within 0.7 % of the value)
 SLACK = 0.99  # a best plan whose CRB stays below this fraction of xi has the CRB inactive: no more starts
 
 
@@ -44,7 +46,7 @@ def _crb_slack(ctx: PlanContext) -> bool:
 
 def plan_nlp(ctx: PlanContext, warm_xy_m: Optional[np.ndarray] = None) -> Outcome:
     """Run the exchange from every start within the time limit; ``ctx.best`` is the result."""
-    nlp = TrajectoryNlp(ctx.model, ctx.users_m, ctx.omega, MARGIN, fixed_start_m=ctx.fixed_start_m, max_iterations=1000)
+    nlp = TrajectoryNlp(ctx.model, ctx.users_m, ctx.omega, MARGIN, fixed_start_m=ctx.fixed_start_m, max_iterations=IPOPT_ITERATIONS)
     tol = ctx.scenario.tolerance
     todo = starts(ctx.model, ctx.omega, ctx.users_m, warm_xy_m, ctx.fixed_start_m)
     paths: list[PathEnd] = []  # the continuation paths of the earlier starts
