@@ -147,6 +147,10 @@ def test_plan_and_check_the_path_with_the_exact_core_formulas(world):
     states = [dg.diagnostic_values(s)["state"] for m in w.diag.messages for s in m.status if s.name == "planner: scp"
               and dg.diagnostic_values(s)["state"] not in dg.HEARTBEAT_STATES]  # the 1 Hz heartbeat may come after
     assert "planning" in states and states[-1] == "done"
+    # the sensing node is another process: the latched Path reaches it on its own schedule; the tests after this
+    # one query it, so wait until it has this trajectory (its audit stops answering "no active trajectory")
+    wait_until(lambda: not call(w.check, Trigger.Request(), 30.0).message.startswith("fail: no active trajectory"), 30.0,
+               "the sensing node to receive the trajectory")
     w.traj, w.model, w.region = traj, model, region
 
 

@@ -50,6 +50,7 @@ class ExchangeState:
     margin: float = 0.0  # the NLP plans against xi (1 - margin); adapted to the refused rounds' overshoot
     duals: Optional[Duals] = None  # the last solve's multipliers (its solution is ``xy_m``): a warm start
     trust_m: Optional[float] = None  # a trust region on the trajectory after IPOPT failed to converge
+    converged: bool = False  # the rounds ended at a solution IPOPT converged to that could not be improved
 
 
 def tracked_rows(ctx: PlanContext, st: ExchangeState) -> list[CrbRow]:
@@ -72,7 +73,7 @@ def tracked_rows(ctx: PlanContext, st: ExchangeState) -> list[CrbRow]:
 def run_exchange(ctx: PlanContext, nlp: TrajectoryNlp, xy0_m: np.ndarray, label: str,
                  deadline_s: float, tolerance: float, shares0: Optional[np.ndarray] = None,
                  duals0: Optional[Duals] = None, t_ref: Optional[float] = None,
-                 stop_below: Optional[float] = None) -> Optional[Iterate]:
+                 stop_below: Optional[float] = None) -> ExchangeState:
     """Exchange rounds from ``xy0_m`` until converged, refused too often, or ``deadline_s`` (plan clock).
 
     The margin below xi starts at the NLP's own and adapts: a refused candidate that overshoots
@@ -81,8 +82,9 @@ def run_exchange(ctx: PlanContext, nlp: TrajectoryNlp, xy0_m: np.ndarray, label:
     ``shares0``, ``duals0``, ``t_ref``: the NLP's shares and multipliers at ``xy0_m`` (the end of a
     continuation path) and their throughput scale, a warm start for the first round. ``stop_below``:
     stop once a round solved at the base margin is accepted without exceeding this value (a
-    second try from the best plan that does not beat it). Returns the best accepted iterate of this start (None
-    if none passed the check).
+    second try from the best plan that does not beat it). Returns the exchange's final state: ``current`` is
+    its best accepted iterate (None if none passed the check), ``converged`` whether it ended at a solution
+    IPOPT converged to.
     """
     xy0 = np.asarray(xy0_m, float)
     lp_shares, _ = best_schedule(ctx.slot_rates(xy0))
@@ -118,10 +120,19 @@ def run_exchange(ctx: PlanContext, nlp: TrajectoryNlp, xy0_m: np.ndarray, label:
             it = ctx.iterate(sol.xy_m, sol.shares, optimal_schedule=True, check=chk)
             base = st.current.min_throughput if st.current is not None else -np.inf
             gain = (it.min_throughput - base) / max(abs(base), 1e-12) if np.isfinite(base) else np.inf
-            if gain <= 0.0:
+            if gain <= 0.0 and sol.success:
+                st.converged = True
                 ctx.record(st.rounds, "nlp", it, chk.worst.max_crb_m2, sol.solve_s, sol.rows_used, sol.status, False,
                            note + "; no improvement: converged")
                 break
+            if gain <= 0.0:  # IPOPT stopped short (iteration limit, restoration): retry from here within a trust region
+                st.refused += 1
+                step_m = float(np.linalg.norm(sol.xy_m - st.xy_m, axis=1).max())
+                st.trust_m = TRUST_SHRINK * (step_m if st.trust_m is None else min(st.trust_m, step_m))
+                st.duals = None
+                ctx.record(st.rounds, "nlp", it, chk.worst.max_crb_m2, sol.solve_s, sol.rows_used, sol.status, False,
+                           note + "; IPOPT did not converge and did not improve: retried within a trust region")
+                continue
             st.current = ctx.accept(it)
             at_base = st.margin <= nlp.margin
             st.xy_m, st.shares, st.duals, st.refused, st.least_over = sol.xy_m, sol.shares, sol.duals, 0, np.inf
@@ -129,6 +140,7 @@ def run_exchange(ctx: PlanContext, nlp: TrajectoryNlp, xy0_m: np.ndarray, label:
             st.margin = nlp.margin + MARGIN_DECAY * (st.margin - nlp.margin)
             ctx.record(st.rounds, "nlp", it, chk.worst.max_crb_m2, sol.solve_s, sol.rows_used, sol.status, True, note)
             if gain < tolerance or (stop_below is not None and at_base and it.min_throughput <= stop_below):
+                st.converged = sol.success
                 break
             continue
         # refused: its worst points become witnesses; try the segment back to the accepted iterate.
@@ -167,4 +179,4 @@ def run_exchange(ctx: PlanContext, nlp: TrajectoryNlp, xy0_m: np.ndarray, label:
                 ctx.record(st.rounds, "nlp", it, chk_b.worst.max_crb_m2, 0.0, sol.rows_used, "backtrack", True,
                            f"{label}: backtracked to {alpha:g} of the refused step")
                 break
-    return st.current
+    return st

@@ -39,9 +39,10 @@ IPOPT_ITERATIONS = 500  # per solve; a continuation stage that needs more ends i
 SLACK = 0.99  # a best plan whose CRB stays below this fraction of xi has the CRB inactive: no more starts
 
 
-def _crb_slack(ctx: PlanContext) -> bool:
-    """The best plan so far leaves the CRB slack (below ``SLACK`` xi at every point of D)."""
-    return ctx.best is not None and ctx.best.check.worst.max_crb_m2 < SLACK * ctx.model.crb_max_m2
+def _crb_slack(ctx: PlanContext, converged: bool) -> bool:
+    """The best plan so far came from an exchange that converged and leaves the CRB slack (below ``SLACK``
+    xi at every point of D): then it is a local optimum of the communication problem alone."""
+    return converged and ctx.best is not None and ctx.best.check.worst.max_crb_m2 < SLACK * ctx.model.crb_max_m2
 
 
 def plan_nlp(ctx: PlanContext, warm_xy_m: Optional[np.ndarray] = None) -> Outcome:
@@ -50,10 +51,11 @@ def plan_nlp(ctx: PlanContext, warm_xy_m: Optional[np.ndarray] = None) -> Outcom
     tol = ctx.scenario.tolerance
     todo = starts(ctx.model, ctx.omega, ctx.users_m, warm_xy_m, ctx.fixed_start_m)
     paths: list[PathEnd] = []  # the continuation paths of the earlier starts
+    best_converged = False  # whether the exchange that found the best plan so far converged
     for i, (label, xy0) in enumerate(todo):
         if ctx.remaining_s() <= 0.0:
             break
-        if label != "warm" and _crb_slack(ctx):
+        if label != "warm" and _crb_slack(ctx, best_converged):
             ctx.record(0, "continuation", None, float("nan"), 0.0, 0, "skipped", False,
                        f"{label}: skipped: the CRB does not bind at the best plan, which is then the communication optimum "
                        f"the tour reaches")
@@ -61,8 +63,10 @@ def plan_nlp(ctx: PlanContext, warm_xy_m: Optional[np.ndarray] = None) -> Outcom
         deadline = ctx.elapsed_s + ctx.remaining_s() / (len(todo) - i)
         stop = lambda deadline=deadline: ctx.remaining_s() <= 0.0 or ctx.elapsed_s > deadline  # noqa: E731
         ctx.start_label = "warm" if label == "warm" else "cold"
+        before = ctx.best
         if label == "warm":
-            run_exchange(ctx, nlp, xy0, label, deadline_s=deadline, tolerance=tol)
+            st = run_exchange(ctx, nlp, xy0, label, deadline_s=deadline, tolerance=tol)
+            best_converged = st.converged if ctx.best is not before else best_converged
             continue
         end = continuation(ctx, nlp, xy0, label, stop, earlier=paths)
         paths.append(end)
@@ -70,18 +74,19 @@ def plan_nlp(ctx: PlanContext, warm_xy_m: Optional[np.ndarray] = None) -> Outcom
             ctx.record(0, "continuation", None, float("nan"), 0.0, 0, "skipped", False,
                        f"{label}: its continuation path joined the path from {todo[end.same_as + (1 if todo[0][0] == 'warm' else 0)][0]}")
             continue
-        run_exchange(ctx, nlp, end.xy_m, label, deadline_s=deadline, tolerance=tol, shares0=end.shares,
-                     duals0=end.duals, t_ref=end.t_ref)
+        st = run_exchange(ctx, nlp, end.xy_m, label, deadline_s=deadline, tolerance=tol, shares0=end.shares,
+                          duals0=end.duals, t_ref=end.t_ref)
+        best_converged = st.converged if ctx.best is not before else best_converged
     for _ in range(RELAX_ROUNDS):
-        if ctx.best is None or ctx.remaining_s() <= 0.0 or _crb_slack(ctx):
+        if ctx.best is None or ctx.remaining_s() <= 0.0 or _crb_slack(ctx, best_converged):
             break
-        before = ctx.best.min_throughput
+        best_value = ctx.best.min_throughput
         ctx.start_label = ctx.best_start
         stop = lambda: ctx.remaining_s() <= 0.0  # noqa: E731
         end = continuation(ctx, nlp, ctx.best.xy_m, "relaxed best", stop, schedule=RELAX)
         run_exchange(ctx, nlp, end.xy_m, "relaxed best", deadline_s=ctx.scenario.time_limit_s, tolerance=tol,
-                     shares0=end.shares, duals0=end.duals, t_ref=end.t_ref, stop_below=before)
-        if ctx.best.min_throughput <= before * (1.0 + tol):
+                     shares0=end.shares, duals0=end.duals, t_ref=end.t_ref, stop_below=best_value)
+        if ctx.best.min_throughput <= best_value * (1.0 + tol):
             break
     if ctx.best is None:  # no start gave a checked trajectory: the seed's initial loop (step a always completes,
         ctx.start_label = "cold"  # whatever the time limit), then its feasibility phase, then the exchange from there
