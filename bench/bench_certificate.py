@@ -28,10 +28,9 @@ import time
 from datetime import date
 from pathlib import Path
 
-import numpy as np
-
 ROOT = Path(__file__).resolve().parents[1]
-SCALE = "/work/shared/scenarios/scale_n100_k10_xi10.yaml"
+#: the shared 100-slot scenario: $UAV_ISAC_SCENARIOS, else the checkout's sibling ``shared/``
+SCALE = str(Path(os.environ.get("UAV_ISAC_SCENARIOS", ROOT.parent / "shared" / "scenarios")) / "scale_n100_k10_xi10.yaml")
 PLAN_SNIPPET = """
 import json, sys, time
 from uav_isac_ros.scenario import load_scenario
@@ -105,6 +104,9 @@ def reference_cases(scale_scenario: str, scale_time_limit_s: float):
               f"max CRB {res.max_crb_m2:.4f} of {sc.crb_max_m2:g} m^2", flush=True)
         if res.feasible:
             cases.append((f"{Path(scale_scenario).stem}, {scale_time_limit_s:g} s plan", sc, res.xy_m))
+    elif scale_scenario:
+        print(f"# skipped the 100-slot case: no file {scale_scenario} (set --scale-scenario or UAV_ISAC_SCENARIOS)",
+              flush=True)
     return cases
 
 

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import platform
 import subprocess
 import sys
@@ -21,7 +22,8 @@ import numpy as np
 import yaml
 
 ROOT = Path(__file__).resolve().parents[1]
-SHARED = ROOT.parent / "shared" / "scenarios"
+#: where the shared scale scenarios live: $UAV_ISAC_SCENARIOS, else the checkout's sibling ``shared/``
+SHARED = Path(os.environ.get("UAV_ISAC_SCENARIOS", ROOT.parent / "shared" / "scenarios"))
 SCALE_NAMES = ("scale_n50_k8_xi10", "scale_n50_k8_xi2.5", "scale_n100_k10_xi10", "scale_n100_k10_xi2.5")
 METHODS = ("default", "scp")
 
@@ -73,11 +75,15 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scenarios", nargs="*", default=list(SCALE_NAMES))
     ap.add_argument("--methods", nargs="*", default=list(METHODS))
+    ap.add_argument("--scenario-dir", default=str(SHARED), help="folder of the scale_*.yaml scenarios")
     ap.add_argument("--stretch", action="store_true", help="also the generated 200-slot, 20-user scenario")
     ap.add_argument("--timeout", type=float, default=900.0, help="kill a child after this many seconds")
     ap.add_argument("--output", default=str(Path(__file__).with_name("scale_results.json")))
     args = ap.parse_args(argv)
-    paths = [(n, SHARED / f"{n}.yaml") for n in args.scenarios]
+    paths = [(n, Path(args.scenario_dir) / f"{n}.yaml") for n in args.scenarios]
+    missing = [str(p) for _, p in paths if not p.is_file()]
+    if missing:
+        ap.error(f"--scenario-dir: no scenario file {', '.join(missing)} (set --scenario-dir or UAV_ISAC_SCENARIOS)")
     if args.stretch:
         paths.append(("stretch_n200_k20_xi10", stretch_scenario(Path(__file__).with_name("stretch_n200_k20_xi10.yaml"))))
     print(f"# scale benchmark, {date.today().isoformat()}, {platform.machine()}, python {platform.python_version()}")

@@ -7,7 +7,6 @@ certificates are asserted here (the conftest's autouse check only sees plans mad
 """
 from __future__ import annotations
 
-import dataclasses
 import json
 import subprocess
 import sys
@@ -18,7 +17,6 @@ import numpy as np
 import pytest
 
 from uav_isac_ros.model import Model
-from uav_isac_ros.nlp import instance as nlp_instance
 from uav_isac_ros.nlp.instance import NlpSolution, TrajectoryNlp
 from uav_isac_ros.reference_targets import RegionAudit
 from uav_isac_ros.scenario import Scenario

@@ -25,7 +25,6 @@ from std_srvs.srv import Trigger
 from msg_adapters import conversions as cv
 from msg_adapters import diagnostics as dg
 from uav_isac_ros import sensing_node as sensing_module
-from uav_isac_ros.loop import Loop
 from uav_isac_ros.node_main import latched_qos, request_qos, results_qos
 from uav_isac_ros.planner_node import PlannerNode
 from uav_isac_ros.regions import Circle
