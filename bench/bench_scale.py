@@ -44,10 +44,11 @@ print(json.dumps({"status": res.status, "min_throughput_bits_per_hz": res.min_th
 """
 
 
-def stretch_scenario(path: Path, num_slots: int = 200, num_users: int = 20, xi_m2: float = 10.0) -> Path:
+def stretch_scenario(path: Path, scenario_dir: Path, num_slots: int = 200, num_users: int = 20,
+                     xi_m2: float = 10.0) -> Path:
     """The paper's parameters with ``num_slots`` slots of 4 s and ``num_users`` users drawn (seed 0)
-    in the paper's 400 m x 400 m area."""
-    base = yaml.safe_load((SHARED / "scale_n100_k10_xi10.yaml").read_text())
+    in the paper's 400 m x 400 m area (the rest from ``scenario_dir/scale_n100_k10_xi10.yaml``)."""
+    base = yaml.safe_load((scenario_dir / "scale_n100_k10_xi10.yaml").read_text())
     rng = np.random.default_rng(0)
     base.update(num_slots=num_slots, period_s=4.0 * num_slots, crb_max_m2=xi_m2,
                 users=np.round(rng.uniform(-200.0, 200.0, (num_users, 2)), 1).tolist())
@@ -85,7 +86,8 @@ def main(argv=None) -> int:
     if missing:
         ap.error(f"--scenario-dir: no scenario file {', '.join(missing)} (set --scenario-dir or UAV_ISAC_SCENARIOS)")
     if args.stretch:
-        paths.append(("stretch_n200_k20_xi10", stretch_scenario(Path(__file__).with_name("stretch_n200_k20_xi10.yaml"))))
+        paths.append(("stretch_n200_k20_xi10", stretch_scenario(Path(__file__).with_name("stretch_n200_k20_xi10.yaml"),
+                                                                    Path(args.scenario_dir))))
     print(f"# scale benchmark, {date.today().isoformat()}, {platform.machine()}, python {platform.python_version()}")
     print("| scenario | method | status | min throughput [bits/Hz] | proven max CRB [m^2] | iterations | wall [s] | peak RSS [MB] |")
     print("|---|---|---|---|---|---|---|---|")

@@ -381,3 +381,82 @@ def test_warm_start_returns_at_least_the_prior_plan(cold, small):
     assert any(r.note.startswith("warm: start") for r in res.iterations)  # the warm start ran (and was checked)
     if np.array_equal(res.xy_m, prior.xy_m):
         assert res.start == "warm"
+
+
+# -- a many-vertex Omega: the NLP's working set of discs (instance.ALL_DISCS) --------------------------------------
+def _regular_polygon(n: int, radius_m: float) -> list[list[float]]:
+    ang = np.linspace(0.0, 2.0 * np.pi, n, endpoint=False)
+    return np.column_stack((radius_m * np.cos(ang), radius_m * np.sin(ang))).tolist()
+
+
+def test_many_vertex_region_plans_with_a_working_set_of_discs_and_meets_all_of_them(small_scenario_dict, monkeypatch):
+    """A 100-gon has 100 essential discs of Omega: the NLP carries a working set of them (far fewer rows),
+    yet the plan is inside every disc (the exact check, and independently here) and worth what the NLP with
+    every disc gives (the same local method on the same problem: within 0.5 %)."""
+    from uav_isac_ros.nlp import instance as inst
+
+    d = dict(small_scenario_dict, sensing_regions=[{"polygon": _regular_polygon(100, 20.0)}], time_limit_s=60.0)
+    sc = Scenario.from_dict(d)
+    values, sizes = {}, []
+    real_grow = inst.TrajectoryNlp._grow_discs
+
+    def grow(self, excess, seed):
+        out = real_grow(self, excess, seed)
+        sizes.append(self._discs.size)
+        return out
+
+    monkeypatch.setattr(inst.TrajectoryNlp, "_grow_discs", grow)
+    for label, all_discs in (("working set", inst.ALL_DISCS), ("every disc", 10**6)):
+        monkeypatch.setattr(inst, "ALL_DISCS", all_discs)
+        res = plan(sc)
+        _assert_checked(res)
+        omega = res.omega
+        assert omega.radii_m.size == 100 > inst.ALL_DISCS or label == "every disc"
+        d2 = ((res.xy_m[:, None, :] - omega.centers_m[None]) ** 2).sum(-1) / omega.radii_m[None] ** 2
+        assert d2.max() <= 1.0, label
+        values[label] = res.min_throughput_bits_per_hz
+        if label == "working set":
+            assert sizes and min(sizes) < 100  # the NLP started from a working set, not every disc
+    assert abs(values["working set"] - values["every disc"]) <= 5e-3 * values["every disc"], values
+
+
+def test_working_set_adds_the_violated_discs_and_hands_their_multipliers_over(small_scenario_dict):
+    from uav_isac_ros.deployment import Omega
+    from uav_isac_ros.nlp import instance as inst
+    from uav_isac_ros.nlp.problem import Layout
+
+    d = dict(small_scenario_dict, sensing_regions=[{"polygon": _regular_polygon(300, 20.0)}])
+    sc = Scenario.from_dict(d)
+    model = Model.from_scenario(sc)
+    omega = Omega.of(sc.region, model.detection_radius_m)
+    j = omega.radii_m.size
+    nlp = TrajectoryNlp(model, sc.users_m, omega, margin=2e-4)
+    c0, r0 = omega.chebyshev()
+    ang = np.linspace(0, 2 * np.pi, model.num_slots, endpoint=False)
+    inside = c0 + 0.5 * r0 * np.column_stack((np.cos(ang), np.sin(ang)))
+    assert nlp._grow_discs(nlp._disc_excess(inside), seed=True)
+    seeded = nlp._discs.copy()
+    assert inst.SEED_DISCS <= seeded.size < j
+    # nothing violated inside: nothing added
+    assert not nlp._grow_discs(nlp._disc_excess(inside), seed=False)
+    # a trajectory pushed outside Omega: its most violated discs join, the set only grows
+    outside = c0 + 1.2 * r0 * np.column_stack((np.cos(ang), np.sin(ang)))
+    excess = nlp._disc_excess(outside)
+    assert nlp._grow_discs(excess, seed=False)
+    assert set(seeded) <= set(nlp._discs)
+    worst = np.argmax(np.where(np.isin(np.arange(j), seeded)[None, :], -np.inf, excess), axis=1)
+    assert set(worst) <= set(nlp._discs)
+    # multipliers: a disc of the old set keeps its column, a new disc starts at 0
+    lay = Layout(model.num_slots, sc.num_users, model.localization_slots, nlp._discs.size, (), ())
+    fixed = lay.g_omega.start
+    old = np.arange(model.num_slots * seeded.size, dtype=float).reshape(model.num_slots, seeded.size) + 1.0
+    warm = inst.Duals(np.zeros(lay.num_fixed_variables), np.concatenate((np.full(fixed, 7.0), old.ravel())), (),
+                      np.zeros(0), np.zeros(0), seeded)
+    out = inst._fixed_multipliers(warm, lay, nlp._discs)
+    assert np.all(out[:fixed] == 7.0)
+    new = out[fixed:].reshape(model.num_slots, nlp._discs.size)
+    for col, disc in enumerate(nlp._discs):
+        if disc in seeded:
+            assert np.array_equal(new[:, col], old[:, list(seeded).index(disc)])
+        else:
+            assert np.all(new[:, col] == 0.0)

@@ -159,9 +159,21 @@ def test_missing_and_invalid_files_and_bad_options_exit_2(files, tmp_path, small
     broken.write_text(yaml.safe_dump(small_scenario_dict))
     code, _, err = _run([broken, good])
     assert code == 2 and "crb_max_m2" in err
-    for opt in (["--tolerance", "0"], ["--tolerance", "nan"], ["--cell-budget", "0"]):
+    for opt in (["--tolerance", "0"], ["--tolerance", "nan"], ["--tolerance", "1e-9"], ["--cell-budget", "0"]):
         code, _, err = _run([scen, good] + opt)
         assert code == 2 and opt[0] in err
+
+
+def test_an_internal_error_exits_4_not_1(files, monkeypatch):
+    """A crash in the check must not read as "violated" (exit 1, Python's own code for an uncaught error)."""
+    scen, traj, d = files
+
+    def broken(*args, **kwargs):
+        raise RuntimeError("simulated fault")
+
+    monkeypatch.setattr(verify_cli, "verify", broken)
+    code, out, err = _run([scen, traj(_good(d["num_slots"]))])
+    assert code == 4 and "internal error" in err and "simulated fault" in err and out == ""
 
 
 def test_a_plan_json_of_the_planner_is_verified_exit_0(tmp_path, small_scenario_dict):

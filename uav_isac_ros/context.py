@@ -1,6 +1,6 @@
 """Shared state of one planning run: model, Omega, audit, solver, clock, progress.
 
-Every method (``scp.py``, ``baselines.py``) plans through a ``PlanContext``, so
+Every method (``scp.py``, ``baselines.py``, ``nlp/``) plans through a ``PlanContext``, so
 the exact check, the reference set F, the iteration records and the time limit
 work the same way whichever method runs.
 """
@@ -146,6 +146,9 @@ class PlanContext:
         return self.model.slot_s * self.model.rates_bits_per_s_hz(xy_m, self.users_m)
 
     def accept(self, it: Iterate) -> Iterate:
+        """Keep an iterate the exact check passed (``best`` if it is the best so far); never an unchecked one."""
+        if not it.check.ok:
+            raise AssertionError("PlanContext.accept: the iterate failed the exact check: " + "; ".join(it.check.failures()))
         self.accepted.append(it)
         if self.best is None or it.min_throughput > self.best.min_throughput:
             self.best, self.best_start = it, self.start_label

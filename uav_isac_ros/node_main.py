@@ -103,21 +103,29 @@ def convert_input(node: Node, topic: str, keeping: str, convert: Callable[[], An
 
 
 def run_node(make_node: Callable[[], Node], name: str, num_threads: int, args: Optional[list[str]] = None) -> int:
-    """Spin the node until Ctrl-C or an external shutdown; 0 then, 2 if it cannot start (the message says why)."""
+    """Spin the node until Ctrl-C or an external shutdown: 0 then, 2 if it cannot start (bad parameter file,
+    bad override; the message says why), 1 if it fails while running (the error is printed)."""
     rclpy.init(args=args)
     node = None
+    executor = None
     try:
-        node = make_node()
+        try:
+            node = make_node()
+        except Exception as exc:
+            print(f"{name}: cannot start: {exc}", file=sys.stderr)
+            return 2
         executor = MultiThreadedExecutor(num_threads=num_threads)
         executor.add_node(node)
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except Exception as exc:  # bad parameter file, bad override: say which and exit non-zero
-        print(f"{name}: cannot start: {exc}", file=sys.stderr)
-        return 2
+    except Exception as exc:  # the executor itself failed: not a start-up error
+        print(f"{name}: stopped by an error: {type(exc).__name__}: {exc}", file=sys.stderr)
+        return 1
     finally:
         if node is not None:
             node.destroy_node()
+        if executor is not None:
+            executor.shutdown(timeout_sec=5.0)  # after destroy_node, which stops a running plan first
         rclpy.try_shutdown()
     return 0

@@ -126,8 +126,9 @@ class PlannerNode(LifecycleNode):
           ``auto_replan`` (bool, false): replan when users, regions or scenario parameters change;
           ``auto_replan_delay_s`` (double, 1.0): debounce of ``auto_replan``;
           ``switch_lead_s`` (double, 5.0, >= 1): a re-plan's new trajectory starts at the first pose time of the
-            old one at least this long after the request; the plan's time limit is half of it, and the lead grows by twice the time recent plans ran
-            past their limit (the core checks it between iterations); a plan that still ends after the switch
+            old one at least this long after the request; the plan's time limit is half of it, and the lead is
+            max(switch_lead_s, switch_lead_s / 2 + 2 overrun + 0.5 s), overrun = how far recent plans ran past their
+            limit (the core checks it between iterations); a plan that still ends after the switch
             time publishes nothing and fails (auto_replan retries);
           ``setpoint_rate_hz`` (double, 10.0, > 0): rate of ``setpoint``;
           ``autostart`` (bool, true, read-only): configure and activate at start.
@@ -136,6 +137,8 @@ class PlannerNode(LifecycleNode):
         super().__init__(node_name, **kwargs)
         self._state_lock = threading.Lock()
         self._plan_lock = threading.Lock()
+        self._cancel_mutex = threading.Lock()  # guards _plan_running with the cancel flag: no cancel is lost
+        self._plan_running = False
         self._serving = False
         self._cancel = threading.Event()
         self._cancel_reason = ""
@@ -333,12 +336,17 @@ class PlannerNode(LifecycleNode):
         return response
 
     def _cancel_running(self, reason: str) -> bool:
-        """Ask the running plan (or its wait for the switch time) to stop; False if none runs."""
-        if not self._plan_lock.locked():
-            return False
-        self._cancel_reason = reason
-        self._cancel.set()
-        return True
+        """Ask the running plan (or its wait for the switch time) to stop; False if none runs.
+
+        Under ``_cancel_mutex`` with the plan's own start, so a cancel is either seen by the plan or
+        answered "no plan is running", never acknowledged and then cleared.
+        """
+        with self._cancel_mutex:
+            if not self._plan_running:
+                return False
+            self._cancel_reason = reason
+            self._cancel.set()
+            return True
 
     def _snapshot(self) -> tuple[Optional[Scenario], str]:
         """The scenario of the current inputs and parameters, or the reason there is none."""
@@ -378,12 +386,18 @@ class PlannerNode(LifecycleNode):
             self._publish_state("busy", diag.WARN, "plan request refused: a plan is running")
             return False, "busy: a plan is already running"
         self._replan_pending = False  # this plan takes the latest inputs
-        self._cancel.clear()
-        self._cancel_reason = ""
+        with self._cancel_mutex:
+            self._cancel.clear()
+            self._cancel_reason = ""
+            self._plan_running = True
         self._phase = "running"
         try:
+            if not self._serving:  # deactivated between the check above and the lock: on_deactivate set it first
+                return False, f"inactive: the planner is {lifecycle_state(self)}"
             return self._plan_locked()
         finally:
+            with self._cancel_mutex:
+                self._plan_running = False
             self._phase = "idle"
             self._last_record = None
             self._plan_lock.release()
@@ -465,6 +479,9 @@ class PlannerNode(LifecycleNode):
             if not self._wait_until(switch.time_ns):
                 self._publish_state("cancelled", diag.WARN, f"cancelled before the switch: {self._cancel_reason}")
                 return False, f"cancelled: {self._cancel_reason or 'the plan was stopped'}"
+        if self._should_stop():  # cancelled or deactivated after the solve: an inactive node publishes nothing
+            self._publish_state("cancelled", diag.WARN, f"cancelled before publishing: {self._cancel_reason}")
+            return False, f"cancelled: {self._cancel_reason or 'the plan was stopped'}"
         gap = self._publish_outputs(outputs)
         switch_text = self._switch_text(switch, why, gap)
         message = f"{message}; {result.start or 'cold'} start; {switch_text}"

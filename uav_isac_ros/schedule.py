@@ -2,8 +2,8 @@
 
 With the trajectory fixed, (P1) in the shares a is the LP
 ``max tau  s.t.  sum_n a_{n,k}*delta*R_{n,k} >= tau, sum_k a_{n,k} = 1, a >= 0``.
-The ``default`` method returns this optimum as the shares of every iterate (it
-can only raise the objective); the initial loop is ranked with it.
+``default`` (the NLP) and ``scp`` value every accepted iterate at this optimum (it can
+only raise the objective); the initial loop is ranked with it.
 """
 from __future__ import annotations
 

@@ -1,14 +1,15 @@
-"""The planner: Algorithm 1 of the seed and the project's faster variant.
+"""The planner entry ``plan()``: Algorithm 1 of the seed, the project's faster SCP, and the NLP.
 
-``plan(scenario)`` runs, for every method: Omega (Lemma 1) -> initial loop
-(step a: a circle, or a star polygon when no circle meets the CRB) -> feasibility phase (steps b to e) -> the method's iterations, and
-returns a ``PlanResult`` whose trajectory passed the exact check.
+``plan(scenario)`` dispatches on the method. ``default`` is the NLP (``nlp/method.py``); the SCP
+methods run Omega (Lemma 1) -> initial loop (step a: a circle, or a star polygon when no circle
+meets the CRB) -> feasibility phase (steps b to e) -> the method's iterations. Every method
+returns a ``PlanResult`` whose trajectory passed the exact check again in ``_final``.
 
-Methods (CONTRACT section 2):
+Methods (CONTRACT section 2; ``default`` of the contract is now the NLP, this SCP is ``scp``):
 
 * ``paper``: (P2) over every start slot of every point of F at every iteration,
   F from the seed's randomized procedure, shares a from (P2), a0 = 1/K.
-* ``default``: the same surrogates and guarantees, but (i) lazy CRB windows: only
+* ``scp`` (``default`` before the NLP): the same surrogates and guarantees, but (i) lazy CRB windows: only
   near-binding windows enter (P2), and a candidate that fails the whole-region
   check is re-solved with the failing windows; (ii) F certified by the
   whole-region search; (iii) a candidate that fails the check is first cut back
@@ -28,6 +29,7 @@ The iterations judge a point by the exact objective at the SCP's own shares (the
 surrogates are tight there), so that sequence never decreases; the returned value
 (``IterationRecord.best_min_throughput_bits_per_hz``) never decreases by construction.
 * ``taylor-adaptive``, ``taylor-fixed``: the Section V benchmarks (``baselines.py``).
+* ``default``: (OP) as one NLP with exact derivatives (``nlp/``), see ``nlp/method.py``.
 """
 from __future__ import annotations
 
@@ -64,6 +66,7 @@ PROPOSED = {
 }
 MAX_ROW_ROUNDS = 8  # re-solves of one iteration with the windows the exact check saw violated
 CERTIFICATE_TOLERANCE = PUBLISHED_TOLERANCE  # gap of the returned plan's certificate (CONTRACT section 4)
+FINAL_FALLBACKS = 3  # accepted iterates tried, latest first, if the final check refuses the best one
 
 
 def plan(scenario: Scenario, method: Optional[str] = None, progress: Optional[ProgressCallback] = None,
@@ -311,11 +314,14 @@ def _final(ctx: PlanContext, method: str, outcome: Outcome) -> PlanResult:
     The final check is the same decision as the iterations' (decide mode) and also closes the
     certificate's gap to ``CERTIFICATE_TOLERANCE`` (PLAN.json ``certificate``, ``max_crb_m2``). The
     iterations run the same decision, so this only fails if it is not reproducible; then the other
-    accepted iterates are tried, latest first. A trajectory that fails is never returned.
+    accepted iterates are tried, latest first (``FINAL_FALLBACKS`` of them; a cancel stops the search).
+    A trajectory that fails is never returned.
     """
     best = ctx.best
-    candidates = [best] + [it for it in reversed(ctx.accepted) if it is not best]
-    for it in candidates:  # decide and close the gap in one certificate (PLAN.json ``certificate``)
+    candidates = [best] + [it for it in reversed(ctx.accepted) if it is not best][:FINAL_FALLBACKS]
+    for i, it in enumerate(candidates):  # decide and close the gap in one certificate (PLAN.json ``certificate``)
+        if i > 0 and ctx.remaining_s() <= 0.0 and ctx.stopped:  # a cancel between fallbacks: nothing returned
+            return _result(ctx, method, "cancelled", reason="cancelled: the caller asked the plan to stop")
         chk = exact_check(ctx.model, ctx.audit, it.xy_m, fixed_start_m=ctx.fixed_start_m, tolerance=CERTIFICATE_TOLERANCE)
         if chk.ok:
             break

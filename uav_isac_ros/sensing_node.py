@@ -106,6 +106,9 @@ class SensingNode(LifecycleNode):
         """
         super().__init__(node_name, **kwargs)
         self._lock = threading.Lock()
+        # one _reactivate at a time: the inputs group (Path, plan_parameters) and parameter changes both call it,
+        # and a call on an older snapshot must not overwrite a newer active trajectory
+        self._reactivate_lock = threading.Lock()
         self._serving = False
         self._active: Optional[Active] = None
         self._last_path: Optional[Trajectory] = None  # the latest valid Path (waits for its plan parameters)
@@ -190,8 +193,8 @@ class SensingNode(LifecycleNode):
                     return SetParametersResult(successful=False, reason=reason)
         changes = {p.name: p.value for p in params if p.name in MODEL_KEYS}
         follow = {p.name: p.value for p in params}.get("use_plan_parameters", getattr(self, "_follow_plan", True))
-        with self._lock:
-            path = self._last_path
+        with self._lock:  # validated against the trajectory in force, not a Path that was dropped
+            path = self._active.trajectory if self._active is not None else None
         if changes and path is not None and not follow:
             # validate against the trajectory and build its model now, from the new values
             values = {k: self._param(k) for k in MODEL_KEYS}
@@ -261,6 +264,10 @@ class SensingNode(LifecycleNode):
 
     def _reactivate(self, announce: bool = False) -> None:
         """Make the latest Path active with the parameters it is judged with, if they are known."""
+        with self._reactivate_lock:
+            self._reactivate_locked(announce)
+
+    def _reactivate_locked(self, announce: bool) -> None:
         with self._lock:
             traj, plan, frame = self._last_path, self._last_plan, self._last_path_frame
             current = self._active
@@ -340,9 +347,11 @@ class SensingNode(LifecycleNode):
 
     def _answer_all(self, kind: str, msgs: list) -> None:
         """One answer per request, in order; the valid ones computed together."""
-        frame = self._frame_in_force()
+        with self._lock:  # the trajectory, its region and its frame from one moment (a Path switch may land now)
+            active, region = self._active, self._region
+        frame = active.frame_id if active is not None else self._own_frame
         try:
-            answers = self._answers(kind, msgs, frame)
+            answers = self._answers(kind, msgs, active, region, frame)
         except Exception as exc:  # never raise out of a callback; still one answer per request
             self.get_logger().error(f"{kind} requests failed: {exc!r}")
             answers = [(self._error(kind, m, (m.point.x, m.point.y), f"internal error: {exc!r}"), None) for m in msgs]
@@ -361,10 +370,8 @@ class SensingNode(LifecycleNode):
         active = self._active
         return active.frame_id if active is not None else self._own_frame
 
-    def _answers(self, kind: str, msgs: list, frame: str) -> list:
-        """(status, estimate or None) per request; requests must be in ``frame``, the frame in force."""
-        with self._lock:
-            active, region = self._active, self._region
+    def _answers(self, kind: str, msgs: list, active: Optional[Active], region, frame: str) -> list:
+        """(status, estimate or None) per request; requests must be in ``frame``, the frame of ``active``."""
         if not self._serving:
             state = lifecycle_state(self)
             text = (f"inactive: the sensing node is {state}; activate it "

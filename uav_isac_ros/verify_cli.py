@@ -14,7 +14,8 @@ with the exact formulas of Section II, independently of whatever tool made the t
 
 Exit codes: 0 every constraint proven; 1 violated (one line per failing constraint on stdout:
 slot, witness point, value, limit); 2 bad input (the message names the key); 3 no violation
-seen, but the CRB of some start slot is undecided within the cell budget.
+seen, but the CRB of some start slot is undecided within the cell budget; 4 an internal error (never
+reported as a violation).
 """
 from __future__ import annotations
 
@@ -27,9 +28,10 @@ from typing import Any, Optional, Sequence
 
 import numpy as np
 
+from .certificate.branch_and_bound import MIN_TOLERANCE
 from .scenario import Scenario, ScenarioError, load_scenario
 
-EXIT_PROVEN, EXIT_VIOLATED, EXIT_BAD_INPUT, EXIT_UNDECIDED = 0, 1, 2, 3
+EXIT_PROVEN, EXIT_VIOLATED, EXIT_BAD_INPUT, EXIT_UNDECIDED, EXIT_ERROR = 0, 1, 2, 3, 4
 
 
 class TrajectoryError(ValueError):
@@ -160,8 +162,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
     args = build_parser().parse_args(argv)
-    if not (math.isfinite(args.tolerance) and args.tolerance > 0):
-        print(f"uav-isac-verify: bad input: --tolerance must be a finite number > 0, got {args.tolerance!r}", file=sys.stderr)
+    if not (math.isfinite(args.tolerance) and args.tolerance >= MIN_TOLERANCE):
+        print(f"uav-isac-verify: bad input: --tolerance must be a finite number >= {MIN_TOLERANCE:g} (the certificate's "
+              f"bounds carry a relative safety margin), got {args.tolerance!r}", file=sys.stderr)
         return EXIT_BAD_INPUT
     if args.cell_budget is not None and args.cell_budget < 1:
         print(f"uav-isac-verify: bad input: --cell-budget must be a positive integer, got {args.cell_budget}", file=sys.stderr)
@@ -172,7 +175,11 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     except (ScenarioError, TrajectoryError) as exc:
         print(f"uav-isac-verify: bad input: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
-    report = verify(scenario, xy, tolerance=args.tolerance, cell_budget=args.cell_budget)
+    try:
+        report = verify(scenario, xy, tolerance=args.tolerance, cell_budget=args.cell_budget)
+    except Exception as exc:  # noqa: BLE001 - an internal error must not read as exit 1, "violated"
+        print(f"uav-isac-verify: internal error: {type(exc).__name__}: {exc}", file=sys.stderr)
+        return EXIT_ERROR
     for line in report["failures"]:
         print(line)
     cert = report["crb"]["certificate"]

@@ -32,6 +32,7 @@ MARGIN_GAIN = 1.5  # a refused round's overshoot times this is the next round's 
 MAX_MARGIN = 0.05  # ... up to this
 MARGIN_DECAY = 0.0  # an accepted round keeps this fraction of the raised margin (0: back to the base)
 TRUST_SHRINK = 0.5  # after a solve that broke the speed limit or left Omega: trust region = this times its step
+MIN_TRUST = 0.01  # ... but at least this fraction of a slot's flight (delta V)
 
 
 @dataclass
@@ -51,6 +52,14 @@ class ExchangeState:
     duals: Optional[Duals] = None  # the last solve's multipliers (its solution is ``xy_m``): a warm start
     trust_m: Optional[float] = None  # a trust region on the trajectory after IPOPT failed to converge
     converged: bool = False  # the rounds ended at a solution IPOPT converged to that could not be improved
+
+
+def _shrunk_trust(ctx: PlanContext, trust_m: Optional[float], xy_m: np.ndarray, base_xy_m: np.ndarray) -> float:
+    """The trust region after a round IPOPT did not converge on: ``TRUST_SHRINK`` times its step (or the present
+    radius, if smaller), never below ``MIN_TRUST`` of a slot's flight (a zero radius would fix the trajectory)."""
+    step_m = float(np.linalg.norm(np.asarray(xy_m) - base_xy_m, axis=1).max())
+    shrunk = TRUST_SHRINK * (step_m if trust_m is None else min(trust_m, step_m))
+    return max(shrunk, MIN_TRUST * ctx.model.max_step_m)
 
 
 def tracked_rows(ctx: PlanContext, st: ExchangeState) -> list[CrbRow]:
@@ -127,8 +136,7 @@ def run_exchange(ctx: PlanContext, nlp: TrajectoryNlp, xy0_m: np.ndarray, label:
                 break
             if gain <= 0.0:  # IPOPT stopped short (iteration limit, restoration): retry from here within a trust region
                 st.refused += 1
-                step_m = float(np.linalg.norm(sol.xy_m - st.xy_m, axis=1).max())
-                st.trust_m = TRUST_SHRINK * (step_m if st.trust_m is None else min(st.trust_m, step_m))
+                st.trust_m = _shrunk_trust(ctx, st.trust_m, sol.xy_m, st.xy_m)
                 st.duals = None
                 ctx.record(st.rounds, "nlp", it, chk.worst.max_crb_m2, sol.solve_s, sol.rows_used, sol.status, False,
                            note + "; IPOPT did not converge and did not improve: retried within a trust region")
@@ -158,22 +166,24 @@ def run_exchange(ctx: PlanContext, nlp: TrajectoryNlp, xy0_m: np.ndarray, label:
         refused_it = ctx.iterate(sol.xy_m, sol.shares, optimal_schedule=False, check=chk)  # its values, for the record
         ctx.record(st.rounds, "nlp", refused_it, chk.worst.max_crb_m2, sol.solve_s, sol.rows_used, sol.status, False,
                    note + "; refused: " + "; ".join(chk.failures()))
-        base_xy, base_shares = st.xy_m, st.shares
-        if sol.success and chk.speed_ok and chk.detection_ok:  # IPOPT converged, only the CRB fails: continue from the
-            # candidate (its maxima are tracked next)
+        base_xy = st.xy_m
+        if sol.success and chk.speed_ok and chk.detection_ok and np.isfinite(log_over):  # IPOPT converged, only the
+            # CRB fails (finitely: a singular window would give its witness row log(inf) at the next start): continue
+            # from the candidate (its maxima are tracked next)
             st.xy_m, st.shares, st.duals = sol.xy_m, sol.shares, sol.duals
         else:  # IPOPT did not converge (or it left the speed limit or Omega): retry from here within a trust region
-            step_m = float(np.linalg.norm(sol.xy_m - base_xy, axis=1).max())
-            st.trust_m = TRUST_SHRINK * (step_m if st.trust_m is None else min(st.trust_m, step_m))
+            st.trust_m = _shrunk_trust(ctx, st.trust_m, sol.xy_m, base_xy)
             st.duals = None
         if st.current is None:
             continue
+        # the segment from the last *accepted* iterate (the round's start may be an earlier refused candidate)
+        acc_xy, acc_shares = st.current.xy_m, st.current.local_schedule
         for alpha in BACKTRACK:
-            xy_b = base_xy + alpha * (sol.xy_m - base_xy)
+            xy_b = acc_xy + alpha * (sol.xy_m - acc_xy)
             chk_b = ctx.check(xy_b)
             if not chk_b.ok:
                 continue
-            it = ctx.iterate(xy_b, base_shares + alpha * (sol.shares - base_shares), optimal_schedule=True, check=chk_b)
+            it = ctx.iterate(xy_b, acc_shares + alpha * (sol.shares - acc_shares), optimal_schedule=True, check=chk_b)
             if it.min_throughput > st.current.min_throughput:
                 st.current = ctx.accept(it)
                 ctx.record(st.rounds, "nlp", it, chk_b.worst.max_crb_m2, 0.0, sol.rows_used, "backtrack", True,

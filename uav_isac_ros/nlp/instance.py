@@ -7,6 +7,7 @@ solution exactly.
 """
 from __future__ import annotations
 
+import dataclasses
 import time
 from dataclasses import dataclass
 from typing import Callable, Optional
@@ -24,6 +25,10 @@ from .tracking import arc_maps, point_maps
 
 BUILT_KEPT = 4  # built solvers kept per scenario
 MATCH_STEPS = 0.25  # a warm start hands a row's multipliers to a new row of its slot within this many delta*V
+ALL_DISCS = 64  # Omega with at most this many discs enters every solve whole ...
+SEED_DISCS = 32  # ... a larger one as a working set: this many spread over its discs, plus per slot
+DISCS_PER_SLOT = 3  # the tightest discs at the start (and, after a solve, the most violated ones left out)
+DISC_ROUNDS = 8  # re-solves of one call with the discs its solution violated, at most
 
 
 @dataclass(frozen=True)
@@ -45,6 +50,7 @@ class Duals:
     rows: tuple[CrbRow, ...]  # the rows in the order of the layout (linear, then arc)
     lam_rows: np.ndarray  # the rows' constraint multipliers
     lam_slack: np.ndarray  # the bound multipliers of the rows' slacks
+    disc_ids: Optional[np.ndarray] = None  # the Omega discs of ``lam_fixed``'s last block (None: all of them)
 
 
 @dataclass(frozen=True)
@@ -94,6 +100,7 @@ class TrajectoryNlp:
         self.max_iterations = max_iterations
         self.penalty = penalty  # weight of the CRB rows' elastic slack (log units) against tau (t_ref units)
         self._built: dict = {}  # (layout, warm start) -> Compiled, the most recent last
+        self._discs: Optional[np.ndarray] = None  # the working set of Omega's discs (``solve``), grown across calls
 
     def _solver(self, lay: Layout, warm_start: bool):
         """The built solver of a layout (rows by slot and kind): consecutive rounds often keep their rows'
@@ -118,13 +125,72 @@ class TrajectoryNlp:
               trust_region_m: Optional[float] = None, margin: Optional[float] = None,
               warm: Optional[Duals] = None) -> NlpSolution:
         """Run IPOPT from (xy_m, shares) with the given CRB rows, against xi (1 - margin); ``warm``:
-        the multipliers of a previous round (whose solution should be this start)."""
+        the multipliers of a previous round (whose solution should be this start).
+
+        An Omega of more than ``ALL_DISCS`` discs (a polygon of many vertices: N x J rows would make
+        every IPOPT iteration slow) enters as a working set kept across calls: seeded with discs spread
+        over Omega and the tightest ones of every slot at the start; a solution that violates a disc
+        left out (beyond the NLP's own margin) is solved again, warm, with the most violated ones of
+        each slot added, up to ``DISC_ROUNDS`` times. The caller's exact check judges the result as ever.
+        """
+        if self.omega.radii_m.size <= ALL_DISCS:
+            return self._solve_once(xy_m, shares, rows, t_ref, time_limit_s, should_stop, trust_region_m, margin,
+                                    warm, None)
+        deadline = time.perf_counter() + max(time_limit_s, 0.0)
+        self._grow_discs(self._disc_excess(np.asarray(xy_m, float)), seed=True)
+        iterations, solve_s = 0, 0.0
+        for _ in range(DISC_ROUNDS + 1):
+            sol = self._solve_once(xy_m, shares, rows, t_ref, deadline - time.perf_counter(), should_stop,
+                                   trust_region_m, margin, warm, self._discs)
+            iterations, solve_s = iterations + sol.iterations, solve_s + sol.solve_s
+            if not np.all(np.isfinite(sol.xy_m)) or should_stop() or time.perf_counter() >= deadline:
+                break
+            excess = self._disc_excess(sol.xy_m)
+            if not self._grow_discs(excess, seed=False):
+                break
+            xy_m, shares, warm = sol.xy_m, sol.shares, sol.duals  # again from here, with the discs it violated
+        return dataclasses.replace(sol, iterations=iterations, solve_s=solve_s)
+
+    def _disc_excess(self, xy_m: np.ndarray) -> np.ndarray:
+        """|q_n - c_j|^2 / r_j^2 - (1 - STEP_MARGIN), (N, J): > 0 where the NLP's Omega row would be violated
+        (slot 0 of a fixed start excluded, as in the NLP)."""
+        om = self.omega
+        d2 = ((xy_m[:, None, :] - om.centers_m[None, :, :]) ** 2).sum(-1) / om.radii_m[None, :] ** 2
+        out = d2 - (1.0 - STEP_MARGIN)
+        if self.fixed_start_m is not None:
+            out[0] = -np.inf
+        return out
+
+    def _grow_discs(self, excess: np.ndarray, seed: bool) -> bool:
+        """Add to the working set, per slot, the ``DISCS_PER_SLOT`` discs of largest excess (with ``seed``:
+        whatever their excess, plus ``SEED_DISCS`` spread ones; else only violated ones). True if any was added."""
+        j = excess.shape[1]
+        have = np.zeros(j, bool)
+        if self._discs is not None:
+            have[self._discs] = True
+        before = int(have.sum())
+        if seed and self._discs is None:
+            have[np.unique(np.linspace(0, j - 1, SEED_DISCS).round().astype(int))] = True
+        cand = np.where(have[None, :], -np.inf, excess)
+        top = np.argsort(-cand, axis=1)[:, :DISCS_PER_SLOT]  # (N, DISCS_PER_SLOT)
+        val = np.take_along_axis(cand, top, axis=1)
+        pick = np.isfinite(val) if seed else val > 0.0
+        have[top[pick]] = True
+        self._discs = np.flatnonzero(have)
+        return int(have.sum()) > before
+
+    def _solve_once(self, xy_m: np.ndarray, shares: np.ndarray, rows: list[CrbRow], t_ref: float,
+                    time_limit_s: float, should_stop: Callable[[], bool], trust_region_m: Optional[float],
+                    margin: Optional[float], warm: Optional[Duals], disc_ids: Optional[np.ndarray]) -> NlpSolution:
+        """One IPOPT run with the Omega discs ``disc_ids`` (None: all)."""
         margin = self.margin if margin is None else margin
         u, model = self.unit_m, self.model
         xy = np.asarray(xy_m, float)
         linear = [r for r in rows if not (r.tracked and r.feature.kind == "arc")]
         arcs = [r for r in rows if r.tracked and r.feature.kind == "arc"]
-        lay = Layout(model.num_slots, self.users_m.shape[0], model.localization_slots, self.omega.radii_m.size,
+        disc_ids_all = np.arange(self.omega.radii_m.size) if disc_ids is None else disc_ids
+        centers_m, radii_m = self.omega.centers_m[disc_ids_all], self.omega.radii_m[disc_ids_all]
+        lay = Layout(model.num_slots, self.users_m.shape[0], model.localization_slots, radii_m.size,
                      tuple(int(r.slot) for r in linear), tuple(int(r.slot) for r in arcs))
         comp = self._solver(lay, warm is not None)
         n, k = lay.n, lay.k
@@ -141,8 +207,7 @@ class TrajectoryNlp:
         p = np.zeros(lay.num_parameters)
         p[lay.p_scalars] = self._scalars(t_ref, margin)
         p[lay.p_users] = np.concatenate((self.users_m[:, 0], self.users_m[:, 1])) / u
-        p[lay.p_discs] = np.concatenate((self.omega.centers_m[:, 0] / u, self.omega.centers_m[:, 1] / u,
-                                         self.omega.radii_m / u))
+        p[lay.p_discs] = np.concatenate((centers_m[:, 0] / u, centers_m[:, 1] / u, radii_m / u))
         lbg, ubg = np.full(lay.num_constraints, -np.inf), np.zeros(lay.num_constraints)
         lbg[lay.g_throughput], ubg[lay.g_throughput] = 0.0, np.inf
         lbg[lay.g_simplex], ubg[lay.g_simplex] = 1.0, 1.0
@@ -165,7 +230,7 @@ class TrajectoryNlp:
         args = dict(x0=z0, p=p, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
         if warm is not None:
             lam_g0 = np.zeros(lay.num_constraints)
-            lam_g0[:lay.g_linear.start] = warm.lam_fixed
+            lam_g0[:lay.g_linear.start] = _fixed_multipliers(warm, lay, disc_ids_all)
             match = _match_rows(ordered, warm.rows, MATCH_STEPS * model.max_step_m)
             hit = match >= 0
             lam_rows, lam_slack = np.zeros(len(ordered)), np.zeros(len(ordered))
@@ -188,7 +253,7 @@ class TrajectoryNlp:
         lam_g = np.asarray(sol["lam_g"], float).ravel()
         lam_x = np.asarray(sol["lam_x"], float).ravel()
         duals = Duals(lam_x[:lay.num_fixed_variables].copy(), lam_g[:lay.g_linear.start].copy(), ordered,
-                      lam_g[lay.g_linear.start:].copy(), lam_x[lay.rho].copy())
+                      lam_g[lay.g_linear.start:].copy(), lam_x[lay.rho].copy(), disc_ids_all.copy())
         return NlpSolution(str(stats.get("return_status", "")), bool(stats.get("success", False)), out_xy, a,
                            float(z[lay.tau]) * t_ref, float(z[lay.rho].max(initial=0.0)), int(stats.get("iter_count", 0)), solve_s, comp.build_s,
                            len(rows), duals)
@@ -234,6 +299,22 @@ class TrajectoryNlp:
         out[:, 3] = th0 - (b * qw).sum(1)
         out[:, 4:4 + 2 * l] = b
         return out
+
+
+def _fixed_multipliers(warm: Duals, lay: Layout, disc_ids: np.ndarray) -> np.ndarray:
+    """The warm start's multipliers of the throughput, simplex, speed and Omega blocks in ``lay``, whose Omega
+    block has the discs ``disc_ids``: a disc of the earlier set hands its column over, a new one starts at 0."""
+    omega = lay.g_omega
+    out = np.zeros(omega.stop)
+    out[:omega.start] = warm.lam_fixed[:omega.start]
+    old_ids = disc_ids if warm.disc_ids is None else warm.disc_ids
+    old = warm.lam_fixed[omega.start:].reshape(lay.n, old_ids.size)
+    new = np.zeros((lay.n, disc_ids.size))
+    pos = np.searchsorted(old_ids, disc_ids)
+    hit = (pos < old_ids.size) & (old_ids[np.minimum(pos, old_ids.size - 1)] == disc_ids)
+    new[:, hit] = old[:, pos[hit]]
+    out[omega.start:] = new.ravel()
+    return out
 
 
 def _match_rows(new: tuple[CrbRow, ...], old: tuple[CrbRow, ...], match_m: float) -> np.ndarray:

@@ -1,6 +1,7 @@
 """The ``default`` method: the exact model (OP) as an NLP, solved by IPOPT from several starts.
 
-For each start (``starts.py``: the warm start, a tour through the users, the circle) the
+For each start (``starts.py``: the warm start, a tour through the users, a star polygon; a circle
+when N < 5) the
 NLP first follows a continuation path at relaxed CRB limits (``continuation.py``; not for the
 warm start, which is already where the plan is), then the semi-infinite exchange
 (``exchange.py``) runs until its objective stops rising; every accepted iterate passed the
@@ -27,7 +28,7 @@ from ..initialization import initial_trajectory
 from ..rows import RowSelector
 from ..schedule import best_schedule
 from .continuation import PathEnd, continuation
-from .exchange import run_exchange
+from .exchange import MAX_MARGIN, run_exchange
 from .instance import TrajectoryNlp
 from .starts import starts
 
@@ -36,13 +37,18 @@ RELAX = (2.0,)  # the re-relaxation of the best plan: continuation at these mult
 RELAX_ROUNDS = 2
 IPOPT_ITERATIONS = 500  # per solve; a continuation stage that needs more ends its path (measured: 100 slots, xi 2.5:
                         # 30.6 s -> 21.2 s for two starts at 1000 -> 400, within 0.7 % of the value)
-SLACK = 0.99  # a best plan whose CRB stays below this fraction of xi has the CRB inactive: no more starts
+SLACK = 0.99  # a best plan whose CRB stays below this fraction of xi (1 - MAX_MARGIN) has the CRB inactive
 
 
 def _crb_slack(ctx: PlanContext, converged: bool) -> bool:
     """The best plan so far came from an exchange that converged and leaves the CRB slack (below ``SLACK``
-    xi at every point of D): then it is a local optimum of the communication problem alone."""
-    return converged and ctx.best is not None and ctx.best.check.worst.max_crb_m2 < SLACK * ctx.model.crb_max_m2
+    xi (1 - MAX_MARGIN) at every point of D): then it is a local optimum of the communication problem alone.
+    The exchange plans against xi (1 - margin) with margins up to ``MAX_MARGIN``, so a plan whose CRB rows
+    bound it ends near xi (1 - margin): only a maximum below the smallest such value shows the CRB inactive
+    (measured: a 300-gon plan at 0.988 xi, bound by a raised margin, was taken for slack and the better
+    start skipped, 96.26 instead of 102.11 bits/Hz)."""
+    limit = SLACK * (1.0 - MAX_MARGIN) * ctx.model.crb_max_m2
+    return converged and ctx.best is not None and ctx.best.check.worst.max_crb_m2 < limit
 
 
 def plan_nlp(ctx: PlanContext, warm_xy_m: Optional[np.ndarray] = None) -> Outcome:

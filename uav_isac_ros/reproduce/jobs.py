@@ -111,21 +111,6 @@ def _reference(job: dict) -> dict:
     return {"reference_targets_m": f.tolist(), "size": int(f.shape[0])}
 
 
-def _whole_region_max(model, audit, xy_m: np.ndarray, xi: float) -> tuple[float, bool]:
-    """(max CRB over D, refined?) with the verdict rule of the core's exact check.
-
-    A grid value above xi already proves a violation (the value is then a lower
-    estimate of the maximum); otherwise the grid maxima within 10 % of xi are
-    refined by pattern search, as ``verify.exact_check`` does.
-    """
-    from ..crb import crb_m2
-
-    grid = float(np.nanmax(crb_m2(model, xy_m, audit.samples_m)))
-    if grid > xi:
-        return grid, False
-    return audit.worst(model, xy_m, refine_above_m2=0.9 * xi).max_crb_m2, True
-
-
 MISS_SETS = ("randomized", "loop_check", "final_check", "certified")
 
 
