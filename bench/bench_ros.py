@@ -177,8 +177,12 @@ def run(args) -> dict:
 
 
 def _warm_objective(result) -> str:
-    """The best min throughput the warm start's iterations reached (records before the cold start's)."""
+    """The best min throughput the warm start's iterations reached (records before the cold start's), or
+    "refused" when the warm start failed the exact check."""
     recs = result.iterations
+    if any(rec.phase in ("nlp", "continuation") for rec in recs):  # default: the warm start's records say "warm: ..."
+        warm = [rec.best_min_throughput_bits_per_hz for rec in recs if rec.note.startswith("warm:") and rec.accepted]
+        return f"{max(warm):.4f}" if warm else "refused"
     if not recs or not recs[0].note.startswith("warm start accepted"):
         return "refused"
     best = float("nan")
