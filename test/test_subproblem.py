@@ -127,3 +127,47 @@ def test_projection_meets_speed_and_omega_and_keeps_feasible_points(setup):
 def test_subproblem_settings_floors_are_relative():
     s = SubproblemSettings()
     assert 0 < s.a_floor <= 1e-3 and 0 < s.psi_floor <= 1e-3 and 0 < s.margin < 1e-3
+
+
+def test_a_clarabel_numerical_failure_is_retried_with_other_settings(monkeypatch):
+    """Measured: the paper's first (P2) at a 40 m disc failed with Clarabel's defaults (the method then stopped at
+    its initial loop, 89 instead of 155 bits/Hz) and solves with a larger static regularization."""
+    import cvxpy as cp
+
+    from uav_isac_ros.subproblem import CLARABEL_RETRIES, Subproblem
+
+    x = cp.Variable()
+    prob = cp.Problem(cp.Minimize(cp.square(x - 1.0)))
+    calls = []
+    real = cp.Problem.solve
+
+    def flaky(self, *args, **kwargs):
+        calls.append(dict(kwargs))
+        if "static_regularization_constant" not in kwargs:
+            raise cp.error.SolverError("Solver 'CLARABEL' failed.")
+        return real(self, *args, **kwargs)
+
+    monkeypatch.setattr(cp.Problem, "solve", flaky)
+    status, _ = Subproblem._solve(None, prob, 10.0)
+    assert status == "optimal" and abs(float(x.value) - 1.0) < 1e-6
+    assert len(calls) == 2 and calls[1]["static_regularization_constant"] == CLARABEL_RETRIES[0]["static_regularization_constant"]
+    assert all(0.0 < c["time_limit"] <= 10.0 for c in calls)
+
+
+def test_a_clarabel_failure_with_every_setting_is_a_solver_error_naming_the_last(monkeypatch):
+    import cvxpy as cp
+
+    from uav_isac_ros.subproblem import CLARABEL_RETRIES, Subproblem
+
+    x = cp.Variable()
+    prob = cp.Problem(cp.Minimize(cp.square(x)))
+    calls = []
+
+    def broken(self, *args, **kwargs):
+        calls.append(kwargs)
+        raise cp.error.SolverError("Solver 'CLARABEL' failed.")
+
+    monkeypatch.setattr(cp.Problem, "solve", broken)
+    status, _ = Subproblem._solve(None, prob, None)
+    assert len(calls) == 1 + len(CLARABEL_RETRIES)
+    assert status.startswith("solver_error: Solver 'CLARABEL' failed.") and "equilibrate_enable" in status

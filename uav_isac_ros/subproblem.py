@@ -46,6 +46,9 @@ class SubproblemSettings:
     psi_floor: float = 1e-6  # E4 floor (ERRATA 5), relative to t1*t2
 
 
+#: Clarabel settings tried, in order, after a numerical failure with the defaults (static regularization 1e-8)
+CLARABEL_RETRIES: tuple[dict, ...] = ({"static_regularization_constant": 1e-7}, {"equilibrate_enable": False})
+
 class Subproblem:
     """Builds and solves (P2)/(P4) for one scenario."""
 
@@ -91,21 +94,30 @@ class Subproblem:
         return sg.crb_row_values(ops, self.sc, rows, k, x, y, xi, xi * (1.0 - self.settings.margin))
 
     def _solve(self, prob: cp.Problem, time_limit_s: float | None) -> tuple[str, float]:
-        opts = {}
-        if time_limit_s is not None:
-            opts["time_limit"] = max(float(time_limit_s), 0.05)
+        """Clarabel on ``prob``; a numerical failure is retried with the settings of ``CLARABEL_RETRIES``
+        (measured: the paper's first (P2) at a 40 m disc, 750 CRB rows, fails with the defaults and solves
+        with a larger static regularization), within what is left of the time limit."""
         t0 = time.perf_counter()
-        try:
-            with warnings.catch_warnings():
-                # "optimal_inaccurate" is handled (recorded per iteration; the exact check decides)
-                warnings.filterwarnings("ignore", message="Solution may be inaccurate")
-                # warm_start=False: CVXPY would otherwise reuse the Clarabel solver through
-                # ``update()`` for a re-solved parametrized problem, which returned wrong
-                # solutions here (tau above the exact objective) after a parameter change.
-                prob.solve(solver=cp.CLARABEL, warm_start=False, **opts)
-            status = prob.status
-        except (cp.error.SolverError, ValueError) as exc:  # numerical failure, or non-finite problem data
-            status = f"solver_error: {exc}"
+        status = ""
+        for extra in ({},) + CLARABEL_RETRIES:
+            opts = dict(extra)
+            if time_limit_s is not None:
+                opts["time_limit"] = max(float(time_limit_s) - (time.perf_counter() - t0), 0.05)
+            try:
+                with warnings.catch_warnings():
+                    # "optimal_inaccurate" is handled (recorded per iteration; the exact check decides)
+                    warnings.filterwarnings("ignore", message="Solution may be inaccurate")
+                    # warm_start=False: CVXPY would otherwise reuse the Clarabel solver through
+                    # ``update()`` for a re-solved parametrized problem, which returned wrong
+                    # solutions here (tau above the exact objective) after a parameter change.
+                    prob.solve(solver=cp.CLARABEL, warm_start=False, **opts)
+                return prob.status, time.perf_counter() - t0
+            except cp.error.SolverError as exc:  # numerical failure: try the next settings
+                status = f"solver_error: {exc}" + (f" (also with {extra})" if extra else "")
+            except ValueError as exc:  # non-finite problem data: no settings help
+                return f"solver_error: {exc}", time.perf_counter() - t0
+            if time_limit_s is not None and time.perf_counter() - t0 >= time_limit_s:
+                break
         return status, time.perf_counter() - t0
 
     # -- problems -------------------------------------------------------------------------------
