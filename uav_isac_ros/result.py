@@ -81,7 +81,7 @@ class PlanResult:
         bound = f"proven <= {self.certificate.max_upper_bound_m2:.4f}, " if self.certificate is not None else ""
         return (f"{self.status}: min throughput {self.min_throughput_bits_per_hz:.4f} bits/Hz, "
                 f"whole-region max CRB {self.max_crb_m2:.4f} m^2 ({bound}limit {self.scenario.crb_max_m2:g}), "
-                + (f"{self.nlp_solves} NLP solves, {self.scp_iterations} accepted" if self.method == "default"
+                + (f"{self.nlp_solves} NLP solves, {self.scp_iterations} accepted after the start" if self.method == "default"
                    else f"{self.scp_iterations} iterations") + f", {self.elapsed_s:.2f} s")
 
     def to_json_dict(self) -> dict:
