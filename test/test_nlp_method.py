@@ -177,6 +177,32 @@ def test_ipopt_stopped_at_once_still_gives_a_checked_plan(small, monkeypatch):
     assert all("Maximum_Iterations_Exceeded" in r.note for r in nlp)
 
 
+def test_a_continuation_stage_ipopt_did_not_converge_on_is_recorded_and_ends_the_path(small, monkeypatch):
+    """A stage that stops at IPOPT's iteration limit ends its path there, and says so in the records (PLAN.json
+    ``continuation_iterations``); the exchange still runs and the plan is checked."""
+    import dataclasses
+
+    from uav_isac_ros.nlp import continuation as cont
+
+    real = cont.solve_or_fail
+
+    def first_stage_fails(nlp, *args, **kwargs):
+        sol = real(nlp, *args, **kwargs)
+        if kwargs.get("margin", 0.0) < -1.0:  # the 16 xi stage of every path (margin 1 - 16)
+            return dataclasses.replace(sol, success=False, status="Maximum_Iterations_Exceeded")
+        return sol
+
+    monkeypatch.setattr(cont, "solve_or_fail", first_stage_fails)
+    res = plan(small, method="default")
+    _assert_checked(res)
+    ended = [r for r in res.iterations if r.phase == "continuation" and "path ends at the previous stage" in r.note]
+    assert ended and all(r.solver_status == "Maximum_Iterations_Exceeded" and "did not converge" in r.note
+                         for r in ended)
+    assert not any(r.phase == "continuation" and "continuation at 4 xi" in r.note and "ends" not in r.note
+                   for r in res.iterations)  # no path went on past its failed first stage
+    assert any(r.phase == "nlp" and r.iteration > 0 for r in res.iterations)
+
+
 def test_ipopt_failing_with_garbage_falls_back_to_the_feasibility_phase(small, monkeypatch):
     """Every solve 'fails' with a trajectory far outside Omega (as a failed restoration can): nothing from
     IPOPT passes the check and no path adopts it; the plan returns a checked start (one of the loops, or the

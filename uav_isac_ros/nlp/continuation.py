@@ -71,7 +71,13 @@ def continuation(ctx: PlanContext, nlp: TrajectoryNlp, xy0_m: np.ndarray, label:
         sol = solve_or_fail(nlp, end.xy_m, end.shares, rows, end.t_ref, time_limit_s=max(ctx.remaining_s(), 0.0),
                         should_stop=should_stop, margin=1.0 - factor, warm=end.duals)
         if not (sol.success and np.all(np.isfinite(sol.xy_m)) and _simple_constraints_hold(ctx, sol.xy_m)):
-            break  # IPOPT did not converge (or it left the speed limit or Omega): the path ends where it was
+            # IPOPT did not converge (or it left the speed limit or Omega): the path ends where it was
+            why = ("IPOPT did not converge" if not sol.success else "no finite solution"
+                   if not np.all(np.isfinite(sol.xy_m)) else "its solution broke the speed limit or left Omega")
+            ctx.record(i + 1, "continuation", None, float("nan"), sol.solve_s, sol.rows_used, sol.status, False,
+                       f"{label}: continuation at {factor:g} xi, IPOPT {sol.status}, {sol.iterations} it: {why}; the "
+                       f"path ends at the previous stage")
+            break
         end.xy_m, end.shares, end.duals = sol.xy_m, sol.shares, sol.duals
         end.stage_loops.append(sol.xy_m)
         ctx.record(i + 1, "continuation", None, float("nan"), sol.solve_s, sol.rows_used, sol.status, False,
