@@ -39,14 +39,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from uav_isac_ros.domain import free_domain_id  # noqa: E402
-
-
-def node_env(domain_id: int) -> dict[str, str]:
-    env = dict(os.environ)
-    env.update(ROS_DOMAIN_ID=str(domain_id), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", PYTHONUNBUFFERED="1")
-    env.pop("ROS_STATIC_PEERS", None)
-    return env
+from uav_isac_ros.domain import free_domain_id, isolated_env  # noqa: E402
 
 
 def start_sensing(source: Path, env: dict, log: Path) -> subprocess.Popen:
@@ -64,14 +57,14 @@ def percentile(values: list[float], q: float) -> float:
 
 def run(args) -> dict:
     domain = free_domain_id()
-    os.environ.update(node_env(domain))
+    os.environ.update(isolated_env(domain))
     import numpy as np
     import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
     from geometry_msgs.msg import PointStamped
     from nav_msgs.msg import Path as RosPath
     from rclpy.executors import SingleThreadedExecutor
-    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+    from uav_isac_ros.node_main import latched_qos, request_qos
 
     from msg_adapters import conversions as cv
     from msg_adapters.parameters import PLAN_PARAMETERS_TOPIC, plan_parameters_to_ros
@@ -80,16 +73,14 @@ def run(args) -> dict:
 
     log = Path(args.log_dir) / "bench_sensing.log"
     log.parent.mkdir(parents=True, exist_ok=True)
-    proc = start_sensing(Path(args.source).resolve(), node_env(domain), log)
+    proc = start_sensing(Path(args.source).resolve(), isolated_env(domain), log)
     rclpy.init()
     node = rclpy.create_node("bench_client")
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     spin = threading.Thread(target=executor.spin, daemon=True)
     spin.start()
-    latched = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
-    all_qos = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE)
+    latched, all_qos = latched_qos(), request_qos()
     out: dict = {"burst": args.burst, "source": str(args.source), "domain_id": domain}
     try:
         sc = load_scenario(ROOT / "config" / "paper.yaml")

@@ -11,7 +11,6 @@ ROS 2 processes on the network. Node logs go to ``demo_out/planner.log`` and
 from __future__ import annotations
 
 import argparse
-import os
 import signal
 import subprocess
 import sys
@@ -22,17 +21,8 @@ ROOT = Path(__file__).resolve().parent.parent
 BIN = Path(sys.executable).parent
 sys.path.insert(0, str(ROOT))
 
-from uav_isac_ros.domain import free_domain_id  # noqa: E402
+from uav_isac_ros.domain import isolated_env  # noqa: E402
 PARAMS = ROOT / "config" / "params.yaml"
-
-
-def isolated_env() -> dict[str, str]:
-    env = dict(os.environ)
-    env["ROS_DOMAIN_ID"] = str(free_domain_id())
-    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    env.pop("ROS_STATIC_PEERS", None)
-    env["PYTHONUNBUFFERED"] = "1"
-    return env
 
 
 def start_node(name: str, env: dict[str, str], out: Path) -> tuple[subprocess.Popen, Path]:

@@ -17,7 +17,6 @@ from pathlib import Path
 from typing import Any, Mapping, Optional
 
 import yaml
-from builtin_interfaces.msg import Time as RosTime
 from rcl_interfaces.msg import FloatingPointRange as RosFloatingPointRange
 from rcl_interfaces.msg import IntegerRange as RosIntegerRange
 from rcl_interfaces.msg import Parameter as RosParameter
@@ -26,6 +25,7 @@ from rcl_interfaces.msg import ParameterEvent as RosParameterEvent
 from rcl_interfaces.msg import ParameterType as RosParameterType
 from rcl_interfaces.msg import ParameterValue as RosParameterValue
 
+from msg_adapters.conversions import time_from_ros, time_to_ros
 from uav_isac_ros.scenario import SCALAR_KEYS, SOLVER_DEFAULTS, ScenarioError, check_scalar
 
 INT64_MAX = 2**63 - 1
@@ -145,8 +145,7 @@ def plan_parameters_to_ros(values: Mapping[str, Any], node: str, stamp_ns: int) 
     """The ``plan_parameters`` message: every scalar value (bool, int, float, str) of ``values`` (e.g.
     ``Scenario.to_dict()``; lists such as users and regions are left out) as ``new_parameters``,
     ``stamp`` = the period start of the trajectory planned with them, ``node`` = the planner."""
-    stamp_ns = int(stamp_ns)
-    msg = RosParameterEvent(stamp=RosTime(sec=stamp_ns // 1_000_000_000, nanosec=stamp_ns % 1_000_000_000), node=node)
+    msg = RosParameterEvent(stamp=time_to_ros(stamp_ns), node=node)
     msg.new_parameters = [RosParameter(name=k, value=parameter_value_to_ros(v)) for k, v in values.items()
                           if isinstance(v, (bool, int, float, str))]
     return msg
@@ -160,4 +159,4 @@ def plan_parameters_from_ros(msg: RosParameterEvent) -> tuple[int, dict[str, Any
             out[p.name] = parameter_value_from_ros(p.value)
         except ValueError as exc:
             raise ValueError(f"plan_parameters: '{p.name}': {exc}") from None
-    return int(msg.stamp.sec) * 1_000_000_000 + int(msg.stamp.nanosec), out
+    return time_from_ros(msg.stamp), out

@@ -71,6 +71,15 @@ class Fisher:
         with np.errstate(divide="ignore", invalid="ignore"):
             return np.where(det > 0.0, self.trace / np.where(det > 0, det, 1.0), np.inf)
 
+    @property
+    def inverse_m2(self) -> np.ndarray:
+        """J^-1 per entry, shape (..., 2, 2); NaN where the FIM is singular."""
+        a, b, c = self.theta_a, self.theta_b, self.theta_c
+        det = a * b - c * c
+        with np.errstate(divide="ignore", invalid="ignore"):
+            inv = np.where(det > 0.0, 1.0 / np.where(det > 0.0, det, 1.0), np.nan)
+        return np.stack((np.stack((b, -c), -1), np.stack((-c, a), -1)), -2) * inv[..., None, None]
+
 
 def fisher(model: Model, xy_m: np.ndarray, targets_m: np.ndarray) -> Fisher:
     """FIM entries for every start slot m and every target (``eq:crb_a``-``eq:crb_c``)."""
@@ -98,17 +107,7 @@ def crb_matrix_m2(model: Model, xy_m: np.ndarray, target_m: np.ndarray, start_sl
 
 def crb_matrices_for_windows(model: Model, xy_m: np.ndarray, start_slots: np.ndarray, points_m: np.ndarray) -> np.ndarray:
     """The 2 x 2 CRB matrices J^-1 of paired (start slot, point) rows, (P, 2, 2); NaN where the FIM is singular."""
-    xy = np.asarray(xy_m, float)
-    p = np.asarray(points_m, float).reshape(-1, 2)
-    idx = window_indices(xy.shape[0], model.localization_slots, start_slots)
-    u = xy[idx, 0] - p[:, 0:1]
-    v = xy[idx, 1] - p[:, 1:2]
-    w = slot_weights(model, u * u + v * v + model.altitude_m**2)
-    a, b, c = (w * u * u).sum(1), (w * v * v).sum(1), (w * u * v).sum(1)
-    det = a * b - c * c
-    with np.errstate(divide="ignore", invalid="ignore"):
-        inv = np.where(det > 0.0, 1.0 / np.where(det > 0.0, det, 1.0), np.nan)
-    return np.stack((np.stack((b, -c), -1), np.stack((-c, a), -1)), -2) * inv[:, None, None]
+    return fisher_for_windows(model, xy_m, start_slots, points_m).inverse_m2
 
 
 def crb_gradient(model: Model, xy_m: np.ndarray, targets_m: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -149,13 +148,18 @@ def crb_gradient(model: Model, xy_m: np.ndarray, targets_m: np.ndarray) -> tuple
     return phi, grad(da_dx, db_dx, dc_dx), grad(da_dy, db_dy, dc_dy)
 
 
-def crb_for_windows(model: Model, xy_m: np.ndarray, start_slots: np.ndarray, points_m: np.ndarray) -> np.ndarray:
-    """Phi for paired (start slot, point) rows: ``out[i] = Phi_{points[i]}^[start_slots[i]]``."""
+def fisher_for_windows(model: Model, xy_m: np.ndarray, start_slots: np.ndarray, points_m: np.ndarray) -> Fisher:
+    """FIM entries of paired (start slot, point) rows, each of shape (P,): row i is window ``start_slots[i]``
+    at ``points_m[i]``."""
     xy = np.asarray(xy_m, float)
     p = np.asarray(points_m, float).reshape(-1, 2)
     idx = window_indices(xy.shape[0], model.localization_slots, start_slots)
     u = xy[idx, 0] - p[:, 0:1]
     v = xy[idx, 1] - p[:, 1:2]
     w = slot_weights(model, u * u + v * v + model.altitude_m**2)
-    f = Fisher((w * u * u).sum(1), (w * v * v).sum(1), (w * u * v).sum(1))
-    return f.crb_m2
+    return Fisher((w * u * u).sum(1), (w * v * v).sum(1), (w * u * v).sum(1))
+
+
+def crb_for_windows(model: Model, xy_m: np.ndarray, start_slots: np.ndarray, points_m: np.ndarray) -> np.ndarray:
+    """Phi for paired (start slot, point) rows: ``out[i] = Phi_{points[i]}^[start_slots[i]]``."""
+    return fisher_for_windows(model, xy_m, start_slots, points_m).crb_m2

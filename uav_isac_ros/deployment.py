@@ -19,6 +19,7 @@ hull vertex (a 1000-vertex polygon has hundreds).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 from scipy.spatial import ConvexHull
@@ -62,7 +63,13 @@ class Omega:
         return self.max_violation_m(xy_m) <= 0.0
 
     def chebyshev(self) -> tuple[np.ndarray, float]:
-        """Centre and radius of the largest disc inside Omega; radius < 0 means Omega is empty."""
+        """Centre and radius of the largest disc inside Omega; radius < 0 means Omega is empty.
+        Solved once per Omega (the starts, the initial loop and the node all ask)."""
+        c, r = self._chebyshev
+        return c.copy(), r
+
+    @cached_property
+    def _chebyshev(self) -> tuple[np.ndarray, float]:
         if self.centers_m.shape[0] == 1:
             return self.centers_m[0].copy(), float(self.radii_m[0])
         import cvxpy as cp  # here, not at module level: the sensing node uses Omega without the solver

@@ -38,3 +38,14 @@ def free_domain_id(seed: int | None = None) -> int:
         if not domain_in_use(d):
             return d
     return 1 + start
+
+
+def isolated_env(domain_id: int | None = None) -> dict[str, str]:
+    """A copy of the environment for ROS processes that see no one else: ``ROS_DOMAIN_ID`` = ``domain_id``
+    (default a free one), discovery on this machine only, no static peers, unbuffered Python output."""
+    env = dict(os.environ)
+    env["ROS_DOMAIN_ID"] = str(free_domain_id() if domain_id is None else int(domain_id))
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    env.pop("ROS_STATIC_PEERS", None)
+    env["PYTHONUNBUFFERED"] = "1"
+    return env

@@ -14,6 +14,7 @@ Times are integer nanoseconds (ROS stamps); nothing here imports ROS.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -64,10 +65,20 @@ class Loop:
         p = (1.0 - f)[:, None] * xy[n] + f[:, None] * xy[(n + 1) % self.num_slots]
         return p[0] if np.ndim(t_ns) == 0 else p
 
+    @cached_property
+    def headings_rad(self) -> np.ndarray:
+        """Yaw of every segment, (N,): computed once per loop (the setpoint timer asks at 10 Hz)."""
+        return headings_rad(self.xy_m)
+
     def heading_at(self, t_ns: int) -> float:
         """The yaw of the segment flown at time t (toward the next pose), radians."""
-        n, _ = self._segment(np.atleast_1d(t_ns))
-        return float(headings_rad(self.xy_m)[n[0]])
+        return self.pose_at(t_ns)[1]
+
+    def pose_at(self, t_ns: int) -> tuple[np.ndarray, float]:
+        """(commanded position (2,), yaw of the segment flown) at time t, from one slot lookup."""
+        n, f = self._segment(np.atleast_1d(t_ns))
+        p = (1.0 - f[0]) * self.xy_m[n[0]] + f[0] * self.xy_m[(n[0] + 1) % self.num_slots]
+        return p, float(self.headings_rad[n[0]])
 
     def resampled(self, t0_ns: int, num_slots: int, slot_s: float) -> np.ndarray:
         """``p(t0 + n*slot_s)`` for n = 0..num_slots-1: this loop seen from t0 with another slot grid, (num_slots, 2).

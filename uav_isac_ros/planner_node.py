@@ -142,7 +142,6 @@ class PlannerNode(LifecycleNode):
         self._serving = False
         self._cancel = threading.Event()
         self._cancel_reason = ""
-        self._shutting_down = False
         self._users: Optional[np.ndarray] = None  # None: never received; (0, 2): the empty set
         self._regions: dict[int, Polygon] = {}
         self._published: Optional[Published] = None
@@ -401,7 +400,7 @@ class PlannerNode(LifecycleNode):
             self._phase = "idle"
             self._last_record = None
             self._plan_lock.release()
-            if self._replan_pending and not self._shutting_down and self._serving:
+            if self._replan_pending and self._serving:  # destroy_node clears _serving first
                 self._replan_pending = False
                 self._input_changed()
 
@@ -441,7 +440,7 @@ class PlannerNode(LifecycleNode):
         self._publish_state("started", diag.OK, what)
         result = self._run(planned, switch)
         if result is None:
-            return False, f"cancelled: {self._cancel_reason or 'the plan was stopped'}"
+            return False, self._cancelled_text()
         if switch is not None and not result.feasible and result.status == "infeasible" and "fixed start" in result.reason:
             why = (f"DISCONTINUOUS switch: no trajectory through the commanded position "
                    f"({switch.fixed_start_m[0]:.2f}, {switch.fixed_start_m[1]:.2f}) m at the switch ({result.reason}); "
@@ -452,7 +451,7 @@ class PlannerNode(LifecycleNode):
             result = self._run(scenario, None, warm_xy_m=self._published.loop.resampled(
                 self.get_clock().now().nanoseconds, scenario.num_slots, scenario.period_s / scenario.num_slots))
             if result is None:
-                return False, f"cancelled: {self._cancel_reason or 'the plan was stopped'}"
+                return False, self._cancelled_text()
         message = result.summary()
         if not result.feasible:
             if switch is not None and result.status == "failed" and "time limit" in result.reason:
@@ -478,10 +477,10 @@ class PlannerNode(LifecycleNode):
             self._phase = "waiting"
             if not self._wait_until(switch.time_ns):
                 self._publish_state("cancelled", diag.WARN, f"cancelled before the switch: {self._cancel_reason}")
-                return False, f"cancelled: {self._cancel_reason or 'the plan was stopped'}"
+                return False, self._cancelled_text()
         if self._should_stop():  # cancelled or deactivated after the solve: an inactive node publishes nothing
             self._publish_state("cancelled", diag.WARN, f"cancelled before publishing: {self._cancel_reason}")
-            return False, f"cancelled: {self._cancel_reason or 'the plan was stopped'}"
+            return False, self._cancelled_text()
         gap = self._publish_outputs(outputs)
         switch_text = self._switch_text(switch, why, gap)
         message = f"{message}; {result.start or 'cold'} start; {switch_text}"
@@ -510,6 +509,9 @@ class PlannerNode(LifecycleNode):
             self._publish_state("cancelled", diag.WARN, f"cancelled: {self._cancel_reason}")
             return None
         return result
+
+    def _cancelled_text(self) -> str:
+        return f"cancelled: {self._cancel_reason or 'the plan was stopped'}"
 
     def _should_stop(self) -> bool:
         """The core's ``should_stop``: ~/cancel, deactivation, destruction, or the context shutting down (Ctrl-C)."""
@@ -616,8 +618,8 @@ class PlannerNode(LifecycleNode):
             return
         try:
             now = self.get_clock().now().nanoseconds
-            self._pub_setpoint.publish(setpoint_to_ros(pub.loop.position_at(now), pub.altitude_m, pub.loop.heading_at(now),
-                                                       pub.frame_id, now))
+            xy, yaw = pub.loop.pose_at(now)
+            self._pub_setpoint.publish(setpoint_to_ros(xy, pub.altitude_m, yaw, pub.frame_id, now))
         except Exception as exc:  # never raise out of a timer
             self.get_logger().error(f"setpoint failed: {exc!r}")
 
@@ -657,7 +659,6 @@ class PlannerNode(LifecycleNode):
 
     def destroy_node(self) -> None:
         """Stop a running plan at its next poll, wait for it (10 s at most), then destroy."""
-        self._shutting_down = True
         self._serving = False
         self._cancel_running("the node is shutting down")
         if self._plan_lock.acquire(timeout=10.0):

@@ -1,7 +1,7 @@
 """The sensing node: on-demand detection and localization along the active trajectory (CONTRACT sections 3, 4).
 
 Answers every request with the core's exact formulas (echo SNR, CRB of
-``crb.crb_for_windows`` and its 2 x 2 matrix) for the slot, or window of L slots,
+``crb.fisher_for_windows``: Phi and its 2 x 2 matrix) for the slot, or window of L slots,
 that the request time falls in, judged with the parameters the active trajectory
 was planned with (the planner's latched ``plan_parameters``). Run it with
 ``ros2 run uav_isac_ros sensing --ros-args --params-file config/params.yaml``.
@@ -33,20 +33,19 @@ from msg_adapters.conversions import (Trajectory, estimate_to_ros, path_from_ros
 from msg_adapters.parameters import (MODEL_KEYS, PLAN_PARAMETERS_TOPIC, check_parameter, flag_descriptor,
                                      plan_parameters_from_ros, scenario_values)
 
-from .crb import crb_for_windows, crb_matrices_for_windows, window_indices
+from .crb import fisher_for_windows, window_indices
 from .localization import simulate_ranges, window_positions, wls_estimate
 from .model import Model
 from .node_main import (DROPPED, convert_input, declare_scenario_parameters, latched_qos, lifecycle_state, request_qos,
                         results_qos, run_node, start_lifecycle, take_pending)
 from .reference_targets import RegionAudit
 from .regions import Polygon, Region
-from .scenario import SCALAR_KEYS, SOLVER_DEFAULTS, Scenario, ScenarioError
+from .scenario import Scenario, ScenarioError
 from .verify import PUBLISHED_TOLERANCE, exact_check
 
 # The sensing model does not depend on the users; Scenario.from_dict needs one, so this stands in.
 _PLACEHOLDER_USERS = [[0.0, 0.0]]
 _PLACEHOLDER_REGION = [{"circle": {"center": [0.0, 0.0], "radius": 1.0}}]
-_PLAN_MODEL_KEYS = tuple(k for k in SCALAR_KEYS if k not in SOLVER_DEFAULTS)  # scenario keys of the sensing model
 NODE_STATUS = "sensing: node"
 
 
@@ -239,10 +238,7 @@ class SensingNode(LifecycleNode):
         for key, got in (("num_slots", traj.num_slots), ("period_s", traj.period_s), ("altitude_m", traj.altitude_m)):
             if key in values and not math.isclose(float(values[key]), float(got), rel_tol=1e-6):
                 raise ScenarioError(f"plan_parameters: '{key}' is {values[key]}, the trajectory's is {got}")
-        plan = {k: v for k, v in values.items() if k in _PLAN_MODEL_KEYS}
-        plan.update(num_slots=traj.num_slots, period_s=traj.period_s, altitude_m=traj.altitude_m,
-                    users=_PLACEHOLDER_USERS, sensing_regions=_PLACEHOLDER_REGION)
-        return Model.from_scenario(Scenario.from_dict(plan))
+        return SensingNode._model_from_own({k: v for k, v in values.items() if k in MODEL_KEYS}, traj)
 
     # -- inputs -------------------------------------------------------------------------------------
     def _on_trajectory(self, msg: RosPath) -> None:
@@ -433,8 +429,8 @@ class SensingNode(LifecycleNode):
 
     def _localizations(self, active: Active, pts, slots, inside, times, common, msgs) -> list:
         model, xy = active.model, active.trajectory.xy_m
-        crb = crb_for_windows(model, xy, slots, pts)
-        cov = crb_matrices_for_windows(model, xy, slots, pts)
+        fim = fisher_for_windows(model, xy, slots, pts)  # once: both the CRB and its matrix
+        crb, cov = fim.crb_m2, fim.inverse_m2
         windows = window_indices(xy.shape[0], model.localization_slots, slots)
         limit = model.crb_max_m2
         simulate = self._simulate

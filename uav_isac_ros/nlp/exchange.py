@@ -19,6 +19,7 @@ from typing import Optional
 import numpy as np
 
 from ..context import Iterate, PlanContext
+from ..verify import CheckReport
 from ..schedule import best_schedule
 from .instance import CrbRow, Duals, TrajectoryNlp, solve_or_fail
 from .maxima import Feature, crb_gradient_at_points, features, window_maxima
@@ -82,7 +83,7 @@ def tracked_rows(ctx: PlanContext, st: ExchangeState) -> list[CrbRow]:
 def run_exchange(ctx: PlanContext, nlp: TrajectoryNlp, xy0_m: np.ndarray, label: str,
                  deadline_s: float, tolerance: float, shares0: Optional[np.ndarray] = None,
                  duals0: Optional[Duals] = None, t_ref: Optional[float] = None,
-                 stop_below: Optional[float] = None) -> ExchangeState:
+                 stop_below: Optional[float] = None, check0: Optional[CheckReport] = None) -> ExchangeState:
     """Exchange rounds from ``xy0_m`` until converged, refused too often, or ``deadline_s`` (plan clock).
 
     The margin below xi starts at the NLP's own and adapts: a refused candidate that overshoots
@@ -91,14 +92,15 @@ def run_exchange(ctx: PlanContext, nlp: TrajectoryNlp, xy0_m: np.ndarray, label:
     ``shares0``, ``duals0``, ``t_ref``: the NLP's shares and multipliers at ``xy0_m`` (the end of a
     continuation path) and their throughput scale, a warm start for the first round. ``stop_below``:
     stop once a round solved at the base margin is accepted without exceeding this value (a
-    second try from the best plan that does not beat it). Returns the exchange's final state: ``current`` is
+    second try from the best plan that does not beat it). ``check0``: the exact check of ``xy0_m`` when the
+    caller has it (it is not certified again). Returns the exchange's final state: ``current`` is
     its best accepted iterate (None if none passed the check), ``converged`` whether it ended at a solution
     IPOPT converged to.
     """
     xy0 = np.asarray(xy0_m, float)
     lp_shares, _ = best_schedule(ctx.slot_rates(xy0))
     st = ExchangeState(label, xy0, lp_shares if shares0 is None else shares0, margin=nlp.margin, duals=duals0)
-    chk = ctx.check(xy0)
+    chk = check0 if check0 is not None else ctx.check(xy0)
     start = ctx.iterate(xy0, lp_shares, optimal_schedule=False, check=chk)
     if chk.ok:
         st.current = ctx.accept(start)

@@ -19,8 +19,8 @@ from ..crb import crb_for_windows, crb_m2
 from ..model import Model
 from ..reference_targets import RegionAudit
 from ..regions import Region, polygon_area
+from ..verify import REFINE_ROUNDS  # the same pattern-search cap as the exact check's candidates
 
-REFINE_ROUNDS = 400  # pattern-search rounds per candidate (a climb along a singular ridge stops there)
 
 
 @dataclass(frozen=True)

@@ -90,20 +90,23 @@ def plan_nlp(ctx: PlanContext, warm_xy_m: Optional[np.ndarray] = None) -> Outcom
         ctx.start_label = ctx.best_start
         stop = lambda: ctx.remaining_s() <= 0.0  # noqa: E731
         end = continuation(ctx, nlp, ctx.best.xy_m, "relaxed best", stop, schedule=RELAX)
+        unmoved = end.xy_m is ctx.best.xy_m  # the relaxed stage did not run or failed: the best plan, checked
         run_exchange(ctx, nlp, end.xy_m, "relaxed best", deadline_s=ctx.scenario.time_limit_s, tolerance=tol,
-                     shares0=end.shares, duals0=end.duals, t_ref=end.t_ref, stop_below=best_value)
+                     shares0=end.shares, duals0=end.duals, t_ref=end.t_ref, stop_below=best_value,
+                     check0=ctx.best.check if unmoved else None)
         if ctx.best.min_throughput <= best_value * (1.0 + tol):
             break
     if ctx.best is None:  # no start gave a checked trajectory: the seed's initial loop (step a always completes,
         ctx.start_label = "cold"  # whatever the time limit), then its feasibility phase, then the exchange from there
         xy0 = initial_trajectory(ctx)
         chk = ctx.check(xy0)
-        if chk.ok:
+        if ctx.remaining_s() > 0.0:  # the exchange accepts its start when the check passed
+            xy0 = xy0 if chk.ok else feasibility_phase(ctx, xy0, RowSelector(ctx, lazy=True))
+            run_exchange(ctx, nlp, xy0, "feasibility phase", deadline_s=ctx.scenario.time_limit_s, tolerance=tol,
+                         check0=chk if chk.ok else None)
+        elif chk.ok:
             shares0, _ = best_schedule(ctx.slot_rates(xy0))
             ctx.accept(ctx.iterate(xy0, shares0, optimal_schedule=False, check=chk))
-        if ctx.remaining_s() > 0.0:
-            xy0 = xy0 if chk.ok else feasibility_phase(ctx, xy0, RowSelector(ctx, lazy=True))
-            run_exchange(ctx, nlp, xy0, "feasibility phase", deadline_s=ctx.scenario.time_limit_s, tolerance=tol)
     if ctx.remaining_s() <= 0.0:
         return Outcome("time_limit")
     return Outcome("converged")
