@@ -9,7 +9,7 @@ from typing import Any, Callable, Optional
 
 import rclpy
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
-from rclpy.lifecycle import TransitionCallbackReturn
+from rclpy.lifecycle import LifecycleNode, TransitionCallbackReturn
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
@@ -57,6 +57,21 @@ def take_pending(subscription, limit: int = TAKE_AT_ONCE) -> list:
     except Exception:  # noqa: BLE001 - a missing API or a destroyed handle: answer what was taken
         pass
     return out
+
+
+class ManagedNode(LifecycleNode):
+    """A lifecycle node whose ``destroy_node`` really ends it.
+
+    rclpy's ``LifecycleNode`` keeps its state machine (which holds the rcl node) until the garbage
+    collector breaks the node's reference cycles. Only then does rcl finalize the node, and that
+    unregisters the process-wide /rosout publisher of the node's *name*: a node of the same name
+    created since (a new world in the same process: tests, a restart) then logs nothing to /rosout.
+    Releasing the state machine here finalizes the node at ``destroy_node`` instead.
+    """
+
+    def destroy_node(self) -> None:
+        super().destroy_node()
+        self._state_machine.destroy_when_not_in_use()
 
 
 def lifecycle_state(node: Any) -> str:

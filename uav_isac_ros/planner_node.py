@@ -20,7 +20,7 @@ import numpy as np
 from rcl_interfaces.msg import ParameterEvent as RosParameterEvent
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
-from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
+from rclpy.lifecycle import LifecycleState, TransitionCallbackReturn
 
 from diagnostic_msgs.msg import DiagnosticArray as RosDiagnosticArray
 from geometry_msgs.msg import PolygonInstanceStamped as RosPolygonInstanceStamped
@@ -38,8 +38,8 @@ from msg_adapters.parameters import (PLAN_PARAMETERS_TOPIC, PLANNER_KEYS, check_
                                      plan_parameters_to_ros, positive_descriptor, scenario_values)
 
 from .loop import NS_PER_S, Loop
-from .node_main import DROPPED, convert_input, declare_scenario_parameters, latched_qos, lifecycle_state, run_node, \
-    start_lifecycle
+from .node_main import (DROPPED, ManagedNode, convert_input, declare_scenario_parameters, latched_qos, lifecycle_state,
+                        run_node, start_lifecycle)
 from .regions import Polygon
 from .result import PlanResult
 from .scenario import Scenario, ScenarioError
@@ -82,7 +82,7 @@ class Switch:
     budget_s: float  # the plan's time limit: it ends before t_s
 
 
-class PlannerNode(LifecycleNode):
+class PlannerNode(ManagedNode):
     """Plans the UAV trajectory and schedule for the current users, regions and parameters."""
 
     def __init__(self, node_name: str = "planner", **kwargs: Any):

@@ -18,7 +18,7 @@ import numpy as np
 from rcl_interfaces.msg import ParameterEvent as RosParameterEvent
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
-from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
+from rclpy.lifecycle import LifecycleState, TransitionCallbackReturn
 
 from diagnostic_msgs.msg import DiagnosticArray as RosDiagnosticArray
 from geometry_msgs.msg import PointStamped as RosPointStamped
@@ -36,7 +36,7 @@ from msg_adapters.parameters import (MODEL_KEYS, PLAN_PARAMETERS_TOPIC, check_pa
 from .crb import fisher_for_windows, window_indices
 from .localization import simulate_ranges, window_positions, wls_estimate
 from .model import Model
-from .node_main import (DROPPED, convert_input, declare_scenario_parameters, latched_qos, lifecycle_state, request_qos,
+from .node_main import (DROPPED, ManagedNode, convert_input, declare_scenario_parameters, latched_qos, lifecycle_state, request_qos,
                         results_qos, run_node, start_lifecycle, take_pending)
 from .reference_targets import RegionAudit
 from .regions import Polygon, Region
@@ -63,7 +63,7 @@ class Active:
     source: str  # "plan_parameters" (the planner's, for this trajectory) or "own parameters"
 
 
-class SensingNode(LifecycleNode):
+class SensingNode(ManagedNode):
     """Detection and localization answers for the active trajectory."""
 
     def __init__(self, node_name: str = "sensing", **kwargs: Any):

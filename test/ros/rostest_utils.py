@@ -52,11 +52,12 @@ class Spinner:
         return self.add(rclpy.create_node(name, context=self.context))
 
     def close(self) -> None:
+        """Stop spinning, then destroy the nodes (a planner waits for its running plan) and the context."""
         self.executor.shutdown(timeout_sec=10.0)
+        self._thread.join(timeout=10.0)  # spin() has returned: no wait set holds a node any more
         for node in reversed(self.nodes):
             node.destroy_node()
         rclpy.try_shutdown(context=self.context)
-        self._thread.join(timeout=10.0)
 
 
 class Collector:

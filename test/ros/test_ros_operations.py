@@ -192,15 +192,18 @@ def test_regions_that_move_omega_away_give_a_loud_discontinuous_switch(world):
     w = world
     far = type(w.sc.region)([Circle((600.0, 600.0), 50.0)])  # Omega far from where the UAV is commanded
     publish_inputs(w, w.sc.users_m, region=far)
-    old, asked = w.planner.published, now_ns(w)
-    res = call(w.plan, Trigger.Request(), PLAN_TIMEOUT_S)
-    assert res.success and "DISCONTINUOUS switch" in res.message and "fixed start" in res.message, res.message
-    status, v = done_status(w, asked)
-    assert status.level == dg.WARN and v["switch"] == "discontinuous"
-    w.rosout.wait_for(lambda m: "DISCONTINUOUS switch" in m.msg and m.level >= Log.WARN, 10.0, "the warning")
-    assert w.planner.published is not old and np.linalg.norm(w.planner.published.loop.xy_m - [600.0, 600.0], axis=1).max() < 260
-    publish_inputs(w, w.sc.users_m)
-    res = call(w.plan, Trigger.Request(), PLAN_TIMEOUT_S)  # back: discontinuous again (Omega moved back)
+    try:
+        old, asked = w.planner.published, now_ns(w)
+        res = call(w.plan, Trigger.Request(), PLAN_TIMEOUT_S)
+        assert res.success and "DISCONTINUOUS switch" in res.message and "fixed start" in res.message, res.message
+        status, v = done_status(w, asked)
+        assert status.level == dg.WARN and v["switch"] == "discontinuous"
+        w.rosout.wait_for(lambda m: "DISCONTINUOUS switch" in m.msg and m.level >= Log.WARN, 10.0, "the warning")
+        assert w.planner.published is not old
+        assert np.linalg.norm(w.planner.published.loop.xy_m - [600.0, 600.0], axis=1).max() < 260
+    finally:  # the later tests need the paper's region and a trajectory over it, whatever failed here
+        publish_inputs(w, w.sc.users_m)
+        res = call(w.plan, Trigger.Request(), PLAN_TIMEOUT_S)  # back: discontinuous again (Omega moved back)
     assert res.success, res.message
 
 

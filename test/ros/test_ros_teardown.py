@@ -1,0 +1,42 @@
+"""``destroy_node`` ends a node for good: a later node of the same name keeps logging to /rosout.
+
+rcl keeps one /rosout publisher per logger name for the whole process and removes it when a node
+of that name is finalized. rclpy's lifecycle node is finalized only when its state machine goes,
+which (without ``ManagedNode.destroy_node``) waits for the garbage collector: an old world's
+planner collected while a new one runs silenced the new one's /rosout (a CI failure: the
+operations tests' "DISCONTINUOUS switch" warning never reached /rosout).
+"""
+from __future__ import annotations
+
+import gc
+
+import pytest
+from rcl_interfaces.msg import Log
+
+from uav_isac_ros.planner_node import PlannerNode
+from uav_isac_ros.sensing_node import SensingNode
+
+from .rostest_utils import Collector, Spinner, wait_until
+
+
+@pytest.mark.parametrize("node_class, name", [(PlannerNode, "planner"), (SensingNode, "sensing")])
+def test_a_destroyed_node_does_not_silence_the_rosout_of_its_successor(node_class, name):
+    first = Spinner()
+    old = first.add(node_class(context=first.context))
+    first.close()  # destroy_node and context shutdown; the old world stays referenced for now, as a fixture's does
+    second = Spinner()
+    try:
+        new = second.add(node_class(context=second.context))
+        rosout = Collector(second.node("rosout_reader"), Log, "/rosout", 100)
+        wait_until(lambda: rosout.sub.get_publisher_count() >= 2, 10.0, "the /rosout publishers of both nodes")
+
+        def logged(text: str) -> None:
+            new.get_logger().warning(text)
+            rosout.wait_for(lambda m: m.name == name and m.msg == text, 10.0, f"'{text}' on /rosout")
+
+        logged("before the old node is collected")
+        del old, first
+        gc.collect()  # before the fix: finalizes the old rcl node, which unregisters the publisher of ``name``
+        logged("after the old node is collected")
+    finally:
+        second.close()
