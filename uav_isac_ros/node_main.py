@@ -13,7 +13,7 @@ from rclpy.lifecycle import LifecycleNode, TransitionCallbackReturn
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from msg_adapters.parameters import load_params_file, parameter_defaults, scalar_descriptor
+from msg_adapters.parameters import flag_descriptor, load_params_file, parameter_defaults, scalar_descriptor
 
 from .paths import default_params_path
 
@@ -67,7 +67,25 @@ class ManagedNode(LifecycleNode):
     unregisters the process-wide /rosout publisher of the node's *name*: a node of the same name
     created since (a new world in the same process: tests, a restart) then logs nothing to /rosout.
     Releasing the state machine here finalizes the node at ``destroy_node`` instead.
+
+    The node serves (answers requests, plans) only while active: ``_serving`` is set by
+    ``on_activate`` and cleared by every transition out of it; subclasses add their own work.
     """
+
+    _serving = False
+
+    def declare_autostart(self) -> None:
+        """The read-only ``autostart`` parameter ``start_lifecycle`` reads."""
+        self.declare_parameter("autostart", True, flag_descriptor(
+            "autostart", "configure and activate the node at start (lifecycle); read at start only", read_only=True))
+
+    def on_cleanup(self, state: Any) -> TransitionCallbackReturn:
+        self._serving = False
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_shutdown(self, state: Any) -> TransitionCallbackReturn:
+        self._serving = False
+        return TransitionCallbackReturn.SUCCESS
 
     def destroy_node(self) -> None:
         super().destroy_node()

@@ -196,10 +196,6 @@ class PlannerNode(ManagedNode):
         self.get_logger().info("inactive: ~/plan answers 'inactive'")
         return TransitionCallbackReturn.SUCCESS
 
-    def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
-        self._serving = False
-        return TransitionCallbackReturn.SUCCESS
-
     def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
         self._serving = False
         self._stop_setpoint()
@@ -222,8 +218,7 @@ class PlannerNode(ManagedNode):
         self.declare_parameter("switch_lead_s", 5.0, lead)
         self.declare_parameter("setpoint_rate_hz", 10.0, positive_descriptor(
             "setpoint_rate_hz", "rate of the setpoint topic (commanded position and heading) [Hz]"))
-        self.declare_parameter("autostart", True, flag_descriptor(
-            "autostart", "configure and activate the node at start (lifecycle); read at start only", read_only=True))
+        self.declare_autostart()
         reason = self._check_combination({})
         if reason:
             raise ValueError(reason)

@@ -160,14 +160,6 @@ class SensingNode(ManagedNode):
         self.get_logger().info("inactive: requests are answered with ERROR 'inactive'")
         return TransitionCallbackReturn.SUCCESS
 
-    def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
-        self._serving = False
-        return TransitionCallbackReturn.SUCCESS
-
-    def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
-        self._serving = False
-        return TransitionCallbackReturn.SUCCESS
-
     # -- parameters ---------------------------------------------------------------------------------
     def _declare_parameters(self) -> None:
         self.add_on_set_parameters_callback(self._on_set_parameters)
@@ -178,8 +170,7 @@ class SensingNode(ManagedNode):
         self.declare_parameter("use_plan_parameters", True, flag_descriptor(
             "use_plan_parameters", "judge requests with the parameters the active trajectory was planned with "
             "(the planner's plan_parameters topic); false: with this node's own parameters"))
-        self.declare_parameter("autostart", True, flag_descriptor(
-            "autostart", "configure and activate the node at start (lifecycle); read at start only", read_only=True))
+        self.declare_autostart()
         self._own_frame = self._param("frame_id")
         self._simulate = bool(self._param("simulate_measurements"))
         self._follow_plan = bool(self._param("use_plan_parameters"))
