@@ -9,6 +9,7 @@ operations tests' "DISCONTINUOUS switch" warning never reached /rosout).
 from __future__ import annotations
 
 import gc
+import time
 
 import pytest
 from rcl_interfaces.msg import Log
@@ -31,8 +32,12 @@ def test_a_destroyed_node_does_not_silence_the_rosout_of_its_successor(node_clas
         wait_until(lambda: rosout.sub.get_publisher_count() >= 2, 10.0, "the /rosout publishers of both nodes")
 
         def logged(text: str) -> None:
-            new.get_logger().warning(text)
-            rosout.wait_for(lambda m: m.name == name and m.msg == text, 10.0, f"'{text}' on /rosout")
+            """Log ``text`` (again every 0.5 s: discovery may still be settling) until /rosout carries it."""
+            def seen() -> bool:
+                new.get_logger().warning(text)
+                return any(m.name == name and m.msg == text for m in rosout.messages) or bool(
+                    time.sleep(0.5) or any(m.name == name and m.msg == text for m in rosout.messages))
+            wait_until(seen, 10.0, f"'{text}' on /rosout")
 
         logged("before the old node is collected")
         del old, first
