@@ -52,11 +52,14 @@ class Spinner:
         return self.add(rclpy.create_node(name, context=self.context))
 
     def close(self) -> None:
-        """Stop spinning, then destroy the nodes (a planner waits for its running plan) and the context."""
-        self.executor.shutdown(timeout_sec=10.0)
+        """Stop spinning, destroy the nodes (a planner cancels and waits for its running plan), wait for
+        callbacks still running, then shut the context down: every rcl node of this world ends here, not
+        later (a late end unregisters the /rosout publisher of a same-named node of the next world)."""
+        self.executor.shutdown(timeout_sec=10.0)  # rclpy 7.1 does not wait for running callbacks here
         self._thread.join(timeout=10.0)  # spin() has returned: no wait set holds a node any more
         for node in reversed(self.nodes):
             node.destroy_node()
+        self.executor._executor.shutdown(wait=True)  # the worker pool: running callbacks end (rclpy internal)
         rclpy.try_shutdown(context=self.context)
 
 

@@ -7,6 +7,7 @@ two processes; the last one stops them with SIGINT and checks the exit codes.
 from __future__ import annotations
 
 import math
+import time
 from types import SimpleNamespace
 
 import numpy as np
@@ -54,28 +55,30 @@ def procs(tmp_path_factory):
 @pytest.fixture(scope="module")
 def world(procs):
     spinner = Spinner()
-    client = spinner.add(rclpy.create_node("cross_process_client", namespace=NS, context=spinner.context))
-    w = SimpleNamespace(
-        procs=procs, client=client, sc=load_scenario(PAPER),
-        pub_users=client.create_publisher(PoseArray, "users", latched_qos(1)),
-        pub_regions=client.create_publisher(PolygonInstanceStamped, "sensing_regions", latched_qos(32)),
-        pub_det=client.create_publisher(PointStamped, "detection_requests", 10),
-        pub_loc=client.create_publisher(PointStamped, "localization_requests", 10),
-        path=Collector(client, Path, "trajectory", latched_qos()),
-        schedule=Collector(client, Float64MultiArray, "schedule", latched_qos()),
-        diag=Collector(client, DiagnosticArray, "/diagnostics", 200),
-        det=Collector(client, DiagnosticArray, "detection_results", 50),
-        loc=Collector(client, DiagnosticArray, "localization_results", 50),
-        est=Collector(client, PoseWithCovarianceStamped, "localization_estimates", 50),
-        plan=client.create_client(Trigger, "planner/plan"),
-        check=client.create_client(Trigger, "sensing/check_region"),
-    )
-    assert client.resolve_service_name(w.plan.srv_name) == f"{NS}/planner/plan"
-    wait_until(lambda: w.pub_users.get_subscription_count() >= 1 and w.pub_regions.get_subscription_count() >= 2
-               and w.pub_det.get_subscription_count() >= 1 and w.pub_loc.get_subscription_count() >= 1
-               and w.plan.service_is_ready() and w.check.service_is_ready(), 30.0, "discovery of both node processes")
-    yield w
-    spinner.close()
+    try:
+        client = spinner.add(rclpy.create_node("cross_process_client", namespace=NS, context=spinner.context))
+        w = SimpleNamespace(
+            procs=procs, client=client, sc=load_scenario(PAPER),
+            pub_users=client.create_publisher(PoseArray, "users", latched_qos(1)),
+            pub_regions=client.create_publisher(PolygonInstanceStamped, "sensing_regions", latched_qos(32)),
+            pub_det=client.create_publisher(PointStamped, "detection_requests", 10),
+            pub_loc=client.create_publisher(PointStamped, "localization_requests", 10),
+            path=Collector(client, Path, "trajectory", latched_qos()),
+            schedule=Collector(client, Float64MultiArray, "schedule", latched_qos()),
+            diag=Collector(client, DiagnosticArray, "/diagnostics", 200),
+            det=Collector(client, DiagnosticArray, "detection_results", 50),
+            loc=Collector(client, DiagnosticArray, "localization_results", 50),
+            est=Collector(client, PoseWithCovarianceStamped, "localization_estimates", 50),
+            plan=client.create_client(Trigger, "planner/plan"),
+            check=client.create_client(Trigger, "sensing/check_region"),
+        )
+        assert client.resolve_service_name(w.plan.srv_name) == f"{NS}/planner/plan"
+        wait_until(lambda: w.pub_users.get_subscription_count() >= 1 and w.pub_regions.get_subscription_count() >= 2
+                   and w.pub_det.get_subscription_count() >= 1 and w.pub_loc.get_subscription_count() >= 1
+                   and w.plan.service_is_ready() and w.check.service_is_ready(), 30.0, "discovery of both node processes")
+        yield w
+    finally:
+        spinner.close()
 
 
 def now_ns(w) -> int:
@@ -207,13 +210,21 @@ def test_a_burst_of_1000_requests_gets_every_answer_exactly_once(world):
         got = Collector(w.client, DiagnosticArray, f"{kind}_results", results_qos())
         wait_until(lambda: pub.get_subscription_count() >= 1 and got.sub.get_publisher_count() >= 1, 20.0, "discovery")
         base = traj.start_ns + 3_000_000_000 + (0 if kind == "localization" else 500_000_000)
+        probe = base - 1_000_000  # one answered request first: the node's side has matched the new reader too
+
+        def probe_answered() -> bool:
+            pub.publish(cv.point_to_ros([0.0, 0.0], "map", probe))
+            time.sleep(0.2)
+            return any(cv.time_from_ros(m.header.stamp) == probe for m in got.messages)
+        wait_until(probe_answered, 20.0, f"the answer to a probe {kind} request")
+        got.clear()
         stamps = base + np.arange(1001, dtype=np.int64) * 1000  # unique request times, 1 us apart
         points = rng.uniform(-80.0, 80.0, size=(1001, 2))
         for p, t in zip(points, stamps):
             pub.publish(cv.point_to_ros(p, "map", int(t)))
         last = int(stamps[-1])
         got.wait_for(lambda m: cv.time_from_ros(m.header.stamp) == last, 120.0, f"the answer to the last {kind} request")
-        answered = [cv.time_from_ros(m.header.stamp) for m in got.messages]
+        answered = [t for t in (cv.time_from_ros(m.header.stamp) for m in got.messages) if t != probe]  # a late probe answer aside
         assert len(answered) == 1001 and sorted(answered) == stamps.tolist(), (len(answered), len(set(answered)))
         by_stamp = {cv.time_from_ros(m.header.stamp): dg.diagnostic_values(m.status[0]) for m in got.messages}
         for i in (0, 499, 1000):

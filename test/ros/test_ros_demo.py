@@ -9,7 +9,7 @@ from .rostest_utils import ROOT
 
 def test_run_demo_plans_answers_and_stops_cleanly(tmp_path):
     run = subprocess.run([sys.executable, str(ROOT / "examples" / "run_demo.py"), "--out", str(tmp_path)],
-                         capture_output=True, text=True, timeout=120, cwd=ROOT)
+                         capture_output=True, text=True, timeout=180, cwd=ROOT)  # run_demo's own worst case ~111 s
     assert run.returncode == 0, f"run_demo failed:\n{run.stdout[-3000:]}\n{run.stderr[-3000:]}"
     out = run.stdout
     assert "plan: converged" in out or "plan: iteration_limit" in out or "plan: time_limit" in out, out

@@ -40,34 +40,36 @@ PLAN_TIMEOUT_S = 60.0
 def world():
     sc = load_scenario(PAPER)
     spinner = Spinner()
-    planner = spinner.add(PlannerNode(context=spinner.context, parameter_overrides=[
-        Parameter("max_iterations", value=3), Parameter("switch_lead_s", value=4.0)]))
-    sensing = spinner.add(SensingNode(context=spinner.context))
-    client = spinner.node("test_client")
-    w = SimpleNamespace(
-        sc=sc, spinner=spinner, planner=planner, sensing=sensing, client=client,
-        pub_users=client.create_publisher(PoseArray, "users", latched_qos(1)),
-        pub_regions=client.create_publisher(PolygonInstanceStamped, "sensing_regions", latched_qos(32)),
-        pub_det=client.create_publisher(PointStamped, "detection_requests", 10),
-        pub_loc=client.create_publisher(PointStamped, "localization_requests", 10),
-        path=Collector(client, Path, "trajectory", latched_qos()),
-        schedule=Collector(client, Float64MultiArray, "schedule", latched_qos()),
-        omega=Collector(client, PolygonStamped, "deployment_region", latched_qos()),
-        reference=Collector(client, PoseArray, "reference_targets", latched_qos()),
-        diag=Collector(client, DiagnosticArray, "/diagnostics", 100),
-        det=Collector(client, DiagnosticArray, "detection_results", 50),
-        loc=Collector(client, DiagnosticArray, "localization_results", 50),
-        est=Collector(client, PoseWithCovarianceStamped, "localization_estimates", 50),
-        rosout=Collector(client, Log, "/rosout", 200),
-        plan=client.create_client(Trigger, "/planner/plan"),
-        check=client.create_client(Trigger, "/sensing/check_region"),
-        planner_params=AsyncParameterClient(client, "/planner"),
-        sensing_params=AsyncParameterClient(client, "/sensing"),
-    )
-    wait_until(lambda: w.pub_users.get_subscription_count() >= 1 and w.pub_regions.get_subscription_count() >= 2
-               and w.pub_det.get_subscription_count() >= 1, 10.0, "discovery of the node subscriptions")
-    yield w
-    spinner.close()
+    try:
+        planner = spinner.add(PlannerNode(context=spinner.context, parameter_overrides=[
+            Parameter("max_iterations", value=3), Parameter("switch_lead_s", value=4.0)]))
+        sensing = spinner.add(SensingNode(context=spinner.context))
+        client = spinner.node("test_client")
+        w = SimpleNamespace(
+            sc=sc, spinner=spinner, planner=planner, sensing=sensing, client=client,
+            pub_users=client.create_publisher(PoseArray, "users", latched_qos(1)),
+            pub_regions=client.create_publisher(PolygonInstanceStamped, "sensing_regions", latched_qos(32)),
+            pub_det=client.create_publisher(PointStamped, "detection_requests", 10),
+            pub_loc=client.create_publisher(PointStamped, "localization_requests", 10),
+            path=Collector(client, Path, "trajectory", latched_qos()),
+            schedule=Collector(client, Float64MultiArray, "schedule", latched_qos()),
+            omega=Collector(client, PolygonStamped, "deployment_region", latched_qos()),
+            reference=Collector(client, PoseArray, "reference_targets", latched_qos()),
+            diag=Collector(client, DiagnosticArray, "/diagnostics", 100),
+            det=Collector(client, DiagnosticArray, "detection_results", 50),
+            loc=Collector(client, DiagnosticArray, "localization_results", 50),
+            est=Collector(client, PoseWithCovarianceStamped, "localization_estimates", 50),
+            rosout=Collector(client, Log, "/rosout", 200),
+            plan=client.create_client(Trigger, "/planner/plan"),
+            check=client.create_client(Trigger, "/sensing/check_region"),
+            planner_params=AsyncParameterClient(client, "/planner"),
+            sensing_params=AsyncParameterClient(client, "/sensing"),
+        )
+        wait_until(lambda: w.pub_users.get_subscription_count() >= 1 and w.pub_regions.get_subscription_count() >= 2
+                   and w.pub_det.get_subscription_count() >= 1, 10.0, "discovery of the node subscriptions")
+        yield w
+    finally:
+        spinner.close()
 
 
 def now_ns(w) -> int:

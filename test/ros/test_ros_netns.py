@@ -81,6 +81,7 @@ def _env() -> dict[str, str]:
     env = dict(os.environ)
     env.update(ROS_AUTOMATIC_DISCOVERY_RANGE="SUBNET", FASTDDS_BUILTIN_TRANSPORTS="UDPv4", PYTHONUNBUFFERED="1")
     env.pop("ROS_STATIC_PEERS", None)
+    env.pop("ROS_LOCALHOST_ONLY", None)  # the deprecated variable would override the discovery range
     return env
 
 
@@ -114,15 +115,19 @@ def test_planner_sensing_and_ground_station_on_three_network_stacks(tmp_path):
         assert len(rows) == 9 and all(r[6] == "true" and r[10] == "true" for r in rows if r[11] == "true"), station.stdout
         for role in ROLES:  # every stack sent and received its share over its link
             assert lan.bytes_through(role) > 20_000, (role, lan.bytes_through(role))
-    finally:
-        for proc in procs.values():
-            if proc.poll() is None:
-                proc.send_signal(signal.SIGINT)
-        for role, proc in procs.items():
-            try:
-                code = proc.wait(timeout=20)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                code = proc.wait()
-            assert code == 0, f"{role} exited with {code}:\n{logs[role].read_text()[-2000:]}"
-        lan.down()
+    finally:  # every process stopped and the namespaces removed before any exit code is judged
+        codes = {}
+        try:
+            for proc in procs.values():
+                if proc.poll() is None:
+                    proc.send_signal(signal.SIGINT)
+            for role, proc in procs.items():
+                try:
+                    codes[role] = proc.wait(timeout=20)
+                except subprocess.TimeoutExpired:
+                    proc.kill()
+                    codes[role] = proc.wait()
+        finally:
+            lan.down()
+    for role, code in codes.items():
+        assert code == 0, f"{role} exited with {code}:\n{logs[role].read_text()[-2000:]}"

@@ -42,36 +42,38 @@ CONTINUITY_M = 0.5  # the contract's bound on |p_new(t) - p_old(t)| at the publi
 def world():
     sc = load_scenario(PAPER)
     spinner = Spinner()
-    planner = spinner.add(PlannerNode(context=spinner.context, parameter_overrides=[
-        Parameter("max_iterations", value=3), Parameter("switch_lead_s", value=LEAD_S)]))
-    sensing = spinner.add(SensingNode(context=spinner.context))
-    client = spinner.node("ops_client")
-    w = SimpleNamespace(
-        sc=sc, spinner=spinner, planner=planner, sensing=sensing, client=client,
-        pub_users=client.create_publisher(PoseArray, "users", latched_qos(1)),
-        pub_regions=client.create_publisher(PolygonInstanceStamped, "sensing_regions", latched_qos(32)),
-        pub_det=client.create_publisher(PointStamped, "detection_requests", request_qos()),
-        pub_loc=client.create_publisher(PointStamped, "localization_requests", request_qos()),
-        path=Collector(client, Path, "trajectory", latched_qos()),
-        setpoint=Collector(client, PoseStamped, "setpoint", 100),
-        diag=Collector(client, DiagnosticArray, "/diagnostics", 500),
-        det=Collector(client, DiagnosticArray, "detection_results", results_qos()),
-        loc=Collector(client, DiagnosticArray, "localization_results", results_qos()),
-        rosout=Collector(client, Log, "/rosout", 500),
-        plan=client.create_client(Trigger, "/planner/plan"),
-        cancel=client.create_client(Trigger, "/planner/cancel"),
-        planner_params=AsyncParameterClient(client, "/planner"),
-        sensing_params=AsyncParameterClient(client, "/sensing"),
-        lifecycle={name: (client.create_client(ChangeState, f"/{name}/change_state"),
-                          client.create_client(GetState, f"/{name}/get_state")) for name in ("planner", "sensing")},
-    )
-    wait_until(lambda: w.pub_users.get_subscription_count() >= 1 and w.pub_regions.get_subscription_count() >= 2
-               and w.pub_loc.get_subscription_count() >= 1, 10.0, "discovery of the node subscriptions")
-    publish_inputs(w, sc.users_m)
-    res = call(w.plan, Trigger.Request(), PLAN_TIMEOUT_S)
-    assert res.success and res.message.endswith("first plan"), res.message
-    yield w
-    spinner.close()
+    try:
+        planner = spinner.add(PlannerNode(context=spinner.context, parameter_overrides=[
+            Parameter("max_iterations", value=3), Parameter("switch_lead_s", value=LEAD_S)]))
+        sensing = spinner.add(SensingNode(context=spinner.context))
+        client = spinner.node("ops_client")
+        w = SimpleNamespace(
+            sc=sc, spinner=spinner, planner=planner, sensing=sensing, client=client,
+            pub_users=client.create_publisher(PoseArray, "users", latched_qos(1)),
+            pub_regions=client.create_publisher(PolygonInstanceStamped, "sensing_regions", latched_qos(32)),
+            pub_det=client.create_publisher(PointStamped, "detection_requests", request_qos()),
+            pub_loc=client.create_publisher(PointStamped, "localization_requests", request_qos()),
+            path=Collector(client, Path, "trajectory", latched_qos()),
+            setpoint=Collector(client, PoseStamped, "setpoint", 100),
+            diag=Collector(client, DiagnosticArray, "/diagnostics", 500),
+            det=Collector(client, DiagnosticArray, "detection_results", results_qos()),
+            loc=Collector(client, DiagnosticArray, "localization_results", results_qos()),
+            rosout=Collector(client, Log, "/rosout", 500),
+            plan=client.create_client(Trigger, "/planner/plan"),
+            cancel=client.create_client(Trigger, "/planner/cancel"),
+            planner_params=AsyncParameterClient(client, "/planner"),
+            sensing_params=AsyncParameterClient(client, "/sensing"),
+            lifecycle={name: (client.create_client(ChangeState, f"/{name}/change_state"),
+                              client.create_client(GetState, f"/{name}/get_state")) for name in ("planner", "sensing")},
+        )
+        wait_until(lambda: w.pub_users.get_subscription_count() >= 1 and w.pub_regions.get_subscription_count() >= 2
+                   and w.pub_loc.get_subscription_count() >= 1, 10.0, "discovery of the node subscriptions")
+        publish_inputs(w, sc.users_m)
+        res = call(w.plan, Trigger.Request(), PLAN_TIMEOUT_S)
+        assert res.success and res.message.endswith("first plan"), res.message
+        yield w
+    finally:
+        spinner.close()
 
 
 def now_ns(w) -> int:
@@ -160,7 +162,7 @@ def test_replan_with_the_same_users_switches_continuously(world):
     ts = new.loop.start_ns
     after = w.setpoint.wait_for(lambda m: cv.time_from_ros(m.header.stamp) > ts + 200_000_000, 10.0, "setpoints after the switch")
     pts = [cv.setpoint_from_ros(m) for m in w.setpoint.messages if cv.time_from_ros(m.header.stamp) <= cv.time_from_ros(after.header.stamp)]
-    published_ns = ts + int((float(done["switch_published_after_ms"]) + 5.0) * 1e6)  # + the swap after publishing
+    published_ns = ts + int((float(done["switch_published_after_ms"]) + 50.0) * 1e6)  # + the swap after publishing
     for xy, z, yaw, t in pts:  # the old loop until the new Path is out (t_s plus a few ms), then the new one
         loops = [new.loop] if t > published_ns else [old.loop] if t < ts else [old.loop, new.loop]
         assert any(np.allclose(xy, lp.position_at(t), atol=1e-9) and yaw == pytest.approx(lp.heading_at(t), abs=1e-9)

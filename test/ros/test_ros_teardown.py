@@ -23,8 +23,10 @@ from .rostest_utils import Collector, Spinner, wait_until
 @pytest.mark.parametrize("node_class, name", [(PlannerNode, "planner"), (SensingNode, "sensing")])
 def test_a_destroyed_node_does_not_silence_the_rosout_of_its_successor(node_class, name):
     first = Spinner()
-    old = first.add(node_class(context=first.context))
-    first.close()  # destroy_node and context shutdown; the old world stays referenced for now, as a fixture's does
+    try:
+        old = first.add(node_class(context=first.context))
+    finally:
+        first.close()  # destroy_node and context shutdown; the old world stays referenced for now, as a fixture's does
     second = Spinner()
     try:
         new = second.add(node_class(context=second.context))
