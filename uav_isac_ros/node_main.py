@@ -1,6 +1,7 @@
-"""What both nodes share: the QoS profiles, the scenario parameters, input-message conversion
-that drops a bad message with a warning, taking a burst of pending requests at once, the
-lifecycle helpers (state label, autostart) and ``main()`` (init, spin, clean shutdown)."""
+"""What both nodes share: ``ManagedNode`` (the lifecycle base: autostart, state label, a
+``destroy_node`` that ends the node), the QoS profiles, the scenario parameters, input-message
+conversion that drops a bad message with a warning, taking a burst of pending requests at once,
+and ``main()`` (init, spin, clean shutdown)."""
 from __future__ import annotations
 
 import sys
@@ -9,7 +10,7 @@ from typing import Any, Callable, Optional
 
 import rclpy
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
-from rclpy.lifecycle import LifecycleNode, TransitionCallbackReturn
+from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
@@ -79,37 +80,35 @@ class ManagedNode(LifecycleNode):
         self.declare_parameter("autostart", True, flag_descriptor(
             "autostart", "configure and activate the node at start (lifecycle); read at start only", read_only=True))
 
-    def on_cleanup(self, state: Any) -> TransitionCallbackReturn:
+    def start_lifecycle(self) -> None:
+        """With ``autostart`` true, configure and activate the node (as Nav2's servers do)."""
+        if not self.get_parameter("autostart").value:
+            self.get_logger().info("autostart is false: the node is unconfigured; configure and activate it with "
+                                   f"{self.resolve_service_name('~/change_state')}")
+            return
+        for transition, name in ((self.trigger_configure, "configure"), (self.trigger_activate, "activate")):
+            ret = transition()
+            if ret != TransitionCallbackReturn.SUCCESS:
+                raise RuntimeError(f"autostart: the {name} transition returned {ret.to_label()}")
+
+    def lifecycle_state(self) -> str:
+        """The label of the current state (``unconfigured``, ``inactive``, ``active``, ...)."""
+        try:
+            return str(self._state_machine.current_state[1])  # rclpy keeps it there; there is no public getter
+        except Exception:  # noqa: BLE001
+            return "unknown"
+
+    def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
         self._serving = False
         return TransitionCallbackReturn.SUCCESS
 
-    def on_shutdown(self, state: Any) -> TransitionCallbackReturn:
+    def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
         self._serving = False
         return TransitionCallbackReturn.SUCCESS
 
     def destroy_node(self) -> None:
         super().destroy_node()
         self._state_machine.destroy_when_not_in_use()
-
-
-def lifecycle_state(node: Any) -> str:
-    """The label of a lifecycle node's current state (``unconfigured``, ``inactive``, ``active``, ...)."""
-    try:
-        return str(node._state_machine.current_state[1])  # rclpy keeps it there; there is no public getter
-    except Exception:  # noqa: BLE001
-        return "unknown"
-
-
-def start_lifecycle(node: Any) -> None:
-    """With the ``autostart`` parameter true, configure and activate the node (as Nav2's servers do)."""
-    if not node.get_parameter("autostart").value:
-        node.get_logger().info("autostart is false: the node is unconfigured; configure and activate it with "
-                               f"{node.resolve_service_name('~/change_state')}")
-        return
-    for transition, name in ((node.trigger_configure, "configure"), (node.trigger_activate, "activate")):
-        ret = transition()
-        if ret != TransitionCallbackReturn.SUCCESS:
-            raise RuntimeError(f"autostart: the {name} transition returned {ret.to_label()}")
 
 
 def declare_scenario_parameters(node: Node, keys: tuple[str, ...]) -> Path:

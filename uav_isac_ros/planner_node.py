@@ -38,8 +38,7 @@ from msg_adapters.parameters import (PLAN_PARAMETERS_TOPIC, PLANNER_KEYS, check_
                                      plan_parameters_to_ros, positive_descriptor, scenario_values)
 
 from .loop import NS_PER_S, Loop
-from .node_main import (DROPPED, ManagedNode, convert_input, declare_scenario_parameters, latched_qos, lifecycle_state,
-                        run_node, start_lifecycle)
+from .node_main import DROPPED, ManagedNode, convert_input, declare_scenario_parameters, latched_qos, run_node
 from .regions import Polygon
 from .result import PlanResult
 from .scenario import Scenario, ScenarioError
@@ -139,7 +138,6 @@ class PlannerNode(ManagedNode):
         self._plan_lock = threading.Lock()
         self._cancel_mutex = threading.Lock()  # guards _plan_running with the cancel flag: no cancel is lost
         self._plan_running = False
-        self._serving = False
         self._cancel = threading.Event()
         self._cancel_reason = ""
         self._users: Optional[np.ndarray] = None  # None: never received; (0, 2): the empty set
@@ -173,7 +171,7 @@ class PlannerNode(ManagedNode):
         self.create_service(RosTrigger, "~/cancel", self._on_cancel, callback_group=self._cancel_group)
         self.create_timer(1.0, self._publish_heartbeat, callback_group=self._status_group)
         self.get_logger().info(f"planner ready (defaults from {self._defaults_path}); call {self.resolve_service_name('~/plan')}")
-        start_lifecycle(self)
+        self.start_lifecycle()
 
     # -- lifecycle ----------------------------------------------------------------------------------
     def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
@@ -197,10 +195,10 @@ class PlannerNode(ManagedNode):
         return TransitionCallbackReturn.SUCCESS
 
     def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
-        self._serving = False
+        result = super().on_shutdown(state)  # stops serving first: a plan that ends now publishes nothing
         self._stop_setpoint()
         self._cancel_running("the planner is shutting down")
-        return TransitionCallbackReturn.SUCCESS
+        return result
 
     # -- parameters ---------------------------------------------------------------------------------
     def _declare_parameters(self) -> None:
@@ -370,7 +368,7 @@ class PlannerNode(ManagedNode):
         the running plan restarts the debounce when it ends.
         """
         if not self._serving:
-            state = lifecycle_state(self)
+            state = self.lifecycle_state()
             self._publish_state("failed", diag.WARN, f"plan request refused: the planner is {state}")
             return False, (f"inactive: the planner is {state}; activate it "
                            f"({self.resolve_service_name('~/change_state')})")
@@ -387,7 +385,7 @@ class PlannerNode(ManagedNode):
         self._phase = "running"
         try:
             if not self._serving:  # deactivated between the check above and the lock: on_deactivate set it first
-                return False, f"inactive: the planner is {lifecycle_state(self)}"
+                return False, f"inactive: the planner is {self.lifecycle_state()}"
             return self._plan_locked()
         finally:
             with self._cancel_mutex:
@@ -621,7 +619,7 @@ class PlannerNode(ManagedNode):
     def _publish_heartbeat(self) -> None:
         """``planner: scp`` once a second in every state, so an aggregator never marks the node stale."""
         try:
-            state = lifecycle_state(self)
+            state = self.lifecycle_state()
             pub, rec = self._published, self._last_record
             phase = self._phase if state == "active" else state
             extra: dict[str, Any] = {"lifecycle_state": state, **self._last_switch}

@@ -36,8 +36,8 @@ from msg_adapters.parameters import (MODEL_KEYS, PLAN_PARAMETERS_TOPIC, check_pa
 from .crb import fisher_for_windows, window_indices
 from .localization import simulate_ranges, window_positions, wls_estimate
 from .model import Model
-from .node_main import (DROPPED, ManagedNode, convert_input, declare_scenario_parameters, latched_qos, lifecycle_state, request_qos,
-                        results_qos, run_node, start_lifecycle, take_pending)
+from .node_main import (DROPPED, ManagedNode, convert_input, declare_scenario_parameters, latched_qos, request_qos,
+                        results_qos, run_node, take_pending)
 from .reference_targets import RegionAudit
 from .regions import Polygon, Region
 from .scenario import Scenario, ScenarioError
@@ -108,7 +108,6 @@ class SensingNode(ManagedNode):
         # one _reactivate at a time: the inputs group (Path, plan_parameters) and parameter changes both call it,
         # and a call on an older snapshot must not overwrite a newer active trajectory
         self._reactivate_lock = threading.Lock()
-        self._serving = False
         self._active: Optional[Active] = None
         self._last_path: Optional[Trajectory] = None  # the latest valid Path (waits for its plan parameters)
         self._last_path_frame = ""
@@ -143,7 +142,7 @@ class SensingNode(ManagedNode):
         self.create_timer(1.0, self._publish_status, callback_group=status_group)
         self.get_logger().info(f"sensing ready (defaults from {self._defaults_path}); waiting for "
                                f"{self.resolve_topic_name('trajectory')}")
-        start_lifecycle(self)
+        self.start_lifecycle()
 
     # -- lifecycle ----------------------------------------------------------------------------------
     def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
@@ -360,7 +359,7 @@ class SensingNode(ManagedNode):
     def _answers(self, kind: str, msgs: list, active: Optional[Active], region, frame: str) -> list:
         """(status, estimate or None) per request; requests must be in ``frame``, the frame of ``active``."""
         if not self._serving:
-            state = lifecycle_state(self)
+            state = self.lifecycle_state()
             text = (f"inactive: the sensing node is {state}; activate it "
                     f"({self.resolve_service_name('~/change_state')})")
             return [(self._error(kind, m, (m.point.x, m.point.y), text), None) for m in msgs]
@@ -462,7 +461,7 @@ class SensingNode(ManagedNode):
     def _check_region(self) -> tuple[bool, str]:
         """The whole-region audit of the active trajectory: one call into the core (``verify.exact_check``)."""
         if not self._serving:
-            return False, f"fail: inactive (the sensing node is {lifecycle_state(self)})"
+            return False, f"fail: inactive (the sensing node is {self.lifecycle_state()})"
         with self._lock:
             active, region = self._active, self._region
         if active is None:
@@ -502,7 +501,7 @@ class SensingNode(ManagedNode):
         try:
             with self._lock:
                 active = self._active
-            state = lifecycle_state(self)
+            state = self.lifecycle_state()
             values: dict[str, Any] = {"state": state, "frame_id": self._frame_in_force(),
                                       "answered_detection": self._answered["detection"],
                                       "answered_localization": self._answered["localization"],

@@ -20,16 +20,30 @@ PARAMS = ROOT / "config" / "params.yaml"
 PAPER = ROOT / "config" / "paper.yaml"
 
 
-def wait_until(predicate: Callable[[], Any], timeout_s: float, what: str, poll_s: float = 0.02) -> Any:
-    """Poll ``predicate`` (the executor spins in its own thread) until truthy; fail naming ``what``."""
+def wait_until(predicate: Callable[[], Any], timeout_s: float, what: str, poll_s: float = 0.02,
+               raise_on_timeout: bool = True) -> Any:
+    """Poll ``predicate`` (the executor spins in its own thread) until truthy; fail naming ``what``
+    (or return the last falsy value, with ``raise_on_timeout`` false)."""
     deadline = time.monotonic() + timeout_s
     while True:
         value = predicate()
         if value:
             return value
         if time.monotonic() > deadline:
+            if not raise_on_timeout:
+                return value
             raise AssertionError(f"timed out after {timeout_s:g} s waiting for {what}")
         time.sleep(poll_s)
+
+
+def repeat_until(act: Callable[[], Any], found: Callable[[], Any], timeout_s: float, what: str,
+                 every_s: float = 0.5) -> Any:
+    """Do ``act`` again every ``every_s`` until ``found()`` is truthy: a message sent while discovery
+    still settles may be lost, a repeated one is not (the caller tolerates the repeats)."""
+    def attempt():
+        act()
+        return wait_until(found, every_s, what, raise_on_timeout=False)
+    return wait_until(attempt, timeout_s, what)
 
 
 class Spinner:

@@ -7,7 +7,6 @@ two processes; the last one stops them with SIGINT and checks the exit codes.
 from __future__ import annotations
 
 import math
-import time
 from types import SimpleNamespace
 
 import numpy as np
@@ -29,7 +28,7 @@ from uav_isac_ros.reference_targets import RegionAudit
 from uav_isac_ros.scenario import load_scenario
 from uav_isac_ros.verify import exact_check
 
-from .rostest_utils import PAPER, PARAMS, Collector, NodeProcess, Spinner, call, wait_until
+from .rostest_utils import PAPER, PARAMS, Collector, NodeProcess, Spinner, call, repeat_until, wait_until
 
 NS = "/uav1"
 BOW_TIE = [(0.0, 0.0), (10.0, 10.0), (10.0, 0.0), (0.0, 4.0)]
@@ -211,12 +210,9 @@ def test_a_burst_of_1000_requests_gets_every_answer_exactly_once(world):
         wait_until(lambda: pub.get_subscription_count() >= 1 and got.sub.get_publisher_count() >= 1, 20.0, "discovery")
         base = traj.start_ns + 3_000_000_000 + (0 if kind == "localization" else 500_000_000)
         probe = base - 1_000_000  # one answered request first: the node's side has matched the new reader too
-
-        def probe_answered() -> bool:
-            pub.publish(cv.point_to_ros([0.0, 0.0], "map", probe))
-            time.sleep(0.2)
-            return any(cv.time_from_ros(m.header.stamp) == probe for m in got.messages)
-        wait_until(probe_answered, 20.0, f"the answer to a probe {kind} request")
+        repeat_until(lambda: pub.publish(cv.point_to_ros([0.0, 0.0], "map", probe)),
+                     lambda: any(cv.time_from_ros(m.header.stamp) == probe for m in got.messages),
+                     20.0, f"the answer to a probe {kind} request")
         got.clear()
         stamps = base + np.arange(1001, dtype=np.int64) * 1000  # unique request times, 1 us apart
         points = rng.uniform(-80.0, 80.0, size=(1001, 2))
@@ -224,7 +220,7 @@ def test_a_burst_of_1000_requests_gets_every_answer_exactly_once(world):
             pub.publish(cv.point_to_ros(p, "map", int(t)))
         last = int(stamps[-1])
         got.wait_for(lambda m: cv.time_from_ros(m.header.stamp) == last, 120.0, f"the answer to the last {kind} request")
-        answered = [t for t in (cv.time_from_ros(m.header.stamp) for m in got.messages) if t != probe]  # a late probe answer aside
+        answered = [t for t in (cv.time_from_ros(m.header.stamp) for m in got.messages) if t != probe]  # late probes aside
         assert len(answered) == 1001 and sorted(answered) == stamps.tolist(), (len(answered), len(set(answered)))
         by_stamp = {cv.time_from_ros(m.header.stamp): dg.diagnostic_values(m.status[0]) for m in got.messages}
         for i in (0, 499, 1000):

@@ -9,7 +9,6 @@ operations tests' "DISCONTINUOUS switch" warning never reached /rosout).
 from __future__ import annotations
 
 import gc
-import time
 
 import pytest
 from rcl_interfaces.msg import Log
@@ -17,7 +16,7 @@ from rcl_interfaces.msg import Log
 from uav_isac_ros.planner_node import PlannerNode
 from uav_isac_ros.sensing_node import SensingNode
 
-from .rostest_utils import Collector, Spinner, wait_until
+from .rostest_utils import Collector, Spinner, repeat_until, wait_until
 
 
 @pytest.mark.parametrize("node_class, name", [(PlannerNode, "planner"), (SensingNode, "sensing")])
@@ -34,12 +33,9 @@ def test_a_destroyed_node_does_not_silence_the_rosout_of_its_successor(node_clas
         wait_until(lambda: rosout.sub.get_publisher_count() >= 2, 10.0, "the /rosout publishers of both nodes")
 
         def logged(text: str) -> None:
-            """Log ``text`` (again every 0.5 s: discovery may still be settling) until /rosout carries it."""
-            def seen() -> bool:
-                new.get_logger().warning(text)
-                return any(m.name == name and m.msg == text for m in rosout.messages) or bool(
-                    time.sleep(0.5) or any(m.name == name and m.msg == text for m in rosout.messages))
-            wait_until(seen, 10.0, f"'{text}' on /rosout")
+            repeat_until(lambda: new.get_logger().warning(text),
+                         lambda: any(m.name == name and m.msg == text for m in rosout.messages),
+                         10.0, f"'{text}' on /rosout")
 
         logged("before the old node is collected")
         del old, first
