@@ -4,7 +4,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: venv test demo bench reproduce plan clean
+.PHONY: venv lint test demo bench reproduce plan clean
 
 venv: $(STAMP)
 
@@ -14,7 +14,10 @@ $(STAMP): setup.py constraints.txt package.xml
 	$(VENV)/bin/pip install --quiet -c constraints.txt -e ".[ros,test]"
 	touch $(STAMP)
 
-test: venv
+lint: venv
+	$(VENV)/bin/ruff check .
+
+test: venv lint
 	$(PY) -m pytest -q
 
 demo: venv

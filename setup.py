@@ -20,7 +20,7 @@ setup(
         (f"share/{PACKAGE}", ["package.xml"]),
         (f"share/{PACKAGE}/config", sorted(glob("config/*.yaml"))),
     ],
-    python_requires=">=3.10",
+    python_requires=">=3.11",
     install_requires=[
         "numpy>=1.26,<3",
         "scipy>=1.11,<2",
@@ -33,7 +33,7 @@ setup(
     extras_require={
         "ros": ["ros-jazzy-rclpy[fastrtps]>=7.1,<8", "ros-jazzy-common-interfaces>=5.3,<6"],
         # colcon: the packaging test builds the package into a temporary install prefix
-        "test": ["pytest>=8,<10", "hypothesis>=6.100,<7", "colcon-common-extensions>=0.3,<0.4"],
+        "test": ["pytest>=8,<10", "hypothesis>=6.100,<7", "colcon-common-extensions>=0.3,<0.4", "ruff>=0.15,<0.18"],
     },
     zip_safe=True,
     maintainer="uav_isac_ros developers",
@@ -42,10 +42,10 @@ setup(
     license="Apache-2.0",
     entry_points={
         "console_scripts": [
-            "planner = uav_isac_ros.planner_node:main",
-            "sensing = uav_isac_ros.sensing_node:main",
-            "uav-isac-plan = uav_isac_ros.cli:main",
-            "uav-isac-verify = uav_isac_ros.verify_cli:main",
+            "planner = uav_isac_ros.nodes.planner:main",
+            "sensing = uav_isac_ros.nodes.sensing:main",
+            "uav-isac-plan = uav_isac_ros.cli.plan:main",
+            "uav-isac-verify = uav_isac_ros.cli.verify:main",
         ],
     },
 )

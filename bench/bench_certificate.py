@@ -34,7 +34,7 @@ SCALE = str(Path(os.environ.get("UAV_ISAC_SCENARIOS", ROOT.parent / "shared" / "
 PLAN_SNIPPET = """
 import json, sys, time
 from uav_isac_ros.scenario import load_scenario
-from uav_isac_ros.scp import plan
+from uav_isac_ros.planner import plan
 base = load_scenario(sys.argv[1])
 out = {}
 for xi in map(float, sys.argv[2:]):
@@ -56,9 +56,9 @@ def _best_time(fn, repeat: int) -> tuple[float, object]:
 
 def bench_trajectories(cases, repeat: int) -> list[dict]:
     from uav_isac_ros.certificate import RegionCells, certify
-    from uav_isac_ros.model import Model
-    from uav_isac_ros.reference_targets import RegionAudit
-    from uav_isac_ros.verify import exact_check
+    from uav_isac_ros.model.system import Model
+    from uav_isac_ros.check.audit import RegionAudit
+    from uav_isac_ros.check.exact import exact_check
 
     rows = []
     print("| trajectory | N | max CRB found [m^2] | proven UB (gap) [m^2] | search [ms] | decide [ms] | decide cells | "
@@ -88,7 +88,7 @@ def bench_trajectories(cases, repeat: int) -> list[dict]:
 def reference_cases(scale_scenario: str, scale_time_limit_s: float):
     from uav_isac_ros.paths import default_scenario_path
     from uav_isac_ros.scenario import load_scenario
-    from uav_isac_ros.scp import plan
+    from uav_isac_ros.planner import plan
 
     base = load_scenario(default_scenario_path())
     cases = []

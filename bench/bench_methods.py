@@ -21,7 +21,7 @@ from pathlib import Path
 
 from uav_isac_ros.paths import default_scenario_path
 from uav_isac_ros.scenario import METHODS, load_scenario
-from uav_isac_ros.scp import plan
+from uav_isac_ros.planner import plan
 
 XI_VALUES = (2.5, 5.0, 10.0)
 
@@ -53,11 +53,11 @@ def main(argv=None) -> int:
             wall = time.perf_counter() - t0
             results[m] = (res, wall)
             row = {"xi_l_m2": xi, "method": m, "status": res.status, "min_throughput_bits_per_hz": res.min_throughput_bits_per_hz,
-                   "max_crb_m2": res.max_crb_m2, "iterations": res.scp_iterations, "wall_s": wall,
+                   "max_crb_m2": res.max_crb_m2, "iterations": res.accepted_iterations, "wall_s": wall,
                    "rejected_max_crb_m2": res.rejected_max_crb_m2}
             rows.append(row)
             print(f"| {xi:g} | {m} | {res.status} | {res.min_throughput_bits_per_hz:.4f} | {res.max_crb_m2:.4f} | "
-                  f"{res.scp_iterations} | {wall:.2f} |", flush=True)
+                  f"{res.accepted_iterations} | {wall:.2f} |", flush=True)
         if "default" in results and "paper" in results:
             d, dwall = results["default"]
             p, pwall = results["paper"]

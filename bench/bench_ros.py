@@ -39,11 +39,11 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from uav_isac_ros.domain import free_domain_id, isolated_env  # noqa: E402
+from uav_isac_ros.nodes.domain import free_domain_id, isolated_env  # noqa: E402
 
 
 def start_sensing(source: Path, env: dict, log: Path) -> subprocess.Popen:
-    code = f"import sys; sys.path.insert(0, {str(source)!r}); from uav_isac_ros.sensing_node import main; sys.exit(main())"
+    code = f"import sys; sys.path.insert(0, {str(source)!r}); from uav_isac_ros.nodes.sensing import main; sys.exit(main())"
     with open(log, "w") as fh:
         return subprocess.Popen([sys.executable, "-c", code, "--ros-args", "--params-file", str(ROOT / "config" / "params.yaml")],
                                 stdout=fh, stderr=subprocess.STDOUT, env=env, cwd=source)
@@ -64,7 +64,7 @@ def run(args) -> dict:
     from geometry_msgs.msg import PointStamped
     from nav_msgs.msg import Path as RosPath
     from rclpy.executors import SingleThreadedExecutor
-    from uav_isac_ros.node_main import latched_qos, request_qos
+    from uav_isac_ros.nodes.base import latched_qos, request_qos
 
     from msg_adapters import conversions as cv
     from msg_adapters.parameters import PLAN_PARAMETERS_TOPIC, plan_parameters_to_ros
@@ -188,9 +188,9 @@ def _warm_objective(result) -> str:
 def replan_figures(time_limit_s: float) -> list[dict]:
     import numpy as np
 
-    from uav_isac_ros.loop import Loop
+    from uav_isac_ros.model.loop import Loop
     from uav_isac_ros.scenario import load_scenario
-    from uav_isac_ros.scp import plan
+    from uav_isac_ros.planner import plan
 
     base = load_scenario(ROOT / "config" / "paper.yaml").with_updates(time_limit_s=time_limit_s)
     users = base.users_m
@@ -226,10 +226,10 @@ POLYGON_SCRIPT = r"""
 import json, sys, time
 import numpy as np
 sys.path.insert(0, sys.argv[1])
-from uav_isac_ros.regions import Polygon
+from uav_isac_ros.model.regions import Polygon
 from uav_isac_ros.scenario import load_scenario
-from uav_isac_ros.scp import plan
-from uav_isac_ros import deployment
+from uav_isac_ros.planner import plan
+from uav_isac_ros.model import omega as deployment
 
 def shape(kind, n):
     ang = np.linspace(0, 2 * np.pi, n, endpoint=False)

@@ -30,7 +30,7 @@ METHODS = ("default", "scp")
 CHILD = r"""
 import json, resource, sys, time
 from uav_isac_ros.scenario import load_scenario
-from uav_isac_ros.scp import plan
+from uav_isac_ros.planner import plan
 sc = load_scenario(sys.argv[1])
 t0 = time.perf_counter()
 res = plan(sc, method=sys.argv[2])
@@ -39,7 +39,7 @@ cert = res.certificate
 print(json.dumps({"status": res.status, "min_throughput_bits_per_hz": res.min_throughput_bits_per_hz if res.feasible else None,
                   "max_crb_m2": res.max_crb_m2 if res.feasible else None,
                   "proven_max_crb_m2": cert.max_upper_bound_m2 if cert is not None else None,
-                  "proven": bool(cert is not None and cert.proven), "iterations": res.scp_iterations, "wall_s": wall,
+                  "proven": bool(cert is not None and cert.proven), "iterations": res.accepted_iterations, "wall_s": wall,
                   "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0, "reason": res.reason}))
 """
 

@@ -46,7 +46,7 @@ from msg_adapters.conversions import (boundary_from_ros, path_from_ros, point_to
                                       schedule_from_ros, time_from_ros, users_to_ros)
 from msg_adapters.diagnostics import diagnostic_values
 from uav_isac_ros.paths import default_scenario_path
-from uav_isac_ros.plotting import save_layout
+from uav_isac_ros.cli.plotting import save_layout
 from uav_isac_ros.scenario import load_scenario
 
 

@@ -21,7 +21,7 @@ ROOT = Path(__file__).resolve().parent.parent
 BIN = Path(sys.executable).parent
 sys.path.insert(0, str(ROOT))
 
-from uav_isac_ros.domain import isolated_env  # noqa: E402
+from uav_isac_ros.nodes.domain import isolated_env  # noqa: E402
 PARAMS = ROOT / "config" / "params.yaml"
 
 

@@ -33,8 +33,8 @@ from std_msgs.msg import Float64MultiArray as RosFloat64MultiArray
 from std_msgs.msg import Header as RosHeader
 from std_msgs.msg import MultiArrayDimension as RosMultiArrayDimension
 
-from uav_isac_ros.loop import Loop, headings_rad
-from uav_isac_ros.regions import Circle, Polygon, Region
+from uav_isac_ros.model.loop import Loop, headings_rad
+from uav_isac_ros.model.regions import Circle, Polygon, Region
 
 NS_PER_S = 1_000_000_000
 CIRCLE_POLYGON_VERTICES = 32

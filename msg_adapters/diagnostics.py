@@ -17,16 +17,16 @@ from diagnostic_msgs.msg import KeyValue as RosKeyValue
 from std_msgs.msg import Header as RosHeader
 
 
-from .conversions import stamp_to_text
+from msg_adapters.conversions import stamp_to_text
 
 if TYPE_CHECKING:  # only for annotations: importing the core's context would load the solver
-    from uav_isac_ros.context import IterationRecord
+    from uav_isac_ros.planner.records import IterationRecord
 
 OK = RosDiagnosticStatus.OK
 WARN = RosDiagnosticStatus.WARN
 ERROR = RosDiagnosticStatus.ERROR
 
-PLANNER_STATUS = "planner: scp"
+PLANNER_STATUS_PREFIX = "planner: "  # + the planning method: ``planner: default``, ``planner: scp``, ...
 HEARTBEAT_STATES = ("idle", "running", "waiting", "unconfigured", "inactive", "finalized")  # the 1 Hz planner status
 DETECTION_STATUS = "sensing: detection"
 LOCALIZATION_STATUS = "sensing: localization"
@@ -74,8 +74,14 @@ def text_to_bool(text: str) -> bool:
     return text == "true"
 
 
-def iteration_status(record: IterationRecord, crb_max_m2: float, hardware_id: str = "") -> RosDiagnosticStatus:
-    """``planner: scp`` for one SCP iteration: iteration, objective, max CRB, state, and the record's details."""
+def planner_status_name(method: str) -> str:
+    """The planner's diagnostics status name: ``planner: <method>`` (the method that plans or would plan)."""
+    return PLANNER_STATUS_PREFIX + method
+
+
+def iteration_status(record: IterationRecord, crb_max_m2: float, hardware_id: str = "", method: str = "default"
+                     ) -> RosDiagnosticStatus:
+    """``planner: <method>`` for one iteration: iteration, objective, max CRB, state, and the record's details."""
     obj = record.min_throughput_bits_per_hz
     text = "n/a" if math.isnan(obj) else f"{obj:.4f} bits/Hz"
     message = (f"{record.phase} iteration {record.iteration}: min throughput {text}, "
@@ -87,17 +93,17 @@ def iteration_status(record: IterationRecord, crb_max_m2: float, hardware_id: st
         "crb_rows": record.crb_rows, "reference_targets": record.reference_targets,
         "solver_status": record.solver_status, "accepted": bool(record.accepted), "note": record.note,
     }
-    return status_to_ros(PLANNER_STATUS, OK, message, values, hardware_id)
+    return status_to_ros(planner_status_name(method), OK, message, values, hardware_id)
 
 
 def plan_state_status(state: str, level: bytes, message: str, iteration: int = -1, objective: float = float("nan"),
                       max_crb_m2: float = float("nan"), hardware_id: str = "",
-                      extra: Optional[Mapping[str, Any]] = None) -> RosDiagnosticStatus:
-    """``planner: scp`` for a plan event (state ``started``, ``done``, ``failed``, ``busy``, ``cancelled``) or the
+                      extra: Optional[Mapping[str, Any]] = None, method: str = "default") -> RosDiagnosticStatus:
+    """``planner: <method>`` for a plan event (state ``started``, ``done``, ``failed``, ``busy``, ``cancelled``) or the
     1 Hz heartbeat (state ``idle``, ``running``, ``waiting``, or the lifecycle state when not active), then ``extra``."""
     values = {"iteration": iteration, "objective": objective, "max_crb_m2": max_crb_m2, "state": state}
     values.update({k: v for k, v in (extra or {}).items() if v is not None})
-    return status_to_ros(PLANNER_STATUS, level, message, values, hardware_id)
+    return status_to_ros(planner_status_name(method), level, message, values, hardware_id)
 
 
 def detection_status(level: bytes, message: str, request_stamp: RosTime, target_xy_m: Sequence[float],

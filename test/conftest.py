@@ -78,7 +78,7 @@ def _every_published_plan_is_proven(monkeypatch):
     """CONTRACT section 4: every plan with a trajectory carries ``certificate.proven`` and every
     per-slot upper bound <= crb_max_m2; checked on every plan a test makes in this process (plans
     made before a test starts, in module-scoped fixtures, are checked by their tests)."""
-    import uav_isac_ros.scp as scp
+    import uav_isac_ros.planner.pipeline as scp
 
     final = scp._final
 
@@ -115,7 +115,7 @@ def small_scenario():
 
 @pytest.fixture(scope="session")
 def paper_model():
-    from uav_isac_ros.model import Model
+    from uav_isac_ros.model.system import Model
     from uav_isac_ros.scenario import Scenario
 
     return Model.from_scenario(Scenario.from_dict(_paper_scenario_dict()))

@@ -9,7 +9,7 @@ import pytest
 import yaml
 
 from uav_isac_ros import paths
-from uav_isac_ros.model import Model
+from uav_isac_ros.model.system import Model
 from uav_isac_ros.scenario import LIST_KEYS, Scenario, load_scenario
 
 CONFIG = Path(__file__).resolve().parent.parent / "config"

@@ -6,7 +6,7 @@ import copy
 import numpy as np
 import pytest
 
-from uav_isac_ros.regions import Circle, Polygon
+from uav_isac_ros.model.regions import Circle, Polygon
 from uav_isac_ros.scenario import METHODS, Scenario, ScenarioError
 
 

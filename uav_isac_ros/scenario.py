@@ -17,10 +17,11 @@ from typing import Any, Mapping, Optional
 import numpy as np
 import yaml
 
-from .regions import Circle, Polygon, Region
-from .units import max_detection_distance_m
+from uav_isac_ros.methods import METHOD_NAMES
+from uav_isac_ros.model.regions import Circle, Polygon, Region
+from uav_isac_ros.model.units import max_detection_distance_m
 
-METHODS = ("default", "scp", "paper", "taylor-adaptive", "taylor-fixed")
+METHODS = METHOD_NAMES  # the registered planning methods (methods/__init__.py)
 
 
 class ScenarioError(ValueError):
@@ -185,8 +186,9 @@ class Scenario:
         values = {k: check_scalar(k, data[k]) for k in SCALAR_KEYS if data.get(k) is not None}
         for k, v in SOLVER_DEFAULTS.items():
             values.setdefault(k, v)
-        if values["localization_slots"] > values["num_slots"]:
-            raise ScenarioError("localization_slots", f"must be <= num_slots ({values['num_slots']}), got {values['localization_slots']}")
+        error = combination_error(values)
+        if error is not None:
+            raise error
         users = parse_users(data["users"])
         region = parse_regions(data["sensing_regions"])
         sc = cls(users_m=users, region=region, **values)
@@ -234,6 +236,15 @@ class Scenario:
     @property
     def num_users(self) -> int:
         return int(self.users_m.shape[0])
+
+
+def combination_error(values: Mapping[str, Any]) -> Optional[ScenarioError]:
+    """The rules between scalar keys (a window fits in the loop: localization_slots <= num_slots); None when
+    they hold or a key is missing. The scenario loader and the nodes' parameter checks share it."""
+    slots, window = values.get("num_slots"), values.get("localization_slots")
+    if slots is None or window is None or window <= slots:
+        return None
+    return ScenarioError("localization_slots", f"must be <= num_slots ({slots}), got {window}")
 
 
 def load_scenario(path: str | Path) -> Scenario:

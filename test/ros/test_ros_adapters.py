@@ -17,8 +17,8 @@ from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 from msg_adapters import conversions as cv
 from msg_adapters import diagnostics as dg
 from msg_adapters import parameters as pa
-from uav_isac_ros.context import IterationRecord
-from uav_isac_ros.regions import Circle, Polygon, Region
+from uav_isac_ros.planner.records import IterationRecord
+from uav_isac_ros.model.regions import Circle, Polygon, Region
 from uav_isac_ros.scenario import SCALAR_KEYS, load_scenario
 
 from .rostest_utils import PAPER, PARAMS
@@ -314,7 +314,7 @@ def test_iteration_status_carries_the_contract_keys():
     rec = IterationRecord(3, "scp", 12.5, 4.25, 1.5, 0.5, 40, 12, "optimal", True, "", 13.25)
     st = dg.iteration_status(rec, 10.0, "/planner")
     v = dg.diagnostic_values(st)
-    assert st.name == "planner: scp" and st.level == dg.OK
+    assert st.name == "planner: default" and st.level == dg.OK
     assert (v["iteration"], v["objective"], v["max_crb_m2"], v["state"]) == ("3", "12.5", "4.25", "planning")
     assert v["best_objective"] == "13.25"
     assert v["crb_rows"] == "40" and v["accepted"] == "true" and v["crb_max_m2"] == "10.0"

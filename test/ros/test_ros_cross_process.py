@@ -20,13 +20,13 @@ from std_srvs.srv import Trigger
 
 from msg_adapters import conversions as cv
 from msg_adapters import diagnostics as dg
-from uav_isac_ros.crb import crb_for_windows, crb_matrix_m2
-from uav_isac_ros.deployment import Omega
-from uav_isac_ros.model import Model
-from uav_isac_ros.node_main import latched_qos, request_qos, results_qos
-from uav_isac_ros.reference_targets import RegionAudit
+from uav_isac_ros.model.crb import crb_for_windows, crb_matrix_m2
+from uav_isac_ros.model.omega import Omega
+from uav_isac_ros.model.system import Model
+from uav_isac_ros.nodes.base import latched_qos, request_qos, results_qos
+from uav_isac_ros.check.audit import RegionAudit
 from uav_isac_ros.scenario import load_scenario
-from uav_isac_ros.verify import exact_check
+from uav_isac_ros.check.exact import exact_check
 
 from .rostest_utils import PAPER, PARAMS, Collector, NodeProcess, Spinner, call, repeat_until, wait_until
 
@@ -146,7 +146,7 @@ def test_plan_and_check_the_path_with_the_exact_core_formulas(world):
     u = model.throughput_bits_per_hz(traj.xy_m, schedule, w.sc.users_m)
     summary_u = float(res.message.split("min throughput ")[1].split(" ")[0])
     assert u.min() == pytest.approx(summary_u, abs=1e-4)
-    states = [dg.diagnostic_values(s)["state"] for m in w.diag.messages for s in m.status if s.name == "planner: scp"
+    states = [dg.diagnostic_values(s)["state"] for m in w.diag.messages for s in m.status if s.name == "planner: default"
               and dg.diagnostic_values(s)["state"] not in dg.HEARTBEAT_STATES]  # the 1 Hz heartbeat may come after
     assert "planning" in states and states[-1] == "done"
     # the sensing node is another process: the latched Path reaches it on its own schedule; the tests after this

@@ -22,13 +22,13 @@ from std_srvs.srv import Trigger
 
 from msg_adapters import conversions as cv
 from msg_adapters import diagnostics as dg
-from uav_isac_ros.crb import crb_for_windows, crb_matrix_m2
-from uav_isac_ros.model import Model
+from uav_isac_ros.model.crb import crb_for_windows, crb_matrix_m2
+from uav_isac_ros.model.system import Model
 from uav_isac_ros.paths import default_params_path
-from uav_isac_ros.node_main import latched_qos
-from uav_isac_ros.planner_node import PlannerNode
+from uav_isac_ros.nodes.base import latched_qos
+from uav_isac_ros.nodes.planner import PlannerNode
 from uav_isac_ros.scenario import load_scenario
-from uav_isac_ros.sensing_node import SensingNode
+from uav_isac_ros.nodes.sensing import SensingNode
 
 from .rostest_utils import PAPER, PARAMS, Collector, Spinner, call, wait_until
 
@@ -157,7 +157,7 @@ def test_plan_publishes_latched_outputs_and_refuses_a_concurrent_request(world):
     wait_until(lambda: len(w.planner._regions) == 1, 10.0, "the region")
     w.diag.clear()
     first = w.plan.call_async(Trigger.Request())
-    wait_until(lambda: any(s.name == "planner: scp" and dg.diagnostic_values(s)["state"] == "started"
+    wait_until(lambda: any(s.name == "planner: default" and dg.diagnostic_values(s)["state"] == "started"
                            for m in w.diag.messages for s in m.status), 10.0, "the plan to start")
     second = call(w.plan, Trigger.Request(), 10.0)
     assert not second.success and second.message.startswith("busy")
@@ -183,7 +183,7 @@ def test_plan_publishes_latched_outputs_and_refuses_a_concurrent_request(world):
     ref = cv.points_from_ros(w.reference.wait_for(lambda m: True, 10.0, "reference_targets"), "map")
     np.testing.assert_allclose(ref, result.reference_targets_m)
 
-    statuses = [s for m in w.diag.messages for s in m.status if s.name == "planner: scp"
+    statuses = [s for m in w.diag.messages for s in m.status if s.name == "planner: default"
                 and dg.diagnostic_values(s)["state"] not in dg.HEARTBEAT_STATES]
     states = [dg.diagnostic_values(s)["state"] for s in statuses]
     assert states.count("planning") == len(result.iterations) and states[-1] == "done"
@@ -298,7 +298,7 @@ def test_auto_replan_debounces_and_warm_starts(world):
         w.path.wait_for(lambda m: cv.time_from_ros(m.header.stamp) > before, PLAN_TIMEOUT_S, "the replanned trajectory")
         np.testing.assert_allclose(w.planner.active_result.scenario.users_m, final)
         statuses = [dg.diagnostic_values(s) | {"message": s.message} for m in w.diag.messages for s in m.status
-                    if s.name == "planner: scp"]
+                    if s.name == "planner: default"]
         assert sum(v["state"] == "started" for v in statuses) == 1
         notes = [v["note"] for v in statuses if v["state"] == "planning"]
         assert notes[0].startswith("warm"), notes  # the first record is the warm start's (default: "warm: start")

@@ -24,12 +24,12 @@ from std_srvs.srv import Trigger
 
 from msg_adapters import conversions as cv
 from msg_adapters import diagnostics as dg
-from uav_isac_ros import sensing_node as sensing_module
-from uav_isac_ros.node_main import latched_qos, request_qos, results_qos
-from uav_isac_ros.planner_node import PlannerNode
-from uav_isac_ros.regions import Circle
+from uav_isac_ros.nodes import sensing as sensing_module
+from uav_isac_ros.nodes.base import latched_qos, request_qos, results_qos
+from uav_isac_ros.nodes.planner import PlannerNode
+from uav_isac_ros.model.regions import Circle
 from uav_isac_ros.scenario import load_scenario
-from uav_isac_ros.sensing_node import SensingNode
+from uav_isac_ros.nodes.sensing import SensingNode
 
 from .rostest_utils import PAPER, Collector, Spinner, call, wait_until
 
@@ -104,7 +104,7 @@ def done_status(w, after_ns: int):
     def find():
         for m in reversed(w.diag.messages):
             for s in m.status:
-                if s.name == "planner: scp" and cv.time_from_ros(m.header.stamp) >= after_ns:
+                if s.name == "planner: default" and cv.time_from_ros(m.header.stamp) >= after_ns:
                     v = dg.diagnostic_values(s)
                     if v["state"] == "done":
                         return s, v
@@ -143,9 +143,9 @@ def test_both_nodes_publish_diagnostics_once_a_second_between_plans(world):
     def heartbeats(name, state):
         return [s for m in w.diag.messages if cv.time_from_ros(m.header.stamp) >= start for s in m.status
                 if s.name == name and dg.diagnostic_values(s)["state"] == state]
-    wait_until(lambda: len(heartbeats("planner: scp", "idle")) >= 2 and len(heartbeats("sensing: node", "active")) >= 2,
+    wait_until(lambda: len(heartbeats("planner: default", "idle")) >= 2 and len(heartbeats("sensing: node", "active")) >= 2,
                10.0, "two heartbeats of each node")
-    v = dg.diagnostic_values(heartbeats("planner: scp", "idle")[-1])
+    v = dg.diagnostic_values(heartbeats("planner: default", "idle")[-1])
     assert v["lifecycle_state"] == "active" and v["switch"] == "first" and float(v["objective"]) > 100.0
     v = dg.diagnostic_values(heartbeats("sensing: node", "active")[-1])
     assert v["parameters"] == "plan_parameters" and v["crb_max_m2"] == "10.0"
@@ -218,7 +218,7 @@ def test_cancel_stops_a_running_plan_and_keeps_the_outputs(world):
     try:
         w.diag.clear()
         pending = w.plan.call_async(Trigger.Request())
-        wait_until(lambda: any(s.name == "planner: scp" and dg.diagnostic_values(s)["state"] == "planning"
+        wait_until(lambda: any(s.name == "planner: default" and dg.diagnostic_values(s)["state"] == "planning"
                                for m in w.diag.messages for s in m.status), PLAN_TIMEOUT_S, "the plan's first iteration")
         assert not pending.done()
         res = call(w.cancel, Trigger.Request(), 10.0)
@@ -251,7 +251,7 @@ def test_inactive_nodes_refuse_and_active_nodes_serve(world):
         w.pub_loc.publish(cv.point_to_ros([0.0, 0.0], "map", t))
         arr = w.loc.wait_for(lambda m: cv.time_from_ros(m.header.stamp) == t, 10.0, "the answer while inactive")
         assert arr.status[0].level == dg.ERROR and arr.status[0].message.startswith("inactive")
-        wait_until(lambda: any(s.name == "planner: scp" and dg.diagnostic_values(s)["state"] == "inactive"
+        wait_until(lambda: any(s.name == "planner: default" and dg.diagnostic_values(s)["state"] == "inactive"
                                for m in w.diag.messages for s in m.status), 5.0, "the inactive heartbeat")
     finally:
         assert change_state(w, "planner", Transition.TRANSITION_ACTIVATE) == "active"

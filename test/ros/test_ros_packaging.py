@@ -41,11 +41,11 @@ def test_colcon_install_layout_and_the_installed_planner_starts(tmp_path):
     for exe in ("planner", "sensing"):
         assert os.access(prefix / "lib/uav_isac_ros" / exe, os.X_OK), f"lib/uav_isac_ros/{exe} is not executable"
     (site,) = list(prefix.glob("lib/python3*/site-packages"))
-    assert (site / "uav_isac_ros" / "planner_node.py").is_file() and (site / "msg_adapters" / "conversions.py").is_file()
+    assert (site / "uav_isac_ros" / "nodes" / "planner.py").is_file() and (site / "msg_adapters" / "conversions.py").is_file()
 
     # what `source install/setup.bash` provides for ros2 run: the prefix on AMENT_PREFIX_PATH and its site-packages
     run_env = dict(env, AMENT_PREFIX_PATH=str(prefix), PYTHONPATH=str(site))
-    where = subprocess.run([sys.executable, "-c", "import uav_isac_ros.planner_node as m, uav_isac_ros.paths as p; "
+    where = subprocess.run([sys.executable, "-c", "import uav_isac_ros.nodes.planner as m, uav_isac_ros.paths as p; "
                             "print(m.__file__); print(p.default_params_path())"],
                            env=run_env, capture_output=True, text=True, timeout=60, cwd=tmp_path)
     module_file, params_path = where.stdout.split()

@@ -13,8 +13,8 @@ import gc
 import pytest
 from rcl_interfaces.msg import Log
 
-from uav_isac_ros.planner_node import PlannerNode
-from uav_isac_ros.sensing_node import SensingNode
+from uav_isac_ros.nodes.planner import PlannerNode
+from uav_isac_ros.nodes.sensing import SensingNode
 
 from .rostest_utils import Collector, Spinner, repeat_until, wait_until
 

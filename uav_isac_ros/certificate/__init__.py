@@ -10,8 +10,8 @@ Modules, one idea each: ``terms`` (the Cauchy-Binet form of the FIM, non-negativ
 boundary with a half-plane cut), ``bounds`` (upper bounds of Phi over a cell), ``branch_and_bound``
 (the vectorized search, decide and gap modes, cell budget), ``result`` (``Certificate``).
 """
-from .branch_and_bound import CELLS_PER_SLOT, certify
-from .geometry import RegionCells
-from .result import PROVEN, UNCHECKED, UNDECIDED, VIOLATED, Certificate
+from uav_isac_ros.certificate.branch_and_bound import CELLS_PER_SLOT, certify
+from uav_isac_ros.certificate.geometry import RegionCells
+from uav_isac_ros.certificate.result import PROVEN, UNCHECKED, UNDECIDED, VIOLATED, Certificate
 
 __all__ = ["certify", "Certificate", "RegionCells", "CELLS_PER_SLOT", "PROVEN", "VIOLATED", "UNDECIDED", "UNCHECKED"]

@@ -33,10 +33,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..model import Model
-from . import intervals as iv
-from .geometry import Cut
-from .terms import EPS, pair_indices, peak_t_m2, trace_term, weight, weight_slope
+from uav_isac_ros.model.system import Model
+from uav_isac_ros.certificate import intervals as iv
+from uav_isac_ros.certificate.geometry import Cut
+from uav_isac_ros.certificate.terms import EPS, pair_indices, peak_t_m2, trace_term, weight, weight_slope
 
 SAFETY = 1e-9  # relative safety factor on every upper bound (rounding of the few dozen operations)
 

@@ -26,13 +26,13 @@ from typing import Optional, Union
 
 import numpy as np
 
-from ..crb import crb_for_windows
-from ..model import Model
-from ..regions import Region
-from .bounds import SAFETY, cell_bounds
-from .geometry import BOUNDARY, INSIDE, OUTSIDE, RegionCells
-from .result import PROVEN, UNCHECKED, UNDECIDED, VIOLATED, Certificate
-from .terms import EPS, crb_bounds, window_positions
+from uav_isac_ros.model.crb import crb_for_windows
+from uav_isac_ros.model.system import Model
+from uav_isac_ros.model.regions import Region
+from uav_isac_ros.certificate.bounds import SAFETY, cell_bounds
+from uav_isac_ros.certificate.geometry import BOUNDARY, INSIDE, OUTSIDE, RegionCells
+from uav_isac_ros.certificate.result import PROVEN, UNCHECKED, UNDECIDED, VIOLATED, Certificate
+from uav_isac_ros.certificate.terms import EPS, crb_bounds, window_positions
 
 CELLS_PER_SLOT = 4000  # default cell budget per start slot checked (the reference plans use 20 to 450)
 INITIAL_CELLS_PER_SIDE = 4  # the first level: about 4 x 4 squares over the bounding box of D

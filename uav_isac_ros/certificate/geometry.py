@@ -22,7 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..regions import Circle, Polygon, Region
+from uav_isac_ros.model.regions import Circle, Polygon, Region
 
 OUTSIDE, INSIDE, BOUNDARY = 0, 1, 2
 _REL = 1e-9  # relative slack of every geometric test (in units of the region's extent)

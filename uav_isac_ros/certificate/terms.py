@@ -23,8 +23,8 @@ import math
 
 import numpy as np
 
-from ..crb import window_indices
-from ..model import Model
+from uav_isac_ros.model.crb import window_indices
+from uav_isac_ros.model.system import Model
 
 EPS = float(np.finfo(float).eps)
 

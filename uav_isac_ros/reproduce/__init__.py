@@ -32,10 +32,10 @@ processes and the progress bar), ``experiments`` (jobs per experiment and the
 assembly of their numbers), ``claims``, ``figures``, ``report`` (results.md) and
 ``run`` (``reproduce()`` and the command).
 """
-from .claims import CLAIM_IDS, evaluate_claims, monotone
-from .run import main, render, reproduce
-from .runner import ProgressBar, run_jobs
-from .settings import FIGURES, METHOD_ORDER, Settings
+from uav_isac_ros.reproduce.claims import CLAIM_IDS, evaluate_claims, monotone
+from uav_isac_ros.reproduce.run import main, render, reproduce
+from uav_isac_ros.reproduce.runner import ProgressBar, run_jobs
+from uav_isac_ros.reproduce.settings import FIGURES, METHOD_ORDER, Settings
 
 __all__ = ["CLAIM_IDS", "FIGURES", "METHOD_ORDER", "ProgressBar", "Settings", "evaluate_claims", "main", "monotone",
            "render", "reproduce", "run_jobs"]

@@ -1,6 +1,6 @@
 """``python -m uav_isac_ros.reproduce``."""
 import sys
 
-from .run import main
+from uav_isac_ros.reproduce.run import main
 
 sys.exit(main())

@@ -6,7 +6,7 @@ from typing import Optional
 
 import numpy as np
 
-from .settings import DETECTION_ONLY_XI, METHOD_ORDER, MONOTONE_TOL, SPEED_ONLY_D0_M, Settings
+from uav_isac_ros.reproduce.settings import DETECTION_ONLY_XI, METHOD_ORDER, MONOTONE_TOL, SPEED_ONLY_D0_M, Settings
 
 
 CLAIM_IDS = ("monotone_objective", "whole_region_feasible", "benchmarks_stop_early", "benchmarks_exceed", "adj_vs_fix",

@@ -6,9 +6,9 @@ from typing import Any, Callable, Iterable, Optional
 
 import numpy as np
 
-from .jobs import MISS_SETS, plan_job
-from .settings import DETECTION_ONLY_XI, METHOD_ORDER, SPEED_ONLY, SPEED_ONLY_D0_M, Settings, disc, reference_radius
-from ..scenario import Scenario
+from uav_isac_ros.reproduce.jobs import MISS_SETS, plan_job
+from uav_isac_ros.reproduce.settings import DETECTION_ONLY_XI, METHOD_ORDER, SPEED_ONLY, SPEED_ONLY_D0_M, Settings, disc, reference_radius
+from uav_isac_ros.scenario import Scenario
 
 def _key(xi: float, radius: float) -> str:
     return f"xi={xi:g},r={radius:g}"
@@ -16,7 +16,7 @@ def _key(xi: float, radius: float) -> str:
 
 def detection_scenarios(settings: Settings, base: Scenario) -> dict[float, dict]:
     """Two disjoint discs; the echo-SNR threshold is the one that gives d0_bar = 250 m at 20 dBm."""
-    from ..model import Model
+    from uav_isac_ros.model.system import Model
 
     xi_d = Model.from_scenario(base).detection_snr_threshold  # the reference scenario's threshold (its d0_bar at its P)
     regions = [{"circle": {"center": [cx, cy], "radius": r}} for cx, cy, r in settings.detection_discs]
@@ -95,9 +95,9 @@ def run_row(out: dict, **extra) -> dict:
 
 def assemble(settings: Settings, base: Scenario, done: list[tuple[dict, dict]]) -> dict:
     """Turn the finished jobs into one entry per experiment."""
-    from ..deployment import Omega
-    from ..model import Model
-    from ..regions import polygon_area
+    from uav_isac_ros.model.omega import Omega
+    from uav_isac_ros.model.system import Model
+    from uav_isac_ros.model.regions import polygon_area
 
     plans = {(j["name"], j["method"]): o for j, o in done if j["kind"] == "plan"}
     refs = [(j, o) for j, o in done if j["kind"] == "reference"]

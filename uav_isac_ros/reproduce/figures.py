@@ -6,9 +6,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .claims import min_throughput_of
-from .settings import LABELS, METHOD_ORDER, STYLES
-from ..scenario import Scenario
+from uav_isac_ros.reproduce.claims import min_throughput_of
+from uav_isac_ros.reproduce.settings import LABELS, METHOD_ORDER, STYLES
+from uav_isac_ros.scenario import Scenario
 
 def make_figures(data: dict, base: Scenario, fig_dir: Path) -> dict[str, Path]:
     import matplotlib
@@ -258,7 +258,7 @@ def _fig_region_value(plt, e: dict, base: Scenario):
 
 
 def _fig_trajectory(plt, e: dict, base: Scenario):
-    from ..plotting import plot_layout
+    from uav_isac_ros.cli.plotting import plot_layout
 
     runs = e["runs"]
     fig, axes = plt.subplots(1, len(runs), figsize=(6.8 * len(runs), 6.4), squeeze=False)

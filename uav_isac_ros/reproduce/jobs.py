@@ -6,7 +6,7 @@ import warnings
 
 import numpy as np
 
-from ..scenario import Scenario
+from uav_isac_ros.scenario import Scenario
 
 def plan_job(name: str, scenario: dict, method: str, dense_audit_samples: int) -> dict:
     return {"kind": "plan", "name": name, "scenario": scenario, "method": method,
@@ -24,8 +24,8 @@ def run_job(job: dict) -> dict:
 
 
 def _plan(job: dict) -> dict:
-    from ..reference_targets import RegionAudit
-    from ..scp import plan
+    from uav_isac_ros.check.audit import RegionAudit
+    from uav_isac_ros.planner import plan
 
     sc = Scenario.from_dict(job["scenario"])
     res = plan(sc, method=job["method"])
@@ -38,7 +38,7 @@ def _plan(job: dict) -> dict:
     last = res.iterations[-1] if res.iterations else None
     out = {
         "method": job["method"], "status": res.status, "reason": res.reason, "feasible": res.feasible,
-        "elapsed_s": res.elapsed_s, "iterations": res.scp_iterations, "records": recs,
+        "elapsed_s": res.elapsed_s, "iterations": res.accepted_iterations, "records": recs,
         "objective_decreases": len(decreases), "accepted_iterations": len(its),
         "stop_note": last.note if last is not None else "",
         "interrupted": bool(last is not None and "interrupted" in last.note),
@@ -49,7 +49,7 @@ def _plan(job: dict) -> dict:
         "crb_max_m2": sc.crb_max_m2,
     }
     if res.feasible:
-        from ..model import Model
+        from uav_isac_ros.model.system import Model
 
         model = Model.from_scenario(sc)
         dense = RegionAudit(sc.region, target_samples=job["dense_audit_samples"]).worst(model, res.xy_m, refine_above_m2=0.0)
@@ -77,18 +77,20 @@ def _refused_step(sc: Scenario, res) -> dict:
     same linearised problem again gives the step the scheme refused. Nothing here
     is returned as a plan; it only measures by how much the refused step violates.
     """
-    from ..baselines import ADAPTIVE_STEPS, FIXED_STEP, taylor_step
-    from ..context import PlanContext
-    from ..verify import exact_check
+    from uav_isac_ros.check.exact import exact_check
+    from uav_isac_ros.methods.scp.method import build_subproblem
+    from uav_isac_ros.methods.scp.taylor import taylor_step
+    from uav_isac_ros.planner.context import PlanContext
+    from uav_isac_ros.planner.registry import method_for
 
     ctx = PlanContext(sc)
     ctx.reference_m = np.asarray(res.reference_targets_m, float).reshape(-1, 2).copy()
     cur = ctx.iterate(res.xy_m, res.schedule, False)
-    xy_s, a_s, status, _ = taylor_step(ctx, cur)
+    xy_s, a_s, status, _ = taylor_step(ctx, build_subproblem(ctx), cur)
     if xy_s is None:
         return {"solver_status": status, "steps": []}
     steps = []
-    for alpha in (ADAPTIVE_STEPS if res.method == "taylor-adaptive" else (FIXED_STEP,)):
+    for alpha in method_for(res.method).steps:
         xy = cur.xy_m + alpha * (xy_s - cur.xy_m)
         a = cur.local_schedule + alpha * (a_s - cur.local_schedule)
         chk = exact_check(ctx.model, ctx.audit, xy)
@@ -100,9 +102,9 @@ def _refused_step(sc: Scenario, res) -> dict:
 
 def _reference(job: dict) -> dict:
     """The seed's randomized F for one scenario and seed."""
-    from ..deployment import Omega
-    from ..model import Model
-    from ..reference_targets import paper_reference_targets
+    from uav_isac_ros.model.omega import Omega
+    from uav_isac_ros.model.system import Model
+    from uav_isac_ros.methods.scp.reference_targets import paper_reference_targets
 
     sc = Scenario.from_dict(job["scenario"])
     model = Model.from_scenario(sc)
@@ -132,10 +134,11 @@ def _miss(job: dict) -> dict:
     the value is a lower estimate of the maximum), else the maximum over a 16x
     denser grid with every slot's maxima refined.
     """
-    from ..crb import crb_m2
-    from ..deployment import Omega
-    from ..model import Model
-    from ..reference_targets import RegionAudit, paper_reference_targets, random_trajectories
+    from uav_isac_ros.model.crb import crb_m2
+    from uav_isac_ros.model.omega import Omega
+    from uav_isac_ros.model.system import Model
+    from uav_isac_ros.check.audit import RegionAudit
+    from uav_isac_ros.methods.scp.reference_targets import paper_reference_targets, random_trajectories
 
     sc = Scenario.from_dict(job["scenario"])
     xi = sc.crb_max_m2

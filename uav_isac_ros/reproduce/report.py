@@ -4,10 +4,10 @@ from __future__ import annotations
 from pathlib import Path
 
 
-from .claims import fmt, non_increasing, yes_no
-from .runner import hms
-from .settings import FIGURES, reference_radius
-from ..scenario import Scenario
+from uav_isac_ros.reproduce.claims import fmt, non_increasing, yes_no
+from uav_isac_ros.reproduce.runner import hms
+from uav_isac_ros.reproduce.settings import FIGURES, reference_radius
+from uav_isac_ros.scenario import Scenario
 
 
 def write_markdown(data: dict, base: Scenario, path: Path) -> None:
@@ -24,7 +24,7 @@ def write_markdown(data: dict, base: Scenario, path: Path) -> None:
     w(f"**Summary.** {len(held)} of {len(data['claims'])} checked claims hold; the table below gives the measured numbers of "
       "each. Not reproduced, or only in part: " + ("; ".join(f"*{c['claim']}*" for c in failed) if failed else "nothing")
       + ".\n")
-    from ..model import Model
+    from uav_isac_ros.model.system import Model
 
     sc = base
     w(f"**Scenario** (`{meta['scenario_file']}`, the paper's Section V parameters): {sc.num_slots} slots over T = {sc.period_s:g} s, "

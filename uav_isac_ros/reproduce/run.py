@@ -17,13 +17,13 @@ from typing import Any, Optional, Sequence
 
 import numpy as np
 
-from .claims import evaluate_claims
-from .experiments import assemble, build_jobs, miss_follow_up
-from .figures import make_figures
-from .report import write_markdown
-from .runner import hms, run_jobs
-from .settings import DEFAULT_SCENARIO, FIGURES, REPO_ROOT, Settings, base_scenario
-from ..scenario import Scenario
+from uav_isac_ros.reproduce.claims import evaluate_claims
+from uav_isac_ros.reproduce.experiments import assemble, build_jobs, miss_follow_up
+from uav_isac_ros.reproduce.figures import make_figures
+from uav_isac_ros.reproduce.report import write_markdown
+from uav_isac_ros.reproduce.runner import hms, run_jobs
+from uav_isac_ros.reproduce.settings import DEFAULT_SCENARIO, FIGURES, REPO_ROOT, Settings, base_scenario
+from uav_isac_ros.scenario import Scenario
 
 
 def _git_commit() -> str:

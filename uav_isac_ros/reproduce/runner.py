@@ -7,7 +7,7 @@ import time
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from typing import Callable, Optional
 
-from .jobs import run_job
+from uav_isac_ros.reproduce.jobs import run_job
 
 
 

@@ -6,7 +6,7 @@ from pathlib import Path
 from typing import Sequence
 
 
-from ..scenario import Scenario, load_scenario
+from uav_isac_ros.scenario import Scenario, load_scenario
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
 DEFAULT_SCENARIO = REPO_ROOT / "config" / "paper.yaml"

@@ -11,13 +11,11 @@ import json
 import sys
 from pathlib import Path
 
-import numpy as np
-
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parents[2]
 sys.path.insert(0, str(ROOT))
 
-from stored_cases import CASES, run_case  # noqa: E402
+from stored_cases import CASES, run_case
 
 
 def main() -> int:

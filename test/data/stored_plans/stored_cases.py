@@ -28,7 +28,7 @@ FAST_CASES = [n for n in CASES if not n.startswith("scale_n100")]
 def _plan():
     try:
         from uav_isac_ros.planner import plan
-    except ImportError:  # before the one-entry layout
+    except ImportError:  # before the one-entry layout (how the stored plans were made)
         from uav_isac_ros.scp import plan
     return plan
 

@@ -1,0 +1,162 @@
+"""The ``default`` method: the exact model (OP) as an NLP, solved by IPOPT from several starts.
+
+For each start (``starts.py``: the warm start, a tour through the users, a star polygon; a circle
+when N < 5) the
+NLP first follows a continuation path at relaxed CRB limits (``continuation.py``; not for the
+warm start, which is already where the plan is), then the semi-infinite exchange
+(``exchange.py``) runs until its objective stops rising; every accepted iterate passed the
+exact check and the best of all starts is returned. Then the best plan is relaxed and
+tightened again (``RELAX``: one continuation stage at twice the limit from the best plan,
+then the exchange), as long as that raises the objective (at most ``RELAX_ROUNDS`` times):
+the exchange stops at a local optimum whose binding windows the relaxed solve may trade for
+others, and measured on the scale scenarios this gained 0.2 to 1 % in one or two seconds.
+Once the best plan leaves the CRB slack, the remaining starts and the re-relaxation are
+skipped: (OP) is then the communication problem alone, whose optimum the tour reaches.
+Each start gets at most an equal share of the time left. If no
+start yields an accepted iterate, the seed's feasibility phase (P3/P4) provides a feasible
+start and the exchange runs from it.
+"""
+from __future__ import annotations
+
+from typing import Optional
+
+import numpy as np
+
+from uav_isac_ros.methods.nlp.continuation import PathEnd, continuation
+from uav_isac_ros.methods.nlp.exchange import MAX_MARGIN, run_exchange
+from uav_isac_ros.methods.nlp.instance import TrajectoryNlp
+from uav_isac_ros.methods.nlp.starts import starts
+from uav_isac_ros.methods.scp.initialization import initial_trajectory
+from uav_isac_ros.model.schedule import best_schedule
+from uav_isac_ros.planner.context import Outcome, PlanContext
+from uav_isac_ros.planner.errors import Infeasible, PlanEnded, PlanStopped, PlanTimeout, SolverFailure
+from uav_isac_ros.planner.records import Phase
+from uav_isac_ros.planner.registry import PlanningMethod
+from uav_isac_ros.planner.status import PlanStatus, ReasonCode
+
+MARGIN = 2e-4  # the NLP plans against xi (1 - MARGIN); the exact check judges against xi
+RELAX = (2.0,)  # the re-relaxation of the best plan: continuation at these multiples of xi
+RELAX_ROUNDS = 2
+IPOPT_ITERATIONS = 500  # per solve; a continuation stage that needs more ends its path (measured: 100 slots, xi 2.5:
+                        # 30.6 s -> 21.2 s for two starts at 1000 -> 400, within 0.7 % of the value)
+SLACK = 0.99  # a best plan whose CRB stays below this fraction of xi (1 - MAX_MARGIN) has the CRB inactive
+
+
+def _crb_slack(ctx: PlanContext, converged: bool) -> bool:
+    """The best plan so far came from an exchange that converged and leaves the CRB slack (below ``SLACK``
+    xi (1 - MAX_MARGIN) at every point of D): then it is a local optimum of the communication problem alone.
+    The exchange plans against xi (1 - margin) with margins up to ``MAX_MARGIN``, so a plan whose CRB rows
+    bound it ends near xi (1 - margin): only a maximum below the smallest such value shows the CRB inactive
+    (measured: a 300-gon plan at 0.988 xi, bound by a raised margin, was taken for slack and the better
+    start skipped, 96.26 instead of 102.11 bits/Hz)."""
+    limit = SLACK * (1.0 - MAX_MARGIN) * ctx.model.crb_max_m2
+    return converged and ctx.best is not None and ctx.best.check.worst.max_crb_m2 < limit
+
+
+def plan_nlp(ctx: PlanContext, warm_xy_m: Optional[np.ndarray] = None) -> Outcome:
+    """Run the exchange from every start within the time limit; ``ctx.best`` is the result."""
+    nlp = TrajectoryNlp(ctx.model, ctx.users_m, ctx.omega, MARGIN, fixed_start_m=ctx.fixed_start_m, max_iterations=IPOPT_ITERATIONS)
+    tol = ctx.scenario.tolerance
+    todo = starts(ctx.model, ctx.omega, ctx.users_m, warm_xy_m, ctx.fixed_start_m)
+    paths: list[PathEnd] = []  # the continuation paths of the earlier starts
+    best_converged = False  # whether the exchange that found the best plan so far converged
+    for i, (label, xy0) in enumerate(todo):
+        if ctx.remaining_s() <= 0.0:
+            break
+        if label != "warm" and _crb_slack(ctx, best_converged):
+            ctx.record(iteration=0, phase=Phase.CONTINUATION, iterate=None, max_crb_m2=float("nan"), solver_status="skipped",
+                       accepted=False,
+                       note=f"{label}: skipped: the CRB does not bind at the best plan, which is then the communication optimum "
+                       f"the tour reaches")
+            break
+        deadline = ctx.elapsed_s + ctx.remaining_s() / (len(todo) - i)
+        stop = lambda deadline=deadline: ctx.remaining_s() <= 0.0 or ctx.elapsed_s > deadline  # noqa: E731
+        ctx.start_label = "warm" if label == "warm" else "cold"
+        before = ctx.best
+        if label == "warm":
+            st = run_exchange(ctx, nlp, xy0, label, deadline_s=deadline, tolerance=tol)
+            best_converged = st.converged if ctx.best is not before else best_converged
+            continue
+        end = continuation(ctx, nlp, xy0, label, stop, earlier=paths)
+        paths.append(end)
+        if end.same_as is not None:  # from here it would retrace an earlier start's path and exchange
+            ctx.record(iteration=0, phase=Phase.CONTINUATION, iterate=None, max_crb_m2=float("nan"), solver_status="skipped",
+                       accepted=False,
+                       note=f"{label}: its continuation path joined the path from {todo[end.same_as + (1 if todo[0][0] == 'warm' else 0)][0]}")
+            continue
+        st = run_exchange(ctx, nlp, end.xy_m, label, deadline_s=deadline, tolerance=tol, shares0=end.shares,
+                          duals0=end.duals, t_ref=end.t_ref)
+        best_converged = st.converged if ctx.best is not before else best_converged
+    for _ in range(RELAX_ROUNDS):
+        if ctx.best is None or ctx.remaining_s() <= 0.0 or _crb_slack(ctx, best_converged):
+            break
+        best_value = ctx.best.min_throughput
+        ctx.start_label = ctx.best_start
+        stop = lambda: ctx.remaining_s() <= 0.0  # noqa: E731
+        end = continuation(ctx, nlp, ctx.best.xy_m, "relaxed best", stop, schedule=RELAX)
+        unmoved = end.xy_m is ctx.best.xy_m  # the relaxed stage did not run or failed: the best plan, checked
+        run_exchange(ctx, nlp, end.xy_m, "relaxed best", deadline_s=ctx.scenario.time_limit_s, tolerance=tol,
+                     shares0=end.shares, duals0=end.duals, t_ref=end.t_ref, stop_below=best_value,
+                     check0=ctx.best.check if unmoved else None)
+        if ctx.best.min_throughput <= best_value * (1.0 + tol):
+            break
+    if ctx.best is None:  # no start gave a checked trajectory: the seed's initial loop (step a always completes,
+        ctx.start_label = "cold"  # whatever the time limit), then its feasibility phase, then the exchange from there
+        xy0 = initial_trajectory(ctx)
+        chk = ctx.check(xy0)
+        if ctx.remaining_s() > 0.0:  # the exchange accepts its start when the check passed
+            xy0 = xy0 if chk.ok else _feasibility_phase(ctx, xy0)
+            run_exchange(ctx, nlp, xy0, "feasibility phase", deadline_s=ctx.scenario.time_limit_s, tolerance=tol,
+                         check0=chk if chk.ok else None)
+        elif chk.ok:
+            shares0, _ = best_schedule(ctx.slot_rates(xy0))
+            ctx.accept(ctx.iterate(xy0, shares0, optimal_schedule=False, check=chk))
+    if ctx.remaining_s() <= 0.0:
+        return Outcome(PlanStatus.TIME_LIMIT)
+    return Outcome(PlanStatus.CONVERGED)
+
+
+def _feasibility_phase(ctx: PlanContext, xy0: np.ndarray) -> np.ndarray:
+    """The SCP family's feasibility phase (P3/P4), the last resort when no start gave a checked plan
+    (CVXPY loads here, and only here, for ``default``)."""
+    from uav_isac_ros.methods.scp.feasibility import feasibility_phase
+    from uav_isac_ros.methods.scp.method import build_subproblem
+    from uav_isac_ros.methods.scp.rows import RowSelector
+
+    sub = build_subproblem(ctx)
+    return feasibility_phase(ctx, sub, xy0, RowSelector(ctx, sub, lazy=True))
+
+
+class NlpMethod(PlanningMethod, name="default"):
+    """``default``: the NLP from every start (``plan_nlp``); the caller's warm start is one of them."""
+
+    def run(self, ctx: PlanContext, warm_xy_m: Optional[np.ndarray]) -> Outcome:
+        warm = warm_xy_m
+        if warm is not None and ctx.fixed_start_m is not None and np.linalg.norm(warm[0] - ctx.fixed_start_m) > 1e-6:
+            ctx.record(iteration=0, phase=Phase.FEASIBILITY, iterate=None, max_crb_m2=float("nan"),
+                       solver_status="warm start", accepted=False, note="warm start refused: its first pose is not the fixed start")
+            warm = None
+        try:
+            outcome = plan_nlp(ctx, warm)
+        except PlanStopped:
+            raise
+        except (Infeasible, SolverFailure, PlanTimeout) as exc:
+            timeout = isinstance(exc, PlanTimeout)
+            if ctx.best is None:
+                status = PlanStatus.INFEASIBLE if isinstance(exc, Infeasible) else PlanStatus.FAILED
+                if timeout:
+                    raise PlanEnded(status, ReasonCode.TIME_LIMIT, _time_limit_text(ctx)) from exc
+                raise PlanEnded(status, exc.code, str(exc)) from exc
+            outcome = Outcome(PlanStatus.TIME_LIMIT if timeout else PlanStatus.CONVERGED, reason=str(exc))
+        if ctx.stopped:
+            raise PlanStopped()
+        if ctx.best is None:
+            if outcome.status == PlanStatus.TIME_LIMIT:
+                raise PlanEnded(PlanStatus.FAILED, ReasonCode.TIME_LIMIT, _time_limit_text(ctx))
+            raise PlanEnded(PlanStatus.FAILED, ReasonCode.NO_CHECKED_START,
+                            "no start gave a trajectory that passes the exact check")
+        return outcome
+
+
+def _time_limit_text(ctx: PlanContext) -> str:
+    return f"time limit of {ctx.scenario.time_limit_s:g} s reached before a feasible trajectory was found"

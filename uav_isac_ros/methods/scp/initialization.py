@@ -1,0 +1,63 @@
+"""Algorithm 1, step a: an initial trajectory inside Omega.
+
+Candidates are regular loops centred at the Chebyshev centre of Omega (the
+centre of the largest disc inside it): the circle (the seed's choice) and, only
+if no circle meets the CRB over the whole region, the star polygons that jump
+``k`` vertices of an N-gon per slot (k = 2 .. N/2; with gcd(k, N) > 1 the loop
+visits N/gcd points gcd times). Consecutive echoes from far-apart positions give
+the L-slot windows more angular diversity than a circle can, so a star polygon
+can meet a CRB limit that no circle meets. Each radius is a fraction of the
+largest that Omega and the speed limit allow (chord ``2*r*sin(pi*k/N) <= delta*V``).
+With a fixed start (a continuous plan switch), every loop is placed so that its
+first pose is that point, centred toward the Chebyshev centre; loops that leave
+Omega are skipped (the smallest ones shrink onto the fixed start, which is in
+Omega). The pick: the best max-min throughput (exact LP schedule) among candidates whose
+grid CRB meets the limit, else the smallest grid CRB, so that the feasibility
+phase starts as close to feasible as such a loop can. This step always completes
+(at most 10 * N/2 grid audits, no solver), whatever the time limit: a plan whose
+limit runs out right after it still returns a feasible start when there is one.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from uav_isac_ros.model.shapes import circle, loop_through, regular_loop
+from uav_isac_ros.planner.context import PlanContext
+from uav_isac_ros.model.schedule import best_schedule
+
+RADIUS_FRACTIONS = (1.0, 0.9, 0.8, 0.7, 0.6, 0.5, 0.4, 0.3, 0.2, 0.1)
+
+
+def _best(ctx: PlanContext, steps) -> tuple[np.ndarray, tuple[bool, float]]:
+    model = ctx.model
+    c0, r_omega = ctx.omega.chebyshev()
+    pin = ctx.fixed_start_m
+    # the centre (or the fixed start): in Omega, within the speed limit
+    best, best_key = circle(c0 if pin is None else pin, 0.0, model.num_slots), (False, -np.inf)
+    for k in steps:
+        r_max = max(0.0, min(r_omega, model.max_step_m / (2.0 * math.sin(math.pi * k / model.num_slots)))) * (1.0 - 1e-3)
+        for frac in RADIUS_FRACTIONS:
+            if pin is None:
+                xy = regular_loop(c0, frac * r_max, model.num_slots, k)
+            else:
+                xy = loop_through(pin, c0, frac * r_max, model.num_slots, k)
+                if not np.all(ctx.omega.contains(xy[1:])):
+                    continue
+            # rank on the grid CRB (no refinement); the feasibility phase checks the chosen loop exactly
+            grid_max = ctx.audit.worst(model, xy, refine_above_m2=np.inf).max_crb_m2
+            feasible = grid_max <= 0.99 * model.crb_max_m2
+            key = (feasible, best_schedule(ctx.slot_rates(xy))[1] if feasible else -grid_max)
+            if key > best_key:
+                best, best_key = xy, key
+    return best, best_key
+
+
+def initial_trajectory(ctx: PlanContext) -> np.ndarray:
+    """The initial trajectory (N, 2) in metres; Omega must be non-empty."""
+    best, key = _best(ctx, (1,))
+    if key[0] or ctx.model.num_slots < 4:
+        return best
+    star, star_key = _best(ctx, range(2, ctx.model.num_slots // 2 + 1))
+    return star if star_key > key else best

@@ -1,0 +1,163 @@
+"""What both nodes share: ``ManagedNode`` (the lifecycle base: autostart, state label, a
+``destroy_node`` that ends the node), the QoS profiles, the scenario parameters, input-message
+conversion that drops a bad message with a warning, taking a burst of pending requests at once,
+and ``main()`` (init, spin, clean shutdown)."""
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+from typing import Any, Callable, Optional
+
+import rclpy
+from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from msg_adapters.parameters import flag_descriptor, load_params_file, parameter_defaults, scalar_descriptor
+
+from uav_isac_ros.paths import default_params_path
+
+DROPPED = object()  # what ``convert_input`` returns for a message it dropped
+RESULTS_DEPTH = 2000  # answers kept for a slow reader (a burst of 1000 requests fits twice)
+TAKE_AT_ONCE = 256  # requests answered together in one callback (vectorized)
+
+
+def latched_qos(depth: int = 1) -> QoSProfile:
+    """Reliable + transient local: a late subscriber still gets the last ``depth`` messages."""
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth, reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+def request_qos() -> QoSProfile:
+    """Reliable, KEEP_ALL, volatile: a request subscription keeps every request until it is answered."""
+    return QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.VOLATILE)
+
+
+def results_qos(depth: int = RESULTS_DEPTH) -> QoSProfile:
+    """Reliable, volatile, a deep KEEP_LAST: answers to a burst wait for a slow reader, and a reader
+    that stopped acknowledging can never block the publisher (KEEP_ALL could)."""
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth, reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.VOLATILE)
+
+
+def take_pending(subscription, limit: int = TAKE_AT_ONCE) -> list:
+    """Up to ``limit`` more messages already waiting on ``subscription``, taken the way the executor
+    takes one (``handle.take_message``), so a burst is answered in vectorized batches instead of one
+    executor round per message. Every message taken is returned exactly once; on any error (an rclpy
+    without this handle API, a destroyed subscription) the messages taken so far are returned."""
+    out: list = []
+    try:
+        with subscription.handle:
+            while len(out) < limit:
+                info = subscription.handle.take_message(subscription.msg_type, subscription.raw)
+                if info is None:
+                    break
+                out.append(info[0])
+    except Exception:  # noqa: BLE001 - a missing API or a destroyed handle: answer what was taken
+        pass
+    return out
+
+
+class ManagedNode(LifecycleNode):
+    """A lifecycle node whose ``destroy_node`` really ends it.
+
+    rclpy's ``LifecycleNode`` keeps its state machine (which holds the rcl node) until the garbage
+    collector breaks the node's reference cycles. Only then does rcl finalize the node, and that
+    unregisters the process-wide /rosout publisher of the node's *name*: a node of the same name
+    created since (a new world in the same process: tests, a restart) then logs nothing to /rosout.
+    Releasing the state machine here finalizes the node at ``destroy_node`` instead.
+
+    The node serves (answers requests, plans) only while active: ``_serving`` is set by
+    ``on_activate`` and cleared by every transition out of it; subclasses add their own work.
+    """
+
+    _serving = False
+
+    def declare_autostart(self) -> None:
+        """The read-only ``autostart`` parameter ``start_lifecycle`` reads."""
+        self.declare_parameter("autostart", True, flag_descriptor(
+            "autostart", "configure and activate the node at start (lifecycle); read at start only", read_only=True))
+
+    def start_lifecycle(self) -> None:
+        """With ``autostart`` true, configure and activate the node (as Nav2's servers do)."""
+        if not self.get_parameter("autostart").value:
+            self.get_logger().info("autostart is false: the node is unconfigured; configure and activate it with "
+                                   f"{self.resolve_service_name('~/change_state')}")
+            return
+        for transition, name in ((self.trigger_configure, "configure"), (self.trigger_activate, "activate")):
+            ret = transition()
+            if ret != TransitionCallbackReturn.SUCCESS:
+                raise RuntimeError(f"autostart: the {name} transition returned {ret.to_label()}")
+
+    def lifecycle_state(self) -> str:
+        """The label of the current state (``unconfigured``, ``inactive``, ``active``, ...)."""
+        try:
+            return str(self._state_machine.current_state[1])  # rclpy keeps it there; there is no public getter
+        except Exception:  # noqa: BLE001
+            return "unknown"
+
+    def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._serving = False
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._serving = False
+        return TransitionCallbackReturn.SUCCESS
+
+    def destroy_node(self) -> None:
+        super().destroy_node()
+        self._state_machine.destroy_when_not_in_use()
+
+
+def declare_scenario_parameters(node: Node, keys: tuple[str, ...]) -> Path:
+    """Declare each scenario key as a parameter with its descriptor, the default from the installed
+    params file (``config/params.yaml``); returns that file's path."""
+    path = default_params_path()
+    defaults = parameter_defaults(load_params_file(path, node.get_name()), keys)
+    for key in keys:
+        node.declare_parameter(key, defaults[key], scalar_descriptor(key))
+    return path
+
+
+def convert_input(node: Node, topic: str, keeping: str, convert: Callable[[], Any]) -> Any:
+    """``convert()`` an input message; a bad one (``ValueError``, which ``ScenarioError`` is) is dropped
+    with a warning naming the problem, any other error is logged; both return ``DROPPED`` (a callback
+    never raises, and the node keeps its previous ``keeping``)."""
+    try:
+        return convert()
+    except ValueError as exc:
+        node.get_logger().warning(f"dropped a {topic} message: {exc}; keeping the previous {keeping}")
+    except Exception as exc:
+        node.get_logger().error(f"{topic} callback failed: {exc!r}")
+    return DROPPED
+
+
+def run_node(make_node: Callable[[], Node], name: str, num_threads: int, args: Optional[list[str]] = None) -> int:
+    """Spin the node until Ctrl-C or an external shutdown: 0 then, 2 if it cannot start (bad parameter file,
+    bad override; the message says why), 1 if it fails while running (the error is printed)."""
+    rclpy.init(args=args)
+    node = None
+    executor = None
+    try:
+        try:
+            node = make_node()
+        except Exception as exc:
+            print(f"{name}: cannot start: {exc}", file=sys.stderr)
+            return 2
+        executor = MultiThreadedExecutor(num_threads=num_threads)
+        executor.add_node(node)
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except Exception as exc:  # the executor itself failed: not a start-up error
+        print(f"{name}: stopped by an error: {type(exc).__name__}: {exc}", file=sys.stderr)
+        return 1
+    finally:
+        if node is not None:
+            node.destroy_node()
+        if executor is not None:
+            executor.shutdown(timeout_sec=5.0)  # after destroy_node, which stops a running plan first
+        rclpy.try_shutdown()
+    return 0

@@ -1,0 +1,197 @@
+"""How the sensing node judges a request (CONTRACT sections 3, 4), without ROS.
+
+* ``sensing_model`` / ``plan_model``: the model a trajectory is judged with, from scalar scenario
+  values (the node's own parameters, or the ``plan_parameters`` its planner published) and the
+  trajectory's N, period and altitude, which win over the values.
+* ``request_times`` / ``request_slots``: a request stamped zero means now; its time maps to slot
+  ``floor(((t - start) mod T) / slot)``, and a localization request uses the L slots starting there.
+* ``detection_verdicts`` / ``localization_verdicts``: a batch of requests at once (echo SNR against
+  the threshold, CRB against the limit, inside the region, the 2 x 2 CRB matrix of the estimate), as
+  arrays with the one-line text of each answer; ``simulated_estimates`` the WLS estimates of simulated
+  noisy ranges.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, Mapping, Optional
+
+import numpy as np
+
+from uav_isac_ros.model.crb import fisher_for_windows, window_indices
+from uav_isac_ros.model.localization import simulate_ranges, wls_estimate
+from uav_isac_ros.model.loop import NS_PER_S
+from uav_isac_ros.model.regions import Region
+from uav_isac_ros.model.system import Model
+from uav_isac_ros.scenario import SCALAR_KEYS, SOLVER_DEFAULTS, Scenario
+
+MODEL_KEYS = tuple(k for k in SCALAR_KEYS if k not in SOLVER_DEFAULTS)  # the scalar keys a sensing model reads
+TRAJECTORY_KEYS = ("num_slots", "period_s", "altitude_m")  # what a trajectory itself says
+AGREEMENT_RTOL = 1e-6  # a plan's N, period and altitude agree with its trajectory's to this
+
+# The sensing model reads no user and no region, but the scenario schema requires both: these stand in for
+# its validation only (they never reach the model).
+_SCHEMA_USERS = [[0.0, 0.0]]
+_SCHEMA_REGION = [{"circle": {"center": [0.0, 0.0], "radius": 1.0}}]
+
+
+def db(linear: float) -> float:
+    """10 log10 of a linear ratio (-inf for 0 or less)."""
+    return 10.0 * math.log10(linear) if linear > 0 else -math.inf
+
+
+def db_array(linear: np.ndarray) -> np.ndarray:
+    """``db`` of every element."""
+    x = np.asarray(linear, float)
+    positive = x > 0
+    return np.where(positive, 10.0 * np.log10(np.where(positive, x, 1.0)), -np.inf)
+
+
+# -- the model ------------------------------------------------------------------------------------
+def trajectory_mismatches(values: Mapping[str, Any], num_slots: int, period_s: float, altitude_m: float) -> list[str]:
+    """The keys of ``TRAJECTORY_KEYS`` present in ``values`` that differ from the trajectory's (relative 1e-6)."""
+    got = {"num_slots": num_slots, "period_s": period_s, "altitude_m": altitude_m}
+    return [k for k in TRAJECTORY_KEYS
+            if k in values and not math.isclose(float(values[k]), float(got[k]), rel_tol=AGREEMENT_RTOL)]
+
+
+def sensing_model(values: Mapping[str, Any], num_slots: int, period_s: float, altitude_m: float) -> Model:
+    """The model of scalar scenario values (the ``MODEL_KEYS``, exactly one detection key; others are
+    ignored) for a trajectory of ``num_slots`` slots over ``period_s`` at ``altitude_m``, which replace
+    the values' own. Raises ``ScenarioError`` naming a bad key (e.g. L > N)."""
+    data: dict[str, Any] = {k: v for k, v in values.items() if k in MODEL_KEYS}
+    data.update(num_slots=num_slots, period_s=period_s, altitude_m=altitude_m, users=_SCHEMA_USERS,
+                sensing_regions=_SCHEMA_REGION)
+    return Model.from_scenario(Scenario.from_dict(data))
+
+
+def plan_model(values: Mapping[str, Any], num_slots: int, period_s: float, altitude_m: float) -> Model:
+    """The model of the parameters a trajectory was planned with; they must agree with the trajectory on N,
+    period and altitude (``ValueError`` naming the first that does not), then as ``sensing_model``."""
+    got = {"num_slots": num_slots, "period_s": period_s, "altitude_m": altitude_m}
+    for key in trajectory_mismatches(values, num_slots, period_s, altitude_m):
+        raise ValueError(f"plan_parameters: '{key}' is {values[key]}, the trajectory's is {got[key]}")
+    return sensing_model(values, num_slots, period_s, altitude_m)
+
+
+# -- request time -> slot -------------------------------------------------------------------------
+def request_times(stamps_ns: np.ndarray, now_ns: int) -> np.ndarray:
+    """The request times (int64 ns): a zero stamp means ``now_ns``."""
+    s = np.asarray(stamps_ns, dtype=np.int64)
+    return np.where(s == 0, np.int64(now_ns), s)
+
+
+def request_slots(times_ns: np.ndarray, start_ns: int, slot_s: float, num_slots: int,
+                  pose_offsets_ns: Optional[np.ndarray] = None) -> np.ndarray:
+    """The slot each time falls in, ``floor(((t - start) mod T) / slot)`` with ``T = N * slot`` (times
+    before the start wrap too), (P,) int.
+
+    With ``pose_offsets_ns`` (pose stamps - start, as a Path carries them: start + n*slot rounded to
+    whole nanoseconds) the slot boundaries are those stamps, so a time stamped exactly at pose n gets
+    slot n even when the slot is not a whole number of nanoseconds.
+    """
+    t = np.asarray(times_ns, dtype=np.int64).reshape(-1)
+    period_ns = num_slots * slot_s * NS_PER_S
+    phase = np.fmod((t - np.int64(start_ns)).astype(float), period_ns)
+    phase = np.where(phase < 0, phase + period_ns, phase)
+    if pose_offsets_ns is None:
+        n = np.floor_divide(phase, slot_s * NS_PER_S).astype(np.int64)
+    else:
+        n = np.searchsorted(np.asarray(pose_offsets_ns), phase, side="right") - 1
+    return np.clip(n, 0, num_slots - 1).astype(np.int64)
+
+
+def _inside(region: Optional[Region], targets_m: np.ndarray) -> np.ndarray:
+    """Inside the region (False everywhere before a region is known)."""
+    return region.contains(targets_m) if region is not None else np.zeros(targets_m.shape[0], bool)
+
+
+def _where(inside: bool) -> str:
+    return "" if inside else " (outside the sensing region)"
+
+
+# -- detection ------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class DetectionVerdicts:
+    """Detection answers of a batch of P requests: the echo SNR of the slot's position against the threshold."""
+
+    slot: np.ndarray  # (P,) int
+    snr: np.ndarray  # (P,) linear
+    snr_db: np.ndarray  # (P,)
+    threshold: float  # linear (xi_d)
+    threshold_db: float
+    detected: np.ndarray  # (P,) bool: snr >= threshold
+    inside_region: np.ndarray  # (P,) bool
+
+    def texts(self) -> list[str]:
+        """The one-line message of each answer."""
+        return [f"slot {s}: echo SNR {d:.2f} dB {'>=' if ok else '<'} {self.threshold_db:.2f} dB: "
+                f"{'detected' if ok else 'not detected'}" + _where(inside)
+                for s, d, ok, inside in zip(self.slot.tolist(), self.snr_db, self.detected.tolist(),
+                                            self.inside_region.tolist())]
+
+
+def detection_verdicts(model: Model, xy_m: np.ndarray, slots: np.ndarray, targets_m: np.ndarray,
+                       region: Optional[Region]) -> DetectionVerdicts:
+    """Paired rows: request i at ``targets_m[i]`` in slot ``slots[i]`` of the trajectory ``xy_m`` (N, 2)."""
+    xy, pts, sl = np.asarray(xy_m, float), np.asarray(targets_m, float).reshape(-1, 2), np.asarray(slots, np.int64)
+    snr = model.echo_snr_paired(xy[sl], pts)
+    thr = model.detection_snr_threshold
+    return DetectionVerdicts(slot=sl, snr=snr, snr_db=db_array(snr), threshold=thr, threshold_db=db(thr),
+                             detected=snr >= thr, inside_region=_inside(region, pts))
+
+
+# -- localization ---------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class LocalizationVerdicts:
+    """Localization answers of a batch of P requests: the CRB of the window of L slots against the limit."""
+
+    start_slot: np.ndarray  # (P,) int
+    slots: np.ndarray  # (P, L) int: the window, cyclic
+    crb_m2: np.ndarray  # (P,) tr(J^-1), NaN or inf where the FIM is singular
+    crb_max_m2: float
+    satisfied: np.ndarray  # (P,) bool: crb_m2 <= crb_max_m2
+    inside_region: np.ndarray  # (P,) bool
+    crb_matrix_m2: np.ndarray  # (P, 2, 2) J^-1, symmetrized: the estimate's covariance
+    has_estimate: np.ndarray  # (P,) bool: the CRB and its matrix are finite (an estimate can be published)
+
+    def texts(self) -> list[str]:
+        """The one-line message of each answer."""
+        return [f"slots {w[0]}..{w[-1]}: CRB {c:.4g} m^2 {'<=' if ok else '>'} {self.crb_max_m2:g} m^2: "
+                f"{'satisfied' if ok else 'not satisfied'}" + _where(inside)
+                for w, c, ok, inside in zip(self.slots.tolist(), self.crb_m2, self.satisfied.tolist(),
+                                            self.inside_region.tolist())]
+
+
+def localization_verdicts(model: Model, xy_m: np.ndarray, start_slots: np.ndarray, targets_m: np.ndarray,
+                          region: Optional[Region]) -> LocalizationVerdicts:
+    """Paired rows: request i at ``targets_m[i]`` with the window starting at ``start_slots[i]``."""
+    xy, pts, sl = np.asarray(xy_m, float), np.asarray(targets_m, float).reshape(-1, 2), np.asarray(start_slots, np.int64)
+    fim = fisher_for_windows(model, xy, sl, pts)  # once: both the CRB and its matrix
+    crb, cov = fim.crb_m2, fim.inverse_m2
+    finite = np.isfinite(crb) & np.all(np.isfinite(cov.reshape(-1, 4)), axis=1)
+    return LocalizationVerdicts(start_slot=sl, slots=window_indices(xy.shape[0], model.localization_slots, sl),
+                                crb_m2=crb, crb_max_m2=model.crb_max_m2, satisfied=crb <= model.crb_max_m2,
+                                inside_region=_inside(region, pts), crb_matrix_m2=0.5 * (cov + np.swapaxes(cov, 1, 2)),
+                                has_estimate=finite)
+
+
+def simulated_ranges(model: Model, xy_m: np.ndarray, windows: np.ndarray, targets_m: np.ndarray,
+                     rng: np.random.Generator) -> np.ndarray:
+    """Noisy ranges (``eq:local_d``) from the L positions of each window (P, L) to its target, (P, L); the
+    draws are those of one ``simulate_ranges`` call per request, in order."""
+    xy, pts = np.asarray(xy_m, float), np.asarray(targets_m, float).reshape(-1, 2)
+    return simulate_ranges(model, xy[np.asarray(windows)], pts[:, None, :], rng)
+
+
+def simulated_estimates(model: Model, xy_m: np.ndarray, windows: np.ndarray, measured_m: np.ndarray,
+                        targets_m: np.ndarray) -> np.ndarray:
+    """The WLS estimate of each request from its measured ranges (P, L), started at the true target, (P, 2).
+
+    ``wls_estimate`` is the model's solver for one target (Gauss-Newton until its step is below 1 nm), so
+    this calls it once per request."""
+    xy, pts = np.asarray(xy_m, float), np.asarray(targets_m, float).reshape(-1, 2)
+    out = np.empty_like(pts)
+    for i, (w, measured) in enumerate(zip(np.asarray(windows), np.asarray(measured_m, float))):
+        out[i] = wls_estimate(model, xy[w], measured, pts[i])
+    return out

@@ -1,0 +1,170 @@
+"""Shared state of one planning run: model, Omega, audit, clock, reference set F, accepted iterates, progress.
+
+Every method (``methods/nlp``, ``methods/scp``) plans through a ``PlanContext``, so the exact
+check, the reference set F, the iteration records and the time limit work the same way
+whichever method runs. It holds nothing of any one method (the SCP family builds its convex
+subproblem itself), so a method loads only its own solver.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from typing import Callable, Optional
+
+import numpy as np
+
+from uav_isac_ros.check.audit import RegionAudit
+from uav_isac_ros.check.exact import CheckReport, exact_check
+from uav_isac_ros.model.crb import crb_m2
+from uav_isac_ros.model.omega import Omega
+from uav_isac_ros.model.system import Model
+from uav_isac_ros.model.regions import canonical_region
+from uav_isac_ros.planner.errors import PlanStopped, PlanTimeout
+from uav_isac_ros.planner.records import IterationRecord, Phase, ProgressCallback
+from uav_isac_ros.planner.status import PlanStatus
+from uav_isac_ros.scenario import Scenario
+from uav_isac_ros.model.schedule import best_schedule
+
+
+@dataclass
+class Iterate:
+    """An exactly checked trajectory with its schedule and objective.
+
+    ``local_schedule`` is the SCP's own shares (the next surrogate is built around
+    them, and ``local_objective`` is what the iterations compare); ``schedule`` is
+    what the user gets: the same shares, or the exact LP optimum for the trajectory.
+    """
+
+    xy_m: np.ndarray
+    schedule: np.ndarray  # the shares returned to the user
+    local_schedule: np.ndarray  # the shares the next surrogate is built around
+    throughput_bits_per_hz: np.ndarray  # exact U_k at ``schedule``
+    local_objective: float  # exact min_k U_k at ``local_schedule``
+    check: CheckReport
+
+    @property
+    def min_throughput(self) -> float:
+        return float(np.min(self.throughput_bits_per_hz))
+
+
+@dataclass
+class Outcome:
+    """Why a method's iterations ended (the iterate to return is ``PlanContext.best``)."""
+
+    status: PlanStatus  # converged, iteration_limit or time_limit
+    rejected_max_crb_m2: Optional[float] = None  # largest whole-region CRB of a candidate the exact check refused
+    reason: str = ""  # set when the iterations stopped on something other than the tolerance
+
+    def with_status(self, status: PlanStatus, reason: str = "") -> "Outcome":
+        return Outcome(status, self.rejected_max_crb_m2, reason)
+
+
+@dataclass
+class PlanContext:
+    scenario: Scenario
+    progress: Optional[ProgressCallback] = None
+    fixed_start_m: Optional[np.ndarray] = None  # q_0 of every trajectory (a continuous plan switch), metres
+    should_stop: Optional[Callable[[], bool]] = None  # polled with the clock: True cancels the plan
+
+    def __post_init__(self) -> None:
+        self.t0 = time.perf_counter()
+        self.model = Model.from_scenario(self.scenario)
+        self.users_m = self.scenario.users_m
+        self.region = canonical_region(self.scenario.region)  # the description does not change the plan
+        self.omega = Omega.of(self.region, self.model.detection_radius_m)
+        self.audit = RegionAudit(self.region)
+        if self.fixed_start_m is not None:
+            self.fixed_start_m = np.asarray(self.fixed_start_m, float).reshape(2)
+        self.stopped = False  # set once ``should_stop`` returned True
+        self.start_label = "cold"  # the start the running iterations came from ("warm" or "cold")
+        self.best_start = ""  # the start of ``best``
+        self.rng = np.random.default_rng(self.scenario.random_seed)
+        self.records: list[IterationRecord] = []
+        self.reference_m = np.empty((0, 2))
+        self.accepted: list[Iterate] = []  # every accepted iterate, oldest first (fallbacks for the final check)
+        self.best: Optional[Iterate] = None  # the accepted iterate with the highest returned objective
+
+    # -- clock --------------------------------------------------------------------------------------
+    @property
+    def elapsed_s(self) -> float:
+        return time.perf_counter() - self.t0
+
+    def remaining_s(self) -> float:
+        """Seconds left of the time limit; 0 once the caller's ``should_stop`` said stop."""
+        if self.stopped or (self.should_stop is not None and self.should_stop()):
+            self.stopped = True
+            return 0.0
+        return self.scenario.time_limit_s - self.elapsed_s
+
+    def check_time(self) -> None:
+        if self.remaining_s() <= 0.0:
+            raise PlanStopped() if self.stopped else PlanTimeout()
+
+    # -- exact evaluation ---------------------------------------------------------------------------
+    def check(self, xy_m: np.ndarray) -> CheckReport:
+        return exact_check(self.model, self.audit, xy_m, fixed_start_m=self.fixed_start_m)
+
+    def slot_rates(self, xy_m: np.ndarray) -> np.ndarray:
+        """delta*R_{n,k}, (N, K)."""
+        return self.model.slot_s * self.model.rates_bits_per_s_hz(xy_m, self.users_m)
+
+    def accept(self, it: Iterate) -> Iterate:
+        """Keep an iterate the exact check passed (``best`` if it is the best so far); never an unchecked one."""
+        if not it.check.ok:
+            raise AssertionError("PlanContext.accept: the iterate failed the exact check: " + "; ".join(it.check.failures()))
+        self.accepted.append(it)
+        if self.best is None or it.min_throughput > self.best.min_throughput:
+            self.best, self.best_start = it, self.start_label
+        return it
+
+    def iterate(self, xy_m: np.ndarray, schedule: np.ndarray, optimal_schedule: bool, check: CheckReport | None = None) -> Iterate:
+        """Evaluate a trajectory exactly; with ``optimal_schedule`` the returned shares are the LP optimum."""
+        check = check if check is not None else self.check(xy_m)
+        u = self.model.throughput_bits_per_hz(xy_m, schedule, self.users_m)
+        it = Iterate(np.asarray(xy_m, float), schedule, schedule, u, float(u.min()), check)
+        return self.with_lp_shares(it) if optimal_schedule else it
+
+    def with_lp_shares(self, it: Iterate) -> Iterate:
+        """The same iterate returning the exact LP shares for its trajectory (its SCP shares and check kept)."""
+        returned = best_schedule(self.slot_rates(it.xy_m))[0]
+        u = self.model.throughput_bits_per_hz(it.xy_m, returned, self.users_m)
+        return Iterate(it.xy_m, returned, it.local_schedule, u, it.local_objective, it.check)
+
+    # -- reference targets F ------------------------------------------------------------------------
+    def add_reference(self, points_m: np.ndarray, tolerance_m: float | None = None) -> np.ndarray:
+        """Add points to F, skipping any within ``tolerance_m`` (default a quarter of the audit's
+        grid spacing) of a point already in F; returns their indices in F."""
+        idx = []
+        tol = 0.25 * self.audit.spacing_m if tolerance_m is None else tolerance_m
+        for p in np.atleast_2d(points_m):
+            if self.reference_m.shape[0]:
+                d = np.linalg.norm(self.reference_m - p, axis=1)
+                j = int(np.argmin(d))
+                if d[j] <= tol:
+                    idx.append(j)
+                    continue
+            self.reference_m = np.vstack((self.reference_m, p))
+            idx.append(self.reference_m.shape[0] - 1)
+        return np.asarray(idx, int)
+
+    def reference_crb(self, xy_m: np.ndarray) -> np.ndarray:
+        """Exact Phi at every point of F for every start slot, (N, |F|)."""
+        if self.reference_m.shape[0] == 0:
+            return np.empty((self.model.num_slots, 0))
+        return crb_m2(self.model, xy_m, self.reference_m)
+
+    # -- progress -----------------------------------------------------------------------------------
+    def record(self, *, iteration: int, phase: Phase, iterate: Iterate | None, max_crb_m2: float, solve_s: float = 0.0,
+               crb_rows: int = 0, solver_status: str = "", accepted: bool = False, note: str = "",
+               ipopt_solve: bool = False) -> None:
+        """Append one progress record (``records.IterationRecord``) and hand it to the caller's callback."""
+        rec = IterationRecord(
+            iteration=iteration, phase=Phase(phase),
+            min_throughput_bits_per_hz=iterate.local_objective if iterate is not None else float("nan"),
+            max_crb_m2=float(max_crb_m2), elapsed_s=self.elapsed_s, solve_s=solve_s, crb_rows=crb_rows,
+            reference_targets=int(self.reference_m.shape[0]), solver_status=solver_status, accepted=accepted, note=note,
+            best_min_throughput_bits_per_hz=self.best.min_throughput if self.best is not None else float("nan"),
+            ipopt_solve=ipopt_solve)
+        self.records.append(rec)
+        if self.progress is not None:
+            self.progress(rec)

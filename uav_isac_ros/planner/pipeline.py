@@ -1,0 +1,140 @@
+"""The planner entry ``plan()``: the pipeline every method runs through.
+
+canonical region -> Omega (Lemma 1): empty, a single point, or a fixed start outside it end the plan
+(infeasible, with a typed reason) -> the warm start's shape -> the method (``registry.method_for``:
+``default``, ``scp``, ``paper``, ``taylor-adaptive``, ``taylor-fixed``) -> the final exact check of
+the best accepted iterate (decide and gap mode, with fallbacks) -> ``PlanResult`` with its
+certificate. Whatever the method, a trajectory leaves only through ``_final``.
+"""
+from __future__ import annotations
+
+from typing import Callable, Optional
+
+import numpy as np
+
+from uav_isac_ros.check.exact import PUBLISHED_TOLERANCE, exact_check, min_echo_snr
+from uav_isac_ros.planner.context import Outcome, PlanContext
+from uav_isac_ros.planner.errors import PlanEnded, PlanStopped
+from uav_isac_ros.planner.records import Phase, ProgressCallback
+from uav_isac_ros.planner.registry import method_for
+from uav_isac_ros.planner.result import PlanResult
+from uav_isac_ros.planner.status import PlanStatus, ReasonCode
+from uav_isac_ros.scenario import Scenario
+
+CERTIFICATE_TOLERANCE = PUBLISHED_TOLERANCE  # gap of the returned plan's certificate (CONTRACT section 4)
+FINAL_FALLBACKS = 3  # accepted iterates tried, latest first, if the final check refuses the best one
+CANCELLED_TEXT = "cancelled: the caller asked the plan to stop"
+
+
+def plan(scenario: Scenario, method: Optional[str] = None, progress: Optional[ProgressCallback] = None,
+         initial_xy_m: Optional[np.ndarray] = None, fixed_start_m: Optional[np.ndarray] = None,
+         should_stop: Optional[Callable[[], bool]] = None) -> PlanResult:
+    """Plan a trajectory and schedule for the scenario (the core entry point).
+
+    ``method``: a registered method's name (default: the scenario's ``method``).
+    ``initial_xy_m``: a warm start (N, 2); when it passes the exact check the method runs from it
+    *and* from its cold starts, and the better plan wins (``PlanResult.start`` says which).
+    ``fixed_start_m``: the first pose of every trajectory (a continuous plan switch: the position
+    the UAV is commanded to at the switch); it must lie in Omega.
+    ``should_stop``: polled with the clock; once it returns True the plan ends with status
+    ``cancelled`` and no trajectory.
+    """
+    name = method or scenario.method
+    planner = method_for(name)  # an unknown name is a ValueError naming the known ones
+    if fixed_start_m is not None:
+        fixed_start_m = np.asarray(fixed_start_m, float)
+        if fixed_start_m.shape != (2,) or not np.all(np.isfinite(fixed_start_m)):
+            raise ValueError(f"fixed_start_m must be two finite numbers [x, y] in metres, got {fixed_start_m!r}")
+    ctx = PlanContext(scenario, progress, fixed_start_m=fixed_start_m, should_stop=should_stop)
+    ended = _omega_ends_the_plan(ctx)
+    if ended is not None:
+        return _result(ctx, name, ended.status, ended.message, ended.code)
+    warm = _warm_start_shape(ctx, initial_xy_m)
+    try:
+        outcome = planner.run(ctx, warm)
+    except PlanStopped:
+        return _result(ctx, name, PlanStatus.CANCELLED, CANCELLED_TEXT, ReasonCode.CANCELLED)
+    except PlanEnded as end:
+        return _result(ctx, name, end.status, end.message, end.code)
+    if ctx.stopped:
+        return _result(ctx, name, PlanStatus.CANCELLED, CANCELLED_TEXT, ReasonCode.CANCELLED)
+    return _final(ctx, name, outcome)
+
+
+def _omega_ends_the_plan(ctx: PlanContext) -> Optional[PlanEnded]:
+    """Detection (Lemma 1) decides before any method runs: Omega empty, a point, or without the fixed start."""
+    _, r0 = ctx.omega.chebyshev()
+    d0 = ctx.model.detection_radius_m
+    if r0 < 0.0:
+        return PlanEnded(PlanStatus.INFEASIBLE, ReasonCode.EMPTY_DEPLOYMENT_REGION, (
+            f"empty deployment region: no UAV position is within the detection radius {d0:.4g} m "
+            f"of every point of the sensing regions (detection constraint, Lemma 1)"))
+    if r0 <= 1e-6 * d0:
+        return PlanEnded(PlanStatus.INFEASIBLE, ReasonCode.SINGLE_POINT_DEPLOYMENT_REGION, (
+            f"deployment region is a single point (detection radius {d0:.4g} m just reaches "
+            f"every point of the sensing regions): echoes from one position cannot localize, so the CRB limit cannot be met"))
+    pin = ctx.fixed_start_m
+    if pin is not None and not ctx.omega.contains(pin)[0]:
+        return PlanEnded(PlanStatus.INFEASIBLE, ReasonCode.FIXED_START_OUTSIDE, (
+            f"fixed start ({pin[0]:.3f}, {pin[1]:.3f}) m is outside the deployment region "
+            f"(by {ctx.omega.max_violation_m(pin)[0]:.3g} m): no trajectory through it meets the detection constraint"))
+    return None
+
+
+def _warm_start_shape(ctx: PlanContext, xy_m: Optional[np.ndarray]) -> Optional[np.ndarray]:
+    """The caller's warm start if it has N finite poses (else None, and a record says why)."""
+    if xy_m is None:
+        return None
+    xy = np.asarray(xy_m, float)
+    if xy.shape != (ctx.model.num_slots, 2) or not np.all(np.isfinite(xy)):
+        ctx.record(iteration=0, phase=Phase.FEASIBILITY, iterate=None, max_crb_m2=float("nan"), solver_status="warm start",
+                   accepted=False,
+                   note=f"warm start refused: shape {xy.shape} or non-finite values (need ({ctx.model.num_slots}, 2))")
+        return None
+    return xy
+
+
+def _result(ctx: PlanContext, method: str, status: PlanStatus, reason: str = "",
+            reason_code: ReasonCode = ReasonCode.NONE) -> PlanResult:
+    return PlanResult(status=PlanStatus(status), method=method, scenario=ctx.scenario, omega=ctx.omega, reason=reason,
+                      reason_code=reason_code, reference_targets_m=ctx.reference_m.copy(), iterations=list(ctx.records),
+                      elapsed_s=ctx.elapsed_s)
+
+
+def _final(ctx: PlanContext, method: str, outcome: Outcome) -> PlanResult:
+    """Re-check the chosen trajectory, then package it with its certificate.
+
+    The final check is the same decision as the iterations' (decide mode) and also closes the
+    certificate's gap to ``CERTIFICATE_TOLERANCE`` (PLAN.json ``certificate``, ``max_crb_m2``). The
+    iterations run the same decision, so this only fails if it is not reproducible; then the other
+    accepted iterates are tried, latest first (``FINAL_FALLBACKS`` of them; a cancel stops the search).
+    A trajectory that fails is never returned.
+    """
+    best = ctx.best
+    candidates = [best] + [it for it in reversed(ctx.accepted) if it is not best][:FINAL_FALLBACKS]
+    for i, it in enumerate(candidates):  # decide and close the gap in one certificate (PLAN.json ``certificate``)
+        if i > 0 and ctx.remaining_s() <= 0.0 and ctx.stopped:  # a cancel between fallbacks: nothing returned
+            return _result(ctx, method, PlanStatus.CANCELLED, CANCELLED_TEXT, ReasonCode.CANCELLED)
+        chk = exact_check(ctx.model, ctx.audit, it.xy_m, fixed_start_m=ctx.fixed_start_m, tolerance=CERTIFICATE_TOLERANCE)
+        if chk.ok:
+            break
+    else:
+        return _result(ctx, method, PlanStatus.FAILED, "no iterate passes the final exact check: " + "; ".join(chk.failures()),
+                       ReasonCode.FINAL_CHECK)
+    refused_best = "final check refused the best iterate; returned another accepted one"
+    if it is not best:
+        ctx.best = it
+        ctx.record(iteration=ctx.records[-1].iteration, phase=Phase.FINAL, iterate=it, max_crb_m2=chk.worst.max_crb_m2,
+                   accepted=True, note="the final check refused the best iterate; returned another accepted one")
+    if it is best:
+        res = _result(ctx, method, outcome.status, outcome.reason, ReasonCode.STOPPED_EARLY if outcome.reason else ReasonCode.NONE)
+    else:
+        res = _result(ctx, method, outcome.status, refused_best, ReasonCode.FINAL_CHECK)
+    res.start = ctx.best_start
+    res.xy_m, res.schedule, res.throughput_bits_per_hz = it.xy_m, it.schedule, it.throughput_bits_per_hz
+    res.certificate = chk.certificate
+    res.per_slot_max_crb_m2 = chk.certificate.per_slot_lower_bound_m2
+    res.per_slot_worst_point_m = chk.certificate.per_slot_witness_m
+    res.min_echo_snr_db = float(10.0 * np.log10(min_echo_snr(ctx.model, ctx.region, it.xy_m).min()))
+    res.rejected_max_crb_m2 = outcome.rejected_max_crb_m2
+    return res
