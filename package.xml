@@ -25,6 +25,8 @@
   <exec_depend>python3-matplotlib</exec_depend>
   <!-- rosdistro's pip key; the PyPI wheel bundles IPOPT (the default method's NLP solver) -->
   <exec_depend>casadi-pip</exec_depend>
+  <!-- geo-referenced plans: WGS84 <-> ENU at the plan's origin (Debian and Ubuntu ship python3-pymap3d) -->
+  <exec_depend>python3-pymap3d</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

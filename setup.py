@@ -29,11 +29,14 @@ setup(
         "casadi>=3.6,<4",  # the default method's NLP (IPOPT with exact derivatives, bundled in the wheel)
         "pyyaml>=6,<7",
         "matplotlib>=3.7,<4",
+        "pymap3d>=3.1,<4",  # geodesy of geo-referenced plans: WGS84 <-> ENU at the origin (CONTRACT section 5)
     ],
     extras_require={
         "ros": ["ros-jazzy-rclpy[fastrtps]>=7.1,<8", "ros-jazzy-common-interfaces>=5.3,<6"],
         # colcon: the packaging test builds the package into a temporary install prefix
-        "test": ["pytest>=8,<10", "hypothesis>=6.100,<7", "colcon-common-extensions>=0.3,<0.4"],
+        "test": ["pytest>=8,<10", "hypothesis>=6.100,<7", "colcon-common-extensions>=0.3,<0.4",
+                 # third-party readers of the exports (uav-isac-export): WPL, .plan schema, GeoJSON, ring orientation
+                 "pymavlink>=2.4.40,<3", "jsonschema>=4.20,<5", "geojson>=3.1,<4", "shapely>=2.0,<3"],
     },
     zip_safe=True,
     maintainer="uav_isac_ros developers",
@@ -46,6 +49,7 @@ setup(
             "sensing = uav_isac_ros.sensing_node:main",
             "uav-isac-plan = uav_isac_ros.cli:main",
             "uav-isac-verify = uav_isac_ros.verify_cli:main",
+            "uav-isac-export = uav_isac_ros.export.cli:main",
         ],
     },
 )
