@@ -93,6 +93,7 @@ class PlanResult:
             "reason": self.reason,
             "method": self.method,
             "scenario": self.scenario.to_dict(),
+            **({"origin": self.scenario.origin.to_dict()} if self.scenario.origin is not None else {}),  # CONTRACT section 5
             "trajectory": {"x_m": self.xy_m[:, 0].tolist(), "y_m": self.xy_m[:, 1].tolist(),
                            "altitude_m": self.scenario.altitude_m, "slot_s": self.slot_s},
             "schedule": self.schedule.tolist(),

@@ -17,6 +17,7 @@ from typing import Any, Mapping, Optional
 import numpy as np
 import yaml
 
+from .geo.origin import ORIGIN_KEYS, Origin
 from .regions import Circle, Polygon, Region
 from .units import max_detection_distance_m
 
@@ -59,6 +60,7 @@ DETECTION_KEYS = ("detection_radius_m", "detection_snr_db")
 SOLVER_DEFAULTS: dict[str, Any] = {"method": "default", "max_iterations": 100, "tolerance": 1e-4, "time_limit_s": 120.0}
 REQUIRED_KEYS = tuple(k for k in SCALAR_KEYS if k not in DETECTION_KEYS and k not in SOLVER_DEFAULTS)
 LIST_KEYS = ("users", "sensing_regions")
+GEO_INPUT_KEYS = ("users_geo", "geojson")  # converted to metres at load time (geo/inputs.py, CONTRACT section 5)
 
 
 def check_scalar(key: str, value: Any) -> Any:
@@ -104,7 +106,8 @@ def parse_users(value: Any, key: str = "users") -> np.ndarray:
 
 def parse_region_part(value: Any, key: str):
     if not isinstance(value, Mapping) or len(value) != 1 or next(iter(value)) not in ("circle", "polygon"):
-        raise ScenarioError(key, f"must be {{circle: {{center: [x, y], radius: r}}}} or {{polygon: [[x, y], ...]}}, got {value!r}")
+        raise ScenarioError(key, f"must be {{circle: {{center: [x, y], radius: r}}}} or {{polygon: [[x, y], ...]}} "
+                            f"(or circle_geo, polygon_geo in degrees), got {value!r}")
     kind, body = next(iter(value.items()))
     if kind == "circle":
         if not isinstance(body, Mapping) or set(body) != {"center", "radius"}:
@@ -168,14 +171,20 @@ class Scenario:
     max_iterations: int = SOLVER_DEFAULTS["max_iterations"]
     tolerance: float = SOLVER_DEFAULTS["tolerance"]
     time_limit_s: float = SOLVER_DEFAULTS["time_limit_s"]
+    origin: Optional[Origin] = None  # with it the frame is the ENU tangent plane at the origin (CONTRACT section 5)
 
     @classmethod
-    def from_dict(cls, data: Mapping[str, Any]) -> "Scenario":
+    def from_dict(cls, data: Mapping[str, Any], base_dir: Optional[Path] = None) -> "Scenario":
+        """``base_dir``: where a relative ``geojson`` path is read from (``load_scenario``: the file's folder)."""
         if not isinstance(data, Mapping):
             raise ScenarioError("<root>", f"the scenario must be a mapping of keys, got {type(data).__name__}")
-        unknown = sorted(set(data) - set(SCALAR_KEYS) - set(LIST_KEYS))
+        allowed = list(SCALAR_KEYS) + list(LIST_KEYS) + list(ORIGIN_KEYS) + list(GEO_INPUT_KEYS)
+        unknown = sorted(set(data) - set(allowed))
         if unknown:
-            raise ScenarioError(unknown[0], "unknown key (allowed: " + ", ".join(list(SCALAR_KEYS) + list(LIST_KEYS)) + ")")
+            raise ScenarioError(unknown[0], "unknown key (allowed: " + ", ".join(allowed) + ")")
+        from .geo.inputs import metric_inputs  # here: geo/inputs.py raises this module's ScenarioError
+
+        data, origin = metric_inputs(data, base_dir)
         for key in REQUIRED_KEYS + LIST_KEYS:
             if key not in data:
                 raise ScenarioError(key, "missing (required)")
@@ -189,7 +198,7 @@ class Scenario:
             raise ScenarioError("localization_slots", f"must be <= num_slots ({values['num_slots']}), got {values['localization_slots']}")
         users = parse_users(data["users"])
         region = parse_regions(data["sensing_regions"])
-        sc = cls(users_m=users, region=region, **values)
+        sc = cls(users_m=users, region=region, origin=origin, **values)
         sc.check_detection()
         return sc
 
@@ -215,12 +224,14 @@ class Scenario:
         """The effective scenario: every key, plain YAML/JSON types."""
         out: dict[str, Any] = {}
         for f in dataclasses.fields(self):
-            if f.name in ("users_m", "region"):
+            if f.name in ("users_m", "region", "origin"):
                 continue
             v = getattr(self, f.name)
             if v is None:
                 continue
             out[f.name] = v
+        if self.origin is not None:
+            out.update(self.origin.to_scenario_keys())
         out["users"] = [[float(a), float(b)] for a, b in self.users_m]
         out["sensing_regions"] = region_to_list(self.region)
         return out
@@ -246,4 +257,4 @@ def load_scenario(path: str | Path) -> Scenario:
         data = yaml.safe_load(text)
     except yaml.YAMLError as exc:
         raise ScenarioError("<file>", f"{path} is not valid YAML: {exc}") from None
-    return Scenario.from_dict(data if data is not None else {})
+    return Scenario.from_dict(data if data is not None else {}, base_dir=Path(path).parent)
