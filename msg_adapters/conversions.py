@@ -15,6 +15,7 @@ from dataclasses import dataclass
 from typing import Optional, Sequence, Union
 
 import numpy as np
+from builtin_interfaces.msg import Duration as RosDuration
 from builtin_interfaces.msg import Time as RosTime
 from geometry_msgs.msg import Point as RosPoint
 from geometry_msgs.msg import Point32 as RosPoint32
@@ -28,11 +29,19 @@ from geometry_msgs.msg import PoseArray as RosPoseArray
 from geometry_msgs.msg import PoseStamped as RosPoseStamped
 from geometry_msgs.msg import PoseWithCovarianceStamped as RosPoseWithCovarianceStamped
 from geometry_msgs.msg import Quaternion as RosQuaternion
+from geometry_msgs.msg import Transform as RosTransform
+from geometry_msgs.msg import Twist as RosTwist
+from geometry_msgs.msg import Vector3 as RosVector3
 from nav_msgs.msg import Path as RosPath
+from sensor_msgs.msg import NavSatFix as RosNavSatFix
+from sensor_msgs.msg import NavSatStatus as RosNavSatStatus
 from std_msgs.msg import Float64MultiArray as RosFloat64MultiArray
 from std_msgs.msg import Header as RosHeader
 from std_msgs.msg import MultiArrayDimension as RosMultiArrayDimension
+from trajectory_msgs.msg import MultiDOFJointTrajectory as RosMultiDOFJointTrajectory
+from trajectory_msgs.msg import MultiDOFJointTrajectoryPoint as RosMultiDOFJointTrajectoryPoint
 
+from uav_isac_ros.geo.origin import Origin
 from uav_isac_ros.loop import Loop, headings_rad
 from uav_isac_ros.regions import Circle, Polygon, Region
 
@@ -373,3 +382,116 @@ def estimate_from_ros(msg: RosPoseWithCovarianceStamped) -> tuple[np.ndarray, np
     xy = np.array([msg.pose.pose.position.x, msg.pose.pose.position.y], float)
     cov = np.asarray(msg.pose.covariance, float).reshape(6, 6)
     return xy, cov[:2, :2].copy()
+
+
+# -- geo-referenced plans: the timed loop and the origin (CONTRACT section 5) ----------------------
+TRAJECTORY_JOINT = "base_link"  # the one joint of ``trajectory_timed``: the vehicle's body
+
+
+@dataclass(frozen=True)
+class TimedTrajectory:
+    """The loop as ``trajectory_timed`` carries it: poses, their headings and the leg velocities."""
+
+    xy_m: np.ndarray  # (N, 2)
+    altitude_m: float
+    start_ns: int  # period start (header.stamp)
+    slot_s: float
+    headings_rad: np.ndarray  # (N,)
+    velocities_mps: np.ndarray  # (N, 2): leg n's constant velocity, from pose n to pose n+1 (cyclic)
+
+
+def leg_velocities_mps(xy_m: np.ndarray, slot_s: float) -> np.ndarray:
+    """(p_{n+1} - p_n) / slot for every pose, cyclic, (N, 2): the velocity flown during slot n."""
+    xy = np.asarray(xy_m, float).reshape(-1, 2)
+    return (np.roll(xy, -1, axis=0) - xy) / slot_s
+
+
+def duration_to_ros(ns: int) -> RosDuration:
+    """A ``builtin_interfaces/Duration`` of integer nanoseconds (>= 0)."""
+    ns = int(ns)
+    if ns < 0:
+        raise ValueError(f"duration must be >= 0 ns, got {ns}")
+    return RosDuration(sec=ns // NS_PER_S, nanosec=ns % NS_PER_S)
+
+
+def duration_from_ros(d: RosDuration) -> int:
+    return int(d.sec) * NS_PER_S + int(d.nanosec)
+
+
+def trajectory_timed_to_ros(xy_m: np.ndarray, altitude_m: float, start_ns: int, slot_s: float, frame_id: str,
+                            joint_name: str = TRAJECTORY_JOINT) -> RosMultiDOFJointTrajectory:
+    """``trajectory_timed``: one point per slot, transform = pose (x, y, altitude; rotation = heading),
+    velocity = the leg velocity to the next pose, acceleration zero (constant within a leg),
+    time_from_start = n * slot (whole ns, as the Path's stamps), header.stamp = period start."""
+    xy = _finite(np.asarray(xy_m, float).reshape(-1, 2), "trajectory")
+    if not (math.isfinite(slot_s) and slot_s > 0):
+        raise ValueError(f"slot length must be a finite number > 0, got {slot_s!r}")
+    msg = RosMultiDOFJointTrajectory(header=header_to_ros(frame_id, start_ns), joint_names=[joint_name])
+    yaw = trajectory_headings(xy)
+    vel = leg_velocities_mps(xy, slot_s)
+    for n, (x, y) in enumerate(xy):
+        point = RosMultiDOFJointTrajectoryPoint(time_from_start=duration_to_ros(round(n * slot_s * NS_PER_S)))
+        point.transforms = [RosTransform(translation=RosVector3(x=float(x), y=float(y), z=float(altitude_m)),
+                                         rotation=heading_to_ros(yaw[n]))]
+        point.velocities = [RosTwist(linear=RosVector3(x=float(vel[n, 0]), y=float(vel[n, 1]), z=0.0))]
+        point.accelerations = [RosTwist()]
+        msg.points.append(point)
+    return msg
+
+
+def trajectory_timed_from_ros(msg: RosMultiDOFJointTrajectory, frame_id: Optional[str] = None,
+                              min_points: int = 3) -> TimedTrajectory:
+    """The loop of a ``trajectory_timed`` message; checks one joint, uniform times from 0, one altitude,
+    and that each velocity is the leg to the next pose over the slot."""
+    check_frame(msg.header.frame_id, frame_id, "trajectory_timed")
+    if len(msg.joint_names) != 1:
+        raise ValueError(f"trajectory_timed: needs exactly one joint, got {list(msg.joint_names)}")
+    n = len(msg.points)
+    if n < min_points:
+        raise ValueError(f"trajectory_timed: needs at least {min_points} points, got {n}")
+    for i, p in enumerate(msg.points):
+        if len(p.transforms) != 1 or len(p.velocities) != 1:
+            raise ValueError(f"trajectory_timed point {i}: needs one transform and one velocity (one joint)")
+    xyz = _finite(np.array([[p.transforms[0].translation.x, p.transforms[0].translation.y, p.transforms[0].translation.z]
+                            for p in msg.points]), "trajectory_timed point")
+    vel = _finite(np.array([[p.velocities[0].linear.x, p.velocities[0].linear.y] for p in msg.points]),
+                  "trajectory_timed velocity")
+    t = np.array([duration_from_ros(p.time_from_start) for p in msg.points], dtype=np.int64)
+    slot_ns = t[-1] / (n - 1)
+    if t[0] != 0 or slot_ns <= 0:
+        raise ValueError("trajectory_timed: time_from_start must be n * slot (0 for point 0, increasing)")
+    off = np.abs(t - np.arange(n) * slot_ns)
+    if off.max() > 1000:  # 1 us
+        raise ValueError(f"trajectory_timed: point {int(np.argmax(off))} is not at n * slot (times must be uniform)")
+    z = xyz[:, 2]
+    if not (z[0] > 0 and np.allclose(z, z[0], rtol=0, atol=1e-6)):
+        raise ValueError(f"trajectory_timed: every point must have the same altitude z > 0, got {z.min():g}..{z.max():g} m")
+    slot_s = float(slot_ns) / NS_PER_S
+    legs = leg_velocities_mps(xyz[:, :2], slot_s)
+    bad = np.flatnonzero(np.hypot(*(vel - legs).T) > 1e-6 * max(1.0, float(np.abs(legs).max())))
+    if bad.size:
+        raise ValueError(f"trajectory_timed point {int(bad[0])}: velocity is not the leg to the next pose over the slot")
+    yaw = np.array([heading_from_ros(p.transforms[0].rotation) for p in msg.points])
+    return TimedTrajectory(xyz[:, :2].copy(), float(z[0]), time_from_ros(msg.header.stamp), slot_s, yaw, vel)
+
+
+def origin_to_ros(origin: Origin, frame_id: str, stamp_ns: int) -> RosNavSatFix:
+    """``origin``: the plan frame's (0, 0) as a NavSatFix (status FIX, covariance unknown: a definition,
+    not a measurement). ``altitude`` carries ``origin_alt_m`` as given (AMSL in the contract, where
+    NavSatFix means the WGS84 ellipsoid: they differ by the geoid separation)."""
+    msg = RosNavSatFix(header=header_to_ros(frame_id, stamp_ns), latitude=origin.lat_deg, longitude=origin.lon_deg,
+                       altitude=origin.alt_m)
+    msg.status = RosNavSatStatus(status=RosNavSatStatus.STATUS_FIX, service=RosNavSatStatus.SERVICE_GPS)
+    msg.position_covariance_type = RosNavSatFix.COVARIANCE_TYPE_UNKNOWN
+    return msg
+
+
+def origin_from_ros(msg: RosNavSatFix, frame_id: Optional[str] = None) -> Origin:
+    """The Origin of an ``origin`` message; ``ValueError`` for no fix or a coordinate out of range."""
+    check_frame(msg.header.frame_id, frame_id, "origin")
+    if msg.status.status < RosNavSatStatus.STATUS_FIX:
+        raise ValueError(f"origin: status {msg.status.status} is no fix")
+    try:
+        return Origin(float(msg.latitude), float(msg.longitude), float(msg.altitude))
+    except ValueError as exc:
+        raise ValueError(f"origin: {exc}") from None
