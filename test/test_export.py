@@ -344,3 +344,18 @@ def test_internal_error_exits_4(plan_json, tmp_path, monkeypatch, capsys):
     monkeypatch.setattr(cli, "wpl_text", broken)
     assert cli.main([str(plan_json), "--format", "wpl", "--output", str(tmp_path / "x.wpl")]) == 4
     assert "internal error: RuntimeError: boom" in capsys.readouterr().err
+
+
+def test_the_console_script_is_installed_and_runs(plan_json, tmp_path):
+    import subprocess
+    import sys
+    from importlib.metadata import entry_points
+
+    names = {ep.name: ep.value for ep in entry_points(group="console_scripts")}
+    assert names.get("uav-isac-export") == "uav_isac_ros.export.cli:main"
+    script = Path(sys.executable).parent / "uav-isac-export"
+    out = tmp_path / "paper.plan"
+    run = subprocess.run([str(script), str(plan_json), "--format", "qgc", "--output", str(out)], capture_output=True, text=True,
+                         timeout=60)
+    assert run.returncode == 0, run.stderr
+    assert "predicted lap" in run.stdout and json.loads(out.read_text())["fileType"] == "Plan"
