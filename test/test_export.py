@@ -359,3 +359,16 @@ def test_the_console_script_is_installed_and_runs(plan_json, tmp_path):
                          timeout=60)
     assert run.returncode == 0, run.stderr
     assert "predicted lap" in run.stdout and json.loads(out.read_text())["fileType"] == "Plan"
+
+
+def test_a_leg_faster_than_the_firmwares_cap_is_reported(plan_json, tmp_path, capsys):
+    doc = json.loads(plan_json.read_text())
+    doc["trajectory"]["slot_s"] /= 1.5  # every leg 1.5 times faster: 15 m/s for the paper plan
+    fast = tmp_path / "fast.json"
+    fast.write_text(json.dumps(doc))
+    speeds = leg_lengths_m(np.column_stack((doc["trajectory"]["x_m"], doc["trajectory"]["y_m"]))) / doc["trajectory"]["slot_s"]
+    assert 12.0 < speeds.max() < 20.0
+    for firmware, warned in (("px4", True), ("ardupilot", False)):
+        assert cli.main([str(fast), "--format", "qgc", "--output", str(tmp_path / "f.plan"), "--firmware", firmware]) == 0
+        out = capsys.readouterr().out
+        assert ("warning: leg speeds up to" in out) is warned, firmware
