@@ -166,6 +166,7 @@ BAD_SCENARIOS = [
     ("user far from the origin", _with(users_geo=ORIGIN.to_geodetic([[FAR_M, 0.0]]).tolist()),
      "users_geo[0]", "km from the origin"),
     ("user on the other side of the Earth", _with(users_geo=[[-47.3977, -171.4544]]), "users_geo[0]", "km from the origin"),
+    ("user a quarter of the Earth away", _with(users_geo=[[0.0, 8.5456 + 90.0]]), "users_geo[0]", "km from the origin"),
     ("users and users_geo", _with(users=[[0.0, 0.0]]), "users_geo", "given twice"),
     ("user not a pair", _with(users_geo=[[47.0]]), "users_geo[0]", "[lat, lon]"),
     ("polygon_geo crossing itself", _regions({"polygon_geo": CROSSING}), f"{R0}.polygon_geo", "self-intersect"),

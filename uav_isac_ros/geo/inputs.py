@@ -79,8 +79,8 @@ def _to_metres(origin: Origin, keys: list[str], latlon: list[tuple[float, float]
     ll = np.asarray(latlon, float)
     xy = origin.to_enu(ll[:, 0], ll[:, 1])
     # the tangent plane serves near the origin only; the other side of the Earth maps back near it
-    dist = np.maximum(np.hypot(xy[:, 0], xy[:, 1]), _great_circle_m(origin, ll))
-    far = np.flatnonzero(dist > MAX_DISTANCE_M)
+    dist = np.fmax(np.hypot(xy[:, 0], xy[:, 1]), _great_circle_m(origin, ll))  # fmax: a point 90 deg away has no plane image
+    far = np.flatnonzero(~(dist <= MAX_DISTANCE_M))
     if far.size:
         i = int(far[0])
         raise ScenarioError(keys[i], f"is {dist[i] / 1000.0:.1f} km from the origin; the tangent plane at the origin serves "
