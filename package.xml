@@ -17,6 +17,8 @@
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>nav_msgs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
+  <exec_depend>sensor_msgs</exec_depend>
+  <exec_depend>trajectory_msgs</exec_depend>
   <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>ament_index_python</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
@@ -25,6 +27,8 @@
   <exec_depend>python3-matplotlib</exec_depend>
   <!-- rosdistro's pip key; the PyPI wheel bundles IPOPT (the default method's NLP solver) -->
   <exec_depend>casadi-pip</exec_depend>
+  <!-- geo-referenced plans: WGS84 <-> ENU at the plan's origin (Debian and Ubuntu ship python3-pymap3d) -->
+  <exec_depend>python3-pymap3d</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

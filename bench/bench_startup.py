@@ -30,6 +30,7 @@ import json
 import os
 import platform
 import re
+import resource
 import signal
 import statistics
 import subprocess
@@ -101,21 +102,29 @@ def bench_imports(repeat: int, workdir: Path) -> dict:
         if best is None or top < best[0]:
             best = (top, per_package)
     modules = sorted(set(re.findall(r"\|\s*(\S+)$", proc.stderr, re.M)))
-    return {"command": " ".join(["python", "-X", "importtime", "uav-isac-plan", "config/paper.yaml", "--quiet", "--output", "PLAN.json"]),
+    watched = ("cvxpy", "casadi", "scipy.optimize", "scipy.spatial", "scipy.stats", "matplotlib")
+    return {"command": "python -X importtime uav-isac-plan config/paper.yaml --quiet --output PLAN.json",
             "launcher": how, "top_level_cumulative_s": summary(tops), "self_sum_s": summary(selfs),
             "packages_self_s": dict(best[1].most_common(8)),
-            "loaded": {m: any(x == m or x.startswith(m + ".") for x in modules) for m in ("cvxpy", "casadi", "scipy.optimize",
-                                                                                        "scipy.spatial", "scipy.stats", "matplotlib")}}
+            "loaded": {m: any(x == m or x.startswith(m + ".") for x in modules) for m in watched}}
 
 
-def run_plan(prefix: list[str], scenario: Path, method: str, out: Path) -> tuple[float, dict]:
+def _children_cpu_s() -> float:
+    ru = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return ru.ru_utime + ru.ru_stime
+
+
+def run_plan(prefix: list[str], scenario: Path, method: str, out: Path) -> tuple[float, float, dict]:
+    """Wall time and CPU time (user + system) of one whole ``uav-isac-plan`` process, and its PLAN.json."""
+    cpu0 = _children_cpu_s()
     t0 = time.perf_counter()
     proc = subprocess.run([*prefix, str(scenario), "--method", method, "--quiet", "--output", str(out)],
                           capture_output=True, text=True, cwd=ROOT)
     wall = time.perf_counter() - t0
+    cpu = _children_cpu_s() - cpu0
     if proc.returncode != 0:
         raise RuntimeError(f"uav-isac-plan --method {method} failed (exit {proc.returncode}): {proc.stderr[-2000:]}")
-    return wall, json.loads(out.read_text())
+    return wall, cpu, json.loads(out.read_text())
 
 
 def bench_wall(repeat: int, workdir: Path) -> dict:
@@ -125,22 +134,25 @@ def bench_wall(repeat: int, workdir: Path) -> dict:
     paper_scenario = workdir / "paper_15_iterations.yaml"
     paper_scenario.write_text(yaml.safe_dump(data))
     walls = {"default": [], "paper": []}
+    cpus = {"default": [], "paper": []}
     plans = {}
     for _ in range(repeat):  # interleaved: a load that comes and goes hits both methods alike
         for method, scenario in (("default", SCENARIO), ("paper", paper_scenario)):
-            wall, plan = run_plan(prefix, scenario, method, workdir / f"{method}.json")
+            wall, cpu, plan = run_plan(prefix, scenario, method, workdir / f"{method}.json")
             walls[method].append(wall)
+            cpus[method].append(cpu)
             plans[method] = plan
     u = {m: plans[m]["min_throughput_bits_per_hz"] for m in plans}
     med = {m: statistics.median(walls[m]) for m in walls}
     reaches = u["default"] >= u["paper"]
     return {"launcher": how, "paper_max_iterations": PAPER_ITERATIONS,
-            "wall_s": {m: summary(walls[m]) for m in walls},
+            "wall_s": {m: summary(walls[m]) for m in walls}, "cpu_s": {m: summary(cpus[m]) for m in cpus},
             "min_throughput_bits_per_hz": u, "status": {m: plans[m]["status"] for m in plans},
             "paper_iterations": max((r["iteration"] for r in plans["paper"]["iterations"] if r["phase"] == "scp"), default=0),
             "default_reaches_paper": reaches,
             "ratio_median": med["paper"] / med["default"] if reaches else None,
-            "ratio_of_minima": min(walls["paper"]) / min(walls["default"]) if reaches else None}
+            "ratio_of_minima": min(walls["paper"]) / min(walls["default"]) if reaches else None,
+            "cpu_ratio_median": statistics.median(cpus["paper"]) / statistics.median(cpus["default"]) if reaches else None}
 
 
 def _watch(proc: subprocess.Popen, pattern: str, t0: float, seen: dict, lines: list) -> None:
@@ -221,7 +233,8 @@ def main(argv=None) -> int:
         top, own = r["top_level_cumulative_s"], r["self_sum_s"]
         print(f"| `-X importtime` uav-isac-plan (default), sum of top-level cumulative [s] | {top['min']:.3f} | "
               f"{top['median']:.3f} | <= 0.5 | {n} |")
-        print(f"| `-X importtime` uav-isac-plan (default), sum of self times [s] | {own['min']:.3f} | {own['median']:.3f} | | {n} |")
+        print(f"| `-X importtime` uav-isac-plan (default), sum of self times [s] | {own['min']:.3f} | "
+              f"{own['median']:.3f} | | {n} |")
     if "wall" in results:
         r = results["wall"]
         for m in ("default", "paper"):
@@ -230,8 +243,13 @@ def main(argv=None) -> int:
             print(f"| whole process, {label} [s] | {w['min']:.2f} | {w['median']:.2f} | | {len(w['runs'])} |")
         ratio = "-" if r["ratio_median"] is None else f"{r['ratio_median']:.1f}x"
         ratio_min = "-" if r["ratio_of_minima"] is None else f"{r['ratio_of_minima']:.1f}x"
+        for m in ("default", "paper"):
+            w = r["cpu_s"][m]
+            print(f"| CPU time (user + system), {m} [s] | {w['min']:.2f} | {w['median']:.2f} | | {len(w['runs'])} |")
         print(f"| paper / default (time to reach paper's {PAPER_ITERATIONS}-iteration value) | {ratio_min} (of minima) | "
               f"{ratio} | >= 20x | {len(r['wall_s']['default']['runs'])} |")
+        if r["cpu_ratio_median"] is not None:
+            print(f"| paper / default, CPU time | | {r['cpu_ratio_median']:.1f}x | | {len(r['cpu_s']['default']['runs'])} |")
     if "nodes" in results:
         for name, r in results["nodes"].items():
             w = r["ready_s"]
