@@ -54,6 +54,9 @@ PARAMS = ROOT / "config" / "params.yaml"
 ENTRY_POINTS = {"uav-isac-plan": "uav_isac_ros.cli.plan", "planner": "uav_isac_ros.nodes.planner",
                 "sensing": "uav_isac_ros.nodes.sensing"}  # as setup.py's console_scripts
 PAPER_ITERATIONS = 15
+# what a default plan cannot do without: the arrays, the LP of the schedule (scipy.optimize.linprog, HiGHS),
+# the NLP (CasADi, IPOPT) and the scenario file; imported alone, they are the floor of the import time
+FLOOR_MODULES = ("numpy", "scipy.optimize", "casadi", "yaml")
 READY = {"planner": "planner ready", "sensing": "sensing ready"}
 _IMPORT_LINE = re.compile(r"import time:\s+(\d+) \|\s+(\d+) \|( *)(\S+)")
 
@@ -91,8 +94,9 @@ def summary(values: list[float]) -> dict:
 def bench_imports(repeat: int, workdir: Path) -> dict:
     prefix, how = command("uav-isac-plan")
     argv = [prefix[0], "-X", "importtime", *prefix[1:], str(SCENARIO), "--quiet", "--output", str(workdir / "imports.json")]
-    tops, selfs, best = [], [], None
-    for _ in range(repeat):
+    floor_argv = [sys.executable, "-X", "importtime", "-c", "import " + ", ".join(FLOOR_MODULES)]
+    tops, selfs, floors, best = [], [], [], None
+    for _ in range(repeat):  # interleaved with the floor, so that both see the same load
         proc = subprocess.run(argv, capture_output=True, text=True, cwd=ROOT)
         if proc.returncode != 0:
             raise RuntimeError(f"uav-isac-plan failed (exit {proc.returncode}): {proc.stderr[-2000:]}")
@@ -101,10 +105,13 @@ def bench_imports(repeat: int, workdir: Path) -> dict:
         selfs.append(total_self)
         if best is None or top < best[0]:
             best = (top, per_package)
+        floor = subprocess.run(floor_argv, capture_output=True, text=True, cwd=ROOT)
+        floors.append(import_times(floor.stderr)[0])
     modules = sorted(set(re.findall(r"\|\s*(\S+)$", proc.stderr, re.M)))
     watched = ("cvxpy", "casadi", "scipy.optimize", "scipy.spatial", "scipy.stats", "matplotlib")
     return {"command": "python -X importtime uav-isac-plan config/paper.yaml --quiet --output PLAN.json",
             "launcher": how, "top_level_cumulative_s": summary(tops), "self_sum_s": summary(selfs),
+            "floor_modules": list(FLOOR_MODULES), "floor_top_level_cumulative_s": summary(floors),
             "packages_self_s": dict(best[1].most_common(8)),
             "loaded": {m: any(x == m or x.startswith(m + ".") for x in modules) for m in watched}}
 
@@ -235,6 +242,9 @@ def main(argv=None) -> int:
               f"{top['median']:.3f} | <= 0.5 | {n} |")
         print(f"| `-X importtime` uav-isac-plan (default), sum of self times [s] | {own['min']:.3f} | "
               f"{own['median']:.3f} | | {n} |")
+        fl = r["floor_top_level_cumulative_s"]
+        print(f"| `-X importtime` of `import {', '.join(FLOOR_MODULES)}` alone (the floor) [s] | {fl['min']:.3f} | "
+              f"{fl['median']:.3f} | | {n} |")
     if "wall" in results:
         r = results["wall"]
         for m in ("default", "paper"):

@@ -26,6 +26,7 @@ from rcl_interfaces.msg import ParameterType as RosParameterType
 from rcl_interfaces.msg import ParameterValue as RosParameterValue
 
 from msg_adapters.conversions import time_from_ros, time_to_ros
+from uav_isac_ros.geo.origin import Origin
 from uav_isac_ros.scenario import SCALAR_KEYS, SOLVER_DEFAULTS, ScenarioError, check_scalar
 
 INT64_MAX = 2**63 - 1
@@ -63,6 +64,30 @@ def positive_descriptor(name: str, description: str) -> RosParameterDescriptor:
                                additional_constraints="> 0")
     d.floating_point_range = [RosFloatingPointRange(from_value=0.0, to_value=math.inf, step=0.0)]
     return d
+
+
+def origin_descriptor(key: str) -> RosParameterDescriptor:
+    """An origin parameter: a double, NaN (the default) for a plan frame without an origin."""
+    d = positive_descriptor(key, {"origin_lat_deg": "WGS84 latitude of the plan frame's origin [deg]",
+                                  "origin_lon_deg": "WGS84 longitude of the plan frame's origin [deg]",
+                                  "origin_alt_m": "altitude of the plan frame's origin above mean sea level [m]"}[key])
+    d.floating_point_range = []
+    d.additional_constraints = "NaN (default): no origin; all three of origin_lat_deg, origin_lon_deg, origin_alt_m or none"
+    return d
+
+
+def origin_parameter_error(key: str, value: Any) -> Optional[str]:
+    """None if ``value`` may be set for an origin key (NaN, or a finite number in range), else the reason."""
+    if not isinstance(value, float):
+        return f"{key} must be a double (write 47.0, not 47), got {value!r}"
+    if math.isnan(value):
+        return None
+    probe = {"lat_deg": 0.0, "lon_deg": 0.0, "alt_m": 0.0, key.removeprefix("origin_"): value}
+    try:
+        Origin(**probe)
+    except ValueError as exc:
+        return f"{key}: {exc}"
+    return None
 
 
 def load_params_file(path: str | Path, node_name: Optional[str] = None) -> dict[str, Any]:

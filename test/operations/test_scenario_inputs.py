@@ -56,3 +56,27 @@ def test_the_rule_between_keys_names_localization_slots_and_ignores_missing_keys
     assert combination_error({"num_slots": 25}) is None
     err = combination_error({"num_slots": 4, "localization_slots": 5})
     assert err is not None and err.key == "localization_slots" and "<= num_slots (4)" in str(err)
+
+
+def test_origin_parameters_all_three_make_a_geo_referenced_scenario_and_one_alone_is_refused(small_scenario_dict):
+    sq = {1: Polygon(np.array([[-30.0, -30.0], [30.0, -30.0], [30.0, 30.0]]))}
+    p = _parameters(small_scenario_dict)
+    p.update(origin_lat_deg=47.3977, origin_lon_deg=8.5456, origin_alt_m=488.0)
+    sc, why = scenario_from_inputs(p, np.array([[0.0, 1.0]]), sq)
+    assert why == "" and sc.origin is not None and sc.origin.lat_deg == 47.3977
+    p.update(origin_lon_deg=float("nan"), origin_alt_m=float("nan"))
+    sc, why = scenario_from_inputs(p, np.array([[0.0, 1.0]]), sq)
+    assert sc is None and "origin_lon_deg" in why and "all three" in why
+    p.update(origin_lat_deg=float("nan"))
+    sc, why = scenario_from_inputs(p, np.array([[0.0, 1.0]]), sq)
+    assert why == "" and sc.origin is None
+
+
+def test_an_origin_parameter_is_nan_or_a_double_in_range():
+    from msg_adapters.parameters import origin_parameter_error
+
+    assert origin_parameter_error("origin_lat_deg", float("nan")) is None
+    assert origin_parameter_error("origin_lat_deg", 47.4) is None
+    assert "origin_lat_deg" in origin_parameter_error("origin_lat_deg", 95.0)
+    assert "double" in origin_parameter_error("origin_alt_m", 488)
+    assert "origin_lon_deg" in origin_parameter_error("origin_lon_deg", float("inf"))

@@ -6,7 +6,8 @@ process cannot hide a stray import:
 * importing every module of ``uav_isac_ros`` (found with ``pkgutil``, except the ROS glue below)
   leaves no ROS package in ``sys.modules`` (``rclpy``, ``rcl_interfaces``, the ``*_msgs`` /
   ``*_srvs`` / ``*_interfaces`` message packages, ``rosidl*``, ``rmw*``);
-* a ``default`` plan (the NLP, CasADi) of the small scenario never imports ``cvxpy``;
+* a ``default`` plan (the NLP, CasADi) of the small scenario never imports ``cvxpy`` (with a polygon
+  region it still does, through Omega's Chebyshev centre: a strict xfail until that is decided);
 * an ``scp`` plan (CVXPY) never imports ``casadi``.
 """
 from __future__ import annotations
@@ -101,6 +102,20 @@ def test_a_default_plan_never_imports_cvxpy(small_scenario_file):
     out = _run(_PLAN, small_scenario_file, "default")
     assert out["feasible"], out["status"]
     assert "casadi" in out["modules"]  # the method really ran
+    loaded = [m for m in out["modules"] if m.split(".", 1)[0] == "cvxpy"]
+    assert not loaded, f"'default' imported cvxpy: {loaded[:10]}"
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "known gap: Omega._chebyshev (model/omega.py) solves the Chebyshev centre of Omega with CVXPY (Clarabel) "
+    "whenever Omega has two discs or more (any polygon region); a solver-free centre would change the plans, "
+    "so it waits for a decision (the stored-plan test). Strict: once fixed, drop this mark."))
+def test_a_default_plan_of_a_polygon_region_never_imports_cvxpy(tmp_path, small_scenario_dict):
+    small_scenario_dict["sensing_regions"] = [{"polygon": [[-15.0, -15.0], [15.0, -15.0], [15.0, 15.0], [-15.0, 15.0]]}]
+    path = tmp_path / "polygon.yaml"
+    path.write_text(yaml.safe_dump(small_scenario_dict))
+    out = _run(_PLAN, str(path), "default")
+    assert out["feasible"], out["status"]
     loaded = [m for m in out["modules"] if m.split(".", 1)[0] == "cvxpy"]
     assert not loaded, f"'default' imported cvxpy: {loaded[:10]}"
 

@@ -218,7 +218,7 @@ def test_cancel_stops_a_running_plan_and_keeps_the_outputs(world):
     try:
         w.diag.clear()
         pending = w.plan.call_async(Trigger.Request())
-        wait_until(lambda: any(s.name == "planner: default" and dg.diagnostic_values(s)["state"] == "planning"
+        wait_until(lambda: any(s.name == "planner: paper" and dg.diagnostic_values(s)["state"] == "planning"
                                for m in w.diag.messages for s in m.status), PLAN_TIMEOUT_S, "the plan's first iteration")
         assert not pending.done()
         res = call(w.cancel, Trigger.Request(), 10.0)

@@ -30,16 +30,21 @@ from geometry_msgs.msg import PolygonStamped as RosPolygonStamped
 from geometry_msgs.msg import PoseArray as RosPoseArray
 from geometry_msgs.msg import PoseStamped as RosPoseStamped
 from nav_msgs.msg import Path as RosPath
+from sensor_msgs.msg import NavSatFix as RosNavSatFix
 from std_msgs.msg import Float64MultiArray as RosFloat64MultiArray
 from std_srvs.srv import Trigger as RosTrigger
+from trajectory_msgs.msg import MultiDOFJointTrajectory as RosMultiDOFJointTrajectory
 
 from msg_adapters import diagnostics as diag
-from msg_adapters.conversions import (boundary_to_ros, path_to_ros, points_to_ros, polygon_from_ros, schedule_to_ros,
-                                      setpoint_to_ros, stamp_to_text, time_to_ros, users_from_ros)
+from msg_adapters.conversions import (boundary_to_ros, origin_to_ros, path_to_ros, points_to_ros, polygon_from_ros,
+                                      schedule_to_ros, setpoint_to_ros, stamp_to_text, time_to_ros, trajectory_timed_to_ros,
+                                      users_from_ros)
 from msg_adapters.parameters import (PLAN_PARAMETERS_TOPIC, PLANNER_KEYS, check_parameter, flag_descriptor,
-                                     plan_parameters_to_ros, positive_descriptor)
+                                     origin_descriptor, origin_parameter_error, plan_parameters_to_ros,
+                                     positive_descriptor)
 from msg_adapters.scenario_inputs import scenario_from_inputs
 
+from uav_isac_ros.geo.origin import ORIGIN_KEYS
 from uav_isac_ros.model.loop import NS_PER_S, Loop
 from uav_isac_ros.model.regions import Polygon
 from uav_isac_ros.nodes.base import DROPPED, ManagedNode, convert_input, declare_scenario_parameters, latched_qos, run_node
@@ -69,6 +74,8 @@ class Outputs:
     published: Published
     plan_parameters: RosParameterEvent
     path: RosPath
+    timed: RosMultiDOFJointTrajectory
+    origin: Optional[RosNavSatFix]  # with a geo-referenced plan
     schedule: RosFloat64MultiArray
     omega: RosPolygonStamped
     reference: RosPoseArray
@@ -97,6 +104,9 @@ class PlannerNode(ManagedNode):
         Publications (latched, depth 1), all stamped with the trajectory's period start:
           ``trajectory`` (nav_msgs/Path): N poses, header.stamp = period start, pose n stamped start + n*slot,
             z = altitude, orientation = heading toward the next pose.
+          ``trajectory_timed`` (trajectory_msgs/MultiDOFJointTrajectory): the same loop for trajectory-tracking
+            controllers: one point per slot, transform = pose, velocity = the leg's velocity, time_from_start = n*slot.
+          ``origin`` (sensor_msgs/NavSatFix): the plan frame's (0, 0), when the plan has an origin.
           ``schedule`` (std_msgs/Float64MultiArray): N x K shares, layout dims ``slot``, ``user``.
           ``deployment_region`` (geometry_msgs/PolygonStamped): boundary of Omega.
           ``reference_targets`` (geometry_msgs/PoseArray): the reference target set F.
@@ -123,6 +133,8 @@ class PlannerNode(ManagedNode):
             limit (the core checks it between iterations); a plan that still ends after the switch
             time publishes nothing and fails (auto_replan retries);
           ``setpoint_rate_hz`` (double, 10.0, > 0): rate of ``setpoint``;
+          ``origin_lat_deg``, ``origin_lon_deg``, ``origin_alt_m`` (double, NaN: none): the WGS84 origin of the plan
+            frame (ENU tangent plane; all three or none, CONTRACT section 5);
           ``autostart`` (bool, true, read-only): configure and activate at start.
         ``kwargs`` go to ``rclpy.node.Node`` (``context``, ``namespace``, ``parameter_overrides``, ...).
         """
@@ -154,6 +166,8 @@ class PlannerNode(ManagedNode):
         self.create_subscription(RosPolygonInstanceStamped, "sensing_regions", self._on_region, latched_qos(32),
                                  callback_group=self._io_group)
         self._pub_path = self.create_publisher(RosPath, "trajectory", latched_qos())
+        self._pub_timed = self.create_publisher(RosMultiDOFJointTrajectory, "trajectory_timed", latched_qos())
+        self._pub_origin = self.create_publisher(RosNavSatFix, "origin", latched_qos())
         self._pub_schedule = self.create_publisher(RosFloat64MultiArray, "schedule", latched_qos())
         self._pub_omega = self.create_publisher(RosPolygonStamped, "deployment_region", latched_qos())
         self._pub_reference = self.create_publisher(RosPoseArray, "reference_targets", latched_qos())
@@ -209,6 +223,8 @@ class PlannerNode(ManagedNode):
         self.declare_parameter("switch_lead_s", 5.0, lead)
         self.declare_parameter("setpoint_rate_hz", 10.0, positive_descriptor(
             "setpoint_rate_hz", "rate of the setpoint topic (commanded position and heading) [Hz]"))
+        for key in ORIGIN_KEYS:
+            self.declare_parameter(key, float("nan"), origin_descriptor(key))
         self.declare_autostart()
         reason = self._check_combination({})
         if reason:
@@ -228,6 +244,10 @@ class PlannerNode(ManagedNode):
                 if reason:
                     return SetParametersResult(successful=False, reason=reason)
                 changes[p.name] = p.value
+            elif p.name in ORIGIN_KEYS:
+                reason = origin_parameter_error(p.name, p.value)
+                if reason:
+                    return SetParametersResult(successful=False, reason=reason)
             elif p.name in ("auto_replan_delay_s", "setpoint_rate_hz", "switch_lead_s"):
                 low = MIN_SWITCH_LEAD_S if p.name == "switch_lead_s" else 0.0
                 if not (isinstance(p.value, float) and math.isfinite(p.value) and p.value > low
@@ -334,7 +354,7 @@ class PlannerNode(ManagedNode):
         with self._state_lock:
             users = None if self._users is None else self._users.copy()
             regions = dict(self._regions)
-        return scenario_from_inputs({k: self._param(k) for k in PLANNER_KEYS}, users, regions,
+        return scenario_from_inputs({k: self._param(k) for k in PLANNER_KEYS + ORIGIN_KEYS}, users, regions,
                                     self.resolve_topic_name("users"), self.resolve_topic_name("sensing_regions"))
 
     def _plan_once(self, replan: bool = False) -> tuple[bool, str]:
@@ -528,6 +548,8 @@ class PlannerNode(ManagedNode):
             Published(result, Loop(np.asarray(result.xy_m, float), start_ns, result.slot_s), frame, result.scenario.altitude_m),
             plan_parameters_to_ros(result.scenario.to_dict(), self.get_fully_qualified_name(), start_ns),
             path_to_ros(result.xy_m, result.scenario.altitude_m, start_ns, result.slot_s, frame),
+            trajectory_timed_to_ros(result.xy_m, result.scenario.altitude_m, start_ns, result.slot_s, frame),
+            origin_to_ros(result.scenario.origin, frame, start_ns) if result.scenario.origin is not None else None,
             schedule_to_ros(result.schedule),
             boundary_to_ros(result.omega.boundary_polygon(OMEGA_BOUNDARY_POINTS), frame, start_ns),
             points_to_ros(result.reference_targets_m, frame, start_ns))
@@ -538,6 +560,9 @@ class PlannerNode(ManagedNode):
         prev, new = self._published, out.published
         self._pub_plan_parameters.publish(out.plan_parameters)
         self._pub_path.publish(out.path)
+        self._pub_timed.publish(out.timed)
+        if out.origin is not None:
+            self._pub_origin.publish(out.origin)
         t_pub = self.get_clock().now().nanoseconds
         self._published_late_ms = (t_pub - new.loop.start_ns) / 1e6
         with self._state_lock:

@@ -41,4 +41,6 @@ class ReasonCode(StrEnum):
     NO_CHECKED_START = "no_checked_start"  # ``default``: no start gave a trajectory that passes the exact check
     FINAL_CHECK = "final_check"  # the final check refused the best iterate (and every fallback, if no trajectory)
     CANCELLED = "cancelled"  # the caller asked the plan to stop
+    WORKER_DIED = "worker_died"  # the planning process died (a signal, the out-of-memory killer, an abort)
+    OUT_OF_MEMORY = "out_of_memory"  # the plan ran out of the planning process's memory cap
     STOPPED_EARLY = "stopped_early"  # an iterating method stopped on something other than its tolerance

@@ -1,0 +1,85 @@
+"""Plans in a worker process (``planner.worker``): the same plan, and a dying worker fails only its plan."""
+from __future__ import annotations
+
+import os
+import signal
+import time
+
+import numpy as np
+import pytest
+
+from uav_isac_ros.planner import PlanStatus, ReasonCode, plan
+from uav_isac_ros.planner.worker import PlanWorker
+from uav_isac_ros.scenario import Scenario
+
+
+@pytest.fixture(scope="module")
+def worker():
+    w = PlanWorker()
+    w.start()
+    yield w
+    w.close()
+
+
+@pytest.fixture
+def scenario(small_scenario_dict):
+    return Scenario.from_dict(small_scenario_dict)
+
+
+def test_the_worker_returns_the_plan_made_in_process_bit_for_bit_with_its_progress(worker, scenario):
+    records = []
+    res = worker.plan(scenario, progress=records.append)
+    ref = plan(scenario)
+    assert res.status == ref.status and res.feasible
+    np.testing.assert_array_equal(res.xy_m, ref.xy_m)
+    np.testing.assert_array_equal(res.schedule, ref.schedule)
+    assert res.certificate.proven
+    assert len(records) == len(ref.iterations) and [r.note for r in records] == [r.note for r in ref.iterations]
+
+
+def test_a_worker_killed_during_a_solve_fails_that_plan_and_the_next_plan_works(worker, scenario):
+    slow = scenario.with_updates(crb_max_m2=2.5)
+    worker.start()
+    pid = [worker.pid]
+
+    def kill_at_the_first_record(rec):  # the worker is planning: kill it as the OOM killer would
+        if len(pid) == 1:
+            pid.append(rec)
+            os.kill(pid[0], signal.SIGKILL)
+
+    res = worker.plan(slow, progress=kill_at_the_first_record)
+    assert res.status == PlanStatus.FAILED and res.reason_code == ReasonCode.WORKER_DIED and not res.feasible
+    assert res.reason == "planning worker died (killed by SIGKILL)"
+    assert res.summary() == "failed: planning worker died (killed by SIGKILL)"
+    again = worker.plan(scenario)
+    assert again.feasible and again.certificate.proven and worker.pid != pid[0]
+
+
+def test_a_worker_that_ignores_the_stop_flag_is_killed_within_the_grace_and_the_plan_is_cancelled(worker, scenario):
+    os.kill(worker.pid, signal.SIGSTOP)  # a worker stuck in native code: it cannot poll the flag
+    t0 = time.monotonic()
+    res = worker.plan(scenario, should_stop=lambda: time.monotonic() - t0 > 0.2)
+    took = time.monotonic() - t0
+    assert res.status == PlanStatus.CANCELLED and res.reason_code == ReasonCode.CANCELLED
+    assert "did not stop within 1 s" in res.reason
+    assert took < 0.2 + 1.0 + 0.5  # the stop, the 1 s grace, the kill
+    assert worker.plan(scenario).feasible
+
+
+def test_a_stop_the_worker_sees_is_a_cancelled_plan_without_a_kill(worker, scenario):
+    worker.start()
+    before = worker.pid
+    res = worker.plan(scenario.with_updates(crb_max_m2=2.5), should_stop=lambda: True)
+    assert res.status == PlanStatus.CANCELLED and worker.pid == before
+
+
+def test_a_memory_cap_turns_a_runaway_plan_into_a_clean_failure(scenario):
+    w = PlanWorker(memory_limit_mb=1500)  # a paper plan peaks near 700 MB of address space; 20000 slots do not fit
+    try:
+        huge = scenario.with_updates(num_slots=20_000, period_s=20_000 * 4.0)
+        res = w.plan(huge)
+        assert res.status == PlanStatus.FAILED and not res.feasible
+        assert res.reason_code in (ReasonCode.OUT_OF_MEMORY, ReasonCode.WORKER_DIED), res.reason
+        assert w.plan(scenario).feasible  # the next plan works
+    finally:
+        w.close()
