@@ -45,8 +45,8 @@ setup(
     license="Apache-2.0",
     entry_points={
         "console_scripts": [
-            "planner = uav_isac_ros.nodes.planner:main",
-            "sensing = uav_isac_ros.nodes.sensing:main",
+            "planner = uav_isac_ros.nodes.launch:planner",
+            "sensing = uav_isac_ros.nodes.launch:sensing",
             "uav-isac-plan = uav_isac_ros.cli.plan:main",
             "uav-isac-verify = uav_isac_ros.cli.verify:main",
             "uav-isac-export = uav_isac_ros.cli.export:main",

@@ -14,21 +14,34 @@ Copy it and adapt it. It uses standard ROS 2 messages only:
    (the answer carries the request's stamp) and target, keeps only answers given
    for this plan's trajectory (``trajectory_stamp``), prints them as a table, and
    asks ``<ns>/sensing/check_region`` for the whole-region audit;
-4. saves a plot of the planned trajectory (default ``demo_out/demo_plan.png``).
+4. reads the same plan's latched ``trajectory_timed`` (trajectory_msgs/MultiDOFJointTrajectory),
+   ``plan_parameters`` (rcl_interfaces/ParameterEvent) and, when the planner has an origin,
+   ``origin`` (sensor_msgs/NavSatFix), prints the origin and the timed loop (points, lap time,
+   fastest leg), and writes the plan as a PLAN.json that ``uav-isac-export`` reads (default
+   ``demo_out/demo_plan.json``: trajectory, origin, and the scenario the planner planned: its
+   parameters with the users and regions as published);
+5. saves a plot of the planned trajectory (default ``demo_out/demo_plan.png``), with the
+   latitude/longitude grid when there is an origin.
 
 Start the nodes first (three terminals, or ``make demo`` which does all of it)::
 
-    .venv/bin/planner --ros-args --params-file config/params.yaml
+    .venv/bin/planner --ros-args --params-file config/params.yaml \
+        -p origin_lat_deg:=47.3977 -p origin_lon_deg:=8.5456 -p origin_alt_m:=488.0
     .venv/bin/sensing --ros-args --params-file config/params.yaml
-    .venv/bin/python examples/ground_station.py
+    .venv/bin/python examples/ground_station.py --scenario config/paper_geo.yaml
+
+A scenario file with an origin must have the planner's origin (its users and regions are sent in
+metres of the plan frame): a different one is refused.
 
 Exit code 0 on success, 1 with a message on stderr otherwise.
 """
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 import time
+from pathlib import Path
 from typing import Callable, Optional
 
 import numpy as np
@@ -39,15 +52,22 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PointStamped, PolygonInstanceStamped, PolygonStamped, PoseArray, PoseWithCovarianceStamped
 from nav_msgs.msg import Path as PathMsg
+from rcl_interfaces.msg import ParameterEvent
+from sensor_msgs.msg import NavSatFix
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
+from trajectory_msgs.msg import MultiDOFJointTrajectory
 
-from msg_adapters.conversions import (boundary_from_ros, path_from_ros, point_to_ros, points_from_ros, region_to_ros,
-                                      schedule_from_ros, time_from_ros, users_to_ros)
+from msg_adapters.conversions import (boundary_from_ros, duration_from_ros, origin_from_ros, path_from_ros, point_to_ros, points_from_ros,
+                                      polygon_from_ros, region_to_ros, schedule_from_ros, time_from_ros,
+                                      trajectory_timed_from_ros, users_to_ros)
 from msg_adapters.diagnostics import diagnostic_values
+from msg_adapters.parameters import PLAN_PARAMETERS_TOPIC, plan_parameters_from_ros
+from uav_isac_ros.geo.origin import ORIGIN_KEYS, Origin
+from uav_isac_ros.model.regions import Region
 from uav_isac_ros.paths import default_scenario_path
 from uav_isac_ros.cli.plotting import save_layout
-from uav_isac_ros.scenario import load_scenario
+from uav_isac_ros.scenario import Scenario, ScenarioError, load_scenario, region_to_list
 
 
 class GroundStationError(RuntimeError):
@@ -80,8 +100,11 @@ class GroundStation:
         self.latest: dict[str, object] = {}
         self.results: list = []
         self.estimates: list = []
+        self.published_users: Optional[np.ndarray] = None  # as published: what the planner plans on
+        self.region_msgs: list[PolygonInstanceStamped] = []
         for name, kind in (("trajectory", PathMsg), ("schedule", Float64MultiArray), ("deployment_region", PolygonStamped),
-                           ("reference_targets", PoseArray)):
+                           ("reference_targets", PoseArray), ("trajectory_timed", MultiDOFJointTrajectory),
+                           ("origin", NavSatFix), (PLAN_PARAMETERS_TOPIC, ParameterEvent)):
             node.create_subscription(kind, name, lambda msg, n=name: self.latest.__setitem__(n, msg), latched(1))
         node.create_subscription(DiagnosticArray, "detection_results", self.results.append, requests())
         node.create_subscription(DiagnosticArray, "localization_results", self.results.append, requests())
@@ -114,8 +137,10 @@ def publish_scenario(gs: GroundStation, scenario, timeout_s: float) -> None:
     stamp = gs.node.get_clock().now().nanoseconds
     gs.spin_until(lambda: gs.pub_users.get_subscription_count() >= 1 and gs.pub_regions.get_subscription_count() >= 1,
                   timeout_s, "a subscriber of users and sensing_regions (the planner)")
-    gs.pub_users.publish(users_to_ros(scenario.users_m, scenario.frame_id, stamp))
-    for msg in region_to_ros(scenario.region, scenario.frame_id, stamp):
+    gs.published_users = np.asarray(scenario.users_m, float).copy()
+    gs.pub_users.publish(users_to_ros(gs.published_users, scenario.frame_id, stamp))
+    gs.region_msgs = region_to_ros(scenario.region, scenario.frame_id, stamp)
+    for msg in gs.region_msgs:
         gs.pub_regions.publish(msg)
     for pub in (gs.pub_users, gs.pub_regions):
         if not pub.wait_for_all_acked(rclpy.duration.Duration(seconds=timeout_s)):
@@ -173,6 +198,66 @@ def ask(gs: GroundStation, traj, targets, offsets_s, timeout_s: float) -> list[d
     return rows
 
 
+def stamped(msg) -> int:
+    """The period start a plan output carries (``plan_parameters``: ``stamp``; the others: ``header.stamp``)."""
+    return time_from_ros(msg.stamp if isinstance(msg, ParameterEvent) else msg.header.stamp)
+
+
+def plan_outputs(gs: GroundStation, start_ns: int, timeout_s: float) -> tuple[object, dict, Optional[Origin]]:
+    """The ``trajectory_timed``, ``plan_parameters`` and (if the plan has one) ``origin`` of the plan whose
+    period starts at ``start_ns`` (the Path's stamp): (timed trajectory, parameters, origin or None)."""
+    def of_plan(name: str) -> bool:
+        return name in gs.latest and stamped(gs.latest[name]) == start_ns
+    gs.spin_until(lambda: of_plan("trajectory_timed") and of_plan(PLAN_PARAMETERS_TOPIC), timeout_s,
+                  "the trajectory_timed and plan_parameters of the plan")
+    timed = trajectory_timed_from_ros(gs.latest["trajectory_timed"])
+    _, params = plan_parameters_from_ros(gs.latest[PLAN_PARAMETERS_TOPIC])
+    origin = None
+    if any(k in params for k in ORIGIN_KEYS):  # a plan with an origin has the three keys, and an origin message
+        gs.spin_until(lambda: of_plan("origin"), timeout_s, "the origin of the plan")
+        origin = origin_from_ros(gs.latest["origin"])
+    return timed, params, origin
+
+
+def print_timed(msg: MultiDOFJointTrajectory, timed, origin: Optional[Origin], params: dict) -> None:
+    """The origin and the timed loop: points, lap time (the sum of one lap's time steps: between the
+    points' ``time_from_start``, then the closing leg back to point 0, one slot) and the fastest leg
+    (``velocities``) against the speed limit."""
+    if origin is None:
+        print("origin: none (the planner has no origin_lat_deg/origin_lon_deg/origin_alt_m)")
+    else:
+        print(f"origin: {origin.lat_deg:.8f} deg N, {origin.lon_deg:.8f} deg E, {origin.alt_m:g} m AMSL (NavSatFix)")
+    t_ns = np.array([duration_from_ros(p.time_from_start) for p in msg.points], dtype=np.int64)
+    steps_s = np.append(np.diff(t_ns) / 1e9, timed.slot_s)  # the closing leg takes one slot
+    speeds = np.hypot(timed.velocities_mps[:, 0], timed.velocities_mps[:, 1])
+    print(f"trajectory_timed: {len(msg.points)} points every {timed.slot_s:g} s, lap {steps_s.sum():.3f} s "
+          f"(sum of the {steps_s.size} time steps), max leg speed {speeds.max():.3f} m/s "
+          f"(limit {float(params.get('max_speed_mps', float('nan'))):g} m/s)")
+
+
+def plan_document(gs: GroundStation, summary: str, timed, params: dict, origin: Optional[Origin],
+                  schedule: Optional[np.ndarray]) -> dict:
+    """The plan received, as a PLAN.json (CONTRACT sections 2 and 5) that ``uav-isac-export`` and
+    ``uav-isac-verify`` read: the trajectory of ``trajectory_timed``, the ``origin``, and the scenario the
+    planner planned (``plan_parameters`` with the users and the regions as published)."""
+    region = Region([polygon_from_ros(m)[1] for m in gs.region_msgs])
+    values = dict(params, users=np.asarray(gs.published_users, float).tolist(), sensing_regions=region_to_list(region))
+    try:
+        scenario = Scenario.from_dict(values)
+    except ScenarioError as exc:
+        raise GroundStationError(f"plan_parameters and the published inputs do not make a scenario: {exc}") from None
+    doc = {"status": summary.split(":")[0], "reason": "", "message": summary,
+           "source": "ROS: trajectory_timed, origin, plan_parameters (examples/ground_station.py)",
+           "scenario": scenario.to_dict(),
+           "trajectory": {"x_m": timed.xy_m[:, 0].tolist(), "y_m": timed.xy_m[:, 1].tolist(),
+                          "altitude_m": timed.altitude_m, "slot_s": timed.slot_s, "start_ns": timed.start_ns}}
+    if origin is not None:
+        doc["origin"] = origin.to_dict()
+    if schedule is not None:
+        doc["schedule"] = np.asarray(schedule, float).tolist()
+    return doc
+
+
 def traj_frame(gs: GroundStation) -> str:
     return gs.latest["trajectory"].header.frame_id
 
@@ -194,6 +279,8 @@ def main(argv: Optional[list[str]] = None) -> int:
     parser.add_argument("--scenario", default=str(default_scenario_path()), help="scenario YAML (users and regions)")
     parser.add_argument("--namespace", default="", help="namespace of the nodes, e.g. /uav1")
     parser.add_argument("--plot", default="demo_out/demo_plan.png", help="where to save the plot")
+    parser.add_argument("--plan-json", default="demo_out/demo_plan.json",
+                        help="where to write the plan received, as a PLAN.json for uav-isac-export")
     parser.add_argument("--timeout", type=float, default=60.0, help="seconds to wait for each step")
     args, ros_args = parser.parse_known_args(argv)
     scenario = load_scenario(args.scenario)
@@ -208,6 +295,14 @@ def main(argv: Optional[list[str]] = None) -> int:
         traj = path_from_ros(path_msg)
         print(f"trajectory: {traj.num_slots} poses, slot {traj.slot_s:g} s, altitude {traj.altitude_m:g} m, "
               f"period start {traj.start_ns / 1e9:.3f} s")
+        timed, params, origin = plan_outputs(gs, traj.start_ns, args.timeout)
+        if not np.array_equal(timed.xy_m, traj.xy_m):
+            raise GroundStationError("trajectory_timed and trajectory of the same stamp have different poses")
+        if scenario.origin is not None and scenario.origin != origin:
+            raise GroundStationError(f"{args.scenario} has origin {scenario.origin}, the planner "
+                                     f"{origin}: its users and regions were sent in metres at another origin "
+                                     "(set the planner's origin_* parameters to the file's)")
+        print_timed(gs.latest["trajectory_timed"], timed, origin, params)
         lo, hi = scenario.region.bounding_box()
         center = 0.5 * (lo + hi)
         targets = [center, np.array([hi[0], center[1]]), hi + np.array([100.0, 50.0])]  # centre, right edge, outside
@@ -218,16 +313,21 @@ def main(argv: Optional[list[str]] = None) -> int:
         print(f"check_region: {audit.message}")
         gs.spin_until(lambda: all(k in gs.latest for k in ("schedule", "deployment_region", "reference_targets")), 10.0,
                       "schedule, deployment_region and reference_targets")
+        schedule = schedule_from_ros(gs.latest["schedule"])
+        plan_json = Path(args.plan_json)
+        plan_json.parent.mkdir(parents=True, exist_ok=True)
+        plan_json.write_text(json.dumps(plan_document(gs, summary, timed, params, origin, schedule), indent=1))
+        print(f"plan file: {plan_json} (the plan received; uav-isac-export reads it)")
         out = save_layout(args.plot, f"uav_isac_ros ground station: {summary.split(',')[0]}", xy_m=traj.xy_m,
                           users_m=scenario.users_m, region=scenario.region,
                           omega_boundary_m=boundary_from_ros(gs.latest["deployment_region"]),
                           reference_m=points_from_ros(gs.latest["reference_targets"]),
-                          schedule=schedule_from_ros(gs.latest["schedule"]))
+                          schedule=schedule, origin=origin)
         print(f"plot: {out}")
         if not audit.success:
             raise GroundStationError(f"the whole-region audit failed: {audit.message}")
         return 0
-    except (GroundStationError, ValueError) as exc:
+    except (GroundStationError, ValueError, OSError) as exc:
         print(f"ground station: {exc}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:

@@ -1,16 +1,23 @@
 #!/usr/bin/env python3
-"""``make demo``: start the planner and sensing nodes, run the ground station, stop everything.
+"""``make demo``: start the planner and sensing nodes, run the ground station, stop everything, export the plan.
 
 The nodes are the venv's console scripts (``planner``, ``sensing`` beside this
 Python) started with ``--ros-args --params-file config/params.yaml`` on an
 isolated ROS domain (a ``ROS_DOMAIN_ID`` no DDS participant of this machine uses,
 ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``), so a demo never talks to other
-ROS 2 processes on the network. Node logs go to ``demo_out/planner.log`` and
-``demo_out/sensing.log`` (``--out DIR`` to change the folder). Exit code 0 on success; otherwise a message says what failed.
+ROS 2 processes on the network; the planner also gets the origin of
+``config/paper_geo.yaml`` (``-p origin_lat_deg:=...``), and the ground station sends
+that scenario's users and region. The ground station writes the plan it received
+(``demo_plan.json``) beside its plot, and ``uav-isac-export`` (the console script beside
+this Python) turns it into ``demo_plan.plan`` (QGroundControl), ``demo_plan.waypoints``
+(QGC WPL 110) and ``demo_plan.geojson``, printing its lap-time prediction. Node logs go to
+``demo_out/planner.log`` and ``demo_out/sensing.log`` (``--out DIR`` to change the folder).
+Exit code 0 on success; otherwise a message says what failed.
 """
 from __future__ import annotations
 
 import argparse
+import math
 import signal
 import subprocess
 import sys
@@ -21,19 +28,69 @@ ROOT = Path(__file__).resolve().parent.parent
 BIN = Path(sys.executable).parent
 sys.path.insert(0, str(ROOT))
 
+from uav_isac_ros.geo.origin import ORIGIN_KEYS  # noqa: E402
 from uav_isac_ros.nodes.domain import isolated_env  # noqa: E402
 PARAMS = ROOT / "config" / "params.yaml"
+SCENARIO = ROOT / "config" / "paper_geo.yaml"  # config/paper.yaml with an origin, users and region in degrees
+EXPORTS = (("qgc", ".plan"), ("wpl", ".waypoints"), ("geojson", ".geojson"))
 
 
-def start_node(name: str, env: dict[str, str], out: Path) -> tuple[subprocess.Popen, Path]:
+def origin_arguments(scenario_path: Path) -> list[str]:
+    """``-p origin_lat_deg:=...`` for the three origin keys of a scenario file (as doubles)."""
+    import yaml
+
+    data = yaml.safe_load(scenario_path.read_text()) or {}
+    args = []
+    for key in ORIGIN_KEYS:
+        value = float(data[key])
+        if not math.isfinite(value):
+            raise RuntimeError(f"{scenario_path}: {key} must be a finite number, got {data[key]!r}")
+        args += ["-p", f"{key}:={value!r}"]
+    return args
+
+
+def console_script(name: str) -> Path:
     exe = BIN / name
     if not exe.exists():
         raise RuntimeError(f"{exe} not found: run `make venv` first (it installs the console scripts)")
+    return exe
+
+
+def start_node(name: str, env: dict[str, str], out: Path, extra: tuple[str, ...] = ()) -> tuple[subprocess.Popen, Path]:
+    exe = console_script(name)
     log = out / f"{name}.log"
     with open(log, "w") as fh:
-        proc = subprocess.Popen([str(exe), "--ros-args", "--params-file", str(PARAMS)], stdout=fh, stderr=subprocess.STDOUT,
-                                env=env, cwd=ROOT)
+        proc = subprocess.Popen([str(exe), "--ros-args", "--params-file", str(PARAMS), *extra], stdout=fh,
+                                stderr=subprocess.STDOUT, env=env, cwd=ROOT)
     return proc, log
+
+
+def export_plan(plan_json: Path) -> list[str]:
+    """``uav-isac-export`` the plan in every format beside it (the three at once); print what it says
+    (its lap-time lines once). Returns the problems."""
+    exe = console_script("uav-isac-export")
+    runs = [(fmt, subprocess.Popen([str(exe), str(plan_json), "--format", fmt, "--output", str(plan_json.with_suffix(suffix))],
+                                   stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT))
+            for fmt, suffix in EXPORTS]
+    printed: set[str] = set()
+    problems = []
+    for fmt, proc in runs:
+        try:
+            stdout, stderr = proc.communicate(timeout=60)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.communicate()
+            problems.append(f"uav-isac-export --format {fmt} did not finish within 60 s (killed)")
+            continue
+        if proc.returncode != 0:
+            problems.append(f"uav-isac-export --format {fmt} exited with code {proc.returncode}: "
+                            f"{(stderr or stdout).strip()[-500:]}")
+            continue
+        for line in stdout.splitlines():
+            if line.strip() and line not in printed:
+                printed.add(line)
+                print(f"export: {line}")
+    return problems
 
 
 def stop_node(proc: subprocess.Popen, name: str, timeout_s: float = 10.0) -> str:
@@ -60,27 +117,35 @@ def main(argv: list[str] | None = None) -> int:
     t0 = time.monotonic()
     nodes = []
     problems = []
+    plan_json = out / "demo_plan.json"
     try:
-        for name in ("planner", "sensing"):
-            nodes.append((name, *start_node(name, env, out)))
-        gs = subprocess.run([sys.executable, str(ROOT / "examples" / "ground_station.py"), "--plot", str(out / "demo_plan.png"),
-                             "--timeout", "40"], env=env, cwd=ROOT, timeout=90)
+        nodes.append(("planner", *start_node("planner", env, out, tuple(origin_arguments(SCENARIO)))))
+        nodes.append(("sensing", *start_node("sensing", env, out)))
+        gs = subprocess.run([sys.executable, str(ROOT / "examples" / "ground_station.py"), "--scenario", str(SCENARIO),
+                             "--plot", str(out / "demo_plan.png"), "--plan-json", str(plan_json), "--timeout", "40"],
+                            env=env, cwd=ROOT, timeout=90)
         if gs.returncode != 0:
             problems.append(f"ground station exited with code {gs.returncode}")
-    except (RuntimeError, subprocess.TimeoutExpired) as exc:
+    except (RuntimeError, OSError, KeyError, ValueError, subprocess.TimeoutExpired) as exc:
         problems.append(str(exc))
     finally:
         for name, proc, log in nodes:
             err = stop_node(proc, name)
             if err:
                 problems.append(f"{err} (log: {log})")
+    if not problems:
+        try:
+            problems += export_plan(plan_json)
+        except (RuntimeError, OSError, subprocess.TimeoutExpired) as exc:
+            problems.append(str(exc))
     if problems:
         for name, _, log in nodes:
             print(f"--- {log} (last lines) ---", file=sys.stderr)
             print("\n".join(log.read_text().splitlines()[-15:]), file=sys.stderr)
         print("demo FAILED: " + "; ".join(problems), file=sys.stderr)
         return 1
-    print(f"demo OK in {time.monotonic() - t0:.1f} s: nodes stopped cleanly; plot {out / 'demo_plan.png'}")
+    print(f"demo OK in {time.monotonic() - t0:.1f} s: nodes stopped cleanly; plot {out / 'demo_plan.png'}; "
+          f"exports {', '.join(plan_json.with_suffix(s).name for _, s in EXPORTS)}")
     return 0
 
 

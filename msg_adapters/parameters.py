@@ -54,6 +54,11 @@ def scalar_descriptor(key: str) -> RosParameterDescriptor:
     return d
 
 
+def text_descriptor(name: str, description: str, read_only: bool = False) -> RosParameterDescriptor:
+    return RosParameterDescriptor(name=name, type=RosParameterType.PARAMETER_STRING, description=description,
+                                  read_only=read_only)
+
+
 def flag_descriptor(name: str, description: str, read_only: bool = False) -> RosParameterDescriptor:
     return RosParameterDescriptor(name=name, type=RosParameterType.PARAMETER_BOOL, description=description,
                                   read_only=read_only)

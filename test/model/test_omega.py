@@ -278,3 +278,20 @@ def test_a_1000_vertex_polygon_keeps_few_discs_and_the_same_omega():
     assert pruned.radii_m.size < full.radii_m.size <= 60  # the hull already drops most vertices
     q = np.vstack((rng.uniform(-300, 300, size=(20000, 2)), _near_boundary_points(full, rng)))
     np.testing.assert_array_equal(pruned.contains(q), full.contains(q))
+
+
+def test_the_chebyshev_centre_without_a_conic_solver_is_at_least_as_good_as_the_conic_one():
+    """SLSQP (no CVXPY) against Clarabel on random disc intersections: the same emptiness verdict, a radius as
+    large up to 1e-7 of the radii (both solvers stop at about 1e-8 relative), the centre where Omega's slack is that radius."""
+    rng = np.random.default_rng(7)
+    for _ in range(60):
+        k = int(rng.integers(2, 30))
+        centers, radii = rng.uniform(-100, 100, (k, 2)), rng.uniform(80, 400, k)
+        om = Omega(centers, radii)
+        fast = om._chebyshev_slsqp()
+        conic = om._chebyshev_conic()
+        assert fast is not None
+        assert (fast[1] < 0) == (conic[1] < 0)
+        true_r = np.min(radii - np.linalg.norm(centers - fast[0], axis=1))
+        assert true_r == pytest.approx(fast[1], abs=1e-9)
+        assert fast[1] >= conic[1] - 1e-7 * radii.max()

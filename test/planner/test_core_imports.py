@@ -6,8 +6,8 @@ process cannot hide a stray import:
 * importing every module of ``uav_isac_ros`` (found with ``pkgutil``, except the ROS glue below)
   leaves no ROS package in ``sys.modules`` (``rclpy``, ``rcl_interfaces``, the ``*_msgs`` /
   ``*_srvs`` / ``*_interfaces`` message packages, ``rosidl*``, ``rmw*``);
-* a ``default`` plan (the NLP, CasADi) of the small scenario never imports ``cvxpy`` (with a polygon
-  region it still does, through Omega's Chebyshev centre: a strict xfail until that is decided);
+* a ``default`` plan (the NLP, CasADi) never imports ``cvxpy``, with a disc or a polygon region (Omega's
+  Chebyshev centre is solved by SLSQP; its conic fallback would load CVXPY only if SLSQP failed);
 * an ``scp`` plan (CVXPY) never imports ``casadi``.
 """
 from __future__ import annotations
@@ -106,10 +106,6 @@ def test_a_default_plan_never_imports_cvxpy(small_scenario_file):
     assert not loaded, f"'default' imported cvxpy: {loaded[:10]}"
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "known gap: Omega._chebyshev (model/omega.py) solves the Chebyshev centre of Omega with CVXPY (Clarabel) "
-    "whenever Omega has two discs or more (any polygon region); a solver-free centre would change the plans, "
-    "so it waits for a decision (the stored-plan test). Strict: once fixed, drop this mark."))
 def test_a_default_plan_of_a_polygon_region_never_imports_cvxpy(tmp_path, small_scenario_dict):
     small_scenario_dict["sensing_regions"] = [{"polygon": [[-15.0, -15.0], [15.0, -15.0], [15.0, 15.0], [-15.0, 15.0]]}]
     path = tmp_path / "polygon.yaml"

@@ -1,6 +1,9 @@
-"""``make demo`` end to end: nodes as subprocesses, the ground station, a clean stop, exit code 0."""
+"""``make demo`` end to end: nodes as subprocesses, the ground station, a clean stop, exit code 0, and the
+plan it received exported (issue 17: origin, trajectory_timed, .plan, WPL and GeoJSON beside the plot)."""
 from __future__ import annotations
 
+import json
+import re
 import subprocess
 import sys
 
@@ -20,3 +23,19 @@ def test_run_demo_plans_answers_and_stops_cleanly(tmp_path):
     assert "check_region: pass" in out and "nodes stopped cleanly" in out
     png = tmp_path / "demo_plan.png"
     assert png.is_file() and png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+    # the geo topics: the origin of config/paper_geo.yaml, the timed loop of 25 points over one period
+    assert "origin: 47.39770000 deg N, 8.54560000 deg E, 488 m AMSL" in out, out
+    timed = re.search(r"trajectory_timed: 25 points every 4 s, lap ([\d.]+) s .*max leg speed ([\d.]+) m/s", out)
+    assert timed and float(timed.group(1)) == 100.0 and 0.0 < float(timed.group(2)) <= 10.0 + 1e-9, out
+    # the plan received, written for uav-isac-export, and the three exports beside the plot
+    plan = json.loads((tmp_path / "demo_plan.json").read_text())
+    assert plan["origin"] == {"lat_deg": 47.3977, "lon_deg": 8.5456, "alt_m": 488.0}
+    assert len(plan["trajectory"]["x_m"]) == 25 and plan["trajectory"]["slot_s"] == 4.0
+    assert plan["scenario"]["origin_lat_deg"] == 47.3977 and len(plan["scenario"]["users"]) == 5
+    for suffix, fmt in ((".plan", "qgc"), (".waypoints", "wpl"), (".geojson", "geojson")):
+        assert f"export: wrote {tmp_path / ('demo_plan' + suffix)} ({fmt}, 25 poses" in out, out
+    assert (tmp_path / "demo_plan.waypoints").read_text().startswith("QGC WPL 110\n")
+    assert json.loads((tmp_path / "demo_plan.plan").read_text())["fileType"] == "Plan"
+    assert json.loads((tmp_path / "demo_plan.geojson").read_text())["type"] == "FeatureCollection"
+    assert re.search(r"export: predicted lap [\d.]+ s against the period 100\.00 s", out), out

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from functools import cached_property
+from typing import Optional
 
 import numpy as np
 
@@ -73,7 +74,47 @@ class Omega:
     def _chebyshev(self) -> tuple[np.ndarray, float]:
         if self.centers_m.shape[0] == 1:
             return self.centers_m[0].copy(), float(self.radii_m[0])
-        import cvxpy as cp  # here, not at module level: the sensing node uses Omega without the solver
+        found = self._chebyshev_slsqp()
+        return found if found is not None else self._chebyshev_conic()
+
+    def _chebyshev_slsqp(self) -> Optional[tuple[np.ndarray, float]]:
+        """max r s.t. |c - c_j| + r <= R_j (a smooth convex program in 3 variables), by SLSQP from the
+        centres' mean; None unless it converged and its point checks out, then the conic program decides."""
+        from scipy.optimize import minimize
+
+        scale = float(max(np.max(np.abs(self.radii_m)), 1.0))
+        centers, radii = self.centers_m / scale, self.radii_m / scale
+        start = centers.mean(axis=0)
+        r0 = float(np.min(radii - np.linalg.norm(centers - start, axis=1)))
+
+        def slack(z):
+            return radii - np.sqrt(((centers - z[:2]) ** 2).sum(axis=1) + 1e-30) - z[2]
+
+        def slack_jac(z):
+            d = z[:2] - centers
+            norm = np.sqrt((d**2).sum(axis=1) + 1e-30)
+            return np.column_stack((-d / norm[:, None], -np.ones(len(radii))))
+
+        best = None
+        z0 = np.array([*start, r0])
+        for ftol in (1e-12, 1e-14):  # a second pass from the first one's point polishes its last digits
+            res = minimize(lambda z: -z[2], z0, jac=lambda z: np.array([0.0, 0.0, -1.0]),
+                           constraints=[{"type": "ineq", "fun": slack, "jac": slack_jac}], method="SLSQP",
+                           options={"maxiter": 200, "ftol": ftol})
+            if not res.success or not np.all(np.isfinite(res.x)):
+                break
+            c = res.x[:2]
+            r = float(np.min(radii - np.linalg.norm(centers - c, axis=1)))  # the radius the point really has
+            if best is None or r > best[1]:
+                best = (c, r)
+            z0 = np.array([*c, r])
+        if best is None:
+            return None
+        return best[0] * scale, best[1] * scale
+
+    def _chebyshev_conic(self) -> tuple[np.ndarray, float]:
+        """The same program as a second-order cone program (CVXPY, Clarabel): the fallback."""
+        import cvxpy as cp  # here, not at module level: only when SLSQP did not converge
 
         scale = float(max(np.max(np.abs(self.radii_m)), 1.0))
         c = cp.Variable(2)

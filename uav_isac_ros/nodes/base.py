@@ -4,6 +4,7 @@ conversion that drops a bad message with a warning, taking a burst of pending re
 and ``main()`` (init, spin, clean shutdown)."""
 from __future__ import annotations
 
+import signal
 import sys
 from pathlib import Path
 from typing import Any, Callable, Optional
@@ -13,6 +14,7 @@ from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
 
 from msg_adapters.parameters import flag_descriptor, load_params_file, parameter_defaults, scalar_descriptor
 
@@ -134,30 +136,63 @@ def convert_input(node: Node, topic: str, keeping: str, convert: Callable[[], An
     return DROPPED
 
 
+class _StopSignals:
+    """SIGINT and SIGTERM shut the ROS context down (the executor then returns); no handler raises, so a
+    signal at any moment of start-up, spinning or shutdown ends the node without a traceback."""
+
+    def __init__(self) -> None:
+        self.received: Optional[int] = None
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(sig, self._handle)
+
+    def _handle(self, signum, frame) -> None:  # noqa: ARG002 - the signal handler's signature
+        self.received = signum
+        rclpy.try_shutdown()
+
+
 def run_node(make_node: Callable[[], Node], name: str, num_threads: int, args: Optional[list[str]] = None) -> int:
-    """Spin the node until Ctrl-C or an external shutdown: 0 then, 2 if it cannot start (bad parameter file,
-    bad override; the message says why), 1 if it fails while running (the error is printed)."""
-    rclpy.init(args=args)
+    """Spin the node until a stop signal or an external shutdown: 0 then (also for a signal during
+    start-up or shutdown), 2 if it cannot start (bad parameter file, bad override; the message says
+    why), 1 if it fails while running (the error is printed). The node's ``ready_text`` is logged
+    once the executor spins (not when the node is built)."""
+    try:
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    except Exception as exc:  # noqa: BLE001 - bad --ros-args
+        print(f"{name}: cannot start: {exc}", file=sys.stderr)
+        return 2
+    stop = _StopSignals()
     node = None
     executor = None
+    code = 0
     try:
         try:
             node = make_node()
-        except Exception as exc:
+        except Exception as exc:  # noqa: BLE001
+            if stop.received is not None or not rclpy.ok():
+                return 0  # stopped while starting: the context went down under the constructor
             print(f"{name}: cannot start: {exc}", file=sys.stderr)
             return 2
+        if stop.received is not None or not rclpy.ok():
+            return 0
         executor = MultiThreadedExecutor(num_threads=num_threads)
         executor.add_node(node)
+        text = getattr(node, "ready_text", f"{name} ready")
+        executor.create_task(lambda: node.get_logger().info(text))  # runs once the executor spins
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except Exception as exc:  # the executor itself failed: not a start-up error
-        print(f"{name}: stopped by an error: {type(exc).__name__}: {exc}", file=sys.stderr)
-        return 1
+    except Exception as exc:  # noqa: BLE001 - the executor itself failed: not a start-up error
+        if stop.received is None and rclpy.ok():
+            print(f"{name}: stopped by an error: {type(exc).__name__}: {exc}", file=sys.stderr)
+            code = 1
     finally:
-        if node is not None:
-            node.destroy_node()
-        if executor is not None:
-            executor.shutdown(timeout_sec=5.0)  # after destroy_node, which stops a running plan first
+        try:
+            if node is not None:
+                node.destroy_node()
+            if executor is not None:
+                executor.shutdown(timeout_sec=5.0)  # after destroy_node, which stops a running plan first
+        except Exception as exc:  # noqa: BLE001 - nothing at shutdown is worth a traceback
+            if stop.received is None:
+                print(f"{name}: error at shutdown: {type(exc).__name__}: {exc}", file=sys.stderr)
         rclpy.try_shutdown()
-    return 0
+    return code

@@ -16,6 +16,7 @@ import sys
 import threading
 import time
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any, Optional
 
 import numpy as np
@@ -39,18 +40,20 @@ from msg_adapters import diagnostics as diag
 from msg_adapters.conversions import (boundary_to_ros, origin_to_ros, path_to_ros, points_to_ros, polygon_from_ros,
                                       schedule_to_ros, setpoint_to_ros, stamp_to_text, time_to_ros, trajectory_timed_to_ros,
                                       users_from_ros)
-from msg_adapters.parameters import (PLAN_PARAMETERS_TOPIC, PLANNER_KEYS, check_parameter, flag_descriptor,
+from msg_adapters.parameters import (MODEL_KEYS, PLAN_PARAMETERS_TOPIC, PLANNER_KEYS, check_parameter, flag_descriptor,
                                      origin_descriptor, origin_parameter_error, plan_parameters_to_ros,
-                                     positive_descriptor)
+                                     positive_descriptor, text_descriptor)
 from msg_adapters.scenario_inputs import scenario_from_inputs
 
 from uav_isac_ros.geo.origin import ORIGIN_KEYS
 from uav_isac_ros.model.loop import NS_PER_S, Loop
 from uav_isac_ros.model.regions import Polygon
 from uav_isac_ros.nodes.base import DROPPED, ManagedNode, convert_input, declare_scenario_parameters, latched_qos, run_node
+from uav_isac_ros.operations.plan_store import default_state_dir, load_plan, save_plan
 from uav_isac_ros.operations.switching import (Switch, SwitchKind, decide_switch, failure_hint, late_by_s,
                                                needs_unpinned_plan, next_overrun_s, planned_scenario, unpinned_text)
-from uav_isac_ros.planner import PlanResult, PlanStatus, ReasonCode, plan
+from uav_isac_ros.planner import PlanResult, PlanStatus, ReasonCode
+from uav_isac_ros.planner.worker import PlanWorker
 from uav_isac_ros.scenario import Scenario, combination_error
 
 OMEGA_BOUNDARY_POINTS = 90
@@ -135,6 +138,13 @@ class PlannerNode(ManagedNode):
           ``setpoint_rate_hz`` (double, 10.0, > 0): rate of ``setpoint``;
           ``origin_lat_deg``, ``origin_lon_deg``, ``origin_alt_m`` (double, NaN: none): the WGS84 origin of the plan
             frame (ENU tangent plane; all three or none, CONTRACT section 5);
+          ``state_dir`` (string, read-only, "": ``$ROS_HOME/uav_isac_ros/<fully qualified name>/``): where the active
+            plan is kept, written atomically at every publication;
+          ``restore_plan`` (bool, true, read-only): on activation, publish the kept plan again, unchanged (same
+            stamps and poses), so setpoints resume and the next re-plan continues it; a kept plan that is
+            unreadable, planned with other parameters or no longer proven is reported and ignored;
+          ``worker_memory_limit_mb`` (double, 0: none): address-space cap of the planning worker process (each plan
+            solves in a worker: a plan that needs more fails cleanly; a worker that dies fails its plan only);
           ``autostart`` (bool, true, read-only): configure and activate at start.
         ``kwargs`` go to ``rclpy.node.Node`` (``context``, ``namespace``, ``parameter_overrides``, ...).
         """
@@ -156,7 +166,11 @@ class PlannerNode(ManagedNode):
         self._replan_timer = None
         self._replan_pending = False
         self._setpoint_timer = None
+        self._worker = PlanWorker()  # the process starts at configure (in the background)
         self._declare_parameters()
+        self._state_dir = Path(self._param("state_dir") or default_state_dir(self.get_fully_qualified_name()))
+        limit = float(self._param("worker_memory_limit_mb"))
+        self._worker.set_memory_limit(limit if limit > 0 else None)
 
         self._plan_group = ReentrantCallbackGroup()  # ~/plan and auto-replan: may run while another is refused
         self._io_group = MutuallyExclusiveCallbackGroup()  # input subscriptions
@@ -177,7 +191,7 @@ class PlannerNode(ManagedNode):
         self.create_service(RosTrigger, "~/plan", self._on_plan, callback_group=self._plan_group)
         self.create_service(RosTrigger, "~/cancel", self._on_cancel, callback_group=self._cancel_group)
         self.create_timer(1.0, self._publish_heartbeat, callback_group=self._status_group)
-        self.get_logger().info(f"planner ready (defaults from {self._defaults_path}); call {self.resolve_service_name('~/plan')}")
+        self.ready_text = f"planner ready (defaults from {self._defaults_path}); call {self.resolve_service_name('~/plan')}"
         self.start_lifecycle()
 
     # -- lifecycle ----------------------------------------------------------------------------------
@@ -186,10 +200,23 @@ class PlannerNode(ManagedNode):
         if reason:
             self.get_logger().error(f"configure failed: {reason}")
             return TransitionCallbackReturn.FAILURE
+        self.on_configure_worker()
         return TransitionCallbackReturn.SUCCESS
+
+    def on_configure_worker(self) -> None:
+        """Start the planning worker in the background (its imports take a second; the first plan waits for it)."""
+        threading.Thread(target=self._start_worker, name="planner-worker-start", daemon=True).start()
+
+    def _start_worker(self) -> None:
+        try:
+            self._worker.warm_up()
+        except Exception as exc:  # noqa: BLE001 - the first plan tries again and fails with the reason
+            self.get_logger().warning(f"planning worker did not start: {exc}")
 
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
         self._serving = True
+        if self._published is None and self._param("restore_plan"):
+            self._restore_kept_plan()
         self._start_setpoint()
         self.get_logger().info(f"active: {self.resolve_service_name('~/plan')} plans")
         return TransitionCallbackReturn.SUCCESS
@@ -223,6 +250,15 @@ class PlannerNode(ManagedNode):
         self.declare_parameter("switch_lead_s", 5.0, lead)
         self.declare_parameter("setpoint_rate_hz", 10.0, positive_descriptor(
             "setpoint_rate_hz", "rate of the setpoint topic (commanded position and heading) [Hz]"))
+        self.declare_parameter("state_dir", "", text_descriptor(
+            "state_dir", "folder of the kept plan (empty: $ROS_HOME/uav_isac_ros/<node's fully qualified name>/)",
+            read_only=True))
+        self.declare_parameter("restore_plan", True, flag_descriptor(
+            "restore_plan", "on activation, publish the kept plan again (same stamps and poses)", read_only=True))
+        memory = positive_descriptor("worker_memory_limit_mb", "address-space cap of the planning worker [MB]; 0: none")
+        memory.floating_point_range[0].from_value = 0.0
+        memory.additional_constraints = ">= 0 (0: no cap)"
+        self.declare_parameter("worker_memory_limit_mb", 0.0, memory)
         for key in ORIGIN_KEYS:
             self.declare_parameter(key, float("nan"), origin_descriptor(key))
         self.declare_autostart()
@@ -244,6 +280,10 @@ class PlannerNode(ManagedNode):
                 if reason:
                     return SetParametersResult(successful=False, reason=reason)
                 changes[p.name] = p.value
+            elif p.name == "worker_memory_limit_mb":
+                if not (isinstance(p.value, float) and math.isfinite(p.value) and p.value >= 0.0):
+                    return SetParametersResult(successful=False, reason=f"worker_memory_limit_mb must be a finite double "
+                                                                        f">= 0 (0: no cap), got {p.value!r}")
             elif p.name in ORIGIN_KEYS:
                 reason = origin_parameter_error(p.name, p.value)
                 if reason:
@@ -261,6 +301,9 @@ class PlannerNode(ManagedNode):
 
     def _after_set_parameters(self, params: list) -> None:
         names = {p.name for p in params}
+        if "worker_memory_limit_mb" in names:
+            limit = float(self._param("worker_memory_limit_mb"))
+            self._worker.set_memory_limit(limit if limit > 0 else None)
         if "setpoint_rate_hz" in names and self._serving:
             self._start_setpoint()
         if names & set(PLANNER_KEYS) and self.has_parameter("auto_replan") and self._param("auto_replan"):
@@ -466,10 +509,10 @@ class PlannerNode(ManagedNode):
              ) -> Optional[PlanResult]:
         """One core call; None if it was cancelled. A solver crash is a failed result, never an exception."""
         try:
-            result = plan(scenario, progress=lambda rec: self._on_progress(rec, scenario.crb_max_m2, scenario.method),
-                          initial_xy_m=switch.warm_xy_m if switch is not None else warm_xy_m,
-                          fixed_start_m=switch.fixed_start_m if switch is not None else None,
-                          should_stop=self._should_stop)
+            result = self._worker.plan(scenario, progress=lambda rec: self._on_progress(rec, scenario.crb_max_m2, scenario.method),
+                                       initial_xy_m=switch.warm_xy_m if switch is not None else warm_xy_m,
+                                       fixed_start_m=switch.fixed_start_m if switch is not None else None,
+                                       should_stop=self._should_stop)
         except Exception as exc:  # a solver crash must not take the node down
             message = f"solver failure: {exc!r}"
             self.get_logger().error(message)
@@ -572,9 +615,33 @@ class PlannerNode(ManagedNode):
         self._pub_reference.publish(out.reference)
         self.get_logger().info(f"published trajectory ({new.loop.num_slots} poses, period start "
                                f"{stamp_to_text(time_to_ros(new.loop.start_ns))})")
+        self._keep(new)
         if prev is None or prev.frame_id != new.frame_id:
             return None
         return float(np.linalg.norm(new.loop.position_at(t_pub) - prev.loop.position_at(t_pub)))
+
+    # -- the kept plan ------------------------------------------------------------------------------
+    def _keep(self, published: Published) -> None:
+        """Write the published plan to ``state_dir`` (atomically); a failure is a warning, never fatal."""
+        try:
+            save_plan(self._state_dir, published.result, published.loop.start_ns)
+        except Exception as exc:  # noqa: BLE001 - a full disk must not stop the planner
+            self.get_logger().warning(f"could not keep the plan in {self._state_dir}: {exc!r}")
+
+    def _restore_kept_plan(self) -> None:
+        """Publish the kept plan again, unchanged (its loop goes on in time); report and ignore a bad one."""
+        try:
+            kept, why = load_plan(self._state_dir, {k: self._param(k) for k in MODEL_KEYS + ORIGIN_KEYS})
+        except Exception as exc:  # noqa: BLE001 - a kept plan never stops the node
+            kept, why = None, f"kept plan in {self._state_dir} could not be read: {exc!r}; ignored"
+        if kept is None:
+            (self.get_logger().info if why.startswith("no kept plan") else self.get_logger().warning)(why)
+            return
+        outputs = self._prepare_outputs(kept.result, kept.start_ns)
+        self._publish_outputs(outputs)
+        self._last_switch = {"switch": "restored"}
+        self.get_logger().info(f"restored the kept plan of {self._state_dir} (period start "
+                               f"{stamp_to_text(time_to_ros(kept.start_ns))}): {kept.result.summary()}")
 
     # -- setpoint and status ------------------------------------------------------------------------
     def _start_setpoint(self) -> None:
@@ -639,6 +706,7 @@ class PlannerNode(ManagedNode):
         self._cancel_running("the node is shutting down")
         if self._plan_lock.acquire(timeout=10.0):
             self._plan_lock.release()
+        self._worker.close()
         super().destroy_node()
 
 

@@ -137,8 +137,8 @@ class SensingNode(ManagedNode):
         self._pub_diag = self.create_publisher(RosDiagnosticArray, "/diagnostics", 10)
         self.create_service(RosTrigger, "~/check_region", self._on_check_region, callback_group=self._audit_group)
         self.create_timer(1.0, self._publish_status, callback_group=status_group)
-        self.get_logger().info(f"sensing ready (defaults from {self._defaults_path}); waiting for "
-                               f"{self.resolve_topic_name('trajectory')}")
+        self.ready_text = (f"sensing ready (defaults from {self._defaults_path}); waiting for "
+                           f"{self.resolve_topic_name('trajectory')}")
         self.start_lifecycle()
 
     # -- lifecycle ----------------------------------------------------------------------------------

@@ -50,9 +50,21 @@ def _signal_name(exitcode: Optional[int]) -> str:
     return f"exit code {exitcode}"
 
 
+def _die_with_parent() -> None:
+    """Linux: the kernel kills the worker when its parent dies (a SIGKILLed node leaves no orphan plan)."""
+    try:
+        import ctypes
+
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(1, signal.SIGKILL, 0, 0, 0)  # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        pass
+
+
 def _serve(conn, stop_flag, memory_limit_mb: Optional[float]) -> None:
     """The worker's loop: one job at a time, records and the result back through ``conn``."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C reaches the whole process group: the parent decides
+    _die_with_parent()
     if memory_limit_mb is not None:
         import resource
 
@@ -105,7 +117,13 @@ class PlanWorker:
         parent, child = self._ctx.Pipe()
         proc = self._ctx.Process(target=_serve, args=(child, self._stop_flag, self.memory_limit_mb),
                                  name="uav-isac-plan-worker", daemon=True)
-        proc.start()
+        # the worker starts with SIGINT blocked (the mask survives exec): a Ctrl-C to the process group during
+        # its imports must not print a traceback; the parent ends it
+        blocked = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+        try:
+            proc.start()
+        finally:
+            signal.pthread_sigmask(signal.SIG_SETMASK, blocked)
         child.close()
         self._proc, self._conn = proc, parent
         if not parent.poll(timeout_s):
@@ -115,6 +133,11 @@ class PlanWorker:
         if kind != _READY:
             self._discard()
             raise RuntimeError(f"the planning worker sent {kind!r} instead of ready")
+
+    def warm_up(self) -> None:
+        """Start the worker ahead of the first plan (a plan running meanwhile waits for it)."""
+        with self._lock:
+            self.start()
 
     def set_memory_limit(self, memory_limit_mb: Optional[float]) -> None:
         """A new cap takes effect with the next worker (the running one is replaced at the next plan)."""

@@ -1,0 +1,931 @@
+"""Soak benchmark (issue 16, point 5; ``make bench``, not a test): both nodes as processes for a long run
+with moving users, a steady request stream, a vehicle pose stream and planner kills.
+
+Both nodes run as users run them (``.venv/bin/planner`` and ``.venv/bin/sensing`` with
+``--ros-args --params-file config/params.yaml``) on a free ROS domain with discovery limited to
+this machine (``uav_isac_ros.nodes.domain.isolated_env``); the planner gets ``-p state_dir:=DIR``,
+DIR in a fresh temporary folder (so a kept plan never comes from another run). A client node in
+this process, for ``--duration-s`` seconds (default 1800):
+
+- **re-plans** every ``--replan-every-s`` (20 s): the users (those of ``config/paper.yaml``) drift
+  ``--drift-m`` metres (random walk, seeded) inside the paper's 400 m x 400 m area and within
+  ``--max-offset-m`` of where they began; the users are published latched, the regions of
+  config/paper.yaml once on ``sensing_regions`` (latched, depth 32), then ``planner/plan`` is called;
+- **requests**: ``--rate-hz`` (50) per second in total, localization and detection alternately, from
+  reliable KEEP_ALL publishers, stamped with unique times (now); answers are matched by their
+  ``request_stamp``; a request not answered within ``--lost-after-s`` (5 s) is lost, a second answer
+  is a duplicate; in-region answers that are not detected / not satisfied are counted (must be 0);
+- **a vehicle**: ``vehicle_pose`` (geometry_msgs/PoseStamped, best effort) at ``--pose-rate-hz`` (20)
+  that follows the last ``setpoint`` at up to 1.5 times the speed limit;
+- **planner kills**: SIGKILL of the planner process at ``--kill-offset-s + k * --kill-every-s`` (600 s;
+  the offset, default half a re-plan period, puts the kill between two re-plans: mid-flight, not
+  mid-solve) and an immediate restart with the same arguments; measured: the time from the restart to
+  the first ``setpoint`` and to the first ``trajectory``, whether both came unasked (before the next
+  ``planner/plan`` call), whether the Path came back with the header.stamp (and poses) it had before
+  the kill, the distance of the first new setpoint from where the old loop commands the vehicle at
+  that time, and processes of the killed planner's process group left running (workers);
+- throughout: every step between consecutive ``setpoint`` messages (by stamp) against the speed limit
+  (``max_speed_mps`` of the params file): |dp| / dt <= V (1 + ``--speed-rel-tol``) + ``--speed-abs-tol-m``
+  / dt; the largest implied speed and every step above it (a jump), with times; the longest gap
+  between setpoints; the RSS of both nodes (and of their child processes) from /proc every
+  ``--rss-every-s`` (10 s): first, max, last, per planner process and for the sensing node.
+
+A progress line every ``--progress-every-s`` (30 s), a table at the end, everything in
+``bench/soak_results.json`` (``--output``). Every wait is bounded, every process is ended in a
+``finally`` (SIGINT, then SIGKILL). Node logs go to the temporary folder (printed; kept).
+
+A short run: ``--duration-s 120 --kill-every-s 60 --replan-every-s 20``. ``--source DIR`` runs both
+nodes from another checkout (``git archive HEAD | tar -x -C DIR``) with this venv's Python.
+``--no-state-dir-param`` leaves ``state_dir`` out (for a planner that refuses an unknown parameter:
+rclpy ignores an override of an undeclared parameter, so it is passed by default).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import platform
+import signal
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+from typing import Optional
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from uav_isac_ros.nodes.domain import free_domain_id, isolated_env  # noqa: E402
+
+NS = 1_000_000_000
+AREA_HALF_M = 200.0  # the paper's area: 400 m x 400 m centred on the sensing disc
+
+
+def wall_ns() -> int:
+    return time.time_ns()
+
+
+# -- processes ---------------------------------------------------------------------------------------
+class NodeProc:
+    """One node process (its own session, so its children can be found and ended), output in a log."""
+
+    def __init__(self, name: str, cmd: list[str], env: dict, log: Path):
+        self.name, self.log = name, log
+        self.fh = open(log, "w")
+        self.started_wall_ns = wall_ns()
+        self.started_mono = time.monotonic()
+        self.proc = subprocess.Popen(cmd, stdout=self.fh, stderr=subprocess.STDOUT, env=env, cwd=ROOT, start_new_session=True)
+        self.pid = self.proc.pid
+
+    def alive(self) -> bool:
+        return self.proc.poll() is None
+
+    def text(self) -> str:
+        try:
+            return self.log.read_text(errors="replace")
+        except OSError:
+            return ""
+
+    def stop(self, timeout_s: float = 15.0) -> dict:
+        """SIGINT and wait, SIGKILL if it does not end; then SIGKILL whatever is left in its group."""
+        how = "already exited"
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGINT)
+            how = "SIGINT"
+            try:
+                self.proc.wait(timeout=timeout_s)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait(timeout=10)
+                how = "SIGKILL after SIGINT timed out"
+        left = kill_group(self.pid)
+        self.fh.close()
+        return {"how": how, "exit_code": self.proc.returncode, "group_left_killed": left}
+
+
+def group_members(pgid: int) -> list[int]:
+    """Pids of the processes of process group ``pgid`` (from /proc)."""
+    out = []
+    for d in os.listdir("/proc"):
+        if not d.isdigit():
+            continue
+        try:
+            with open(f"/proc/{d}/stat") as fh:
+                fields = fh.read().rsplit(")", 1)[1].split()
+            if int(fields[2]) == pgid:  # fields after the name: state, ppid, pgrp
+                out.append(int(d))
+        except (OSError, IndexError, ValueError):
+            continue
+    return out
+
+
+def kill_group(pgid: int) -> int:
+    """SIGKILL the processes left in a group this bench created (a node's session); how many there were."""
+    left = group_members(pgid)
+    if left:
+        try:
+            os.killpg(pgid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
+    return len(left)
+
+
+def rss_mb(pid: int) -> Optional[float]:
+    try:
+        with open(f"/proc/{pid}/status") as fh:
+            for line in fh:
+                if line.startswith("VmRSS:"):
+                    return int(line.split()[1]) / 1024.0
+    except OSError:
+        return None
+    return None
+
+
+def group_rss_mb(pgid: int, leader: int) -> float:
+    """RSS of the group's processes other than its leader (the node's workers), MB."""
+    return sum(rss_mb(p) or 0.0 for p in group_members(pgid) if p != leader)
+
+
+def node_cmd(name: str, source: Path, extra: list[str]) -> list[str]:
+    ros_args = ["--ros-args", "--params-file", str(ROOT / "config" / "params.yaml"), *extra]
+    if source.resolve() == ROOT:
+        exe = Path(sys.executable).parent / name
+        if not exe.exists():
+            exe = ROOT / ".venv" / "bin" / name
+        if not exe.exists():
+            raise RuntimeError(f"{exe} not found: run `make venv` first (it installs the console scripts)")
+        return [str(exe), *ros_args]
+    code = (f"import sys; sys.path.insert(0, {str(source)!r}); from uav_isac_ros.nodes.{name} import main; "
+            "sys.exit(main())")
+    return [sys.executable, "-c", code, *ros_args]
+
+
+# -- statistics ----------------------------------------------------------------------------------------
+def percentile(values: list[float], q: float) -> float:
+    if not values:
+        return float("nan")
+    v = sorted(values)
+    k = (len(v) - 1) * q / 100.0
+    lo, hi = math.floor(k), math.ceil(k)
+    return v[lo] + (v[hi] - v[lo]) * (k - lo)
+
+
+def rss_summary(samples: list[tuple[float, float]]) -> dict:
+    """first, max, last (MB) of (t_s, MB) samples, the growth last - first and a least-squares slope."""
+    if not samples:
+        return {"samples": 0}
+    ts, ms = [s[0] for s in samples], [s[1] for s in samples]
+    slope = float("nan")
+    if len(samples) >= 3 and ts[-1] > ts[0]:
+        tm, mm = sum(ts) / len(ts), sum(ms) / len(ms)
+        den = sum((t - tm) ** 2 for t in ts)
+        slope = sum((t - tm) * (m - mm) for t, m in zip(ts, ms)) / den * 3600.0 if den > 0 else float("nan")
+    return {"samples": len(samples), "first_mb": ms[0], "max_mb": max(ms), "last_mb": ms[-1], "growth_mb": ms[-1] - ms[0],
+            "slope_mb_per_h": slope, "flat": ms[-1] <= 1.10 * ms[0] + 5.0}
+
+
+# -- the client ----------------------------------------------------------------------------------------
+class Soak:
+    def __init__(self, args, scenario, t0_mono: float):
+        self.args, self.sc = args, scenario
+        self.t0 = t0_mono
+        self.lock = threading.Lock()
+        self.stop = threading.Event()
+        self.v_max = float(scenario.max_speed_mps)
+        # requests
+        self.pending: dict[int, tuple[str, float, bool]] = {}  # stamp -> (kind, sent mono, inside region)
+        self.answered: dict[int, float] = {}  # stamp -> latency s
+        self.lost: dict[int, tuple[str, float]] = {}  # stamp -> (kind, sent t_s)
+        self.counts = {k: {"sent": 0, "answered": 0, "duplicates": 0, "late": 0, "unknown": 0, "ok": 0, "warn": 0, "error": 0,
+                           "inside_not_met": 0, "inside": 0} for k in ("detection", "localization")}
+        self.not_met_examples: list[dict] = []
+        self.error_examples: list[str] = []
+        self.last_stamp = 0
+        self.latencies: list[float] = []
+        # setpoints and trajectories
+        self.setpoints: list[tuple[int, float, float, float]] = []  # (stamp ns, x, y, received t_s)
+        self.steps_checked = 0
+        self.max_speed = (0.0, None)  # (implied speed, info)
+        self.jumps: list[dict] = []
+        self.max_gap = (0.0, None)
+        self.out_of_order = 0
+        self.last_sp: Optional[tuple[int, float, float]] = None
+        self.trajectories: list[dict] = []  # stamp, received t_s, wall ns, poses
+        self.vehicle: Optional[list[float]] = None
+        self.vehicle_err_max = 0.0
+        self.poses_sent = 0
+
+    def t(self) -> float:
+        return time.monotonic() - self.t0
+
+    # callbacks (executor threads)
+    def on_setpoint(self, msg) -> None:
+        s = int(msg.header.stamp.sec) * NS + int(msg.header.stamp.nanosec)
+        x, y = float(msg.pose.position.x), float(msg.pose.position.y)
+        t = self.t()
+        with self.lock:
+            self.setpoints.append((s, x, y, t))
+            prev = self.last_sp
+            if prev is not None and s <= prev[0]:
+                self.out_of_order += 1
+                return
+            self.last_sp = (s, x, y)
+        if prev is None:
+            return
+        dt = (s - prev[0]) / NS
+        dp = math.hypot(x - prev[1], y - prev[2])
+        speed = dp / dt
+        info = {"t_s": round(t, 3), "stamp": f"{s // NS}.{s % NS:09d}", "dp_m": dp, "dt_s": dt, "speed_mps": speed,
+                "from": [prev[1], prev[2]], "to": [x, y]}
+        with self.lock:
+            self.steps_checked += 1
+            if speed > self.max_speed[0]:
+                self.max_speed = (speed, info)
+            if dt > self.max_gap[0]:
+                self.max_gap = (dt, info)
+            if dp > self.v_max * dt * (1.0 + self.args.speed_rel_tol) + self.args.speed_abs_tol_m:
+                self.jumps.append(info)
+
+    def on_trajectory(self, msg) -> None:
+        s = int(msg.header.stamp.sec) * NS + int(msg.header.stamp.nanosec)
+        poses = [(float(p.pose.position.x), float(p.pose.position.y)) for p in msg.poses]
+        slot_s = ((int(msg.poses[-1].header.stamp.sec) * NS + int(msg.poses[-1].header.stamp.nanosec)) - s) / NS / max(len(poses) - 1, 1)
+        with self.lock:
+            self.trajectories.append({"stamp_ns": s, "t_s": self.t(), "wall_ns": wall_ns(), "poses": poses, "slot_s": slot_s})
+
+    def on_result(self, kind: str, msg) -> None:
+        from msg_adapters.diagnostics import diagnostic_values
+
+        now = time.monotonic()
+        for st in msg.status:
+            try:
+                v = diagnostic_values(st)
+                sec, nsec = v["request_stamp"].split(".")
+                key = int(sec) * NS + int(nsec)
+            except (KeyError, ValueError):
+                with self.lock:
+                    self.counts[kind]["unknown"] += 1
+                continue
+            level = int.from_bytes(st.level, "little") if isinstance(st.level, bytes) else int(st.level)
+            with self.lock:
+                c = self.counts[kind]
+                if key in self.pending:
+                    _, sent, inside = self.pending.pop(key)
+                    self.answered[key] = now - sent
+                    self.latencies.append(now - sent)
+                    c["answered"] += 1
+                    c[{0: "ok", 1: "warn"}.get(level, "error")] += 1
+                    if level >= 2 and len(self.error_examples) < 10:
+                        self.error_examples.append(f"{kind}: {st.message}")
+                    met = v.get("detected" if kind == "detection" else "satisfied") == "true"
+                    if v.get("inside_region") == "true":
+                        c["inside"] += 1
+                        if not met:
+                            c["inside_not_met"] += 1
+                            if len(self.not_met_examples) < 10:
+                                self.not_met_examples.append({"kind": kind, "t_s": round(self.t(), 3), **v})
+                elif key in self.answered:
+                    c["duplicates"] += 1
+                elif key in self.lost:
+                    c["late"] += 1
+                else:
+                    c["unknown"] += 1
+
+    def expire(self) -> None:
+        """Requests older than the loss deadline are lost."""
+        limit = time.monotonic() - self.args.lost_after_s
+        with self.lock:
+            old = [k for k, (_, sent, _) in self.pending.items() if sent < limit]
+            for k in old:
+                kind, sent, _ = self.pending.pop(k)
+                self.lost[k] = (kind, sent - self.t0)
+
+    def next_stamp(self) -> int:
+        s = max(wall_ns(), self.last_stamp + 1000)  # unique, at least 1 us apart
+        self.last_stamp = s
+        return s
+
+
+def point_in_area(rng) -> tuple[tuple[float, float], bool]:
+    """A request target: 80 % in the sensing disc (radius 50 m at the centre), 20 % up to 150 m out."""
+    import numpy as np
+
+    if rng.random() < 0.8:
+        r, a = 48.0 * math.sqrt(rng.random()), rng.uniform(0, 2 * np.pi)
+        return (r * math.cos(a), r * math.sin(a)), True
+    r, a = rng.uniform(60.0, 150.0), rng.uniform(0, 2 * np.pi)
+    return (r * math.cos(a), r * math.sin(a)), False
+
+
+def requester(soak: Soak, node, pubs: dict, end_mono: float) -> None:
+    import numpy as np
+
+    from msg_adapters.conversions import point_to_ros
+
+    rng = np.random.default_rng(soak.args.seed + 1)
+    period = 1.0 / soak.args.rate_hz
+    k = 0
+    nxt = time.monotonic()
+    frame = soak.sc.frame_id
+    while not soak.stop.is_set() and time.monotonic() < end_mono:
+        kind = "localization" if k % 2 == 0 else "detection"
+        xy, inside = point_in_area(rng)
+        with soak.lock:
+            stamp = soak.next_stamp()
+            soak.pending[stamp] = (kind, time.monotonic(), inside)
+            soak.counts[kind]["sent"] += 1
+        pubs[kind].publish(point_to_ros(xy, frame, stamp))
+        k += 1
+        nxt += period
+        delay = nxt - time.monotonic()
+        if delay > 0:
+            soak.stop.wait(delay)
+        elif delay < -1.0:  # far behind (a stalled process): do not burst to catch up
+            nxt = time.monotonic()
+
+
+def vehicle(soak: Soak, pub, end_mono: float) -> None:
+    from geometry_msgs.msg import PoseStamped
+
+    from msg_adapters.conversions import header_to_ros
+
+    dt = 1.0 / soak.args.pose_rate_hz
+    vmax = 1.5 * soak.v_max
+    nxt = time.monotonic()
+    last = time.monotonic()
+    while not soak.stop.is_set() and time.monotonic() < end_mono:
+        with soak.lock:
+            sp = soak.last_sp
+        now = time.monotonic()
+        if sp is not None:
+            if soak.vehicle is None:
+                soak.vehicle = [sp[1], sp[2]]
+            q = soak.vehicle
+            ex, ey = sp[1] - q[0], sp[2] - q[1]
+            d = math.hypot(ex, ey)
+            step = min(d, vmax * (now - last))
+            if d > 0:
+                q[0] += ex / d * step
+                q[1] += ey / d * step
+            soak.vehicle_err_max = max(soak.vehicle_err_max, math.hypot(sp[1] - q[0], sp[2] - q[1]))
+            msg = PoseStamped(header=header_to_ros(soak.sc.frame_id, wall_ns()))
+            msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = q[0], q[1], float(soak.sc.altitude_m)
+            msg.pose.orientation.w = 1.0
+            pub.publish(msg)
+            soak.poses_sent += 1
+        last = now
+        nxt += dt
+        delay = nxt - time.monotonic()
+        if delay > 0:
+            soak.stop.wait(delay)
+        else:
+            nxt = time.monotonic()
+
+
+class Users:
+    """The paper's users on a seeded random walk: ``drift_m`` per step, inside the area and within
+    ``max_offset_m`` of where they began."""
+
+    def __init__(self, users_m, drift_m: float, max_offset_m: float, seed: int):
+        import numpy as np
+
+        self.np = np
+        self.home = np.asarray(users_m, float)
+        self.xy = self.home.copy()
+        self.drift, self.max_offset = drift_m, max_offset_m
+        self.rng = np.random.default_rng(seed)
+
+    def step(self):
+        np = self.np
+        for _ in range(20):
+            a = self.rng.uniform(0, 2 * np.pi, len(self.xy))
+            cand = self.xy + self.drift * np.column_stack((np.cos(a), np.sin(a)))
+            ok = (np.abs(cand) <= AREA_HALF_M - 5.0).all(axis=1) & (np.linalg.norm(cand - self.home, axis=1) <= self.max_offset)
+            self.xy = np.where(ok[:, None], cand, self.xy)
+            if ok.all():
+                break
+        return self.xy.copy()
+
+
+def parse_switch(message: str) -> str:
+    if "DISCONTINUOUS" in message:
+        return "discontinuous"
+    if "continuous switch" in message:
+        return "continuous"
+    if "first plan" in message:
+        return "first"
+    return "?"
+
+
+# -- the run ---------------------------------------------------------------------------------------------
+def run(args) -> dict:
+    domain = free_domain_id()
+    env = isolated_env(domain)
+    os.environ.update(env)
+    import numpy as np
+    import rclpy
+    from diagnostic_msgs.msg import DiagnosticArray
+    from geometry_msgs.msg import PointStamped, PolygonInstanceStamped, PoseArray, PoseStamped
+    from nav_msgs.msg import Path as RosPath
+    from rclpy.executors import MultiThreadedExecutor
+    from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+    from std_srvs.srv import Trigger
+
+    from msg_adapters.conversions import region_to_ros, users_to_ros
+    from uav_isac_ros.model.loop import Loop
+    from uav_isac_ros.nodes.base import latched_qos, request_qos, results_qos
+    from uav_isac_ros.scenario import load_scenario
+
+    sc = load_scenario(ROOT / "config" / "paper.yaml")
+    work = Path(tempfile.mkdtemp(prefix="uav_isac_soak_"))
+    state_dir = work / "planner_state"
+    state_dir.mkdir()
+    log_dir = Path(args.log_dir).resolve() if args.log_dir else work
+    log_dir.mkdir(parents=True, exist_ok=True)
+    source = Path(args.source).resolve()
+    planner_extra = ["-p", f"state_dir:={state_dir}"] if args.state_dir_param else []
+    print(f"soak: ROS_DOMAIN_ID={domain} (LOCALHOST), nodes from {source}, logs in {log_dir}, "
+          f"state_dir {state_dir if args.state_dir_param else '(not passed)'}", flush=True)
+    out: dict = {"options": vars(args), "domain_id": domain, "log_dir": str(log_dir), "state_dir": str(state_dir),
+                 "machine": {"cpus": os.cpu_count(), "python": platform.python_version(), "platform": platform.platform()},
+                 "max_speed_mps": sc.max_speed_mps}
+    try:
+        out["git_head"] = subprocess.run(["git", "rev-parse", "HEAD"], cwd=ROOT, capture_output=True, text=True,
+                                         timeout=10).stdout.strip()
+    except (OSError, subprocess.TimeoutExpired):
+        pass
+
+    planners: list[NodeProc] = []
+    sensing: Optional[NodeProc] = None
+    stops: list[dict] = []
+    rss: dict[str, list] = {"sensing": [], "sensing_children": []}
+    planner_rss: list[list] = []
+    planner_children_rss: list[list] = []
+    restarts: list[dict] = []
+    replans: list[dict] = []
+    progress: list[str] = []
+    soak: Optional[Soak] = None
+    executor = None
+    node = None
+    threads: list[threading.Thread] = []
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    hard_end = time.monotonic() + args.duration_s + args.startup_timeout_s + args.plan_timeout_s + 120.0
+
+    def start_planner(i: int) -> NodeProc:
+        p = NodeProc("planner", node_cmd("planner", source, planner_extra), env, log_dir / f"planner_{i}.log")
+        planners.append(p)
+        planner_rss.append([])
+        planner_children_rss.append([])
+        return p
+
+    try:
+        sensing = NodeProc("sensing", node_cmd("sensing", source, []), env, log_dir / "sensing.log")
+        start_planner(0)
+        node = rclpy.create_node("soak_client", context=context)
+        executor = MultiThreadedExecutor(num_threads=4, context=context)
+        executor.add_node(node)
+        spin = threading.Thread(target=executor.spin, daemon=True)
+        spin.start()
+        t_setup = time.monotonic()
+        soak = Soak(args, sc, t_setup)  # t0 reset when the stream starts
+        pub_users = node.create_publisher(PoseArray, "users", latched_qos(1))
+        pub_regions = node.create_publisher(PolygonInstanceStamped, "sensing_regions", latched_qos(32))
+        pubs = {k: node.create_publisher(PointStamped, f"{k}_requests", request_qos()) for k in ("localization", "detection")}
+        pose_qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.BEST_EFFORT)
+        pub_pose = node.create_publisher(PoseStamped, "vehicle_pose", pose_qos)
+        node.create_subscription(PoseStamped, "setpoint", soak.on_setpoint,
+                                 QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=200, reliability=ReliabilityPolicy.RELIABLE))
+        node.create_subscription(RosPath, "trajectory", soak.on_trajectory, latched_qos(1))
+        for kind in ("localization", "detection"):
+            node.create_subscription(DiagnosticArray, f"{kind}_results", lambda m, k=kind: soak.on_result(k, m), results_qos())
+        plan_client = node.create_client(Trigger, "planner/plan")
+
+        def wait(pred, timeout_s: float) -> bool:
+            end = time.monotonic() + timeout_s
+            while not pred():
+                if time.monotonic() > end or time.monotonic() > hard_end:
+                    return False
+                time.sleep(0.05)
+            return True
+
+        if not wait(lambda: pub_users.get_subscription_count() >= 1 and pub_regions.get_subscription_count() >= 2
+                    and pubs["localization"].get_subscription_count() >= 1 and pubs["detection"].get_subscription_count() >= 1,
+                    args.startup_timeout_s):
+            raise RuntimeError(f"the nodes did not come up within {args.startup_timeout_s:g} s (logs in {log_dir})")
+        users = Users(sc.users_m, args.drift_m, args.max_offset_m, args.seed)
+        stamp0 = wall_ns()
+        for m in region_to_ros(sc.region, sc.frame_id, stamp0):
+            pub_regions.publish(m)
+
+        def users_seen(p: NodeProc) -> int:
+            return p.text().count("users: ")
+
+        def call_plan(users_xy, why: str) -> dict:
+            """Publish the users, wait until the planner took them, call planner/plan (bounded)."""
+            p = planners[-1]
+            rec = {"why": why, "t_s": round(soak.t(), 3), "planner": len(planners) - 1}
+            before = users_seen(p)
+            pub_users.publish(users_to_ros(users_xy, sc.frame_id, wall_ns()))
+            acked = pub_users.wait_for_all_acked(rclpy.duration.Duration(seconds=5.0))
+            rec["users_taken"] = acked and wait(lambda: users_seen(p) > before, 3.0)
+            if not plan_client.wait_for_service(timeout_sec=30.0):
+                rec.update(success=False, message="planner/plan not available within 30 s")
+                return rec
+            rec["called_wall_ns"] = wall_ns()
+            began = time.monotonic()
+            fut = plan_client.call_async(Trigger.Request())
+            gen = len(planners)
+            done = wait(lambda: fut.done() or len(planners) != gen, args.plan_timeout_s)
+            rec["took_s"] = round(time.monotonic() - began, 3)
+            if not fut.done():
+                rec.update(success=False, message="interrupted by a planner kill" if len(planners) != gen else
+                           f"no answer within {args.plan_timeout_s:g} s")
+                if not done or len(planners) != gen:
+                    fut.cancel()
+                return rec
+            res = fut.result()
+            rec.update(success=bool(res.success), message=res.message, switch=parse_switch(res.message))
+            return rec
+
+        # the first plan, then the streams
+        first = None
+        end_first = time.monotonic() + args.plan_timeout_s
+        while time.monotonic() < end_first:
+            first = call_plan(users.xy, "first")
+            if first.get("success") or not str(first.get("message", "")).startswith(("no users", "no region", "busy", "inactive")):
+                break
+            time.sleep(0.5)
+        replans.append(first)
+        if not first or not first.get("success"):
+            raise RuntimeError(f"the first plan failed: {first}")
+        if not wait(lambda: soak.trajectories and soak.last_sp is not None, 30.0):
+            raise RuntimeError("no trajectory or setpoint after the first plan")
+        # warm-up: the sensing node answers with a trajectory
+        from msg_adapters.conversions import point_to_ros
+        probe_ok = False
+        probe_end = time.monotonic() + 30.0
+        probe_seen: list = []
+        probe_sub = node.create_subscription(DiagnosticArray, "localization_results", probe_seen.append, results_qos())
+        while time.monotonic() < probe_end and not probe_ok:
+            pubs["localization"].publish(point_to_ros((0.0, 0.0), sc.frame_id, 1))
+            time.sleep(0.3)
+            probe_ok = any(st.level in (b"\x00", b"\x01", 0, 1) for m in probe_seen for st in m.status)
+        node.destroy_subscription(probe_sub)
+        if not probe_ok:
+            raise RuntimeError("the sensing node does not answer with a trajectory")
+        time.sleep(0.5)  # the probes' answers are gone (stamp 1: never pending)
+
+        start = time.monotonic()
+        with soak.lock:
+            soak.t0 = start
+            for c in soak.counts.values():
+                c["unknown"] = 0  # the probes' answers
+        replans[0]["t_s"] = 0.0
+        end = start + args.duration_s
+        print(f"soak: first plan in {first['took_s']:.1f} s ({first['message'][:100]}); streams start, {args.duration_s:g} s",
+              flush=True)
+        for target, a in ((requester, (soak, node, pubs, end)), (vehicle, (soak, pub_pose, end))):
+            th = threading.Thread(target=target, args=a, daemon=True)
+            th.start()
+            threads.append(th)
+
+        kill_times = []
+        k = 1
+        while args.kill_every_s > 0 and k * args.kill_every_s + args.kill_offset_s < args.duration_s:
+            kill_times.append(k * args.kill_every_s + args.kill_offset_s)
+            k += 1
+        replan_lock = threading.Lock()
+        replan_busy = threading.Event()
+        replan_skipped = [0]
+
+        def replanner() -> None:
+            k = 1
+            while not soak.stop.is_set():
+                due = start + k * args.replan_every_s
+                if due >= end:
+                    return
+                if soak.stop.wait(max(0.0, due - time.monotonic())):
+                    return
+                k += 1
+                if replan_busy.is_set():
+                    replan_skipped[0] += 1
+                    continue
+                replan_busy.set()
+                try:
+                    rec = call_plan(users.step(), "re-plan")
+                    with replan_lock:
+                        replans.append(rec)
+                finally:
+                    replan_busy.clear()
+
+        th = threading.Thread(target=replanner, daemon=True)
+        th.start()
+        threads.append(th)
+
+        next_rss = 0.0
+        next_progress = args.progress_every_s
+        restart: Optional[dict] = None
+
+        def sample_rss(t: float) -> None:
+            p = planners[-1]
+            for lst, val in ((planner_rss[-1], rss_mb(p.pid)), (planner_children_rss[-1], group_rss_mb(p.pid, p.pid)),
+                             (rss["sensing"], rss_mb(sensing.pid)), (rss["sensing_children"], group_rss_mb(sensing.pid, sensing.pid))):
+                if val is not None:
+                    lst.append((round(t, 1), round(val, 2)))
+
+        def line(t: float) -> str:
+            with soak.lock:
+                sent = sum(c["sent"] for c in soak.counts.values())
+                ans = sum(c["answered"] for c in soak.counts.values())
+                dup = sum(c["duplicates"] for c in soak.counts.values())
+                lost, pend, vmax, jumps = len(soak.lost), len(soak.pending), soak.max_speed[0], len(soak.jumps)
+                nsp = len(soak.setpoints)
+            ok = sum(1 for r in replans if r.get("success"))
+            pr = planner_rss[-1][-1][1] if planner_rss[-1] else float("nan")
+            sr = rss["sensing"][-1][1] if rss["sensing"] else float("nan")
+            return (f"[{t:6.0f} s] planner #{len(planners) - 1} pid {planners[-1].pid} | plans {ok}/{len(replans)} ok | "
+                    f"requests {sent} sent {ans} answered {pend} pending {lost} lost {dup} dup | setpoints {nsp}, max "
+                    f"{vmax:.2f} m/s, {jumps} jumps | RSS planner {pr:.0f} MB sensing {sr:.0f} MB")
+
+        while True:
+            now = time.monotonic()
+            t = now - start
+            if now >= end or now > hard_end:
+                break
+            if sensing.proc.poll() is not None:
+                raise RuntimeError(f"the sensing node exited with {sensing.proc.returncode} (log {sensing.log})")
+            if kill_times and t >= kill_times[0]:
+                kill_times.pop(0)
+                old = planners[-1]
+                with soak.lock:
+                    before = [tr for tr in soak.trajectories if tr["wall_ns"] < wall_ns()]
+                    last_sp = soak.last_sp
+                old_path = before[-1] if before else None
+                kill_wall = wall_ns()
+                os.kill(old.pid, signal.SIGKILL)
+                old.proc.wait(timeout=10)
+                time.sleep(0.2)
+                orphans = group_members(old.pid)
+                stops.append({"planner": len(planners) - 1, "how": "SIGKILL (soak)", "exit_code": old.proc.returncode,
+                              "orphans_after_kill": len(orphans), "orphans_killed": kill_group(old.pid)})
+                old.fh.close()
+                new = start_planner(len(planners))
+                restart = {"t_s": round(time.monotonic() - start, 3), "kill_wall_ns": kill_wall, "restart_wall_ns": new.started_wall_ns,
+                           "planner": len(planners) - 1, "orphans_after_kill": len(orphans), "old_path": old_path,
+                           "last_setpoint_before": last_sp, "during_plan_call": replan_busy.is_set()}
+                restarts.append(restart)
+                print(f"[{t:6.0f} s] planner killed (SIGKILL, pid {old.pid}, {len(orphans)} processes of its group left) "
+                      f"and restarted (pid {new.pid})", flush=True)
+            if restart is not None and "done" not in restart:
+                finish_restart(restart, soak, replans, planners, Loop, np, args, start, force=False)
+            if t >= next_rss:
+                sample_rss(t)
+                next_rss += args.rss_every_s
+            if t >= next_progress:
+                s = line(t)
+                progress.append(s)
+                print(s, flush=True)
+                next_progress += args.progress_every_s
+            soak.expire()
+            time.sleep(0.1)
+        # drain: the last requests get their deadline
+        soak.stop.set()
+        for th in threads:
+            th.join(timeout=args.plan_timeout_s + 40.0)
+        drain_end = time.monotonic() + args.lost_after_s + 0.5
+        while time.monotonic() < drain_end:
+            with soak.lock:
+                if not soak.pending:
+                    break
+            time.sleep(0.1)
+        time.sleep(0.5)  # late duplicates
+        with soak.lock:
+            for k2, (kind, sent, _) in list(soak.pending.items()):
+                soak.lost[k2] = (kind, sent - soak.t0)
+            soak.pending.clear()
+        sample_rss(time.monotonic() - start)
+        for r in restarts:
+            if "done" not in r:
+                finish_restart(r, soak, replans, planners, Loop, np, args, start, force=True)
+        out["elapsed_s"] = round(time.monotonic() - start, 1)
+    except Exception as exc:  # noqa: BLE001 - the figures so far are still written
+        out["error"] = f"{type(exc).__name__}: {exc}"
+        print(f"soak: ERROR: {out['error']}", file=sys.stderr, flush=True)
+    finally:
+        if soak is not None:
+            soak.stop.set()
+        for th in threads:
+            th.join(timeout=5.0)
+        for p in ([sensing] if sensing is not None else []) + [p for p in planners if not p.fh.closed]:
+            stops.append({"node": p.name, "pid": p.pid, **p.stop()})
+        if executor is not None:
+            executor.shutdown(timeout_sec=5.0)
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown(context=context)
+    out.update(collect(soak, replans, restarts, stops, rss, planner_rss, planner_children_rss, planners, sensing, progress,
+                       state_dir, args))
+    return out
+
+
+def finish_restart(r: dict, soak: Soak, replans: list, planners: list, Loop, np, args, start: float, force: bool) -> None:
+    """Fill in a restart's figures once its first setpoint and trajectory came (or at the end)."""
+    rw = r["restart_wall_ns"]
+    with soak.lock:
+        sps = [s for s in soak.setpoints if s[0] >= rw]
+        trs = [tr for tr in soak.trajectories if tr["wall_ns"] >= rw]
+        before = [s for s in soak.setpoints if s[0] < r["kill_wall_ns"]]
+    calls = [c.get("called_wall_ns") for c in replans if c.get("called_wall_ns", 0) >= rw]
+    first_call = min(calls) if calls else None
+    if not force and (not sps or not trs):
+        return
+    r["first_plan_call_after_s"] = None if first_call is None else round((first_call - rw) / NS, 3)
+    if sps:
+        s = sps[0]
+        r["to_first_setpoint_s"] = round((s[0] - rw) / NS, 3)
+        r["setpoint_unasked"] = first_call is None or s[0] < first_call
+        if r["old_path"] is not None:
+            op = r["old_path"]
+            p_old = Loop(np.asarray(op["poses"]), op["stamp_ns"], op["slot_s"]).position_at(s[0])
+            r["first_setpoint_from_old_loop_m"] = float(np.hypot(s[1] - p_old[0], s[2] - p_old[1]))
+        if before:
+            b = before[-1]
+            dt = (s[0] - b[0]) / NS
+            dp = math.hypot(s[1] - b[1], s[2] - b[2])
+            r["gap_step"] = {"dt_s": dt, "dp_m": dp, "speed_mps": dp / dt if dt > 0 else float("inf")}
+    else:
+        r["to_first_setpoint_s"] = None
+    if trs:
+        tr = trs[0]
+        r["to_trajectory_s"] = round((tr["wall_ns"] - rw) / NS, 3)
+        r["trajectory_unasked"] = first_call is None or tr["wall_ns"] < first_call
+        op = r["old_path"]
+        r["same_stamp"] = op is not None and tr["stamp_ns"] == op["stamp_ns"]
+        if op is not None and len(op["poses"]) == len(tr["poses"]):
+            r["pose_change_max_m"] = float(np.abs(np.asarray(op["poses"]) - np.asarray(tr["poses"])).max())
+        r["trajectory_stamp"] = f"{tr['stamp_ns'] // NS}.{tr['stamp_ns'] % NS:09d}"
+        if op is not None:
+            r["old_trajectory_stamp"] = f"{op['stamp_ns'] // NS}.{op['stamp_ns'] % NS:09d}"
+    else:
+        r["to_trajectory_s"] = None
+    r["done"] = True
+
+
+def collect(soak, replans, restarts, stops, rss, planner_rss, planner_children_rss, planners, sensing, progress,
+            state_dir: Path, args) -> dict:
+    out: dict = {"progress": progress, "stops": stops}
+    if soak is None:
+        return out
+    with soak.lock:
+        counts = {k: dict(v) for k, v in soak.counts.items()}
+        for kind, _ in soak.lost.values():
+            counts[kind]["lost"] = counts[kind].get("lost", 0) + 1
+        for k in counts:
+            counts[k].setdefault("lost", 0)
+        lost_times = sorted(t for _, t in soak.lost.values())
+        out["requests"] = counts
+        out["requests_lost_total"] = len(soak.lost)
+        out["lost_first_times_s"] = [round(t, 2) for t in lost_times[:20]]
+        out["latency_ms"] = {"p50": 1e3 * percentile(soak.latencies, 50), "p99": 1e3 * percentile(soak.latencies, 99),
+                             "max": 1e3 * max(soak.latencies) if soak.latencies else float("nan")}
+        out["inside_not_met_examples"] = soak.not_met_examples
+        out["error_answer_examples"] = soak.error_examples
+        out["setpoints"] = {"received": len(soak.setpoints), "steps_checked": soak.steps_checked, "out_of_order": soak.out_of_order,
+                            "max_implied_speed": soak.max_speed[1], "limit_mps": soak.v_max,
+                            "jumps": soak.jumps[:50], "jump_count": len(soak.jumps), "longest_gap": soak.max_gap[1]}
+        out["vehicle"] = {"poses_sent": soak.poses_sent, "max_tracking_error_m": soak.vehicle_err_max}
+        out["trajectories_received"] = len(soak.trajectories)
+    out["replans"] = {"calls": len(replans), "ok": sum(1 for r in replans if r.get("success")),
+                      "switches": {k: sum(1 for r in replans if r.get("switch") == k)
+                                   for k in ("first", "continuous", "discontinuous", "?")},
+                      "users_not_confirmed": sum(1 for r in replans if not r.get("users_taken", True)),
+                      "took_s_max": max((r.get("took_s", 0.0) for r in replans), default=float("nan")),
+                      "failures": [{k: r.get(k) for k in ("t_s", "message", "planner")} for r in replans if not r.get("success")],
+                      "records": [{k: v for k, v in r.items() if k != "called_wall_ns"} for r in replans]}
+    out["restarts"] = [{k: v for k, v in r.items() if k not in ("old_path", "done", "last_setpoint_before")} for r in restarts]
+    out["rss"] = {"sensing": rss_summary(rss["sensing"]), "sensing_children": rss_summary(rss["sensing_children"]),
+                  "planner": [rss_summary(s) for s in planner_rss],
+                  "planner_children": [rss_summary(s) for s in planner_children_rss],
+                  "samples": {"sensing": rss["sensing"], "planner": planner_rss}}
+    tracebacks = {}
+    for p in planners + ([sensing] if sensing is not None else []):
+        tracebacks[p.log.name] = p.text().count("Traceback")
+    out["tracebacks_in_logs"] = tracebacks
+    try:
+        out["state_dir_files"] = sorted(str(p.relative_to(state_dir)) for p in state_dir.rglob("*"))
+    except OSError:
+        out["state_dir_files"] = []
+    v = out["setpoints"]
+    out["verdict"] = {"no_lost_answer": out["requests_lost_total"] == 0,
+                      "no_duplicate": all(c["duplicates"] == 0 for c in counts.values()),
+                      "no_jump_over_speed_limit": v["jump_count"] == 0,
+                      "in_region_always_met": all(c["inside_not_met"] == 0 for c in counts.values()),
+                      "sensing_rss_flat": out["rss"]["sensing"].get("flat"),
+                      "planner_rss_flat": all(s.get("flat", True) for s in out["rss"]["planner"]),
+                      "restarts_restored": all(r.get("same_stamp") and r.get("trajectory_unasked") for r in restarts) if restarts else None}
+    return out
+
+
+def fmt(x, spec: str = ".2f") -> str:
+    if x is None:
+        return "-"
+    if isinstance(x, bool):
+        return "yes" if x else "no"
+    if isinstance(x, float) and math.isnan(x):
+        return "nan"
+    return format(x, spec) if isinstance(x, (int, float)) else str(x)
+
+
+def print_table(res: dict) -> None:
+    print("\nsoak results")
+    if "error" in res:
+        print(f"  ERROR: {res['error']}")
+    if "requests" not in res:
+        return
+    print(f"  elapsed {fmt(res.get('elapsed_s'), '.0f')} s, speed limit {res['max_speed_mps']:g} m/s")
+    print(f"  {'requests':<13} {'sent':>7} {'answered':>8} {'lost':>5} {'dup':>4} {'late':>4} {'unknown':>7} {'OK':>7} {'WARN':>5} "
+          f"{'ERROR':>5} {'in D':>6} {'in D not met':>12}")
+    for kind, c in res["requests"].items():
+        print(f"  {kind:<13} {c['sent']:>7} {c['answered']:>8} {c['lost']:>5} {c['duplicates']:>4} {c['late']:>4} {c['unknown']:>7} "
+              f"{c['ok']:>7} {c['warn']:>5} {c['error']:>5} {c['inside']:>6} {c['inside_not_met']:>12}")
+    lat = res["latency_ms"]
+    print(f"  answer latency p50 {fmt(lat['p50'], '.1f')} ms, p99 {fmt(lat['p99'], '.1f')} ms, max {fmt(lat['max'], '.1f')} ms")
+    rp = res["replans"]
+    print(f"  plans: {rp['ok']} of {rp['calls']} ok, switches {rp['switches']}, longest call {fmt(rp['took_s_max'], '.1f')} s, "
+          f"users not confirmed {rp['users_not_confirmed']}")
+    for f in rp["failures"][:10]:
+        print(f"    failed at {fmt(f['t_s'], '.1f')} s (planner #{f['planner']}): {str(f['message'])[:160]}")
+    sp = res["setpoints"]
+    m = sp["max_implied_speed"] or {}
+    g = sp["longest_gap"] or {}
+    print(f"  setpoints: {sp['received']} received, {sp['steps_checked']} steps checked, {sp['out_of_order']} out of order; "
+          f"largest implied speed {fmt(m.get('speed_mps'))} m/s at {fmt(m.get('t_s'), '.1f')} s "
+          f"(|dp| {fmt(m.get('dp_m'))} m in {fmt(m.get('dt_s'), '.3f')} s); longest gap {fmt(g.get('dt_s'), '.2f')} s at "
+          f"{fmt(g.get('t_s'), '.1f')} s")
+    print(f"  jumps over the speed limit: {sp['jump_count']}")
+    for j in sp["jumps"][:10]:
+        print(f"    at {j['t_s']:.1f} s (stamp {j['stamp']}): |dp| {j['dp_m']:.2f} m in {j['dt_s']:.3f} s = {j['speed_mps']:.1f} m/s")
+    for r in res["restarts"]:
+        gs = r.get("gap_step") or {}
+        print(f"  restart at {r['t_s']:.1f} s (planner #{r['planner']}, during a plan call: {fmt(r['during_plan_call'])}): "
+              f"first setpoint after {fmt(r.get('to_first_setpoint_s'))} s (unasked: {fmt(r.get('setpoint_unasked'))}), "
+              f"trajectory after {fmt(r.get('to_trajectory_s'))} s (unasked: {fmt(r.get('trajectory_unasked'))}), "
+              f"same stamp: {fmt(r.get('same_stamp'))}, pose change {fmt(r.get('pose_change_max_m'))} m; first setpoint "
+              f"{fmt(r.get('first_setpoint_from_old_loop_m'))} m from the old loop; step over the gap {fmt(gs.get('dp_m'))} m in "
+              f"{fmt(gs.get('dt_s'))} s = {fmt(gs.get('speed_mps'))} m/s; {r['orphans_after_kill']} processes of its group left; "
+              f"first plan call {fmt(r.get('first_plan_call_after_s'))} s after the restart")
+    print(f"  {'RSS [MB]':<22} {'first':>7} {'max':>7} {'last':>7} {'growth':>7} {'MB/h':>7} {'flat':>5}")
+    rows = [("sensing", res["rss"]["sensing"]), ("sensing children", res["rss"]["sensing_children"])]
+    rows += [(f"planner #{i}", s) for i, s in enumerate(res["rss"]["planner"])]
+    rows += [(f"planner #{i} children", s) for i, s in enumerate(res["rss"]["planner_children"]) if s.get("max_mb")]
+    for name, s in rows:
+        if s.get("samples"):
+            print(f"  {name:<22} {s['first_mb']:>7.1f} {s['max_mb']:>7.1f} {s['last_mb']:>7.1f} {s['growth_mb']:>7.1f} "
+                  f"{fmt(s['slope_mb_per_h'], '.1f'):>7} {fmt(s['flat']):>5}")
+    print(f"  vehicle_pose: {res['vehicle']['poses_sent']} sent, max tracking error {res['vehicle']['max_tracking_error_m']:.2f} m")
+    print(f"  state_dir files: {res.get('state_dir_files')}; tracebacks in logs: {res.get('tracebacks_in_logs')}")
+    print(f"  node stops: {[{k: s.get(k) for k in ('node', 'planner', 'how', 'exit_code')} for s in res['stops']]}")
+    print(f"  verdict: {res['verdict']}")
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--duration-s", type=float, default=1800.0, help="length of the soak after the first plan")
+    parser.add_argument("--replan-every-s", type=float, default=20.0, help="period of the re-plans (users moving)")
+    parser.add_argument("--rate-hz", type=float, default=50.0, help="requests per second, both kinds together")
+    parser.add_argument("--kill-every-s", type=float, default=600.0, help="period of the planner kills (0: none)")
+    parser.add_argument("--kill-offset-s", type=float, default=None,
+                        help="kills at offset + k * period (default: half a re-plan period, between two re-plans)")
+    parser.add_argument("--pose-rate-hz", type=float, default=20.0, help="rate of vehicle_pose")
+    parser.add_argument("--rss-every-s", type=float, default=10.0)
+    parser.add_argument("--progress-every-s", type=float, default=30.0)
+    parser.add_argument("--lost-after-s", type=float, default=5.0, help="a request not answered within this is lost")
+    parser.add_argument("--drift-m", type=float, default=3.0, help="how far each user moves per re-plan")
+    parser.add_argument("--max-offset-m", type=float, default=40.0, help="how far a user may drift from its start")
+    parser.add_argument("--speed-rel-tol", type=float, default=1e-3, help="relative tolerance of the setpoint speed check")
+    parser.add_argument("--speed-abs-tol-m", type=float, default=0.05, help="absolute tolerance of a setpoint step [m]")
+    parser.add_argument("--plan-timeout-s", type=float, default=150.0, help="longest wait for a planner/plan answer")
+    parser.add_argument("--startup-timeout-s", type=float, default=60.0)
+    parser.add_argument("--state-dir-param", action=argparse.BooleanOptionalAction, default=True,
+                        help="pass -p state_dir:=<temporary folder> to the planner")
+    parser.add_argument("--source", default=str(ROOT), help="checkout the nodes run from (default: the venv's console scripts)")
+    parser.add_argument("--log-dir", default=None, help="node logs (default: the temporary folder)")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--output", default=str(ROOT / "bench" / "soak_results.json"))
+    args = parser.parse_args(argv)
+    if args.kill_offset_s is None:
+        args.kill_offset_s = args.replan_every_s / 2.0
+    res = run(args)
+    print_table(res)
+    Path(args.output).write_text(json.dumps(res, indent=1, default=str))
+    print(f"results: {args.output}")
+    v = res.get("verdict", {})
+    return 0 if "error" not in res and v.get("no_lost_answer") and v.get("no_jump_over_speed_limit") else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,62 @@
+"""SIGINT or SIGTERM at any moment of a node's life ends it with exit 0 and no traceback (CONTRACT section 5).
+
+Each node is started as its console script and signalled at delays spread over its start-up (imports,
+rclpy.init, the constructor, the planning worker's spawn, activation) and its running state. The delays
+count from the moment the package's first code runs (``nodes.launch`` has installed its handlers: the
+process catches SIGTERM); before that the interpreter itself is starting, which no Python code can guard.
+"""
+from __future__ import annotations
+
+import signal
+import subprocess
+import time
+
+import pytest
+
+from .rostest_utils import BIN, PARAMS
+
+DELAYS_S = (0.0, 0.05, 0.15, 0.3, 0.45, 0.6, 0.8, 1.0, 1.3, 1.7, 2.2, 3.0)
+
+
+def _caught_signals(pid: int) -> int:
+    for line in open(f"/proc/{pid}/status"):
+        if line.startswith("SigCgt:"):
+            return int(line.split()[1], 16)
+    return 0
+
+
+def _wait_for_handlers(pid: int, timeout_s: float = 20.0) -> None:
+    """Until the process catches SIGTERM (the interpreter does not; ``nodes.launch`` does)."""
+    end = time.monotonic() + timeout_s
+    while time.monotonic() < end:
+        try:
+            if _caught_signals(pid) & (1 << (signal.SIGTERM - 1)):
+                return
+        except FileNotFoundError:
+            return
+        time.sleep(0.001)
+    raise AssertionError(f"process {pid} did not install its signal handlers within {timeout_s:g} s")
+
+
+@pytest.mark.parametrize("name", ["planner", "sensing"])
+@pytest.mark.parametrize("delay_s", DELAYS_S)
+def test_a_stop_signal_at_any_moment_exits_0_without_a_traceback(name, delay_s, tmp_path):
+    sig = signal.SIGINT if DELAYS_S.index(delay_s) % 2 == 0 else signal.SIGTERM
+    log = tmp_path / f"{name}.log"
+    with open(log, "w") as fh:
+        proc = subprocess.Popen([str(BIN / name), "--ros-args", "--params-file", str(PARAMS), "-p",
+                                 f"state_dir:={tmp_path / 'state'}"] if name == "planner" else
+                                [str(BIN / name), "--ros-args", "--params-file", str(PARAMS)],
+                                stdout=fh, stderr=subprocess.STDOUT)
+    try:
+        _wait_for_handlers(proc.pid)
+        time.sleep(delay_s)
+        proc.send_signal(sig)
+        code = proc.wait(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    text = log.read_text()
+    assert "Traceback" not in text and "RCLError" not in text, text[-3000:]
+    assert code == 0, (code, sig.name, text[-3000:])

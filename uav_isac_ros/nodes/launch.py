@@ -1,0 +1,36 @@
+"""The console scripts ``planner`` and ``sensing``: a stop signal at any moment ends the process quietly.
+
+This module imports nothing heavy, so its handlers are in place before rclpy, numpy or the planner
+load: a SIGINT or SIGTERM during those imports exits with code 0 and no traceback (CONTRACT section 5,
+"Faults"). ``nodes.base.run_node`` then replaces them with handlers that shut the ROS context down.
+"""
+from __future__ import annotations
+
+import signal
+from typing import Optional
+
+
+def _quiet_exit(signum, frame) -> None:  # noqa: ARG001 - the signal handler's signature
+    raise SystemExit(0)
+
+
+def _quiet_signals() -> None:
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, _quiet_exit)
+
+
+def planner(args: Optional[list[str]] = None) -> int:
+    """``ros2 run uav_isac_ros planner``."""
+    _quiet_signals()
+    from uav_isac_ros.nodes.planner import main
+
+    return main(args)
+
+
+def sensing(args: Optional[list[str]] = None) -> int:
+    """``ros2 run uav_isac_ros sensing``."""
+    _quiet_signals()
+    from uav_isac_ros.nodes.sensing import main
+
+    return main(args)
+
