@@ -69,7 +69,8 @@ def main(argv=None) -> int:
                             "speedup_to_paper_final": (pwall / reach) if reach else None})
     if summary:
         print()
-        print("| xi_l [m^2] | best of any method | default gap to best | default time to paper's final value [s] | paper wall [s] | speed-up |")
+        print("| xi_l [m^2] | best of any method | default gap to best | default time to paper's final value [s] "
+              "| paper wall [s] | speed-up |")
         print("|---|---|---|---|---|---|")
         for s in summary:
             reach = "not reached" if s["default_time_to_paper_final_s"] is None else f"{s['default_time_to_paper_final_s']:.2f}"

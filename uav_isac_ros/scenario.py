@@ -209,7 +209,8 @@ class Scenario:
         if self.detection_snr_db is not None:
             d_max = max_detection_distance_m(self)
             if d_max <= self.altitude_m:
-                raise ScenarioError("detection_snr_db", f"threshold {self.detection_snr_db:g} dB is not reachable even straight below the UAV "
+                raise ScenarioError("detection_snr_db", f"threshold {self.detection_snr_db:g} dB is not reachable even "
+                                                        f"straight below the UAV "
                                     f"(max detection distance {d_max:.3g} m <= altitude {self.altitude_m:g} m)")
 
     def with_updates(self, **changes: Any) -> "Scenario":

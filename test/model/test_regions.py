@@ -106,7 +106,8 @@ def test_region_contains_is_the_union_of_its_parts():
     region = Region([Circle((0.0, 0.0), 10.0), Circle((30.0, 0.0), 5.0), Polygon(L_SHAPE)])
     rng = np.random.default_rng(1)
     pts = rng.uniform(-15, 45, size=(3000, 2))
-    union = (np.linalg.norm(pts, axis=1) <= 10) | (np.linalg.norm(pts - [30, 0], axis=1) <= 5) | MplPath(np.array(L_SHAPE)).contains_points(pts)
+    union = ((np.linalg.norm(pts, axis=1) <= 10) | (np.linalg.norm(pts - [30, 0], axis=1) <= 5)
+             | MplPath(np.array(L_SHAPE)).contains_points(pts))
     near = (np.abs(np.linalg.norm(pts, axis=1) - 10) < 1e-6) | (np.abs(np.linalg.norm(pts - [30, 0], axis=1) - 5) < 1e-6) | (
         _edge_distance(pts, L_SHAPE) < 1e-6)
     assert np.array_equal(region.contains(pts)[~near], union[~near])

@@ -15,7 +15,8 @@ loop is over levels only: all cells of all slots of a level are one array.
 
 Points of D seen: the centres of the cells inside D or on its boundary, and the projections onto D
 of boundary cells' centres that lie outside. Decisions use a rigorous lower bound of Phi at such a
-point; the value reported for the witness is the project's Phi there (``crb.crb_for_windows``). A slot whose cells would exceed the cell budget, or
+point; the value reported for the witness is the project's Phi there (``crb.crb_for_windows``). A slot whose cells
+would exceed the cell budget, or
 that needs cells smaller than ``MIN_HALF_FRACTION`` of the region (a maximum within the safety
 factor of the limit), is *undecided*: never proven.
 """

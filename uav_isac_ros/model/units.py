@@ -17,7 +17,8 @@ def dbm_to_watt(dbm: float) -> float:
 
 def radar_constant_m4(sc) -> float:
     """sigma_r*G_r*beta*P/sigma_0^2: echo SNR times d^4 (``eq:snr_detect``)."""
-    return db_to_linear(sc.rcs_gain_db) * db_to_linear(sc.channel_gain_db) * dbm_to_watt(sc.transmit_power_dbm) / dbm_to_watt(sc.sensing_noise_dbm)
+    return (db_to_linear(sc.rcs_gain_db) * db_to_linear(sc.channel_gain_db) * dbm_to_watt(sc.transmit_power_dbm)
+            / dbm_to_watt(sc.sensing_noise_dbm))
 
 
 def max_detection_distance_m(sc) -> float:

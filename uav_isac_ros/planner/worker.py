@@ -15,16 +15,23 @@ runs native solver code. CONTRACT section 5, "Faults":
   ends in a ``MemoryError``, a clean ``failed`` plan (``ReasonCode.OUT_OF_MEMORY``), instead of
   the kernel killing a process.
 
-The worker is spawned (not forked: the parent is a multi-threaded ROS process), so it starts with
-a fresh interpreter and imports only the planner.
+The worker is a fresh interpreter (``python -m uav_isac_ros.planner.worker``, not a fork of the
+multi-threaded ROS process) that imports only the planner; jobs, records and results travel as
+pickles over two pipes, and the stop flag is SIGUSR1 (sent again at every poll until the plan ends,
+so no stop is lost between two jobs). It starts with SIGINT blocked (a Ctrl-C to the process group
+is the parent's to handle) and dies with its parent (Linux ``PR_SET_PDEATHSIG``).
 """
 from __future__ import annotations
 
-import multiprocessing as mp
+import os
+import pickle
 import signal
+import subprocess
+import sys
 import threading
 import time
 import traceback
+from multiprocessing.connection import Connection
 from typing import Callable, Optional
 
 import numpy as np
@@ -61,9 +68,20 @@ def _die_with_parent() -> None:
         pass
 
 
-def _serve(conn, stop_flag, memory_limit_mb: Optional[float]) -> None:
-    """The worker's loop: one job at a time, records and the result back through ``conn``."""
+_STOP = False  # set by SIGUSR1: the running plan's should_stop
+
+
+def _on_stop(signum, frame) -> None:  # noqa: ARG001 - the signal handler's signature
+    global _STOP
+    _STOP = True
+
+
+def _serve(jobs: Connection, answers: Connection, memory_limit_mb: Optional[float]) -> None:
+    """The worker's loop: one job at a time, records and the result back through ``answers``."""
+    global _STOP
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C reaches the whole process group: the parent decides
+    signal.signal(signal.SIGUSR1, _on_stop)
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGUSR1})
     _die_with_parent()
     if memory_limit_mb is not None:
         import resource
@@ -72,24 +90,32 @@ def _serve(conn, stop_flag, memory_limit_mb: Optional[float]) -> None:
         resource.setrlimit(resource.RLIMIT_AS, (limit, limit))
     from uav_isac_ros.planner import plan  # the imports happen once, in the worker
 
-    conn.send((_READY, None))
+    answers.send((_READY, None))
     while True:
         try:
-            job = conn.recv()
-        except EOFError:  # the parent went away
+            job = jobs.recv()
+        except (EOFError, OSError):  # the parent went away
             return
         if job is None:
             return
+        _STOP = False
         try:
             res = plan(job["scenario"], method=job["method"], initial_xy_m=job["initial_xy_m"],
-                       fixed_start_m=job["fixed_start_m"], should_stop=stop_flag.is_set,
-                       progress=lambda rec: conn.send((_RECORD, rec)))
-            conn.send((_RESULT, res))
+                       fixed_start_m=job["fixed_start_m"], should_stop=lambda: _STOP,
+                       progress=lambda rec: answers.send((_RECORD, rec)))
+            answers.send((_RESULT, res))
         except MemoryError:
-            conn.send((_ERROR, (ReasonCode.OUT_OF_MEMORY, f"the plan ran out of the worker's memory "
-                                                          f"(worker_memory_limit_mb = {memory_limit_mb:g})")))
+            answers.send((_ERROR, (ReasonCode.OUT_OF_MEMORY, f"the plan ran out of the worker's memory "
+                                                             f"(worker_memory_limit_mb = {memory_limit_mb:g})")))
         except Exception as exc:  # noqa: BLE001 - any planner error is this plan's failure, reported
-            conn.send((_ERROR, (ReasonCode.SOLVER_FAILURE, f"planner failure: {exc!r}\n{traceback.format_exc()}")))
+            answers.send((_ERROR, (ReasonCode.SOLVER_FAILURE, f"planner failure: {exc!r}\n{traceback.format_exc()}")))
+
+
+def _main(argv: list[str]) -> int:
+    """``python -m uav_isac_ros.planner.worker JOBS_FD ANSWERS_FD [MEMORY_LIMIT_MB]``."""
+    limit = float(argv[2]) if len(argv) > 2 else None
+    _serve(Connection(int(argv[0]), writable=False), Connection(int(argv[1]), readable=False), limit)
+    return 0
 
 
 class PlanWorker:
@@ -98,41 +124,47 @@ class PlanWorker:
     def __init__(self, memory_limit_mb: Optional[float] = None, stop_grace_s: float = STOP_GRACE_S):
         self.memory_limit_mb = memory_limit_mb
         self.stop_grace_s = stop_grace_s
-        self._ctx = mp.get_context("spawn")
-        self._proc = None
-        self._conn = None
-        self._stop_flag = self._ctx.Event()
+        self._proc: Optional[subprocess.Popen] = None
+        self._jobs: Optional[Connection] = None
+        self._answers: Optional[Connection] = None
         self._lock = threading.Lock()  # one plan at a time
 
     @property
     def pid(self) -> Optional[int]:
         """The worker's process id (None before the first plan or after it died)."""
-        return self._proc.pid if self._proc is not None and self._proc.is_alive() else None
+        return self._proc.pid if self._alive() else None
+
+    def _alive(self) -> bool:
+        return self._proc is not None and self._proc.poll() is None
 
     def start(self, timeout_s: float = START_TIMEOUT_S) -> None:
         """Start the worker now (else the first plan starts it) and wait until it has imported the planner."""
-        if self._proc is not None and self._proc.is_alive():
+        if self._alive():
             return
         self._discard()
-        parent, child = self._ctx.Pipe()
-        proc = self._ctx.Process(target=_serve, args=(child, self._stop_flag, self.memory_limit_mb),
-                                 name="uav-isac-plan-worker", daemon=True)
-        # the worker starts with SIGINT blocked (the mask survives exec): a Ctrl-C to the process group during
-        # its imports must not print a traceback; the parent ends it
+        job_r, job_w = os.pipe()
+        ans_r, ans_w = os.pipe()
+        args = [sys.executable, "-m", "uav_isac_ros.planner.worker", str(job_r), str(ans_w)]
+        if self.memory_limit_mb is not None:
+            args.append(repr(float(self.memory_limit_mb)))
+        # SIGINT blocked in the worker from its first instruction (the mask survives exec)
         blocked = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
         try:
-            proc.start()
+            self._proc = subprocess.Popen(args, pass_fds=(job_r, ans_w), stdin=subprocess.DEVNULL, close_fds=True)
         finally:
             signal.pthread_sigmask(signal.SIG_SETMASK, blocked)
-        child.close()
-        self._proc, self._conn = proc, parent
-        if not parent.poll(timeout_s):
-            self._discard()
-            raise RuntimeError(f"the planning worker did not start within {timeout_s:g} s")
-        kind, _ = parent.recv()
+            os.close(job_r)
+            os.close(ans_w)
+        self._jobs, self._answers = Connection(job_w, readable=False), Connection(ans_r, writable=False)
+        try:
+            ready = self._answers.poll(timeout_s)
+            kind = self._answers.recv()[0] if ready else None
+        except (EOFError, OSError):
+            kind = None
         if kind != _READY:
+            why = _signal_name(self._proc.poll()) if self._proc.poll() is not None else f"not ready within {timeout_s:g} s"
             self._discard()
-            raise RuntimeError(f"the planning worker sent {kind!r} instead of ready")
+            raise RuntimeError(f"the planning worker did not start ({why})")
 
     def warm_up(self) -> None:
         """Start the worker ahead of the first plan (a plan running meanwhile waits for it)."""
@@ -156,29 +188,31 @@ class PlanWorker:
                 self.start()
             except RuntimeError as exc:
                 return self._failed(scenario, method, ReasonCode.WORKER_DIED, f"planning worker died ({exc})")
-            self._stop_flag.clear()  # before the job: a stop asked from now on reaches this plan
-            self._conn.send({"scenario": scenario, "method": method, "initial_xy_m": initial_xy_m,
+            self._jobs.send({"scenario": scenario, "method": method, "initial_xy_m": initial_xy_m,
                              "fixed_start_m": fixed_start_m})
             stop_asked_at = None
             while True:
                 if should_stop is not None and stop_asked_at is None and should_stop():
-                    self._stop_flag.set()
                     stop_asked_at = time.monotonic()
-                if stop_asked_at is not None and time.monotonic() - stop_asked_at > self.stop_grace_s:
-                    self._kill()
-                    return self._failed(scenario, method, ReasonCode.CANCELLED,
-                                        f"cancelled: the planning worker did not stop within {self.stop_grace_s:g} s "
-                                        f"and was killed", status=PlanStatus.CANCELLED)
+                if stop_asked_at is not None:
+                    if time.monotonic() - stop_asked_at > self.stop_grace_s:
+                        self._kill()
+                        return self._failed(scenario, method, ReasonCode.CANCELLED,
+                                            f"cancelled: the planning worker did not stop within {self.stop_grace_s:g} s "
+                                            f"and was killed", status=PlanStatus.CANCELLED)
+                    self._signal(signal.SIGUSR1)  # again at every poll: a stop sent before the job began is not lost
                 try:
-                    ready = self._conn.poll(poll_s)
-                    message = self._conn.recv() if ready else None
-                except (EOFError, OSError):
+                    message = self._answers.recv() if self._answers.poll(poll_s) else None
+                except (EOFError, OSError, pickle.UnpicklingError):
                     message = None
-                    ready = False
-                    self._proc.join(1.0)
+                    if self._proc is not None:
+                        try:
+                            self._proc.wait(1.0)
+                        except subprocess.TimeoutExpired:
+                            pass
                 if message is None:
-                    if not self._proc.is_alive():
-                        why = _signal_name(self._proc.exitcode)
+                    if not self._alive():
+                        why = _signal_name(self._proc.poll() if self._proc is not None else None)
                         self._discard()
                         return self._failed(scenario, method, ReasonCode.WORKER_DIED, f"planning worker died ({why})")
                     continue
@@ -192,33 +226,46 @@ class PlanWorker:
                     code, text = body
                     return self._failed(scenario, method, code, text)
 
+    def _signal(self, sig: int) -> None:
+        if self._alive():
+            try:
+                self._proc.send_signal(sig)
+            except ProcessLookupError:
+                pass
+
     def close(self) -> None:
         """End the worker (asked first, then killed)."""
         with self._lock:
-            if self._proc is not None and self._proc.is_alive():
+            if self._alive():
                 try:
-                    self._conn.send(None)
-                except (OSError, BrokenPipeError):
+                    self._jobs.send(None)
+                    self._proc.wait(1.0)
+                except (OSError, subprocess.TimeoutExpired):
                     pass
-                self._proc.join(1.0)
             self._discard()
 
     def _kill(self) -> None:
-        if self._proc is not None and self._proc.is_alive():
-            self._proc.kill()
-            self._proc.join(5.0)
         self._discard()
 
     def _discard(self) -> None:
-        if self._proc is not None and self._proc.is_alive():
+        if self._alive():
             self._proc.kill()
-            self._proc.join(5.0)
-        if self._conn is not None:
-            self._conn.close()
-        self._proc, self._conn = None, None
+        if self._proc is not None:
+            try:
+                self._proc.wait(5.0)
+            except subprocess.TimeoutExpired:
+                pass
+        for conn in (self._jobs, self._answers):
+            if conn is not None:
+                conn.close()
+        self._proc, self._jobs, self._answers = None, None, None
 
     @staticmethod
     def _failed(scenario: Scenario, method: Optional[str], code: ReasonCode, reason: str,
                 status: PlanStatus = PlanStatus.FAILED) -> PlanResult:
         return PlanResult(status=status, method=method or scenario.method, scenario=scenario, omega=None, reason=reason,
                           reason_code=code)
+
+
+if __name__ == "__main__":
+    sys.exit(_main(sys.argv[1:]))

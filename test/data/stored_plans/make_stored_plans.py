@@ -15,7 +15,7 @@ HERE = Path(__file__).resolve().parent
 ROOT = HERE.parents[2]
 sys.path.insert(0, str(ROOT))
 
-from stored_cases import CASES, run_case
+from stored_cases import CASES, run_case  # noqa: E402
 
 
 def main() -> int:

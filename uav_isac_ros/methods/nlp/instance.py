@@ -255,7 +255,8 @@ class TrajectoryNlp:
         duals = Duals(lam_x[:lay.num_fixed_variables].copy(), lam_g[:lay.g_linear.start].copy(), ordered,
                       lam_g[lay.g_linear.start:].copy(), lam_x[lay.rho].copy(), disc_ids_all.copy())
         return NlpSolution(str(stats.get("return_status", "")), bool(stats.get("success", False)), out_xy, a,
-                           float(z[lay.tau]) * t_ref, float(z[lay.rho].max(initial=0.0)), int(stats.get("iter_count", 0)), solve_s, comp.build_s,
+                           float(z[lay.tau]) * t_ref, float(z[lay.rho].max(initial=0.0)), int(stats.get("iter_count", 0)),
+                           solve_s, comp.build_s,
                            len(rows), duals)
 
     def _windows(self, xy: np.ndarray, slots: np.ndarray) -> np.ndarray:

@@ -82,7 +82,8 @@ def plan_nlp(ctx: PlanContext, warm_xy_m: Optional[np.ndarray] = None) -> Outcom
         if end.same_as is not None:  # from here it would retrace an earlier start's path and exchange
             ctx.record(iteration=0, phase=Phase.CONTINUATION, iterate=None, max_crb_m2=float("nan"), solver_status="skipped",
                        accepted=False,
-                       note=f"{label}: its continuation path joined the path from {todo[end.same_as + (1 if todo[0][0] == 'warm' else 0)][0]}")
+                       note=f"{label}: its continuation path joined the path from "
+                            f"{todo[end.same_as + (1 if todo[0][0] == 'warm' else 0)][0]}")
             continue
         st = run_exchange(ctx, nlp, end.xy_m, label, deadline_s=deadline, tolerance=tol, shares0=end.shares,
                           duals0=end.duals, t_ref=end.t_ref)

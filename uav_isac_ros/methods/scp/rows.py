@@ -3,7 +3,8 @@
 ``paper``: every start slot for every point of F (the full P2 of the seed).
 ``lazy``: per start slot, at most ``max_per_slot`` spatially separated points of
 F whose exact CRB at the local point is at least ``threshold * xi`` (near-binding),
-plus the windows the exact check saw violated in this iteration (forced). ``lazy`` also grows F with the near-binding worst points of the whole-region
+plus the windows the exact check saw violated in this iteration (forced). ``lazy`` also grows F with the near-binding
+worst points of the whole-region
 search. Both add the points where a candidate failed the exact check and re-solve
 with those windows (for ``paper`` this is the one departure from the seed, which
 keeps F fixed: without it a published trajectory could violate the CRB off F).
