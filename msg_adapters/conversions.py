@@ -11,7 +11,6 @@ Times are integer nanoseconds (``builtin_interfaces/Time`` without loss).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 from typing import Optional, Sequence, Union
 
 import numpy as np
@@ -42,7 +41,7 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory as RosMultiDOFJointTraje
 from trajectory_msgs.msg import MultiDOFJointTrajectoryPoint as RosMultiDOFJointTrajectoryPoint
 
 from uav_isac_ros.geo.origin import Origin
-from uav_isac_ros.model.loop import Loop, headings_rad
+from uav_isac_ros.model.loop import TimedTrajectory, headings_rad
 from uav_isac_ros.model.regions import Circle, Polygon, Region
 
 NS_PER_S = 1_000_000_000
@@ -138,55 +137,6 @@ def users_from_ros(msg: RosPoseArray, frame_id: Optional[str] = None) -> np.ndar
 
 
 # -- trajectory: nav_msgs/Path <-> arrays and timing -----------------------------------------------
-@dataclass(frozen=True)
-class Trajectory:
-    """A periodic trajectory as carried by a Path: slot positions and slot timing."""
-
-    xy_m: np.ndarray  # (N, 2)
-    altitude_m: float
-    start_ns: int  # period start (header.stamp)
-    slot_s: float
-    headings_rad: np.ndarray  # (N,)
-    pose_offsets_ns: Optional[np.ndarray] = None  # (N,) pose stamps - start, as received (whole ns)
-
-    @property
-    def num_slots(self) -> int:
-        return int(self.xy_m.shape[0])
-
-    @property
-    def period_s(self) -> float:
-        return self.num_slots * self.slot_s
-
-    def loop(self) -> Loop:
-        """The commanded position in time (linear between poses, cyclic)."""
-        return Loop(self.xy_m, self.start_ns, self.slot_s)
-
-    def slot_at(self, t_ns: int) -> int:
-        """The slot a time falls in: ``floor(((t - start) mod T) / slot)``.
-
-        With the pose stamps of the Path the slot boundaries are those stamps: they are
-        start + n*slot rounded to whole nanoseconds, so a request stamped exactly at pose n
-        gets slot n even when slot is not a whole number of nanoseconds.
-        """
-        if self.pose_offsets_ns is None:
-            return slot_index(t_ns, self.start_ns, self.slot_s, self.num_slots)
-        period_ns = self.num_slots * self.slot_s * NS_PER_S
-        phase_ns = math.fmod(int(t_ns) - int(self.start_ns), period_ns)
-        if phase_ns < 0:
-            phase_ns += period_ns
-        n = int(np.searchsorted(self.pose_offsets_ns, phase_ns, side="right")) - 1
-        return min(max(n, 0), self.num_slots - 1)
-
-
-def slot_index(t_ns: int, start_ns: int, slot_s: float, num_slots: int) -> int:
-    """``floor(((t - start) mod T) / slot)`` with ``T = num_slots * slot`` (times before start wrap too)."""
-    period_ns = num_slots * slot_s * NS_PER_S
-    phase_ns = math.fmod(int(t_ns) - int(start_ns), period_ns)
-    if phase_ns < 0:
-        phase_ns += period_ns
-    return min(int(phase_ns // (slot_s * NS_PER_S)), num_slots - 1)
-
-
 def path_to_ros(xy_m: np.ndarray, altitude_m: float, start_ns: int, slot_s: float, frame_id: str) -> RosPath:
     """Path with header.stamp = period start, pose n stamped start + n*slot, z = altitude, heading as yaw."""
     xy = _finite(np.asarray(xy_m, float).reshape(-1, 2), "trajectory")
@@ -201,8 +151,8 @@ def path_to_ros(xy_m: np.ndarray, altitude_m: float, start_ns: int, slot_s: floa
     return msg
 
 
-def path_from_ros(msg: RosPath, frame_id: Optional[str] = None, min_poses: int = 3) -> Trajectory:
-    """A Trajectory from a Path; the slot length comes from the pose stamps, which must be uniform."""
+def path_from_ros(msg: RosPath, frame_id: Optional[str] = None, min_poses: int = 3) -> TimedTrajectory:
+    """The timed trajectory of a Path; the slot length comes from the pose stamps, which must be uniform."""
     check_frame(msg.header.frame_id, frame_id, "trajectory")
     n = len(msg.poses)
     if n < min_poses:
@@ -224,7 +174,7 @@ def path_from_ros(msg: RosPath, frame_id: Optional[str] = None, min_poses: int =
     if not (z[0] > 0 and np.allclose(z, z[0], rtol=0, atol=1e-6)):
         raise ValueError(f"trajectory: every pose must have the same altitude z > 0, got {z.min():g}..{z.max():g} m")
     yaw = np.array([heading_from_ros(p.pose.orientation) for p in msg.poses])
-    return Trajectory(xyz[:, :2].copy(), float(z[0]), start, float(slot_ns) / NS_PER_S, yaw, stamps)
+    return TimedTrajectory(xyz[:, :2].copy(), float(z[0]), start, float(slot_ns) / NS_PER_S, yaw, stamps)
 
 
 def setpoint_to_ros(xy_m: Sequence[float], altitude_m: float, yaw_rad: float, frame_id: str, stamp_ns: int) -> RosPoseStamped:
@@ -388,18 +338,6 @@ def estimate_from_ros(msg: RosPoseWithCovarianceStamped) -> tuple[np.ndarray, np
 TRAJECTORY_JOINT = "base_link"  # the one joint of ``trajectory_timed``: the vehicle's body
 
 
-@dataclass(frozen=True)
-class TimedTrajectory:
-    """The loop as ``trajectory_timed`` carries it: poses, their headings and the leg velocities."""
-
-    xy_m: np.ndarray  # (N, 2)
-    altitude_m: float
-    start_ns: int  # period start (header.stamp)
-    slot_s: float
-    headings_rad: np.ndarray  # (N,)
-    velocities_mps: np.ndarray  # (N, 2): leg n's constant velocity, from pose n to pose n+1 (cyclic)
-
-
 def leg_velocities_mps(xy_m: np.ndarray, slot_s: float) -> np.ndarray:
     """(p_{n+1} - p_n) / slot for every pose, cyclic, (N, 2): the velocity flown during slot n."""
     xy = np.asarray(xy_m, float).reshape(-1, 2)
@@ -472,7 +410,8 @@ def trajectory_timed_from_ros(msg: RosMultiDOFJointTrajectory, frame_id: Optiona
     if bad.size:
         raise ValueError(f"trajectory_timed point {int(bad[0])}: velocity is not the leg to the next pose over the slot")
     yaw = np.array([heading_from_ros(p.transforms[0].rotation) for p in msg.points])
-    return TimedTrajectory(xyz[:, :2].copy(), float(z[0]), time_from_ros(msg.header.stamp), slot_s, yaw, vel)
+    return TimedTrajectory(xyz[:, :2].copy(), float(z[0]), time_from_ros(msg.header.stamp), slot_s, yaw,
+                           velocities_mps=vel)
 
 
 def origin_to_ros(origin: Origin, frame_id: str, stamp_ns: int) -> RosNavSatFix:

@@ -127,15 +127,21 @@ def test_path_validation_names_the_problem(stamps, xyz, frame, expected, match):
         cv.path_from_ros(_hand_path(stamps, xyz, frame), expected)
 
 
+def _slot(t_ns, start_ns, slot_s, num_slots):
+    from uav_isac_ros.model.loop import slots_at
+
+    return int(slots_at([t_ns], start_ns, slot_s, num_slots)[0])
+
+
 def test_slot_index_wraps_every_period_and_before_start():
     s, start = 4.0, 1_000 * cv.NS_PER_S
-    assert cv.slot_index(start, start, s, 25) == 0
-    assert cv.slot_index(start + 3_999_999_999, start, s, 25) == 0
-    assert cv.slot_index(start + 4 * cv.NS_PER_S, start, s, 25) == 1
-    assert cv.slot_index(start + 99 * cv.NS_PER_S, start, s, 25) == 24
-    assert cv.slot_index(start + 100 * cv.NS_PER_S, start, s, 25) == 0
-    assert cv.slot_index(start + 314 * cv.NS_PER_S, start, s, 25) == 3  # 314 mod 100 = 14 -> slot 3
-    assert cv.slot_index(start - 1 * cv.NS_PER_S, start, s, 25) == 24  # just before start: last slot
+    assert _slot(start, start, s, 25) == 0
+    assert _slot(start + 3_999_999_999, start, s, 25) == 0
+    assert _slot(start + 4 * cv.NS_PER_S, start, s, 25) == 1
+    assert _slot(start + 99 * cv.NS_PER_S, start, s, 25) == 24
+    assert _slot(start + 100 * cv.NS_PER_S, start, s, 25) == 0
+    assert _slot(start + 314 * cv.NS_PER_S, start, s, 25) == 3  # 314 mod 100 = 14 -> slot 3
+    assert _slot(start - 1 * cv.NS_PER_S, start, s, 25) == 24  # just before start: last slot
 
 
 @pytest.mark.parametrize("num_slots, period_s", [(30, 100.0), (7, 100.0), (3, 1.0), (25, 100.0)])

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from functools import cached_property
+from typing import Optional
 
 import numpy as np
 
@@ -96,3 +97,54 @@ class Loop:
         slot_ns = self.slot_s * NS_PER_S
         k = np.ceil((int(not_before_ns) - int(self.start_ns)) / slot_ns)
         return int(self.start_ns + round(k * slot_ns))
+
+
+def slots_at(times_ns: np.ndarray, start_ns: int, slot_s: float, num_slots: int,
+             pose_offsets_ns: Optional[np.ndarray] = None) -> np.ndarray:
+    """The slot each time falls in, ``floor(((t - start) mod T) / slot)`` with ``T = N * slot`` (times
+    before the start wrap too), (P,) int (CONTRACT section 3).
+
+    With ``pose_offsets_ns`` (pose stamps - start, as a Path carries them: start + n*slot rounded to
+    whole nanoseconds) the slot boundaries are those stamps, so a time stamped exactly at pose n gets
+    slot n even when the slot is not a whole number of nanoseconds.
+    """
+    t = np.asarray(times_ns, dtype=np.int64).reshape(-1)
+    period_ns = num_slots * slot_s * NS_PER_S
+    phase = np.fmod((t - np.int64(start_ns)).astype(float), period_ns)
+    phase = np.where(phase < 0, phase + period_ns, phase)
+    if pose_offsets_ns is None:
+        n = np.floor_divide(phase, slot_s * NS_PER_S).astype(np.int64)
+    else:
+        n = np.searchsorted(np.asarray(pose_offsets_ns), phase, side="right") - 1
+    return np.clip(n, 0, num_slots - 1).astype(np.int64)
+
+
+@dataclass(frozen=True)
+class TimedTrajectory:
+    """A periodic trajectory as the planner's messages carry it: the loop's poses and timing, its altitude
+    and headings; from a Path the pose stamps as received (which set the slot boundaries), from
+    ``trajectory_timed`` the leg velocities."""
+
+    xy_m: np.ndarray  # (N, 2)
+    altitude_m: float
+    start_ns: int  # period start (header.stamp)
+    slot_s: float
+    headings_rad: np.ndarray  # (N,)
+    pose_offsets_ns: Optional[np.ndarray] = None  # (N,) pose stamps - start, as received (whole ns)
+    velocities_mps: Optional[np.ndarray] = None  # (N, 2): leg n's constant velocity, pose n to pose n+1 (cyclic)
+
+    @property
+    def num_slots(self) -> int:
+        return int(self.xy_m.shape[0])
+
+    @property
+    def period_s(self) -> float:
+        return self.num_slots * self.slot_s
+
+    def loop(self) -> Loop:
+        """The commanded position in time (linear between poses, cyclic)."""
+        return Loop(self.xy_m, self.start_ns, self.slot_s)
+
+    def slot_at(self, t_ns: int) -> int:
+        """The slot a time falls in (``slots_at``, with the Path's pose stamps as slot boundaries)."""
+        return int(slots_at(np.array([t_ns]), self.start_ns, self.slot_s, self.num_slots, self.pose_offsets_ns)[0])

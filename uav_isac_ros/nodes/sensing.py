@@ -31,12 +31,13 @@ from nav_msgs.msg import Path as RosPath
 from std_srvs.srv import Trigger as RosTrigger
 
 from msg_adapters import diagnostics as diag
-from msg_adapters.conversions import (Trajectory, estimate_to_ros, path_from_ros, point_from_ros, polygon_from_ros,
+from msg_adapters.conversions import (estimate_to_ros, path_from_ros, point_from_ros, polygon_from_ros,
                                       regions_from_polygons, stamp_to_text, time_to_ros)
 from msg_adapters.parameters import (MODEL_KEYS, PLAN_PARAMETERS_TOPIC, check_parameter, flag_descriptor,
                                      plan_parameters_from_ros, scenario_values)
 
 from uav_isac_ros.check.audit import RegionAudit
+from uav_isac_ros.model.loop import TimedTrajectory
 from uav_isac_ros.model.regions import Polygon, Region
 from uav_isac_ros.model.system import Model
 from uav_isac_ros.nodes.base import (DROPPED, ManagedNode, convert_input, declare_scenario_parameters, latched_qos,
@@ -54,7 +55,7 @@ NODE_STATUS = "sensing: node"
 class Active:
     """The trajectory requests are answered for, with the model and frame it is judged with."""
 
-    trajectory: Trajectory
+    trajectory: TimedTrajectory
     model: Model
     frame_id: str
     source: str  # "plan_parameters" (the planner's, for this trajectory) or "own parameters"
@@ -106,7 +107,7 @@ class SensingNode(ManagedNode):
         # and a call on an older snapshot must not overwrite a newer active trajectory
         self._reactivate_lock = threading.Lock()
         self._active: Optional[Active] = None
-        self._last_path: Optional[Trajectory] = None  # the latest valid Path (waits for its plan parameters)
+        self._last_path: Optional[TimedTrajectory] = None  # the latest valid Path (waits for its plan parameters)
         self._last_path_frame = ""
         self._last_plan: Optional[tuple[int, dict]] = None  # (stamp ns, values) of the latest plan_parameters
         self._regions: dict[int, tuple[str, Polygon]] = {}
@@ -213,12 +214,12 @@ class SensingNode(ManagedNode):
         return self.get_parameter(name).value
 
     @staticmethod
-    def _model_from_own(params: dict, traj: Trajectory) -> Model:
+    def _model_from_own(params: dict, traj: TimedTrajectory) -> Model:
         """The model of this node's parameters for the trajectory (its N, period and altitude win)."""
         return sensing_model(scenario_values(params), traj.num_slots, traj.period_s, traj.altitude_m)
 
     @staticmethod
-    def _model_from_plan(values: dict, traj: Trajectory) -> Model:
+    def _model_from_plan(values: dict, traj: TimedTrajectory) -> Model:
         """The model of the plan's parameters; they must agree with the Path on N, period and altitude."""
         return plan_model(scenario_values(values), traj.num_slots, traj.period_s, traj.altitude_m)
 
@@ -458,7 +459,7 @@ class SensingNode(ManagedNode):
         return self._active
 
     @property
-    def active_trajectory(self) -> Optional[Trajectory]:
+    def active_trajectory(self) -> Optional[TimedTrajectory]:
         active = self._active
         return active.trajectory if active is not None else None
 

@@ -20,7 +20,7 @@ import numpy as np
 
 from uav_isac_ros.model.crb import fisher_for_windows, window_indices
 from uav_isac_ros.model.localization import simulate_ranges, wls_estimate
-from uav_isac_ros.model.loop import NS_PER_S
+from uav_isac_ros.model.loop import slots_at
 from uav_isac_ros.model.regions import Region
 from uav_isac_ros.model.system import Model
 from uav_isac_ros.scenario import SCALAR_KEYS, SOLVER_DEFAULTS, Scenario
@@ -83,22 +83,8 @@ def request_times(stamps_ns: np.ndarray, now_ns: int) -> np.ndarray:
 
 def request_slots(times_ns: np.ndarray, start_ns: int, slot_s: float, num_slots: int,
                   pose_offsets_ns: Optional[np.ndarray] = None) -> np.ndarray:
-    """The slot each time falls in, ``floor(((t - start) mod T) / slot)`` with ``T = N * slot`` (times
-    before the start wrap too), (P,) int.
-
-    With ``pose_offsets_ns`` (pose stamps - start, as a Path carries them: start + n*slot rounded to
-    whole nanoseconds) the slot boundaries are those stamps, so a time stamped exactly at pose n gets
-    slot n even when the slot is not a whole number of nanoseconds.
-    """
-    t = np.asarray(times_ns, dtype=np.int64).reshape(-1)
-    period_ns = num_slots * slot_s * NS_PER_S
-    phase = np.fmod((t - np.int64(start_ns)).astype(float), period_ns)
-    phase = np.where(phase < 0, phase + period_ns, phase)
-    if pose_offsets_ns is None:
-        n = np.floor_divide(phase, slot_s * NS_PER_S).astype(np.int64)
-    else:
-        n = np.searchsorted(np.asarray(pose_offsets_ns), phase, side="right") - 1
-    return np.clip(n, 0, num_slots - 1).astype(np.int64)
+    """The slot each request time falls in (``model.loop.slots_at``: the Path's pose stamps as boundaries)."""
+    return slots_at(times_ns, start_ns, slot_s, num_slots, pose_offsets_ns)
 
 
 def _inside(region: Optional[Region], targets_m: np.ndarray) -> np.ndarray:
