@@ -83,3 +83,22 @@ def test_a_memory_cap_turns_a_runaway_plan_into_a_clean_failure(scenario):
         assert w.plan(scenario).feasible  # the next plan works
     finally:
         w.close()
+
+
+def test_a_worker_started_from_a_thread_that_ends_survives_it(scenario):
+    """The node starts its worker from a short-lived thread; the worker must outlive that thread (Linux's
+    parent-death signal follows the thread, which is why the worker watches its parent process instead)."""
+    import threading
+
+    w = PlanWorker()
+    try:
+        t = threading.Thread(target=w.warm_up)
+        t.start()
+        t.join()
+        pid = w.pid
+        time.sleep(0.5)
+        assert w.pid == pid is not None
+        res = w.plan(scenario)
+        assert res.feasible and w.pid == pid
+    finally:
+        w.close()

@@ -19,7 +19,9 @@ The worker is a fresh interpreter (``python -m uav_isac_ros.planner.worker``, no
 multi-threaded ROS process) that imports only the planner; jobs, records and results travel as
 pickles over two pipes, and the stop flag is SIGUSR1 (sent again at every poll until the plan ends,
 so no stop is lost between two jobs). It starts with SIGINT blocked (a Ctrl-C to the process group
-is the parent's to handle) and dies with its parent (Linux ``PR_SET_PDEATHSIG``).
+is the parent's to handle). When its parent dies it ends too: the job pipe reaches its end, and a
+running plan stops at its next poll (its parent id changed). (Not ``PR_SET_PDEATHSIG``: Linux sends
+that when the *thread* that started the child exits, and the node starts it from a short-lived one.)
 """
 from __future__ import annotations
 
@@ -57,17 +59,6 @@ def _signal_name(exitcode: Optional[int]) -> str:
     return f"exit code {exitcode}"
 
 
-def _die_with_parent() -> None:
-    """Linux: the kernel kills the worker when its parent dies (a SIGKILLed node leaves no orphan plan)."""
-    try:
-        import ctypes
-
-        libc = ctypes.CDLL(None, use_errno=True)
-        libc.prctl(1, signal.SIGKILL, 0, 0, 0)  # PR_SET_PDEATHSIG
-    except (OSError, AttributeError):
-        pass
-
-
 _STOP = False  # set by SIGUSR1: the running plan's should_stop
 
 
@@ -82,7 +73,7 @@ def _serve(jobs: Connection, answers: Connection, memory_limit_mb: Optional[floa
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C reaches the whole process group: the parent decides
     signal.signal(signal.SIGUSR1, _on_stop)
     signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGUSR1})
-    _die_with_parent()
+    parent = os.getppid()
     if memory_limit_mb is not None:
         import resource
 
@@ -99,9 +90,9 @@ def _serve(jobs: Connection, answers: Connection, memory_limit_mb: Optional[floa
         if job is None:
             return
         _STOP = False
-        try:
+        try:  # an orphaned plan stops too: the parent that asked for it is gone
             res = plan(job["scenario"], method=job["method"], initial_xy_m=job["initial_xy_m"],
-                       fixed_start_m=job["fixed_start_m"], should_stop=lambda: _STOP,
+                       fixed_start_m=job["fixed_start_m"], should_stop=lambda: _STOP or os.getppid() != parent,
                        progress=lambda rec: answers.send((_RECORD, rec)))
             answers.send((_RESULT, res))
         except MemoryError:
