@@ -6,8 +6,9 @@ Python) started with ``--ros-args --params-file config/params.yaml`` on an
 isolated ROS domain (a ``ROS_DOMAIN_ID`` no DDS participant of this machine uses,
 ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``), so a demo never talks to other
 ROS 2 processes on the network; the planner also gets the origin of
-``config/paper_geo.yaml`` (``-p origin_lat_deg:=...``), and the ground station sends
-that scenario's users and region. The ground station writes the plan it received
+``config/paper_geo.yaml`` (``-p origin_lat_deg:=...``) and keeps its plan in the output
+folder without restoring an earlier one (``state_dir``, ``restore_plan:=false``: every demo
+plans anew), and the ground station sends that scenario's users and region. The ground station writes the plan it received
 (``demo_plan.json``) beside its plot, and ``uav-isac-export`` (the console script beside
 this Python) turns it into ``demo_plan.plan`` (QGroundControl), ``demo_plan.waypoints``
 (QGC WPL 110) and ``demo_plan.geojson``, printing its lap-time prediction. Node logs go to
@@ -119,7 +120,8 @@ def main(argv: list[str] | None = None) -> int:
     problems = []
     plan_json = out / "demo_plan.json"
     try:
-        nodes.append(("planner", *start_node("planner", env, out, tuple(origin_arguments(SCENARIO)))))
+        fresh = ("-p", f"state_dir:={out / 'planner_state'}", "-p", "restore_plan:=false")  # each demo plans anew
+        nodes.append(("planner", *start_node("planner", env, out, (*origin_arguments(SCENARIO), *fresh))))
         nodes.append(("sensing", *start_node("sensing", env, out)))
         gs = subprocess.run([sys.executable, str(ROOT / "examples" / "ground_station.py"), "--scenario", str(SCENARIO),
                              "--plot", str(out / "demo_plan.png"), "--plan-json", str(plan_json), "--timeout", "40"],
