@@ -93,6 +93,11 @@ class ManagedNode(LifecycleNode):
             if ret != TransitionCallbackReturn.SUCCESS:
                 raise RuntimeError(f"autostart: the {name} transition returned {ret.to_label()}")
 
+    def inactive_text(self, what: str) -> str:
+        """The answer of a node that is not active: ``inactive: the <what> is <state>; activate it (<change_state>)``."""
+        return (f"inactive: the {what} is {self.lifecycle_state()}; activate it "
+                f"({self.resolve_service_name('~/change_state')})")
+
     def lifecycle_state(self) -> str:
         """The label of the current state (``unconfigured``, ``inactive``, ``active``, ...)."""
         try:

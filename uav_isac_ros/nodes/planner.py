@@ -410,8 +410,7 @@ class PlannerNode(ManagedNode):
         if not self._serving:
             state = self.lifecycle_state()
             self._publish_state("failed", diag.WARN, f"plan request refused: the planner is {state}")
-            return False, (f"inactive: the planner is {state}; activate it "
-                           f"({self.resolve_service_name('~/change_state')})")
+            return False, self.inactive_text("planner")
         if replan:
             self._replan_pending = True
         if not self._plan_lock.acquire(blocking=False):

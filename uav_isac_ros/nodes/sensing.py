@@ -351,9 +351,7 @@ class SensingNode(ManagedNode):
     def _answers(self, kind: str, msgs: list, active: Optional[Active], region, frame: str) -> list:
         """(status, estimate or None) per request; requests must be in ``frame``, the frame of ``active``."""
         if not self._serving:
-            state = self.lifecycle_state()
-            text = (f"inactive: the sensing node is {state}; activate it "
-                    f"({self.resolve_service_name('~/change_state')})")
+            text = self.inactive_text("sensing node")
             return [(self._error(kind, m, (m.point.x, m.point.y), text), None) for m in msgs]
         now_ns = self.get_clock().now().nanoseconds
         out: list = [None] * len(msgs)
