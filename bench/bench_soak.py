@@ -36,8 +36,9 @@ A progress line every ``--progress-every-s`` (30 s), a table at the end, everyth
 
 A short run: ``--duration-s 120 --kill-every-s 60 --replan-every-s 20``. ``--source DIR`` runs both
 nodes from another checkout (``git archive HEAD | tar -x -C DIR``) with this venv's Python.
-``--no-state-dir-param`` leaves ``state_dir`` out (for a planner that refuses an unknown parameter:
-rclpy ignores an override of an undeclared parameter, so it is passed by default).
+``--no-state-dir-param`` leaves ``state_dir`` out: the planner declares it (read-only) since issue 16, and
+an older planner ignores the override (rclpy ignores overrides of undeclared parameters), so it is passed
+by default. Exit code 0 when no answer was lost and no setpoint step exceeded the speed limit, else 1.
 """
 from __future__ import annotations
 
@@ -133,6 +134,14 @@ def kill_group(pgid: int) -> int:
     return len(left)
 
 
+def cmdline(pid: int) -> str:
+    try:
+        with open(f"/proc/{pid}/cmdline", "rb") as fh:
+            return fh.read().replace(b"\0", b" ").decode(errors="replace").strip()[:300]
+    except OSError:
+        return "?"
+
+
 def rss_mb(pid: int) -> Optional[float]:
     try:
         with open(f"/proc/{pid}/status") as fh:
@@ -173,18 +182,23 @@ def percentile(values: list[float], q: float) -> float:
     return v[lo] + (v[hi] - v[lo]) * (k - lo)
 
 
-def rss_summary(samples: list[tuple[float, float]]) -> dict:
-    """first, max, last (MB) of (t_s, MB) samples, the growth last - first and a least-squares slope."""
+def rss_summary(samples: list[tuple[float, float]], baseline_t_s: float = float("-inf")) -> dict:
+    """first, max, last (MB) of (t_s, MB) samples; the baseline is the first sample at or after
+    ``baseline_t_s`` (a planner's first plan: its solver stack is loaded then); growth = last - baseline,
+    the least-squares slope from the baseline on, and flat = last <= 1.1 baseline + 10 MB."""
     if not samples:
         return {"samples": 0}
     ts, ms = [s[0] for s in samples], [s[1] for s in samples]
+    b = next((i for i, t in enumerate(ts) if t >= baseline_t_s), len(ts) - 1)
+    tb, mb = ts[b:], ms[b:]
     slope = float("nan")
-    if len(samples) >= 3 and ts[-1] > ts[0]:
-        tm, mm = sum(ts) / len(ts), sum(ms) / len(ms)
-        den = sum((t - tm) ** 2 for t in ts)
-        slope = sum((t - tm) * (m - mm) for t, m in zip(ts, ms)) / den * 3600.0 if den > 0 else float("nan")
-    return {"samples": len(samples), "first_mb": ms[0], "max_mb": max(ms), "last_mb": ms[-1], "growth_mb": ms[-1] - ms[0],
-            "slope_mb_per_h": slope, "flat": ms[-1] <= 1.10 * ms[0] + 5.0}
+    if len(tb) >= 3 and tb[-1] > tb[0]:
+        tm, mm = sum(tb) / len(tb), sum(mb) / len(mb)
+        den = sum((t - tm) ** 2 for t in tb)
+        slope = sum((t - tm) * (m - mm) for t, m in zip(tb, mb)) / den * 3600.0 if den > 0 else float("nan")
+    return {"samples": len(samples), "first_mb": ms[0], "baseline_mb": ms[b], "baseline_t_s": ts[b], "max_mb": max(ms),
+            "last_mb": ms[-1], "growth_mb": ms[-1] - ms[b], "slope_mb_per_h": slope, "flat": ms[-1] <= 1.10 * ms[b] + 10.0,
+            "samples_after_baseline": len(tb)}
 
 
 # -- the client ----------------------------------------------------------------------------------------
@@ -205,6 +219,7 @@ class Soak:
         self.error_examples: list[str] = []
         self.last_stamp = 0
         self.latencies: list[float] = []
+        self.latency_max = (0.0, 0.0)  # (s, when: soak seconds)
         # setpoints and trajectories
         self.setpoints: list[tuple[int, float, float, float]] = []  # (stamp ns, x, y, received t_s)
         self.steps_checked = 0
@@ -276,6 +291,8 @@ class Soak:
                     _, sent, inside = self.pending.pop(key)
                     self.answered[key] = now - sent
                     self.latencies.append(now - sent)
+                    if now - sent > self.latency_max[0]:
+                        self.latency_max = (now - sent, now - self.t0)
                     c["answered"] += 1
                     c[{0: "ok", 1: "warn"}.get(level, "error")] += 1
                     if level >= 2 and len(self.error_examples) < 10:
@@ -530,8 +547,9 @@ def run(args) -> dict:
             rec = {"why": why, "t_s": round(soak.t(), 3), "planner": len(planners) - 1}
             before = users_seen(p)
             pub_users.publish(users_to_ros(users_xy, sc.frame_id, wall_ns()))
-            acked = pub_users.wait_for_all_acked(rclpy.duration.Duration(seconds=5.0))
-            rec["users_taken"] = acked and wait(lambda: users_seen(p) > before, 3.0)
+            # the planner logs "users: ..." when it took them; an acknowledgement would wait for the readers
+            # of a killed planner too (matched until their lease expires)
+            rec["users_taken"] = wait(lambda: users_seen(p) > before, 5.0)
             if not plan_client.wait_for_service(timeout_sec=30.0):
                 rec.update(success=False, message="planner/plan not available within 30 s")
                 return rec
@@ -554,12 +572,20 @@ def run(args) -> dict:
         # the first plan, then the streams
         first = None
         end_first = time.monotonic() + args.plan_timeout_s
+        failures = 0
         while time.monotonic() < end_first:
             first = call_plan(users.xy, "first")
-            if first.get("success") or not str(first.get("message", "")).startswith(("no users", "no region", "busy", "inactive")):
+            if first.get("success"):
                 break
+            if not str(first.get("message", "")).startswith(("no users", "no region", "busy", "inactive")):
+                replans.append(first)  # a real failure: kept, and tried again (3 times at most)
+                failures += 1
+                print(f"soak: the first plan failed: {first.get('message')}", flush=True)
+                if failures >= 3:
+                    break
             time.sleep(0.5)
-        replans.append(first)
+        if first and first.get("success"):
+            replans.append(first)
         if not first or not first.get("success"):
             raise RuntimeError(f"the first plan failed: {first}")
         if not wait(lambda: soak.trajectories and soak.last_sp is not None, 30.0):
@@ -584,7 +610,9 @@ def run(args) -> dict:
             soak.t0 = start
             for c in soak.counts.values():
                 c["unknown"] = 0  # the probes' answers
-        replans[0]["t_s"] = 0.0
+        for r in replans:
+            r["t_s"] = round(r["t_s"] - (start - t_setup), 3)  # soak seconds: before the streams, negative
+        first["t_s"] = 0.0
         end = start + args.duration_s
         print(f"soak: first plan in {first['took_s']:.1f} s ({first['message'][:100]}); streams start, {args.duration_s:g} s",
               flush=True)
@@ -665,20 +693,29 @@ def run(args) -> dict:
                     before = [tr for tr in soak.trajectories if tr["wall_ns"] < wall_ns()]
                     last_sp = soak.last_sp
                 old_path = before[-1] if before else None
+                busy = replan_busy.is_set()
                 kill_wall = wall_ns()
                 os.kill(old.pid, signal.SIGKILL)
                 old.proc.wait(timeout=10)
+                new = start_planner(len(planners))  # at once; then what is left of the old one's group
                 time.sleep(0.2)
                 orphans = group_members(old.pid)
-                stops.append({"planner": len(planners) - 1, "how": "SIGKILL (soak)", "exit_code": old.proc.returncode,
-                              "orphans_after_kill": len(orphans), "orphans_killed": kill_group(old.pid)})
+                orphan_cmds = [f"{o}: {cmdline(o) or '(exiting)'}" for o in orphans]
+                wait(lambda: not group_members(old.pid), 3.0)  # a worker that dies with its parent is gone by then
+                orphans_3s = group_members(old.pid)
+                stops.append({"node": f"planner #{len(planners) - 2}", "pid": old.pid, "how": "SIGKILL (soak)",
+                              "exit_code": old.proc.returncode,
+                              "orphans_after_kill": len(orphans), "orphan_cmdlines": orphan_cmds,
+                              "orphans_after_3s": len(orphans_3s), "orphans_killed": kill_group(old.pid)})
                 old.fh.close()
-                new = start_planner(len(planners))
-                restart = {"t_s": round(time.monotonic() - start, 3), "kill_wall_ns": kill_wall, "restart_wall_ns": new.started_wall_ns,
-                           "planner": len(planners) - 1, "orphans_after_kill": len(orphans), "old_path": old_path,
-                           "last_setpoint_before": last_sp, "during_plan_call": replan_busy.is_set()}
+                restart = {"t_s": round(new.started_mono - start, 3), "kill_wall_ns": kill_wall, "restart_wall_ns": new.started_wall_ns,
+                           "planner": len(planners) - 1, "orphans_after_kill": len(orphans), "orphans_after_3s": len(orphans_3s),
+                           "orphan_cmdlines": orphan_cmds,
+                           "old_path": old_path,
+                           "last_setpoint_before": last_sp, "during_plan_call": busy}
                 restarts.append(restart)
-                print(f"[{t:6.0f} s] planner killed (SIGKILL, pid {old.pid}, {len(orphans)} processes of its group left) "
+                print(f"[{t:6.0f} s] planner killed (SIGKILL, pid {old.pid}; processes of its group left after 0.2 s: "
+                      f"{len(orphans)}, after 3 s: {len(orphans_3s)}) "
                       f"and restarted (pid {new.pid})", flush=True)
             if restart is not None and "done" not in restart:
                 finish_restart(restart, soak, replans, planners, Loop, np, args, start, force=False)
@@ -711,7 +748,13 @@ def run(args) -> dict:
         for r in restarts:
             if "done" not in r:
                 finish_restart(r, soak, replans, planners, Loop, np, args, start, force=True)
+            after = [c for c in replans if c.get("called_wall_ns", 0) >= r["restart_wall_ns"]]
+            if after:
+                r["first_plan_call_after_s"] = round((after[0]["called_wall_ns"] - r["restart_wall_ns"]) / NS, 3)
+                r["next_plan"] = {"success": after[0].get("success"), "switch": after[0].get("switch"),
+                                  "message": str(after[0].get("message", ""))[-160:]}
         out["elapsed_s"] = round(time.monotonic() - start, 1)
+        out["replans_skipped_busy"] = replan_skipped[0]  # a re-plan due while the previous call still ran
     except Exception as exc:  # noqa: BLE001 - the figures so far are still written
         out["error"] = f"{type(exc).__name__}: {exc}"
         print(f"soak: ERROR: {out['error']}", file=sys.stderr, flush=True)
@@ -720,8 +763,11 @@ def run(args) -> dict:
             soak.stop.set()
         for th in threads:
             th.join(timeout=5.0)
-        for p in ([sensing] if sensing is not None else []) + [p for p in planners if not p.fh.closed]:
-            stops.append({"node": p.name, "pid": p.pid, **p.stop()})
+        for i, p in enumerate(planners):
+            if not p.fh.closed:
+                stops.append({"node": f"planner #{i}", "pid": p.pid, **p.stop()})
+        if sensing is not None:
+            stops.append({"node": "sensing", "pid": sensing.pid, **sensing.stop()})
         if executor is not None:
             executor.shutdown(timeout_sec=5.0)
         if node is not None:
@@ -775,6 +821,12 @@ def finish_restart(r: dict, soak: Soak, replans: list, planners: list, Loop, np,
     r["done"] = True
 
 
+def first_plan_t(replans: list, planner: int) -> float:
+    """When planner process ``planner`` answered its first plan (soak seconds; inf: never)."""
+    ts = [r["t_s"] + r.get("took_s", 0.0) for r in replans if r.get("planner") == planner and r.get("success")]
+    return min(ts) if ts else float("inf")
+
+
 def collect(soak, replans, restarts, stops, rss, planner_rss, planner_children_rss, planners, sensing, progress,
             state_dir: Path, args) -> dict:
     out: dict = {"progress": progress, "stops": stops}
@@ -791,7 +843,8 @@ def collect(soak, replans, restarts, stops, rss, planner_rss, planner_children_r
         out["requests_lost_total"] = len(soak.lost)
         out["lost_first_times_s"] = [round(t, 2) for t in lost_times[:20]]
         out["latency_ms"] = {"p50": 1e3 * percentile(soak.latencies, 50), "p99": 1e3 * percentile(soak.latencies, 99),
-                             "max": 1e3 * max(soak.latencies) if soak.latencies else float("nan")}
+                             "max": 1e3 * max(soak.latencies) if soak.latencies else float("nan"),
+                             "max_at_s": round(soak.latency_max[1], 1)}
         out["inside_not_met_examples"] = soak.not_met_examples
         out["error_answer_examples"] = soak.error_examples
         out["setpoints"] = {"received": len(soak.setpoints), "steps_checked": soak.steps_checked, "out_of_order": soak.out_of_order,
@@ -808,8 +861,8 @@ def collect(soak, replans, restarts, stops, rss, planner_rss, planner_children_r
                       "records": [{k: v for k, v in r.items() if k != "called_wall_ns"} for r in replans]}
     out["restarts"] = [{k: v for k, v in r.items() if k not in ("old_path", "done", "last_setpoint_before")} for r in restarts]
     out["rss"] = {"sensing": rss_summary(rss["sensing"]), "sensing_children": rss_summary(rss["sensing_children"]),
-                  "planner": [rss_summary(s) for s in planner_rss],
-                  "planner_children": [rss_summary(s) for s in planner_children_rss],
+                  "planner": [rss_summary(s, first_plan_t(replans, i)) for i, s in enumerate(planner_rss)],
+                  "planner_children": [rss_summary(s, first_plan_t(replans, i)) for i, s in enumerate(planner_children_rss)],
                   "samples": {"sensing": rss["sensing"], "planner": planner_rss}}
     tracebacks = {}
     for p in planners + ([sensing] if sensing is not None else []):
@@ -853,10 +906,12 @@ def print_table(res: dict) -> None:
         print(f"  {kind:<13} {c['sent']:>7} {c['answered']:>8} {c['lost']:>5} {c['duplicates']:>4} {c['late']:>4} {c['unknown']:>7} "
               f"{c['ok']:>7} {c['warn']:>5} {c['error']:>5} {c['inside']:>6} {c['inside_not_met']:>12}")
     lat = res["latency_ms"]
-    print(f"  answer latency p50 {fmt(lat['p50'], '.1f')} ms, p99 {fmt(lat['p99'], '.1f')} ms, max {fmt(lat['max'], '.1f')} ms")
+    print(f"  answer latency p50 {fmt(lat['p50'], '.1f')} ms, p99 {fmt(lat['p99'], '.1f')} ms, "
+          f"max {fmt(lat['max'], '.1f')} ms at {fmt(lat.get('max_at_s'), '.1f')} s")
     rp = res["replans"]
     print(f"  plans: {rp['ok']} of {rp['calls']} ok, switches {rp['switches']}, longest call {fmt(rp['took_s_max'], '.1f')} s, "
-          f"users not confirmed {rp['users_not_confirmed']}")
+          f"users not confirmed {rp['users_not_confirmed']}, re-plans skipped (previous still running) "
+          f"{res.get('replans_skipped_busy', 0)}")
     for f in rp["failures"][:10]:
         print(f"    failed at {fmt(f['t_s'], '.1f')} s (planner #{f['planner']}): {str(f['message'])[:160]}")
     sp = res["setpoints"]
@@ -876,19 +931,23 @@ def print_table(res: dict) -> None:
               f"trajectory after {fmt(r.get('to_trajectory_s'))} s (unasked: {fmt(r.get('trajectory_unasked'))}), "
               f"same stamp: {fmt(r.get('same_stamp'))}, pose change {fmt(r.get('pose_change_max_m'))} m; first setpoint "
               f"{fmt(r.get('first_setpoint_from_old_loop_m'))} m from the old loop; step over the gap {fmt(gs.get('dp_m'))} m in "
-              f"{fmt(gs.get('dt_s'))} s = {fmt(gs.get('speed_mps'))} m/s; {r['orphans_after_kill']} processes of its group left; "
-              f"first plan call {fmt(r.get('first_plan_call_after_s'))} s after the restart")
-    print(f"  {'RSS [MB]':<22} {'first':>7} {'max':>7} {'last':>7} {'growth':>7} {'MB/h':>7} {'flat':>5}")
+              f"{fmt(gs.get('dt_s'))} s = {fmt(gs.get('speed_mps'))} m/s; processes of the killed planner's group left after "
+              f"0.2 s: {r['orphans_after_kill']}, after 3 s: {r['orphans_after_3s']}; "
+              f"next plan call {fmt(r.get('first_plan_call_after_s'))} s after the restart: "
+              f"{(r.get('next_plan') or {}).get('switch', '-')} switch")
+    print(f"  {'RSS [MB]':<22} {'first':>7} {'base':>7} {'max':>7} {'last':>7} {'growth':>7} {'MB/h':>7} {'flat':>5}"
+          "   (base: first sample after the process's first plan; growth = last - base)")
     rows = [("sensing", res["rss"]["sensing"]), ("sensing children", res["rss"]["sensing_children"])]
     rows += [(f"planner #{i}", s) for i, s in enumerate(res["rss"]["planner"])]
     rows += [(f"planner #{i} children", s) for i, s in enumerate(res["rss"]["planner_children"]) if s.get("max_mb")]
     for name, s in rows:
         if s.get("samples"):
-            print(f"  {name:<22} {s['first_mb']:>7.1f} {s['max_mb']:>7.1f} {s['last_mb']:>7.1f} {s['growth_mb']:>7.1f} "
+            print(f"  {name:<22} {s['first_mb']:>7.1f} {s['baseline_mb']:>7.1f} {s['max_mb']:>7.1f} {s['last_mb']:>7.1f} "
+                  f"{s['growth_mb']:>7.1f} "
                   f"{fmt(s['slope_mb_per_h'], '.1f'):>7} {fmt(s['flat']):>5}")
     print(f"  vehicle_pose: {res['vehicle']['poses_sent']} sent, max tracking error {res['vehicle']['max_tracking_error_m']:.2f} m")
     print(f"  state_dir files: {res.get('state_dir_files')}; tracebacks in logs: {res.get('tracebacks_in_logs')}")
-    print(f"  node stops: {[{k: s.get(k) for k in ('node', 'planner', 'how', 'exit_code')} for s in res['stops']]}")
+    print("  node stops: " + "; ".join(f"{s.get('node')} {s.get('how')} -> exit {s.get('exit_code')}" for s in res["stops"]))
     print(f"  verdict: {res['verdict']}")
 
 
