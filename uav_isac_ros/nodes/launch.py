@@ -1,17 +1,21 @@
 """The console scripts ``planner`` and ``sensing``: a stop signal at any moment ends the process quietly.
 
 This module imports nothing heavy, so its handlers are in place before rclpy, numpy or the planner
-load: a SIGINT or SIGTERM during those imports exits with code 0 and no traceback (CONTRACT section 5,
-"Faults"). ``nodes.base.run_node`` then replaces them with handlers that shut the ROS context down.
+load: a SIGINT or SIGTERM during those imports ends the process at once with code 0 and no traceback
+(CONTRACT section 5, "Faults"; ``os._exit``: nothing has started yet that needs a cleanup, and an
+exception raised inside an extension module's initialisation would come out as an ImportError
+with a traceback). ``nodes.base.run_node`` then replaces them with handlers that shut the ROS
+context down.
 """
 from __future__ import annotations
 
+import os
 import signal
 from typing import Optional
 
 
 def _quiet_exit(signum, frame) -> None:  # noqa: ARG001 - the signal handler's signature
-    raise SystemExit(0)
+    os._exit(0)
 
 
 def _quiet_signals() -> None:
