@@ -29,6 +29,8 @@ setup(
         "casadi>=3.6,<4",  # the default method's NLP (IPOPT with exact derivatives, bundled in the wheel)
         "pyyaml>=6,<7",
         "matplotlib>=3.7,<4",
+        "dask>=2024.8",  # uav-isac-sweep and the reproduction's --scheduler: Dask distributed is the engine
+        "distributed>=2024.8",
     ],
     extras_require={
         "ros": ["ros-jazzy-rclpy[fastrtps]>=7.1,<8", "ros-jazzy-common-interfaces>=5.3,<6"],
@@ -46,6 +48,7 @@ setup(
             "sensing = uav_isac_ros.sensing_node:main",
             "uav-isac-plan = uav_isac_ros.cli:main",
             "uav-isac-verify = uav_isac_ros.verify_cli:main",
+            "uav-isac-sweep = uav_isac_ros.sweep.cli:main",
         ],
     },
 )

@@ -1,0 +1,10 @@
+"""Sweeps: many plans over a grid of scenario keys and random user drops, on Dask distributed
+(CONTRACT section 5, "Sweeps"; the command is ``uav-isac-sweep``).
+
+Modules: ``spec`` (the sweep file: parse, validate, expand into runs), ``runs`` (one run = one
+``uav-isac-plan`` to a PLAN.json dict), ``engine`` (Dask: the cluster, tasks biggest first, retries,
+progress; also the reproduction's engine), ``results`` (plans/, results.csv, summary.png) and ``cli``.
+"""
+from .spec import Run, Sweep, SweepError, UserDrops, load_sweep, parse_sweep
+
+__all__ = ["Run", "Sweep", "SweepError", "UserDrops", "load_sweep", "parse_sweep"]

@@ -1,0 +1,63 @@
+"""One run of a sweep: exactly ``uav-isac-plan SCENARIO --method M --output PLAN.json --quiet`` (CONTRACT
+section 5, "Sweeps"), in whichever process runs it (a Dask worker, or this one).
+
+The run writes its scenario mapping to a temporary file and calls ``uav_isac_ros.cli.main`` on it, so a
+sweep's plan is the CLI's plan by construction (same loading, same exit codes, same PLAN.json). The
+returned dict is that PLAN.json with ``scenario`` always present (the CLI leaves it out of an infeasible
+or failed plan) and a ``sweep`` entry: run id, grid values, drop, exit code, seconds, worker.
+"""
+from __future__ import annotations
+
+import contextlib
+import io
+import json
+import os
+import socket
+import tempfile
+import time
+from pathlib import Path
+
+import yaml
+
+THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+
+
+def limit_native_threads(env: dict | None = None) -> dict:
+    """One BLAS/OpenMP thread per process (the workers already use every core); returns ``env`` (default
+    ``os.environ``) with the variables set where unset. Only effective before numpy loads in that process."""
+    env = os.environ if env is None else env
+    for var in THREAD_VARS:
+        env.setdefault(var, "1")
+    return env
+
+
+def worker_name() -> str:
+    """The Dask worker's address when running on one, else ``host:pid``."""
+    try:
+        from distributed import get_worker
+
+        return str(get_worker().address)
+    except (ImportError, ValueError):
+        return f"{socket.gethostname()}:{os.getpid()}"
+
+
+def plan_run(task: dict) -> dict:
+    """Plan one run (``task``: ``run_id``, ``scenario``, ``method``, ``grid``, ``drop``) through the CLI;
+    return its PLAN.json dict with ``scenario`` and ``sweep`` added."""
+    from .. import cli
+
+    t0 = time.perf_counter()
+    out, err = io.StringIO(), io.StringIO()
+    with tempfile.TemporaryDirectory(prefix="uav-isac-sweep-") as tmp:
+        scenario_path, plan_path = Path(tmp) / "scenario.yaml", Path(tmp) / "PLAN.json"
+        scenario_path.write_text(yaml.safe_dump(task["scenario"], sort_keys=False))  # floats round-trip exactly
+        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+            code = cli.main([str(scenario_path), "--method", task["method"], "--output", str(plan_path), "--quiet"])
+        if plan_path.is_file():
+            plan = json.loads(plan_path.read_text())
+        else:  # exit 2 (bad input) writes no PLAN.json; cannot happen for a validated sweep, but is a row all the same
+            plan = {"status": "failed", "reason": (err.getvalue().strip().splitlines() or [f"exit {code}"])[-1]}
+    plan.setdefault("scenario", task["scenario"])
+    plan["sweep"] = {"run_id": task["run_id"], "grid": task["grid"], "drop": task["drop"], "method": task["method"],
+                     "exit_code": code, "seconds": time.perf_counter() - t0, "worker": worker_name()}
+    return plan
