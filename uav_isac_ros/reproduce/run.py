@@ -50,8 +50,10 @@ def _json_safe(obj: Any) -> Any:
 
 
 def reproduce(output_dir: str | Path, quick: bool = False, workers: int = 2, scenario_path: str | Path = DEFAULT_SCENARIO,
-              progress: bool = True, command: str = "python -m uav_isac_ros.reproduce --output docs") -> dict:
-    """Run every experiment and write figures, results.json and results.md under ``output_dir``; returns the data."""
+              progress: bool = True, command: str = "python -m uav_isac_ros.reproduce --output docs",
+              scheduler: Optional[str] = None) -> dict:
+    """Run every experiment and write figures, results.json and results.md under ``output_dir``; returns the data.
+    With ``scheduler`` (a Dask scheduler's address) the jobs run on that cluster instead of ``workers`` processes."""
     t0 = time.perf_counter()
     date = _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
     commit = _git_commit()  # before any output is rewritten (else the tree reads "dirty")
@@ -60,12 +62,12 @@ def reproduce(output_dir: str | Path, quick: bool = False, workers: int = 2, sce
     out = Path(output_dir)
     jobs, _ = build_jobs(settings, base)
     follow, n_follow = miss_follow_up(settings, base)
-    done = run_jobs(jobs, workers, follow, n_follow, progress=progress)
+    done = run_jobs(jobs, workers, follow, n_follow, progress=progress, scheduler=scheduler)
     data = assemble(settings, base, done)
     data["claims"] = evaluate_claims(data, settings)
     make_figures(data, base, out / "figures")
     data["meta"] = {
-        "date_utc": date, "wall_time_s": time.perf_counter() - t0, "quick": quick, "workers": workers,
+        "date_utc": date, "wall_time_s": time.perf_counter() - t0, "quick": quick, "workers": workers, "scheduler": scheduler,
         "cpu_count": os.cpu_count(), "commit": commit, "command": command,
         "scenario_file": os.path.relpath(Path(scenario_path).resolve(), REPO_ROOT) if Path(scenario_path).resolve().is_relative_to(REPO_ROOT) else str(scenario_path),
         "python": platform.python_version(), "numpy": np.__version__, "settings": _json_safe(asdict(settings)),
@@ -99,6 +101,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     p.add_argument("--output", "-o", default="docs", help="output directory (figures/ and results.* are written there)")
     p.add_argument("--quick", action="store_true", help="CI size: 8 slots, L = 3, 2 users, two sweep points, few iterations")
     p.add_argument("--workers", type=int, default=2, help="worker processes (default 2)")
+    p.add_argument("--scheduler", metavar="ADDRESS", help="run the jobs on the Dask cluster of this scheduler "
+                   "(e.g. tcp://10.0.0.5:8786; its workers need this package) instead of --workers processes")
     p.add_argument("--scenario", default=str(DEFAULT_SCENARIO), help="reference scenario (default config/paper.yaml)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     p.add_argument("--render-only", action="store_true",
@@ -113,8 +117,14 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         print(f"rewrote {args.output}/results.md and {len(FIGURES)} figures from {args.output}/results.json", file=sys.stderr)
         return 0
     cmd = "python -m uav_isac_ros.reproduce " + " ".join(argv if argv is not None else sys.argv[1:])
-    data = reproduce(args.output, quick=args.quick, workers=args.workers, scenario_path=args.scenario,
-                     progress=not args.no_progress, command=cmd.strip())
+    from ..sweep.engine import EngineError
+
+    try:
+        data = reproduce(args.output, quick=args.quick, workers=args.workers, scenario_path=args.scenario,
+                         progress=not args.no_progress, command=cmd.strip(), scheduler=args.scheduler)
+    except EngineError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     bad = [c for c in data["claims"] if c["holds"] is False]
     print(f"wrote {args.output}/results.md, results.json and {len(FIGURES)} figures in {hms(data['meta']['wall_time_s'])}; "
           f"{len(data['claims']) - len(bad)}/{len(data['claims'])} claims hold", file=sys.stderr)

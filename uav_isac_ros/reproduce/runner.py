@@ -1,14 +1,16 @@
-"""Running jobs on worker processes with a text progress bar (and follow-up jobs as results arrive)."""
+"""Running jobs with a text progress bar (and follow-up jobs as results arrive): on this machine's worker
+processes, or with a scheduler address on a Dask cluster through the sweeps' engine (``sweep.engine``,
+CONTRACT section 5, "Sweeps"); the same jobs and the same results either way."""
 from __future__ import annotations
 
 import os
 import sys
 import time
+import uuid
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from typing import Callable, Optional
 
 from .jobs import run_job
-
 
 
 class ProgressBar:
@@ -58,8 +60,11 @@ def _job_label(job: dict, out: dict) -> str:
 
 
 def run_jobs(jobs: list[dict], workers: int, follow_up: Optional[Callable[[dict, dict], list[dict]]] = None,
-             expected_follow_ups: int = 0, progress: bool = True) -> list[tuple[dict, dict]]:
-    """Run independent jobs (longest first) on ``workers`` processes; ``follow_up`` may add jobs as results arrive."""
+             expected_follow_ups: int = 0, progress: bool = True, scheduler: Optional[str] = None) -> list[tuple[dict, dict]]:
+    """Run independent jobs (longest first) on ``workers`` processes, or on the Dask cluster whose scheduler is at
+    ``scheduler``; ``follow_up`` may add jobs as results arrive."""
+    if scheduler:
+        return run_jobs_on_dask(jobs, scheduler, follow_up, progress)
     follow_cost = 30.0 * expected_follow_ups
     bar = ProgressBar(len(jobs) + expected_follow_ups, enabled=progress,
                       total_cost=sum(j.get("cost", 1.0) for j in jobs) + follow_cost)
@@ -90,4 +95,39 @@ def run_jobs(jobs: list[dict], workers: int, follow_up: Optional[Callable[[dict,
                 bar.update(_job_label(job, out), job.get("cost", 1.0))
                 for nj in (follow_up(job, out) if follow_up else []):
                     futures[ex.submit(run_job, nj)] = nj
+    return done
+
+
+def run_jobs_on_dask(jobs: list[dict], scheduler: str, follow_up: Optional[Callable[[dict, dict], list[dict]]] = None,
+                     progress: bool = True) -> list[tuple[dict, dict]]:
+    """``run_jobs`` on a Dask cluster: one task per job, biggest cost first, a dead worker's job rescheduled
+    (``sweep.engine.run_tasks``). A job that fails ends the reproduction, as on the process pool.
+    Raises ``sweep.engine.EngineError`` when the scheduler cannot be reached."""
+    from ..sweep.engine import Item, Progress, connect, dashboard_link, run_tasks
+
+    tag = uuid.uuid4().hex[:8]  # task keys unique on a scheduler that outlives this call
+    count = [0]
+
+    def item(job: dict) -> Item:
+        count[0] += 1
+        return Item(key=f"reproduce-{tag}-{count[0]}-{job['kind']}", payload=job, cost=job.get("cost", 1.0))
+
+    done: list[tuple[dict, dict]] = []
+
+    def on_result(it: Item, out: Optional[dict], error: Optional[BaseException]) -> list[Item]:
+        if error is not None:
+            raise RuntimeError(f"reproduction job {it.key} failed on the cluster: {type(error).__name__}: {error}")
+        done.append((it.payload, out))
+        return [item(j) for j in (follow_up(it.payload, out) if follow_up else [])]
+
+    client, _ = connect(scheduler)
+    try:
+        items = [item(j) for j in jobs]
+        bar = Progress(len(items), sum(i.cost for i in items), enabled=progress, dashboard=dashboard_link(client), unit="jobs")
+        try:
+            run_tasks(client, run_job, items, on_result, progress=bar)
+        finally:
+            bar.close()
+    finally:
+        client.close()
     return done
