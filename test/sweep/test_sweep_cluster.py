@@ -32,7 +32,7 @@ SWEEP_TIMEOUT_S = 150.0
 
 def write_sweep(tmp_path: Path, xis=(5, 10), drops=2) -> Path:
     spec = {"base": str(REPO / "config" / "paper.yaml"), "grid": {"crb_max_m2": list(xis), "num_slots": [10]},
-            "user_drops": {"count": drops, "seed": 7, "box": [-200, -200, 200, 200], "users": 2}, "methods": ["default"]}
+            "user_drops": {"count": drops, "seed": 0, "box": [-200, -200, 200, 200], "users": 2}, "methods": ["default"]}
     path = tmp_path / "sweep.yaml"
     path.write_text(yaml.safe_dump(spec, sort_keys=False))
     return path
@@ -162,7 +162,8 @@ def test_reproduction_jobs_give_the_same_results_on_the_cluster(dask_cluster):
     from uav_isac_ros.scenario import load_scenario
 
     base = load_scenario(REPO / "config" / "paper.yaml")
-    jobs = [plan_job(f"xi={xi:g}", base.with_updates(num_slots=10, crb_max_m2=xi).to_dict(), "default", 400) for xi in (5.0, 10.0)]
+    jobs = [plan_job(f"xi={xi:g}", base.with_updates(num_slots=10, crb_max_m2=xi).to_dict(), "default", 400)
+            for xi in (5.0, 10.0)]
 
     def follow(job, out):  # one follow-up per first-round job: the same plan at twice the limit
         sc = job["scenario"]

@@ -96,13 +96,12 @@ class Sweep:
 
 
 def _make_run(base: dict, values: dict, drop: Optional[int], method: str, changes: dict) -> Run:
-    key = "grid" if drop is None else "user_drops"
     try:
         sc = Scenario.from_dict(base).with_updates(**changes)
     except ScenarioError as exc:
         where = ", ".join(f"{k}={v!r}" for k, v in values.items()) + ("" if drop is None else f", drop {drop}")
-        raise SweepError(f"{key}.{exc.key}" if exc.key in values or key == "user_drops" else key,
-                         f"the scenario refuses the run {where}: {exc}") from None
+        key = f"grid.{exc.key}" if exc.key in values else "user_drops" if exc.key.startswith("users") else "grid"
+        raise SweepError(key, f"the scenario refuses the run {where}: {exc}") from None
     scenario = sc.to_dict()
     scenario["method"] = method
     return Run(run_id=run_id(values, drop, method, scenario), grid=values, drop=drop, method=method, scenario=scenario,
