@@ -142,6 +142,11 @@ def test_a_half_done_dir_resumes_with_only_the_missing_runs(tmp_path):
     rows = read_csv(out / "results.csv")
     assert [row["run_id"] for row in rows] == [r.run_id for r in runs]
     assert all(row["status"] in STATUSES for row in rows)
+    kept = {r.run_id: plan_path(out, r).stat().st_mtime_ns for r in runs}
+    code, err = run_cli([str(path), "--output", str(out), "--workers", "2"])  # all kept: nothing runs, no cluster
+    assert code == 0 and "0 to run" in err, err
+    assert {r.run_id: plan_path(out, r).stat().st_mtime_ns for r in runs} == kept
+    assert read_csv(out / "results.csv") == rows
 
 
 def test_an_unreachable_scheduler_is_one_line_and_exit_2(tmp_path, monkeypatch):

@@ -2,6 +2,7 @@
 
     python -m uav_isac_ros.reproduce --output docs [--quick] [--workers 2] [--scenario config/paper.yaml]
     python -m uav_isac_ros.reproduce --output docs --render-only   # figures and results.md again from results.json
+    python -m uav_isac_ros.reproduce --output docs --scheduler tcp://HOST:8786   # the jobs on a Dask cluster
 
 writes ``OUTPUT/figures/*.png`` (one figure per experiment, named as the seed's
 figure labels), ``OUTPUT/results.json`` (inputs and per-run numbers of every
@@ -28,7 +29,7 @@ plus ``reference_miss`` (beyond the paper): how often a random feasible
 trajectory that meets the CRB at every point of F violates it elsewhere in D.
 
 Modules: ``settings`` (what runs), ``jobs`` (the work units), ``runner`` (worker
-processes and the progress bar), ``experiments`` (jobs per experiment and the
+processes and the progress bar; with ``--scheduler`` the sweeps' Dask engine), ``experiments`` (jobs per experiment and the
 assembly of their numbers), ``claims``, ``figures``, ``report`` (results.md) and
 ``run`` (``reproduce()`` and the command).
 """

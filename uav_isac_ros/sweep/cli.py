@@ -24,11 +24,12 @@ from .runs import plan_run
 from .spec import Run, Sweep, SweepError, load_sweep
 
 CSV_EVERY_S = 2.0  # results.csv is rewritten at most this often while runs complete (and at the end)
+RETRIES = 1  # a run whose task raised (not a plan that failed: that is a row) is tried once more
 
 
 def run_sweep(sweep: Sweep, out_dir: str | Path, client, progress: bool = True, stream=None, local: bool = False) -> dict:
-    """Plan the runs of ``sweep`` that DIR lacks on ``client``; write each plan as it completes, then
-    results.csv and summary.png. Returns counts: ``runs``, ``skipped``, ``planned``, ``lost``."""
+    """Plan the runs of ``sweep`` that DIR lacks on ``client`` (None when none is missing); write each plan as
+    it completes, then results.csv and summary.png. Returns counts: ``runs``, ``skipped``, ``planned``, ``lost``."""
     stream = stream or sys.stderr
     out = Path(out_dir)
     (out / "plans").mkdir(parents=True, exist_ok=True)
@@ -45,8 +46,8 @@ def run_sweep(sweep: Sweep, out_dir: str | Path, client, progress: bool = True, 
         stream.write(f"uav-isac-sweep: {len(runs)} runs, {len(rows)} already planned in {out}, {len(todo)} to run\n")
     by_key = {f"plan-{r.run_id}": r for r in todo}
     items = [Item(key=k, payload=_task(r), cost=r.cost, label=r.run_id) for k, r in by_key.items()]
-    bar = Progress(len(items), sum(it.cost for it in items), enabled=progress, dashboard=dashboard_link(client, local),
-                   stream=stream)
+    bar = Progress(len(items), sum(it.cost for it in items), enabled=progress and bool(items),
+                   dashboard=dashboard_link(client, local) if items else "", stream=stream)
     lost = 0
     last_csv = time.monotonic()
 
@@ -68,7 +69,8 @@ def run_sweep(sweep: Sweep, out_dir: str | Path, client, progress: bool = True, 
         return []
 
     try:
-        run_tasks(client, plan_run, items, on_result, progress=bar)
+        if items:
+            run_tasks(client, plan_run, items, on_result, progress=bar, retries=RETRIES)
     finally:
         bar.close()
         write_csv(out, sweep, ordered())
@@ -102,16 +104,19 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     except SweepError as exc:
         print(f"uav-isac-sweep: bad input: {exc}", file=sys.stderr)
         return 2
-    try:
-        client, cluster = connect(args.scheduler, args.workers)
-    except EngineError as exc:
-        print(f"uav-isac-sweep: {exc}", file=sys.stderr)
-        return 2
     t0 = time.perf_counter()
+    client = cluster = None
+    if any(read_plan(Path(args.output), r) is None for r in sweep.runs()):  # no cluster when every plan is kept
+        try:
+            client, cluster = connect(args.scheduler, args.workers)
+        except EngineError as exc:
+            print(f"uav-isac-sweep: {exc}", file=sys.stderr)
+            return 2
     try:
         counts = run_sweep(sweep, args.output, client, progress=not args.no_progress, local=cluster is not None)
     finally:
-        client.close()
+        if client is not None:
+            client.close()
         if cluster is not None:
             cluster.close()
     print(f"{counts['runs']} runs: {counts['planned']} planned, {counts['skipped']} kept from before, {counts['lost']} lost "
