@@ -11,6 +11,7 @@ as each completes, so a caller writes each one at once. ``Progress`` is the bar 
 from __future__ import annotations
 
 import importlib.util
+import logging
 import os
 import sys
 import time
@@ -52,7 +53,8 @@ def connect(scheduler: Optional[str] = None, workers: Optional[int] = None):
     limit_native_threads()  # inherited by the worker processes (Dask's nanny also sets these by default)
     dask.config.set({"distributed.scheduler.allowed-failures": ALLOWED_FAILURES})
     cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1, processes=True,
-                           host="127.0.0.1", dashboard_address="127.0.0.1:0", silence_logs=40)
+                           host="127.0.0.1", dashboard_address="127.0.0.1:0",
+                           silence_logs=logging.CRITICAL)  # a run's failure comes back as its row, not as a log
     return Client(cluster), cluster
 
 
