@@ -1,6 +1,7 @@
 """Running jobs with a text progress bar (and follow-up jobs as results arrive): on this machine's worker
 processes, or with a scheduler address on a Dask cluster through the sweeps' engine (``sweep.engine``,
-CONTRACT section 5, "Sweeps"); the same jobs and the same results either way."""
+CONTRACT section 5, "Sweeps"); the same jobs either way (and the same results, but where a plan's time limit
+bites, which depends on the load of the machine that runs it)."""
 from __future__ import annotations
 
 import os
