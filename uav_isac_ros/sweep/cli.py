@@ -48,6 +48,8 @@ def run_sweep(sweep: Sweep, out_dir: str | Path, client, progress: bool = True, 
     items = [Item(key=k, payload=_task(r), cost=r.cost, label=r.run_id) for k, r in by_key.items()]
     bar = Progress(len(items), sum(it.cost for it in items), enabled=progress and bool(items),
                    dashboard=dashboard_link(client, local) if items else "", stream=stream)
+    if progress and items and not client.scheduler_info().get("workers"):
+        stream.write("uav-isac-sweep: the scheduler has no worker yet; the runs start when one connects\n")
     lost = 0
     last_csv = time.monotonic()
 
