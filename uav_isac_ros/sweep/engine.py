@@ -22,6 +22,7 @@ from .runs import limit_native_threads
 
 ALLOWED_FAILURES = 2  # worker deaths a task may cause before it is reported failed (3 tries in all)
 CONNECT_TIMEOUT_S = 10.0
+PROFILE_WORKERS = False  # Dask samples the task thread every 10 ms for its profile: GIL time taken from the plan, read by no one
 
 
 class EngineError(RuntimeError):
@@ -51,7 +52,8 @@ def connect(scheduler: Optional[str] = None, workers: Optional[int] = None):
             why = f"{type(exc).__name__}: {exc}".splitlines()[0]
             raise EngineError(f"cannot reach the Dask scheduler at {scheduler}: {why}") from None
     limit_native_threads()  # inherited by the worker processes (Dask's nanny also sets these by default)
-    dask.config.set({"distributed.scheduler.allowed-failures": ALLOWED_FAILURES})
+    dask.config.set({"distributed.scheduler.allowed-failures": ALLOWED_FAILURES,
+                     "distributed.worker.profile.enabled": PROFILE_WORKERS})
     cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1, processes=True,
                            host="127.0.0.1", dashboard_address="127.0.0.1:0",
                            silence_logs=logging.CRITICAL)  # a run's failure comes back as its row, not as a log
