@@ -27,7 +27,7 @@ CSV_EVERY_S = 2.0  # results.csv is rewritten at most this often while runs comp
 RETRIES = 1  # a run whose task raised (not a plan that failed: that is a row) is tried once more
 
 
-def run_sweep(sweep: Sweep, out_dir: str | Path, client, progress: bool = True, stream=None, local: bool = False) -> dict:
+def run_sweep(sweep: Sweep, out_dir: str | Path, client, progress: bool = True, stream=None) -> dict:
     """Plan the runs of ``sweep`` that DIR lacks on ``client`` (None when none is missing); write each plan as
     it completes, then results.csv and summary.png. Returns counts: ``runs``, ``skipped``, ``planned``, ``lost``."""
     stream = stream or sys.stderr
@@ -47,7 +47,7 @@ def run_sweep(sweep: Sweep, out_dir: str | Path, client, progress: bool = True, 
     by_key = {f"plan-{r.run_id}": r for r in todo}
     items = [Item(key=k, payload=_task(r), cost=r.cost, label=r.run_id) for k, r in by_key.items()]
     bar = Progress(len(items), sum(it.cost for it in items), enabled=progress and bool(items),
-                   dashboard=dashboard_link(client, local) if items else "", stream=stream)
+                   dashboard=dashboard_link(client) if items else "", stream=stream)
     if progress and items and not client.scheduler_info().get("workers"):
         stream.write("uav-isac-sweep: the scheduler has no worker yet; the runs start when one connects\n")
     lost = 0
@@ -115,7 +115,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             print(f"uav-isac-sweep: {exc}", file=sys.stderr)
             return 2
     try:
-        counts = run_sweep(sweep, args.output, client, progress=not args.no_progress, local=cluster is not None)
+        counts = run_sweep(sweep, args.output, client, progress=not args.no_progress)
     finally:
         if client is not None:
             client.close()

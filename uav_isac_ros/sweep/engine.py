@@ -54,19 +54,27 @@ def connect(scheduler: Optional[str] = None, workers: Optional[int] = None):
     limit_native_threads()  # inherited by the worker processes (Dask's nanny also sets these by default)
     dask.config.set({"distributed.scheduler.allowed-failures": ALLOWED_FAILURES,
                      "distributed.worker.profile.enabled": PROFILE_WORKERS})
-    cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1, processes=True,
-                           host="127.0.0.1", dashboard_address="127.0.0.1:0",
-                           silence_logs=logging.CRITICAL)  # a run's failure comes back as its row, not as a log
+    try:
+        cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1, processes=True,
+                               host="127.0.0.1", dashboard_address="127.0.0.1:0",
+                               silence_logs=logging.CRITICAL)  # a run's failure comes back as its row, not as a log
+    except Exception as exc:  # e.g. worker processes that cannot start: one line, not a traceback
+        why = f"{type(exc).__name__}: {exc}".splitlines()[0]
+        raise EngineError(f"cannot start a local Dask cluster: {why}") from None
     return Client(cluster), cluster
 
 
-def dashboard_link(client, local: bool = False) -> str:
-    """The scheduler's dashboard address, or "" when it has none (disabled; for a ``local`` cluster also
-    when bokeh, which draws its pages, is not installed here)."""
+def _has_bokeh() -> bool:
+    return importlib.util.find_spec("bokeh") is not None
+
+
+def dashboard_link(client) -> str:
+    """The scheduler's dashboard address, or "" when it has none: disabled, or no bokeh where the scheduler
+    runs (its HTTP server then answers only health and metrics, no dashboard page)."""
     try:
         if "dashboard" not in client.scheduler_info().get("services", {}):
             return ""
-        if local and importlib.util.find_spec("bokeh") is None:
+        if not client.run_on_scheduler(_has_bokeh):
             return ""
         return client.dashboard_link or ""
     except Exception:  # an old scheduler without the entry: no link rather than no sweep
