@@ -91,7 +91,8 @@ def plot_summary(out_dir: Path, sweep: Sweep, rows: list[dict]) -> Path:
     import matplotlib.pyplot as plt
     import numpy as np
 
-    first, others = sweep.grid_keys[0], sweep.grid_keys[1:]
+    first = sweep.grid_keys[0]
+    others = [k for k in sweep.grid_keys[1:] if len(sweep.grid[k]) > 1]  # a key of one value names no line
     xs = sweep.grid[first]
     numeric = all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in xs)
     pos = {_cell(v): (float(v) if numeric else i) for i, v in enumerate(xs)}
@@ -115,8 +116,8 @@ def plot_summary(out_dir: Path, sweep: Sweep, rows: list[dict]) -> Path:
         ax.set_xticks(range(len(xs)), [_cell(v) for v in xs], rotation=20)
     ax.set_xlabel(first)
     ax.set_ylabel("min throughput [bits/Hz]")
-    n = sweep.drops.count if sweep.drops is not None else 1
-    ax.set_title(f"median over {n} user drop{'s' if n > 1 else ''}" + (" (band: min to max)" if sweep.drops else "")
+    n = sweep.drops.count if sweep.drops is not None else 0
+    ax.set_title((f"median over {n} user drop{'s' if n > 1 else ''} (band: lowest to highest)" if n else "one run per point")
                  + "; infeasible runs left out", fontsize=9)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
