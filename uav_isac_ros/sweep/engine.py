@@ -13,6 +13,7 @@ from __future__ import annotations
 import importlib.util
 import logging
 import os
+import shutil
 import sys
 import time
 from dataclasses import dataclass
@@ -130,7 +131,10 @@ class Progress:
         if enabled and getattr(self.stream, "isatty", lambda: False)() and importlib.util.find_spec("tqdm") is not None:
             from tqdm import tqdm
 
-            self.bar = tqdm(total=total, file=self.stream, unit=unit[:-1] if unit.endswith("s") else unit, dynamic_ncols=True)
+            size = shutil.get_terminal_size((0, 0))
+            sized = size.columns > 0 and size.lines > 0  # a terminal of unknown size (tqdm would hide the bar): a fixed one
+            self.bar = tqdm(total=total, file=self.stream, unit=unit[:-1] if unit.endswith("s") else unit,
+                            dynamic_ncols=sized, ncols=None if sized else 100, nrows=None if sized else 24)
         if enabled and dashboard:
             self.stream.write(f"Dask dashboard: {dashboard}\n")
 
