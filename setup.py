@@ -30,6 +30,8 @@ setup(
         "pyyaml>=6,<7",
         "matplotlib>=3.7,<4",
         "pymap3d>=3.1,<4",  # geodesy of geo-referenced plans: WGS84 <-> ENU at the origin (CONTRACT section 5)
+        "dask>=2024.8",  # uav-isac-sweep and the reproduction's --scheduler: Dask distributed is the engine
+        "distributed>=2024.8",
     ],
     extras_require={
         "ros": ["ros-jazzy-rclpy[fastrtps]>=7.1,<8", "ros-jazzy-common-interfaces>=5.3,<6"],
@@ -50,6 +52,7 @@ setup(
             "uav-isac-plan = uav_isac_ros.cli.plan:main",
             "uav-isac-verify = uav_isac_ros.cli.verify:main",
             "uav-isac-export = uav_isac_ros.cli.export:main",
+            "uav-isac-sweep = uav_isac_ros.cli.sweep:main",
         ],
     },
 )
