@@ -28,6 +28,10 @@ bench: venv
 	$(PY) bench/bench_scale.py --stretch
 	$(PY) bench/bench_certificate.py
 	$(PY) bench/bench_ros.py
+	$(PY) bench/bench_startup.py
+	$(PY) bench/bench_worker.py
+	$(PY) bench/bench_sweep.py
+	$(PY) bench/bench_soak.py
 
 reproduce: venv
 	$(PY) -m uav_isac_ros.reproduce --output docs

@@ -99,7 +99,8 @@ def evaluate_claims(data: dict, settings: Settings) -> list[dict]:
             r = c[m]
             early = bool(r["interrupted"]) or (p_it is not None and r["iterations"] < p_it)
             ok &= early
-            parts.append(f"xi={xi:g} {m}: {r['iterations']} it, {'interrupted' if r['interrupted'] else 'stopped: ' + (r['stop_note'] or r['status'])}"
+            how = 'interrupted' if r['interrupted'] else 'stopped: ' + (r['stop_note'] or r['status'])
+            parts.append(f"xi={xi:g} {m}: {r['iterations']} it, {how}"
                          f" (paper: {p_it} it)")
     bench = [r for r in allr if r["method"].startswith("taylor")]
     n_int = sum(1 for r in bench if r["interrupted"])
@@ -138,7 +139,8 @@ def evaluate_claims(data: dict, settings: Settings) -> list[dict]:
             faster = a["iterations"] <= f["iterations"]
             worse = min_throughput_of(a) <= min_throughput_of(f)
             ok &= faster and worse
-            parts.append(f"xi={xi:g}: Adj {a['iterations']} it -> {fmt(min_throughput_of(a))}, Fix {f['iterations']} it -> {fmt(min_throughput_of(f))}")
+            parts.append(f"xi={xi:g}: Adj {a['iterations']} it -> {fmt(min_throughput_of(a))}, "
+                         f"Fix {f['iterations']} it -> {fmt(min_throughput_of(f))}")
     add("adj_vs_fix", "Adj gradient descend converges in fewer iterations than Fix but ends at a worse objective "
         "(Section V-B).", "; ".join(parts) + " bits/Hz.", ok)
     # grows with xi
@@ -272,7 +274,8 @@ def evaluate_claims(data: dict, settings: Settings) -> list[dict]:
             tv += a["violate_region"]
             tp += a["accepted"]
             frac = a["violate_region"] / a["accepted"] if a["accepted"] else float("nan")
-            size = f" (|F| {','.join(map(str, a['reference_sizes']))})" if a["reference_sizes"] and a["reference_sizes"][0] is not None else ""
+            sizes = a["reference_sizes"]
+            size = f" (|F| {','.join(map(str, sizes))})" if sizes and sizes[0] is not None else ""
             parts.append(f"xi={p['crb_max_m2']:g}{size}: {a['violate_region']}/{a['accepted']} of {a['drawn']} "
                          f"({fmt(100 * frac, 1)} %)" + (f", up to {_excess(a['max_crb_m2'], p['crb_max_m2'])}" if a["max_crb_m2"] else ""))
         return "; ".join(parts), tv, tp

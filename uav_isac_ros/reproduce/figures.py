@@ -45,14 +45,16 @@ def _fig_detection(plt, e: dict, base: Scenario):
     _detection_panel(ax, plt, e, legend=True)
     _detection_panel(axz, plt, e, legend=False)
     discs = e["inputs"]["sensing_regions"]
-    lo = np.min([[d["circle"]["center"][0] - d["circle"]["radius"], d["circle"]["center"][1] - d["circle"]["radius"]] for d in discs], axis=0)
-    hi = np.max([[d["circle"]["center"][0] + d["circle"]["radius"], d["circle"]["center"][1] + d["circle"]["radius"]] for d in discs], axis=0)
+    centers = np.array([d["circle"]["center"] for d in discs], float)
+    radii = np.array([d["circle"]["radius"] for d in discs], float)[:, None]
+    lo, hi = np.min(centers - radii, axis=0), np.max(centers + radii, axis=0)
     pad = 0.12 * float(np.max(hi - lo))
     axz.set_xlim(lo[0] - pad, hi[0] + pad)
     axz.set_ylim(lo[1] - pad, hi[1] + pad)
     axz.set_title("zoom on D and the reference targets F", fontsize=10)
     ax.set_title("detection_st: deployment region $\\Omega$ for two disjoint sensing discs\n"
-                 f"(echo-SNR threshold {e['inputs']['detection_snr_db']:.1f} dB, $\\xi_l$ = {e['inputs']['crb_max_m2']:g} m$^2$)", fontsize=10)
+                 f"(echo-SNR threshold {e['inputs']['detection_snr_db']:.1f} dB, "
+                 f"$\\xi_l$ = {e['inputs']['crb_max_m2']:g} m$^2$)", fontsize=10)
     fig.tight_layout()
     return fig
 
@@ -209,7 +211,8 @@ def _sweep_plot(ax, runs: list[dict], key: str) -> None:
 def _relative_panel(ax, runs: list[dict], key: str) -> None:
     """Each scheme relative to the best scheme at that point [%], so that sub-percent gaps show."""
     xs = sorted({r[key] for r in runs})
-    best = {x: max((min_throughput_of(r) for r in runs if r[key] == x and math.isfinite(min_throughput_of(r))), default=float("nan")) for x in xs}
+    best = {x: max((min_throughput_of(r) for r in runs if r[key] == x and math.isfinite(min_throughput_of(r))),
+                   default=float("nan")) for x in xs}
     for m in METHOD_ORDER:
         rr = [r for r in runs if r["method"] == m]
         st = STYLES[m]

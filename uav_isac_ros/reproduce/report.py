@@ -118,7 +118,8 @@ def _figure_text(name: str, exp: dict, data: dict) -> tuple[str, str]:
         return ("3. convergence: objective per iteration",
                 "Each curve is the min throughput the scheme returns if it stops after that accepted iteration; for `default` "
                 "and `scp` that is at the exact LP shares of the best trajectory so far (`default` counts its accepted "
-                "rounds over all its starts, so its first point is already an NLP solution). " + claims["benchmarks_stop_early"]["measured"] + " " + claims["adj_vs_fix"]["measured"]
+                "rounds over all its starts, so its first point is already an NLP solution). "
+                + claims["benchmarks_stop_early"]["measured"] + " " + claims["adj_vs_fix"]["measured"]
                 + " The proposed scheme's objective is non-decreasing (" + claims["monotone_objective"]["measured"] + ")")
     if name == "optimized_crb":
         return ("4. optimized_crb: whole-region CRB per start slot of the final trajectories",
@@ -138,7 +139,8 @@ def _figure_text(name: str, exp: dict, data: dict) -> tuple[str, str]:
                 + (t["measured"] + "." if t else ""))
     if name == "targeted_region_value":
         return ("7. targeted_region_value: min throughput versus the sensing-region radius",
-                "Bottom panel: each scheme relative to the best one at that radius. " + claims["falls_with_region"]["measured"] + ". " + claims["beats_benchmarks_region"]["measured"] + ". "
+                "Bottom panel: each scheme relative to the best one at that radius. " + claims["falls_with_region"]["measured"]
+                + ". " + claims["beats_benchmarks_region"]["measured"] + ". "
                 + "Relative drop from the smallest to the largest radius: " + claims["benchmarks_sensitive_region"]["measured"] + ".")
     if name == "reference_miss":
         e = exp[name]

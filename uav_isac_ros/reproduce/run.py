@@ -69,7 +69,8 @@ def reproduce(output_dir: str | Path, quick: bool = False, workers: int = 2, sce
     data["meta"] = {
         "date_utc": date, "wall_time_s": time.perf_counter() - t0, "quick": quick, "workers": workers, "scheduler": scheduler,
         "cpu_count": os.cpu_count(), "commit": commit, "command": command,
-        "scenario_file": os.path.relpath(Path(scenario_path).resolve(), REPO_ROOT) if Path(scenario_path).resolve().is_relative_to(REPO_ROOT) else str(scenario_path),
+        "scenario_file": (os.path.relpath(Path(scenario_path).resolve(), REPO_ROOT)
+                          if Path(scenario_path).resolve().is_relative_to(REPO_ROOT) else str(scenario_path)),
         "python": platform.python_version(), "numpy": np.__version__, "settings": _json_safe(asdict(settings)),
         "time_limit_s": settings.time_limit_s, "scenario": base.to_dict(),
         "figures": {n: f"figures/{n}.png" for n in FIGURES},
