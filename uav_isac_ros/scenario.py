@@ -57,10 +57,64 @@ SCALAR_KEYS: dict[str, tuple[str, Optional[float], bool, str]] = {
     "tolerance": ("float", 0.0, False, "relative objective improvement that stops SCP"),
     "time_limit_s": ("float", 0.0, False, "wall-clock limit of one plan [s]"),
 }
+# name -> (min, max), both inclusive: physically sane values, far beyond any UAV use, so that every value the model
+# computes from them is a finite double (10^(dB/10) of +-200 dB is 1e+-20; the radar constant stays within 1e+-80).
+# A key outside its range is bad input (``ScenarioError`` naming the key and the range), not an overflow in the planner.
+PHYSICAL_RANGES: dict[str, tuple[float, float]] = {
+    "altitude_m": (0.1, 1e4),
+    "period_s": (1e-3, 1e7),
+    "max_speed_mps": (1e-9, 1e4),
+    "transmit_power_dbm": (-200.0, 200.0),
+    "channel_gain_db": (-200.0, 200.0),
+    "comm_noise_dbm": (-200.0, 200.0),
+    "sensing_noise_dbm": (-200.0, 200.0),
+    "rcs_gain_db": (-200.0, 200.0),
+    "detection_snr_db": (-200.0, 200.0),
+    "range_noise_scale": (1e-12, 1e12),
+    "crb_max_m2": (1e-12, 1e12),
+    "detection_radius_m": (1e-3, 1e6),
+    "random_seed": (0, 2**63 - 1),  # a ROS integer parameter is an int64
+    "max_iterations": (1, 1_000_000),
+    "tolerance": (1e-15, 1.0),
+    "time_limit_s": (1e-9, 1e7),
+}
+MAX_COORDINATE_M = 1e6  # |x|, |y| of every user, vertex and circle centre; a circle radius is at most this too
+
+# Sizes this machine (2 cores, 24 GiB) can plan, refused up front beyond (a plan must stay below about 16 GB).
+# Measured 2026-12-18 on this machine (shared, load 5-6), one child process per size, peak RSS = ``ru_maxrss``;
+# the paper's parameters with 4 s slots, users drawn in its 400 m x 400 m area, a 50 m disc or a regular polygon
+# of radius 50 m (issue 16, point 3: the commands are in its report).
+# - slots: the certificate of a proven loop (``exact_check``, gap 1e-3, L = 5) takes 571 MB / 9.5 s at 1000 slots
+#   and 1098 MB / 34 s at 2000 (linear); ``default`` (time limit 10 s) was at 321 / 566 / 876 MB after 90 s at
+#   400 / 1000 / 2000 slots, still planning (it overshoots its time limit at this size: 200 slots with a 60 s limit
+#   took 212 s). 2000 slots is 10x the largest plan measured to converge (200 slots, 94 s, 373 MB); 10^7 slots
+#   were accepted before and killed by the kernel after 101 s.
+# - slots x localization_slots^2: the certificate's Cauchy-Binet terms (L^2 pairs per window and cell): 209 / 857 /
+#   4139 MB (1.7 / 8.3 / 61 s) at 100 slots and L = 10 / 20 / 40, 1259 MB at 200 slots and L = 20, i.e. about
+#   0.016 to 0.026 MB per slot x L^2; 1000 slots with L = 50 was killed by the kernel (out of memory) after 222 s.
+#   200 000 predicts at most 5.2 GB.
+# - slots x polygon vertices: ``default`` with a regular polygon: 312 MB at 25 slots x 1000 vertices, 2310 MB
+#   (certificate 45 s) at 25 x 10 000, 3709 MB (certificate 115 s) at 100 x 2500, about 0.009 to 0.015 MB per
+#   slot x vertex; 500 000 predicts at most 7.5 GB.
+# - slots x users: ``default`` at 50 slots: 146 MB with 10 users, 198 MB with 640; the shares are N x K numbers.
+# - the cone-program methods (scp, paper, taylor-*): CVXPY's compiled (P2) grows as (slots x users)^2, about
+#   7.5e-4 MB x (N K)^2: 245 MB at 50 x 8, 873 MB at 100 x 10, 11.6 GB at 200 x 20 (``make bench``, README);
+#   4000 (the largest measured that fit) predicts 12 GB, 4600 would pass 16 GB.
+MAX_NUM_SLOTS = 2000
+MAX_USERS = 1000
+MAX_SLOTS_X_USERS = 200_000
+MAX_CONE_SLOTS_X_USERS = 4000
+CONE_PROGRAM_METHODS = tuple(m for m in METHOD_NAMES if m != "default")  # the SCP family: CVXPY + Clarabel
+MAX_SLOTS_X_LOCALIZATION_SLOTS_SQUARED = 200_000
+MAX_REGIONS = 100
+MAX_POLYGON_VERTICES = 10_000
+MAX_TOTAL_VERTICES = 20_000
+MAX_SLOTS_X_VERTICES = 500_000
 DETECTION_KEYS = ("detection_radius_m", "detection_snr_db")
 SOLVER_DEFAULTS: dict[str, Any] = {"method": "default", "max_iterations": 100, "tolerance": 1e-4, "time_limit_s": 120.0}
 REQUIRED_KEYS = tuple(k for k in SCALAR_KEYS if k not in DETECTION_KEYS and k not in SOLVER_DEFAULTS)
 LIST_KEYS = ("users", "sensing_regions")
+YAML_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)  # safe_load's rules, in C when libyaml is there (6x faster)
 GEO_INPUT_KEYS = ("users_geo", "geojson")  # converted to metres at load time (geo/inputs.py, CONTRACT section 5)
 
 
@@ -80,11 +134,20 @@ def check_scalar(key: str, value: Any) -> Any:
             raise ScenarioError(key, f"must be an integer, got {value!r}")
         value = int(value)
     else:
+        if not _finite(value):  # nan, inf, or an int beyond the doubles (10**400)
+            raise ScenarioError(key, f"must be a finite number, got {value!r}")
         value = float(value)
         if not math.isfinite(value):
             raise ScenarioError(key, f"must be a finite number, got {value!r}")
     if lower is not None and (value < lower or (value == lower and not inclusive)):
         raise ScenarioError(key, f"must be {'>=' if inclusive else '>'} {lower:g}, got {value!r}")
+    if key in PHYSICAL_RANGES:
+        lo, hi = PHYSICAL_RANGES[key]
+        if not lo <= value <= hi:
+            raise ScenarioError(key, f"must be within [{lo:g}, {hi:g}] (a sane range far beyond any UAV use), got {value!r}")
+    if key == "num_slots" and value > MAX_NUM_SLOTS:
+        raise ScenarioError(key, f"must be <= {MAX_NUM_SLOTS} (the largest plan this machine can make within its memory "
+                                 f"and time, limit MAX_NUM_SLOTS), got {value!r}")
     return value
 
 
@@ -93,15 +156,31 @@ def _point(key: str, value: Any) -> tuple[float, float]:
         raise ScenarioError(key, f"must be a point [x, y] in metres, got {value!r}")
     out = []
     for c in value:
-        if isinstance(c, bool) or not isinstance(c, (int, float)) or not math.isfinite(float(c)):
+        if isinstance(c, bool) or not isinstance(c, (int, float)) or not _finite(c):
             raise ScenarioError(key, f"must be two finite numbers [x, y], got {value!r}")
+        if abs(float(c)) > MAX_COORDINATE_M:
+            raise ScenarioError(key, f"coordinates must be within [-{MAX_COORDINATE_M:g}, {MAX_COORDINATE_M:g}] m, got {value!r}")
         out.append(float(c))
     return out[0], out[1]
+
+
+def _finite(c: int | float) -> bool:
+    """A finite number (a huge int is not an overflow, just not finite as a double)."""
+    try:
+        return math.isfinite(float(c))
+    except OverflowError:
+        return False
+
+
+def _too_many(key: str, count: int, limit: int, what: str, name: str) -> None:
+    if count > limit:
+        raise ScenarioError(key, f"has {count} {what}, more than this machine can plan (at most {limit}, limit {name})")
 
 
 def parse_users(value: Any, key: str = "users") -> np.ndarray:
     if not isinstance(value, (list, tuple)) or len(value) == 0:
         raise ScenarioError(key, "needs at least one ground user [x, y]")
+    _too_many(key, len(value), MAX_USERS, "users", "MAX_USERS")
     return np.array([_point(f"{key}[{i}]", u) for i, u in enumerate(value)], dtype=float)
 
 
@@ -115,11 +194,14 @@ def parse_region_part(value: Any, key: str):
             raise ScenarioError(f"{key}.circle", f"needs exactly the keys center and radius, got {body!r}")
         center = _point(f"{key}.circle.center", body["center"])
         r = body["radius"]
-        if isinstance(r, bool) or not isinstance(r, (int, float)) or not math.isfinite(float(r)) or float(r) <= 0:
+        if isinstance(r, bool) or not isinstance(r, (int, float)) or not _finite(r) or float(r) <= 0:
             raise ScenarioError(f"{key}.circle.radius", f"must be a finite number > 0, got {r!r}")
+        if float(r) > MAX_COORDINATE_M:
+            raise ScenarioError(f"{key}.circle.radius", f"must be <= {MAX_COORDINATE_M:g} m, got {r!r}")
         return Circle(center, float(r))
     if not isinstance(body, (list, tuple)):
         raise ScenarioError(f"{key}.polygon", f"must be a list of [x, y] vertices, got {body!r}")
+    _too_many(f"{key}.polygon", len(body), MAX_POLYGON_VERTICES, "vertices", "MAX_POLYGON_VERTICES")
     verts = [_point(f"{key}.polygon[{i}]", v) for i, v in enumerate(body)]
     try:
         return Polygon(tuple(verts))
@@ -130,6 +212,9 @@ def parse_region_part(value: Any, key: str):
 def parse_regions(value: Any, key: str = "sensing_regions") -> Region:
     if not isinstance(value, (list, tuple)) or len(value) == 0:
         raise ScenarioError(key, "needs at least one circle or polygon")
+    _too_many(key, len(value), MAX_REGIONS, "regions", "MAX_REGIONS")
+    total = sum(len(v["polygon"]) for v in value if isinstance(v, Mapping) and isinstance(v.get("polygon"), (list, tuple)))
+    _too_many(key, total, MAX_TOTAL_VERTICES, "polygon vertices in all", "MAX_TOTAL_VERTICES")
     return Region([parse_region_part(v, f"{key}[{i}]") for i, v in enumerate(value)])
 
 
@@ -180,15 +265,17 @@ class Scenario:
         if not isinstance(data, Mapping):
             raise ScenarioError("<root>", f"the scenario must be a mapping of keys, got {type(data).__name__}")
         allowed = list(SCALAR_KEYS) + list(LIST_KEYS) + list(ORIGIN_KEYS) + list(GEO_INPUT_KEYS)
-        unknown = sorted(set(data) - set(allowed))
+        unknown = sorted((k for k in data if k not in allowed), key=str)  # a YAML key may be a number, null, ...
         if unknown:
-            raise ScenarioError(unknown[0], "unknown key (allowed: " + ", ".join(allowed) + ")")
+            raise ScenarioError(str(unknown[0]), "unknown key (allowed: " + ", ".join(allowed) + ")")
         from .geo.inputs import metric_inputs  # here: geo/inputs.py raises this module's ScenarioError
 
         data, origin = metric_inputs(data, base_dir)
         for key in REQUIRED_KEYS + LIST_KEYS:
             if key not in data:
                 raise ScenarioError(key, "missing (required)")
+            if data[key] is None:  # ``key:`` with nothing after it in YAML
+                raise ScenarioError(key, "missing a value (required), got null")
         det = [k for k in DETECTION_KEYS if data.get(k) is not None]
         if len(det) != 1:
             raise ScenarioError(DETECTION_KEYS[0], f"give exactly one of {' or '.join(DETECTION_KEYS)}, got {len(det)}")
@@ -200,6 +287,9 @@ class Scenario:
             raise error
         users = parse_users(data["users"])
         region = parse_regions(data["sensing_regions"])
+        size_error = product_error(values["num_slots"], len(users), region, values["method"])
+        if size_error is not None:
+            raise size_error
         sc = cls(users_m=users, region=region, origin=origin, **values)
         sc.check_detection()
         return sc
@@ -254,9 +344,32 @@ def combination_error(values: Mapping[str, Any]) -> Optional[ScenarioError]:
     """The rules between scalar keys (a window fits in the loop: localization_slots <= num_slots); None when
     they hold or a key is missing. The scenario loader and the nodes' parameter checks share it."""
     slots, window = values.get("num_slots"), values.get("localization_slots")
-    if slots is None or window is None or window <= slots:
+    if slots is None or window is None:
         return None
-    return ScenarioError("localization_slots", f"must be <= num_slots ({slots}), got {window}")
+    if window > slots:
+        return ScenarioError("localization_slots", f"must be <= num_slots ({slots}), got {window}")
+    if slots * window * window > MAX_SLOTS_X_LOCALIZATION_SLOTS_SQUARED:
+        return ScenarioError("localization_slots", f"num_slots x localization_slots^2 = {slots} x {window}^2 = "
+                             f"{slots * window * window} is more than this machine can plan (at most "
+                             f"{MAX_SLOTS_X_LOCALIZATION_SLOTS_SQUARED}, limit MAX_SLOTS_X_LOCALIZATION_SLOTS_SQUARED)")
+    return None
+
+
+def product_error(num_slots: int, num_users: int, region: Region, method: str = "default") -> Optional[ScenarioError]:
+    """The size rules between the slots and the lists (what the plan's memory and time grow with); None when they hold."""
+    if num_slots * num_users > MAX_SLOTS_X_USERS:
+        return ScenarioError("users", f"num_slots x users = {num_slots} x {num_users} = {num_slots * num_users} is more than this "
+                             f"machine can plan (at most {MAX_SLOTS_X_USERS}, limit MAX_SLOTS_X_USERS)")
+    if method in CONE_PROGRAM_METHODS and num_slots * num_users > MAX_CONE_SLOTS_X_USERS:
+        return ScenarioError("method", f"{method} with num_slots x users = {num_slots} x {num_users} = {num_slots * num_users} is "
+                             f"more than this machine can plan (its cone programs: at most {MAX_CONE_SLOTS_X_USERS}, limit "
+                             f"MAX_CONE_SLOTS_X_USERS; method default plans it)")
+    vertices = sum(len(p.vertices_m) for p in region.parts if isinstance(p, Polygon))
+    if num_slots * vertices > MAX_SLOTS_X_VERTICES:
+        return ScenarioError("sensing_regions", f"num_slots x polygon vertices = {num_slots} x {vertices} = "
+                             f"{num_slots * vertices} is more than this machine can plan (at most {MAX_SLOTS_X_VERTICES}, "
+                             f"limit MAX_SLOTS_X_VERTICES)")
+    return None
 
 
 def load_scenario(path: str | Path) -> Scenario:
@@ -265,8 +378,10 @@ def load_scenario(path: str | Path) -> Scenario:
         text = Path(path).read_text()
     except OSError as exc:
         raise ScenarioError("<file>", f"cannot read {path}: {exc.strerror}") from None
+    except UnicodeDecodeError as exc:
+        raise ScenarioError("<file>", f"{path} is not UTF-8 text: {exc.reason} at byte {exc.start}") from None
     try:
-        data = yaml.safe_load(text)
+        data = yaml.load(text, Loader=YAML_LOADER)
     except yaml.YAMLError as exc:
         raise ScenarioError("<file>", f"{path} is not valid YAML: {exc}") from None
     return Scenario.from_dict(data if data is not None else {}, base_dir=Path(path).parent)

@@ -10,7 +10,7 @@ import pytest
 
 from uav_isac_ros.planner import PlanStatus, ReasonCode, plan
 from uav_isac_ros.planner.worker import PlanWorker
-from uav_isac_ros.scenario import Scenario
+from uav_isac_ros.scenario import MAX_NUM_SLOTS, Scenario
 
 
 @pytest.fixture(scope="module")
@@ -74,9 +74,12 @@ def test_a_stop_the_worker_sees_is_a_cancelled_plan_without_a_kill(worker, scena
 
 
 def test_a_memory_cap_turns_a_runaway_plan_into_a_clean_failure(scenario):
-    w = PlanWorker(memory_limit_mb=1500)  # a paper plan peaks near 700 MB of address space; 20000 slots do not fit
+    # a small plan needs well under 1000 MB of address space (a paper plan peaks near 700 MB); the largest plan the
+    # scenario limits allow (MAX_NUM_SLOTS slots, 10-slot windows: slots x L^2 at its limit) does not fit: measured,
+    # it runs out of a 1000 MB cap within 2 s (with 3-slot windows within 10 s to 70 s, by the machine's load)
+    w = PlanWorker(memory_limit_mb=1000)
     try:
-        huge = scenario.with_updates(num_slots=20_000, period_s=20_000 * 4.0)
+        huge = scenario.with_updates(num_slots=MAX_NUM_SLOTS, period_s=MAX_NUM_SLOTS * 4.0, localization_slots=10)
         res = w.plan(huge)
         assert res.status == PlanStatus.FAILED and not res.feasible
         assert res.reason_code in (ReasonCode.OUT_OF_MEMORY, ReasonCode.WORKER_DIED), res.reason

@@ -50,6 +50,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
 
     try:
         scenario = load_scenario(args.scenario)
+        if args.method is not None and args.method != scenario.method:
+            scenario.with_updates(method=args.method)  # the size limits of that method (scenario.MAX_CONE_SLOTS_X_USERS)
     except ScenarioError as exc:
         print(f"uav-isac-plan: bad input: {exc}", file=sys.stderr)
         return 2

@@ -1,7 +1,8 @@
 """The planner entry ``plan()``: the pipeline every method runs through.
 
 canonical region -> Omega (Lemma 1): empty, a single point, or a fixed start outside it end the plan
-(infeasible, with a typed reason) -> the warm start's shape -> the method (``registry.method_for``:
+(infeasible, with a typed reason) -> a speed limit that keeps every window too small to localize ends it too
+(a proven lower bound of the CRB above xi_l) -> the warm start's shape -> the method (``registry.method_for``:
 ``default``, ``scp``, ``paper``, ``taylor-adaptive``, ``taylor-fixed``) -> the final exact check of
 the best accepted iterate (decide and gap mode, with fallbacks) -> ``PlanResult`` with its
 certificate. Whatever the method, a trajectory leaves only through ``_final``.
@@ -13,6 +14,8 @@ from typing import Callable, Optional
 import numpy as np
 
 from uav_isac_ros.check.exact import PUBLISHED_TOLERANCE, exact_check, min_echo_snr
+from uav_isac_ros.model.regions import Circle, Polygon, Region
+from uav_isac_ros.model.system import Model
 from uav_isac_ros.planner.context import Outcome, PlanContext
 from uav_isac_ros.planner.errors import PlanEnded, PlanStopped
 from uav_isac_ros.planner.records import Phase, ProgressCallback
@@ -22,6 +25,7 @@ from uav_isac_ros.planner.status import PlanStatus, ReasonCode
 from uav_isac_ros.scenario import Scenario
 
 CERTIFICATE_TOLERANCE = PUBLISHED_TOLERANCE  # gap of the returned plan's certificate (CONTRACT section 4)
+SPEED_BOUND_MARGIN = 1e-6  # relative: the speed pre-check refuses only a bound this far above crb_max_m2
 FINAL_FALLBACKS = 3  # accepted iterates tried, latest first, if the final check refuses the best one
 CANCELLED_TEXT = "cancelled: the caller asked the plan to stop"
 
@@ -46,7 +50,7 @@ def plan(scenario: Scenario, method: Optional[str] = None, progress: Optional[Pr
         if fixed_start_m.shape != (2,) or not np.all(np.isfinite(fixed_start_m)):
             raise ValueError(f"fixed_start_m must be two finite numbers [x, y] in metres, got {fixed_start_m!r}")
     ctx = PlanContext(scenario, progress, fixed_start_m=fixed_start_m, should_stop=should_stop)
-    ended = _omega_ends_the_plan(ctx)
+    ended = _omega_ends_the_plan(ctx) or _speed_ends_the_plan(ctx)
     if ended is not None:
         return _result(ctx, name, ended.status, ended.message, ended.code)
     warm = _warm_start_shape(ctx, initial_xy_m)
@@ -79,6 +83,48 @@ def _omega_ends_the_plan(ctx: PlanContext) -> Optional[PlanEnded]:
             f"fixed start ({pin[0]:.3f}, {pin[1]:.3f}) m is outside the deployment region "
             f"(by {ctx.omega.max_violation_m(pin)[0]:.3g} m): no trajectory through it meets the detection constraint"))
     return None
+
+
+def speed_crb_lower_bound_m2(model: Model, region: Region) -> tuple[float, float]:
+    """A lower bound of the whole-region max CRB of every window of every loop the speed limit allows; and the radius
+    it uses. A proof (exact arithmetic up to rounding), not a search.
+
+    A window's L positions lie on a path of L-1 steps of at most delta*V, so within r = (L-1) delta V / 2 of its
+    midpoint c; the whole loop (length at most N delta V, so of diameter at most N delta V / 2) lies in a disc of
+    radius N delta V / (2 sqrt 3) (Jung's theorem); r is the smaller of the two. Some point s of D lies at least
+    rho = (the larger extent of D along x or y) / 2 from c, hence at a slant distance d_n >= d_min =
+    sqrt(max(rho - r, 0)^2 + H^2) from every position of the window. With the slot weight w = eta/d^6 + 8/d^4
+    (``model/crb.py``, decreasing in d) and v the unit vector orthogonal to c - s, v^T J v = sum w_n (v.(q_n - s))^2
+    <= L r^2 (eta/d_min^6 + 8/d_min^4), and tr J <= sum w_n d_n^2 <= L (eta/d_min^4 + 8/d_min^2). So the CRB
+    tr J^-1 >= 1/lambda_min + 1/lambda_max at s is at least the value returned.
+    """
+    pts = [np.asarray(p.vertices_m, float) for p in region.parts if isinstance(p, Polygon)]
+    pts += [np.asarray(c.center_m, float) + c.radius_m * np.array([[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]])
+            for c in region.parts if isinstance(c, Circle)]
+    extent = np.vstack(pts)
+    rho = 0.5 * float(np.max(extent.max(axis=0) - extent.min(axis=0)))
+    h, window = model.altitude_m, model.localization_slots
+    r = model.max_step_m * min(0.5 * (window - 1), model.num_slots / (2.0 * np.sqrt(3.0)))
+    with np.errstate(over="ignore", divide="ignore", under="ignore"):  # numpy floats: an extreme scenario gives inf, not an error
+        d2 = np.float64(max(rho - r, 0.0)) ** 2 + np.float64(h) ** 2
+        a = model.eta_m2 / d2**3 + 8.0 / d2**2
+        b = model.eta_m2 / d2**2 + 8.0 / d2
+        bound = 1.0 / (window * np.float64(r) ** 2 * a) + 1.0 / (window * b)
+    return float(bound), float(r)
+
+
+def _speed_ends_the_plan(ctx: PlanContext) -> Optional[PlanEnded]:
+    """The speed limit decides before any method runs when no window can spread enough to localize (a proof, not a
+    search: ``speed_crb_lower_bound_m2`` exceeds crb_max_m2 with a margin far above its rounding)."""
+    m = ctx.model
+    bound, r = speed_crb_lower_bound_m2(m, ctx.region)
+    if not bound > m.crb_max_m2 * (1.0 + SPEED_BOUND_MARGIN):
+        return None
+    return PlanEnded(PlanStatus.INFEASIBLE, ReasonCode.LOOP_CANNOT_SPREAD, (
+        f"CRB limit cannot be met at the speed limit: max_speed_mps = {m.max_speed_mps:.4g} m/s lets the loop move "
+        f"delta*V = {m.max_step_m:.4g} m per slot (delta*V*N = {m.max_step_m * m.num_slots:.4g} m per period), so the "
+        f"{m.localization_slots} positions of every localization window lie within {r:.4g} m of one point, and every "
+        f"window's CRB is at least {bound:.4g} m^2 > crb_max_m2 = {m.crb_max_m2:g} m^2 at some point of the sensing regions"))
 
 
 def _warm_start_shape(ctx: PlanContext, xy_m: Optional[np.ndarray]) -> Optional[np.ndarray]:

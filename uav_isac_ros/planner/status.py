@@ -36,6 +36,7 @@ class ReasonCode(StrEnum):
     SINGLE_POINT_DEPLOYMENT_REGION = "single_point_deployment_region"  # Omega is one point: the CRB cannot be met
     FIXED_START_OUTSIDE = "fixed_start_outside"  # a continuous switch's pinned first pose is outside Omega
     CRB_LIMIT = "crb_limit"  # no loop the method can find meets the CRB limit
+    LOOP_CANNOT_SPREAD = "loop_cannot_spread"  # the speed limit keeps every window too small to localize (a proven bound)
     SOLVER_FAILURE = "solver_failure"  # a solver failed before any feasible trajectory
     TIME_LIMIT = "time_limit"  # the time limit came before any feasible trajectory
     NO_CHECKED_START = "no_checked_start"  # ``default``: no start gave a trajectory that passes the exact check

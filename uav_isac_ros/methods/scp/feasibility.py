@@ -3,8 +3,8 @@
 Starting from the initial loop, each iteration minimizes the largest convex
 upper bound of the normalised CRB rows over F (``Subproblem.solve_p4``); once the
 exact whole-region CRB holds, the trajectory is a feasible start for (P2). If the
-exact worst CRB stops falling while it is still above the limit, (P1) is
-declared infeasible and the reason names the CRB limit.
+exact worst CRB stops falling while it is still above the limit, or (P4) comes back unbounded (degenerate
+bounds around a loop that cannot spread), (P1) is declared infeasible and the reason names the CRB limit.
 """
 from __future__ import annotations
 
@@ -15,6 +15,11 @@ from uav_isac_ros.methods.scp.subproblem import Subproblem
 from uav_isac_ros.planner.context import PlanContext
 from uav_isac_ros.planner.errors import Infeasible, SolverFailure
 from uav_isac_ros.planner.records import Phase
+
+#: (P4) minimizes over speed and Omega, a compact set, so "unbounded" is never the true answer: its CRB rows (the
+#: seed's bounds, normalised) degenerate at a loop whose windows barely spread. The phase cannot make progress from
+#: there, which this module reports as it reports a stall: ``Infeasible`` with the CRB limit as the reason.
+UNBOUNDED_STATUSES = ("unbounded", "unbounded_inaccurate")
 
 
 def feasibility_phase(ctx: PlanContext, sub: Subproblem, xy0_m: np.ndarray, selector: RowSelector, max_iterations: int = 60,
@@ -37,6 +42,11 @@ def feasibility_phase(ctx: PlanContext, sub: Subproblem, xy0_m: np.ndarray, sele
         ctx.check_time()
         rows = selector.rows_for(xy, chk.worst)
         res = sub.solve_p4(xy, rows, ctx.remaining_s())
+        if res.status in UNBOUNDED_STATUSES:  # (P4) is over a compact set: only degenerate surrogates make it unbounded
+            raise Infeasible(f"CRB limit cannot be met: crb_max_m2 = {xi:g} m^2, but the feasibility phase (P3/P4) stalled at "
+                             f"a whole-region max CRB of {chk.worst.max_crb_m2:.4g} m^2 after {it - 1} iterations: its "
+                             f"subproblem (P4) came back {res.status}, its CRB bounds degenerate around a loop that cannot "
+                             f"spread (max_speed_mps = {ctx.model.max_speed_mps:g} m/s, {ctx.model.max_step_m:.4g} m per slot)")
         if not res.ok:
             raise SolverFailure(f"feasibility subproblem (P4) failed: {res.status}")
         cand = ctx.check(res.xy_m)

@@ -1,0 +1,1 @@
+# mutated scenario (make_mutated_scenarios.py): yaml_empty

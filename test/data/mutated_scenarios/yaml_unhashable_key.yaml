@@ -1,0 +1,3 @@
+# mutated scenario (make_mutated_scenarios.py): yaml_unhashable_key
+? [1, 2]
+: 3
