@@ -248,3 +248,18 @@ def test_bad_geojson_files_name_the_key(tmp_path, paper_geo_dict):
     with pytest.raises(ScenarioError, match="given twice") as err:
         Scenario.from_dict({**d, "geojson": "u.geojson", "users": [[1.0, 2.0]]}, base_dir=tmp_path)
     assert err.value.key == "geojson"
+
+
+def test_huge_or_special_geographic_inputs_are_refused_before_any_conversion(tmp_path):
+    from uav_isac_ros.geo import inputs
+
+    d = yaml.safe_load((CONFIG / "paper_geo.yaml").read_text())
+    d["users_geo"] = [[47.3977, 8.5456]] * (inputs.MAX_GEO_POINTS + 1)
+    with pytest.raises(ScenarioError, match="users_geo.*MAX_GEO_POINTS"):
+        Scenario.from_dict(d)
+    d = yaml.safe_load((CONFIG / "paper_geo.yaml").read_text())
+    d.pop("users_geo", None)
+    d.pop("sensing_regions", None)
+    d["geojson"] = "/dev/zero"
+    with pytest.raises(ScenarioError, match="geojson.*not a regular file"):
+        Scenario.from_dict(d, base_dir=tmp_path)

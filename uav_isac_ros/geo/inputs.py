@@ -102,9 +102,16 @@ def _need_origin(origin: Optional[Origin], key: str) -> Origin:
     return origin
 
 
+MAX_GEO_POINTS = 20_000  # as many as the metric inputs allow (scenario.MAX_TOTAL_VERTICES): checked before converting
+MAX_GEOJSON_BYTES = 64 * 2**20  # a GeoJSON file larger than this is not read (a plan's inputs are far smaller)
+
+
 def _points(origin: Origin, key: str, value: Any, lon_first: bool = False) -> list[list[float]]:
     if not isinstance(value, (list, tuple)):
         raise ScenarioError(key, f"must be a list of positions, got {value!r}")
+    if len(value) > MAX_GEO_POINTS:
+        raise ScenarioError(key, f"has {len(value)} positions, more than this machine can plan (at most {MAX_GEO_POINTS}, "
+                                 f"limit MAX_GEO_POINTS)")
     keys = [f"{key}[{i}]" for i in range(len(value))]
     return _to_metres(origin, keys, [_latlon(k, v, lon_first) for k, v in zip(keys, value)])
 
@@ -141,6 +148,10 @@ def _region_entry(origin: Optional[Origin], key: str, entry: Any) -> Any:
 
 def read_geojson(path: Path, origin: Origin) -> tuple[list[list[float]], list[dict]]:
     """(users, sensing_regions) in metres from an RFC 7946 FeatureCollection file."""
+    if path.exists() and not path.is_file():
+        raise ScenarioError("geojson", f"{path} is not a regular file")
+    if path.is_file() and path.stat().st_size > MAX_GEOJSON_BYTES:
+        raise ScenarioError("geojson", f"{path} is larger than {MAX_GEOJSON_BYTES // 2**20} MB (limit MAX_GEOJSON_BYTES)")
     try:
         doc = json.loads(path.read_text())
     except OSError as exc:
