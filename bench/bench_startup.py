@@ -51,8 +51,8 @@ from uav_isac_ros.nodes.domain import free_domain_id, isolated_env  # noqa: E402
 
 SCENARIO = ROOT / "config" / "paper.yaml"
 PARAMS = ROOT / "config" / "params.yaml"
-ENTRY_POINTS = {"uav-isac-plan": "uav_isac_ros.cli.plan", "planner": "uav_isac_ros.nodes.planner",
-                "sensing": "uav_isac_ros.nodes.sensing"}  # as setup.py's console_scripts
+ENTRY_POINTS = {"uav-isac-plan": ("uav_isac_ros.cli.plan", "main"), "planner": ("uav_isac_ros.nodes.launch", "planner"),
+                "sensing": ("uav_isac_ros.nodes.launch", "sensing")}  # as setup.py's console_scripts
 PAPER_ITERATIONS = 15
 # what a default plan cannot do without: the arrays, the LP of the schedule (scipy.optimize.linprog, HiGHS),
 # the NLP (CasADi, IPOPT) and the scenario file; imported alone, they are the floor of the import time
@@ -63,12 +63,12 @@ _IMPORT_LINE = re.compile(r"import time:\s+(\d+) \|\s+(\d+) \|( *)(\S+)")
 
 def command(name: str) -> tuple[list[str], str]:
     """The argv prefix that runs console script ``name`` under this interpreter, and how it was found."""
-    module = ENTRY_POINTS[name]
+    module, func = ENTRY_POINTS[name]
     script = Path(sys.executable).parent / name
-    if script.is_file() and f"from {module} import main" in script.read_text(errors="replace"):
+    if script.is_file() and f"from {module} import {func}" in script.read_text(errors="replace"):
         return [sys.executable, str(script)], str(script)
-    code = f"import sys; from {module} import main; sys.argv[0] = {name!r}; sys.exit(main())"
-    return [sys.executable, "-c", code], f"python -c 'from {module} import main' ({script} is missing or stale)"
+    code = f"import sys; from {module} import {func}; sys.argv[0] = {name!r}; sys.exit({func}())"
+    return [sys.executable, "-c", code], f"python -c 'from {module} import {func}' ({script} is missing or stale)"
 
 
 def import_times(stderr: str) -> tuple[float, float, Counter]:
