@@ -68,7 +68,7 @@ class LapTiming:
                 f"radius {self.acceptance_radius_m:g} m; the slots drift by up to {self.max_drift_s:.2f} s over a lap "
                 f"(slot {self.slot_s:.2f} s).\n"
                 "A mission keeps the path but not the slot timing (the autopilot slows down at every waypoint); "
-                "the planner's setpoint and setpoint_velocity keep both.")
+                "the planner's setpoint stream keeps both.")
 
 
 def leg_lengths_m(xy_m: np.ndarray) -> np.ndarray:
