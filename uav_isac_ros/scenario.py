@@ -78,7 +78,7 @@ PHYSICAL_RANGES: dict[str, tuple[float, float]] = {
     "tolerance": (1e-15, 1.0),
     "time_limit_s": (1e-9, 1e7),
 }
-MAX_COORDINATE_M = 1e6  # |x|, |y| of every user, vertex and circle centre; a circle radius is at most this too
+MAX_COORDINATE_M = 1e7  # (UTM northings reach 1e7 m) |x|, |y| of every user, vertex and circle centre; a circle radius is at most this too
 
 # Sizes this machine (2 cores, 24 GiB) can plan, refused up front beyond (a plan must stay below about 16 GB).
 # Measured 2026-12-18 on this machine (shared, load 5-6), one child process per size, peak RSS = ``ru_maxrss``;

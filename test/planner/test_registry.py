@@ -55,8 +55,14 @@ def test_a_plug_in_plans_through_the_pipeline_and_its_plan_is_proven(small_scena
     assert np.all(res.certificate.per_slot_upper_bound_m2 <= small_scenario_dict["crb_max_m2"])
 
 
+class Refuses(PlanningMethod, name="test-refuses"):
+    """A plug-in whose solver always fails."""
+
+    def run(self, ctx, warm_xy_m):
+        raise PlanEnded(PlanStatus.FAILED, ReasonCode.SOLVER_FAILURE, "the test solver refuses every plan")
+
+
 def test_a_plug_in_that_ends_the_plan_gives_its_status_and_typed_reason(small_scenario_dict):
-    small_scenario_dict["crb_max_m2"] = 1e-6  # no loop meets this
-    res = plan(Scenario.from_dict(small_scenario_dict), method="test-initial-loop")
-    assert res.status == PlanStatus.INFEASIBLE and res.reason_code == ReasonCode.CRB_LIMIT and not res.feasible
-    assert res.exit_code == 3 and res.reason.startswith("the initial loop fails")
+    res = plan(Scenario.from_dict(small_scenario_dict), method="test-refuses")
+    assert res.status == PlanStatus.FAILED and res.reason_code == ReasonCode.SOLVER_FAILURE and not res.feasible
+    assert res.exit_code == 4 and res.reason == "the test solver refuses every plan" and res.method == "test-refuses"

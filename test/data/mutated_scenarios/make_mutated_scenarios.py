@@ -65,7 +65,7 @@ def cases() -> list[tuple[str, object, list[int], str]]:
     out += [
         ("users_empty", _with(users=[]), [2], "users"),
         ("users_huge", _with(users=[[float(i % 200) - 100.0, float(i // 200)] for i in range(5000)]), [2], "users"),
-        ("users_far", _with(users=[[1e7, 0.0]]), [2], "users[0]"),
+        ("users_far", _with(users=[[2e7, 0.0]]), [2], "users[0]"),
         ("regions_empty", _with(sensing_regions=[]), [2], "sensing_regions"),
         ("regions_many", _with(sensing_regions=[{"circle": {"center": [float(i), 0.0], "radius": 1.0}} for i in range(101)]), [2],
          "sensing_regions"),

@@ -15,7 +15,7 @@ detection_radius_m: 120.0
 frame_id: map
 random_seed: 0
 users:
-- [10000000.0, 0.0]
+- [20000000.0, 0.0]
 sensing_regions:
 - circle:
     center: [0.0, 0.0]
