@@ -27,10 +27,10 @@ from rcl_interfaces.msg import ParameterValue as RosParameterValue
 
 from msg_adapters.conversions import time_from_ros, time_to_ros
 from uav_isac_ros.geo.origin import Origin
+from uav_isac_ros.operations.sensing import MODEL_KEYS  # noqa: F401 - what both nodes need (the adapters' users import it here)
 from uav_isac_ros.scenario import SCALAR_KEYS, SOLVER_DEFAULTS, ScenarioError, check_scalar
 
 INT64_MAX = 2**63 - 1
-MODEL_KEYS = tuple(k for k in SCALAR_KEYS if k not in SOLVER_DEFAULTS)  # what both nodes need
 PLANNER_KEYS = tuple(SCALAR_KEYS)  # the planner also takes the solver keys
 PLAN_PARAMETERS_TOPIC = "plan_parameters"  # latched: the parameters the active trajectory was planned with
 _TYPES = {"float": RosParameterType.PARAMETER_DOUBLE, "int": RosParameterType.PARAMETER_INTEGER,
@@ -73,12 +73,12 @@ def positive_descriptor(name: str, description: str) -> RosParameterDescriptor:
 
 def origin_descriptor(key: str) -> RosParameterDescriptor:
     """An origin parameter: a double, NaN (the default) for a plan frame without an origin."""
-    d = positive_descriptor(key, {"origin_lat_deg": "WGS84 latitude of the plan frame's origin [deg]",
-                                  "origin_lon_deg": "WGS84 longitude of the plan frame's origin [deg]",
-                                  "origin_alt_m": "altitude of the plan frame's origin above mean sea level [m]"}[key])
-    d.floating_point_range = []
-    d.additional_constraints = "NaN (default): no origin; all three of origin_lat_deg, origin_lon_deg, origin_alt_m or none"
-    return d
+    description = {"origin_lat_deg": "WGS84 latitude of the plan frame's origin [deg]",
+                   "origin_lon_deg": "WGS84 longitude of the plan frame's origin [deg]",
+                   "origin_alt_m": "altitude of the plan frame's origin above mean sea level [m]"}[key]
+    return RosParameterDescriptor(name=key, type=RosParameterType.PARAMETER_DOUBLE, description=description,
+                                  additional_constraints="NaN (default): no origin; all three of origin_lat_deg, "
+                                                         "origin_lon_deg, origin_alt_m or none")
 
 
 def origin_parameter_error(key: str, value: Any) -> Optional[str]:

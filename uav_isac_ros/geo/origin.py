@@ -16,7 +16,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-import pymap3d
 
 ORIGIN_KEYS = ("origin_lat_deg", "origin_lon_deg", "origin_alt_m")
 MAX_DISTANCE_M = 50_000.0  # beyond this the tangent plane no longer serves (CONTRACT section 5)
@@ -54,6 +53,8 @@ class Origin:
         through each point meets the tangent plane (exact inverse of ``to_geodetic``)."""
         lat = np.atleast_1d(np.asarray(lat_deg, float))
         lon = np.atleast_1d(np.asarray(lon_deg, float))
+        import pymap3d  # here: a scenario without an origin never loads it
+
         e0, n0, u0 = pymap3d.geodetic2enu(lat, lon, self.alt_m, self.lat_deg, self.lon_deg, self.alt_m)
         e1, n1, u1 = pymap3d.geodetic2enu(lat, lon, self.alt_m + 1.0, self.lat_deg, self.lon_deg, self.alt_m)
         t = -np.asarray(u0) / (np.asarray(u1) - np.asarray(u0))  # the normal's parameter at u = 0
@@ -62,6 +63,8 @@ class Origin:
     def to_geodetic(self, xy_m) -> np.ndarray:
         """(lat, lon) [deg], (k, 2), of plan positions (k, 2) [m]: the tangent-plane points (x, y, 0)."""
         xy = np.asarray(xy_m, float).reshape(-1, 2)
+        import pymap3d
+
         lat, lon, _ = pymap3d.enu2geodetic(xy[:, 0], xy[:, 1], 0.0, self.lat_deg, self.lon_deg, self.alt_m)
         return np.column_stack((np.asarray(lat, float), np.asarray(lon, float)))
 

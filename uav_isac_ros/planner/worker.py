@@ -187,7 +187,7 @@ class PlanWorker:
                     stop_asked_at = time.monotonic()
                 if stop_asked_at is not None:
                     if time.monotonic() - stop_asked_at > self.stop_grace_s:
-                        self._kill()
+                        self._discard()
                         return self._failed(scenario, method, ReasonCode.CANCELLED,
                                             f"cancelled: the planning worker did not stop within {self.stop_grace_s:g} s "
                                             f"and was killed", status=PlanStatus.CANCELLED)
@@ -234,9 +234,6 @@ class PlanWorker:
                 except (OSError, subprocess.TimeoutExpired):
                     pass
             self._discard()
-
-    def _kill(self) -> None:
-        self._discard()
 
     def _discard(self) -> None:
         if self._alive():

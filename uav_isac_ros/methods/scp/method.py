@@ -34,6 +34,7 @@ surrogates are tight there), so that sequence never decreases; the returned valu
 """
 from __future__ import annotations
 
+from abc import abstractmethod
 from dataclasses import dataclass
 from typing import ClassVar, Optional
 
@@ -83,8 +84,9 @@ class ScpFamilyMethod(PlanningMethod):
     certified_reference: ClassVar[bool] = False
     lazy_rows: ClassVar[bool] = False
 
+    @abstractmethod
     def iterate_from(self, ctx: PlanContext, sub: Subproblem, selector: RowSelector, xy0: np.ndarray) -> Outcome:
-        raise NotImplementedError
+        """The method's iterations from a feasible start (steps e to h)."""
 
     def run(self, ctx: PlanContext, warm_xy_m: Optional[np.ndarray]) -> Outcome:
         sub = build_subproblem(ctx)
