@@ -177,10 +177,7 @@ def _final(ctx: PlanContext, method: str, outcome: Outcome) -> PlanResult:
     else:
         res = _result(ctx, method, outcome.status, refused_best, ReasonCode.FINAL_CHECK)
     res.start = ctx.best_start
-    res.xy_m, res.schedule, res.throughput_bits_per_hz = it.xy_m, it.schedule, it.throughput_bits_per_hz
-    res.certificate = chk.certificate
-    res.per_slot_max_crb_m2 = chk.certificate.per_slot_lower_bound_m2
-    res.per_slot_worst_point_m = chk.certificate.per_slot_witness_m
-    res.min_echo_snr_db = float(10.0 * np.log10(min_echo_snr(ctx.model, ctx.region, it.xy_m).min()))
+    res.attach_trajectory(it.xy_m, it.schedule, it.throughput_bits_per_hz, chk.certificate,
+                          10.0 * np.log10(min_echo_snr(ctx.model, ctx.region, it.xy_m).min()))
     res.rejected_max_crb_m2 = outcome.rejected_max_crb_m2
     return res

@@ -68,11 +68,7 @@ def result_from_plan_json(plan: Mapping[str, Any]) -> PlanResult:
     res = PlanResult(status=PlanStatus(status), method=method, scenario=scenario, omega=omega,
                      reason=str(plan.get("reason") or ""), reference_targets_m=reference,
                      elapsed_s=float(elapsed) if isinstance(elapsed, (int, float)) and math.isfinite(elapsed) else 0.0)
-    res.xy_m, res.schedule = xy, schedule
-    res.throughput_bits_per_hz = model.throughput_bits_per_hz(xy, schedule, scenario.users_m)
-    res.certificate = chk.certificate
-    res.per_slot_max_crb_m2 = chk.certificate.per_slot_lower_bound_m2
-    res.per_slot_worst_point_m = chk.certificate.per_slot_witness_m
-    res.min_echo_snr_db = float(10.0 * np.log10(min_echo_snr(model, region, xy).min()))
+    res.attach_trajectory(xy, schedule, model.throughput_bits_per_hz(xy, schedule, scenario.users_m), chk.certificate,
+                          10.0 * np.log10(min_echo_snr(model, region, xy).min()))
     res.start = str(plan.get("start") or "")
     return res

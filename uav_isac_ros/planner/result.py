@@ -42,6 +42,17 @@ class PlanResult:
     start: str = ""  # where the returned trajectory's iterations started: "warm" (the caller's) or "cold"
     certificate: Optional[Certificate] = None
 
+    def attach_trajectory(self, xy_m: np.ndarray, schedule: np.ndarray, throughput_bits_per_hz: np.ndarray,
+                          certificate: Certificate, min_echo_snr_db: float) -> None:
+        """Give the result the trajectory that passed the exact check, with that check's certificate (its lower
+        bounds and witnesses are ``per_slot_max_crb_m2`` and ``per_slot_worst_point_m``). The pipeline's final
+        check and a restored plan (``planner/restore.py``) both package a trajectory through here."""
+        self.xy_m, self.schedule, self.throughput_bits_per_hz = xy_m, schedule, throughput_bits_per_hz
+        self.certificate = certificate
+        self.per_slot_max_crb_m2 = certificate.per_slot_lower_bound_m2
+        self.per_slot_worst_point_m = certificate.per_slot_witness_m
+        self.min_echo_snr_db = float(min_echo_snr_db)
+
     @property
     def feasible(self) -> bool:
         return self.xy_m is not None
