@@ -56,6 +56,8 @@ SCALAR_KEYS: dict[str, tuple[str, Optional[float], bool, str]] = {
     "max_iterations": ("int", 1, True, "SCP iteration cap"),
     "tolerance": ("float", 0.0, False, "relative objective improvement that stops SCP"),
     "time_limit_s": ("float", 0.0, False, "wall-clock limit of one plan [s]"),
+    "tracking_tolerance_m": ("float", 0.0, True, "tracking tolerance eps: the vehicle is anywhere within eps of pose n "
+                                                 "in slot n, and the plan is proven for all such positions [m]"),
 }
 # name -> (min, max), both inclusive: physically sane values, far beyond any UAV use, so that every value the model
 # computes from them is a finite double (10^(dB/10) of +-200 dB is 1e+-20; the radar constant stays within 1e+-80).
@@ -77,6 +79,7 @@ PHYSICAL_RANGES: dict[str, tuple[float, float]] = {
     "max_iterations": (1, 1_000_000),
     "tolerance": (1e-15, 1.0),
     "time_limit_s": (1e-9, 1e7),
+    "tracking_tolerance_m": (0.0, 1e6),
 }
 MAX_COORDINATE_M = 1e7  # (UTM northings reach 1e7 m) |x|, |y| of every user, vertex and circle centre; a circle radius is at most this too
 
@@ -112,7 +115,9 @@ MAX_TOTAL_VERTICES = 20_000
 MAX_SLOTS_X_VERTICES = 500_000
 DETECTION_KEYS = ("detection_radius_m", "detection_snr_db")
 SOLVER_DEFAULTS: dict[str, Any] = {"method": "default", "max_iterations": 100, "tolerance": 1e-4, "time_limit_s": 120.0}
-REQUIRED_KEYS = tuple(k for k in SCALAR_KEYS if k not in DETECTION_KEYS and k not in SOLVER_DEFAULTS)
+OPTIONAL_DEFAULTS: dict[str, Any] = {"tracking_tolerance_m": 0.0}  # model keys a scenario may leave out (CONTRACT section 5)
+REQUIRED_KEYS = tuple(k for k in SCALAR_KEYS if k not in DETECTION_KEYS and k not in SOLVER_DEFAULTS
+                      and k not in OPTIONAL_DEFAULTS)
 LIST_KEYS = ("users", "sensing_regions")
 YAML_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)  # safe_load's rules, in C when libyaml is there (6x faster)
 GEO_INPUT_KEYS = ("users_geo", "geojson")  # converted to metres at load time (geo/inputs.py, CONTRACT section 5)
@@ -257,6 +262,7 @@ class Scenario:
     max_iterations: int = SOLVER_DEFAULTS["max_iterations"]
     tolerance: float = SOLVER_DEFAULTS["tolerance"]
     time_limit_s: float = SOLVER_DEFAULTS["time_limit_s"]
+    tracking_tolerance_m: float = OPTIONAL_DEFAULTS["tracking_tolerance_m"]
     origin: Optional[Origin] = None  # with it the frame is the ENU tangent plane at the origin (CONTRACT section 5)
 
     @classmethod
@@ -280,7 +286,7 @@ class Scenario:
         if len(det) != 1:
             raise ScenarioError(DETECTION_KEYS[0], f"give exactly one of {' or '.join(DETECTION_KEYS)}, got {len(det)}")
         values = {k: check_scalar(k, data[k]) for k in SCALAR_KEYS if data.get(k) is not None}
-        for k, v in SOLVER_DEFAULTS.items():
+        for k, v in {**SOLVER_DEFAULTS, **OPTIONAL_DEFAULTS}.items():
             values.setdefault(k, v)
         error = combination_error(values)
         if error is not None:

@@ -43,8 +43,9 @@ def farthest_distance_m(region: Region, xy_m: np.ndarray) -> np.ndarray:
 
 
 def min_echo_snr(model: Model, region: Region, xy_m: np.ndarray) -> np.ndarray:
-    """The smallest echo SNR over D in every slot (``eq:snr_detect`` at the farthest point), linear."""
-    return model.echo_snr_at_horizontal_distance(farthest_distance_m(region, xy_m))
+    """The smallest echo SNR over D in every slot (``eq:snr_detect`` at the farthest point), linear; from every
+    position within the tracking tolerance eps of the slot's pose (the farthest point is eps farther)."""
+    return model.echo_snr_at_horizontal_distance(farthest_distance_m(region, xy_m) + model.tracking_tolerance_m)
 
 
 @dataclass(frozen=True)

@@ -44,6 +44,7 @@ class Model:
     crb_max_m2: float
     detection_radius_m: float
     detection_snr_threshold: float
+    tracking_tolerance_m: float = 0.0  # eps: the vehicle is within eps of pose n in slot n (CONTRACT section 5)
 
     @classmethod
     def from_scenario(cls, sc: Scenario) -> "Model":
@@ -68,7 +69,14 @@ class Model:
             crb_max_m2=sc.crb_max_m2,
             detection_radius_m=d0_bar,
             detection_snr_threshold=xi_d,
+            tracking_tolerance_m=float(getattr(sc, "tracking_tolerance_m", 0.0)),
         )
+
+    @property
+    def guaranteed_detection_radius_m(self) -> float:
+        """d0_bar - eps: the horizontal radius within which every position of a slot's tolerance disc detects
+        (Omega of Lemma 1 shrunk by the tracking tolerance); d0_bar itself when eps = 0."""
+        return self.detection_radius_m - self.tracking_tolerance_m
 
     @property
     def max_step_m(self) -> float:

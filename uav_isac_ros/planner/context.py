@@ -71,7 +71,7 @@ class PlanContext:
         self.model = Model.from_scenario(self.scenario)
         self.users_m = self.scenario.users_m
         self.region = canonical_region(self.scenario.region)  # the description does not change the plan
-        self.omega = Omega.of(self.region, self.model.detection_radius_m)
+        self.omega = Omega.of(self.region, self.model.guaranteed_detection_radius_m)  # shrunk by eps
         self.audit = RegionAudit(self.region)
         if self.fixed_start_m is not None:
             self.fixed_start_m = np.asarray(self.fixed_start_m, float).reshape(2)

@@ -68,10 +68,17 @@ def plan(scenario: Scenario, method: Optional[str] = None, progress: Optional[Pr
 def _omega_ends_the_plan(ctx: PlanContext) -> Optional[PlanEnded]:
     """Detection (Lemma 1) decides before any method runs: Omega empty, a point, or without the fixed start."""
     _, r0 = ctx.omega.chebyshev()
-    d0 = ctx.model.detection_radius_m
+    eps = ctx.model.tracking_tolerance_m
+    d0 = ctx.model.guaranteed_detection_radius_m
+    shrunk = (f" (the detection radius {ctx.model.detection_radius_m:.4g} m less tracking_tolerance_m = {eps:.4g} m: "
+              f"every position within the tracking tolerance must detect)") if eps > 0.0 else ""
+    if d0 <= 0.0:
+        return PlanEnded(PlanStatus.INFEASIBLE, ReasonCode.EMPTY_DEPLOYMENT_REGION, (
+            f"empty deployment region: tracking_tolerance_m = {eps:.4g} m is not below the detection radius "
+            f"{ctx.model.detection_radius_m:.4g} m, so no position detects from every point of its tolerance disc"))
     if r0 < 0.0:
         return PlanEnded(PlanStatus.INFEASIBLE, ReasonCode.EMPTY_DEPLOYMENT_REGION, (
-            f"empty deployment region: no UAV position is within the detection radius {d0:.4g} m "
+            f"empty deployment region: no UAV position is within the detection radius {d0:.4g} m{shrunk} "
             f"of every point of the sensing regions (detection constraint, Lemma 1)"))
     if r0 <= 1e-6 * d0:
         return PlanEnded(PlanStatus.INFEASIBLE, ReasonCode.SINGLE_POINT_DEPLOYMENT_REGION, (

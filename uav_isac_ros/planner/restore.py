@@ -59,7 +59,7 @@ def result_from_plan_json(plan: Mapping[str, Any]) -> PlanResult:
     reference = np.asarray(plan.get("reference_targets_m") or np.empty((0, 2)), float).reshape(-1, 2)
     model = Model.from_scenario(scenario)
     region = canonical_region(scenario.region)
-    omega = Omega.of(region, model.detection_radius_m)
+    omega = Omega.of(region, model.guaranteed_detection_radius_m)
     chk = exact_check(model, RegionAudit(region), xy, tolerance=PUBLISHED_TOLERANCE)
     if not chk.ok:
         raise ValueError("kept plan: its trajectory fails the exact check: " + "; ".join(chk.failures()))
