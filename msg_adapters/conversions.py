@@ -41,7 +41,7 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory as RosMultiDOFJointTraje
 from trajectory_msgs.msg import MultiDOFJointTrajectoryPoint as RosMultiDOFJointTrajectoryPoint
 
 from uav_isac_ros.geo.origin import Origin
-from uav_isac_ros.model.loop import TimedTrajectory, headings_rad
+from uav_isac_ros.model.loop import TimedTrajectory, headings_rad, leg_velocities_mps  # noqa: F401 (re-exported)
 from uav_isac_ros.model.regions import Circle, Polygon, Region
 
 NS_PER_S = 1_000_000_000
@@ -182,6 +182,22 @@ def setpoint_to_ros(xy_m: Sequence[float], altitude_m: float, yaw_rad: float, fr
     msg = RosPoseStamped(header=header_to_ros(frame_id, stamp_ns))
     msg.pose = pose_to_ros(xy_m[0], xy_m[1], altitude_m, yaw_rad)
     return msg
+
+
+def vehicle_pose_from_ros(msg: RosPoseStamped, frame_id: Optional[str] = None) -> tuple[np.ndarray, int]:
+    """``(xy (2,), stamp ns)`` of a ``vehicle_pose`` (CONTRACT section 5): the flown horizontal position.
+
+    Raises ValueError naming the problem (another frame, a non-finite coordinate, a zero stamp) so the node
+    drops the pose with a warning; z and the orientation are not used."""
+    check_frame(msg.header.frame_id, frame_id, "vehicle_pose")
+    p = msg.pose.position
+    xy = np.array([p.x, p.y], float)
+    if not (np.all(np.isfinite(xy)) and np.isfinite(p.z)):
+        raise ValueError("vehicle_pose: position has a non-finite coordinate")
+    stamp = time_from_ros(msg.header.stamp)
+    if stamp <= 0:
+        raise ValueError("vehicle_pose: header.stamp is zero (a flown position needs its time)")
+    return xy, stamp
 
 
 def setpoint_from_ros(msg: RosPoseStamped) -> tuple[np.ndarray, float, float, int]:
@@ -338,10 +354,6 @@ def estimate_from_ros(msg: RosPoseWithCovarianceStamped) -> tuple[np.ndarray, np
 TRAJECTORY_JOINT = "base_link"  # the one joint of ``trajectory_timed``: the vehicle's body
 
 
-def leg_velocities_mps(xy_m: np.ndarray, slot_s: float) -> np.ndarray:
-    """(p_{n+1} - p_n) / slot for every pose, cyclic, (N, 2): the velocity flown during slot n."""
-    xy = np.asarray(xy_m, float).reshape(-1, 2)
-    return (np.roll(xy, -1, axis=0) - xy) / slot_s
 
 
 def duration_to_ros(ns: int) -> RosDuration:

@@ -28,7 +28,7 @@ from rcl_interfaces.msg import ParameterValue as RosParameterValue
 from msg_adapters.conversions import time_from_ros, time_to_ros
 from uav_isac_ros.geo.origin import Origin
 from uav_isac_ros.operations.sensing import MODEL_KEYS  # noqa: F401 - what both nodes need (the adapters' users import it here)
-from uav_isac_ros.scenario import SCALAR_KEYS, SOLVER_DEFAULTS, ScenarioError, check_scalar
+from uav_isac_ros.scenario import OPTIONAL_DEFAULTS, SCALAR_KEYS, SOLVER_DEFAULTS, ScenarioError, check_scalar
 
 INT64_MAX = 2**63 - 1
 PLANNER_KEYS = tuple(SCALAR_KEYS)  # the planner also takes the solver keys
@@ -120,6 +120,8 @@ def parameter_defaults(params: Mapping[str, Any], keys: tuple[str, ...]) -> dict
             out[key] = float(value) if kind == "float" and isinstance(value, int) and not isinstance(value, bool) else value
         elif key in SOLVER_DEFAULTS:
             out[key] = SOLVER_DEFAULTS[key]
+        elif key in OPTIONAL_DEFAULTS:
+            out[key] = OPTIONAL_DEFAULTS[key]
         elif key == "detection_snr_db":
             out[key] = math.nan
         else:

@@ -36,6 +36,13 @@ def headings_rad(xy_m: np.ndarray) -> np.ndarray:
     return yaw
 
 
+def leg_velocities_mps(xy_m: np.ndarray, slot_s: float) -> np.ndarray:
+    """(p_{n+1} - p_n) / slot for every pose, cyclic, (N, 2): the constant velocity commanded during slot n
+    (the derivative of the linear interpolation above; ``setpoint_velocity``, the export's leg speeds)."""
+    xy = np.asarray(xy_m, float).reshape(-1, 2)
+    return (np.roll(xy, -1, axis=0) - xy) / slot_s
+
+
 @dataclass(frozen=True)
 class Loop:
     """A periodic trajectory in time: poses ``xy_m`` (N, 2), pose n at ``start_ns + n*slot_s``."""

@@ -37,6 +37,13 @@ def request_qos() -> QoSProfile:
                       durability=DurabilityPolicy.VOLATILE)
 
 
+def vehicle_pose_qos() -> QoSProfile:
+    """Best effort, volatile, depth 10 (CONTRACT section 5): matches a reliable publisher and MAVROS' sensor-data
+    ``/mavros/local_position/pose`` alike; a late pose is worth nothing, so none is kept."""
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.BEST_EFFORT,
+                      durability=DurabilityPolicy.VOLATILE)
+
+
 def results_qos(depth: int = RESULTS_DEPTH) -> QoSProfile:
     """Reliable, volatile, a deep KEEP_LAST: answers to a burst wait for a slow reader, and a reader
     that stopped acknowledging can never block the publisher (KEEP_ALL could)."""
