@@ -33,7 +33,13 @@ from uav_isac_ros.model.regions import Region
 from uav_isac_ros.certificate.bounds import SAFETY, cell_bounds
 from uav_isac_ros.certificate.geometry import BOUNDARY, INSIDE, OUTSIDE, RegionCells
 from uav_isac_ros.certificate.result import PROVEN, UNCHECKED, UNDECIDED, VIOLATED, Certificate
-from uav_isac_ros.certificate.terms import EPS, crb_bounds, window_positions
+from uav_isac_ros.certificate.robust import robust_cell_bounds, taylor_below_level, worst_displacements
+from uav_isac_ros.certificate.terms import EPS, crb_bounds, crb_bounds_of_positions, window_positions
+
+ROBUST_GAP_HALF_FRACTION = 1.0 / 8.0  # with a tracking tolerance eps, cells of half-width <= this times eps stop
+# splitting for the gap (the bound's excess from the displacement discs does not shrink with the cells)
+ROBUST_MIN_HALF_FRACTION = 1.0 / 32.0  # ... and cells are not split below this times eps (what is left: undecided)
+ROBUST_LADDER = (1.0, 1.001, 1.002, 1.005, 1.01, 1.02, 1.05, 1.1, 1.2, 1.5, 2.0)  # levels tried there, x LB (1 + tol)
 
 CELLS_PER_SLOT = 4000  # default cell budget per start slot checked (the reference plans use 20 to 450)
 INITIAL_CELLS_PER_SIDE = 4  # the first level: about 4 x 4 squares over the bounding box of D
@@ -44,7 +50,7 @@ _CHILDREN = np.array([[-0.5, -0.5], [0.5, -0.5], [-0.5, 0.5], [0.5, 0.5]])
 
 def certify(model: Model, region: Union[Region, RegionCells], xy_m: np.ndarray, limit_m2: Optional[float] = None,
             tolerance: Optional[float] = None, cell_budget: Optional[int] = None,
-            slots: Optional[np.ndarray] = None) -> Certificate:
+            slots: Optional[np.ndarray] = None, tracking_tolerance_m: Optional[float] = None) -> Certificate:
     """Bound the whole-region CRB of every start slot of the trajectory ``xy_m`` (N, 2).
 
     Give ``limit_m2`` (decide mode), ``tolerance`` (gap mode), or both; ``slots`` restricts the
@@ -53,6 +59,11 @@ def certify(model: Model, region: Union[Region, RegionCells], xy_m: np.ndarray, 
     slots still open when the next level would exceed it (those with most cells first) are
     ``"undecided"``. ``region`` may be a prepared ``RegionCells`` (its set-up saved when the same
     region is certified many times).
+
+    ``tracking_tolerance_m`` (default: the model's): every echo position may lie anywhere within it of its pose,
+    independently per slot (CONTRACT section 5); the bounds then hold for every such flight (``robust.py``), the
+    witnesses are displaced flights (``Certificate.per_slot_witness_positions_m``), and in gap mode cells stop
+    splitting for the gap at ``ROBUST_GAP_HALF_FRACTION`` eps (the gap left is what the per-slot bounds show).
     """
     t0 = time.perf_counter()
     xy = np.asarray(xy_m, float)
@@ -73,25 +84,33 @@ def certify(model: Model, region: Union[Region, RegionCells], xy_m: np.ndarray, 
     if isinstance(cell_budget, bool) or int(cell_budget) != cell_budget or cell_budget < 1:
         raise ValueError(f"cell_budget must be a positive integer, got {cell_budget!r}")
     geo = region if isinstance(region, RegionCells) else RegionCells(region)
+    eps = float(model.tracking_tolerance_m if tracking_tolerance_m is None else tracking_tolerance_m)
+    if not (np.isfinite(eps) and eps >= 0.0):
+        raise ValueError(f"tracking_tolerance_m must be a finite number >= 0, got {tracking_tolerance_m!r}")
 
     ns = todo.size
     lower = np.full(ns, -np.inf)
     witness = np.full((ns, 2), np.nan)
     witness_half = np.full(ns, np.nan)  # half-width of the cell the witness came from
+    witness_q = np.full((ns, model.localization_slots, 2), np.nan)  # the (displaced) echo positions of the witness
     upper_done = np.full(ns, -np.inf)  # largest bound of the discarded cells
     status = np.full(ns, UNDECIDED, dtype=object)
     open_ = np.ones(ns, bool)
     q_all = window_positions(model, xy, np.arange(n))  # (N, L, 2)
     limit = np.inf if limit_m2 is None else float(limit_m2)
 
-    def threshold(low: np.ndarray) -> np.ndarray:
+    def threshold(low: np.ndarray, half_m: float = np.inf) -> np.ndarray:
         """Per slot: a cell whose bound is at most this is discarded."""
-        return np.minimum(limit, low * (1.0 + tolerance)) if tolerance is not None else np.full(ns, limit)
+        if tolerance is None or (eps > 0.0 and half_m <= ROBUST_GAP_HALF_FRACTION * eps):
+            return np.full(ns, limit)
+        return np.minimum(limit, low * (1.0 + tolerance))
 
     centres, half = _initial_grid(geo)
     cell_slot = np.repeat(np.arange(ns), centres.shape[0])
     centres = np.tile(centres, (ns, 1))
     half_min = max(MIN_HALF_FRACTION * geo.extent_m, 1e4 * EPS * geo.scale_m)  # finer cells: rounding, not geometry
+    if eps > 0.0:  # with a tracking tolerance, finer cells barely shrink the bound (its excess is set by eps)
+        half_min = max(half_min, ROBUST_MIN_HALF_FRACTION * eps)
     used = 0
     while np.any(open_):
         kind, cut = geo.classify(centres, half)
@@ -99,18 +118,41 @@ def certify(model: Model, region: Union[Region, RegionCells], xy_m: np.ndarray, 
         centres, cell_slot, kind, cut = centres[keep], cell_slot[keep], kind[keep], cut.subset(keep)
         used += cell_slot.size
         grow = 8.0 * EPS * (float(np.max(np.abs(centres), initial=0.0)) + half)  # rounded child centres cover the parent
-        level = threshold(lower)[cell_slot]
-        cb = cell_bounds(model, q_all[todo[cell_slot]], centres, half * (1.0 + 1e-12) + grow, cut, level_m2=level)
+        level = threshold(lower, half)[cell_slot]
+        q_cells = q_all[todo[cell_slot]]
+        if eps > 0.0:
+            cb = robust_cell_bounds(model, q_cells, centres, half * (1.0 + 1e-12) + grow, eps, cut, level_m2=level)
+        else:
+            cb = cell_bounds(model, q_cells, centres, half * (1.0 + 1e-12) + grow, cut, level_m2=level)
 
         pts, val = _points_of_d(model, geo, xy, todo[cell_slot], centres, kind, cb.centre_lower_m2)
+        q_seen = q_cells
+        if eps > 0.0:  # the worst flight at each point seen: a displaced window, an attained (lower) value
+            seen_pts = np.isfinite(val)
+            q_seen = q_cells.copy()
+            if np.any(seen_pts):
+                q_seen[seen_pts], val[seen_pts] = worst_displacements(model, q_cells[seen_pts], pts[seen_pts], eps)
         best, arg = _segment_argmax(cell_slot, val, ns)
         better = best > lower
         lower[better], witness[better], witness_half[better] = best[better], pts[arg[better]], half
+        witness_q[better] = q_seen[arg[better]]
 
         # discard a cell when Phi <= threshold is proven on it (by its bound, or by trace - level det <= 0)
         upper = np.where(cb.below_level, np.minimum(cb.upper_m2, level), cb.upper_m2)
         live = cb.upper_m2 > -np.inf  # -inf: the cut leaves no point of D in the cell
-        drop = live & (cb.below_level | (upper <= threshold(lower)[cell_slot]))
+        if eps > 0.0 and tolerance is not None and half <= ROBUST_GAP_HALF_FRACTION * eps:
+            # the gap at the floor: the smallest level of a ladder above LB (1 + tolerance) that the Taylor test
+            # proves on the cell bounds it (the bound of Phi itself keeps a first-order excess there)
+            idx = np.flatnonzero(live & (upper > lower[cell_slot] * (1.0 + tolerance)))
+            for factor in ROBUST_LADDER:
+                if idx.size == 0:
+                    break
+                lvl = np.minimum(limit, lower[cell_slot[idx]] * (1.0 + tolerance) * factor)
+                ok = taylor_below_level(model, q_cells[idx], centres[idx], half * (1.0 + 1e-12) + grow, eps, lvl,
+                                        cut.subset(idx))
+                upper[idx[ok]] = np.minimum(upper[idx[ok]], lvl[ok])
+                idx = idx[~ok]
+        drop = live & (cb.below_level | (upper <= threshold(lower, half)[cell_slot]))
         rest = live & ~drop
         upper_done = np.maximum(upper_done, _segment_max(cell_slot[drop], upper[drop], ns))
         count = np.bincount(cell_slot[rest], minlength=ns)
@@ -142,12 +184,20 @@ def certify(model: Model, region: Union[Region, RegionCells], xy_m: np.ndarray, 
     # rigorous lower bound, below it by rounding only. A slot's bound covers every cell it discarded.
     seen = np.flatnonzero(np.isfinite(witness[:, 0]))
     value = np.full(ns, -np.inf)
-    value[seen] = crb_for_windows(model, xy, todo[seen], witness[seen])
+    if eps > 0.0:  # the rigorous lower bound at the displaced witness flight (a value an allowed flight attains)
+        value[seen] = crb_bounds_of_positions(model, witness_q[seen], witness[seen])[0]
+    else:
+        value[seen] = crb_for_windows(model, xy, todo[seen], witness[seen])
     value = np.where(np.isnan(value), np.inf, value)
     per_upper[todo] = np.maximum(upper_done, value)
     per_lower[todo], per_witness[todo], per_status[todo] = value, witness, status.astype("<U9")
+    per_q = None
+    if eps > 0.0:
+        per_q = np.full((n, model.localization_slots, 2), np.nan)
+        per_q[todo] = witness_q
     return Certificate(per_upper, per_lower, per_witness, per_status, None if limit_m2 is None else float(limit_m2),
-                       None if tolerance is None else float(tolerance), used, time.perf_counter() - t0, per_half)
+                       None if tolerance is None else float(tolerance), used, time.perf_counter() - t0, per_half,
+                       tracking_tolerance_m=eps, per_slot_witness_positions_m=per_q)
 
 
 def _points_of_d(model: Model, geo: RegionCells, xy_m: np.ndarray, start_slots: np.ndarray, centres_m: np.ndarray,

@@ -34,6 +34,9 @@ class Certificate:
     elapsed_s: float
     per_slot_witness_half_m: Optional[np.ndarray] = None  # (N,) half-width of the cell the witness is the centre
     # (or projection) of: how far the witness may be from the best point of that cell
+    tracking_tolerance_m: float = 0.0  # eps: the bounds hold for every echo position within eps of its pose
+    per_slot_witness_positions_m: Optional[np.ndarray] = None  # (N, L, 2) with eps > 0: the displaced echo positions
+    # of the window at which ``per_slot_lower_bound_m2`` is attained (each within eps of its pose)
 
     @property
     def checked_slots(self) -> np.ndarray:
@@ -65,7 +68,10 @@ class Certificate:
         """The same certificate with better lower bounds where ``values_m2[m]`` (Phi at ``points_m[m]``,
         a point of D, e.g. a local maximum found from the witness) exceeds ``per_slot_lower_bound_m2[m]``.
 
-        The upper bounds and statuses are unchanged (a proven bound holds at every point of D)."""
+        The upper bounds and statuses are unchanged (a proven bound holds at every point of D). With a tracking
+        tolerance the witnesses are displaced flights, which values at the poses cannot replace: unchanged."""
+        if self.tracking_tolerance_m > 0.0:
+            return self
         val = np.asarray(values_m2, float)
         better = (val > self.per_slot_lower_bound_m2) & (self.per_slot_status != UNCHECKED)
         if not np.any(better):
@@ -81,11 +87,20 @@ class Certificate:
         lim = f"{self.limit_m2:.6g}" if self.limit_m2 is not None else "-"
         for m in self.violated_slots:
             x, y = self.per_slot_witness_m[m]
-            out.append(f"CRB: start slot {m}: {self.per_slot_lower_bound_m2[m]:.6g} m^2 at ({x:.4f}, {y:.4f}) m > limit {lim} m^2")
+            out.append(f"CRB: start slot {m}: {self.per_slot_lower_bound_m2[m]:.6g} m^2 at ({x:.4f}, {y:.4f}) m > limit {lim} m^2"
+                       + self.displaced_text(m))
         for m in self.undecided_slots:
             out.append(f"CRB: start slot {m}: undecided within the cell budget (whole-region max in "
                        f"[{self.per_slot_lower_bound_m2[m]:.6g}, {self.per_slot_upper_bound_m2[m]:.6g}] m^2, limit {lim} m^2)")
         return out
+
+    def displaced_text(self, slot: int) -> str:
+        """With a tracking tolerance, the displaced echo positions of a witness, for a violation's line."""
+        if self.per_slot_witness_positions_m is None or self.tracking_tolerance_m <= 0.0:
+            return ""
+        q = self.per_slot_witness_positions_m[slot]
+        pts = ", ".join(f"({x:.3f}, {y:.3f})" for x, y in q)
+        return f" with the echo positions displaced within {self.tracking_tolerance_m:g} m to {pts} m"
 
     def to_json_dict(self) -> dict:
         """The PLAN.json ``certificate`` object (CONTRACT section 4), plus the limit and per-slot status.
@@ -104,6 +119,9 @@ class Certificate:
             "tolerance": self.tolerance,
             "cells": int(self.cells),
             "elapsed_s": float(self.elapsed_s),
+            "tracking_tolerance_m": float(self.tracking_tolerance_m),
+            **({} if self.per_slot_witness_positions_m is None else {"per_slot_witness_positions_m": [
+                [[_finite(x), _finite(y)] for x, y in q] for q in self.per_slot_witness_positions_m]}),
         }
 
 

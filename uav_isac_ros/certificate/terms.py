@@ -86,7 +86,13 @@ def crb_bounds(model: Model, xy_m: np.ndarray, start_slots: np.ndarray, points_m
     before squaring, so a nearly collinear window cannot round its determinant up. +inf above
     where the widened determinant may vanish.
     """
-    q = window_positions(model, xy_m, np.asarray(start_slots, int))
+    return crb_bounds_of_positions(model, window_positions(model, xy_m, np.asarray(start_slots, int)), points_m)
+
+
+def crb_bounds_of_positions(model: Model, q_m: np.ndarray, points_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``crb_bounds`` for explicit echo positions ``q_m`` (R, L, 2) of each row (e.g. displaced within the
+    tracking tolerance) and the rows' points (R, 2)."""
+    q = np.asarray(q_m, float)
     s = np.asarray(points_m, float).reshape(-1, 2)
     u = q[:, :, 0] - s[:, 0:1]
     v = q[:, :, 1] - s[:, 1:2]

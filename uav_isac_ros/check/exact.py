@@ -97,7 +97,8 @@ class CheckReport:
             m = int(viol[np.argmax(self.worst.per_slot_crb_m2[viol])])
             x, y = self.worst.per_slot_point_m[m]
             out.append(f"CRB: {self.worst.per_slot_crb_m2[m]:.6g} m^2 > {self.crb_limit_m2:.6g} m^2 at ({x:.3f}, {y:.3f}) m for "
-                       f"start slot {m} ({viol.size} start slot{'s' if viol.size > 1 else ''} violated)")
+                       f"start slot {m} ({viol.size} start slot{'s' if viol.size > 1 else ''} violated)"
+                       + cert.displaced_text(m))
         if undecided.size:
             out.append(f"CRB: undecided within the certificate's cell budget ({cert.cells} cells) for start slots "
                        f"{undecided.tolist()}: whole-region max in [{cert.per_slot_lower_bound_m2[undecided].max():.9g}, "
@@ -117,6 +118,8 @@ def worst_points(audit: RegionAudit, model: Model, xy_m: np.ndarray, cert: Certi
     least ``refine_above_m2`` (the refined value is a value at a point of D too, never above the upper bound)."""
     val = cert.per_slot_lower_bound_m2.copy()
     pts = cert.per_slot_witness_m.copy()
+    if cert.tracking_tolerance_m > 0.0:  # the witnesses are displaced flights; a search at the poses finds less
+        return WorstCase(val, pts)
     sel = np.flatnonzero(np.isfinite(val) & (val >= refine_above_m2))
     if sel.size:
         half = cert.per_slot_witness_half_m

@@ -274,10 +274,12 @@ def test_layout_offsets_tile_variables_constraints_and_parameters(lay):
 # the assembled derivatives of a built solver
 
 
-@pytest.fixture(scope="module")
-def built():
-    """A layout with linear rows (one wrapping around the loop, two on one slot), arc rows, 3 users, 3 discs."""
-    lay = Layout(8, 3, 3, 3, (0, 6, 7, 7), (2, 5))
+@pytest.fixture(scope="module", params=[0.0, 0.05], ids=["eps0", "robust"])
+def built(request):
+    """A layout with linear rows (one wrapping around the loop, two on one slot), arc rows, 3 users, 3 discs; with
+    and without a tracking tolerance (robust rows, ``kernels._crb_core``; eps in the scaled unit)."""
+    eps = request.param
+    lay = Layout(8, 3, 3, 3, (0, 6, 7, 7), (2, 5), robust=eps > 0.0)
     comp = build(lay, max_iterations=5)
     rng = np.random.default_rng(7)
     n, k, l = lay.n, lay.k, lay.window
@@ -289,7 +291,7 @@ def built():
     z[lay.tau] = 0.8
     z[lay.rho] = rng.uniform(0, 0.3, size=lay.num_rows)
     p = np.zeros(lay.num_parameters)
-    p[lay.p_scalars] = [40.0, 1e-3, 100.0, 0.2, 2e5, 4.0, 0.4, 10.0]  # t_ref, xi, g0, alt, eta, slot_s, step, penalty
+    p[lay.p_scalars] = [40.0, 1e-3, 100.0, 0.2, 2e5, 4.0, 0.4, 10.0, eps]  # t_ref, xi, g0, alt, eta, slot_s, step, penalty, eps
     p[lay.p_users] = rng.uniform(-1.5, 1.5, size=2 * k)
     p[lay.p_discs] = np.concatenate((rng.uniform(-0.2, 0.2, size=3), rng.uniform(-0.2, 0.2, size=3), [1.0, 1.1, 1.2]))
     lin, arc = [], []
@@ -348,7 +350,7 @@ def test_constraint_blocks_of_g_are_the_exact_formulas(built):
     g = _num(comp.solver.get_function("nlp_g")(z, p)).ravel()
     n, k, l = lay.n, lay.k, lay.window
     x, y = z[lay.x], z[lay.y]
-    t_ref, xi, g0, alt, eta, slot_s, step, _ = p[lay.p_scalars]
+    t_ref, xi, g0, alt, eta, slot_s, step, _, eps = p[lay.p_scalars]
     ux, uy = p[lay.p_users][:k], p[lay.p_users][k:]
     a = z[lay.a].reshape(n, k)
     rate = np.log2(1 + g0 / ((x[:, None] - ux) ** 2 + (y[:, None] - uy) ** 2 + alt**2))
@@ -367,19 +369,34 @@ def test_constraint_blocks_of_g_are_the_exact_formulas(built):
         ja, jb, jc = (w * u_ * u_).sum(), (w * v_ * v_).sum(), (w * u_ * v_).sum()
         return (ja + jb) / (ja * jb - jc * jc)
 
+    def row(q, s):
+        """log(Phi/xi), plus log(1 + eps sum_n |grad_{q_n} log Phi|) at the fixed target (central differences)."""
+        val = math.log(phi(q, s) / xi)
+        if eps > 0.0:
+            h, norms = 1e-6, 0.0
+            for n_ in range(l):
+                g_ = []
+                for c_ in (n_, l + n_):
+                    dq = np.zeros(2 * l)
+                    dq[c_] = h
+                    g_.append((math.log(phi(q + dq, s)) - math.log(phi(q - dq, s))) / (2 * h))
+                norms += math.hypot(*g_)
+            val += math.log1p(eps * norms)
+        return val
+
     rho = z[lay.rho]
     lin = p[lay.p_linear].reshape(len(lay.linear_slots), 2 + 4 * l)
     for r, m in enumerate(lay.linear_slots):
         q = z[lay.window_columns((m,))[0]]
         s = lin[r, :2] + np.array([lin[r, 2:2 + 2 * l] @ q, lin[r, 2 + 2 * l:] @ q])
-        assert g[lay.g_linear][r] == pytest.approx(math.log(phi(q, s) / xi) - rho[r], abs=1e-10)
+        assert g[lay.g_linear][r] == pytest.approx(row(q, s) - rho[r], abs=1e-10 if eps == 0.0 else 1e-7)
     arc = p[lay.p_arc].reshape(len(lay.arc_slots), 4 + 2 * l)
     for r, m in enumerate(lay.arc_slots):
         q = z[lay.window_columns((m,))[0]]
         th = arc[r, 3] + arc[r, 4:] @ q
         s = arc[r, :2] + arc[r, 2] * np.array([math.cos(th), math.sin(th)])
         r_all = len(lay.linear_slots) + r
-        assert g[lay.g_arc][r] == pytest.approx(math.log(phi(q, s) / xi) - rho[r_all], abs=1e-10)
+        assert g[lay.g_arc][r] == pytest.approx(row(q, s) - rho[r_all], abs=1e-10 if eps == 0.0 else 1e-7)
     f = _scalar(comp.solver.get_function("nlp_f")(z, p))
     assert f == pytest.approx(-z[lay.tau] + p[lay.p_scalars][7] * rho.sum(), rel=1e-13)
 

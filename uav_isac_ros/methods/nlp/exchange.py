@@ -32,6 +32,7 @@ MAX_ROUNDS = 30
 NEAR_BINDING = 0.9  # maxima at least this fraction of xi enter F
 MARGIN_GAIN = 1.5  # a refused round's overshoot times this is the next round's margin ...
 MAX_MARGIN = 0.05  # ... up to this
+UNDECIDED_MARGIN = 0.002  # the first margin floor after an undecided robust candidate (then doubled)
 MARGIN_DECAY = 0.0  # an accepted round keeps this fraction of the raised margin (0: back to the base)
 TRUST_SHRINK = 0.5  # after a solve that broke the speed limit or left Omega: trust region = this times its step
 MIN_TRUST = 0.01  # ... but at least this fraction of a slot's flight (delta V)
@@ -51,6 +52,7 @@ class ExchangeState:
     refused: int = 0  # refused rounds in a row that made no progress on the overshoot
     least_over: float = np.inf  # the smallest log overshoot (log max CRB / xi) of a refused round so far
     margin: float = 0.0  # the NLP plans against xi (1 - margin); adapted to the refused rounds' overshoot
+    margin_floor: float = 0.0  # with a tracking tolerance: the margin an undecided candidate showed it needs
     duals: Optional[Duals] = None  # the last solve's multipliers (its solution is ``xy_m``): a warm start
     trust_m: Optional[float] = None  # a trust region on the trajectory after IPOPT failed to converge
     converged: bool = False  # the rounds ended at a solution IPOPT converged to that could not be improved
@@ -152,7 +154,7 @@ def run_exchange(ctx: PlanContext, nlp: TrajectoryNlp, xy0_m: np.ndarray, label:
             at_base = st.margin <= nlp.margin
             st.xy_m, st.shares, st.duals, st.refused, st.least_over = sol.xy_m, sol.shares, sol.duals, 0, np.inf
             st.trust_m = None
-            st.margin = nlp.margin + MARGIN_DECAY * (st.margin - nlp.margin)
+            st.margin = max(nlp.margin + MARGIN_DECAY * (st.margin - nlp.margin), st.margin_floor)
             ctx.record(iteration=st.rounds, phase=Phase.NLP, iterate=it, max_crb_m2=chk.worst.max_crb_m2,
                        solve_s=sol.solve_s, crb_rows=sol.rows_used, solver_status=sol.status, accepted=True, note=note, ipopt_solve=True)
             if gain < tolerance or (stop_below is not None and at_base and it.min_throughput <= stop_below):
@@ -168,6 +170,11 @@ def run_exchange(ctx: PlanContext, nlp: TrajectoryNlp, xy0_m: np.ndarray, label:
         st.least_over = min(st.least_over, log_over)
         if chk.speed_ok and chk.detection_ok and 0.0 < over < MAX_MARGIN:
             st.margin = min(MAX_MARGIN, max(st.margin, MARGIN_GAIN * over))
+        if ctx.model.tracking_tolerance_m > 0.0 and chk.speed_ok and chk.detection_ok and chk.crb_undecided:
+            # within the robust bound's excess of the limit (its second-order part, certificate/robust.py): plan
+            # further below it from now on (kept after an accepted round; doubled while undecided)
+            st.margin_floor = min(MAX_MARGIN, max(2.0 * st.margin_floor, UNDECIDED_MARGIN))
+            st.margin = max(st.margin, st.margin_floor)
         viol = chk.worst.violations(ctx.model.crb_max_m2)
         st.witness_slots += viol.tolist()
         st.witness_points_m += [p.copy() for p in chk.worst.per_slot_point_m[viol]]

@@ -15,6 +15,8 @@ from typing import Callable, Optional
 import numpy as np
 
 from uav_isac_ros.model.crb import crb_for_windows
+from uav_isac_ros.certificate.robust import position_slopes
+from uav_isac_ros.certificate.terms import window_positions
 from uav_isac_ros.model.omega import Omega
 from uav_isac_ros.model.system import Model
 from uav_isac_ros.model.scaling import default_unit_m
@@ -118,7 +120,7 @@ class TrajectoryNlp:
         u, m = self.unit_m, self.model
         margin = self.margin if margin is None else margin
         return np.array([t_ref, m.crb_max_m2 * (1.0 - margin) / u**2, m.g0_m2 / u**2, m.altitude_m / u,
-                         m.eta_m2 / u**2, m.slot_s, m.max_step_m / u, self.penalty])
+                         m.eta_m2 / u**2, m.slot_s, m.max_step_m / u, self.penalty, m.tracking_tolerance_m / u])
 
     def solve(self, xy_m: np.ndarray, shares: np.ndarray, rows: list[CrbRow], t_ref: float,
               time_limit_s: float, should_stop: Callable[[], bool] = lambda: False,
@@ -191,7 +193,8 @@ class TrajectoryNlp:
         disc_ids_all = np.arange(self.omega.radii_m.size) if disc_ids is None else disc_ids
         centers_m, radii_m = self.omega.centers_m[disc_ids_all], self.omega.radii_m[disc_ids_all]
         lay = Layout(model.num_slots, self.users_m.shape[0], model.localization_slots, radii_m.size,
-                     tuple(int(r.slot) for r in linear), tuple(int(r.slot) for r in arcs))
+                     tuple(int(r.slot) for r in linear), tuple(int(r.slot) for r in arcs),
+                     robust=model.tracking_tolerance_m > 0.0)
         comp = self._solver(lay, warm is not None)
         n, k = lay.n, lay.k
         z0 = np.zeros(lay.num_variables)
@@ -223,6 +226,10 @@ class TrajectoryNlp:
         if ordered:  # each slack starts at its row's violation (log units), so the start meets every row
             pts = np.array([r.feature.point_m for r in ordered], float)
             phi = crb_for_windows(model, xy, np.array([r.slot for r in ordered], int), pts)
+            if lay.robust:  # the robust row's value: Phi + eps sum_n |dPhi/dq_n| (``kernels._crb_core``)
+                q = window_positions(model, xy, np.array([r.slot for r in ordered], int))
+                _, slopes = position_slopes(model, q, pts)
+                phi = phi + model.tracking_tolerance_m * np.linalg.norm(slopes, axis=-1).sum(1)
             over = np.log(np.maximum(phi, 1e-300) / (model.crb_max_m2 * (1.0 - margin)))
             z0[lay.rho] = np.clip(np.nan_to_num(over, nan=50.0, posinf=50.0), 0.0, 50.0)
         deadline = time.perf_counter() + max(time_limit_s, 0.0)

@@ -77,19 +77,34 @@ def slot_kernel(num_users: int) -> Kernel:
                   ca.Function("slot_hess", [v] + params + [lam], [hess_out]), 2 + k)
 
 
+ROBUST_NORM_FLOOR = 1e-12  # sqrt(|g_n|^2 + floor^2): the robust row stays smooth where a slot's slope vanishes
+
+
 @lru_cache(maxsize=16)
-def _crb_core(window: int) -> ca.Function:
+def _crb_core(window: int, robust: bool = False) -> ca.Function:
     """f(xi) = log trace J - log det J in the window's offsets xi = (u_1..u_L, v_1..v_L) from the
-    target, with its gradient and Hessian (the chain rule to q_w is done per row kind below)."""
+    target, with its gradient and Hessian (the chain rule to q_w is done per row kind below).
+
+    ``robust`` (a tracking tolerance eps, CONTRACT section 5; eps is the core's last input): the first-order worst
+    case over every echo position within eps of its pose, ``log(Phi + eps sum_n |dPhi/dq_n|) = f + log(1 + eps
+    sum_n |grad_n f|)`` (dPhi = Phi df; moving q_n at a fixed target moves its offset alike). The exact check
+    proves the whole set (``certificate/robust.py``); this row is what the NLP plans against."""
     xi = ca.SX.sym("xi", 2 * window)
     alt, eta = ca.SX.sym("alt"), ca.SX.sym("eta")
     tr, det = _fim(xi, 0.0, 0.0, alt, eta, window)
     f = ca.log(tr) - ca.log(det)
+    inputs = [xi, alt, eta]
+    if robust:
+        eps = ca.SX.sym("eps")
+        g0 = ca.gradient(f, xi)
+        norms = ca.sqrt(g0[:window] ** 2 + g0[window:] ** 2 + ROBUST_NORM_FLOOR**2)
+        f = f + ca.log1p(eps * ca.sum1(norms))
+        inputs.append(eps)
     h, g = ca.hessian(f, xi)
-    return ca.Function("crb_core", [xi, alt, eta], [f, g, h])
+    return ca.Function("crb_core_robust" if robust else "crb_core", inputs, [f, g, h])
 
 
-def _row_kernel(name: str, window: int, point) -> Kernel:
+def _row_kernel(name: str, window: int, point, robust: bool = False) -> Kernel:
     """A CRB row's value ``f(xi(q_w)) - log xi_lim`` and its derivatives in q_w by the chain rule.
 
     The offsets move with the target point, which moves with the window: J = d xi/d q_w =
@@ -101,14 +116,15 @@ def _row_kernel(name: str, window: int, point) -> Kernel:
     prm = ca.SX.sym("prm", point.width(window))
     alt, eta, xi_lim, lam = (ca.SX.sym(n) for n in ("alt", "eta", "xi", "lam"))
     off, v, curv = point.offsets(qw, prm, window)  # xi (2L), V (2L x 2), second-order term (callable)
-    f, g, h = _crb_core(window)(off, alt, eta)
+    eps = ca.SX.sym("eps")
+    f, g, h = _crb_core(window, robust)(off, alt, eta, eps) if robust else _crb_core(window)(off, alt, eta)
     val = f - ca.log(xi_lim)
     ut = lambda m: ca.vertcat(ca.sum1(m[:window, :]), ca.sum1(m[window:, :]))  # noqa: E731 (U^T m)
     grad = g - ca.mtimes(v, ut(g))
     p_ = ut(h)  # (2, 2L)
     q_ = ut(p_.T)  # (2, 2): P U (H symmetric)
     hess = _upper(lam * (h - ca.mtimes(v, p_) - ca.mtimes(p_.T, v.T) + ca.mtimes([v, q_, v.T]) + curv(g)))
-    params = [prm, alt, eta, xi_lim]
+    params = [prm, alt, eta, xi_lim] + ([eps] if robust else [])
     return Kernel(ca.Function(f"{name}_value", [qw] + params, [val]),
                   ca.Function(f"{name}_jac", [qw] + params, [grad]),
                   ca.Function(f"{name}_hess", [qw] + params + [lam], [hess]), 2 * window)
@@ -154,10 +170,11 @@ class ArcPoint:
 
 
 @lru_cache(maxsize=16)
-def linear_row_kernel(window: int) -> Kernel:
-    return _row_kernel("linear_row", window, LinearPoint)
+def linear_row_kernel(window: int, robust: bool = False) -> Kernel:
+    """``robust``: the row's last parameter is the tracking tolerance eps (scaled unit), ``_crb_core``."""
+    return _row_kernel("linear_row_robust" if robust else "linear_row", window, LinearPoint, robust)
 
 
 @lru_cache(maxsize=16)
-def arc_row_kernel(window: int) -> Kernel:
-    return _row_kernel("arc_row", window, ArcPoint)
+def arc_row_kernel(window: int, robust: bool = False) -> Kernel:
+    return _row_kernel("arc_row_robust" if robust else "arc_row", window, ArcPoint, robust)

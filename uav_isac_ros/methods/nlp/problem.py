@@ -36,7 +36,7 @@ import scipy.sparse as sp
 from uav_isac_ros.methods.nlp.kernels import ArcPoint, LinearPoint, arc_row_kernel, linear_row_kernel, slot_kernel, triu_indices
 
 STEP_MARGIN = 1e-6  # relative shrink of speed and Omega (the exact check has no tolerance)
-SCALARS = ("t_ref", "xi", "g0", "altitude", "eta", "slot_s", "step", "penalty")
+SCALARS = ("t_ref", "xi", "g0", "altitude", "eta", "slot_s", "step", "penalty", "tracking_tolerance")
 
 
 @dataclass(frozen=True)
@@ -49,6 +49,7 @@ class Layout:
     discs: int
     linear_slots: tuple[int, ...]  # start slot of each linear row
     arc_slots: tuple[int, ...]
+    robust: bool = False  # CRB rows for a tracking tolerance eps > 0 (``kernels._crb_core``)
 
     # variables
     @property
@@ -235,7 +236,7 @@ def build(lay: Layout, max_iterations: int = 3000, warm_start: bool = False) -> 
     p = ca.MX.sym("p", lay.num_parameters)
     lam_g = ca.MX.sym("lam_g", lay.num_constraints)
     lam_f = ca.MX.sym("lam_f")
-    t_ref, xi, g0, alt, eta, slot_s, step, penalty = (p[i] for i in range(len(SCALARS)))
+    t_ref, xi, g0, alt, eta, slot_s, step, penalty, eps = (p[i] for i in range(len(SCALARS)))
     x, y, tau, rho = z[lay.x], z[lay.y], z[lay.tau], z[lay.rho]
     row_offset = 0  # the slack of the next row block
     a_kn = ca.reshape(z[lay.a], k, n)  # column n: the shares of slot n
@@ -306,17 +307,18 @@ def build(lay: Layout, max_iterations: int = 3000, warm_start: bool = False) -> 
         r = len(rows_slots)
         if r == 0:
             continue
-        ker = kernel_of(l)
+        ker = kernel_of(l, True) if lay.robust else kernel_of(l)
+        extra = [eps] if lay.robust else []
         cols = lay.window_columns(rows_slots)  # (R, 2L)
         qw = ca.reshape(z[cols.ravel().tolist()], 2 * l, r)  # column r: the row's window coordinates
         prm_r = ca.reshape(p[p_slice], point.width(l), r)
-        g_blocks.append(ker.value.map(r)(qw, prm_r, alt, eta, xi).T - rho[row_offset:row_offset + r])
+        g_blocks.append(ker.value.map(r)(qw, prm_r, alt, eta, xi, *extra).T - rho[row_offset:row_offset + r])
         grow = g_slice.start + np.arange(r)
-        jac.add(np.repeat(grow[:, None], 2 * l, 1), cols, ker.jacobian.map(r)(qw, prm_r, alt, eta, xi).T)
+        jac.add(np.repeat(grow[:, None], 2 * l, 1), cols, ker.jacobian.map(r)(qw, prm_r, alt, eta, xi, *extra).T)
         jac.add(grow, lay.rho.start + row_offset + np.arange(r), ca.MX(-np.ones(r)))
         row_offset += r
         iu, ju = triu_indices(2 * l)
-        hr = ker.hessian.map(r)(qw, prm_r, alt, eta, xi, lam_g[g_slice].T)  # (#triu, R)
+        hr = ker.hessian.map(r)(qw, prm_r, alt, eta, xi, *extra, lam_g[g_slice].T)  # (#triu, R)
         hess.add(cols[:, iu], cols[:, ju], hr.T)
 
     g = ca.vertcat(*g_blocks)

@@ -1,0 +1,360 @@
+"""The CRB of a window whose echo positions may each lie anywhere within eps of their poses (CONTRACT section 5).
+
+During slot n the vehicle is at some q_n with ``|q_n - x_n| <= eps`` (x_n the planned pose), independently per
+slot. The guarantee is ``max_{s in D} max_{|delta_n| <= eps} Phi(s; x + delta) <= xi_l`` (``eq:crb``). Phi depends
+on the offsets ``a_n = q_n - s`` only, so for a cell ``|s - p|_inf <= r`` the offsets are
+``a_n = (x_n - p) - sigma + delta_n``: the target shift sigma (``|sigma|_inf <= r``) is shared by the window's
+slots, the displacements delta_n (``|delta_n| <= eps``) are not.
+
+``robust_cell_bounds`` extends ``bounds.cell_bounds`` (its steps 1 to 4, same notation) to this set:
+
+1. Natural ranges over the whole set: ``|a_n|`` within ``[dist(x_n, cell) - eps, far(x_n, cell) + eps]`` (so the
+   exact ranges of t_n, w, g widen by eps), and the cross products ``c_ij = cross(a_i, a_j)``, which are no longer
+   affine in the unknowns: ``c_ij = c_ij(p) + cross(sigma, u_i - u_j) + cross(u_i - sigma, delta_j)
+   - cross(u_j - sigma, delta_i) + cross(delta_i, delta_j)`` with ``u = x - p``, so
+   ``|c_ij - c_ij(p)| <= r (|du| + |dv|) + eps (|u_i| + |u_j| + 2 sqrt(2) r) + eps^2``.
+2. Interval gradients of trace and det with respect to sigma (grouped by pair as in ``bounds``: ``dc_ij/dsigma =
+   (v_i - v_j, u_j - u_i) + (delta_i - delta_j)`` rotated, so only ``+- 2 eps`` wider than at eps = 0) and with
+   respect to every delta_n (``d c_ij / d a_i = (a_j,y, -a_j,x)``, ``d c_ij / d a_j = (-a_i,y, a_i,x)``, summed
+   per slot).
+3. The mean-value form at (sigma_0, 0), a point of the set (the cell's centre, or Baumann's point):
+   ``Phi(sigma, delta) <= Phi(sigma_0, 0) + max_G G_sigma . (sigma - sigma_0) + eps sum_n max_{G_n} |G_n|``:
+   the maximum of a linear form over a disc of radius eps is eps times the norm of its slope, and the largest
+   norm over an interval box is the norm of its magnitudes. The segment from (sigma_0, 0) to any point of the
+   set stays in it (a product of convex sets), so the enclosures hold along it.
+
+The bound is first order in eps with the true slopes (``eps sum_n |dPhi/dq_n|`` is the first-order worst case),
+and its excess is O(eps (r + eps)): splitting cells shrinks the r part only, so a slot whose worst case lies
+within about ``eps^2 |Hessian|`` of the limit stays undecided (never proven). A proof, not a sample: the tests
+compare it with local maximisers over targets and displacements.
+
+``worst_displacements`` gives the other side: displacements delta_n on the discs that (locally) maximise Phi at
+given targets, by a few fixed-point steps ``delta_n = eps G_n / |G_n|`` (the maximiser of the linearisation);
+the value there is attained by an allowed flight, so it is a lower bound of the robust maximum.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from uav_isac_ros.model.system import Model
+from uav_isac_ros.certificate import intervals as iv
+from uav_isac_ros.certificate.bounds import SAFETY, CellBounds, _cut_vertices, _incidence, _linear_max, _point
+from uav_isac_ros.certificate.geometry import Cut
+from uav_isac_ros.certificate.terms import EPS, pair_indices, peak_t_m2, trace_term, weight, weight_slope
+
+INSIDE_DISC = 1.0 - 1e-9  # displaced positions are put this fraction of eps from their poses (rounding stays inside)
+ASCENT_STEPS = 4  # fixed-point steps of ``worst_displacements``
+
+
+def robust_cell_bounds(model: Model, q_m: np.ndarray, centres_m: np.ndarray, half_m: float, tolerance_m: float,
+                       cut: Cut | None = None, level_m2: np.ndarray | None = None) -> CellBounds:
+    """``bounds.cell_bounds`` for cells ``|s - centres[c]|_inf <= half_m`` and window poses ``q_m[c]`` (C, L, 2)
+    whose echo positions may each move within ``tolerance_m`` (module docstring). ``centre_*`` are bounds of
+    Phi at the centre from the poses themselves (an allowed flight: a lower bound of the robust maximum)."""
+    h2, eta = model.altitude_m**2, model.eta_m2
+    r, e = float(half_m), float(tolerance_m)
+    big_r = r + e  # per coordinate, a_n lies in u_n +- big_r (the box around the cell's offsets and the disc)
+    p = np.asarray(centres_m, float)
+    u = q_m[:, :, 0] - p[:, 0:1]
+    v = q_m[:, :, 1] - p[:, 1:2]
+    au, av = np.abs(u), np.abs(v)
+    near = np.maximum(np.hypot(np.maximum(au - r, 0.0), np.maximum(av - r, 0.0)) - e, 0.0)
+    far = np.hypot(au + r, av + r) + e
+    t_lo, t_hi = near * near + h2, far * far + h2
+    rel = 64.0 * EPS * model.localization_slots**2
+    a_int = [(u - big_r, u + big_r), (v - big_r, v + big_r)]  # a_n,x and a_n,y over the set
+
+    # trace J: ranges of g, its slope g'(t), and dtr/da_n = g'(t_n) 2 a_n; dtr/dsigma = -sum_n dtr/da_n
+    g_peak = trace_term(model, np.clip(peak_t_m2(model), t_lo, t_hi))
+    g_low = np.minimum(trace_term(model, t_lo), trace_term(model, t_hi))
+    inv_lo, inv_hi = 1.0 / t_hi, 1.0 / t_lo
+    pos = lambda inv: h2 * inv**3 * (3.0 * eta * inv + 16.0)  # noqa: E731 (as in bounds.py)
+    neg = lambda inv: inv**2 * (2.0 * eta * inv + 8.0)  # noqa: E731
+    gp = (pos(inv_lo) - neg(inv_hi), pos(inv_hi) - neg(inv_lo))
+    dtr_a = [iv.mul(gp, iv.scale(a_int[k], 2.0)) for k in (0, 1)]  # (C, L) per slot
+    dtr_s = [_neg(iv.sum_last(dtr_a[k])) for k in (0, 1)]
+
+    # det J: pair terms with the widened cross products
+    i, j = pair_indices(model.localization_slots)
+    inc_i, inc_j = _incidence(model.localization_slots)
+    w = (weight(model, t_hi), weight(model, t_lo))
+    wp = (weight_slope(model, t_lo), weight_slope(model, t_hi))
+    ui, uj, vi, vj = u[:, i], u[:, j], v[:, i], v[:, j]
+    a, b = ui * vj, uj * vi
+    c_c = a - b
+    norm_i, norm_j = np.hypot(ui, vi), np.hypot(uj, vj)
+    rad = (r * (np.abs(vi - vj) + np.abs(uj - ui)) + e * (norm_i + norm_j + 2.0 * math.sqrt(2.0) * r) + e * e
+           + 4.0 * EPS * (np.abs(a) + np.abs(b)))
+    c_int = (c_c - rad, c_c + rad)
+    cc2 = iv.square(c_int)
+    wi, wj = (w[0][:, i], w[1][:, i]), (w[0][:, j], w[1][:, j])
+    ww = (wi[0] * wj[0], wi[1] * wj[1])
+    det_nat = ((ww[0] * cc2[0]).sum(1), (ww[1] * cc2[1]).sum(1))
+    big_a = tuple((wj[k] * cc2[k]) @ inc_i + (wi[k] * cc2[k]) @ inc_j for k in (0, 1))
+    wpa = (wp[0] * big_a[1], wp[1] * big_a[0])  # w'_n A_n: negative times positive, (C, L)
+    # d det/d sigma: sum_n w'_n A_n (-2 a_n) + 2 sum_pairs w_i w_j c_ij dc_ij/dsigma, dc/dsigma within +- 2 eps of
+    # its value at eps = 0
+    dcs = [(vi - vj - 2.0 * e, vi - vj + 2.0 * e), (uj - ui - 2.0 * e, uj - ui + 2.0 * e)]
+    ddet_s = []
+    for k in (0, 1):
+        first = _neg(iv.sum_last(iv.mul(wpa, iv.scale(a_int[k], 2.0))))
+        second = iv.sum_last(iv.mul_pos(iv.mul(c_int, dcs[k]), ww))
+        ddet_s.append(iv.add(first, iv.scale(second, 2.0)))
+    # d det/d a_n: w'_n A_n 2 a_n + 2 sum_{pairs with n} w_i w_j c_ij dc_ij/da_n
+    ajy, ajx = (a_int[1][0][:, j], a_int[1][1][:, j]), (a_int[0][0][:, j], a_int[0][1][:, j])
+    aiy, aix = (a_int[1][0][:, i], a_int[1][1][:, i]), (a_int[0][0][:, i], a_int[0][1][:, i])
+    wc = lambda d: iv.mul_pos(iv.mul(c_int, d), ww)  # noqa: E731 (w_i w_j c_ij times a slope, per pair)
+    to_slots = lambda x_i, x_j: (x_i[0] @ inc_i + x_j[0] @ inc_j, x_i[1] @ inc_i + x_j[1] @ inc_j)  # noqa: E731
+    pair_x = to_slots(wc(ajy), wc(_neg(aiy)))  # dc/da_i,x = a_j,y; dc/da_j,x = -a_i,y
+    pair_y = to_slots(wc(_neg(ajx)), wc(aix))  # dc/da_i,y = -a_j,x; dc/da_j,y = a_i,x
+    ddet_a = [iv.add(iv.mul(wpa, iv.scale(a_int[k], 2.0)), iv.scale(pair, 2.0)) for k, pair in ((0, pair_x), (1, pair_y))]
+
+    # ranges (natural intersected with mean-value), gradients of Phi, the bound
+    tr_c, det_c = _point(model, u, v, i, j, rel)
+    disc = lambda gx, gy: e * np.hypot(iv.magnitude(gx), iv.magnitude(gy)).sum(1)  # noqa: E731 (eps sum_n max |G_n|)
+    tr_rad = r * (iv.magnitude(dtr_s[0]) + iv.magnitude(dtr_s[1])) + disc(*dtr_a)
+    det_rad = r * (iv.magnitude(ddet_s[0]) + iv.magnitude(ddet_s[1])) + disc(*ddet_a)
+    tr = (np.maximum(g_low.sum(1), tr_c * (1.0 - rel) - tr_rad), np.minimum(g_peak.sum(1), tr_c * (1.0 + rel) + tr_rad))
+    det = (np.maximum(det_nat[0], det_c[0] - det_rad), np.minimum(det_nat[1], det_c[1] + det_rad))
+    verts = _cut_vertices(r, p, cut)
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        pos_det = det[0] > 0.0
+        d_lo = np.where(pos_det, det[0], 1.0)
+        centre_hi = np.where(det_c[0] > 0.0, tr_c * (1.0 + rel) / np.where(det_c[0] > 0.0, det_c[0], 1.0), np.inf)
+        centre_lo = np.where(det_c[1] > 0.0, tr_c * (1.0 - rel) / np.where(det_c[1] > 0.0, det_c[1], 1.0), np.inf)
+        inv_d = (1.0 / det[1], 1.0 / d_lo)
+        inv_d2 = (inv_d[0] ** 2, inv_d[1] ** 2)
+
+        def phi_slope(dtr, ddet):
+            """Interval of dPhi = (dtr det - tr ddet) / det^2 (any trailing shape of the slopes)."""
+            ext = (lambda x: (x[0][:, None], x[1][:, None])) if dtr[0].ndim == 2 else (lambda x: x)
+            return iv.sub(iv.mul_pos(dtr, ext(inv_d)), iv.mul_pos(iv.mul_pos(ddet, ext(tr)), ext(inv_d2)))
+
+        grads = [phi_slope(dtr_s[k], ddet_s[k]) for k in (0, 1)]
+        moves = disc(*[phi_slope(dtr_a[k], ddet_a[k]) for k in (0, 1)])
+        upper = np.where(pos_det, np.minimum(tr[1] / d_lo, centre_hi + _linear_max(grads, r, verts) + moves), np.inf)
+        off = [np.where(g[0] >= 0.0, r, np.where(g[1] <= 0.0, -r, r * (g[1] + g[0]) / np.where(g[1] > g[0], g[1] - g[0], 1.0)))
+               for g in grads]
+        tr_b, det_b = _point(model, u - off[0][:, None], v - off[1][:, None], i, j, rel)
+        at_b = np.where(det_b[0] > 0.0, tr_b * (1.0 + rel) / np.where(det_b[0] > 0.0, det_b[0], 1.0), np.inf)
+        upper = np.where(pos_det, np.minimum(upper, at_b + _linear_max(grads, r, verts, off) + moves), np.inf)
+        upper = np.where(verts.empty, -np.inf, upper)
+        below = np.zeros(p.shape[0], bool)
+        if level_m2 is not None:
+            lam = np.asarray(level_m2, float)
+            ok = np.isfinite(lam) & (lam > 0.0)
+            lam = np.where(ok, lam, 1.0)
+            gf = [iv.sub(dtr_s[k], (lam * ddet_s[k][0], lam * ddet_s[k][1])) for k in (0, 1)]
+            lam2 = lam[:, None]
+            gf_a = [iv.sub(dtr_a[k], (lam2 * ddet_a[k][0], lam2 * ddet_a[k][1])) for k in (0, 1)]
+            f_hi = np.minimum(tr[1] - lam * det[0],
+                              tr_c * (1.0 + rel) - lam * det_c[0] + _linear_max(gf, r, verts) + disc(*gf_a))
+            below = ok & (f_hi + SAFETY * (tr[1] + lam * det[1]) <= 0.0)
+    if level_m2 is not None:  # the Taylor test where the interval forms did not already decide
+        todo = np.flatnonzero(ok & ~below & ~(upper * (1.0 + SAFETY) <= lam) & ~verts.empty)
+        if todo.size:
+            below[todo] = taylor_below_level(model, q_m[todo], p[todo], r, e, lam[todo],
+                                             None if cut is None else cut.subset(todo))
+    return CellBounds(upper * (1.0 + SAFETY), centre_lo, centre_hi, below)
+
+
+def taylor_below_level(model: Model, q_m: np.ndarray, centres_m: np.ndarray, half_m: float, tolerance_m: float,
+                       level_m2: np.ndarray, cut: Cut | None = None) -> np.ndarray:
+    """Per cell, True where ``trace J - level det J <= 0`` (so Phi <= level) is proven for every target of the cell
+    (or of its cut) and every displacement within ``tolerance_m``: a second-order Taylor model in the offsets.
+
+    ``f(sigma, delta) = trace - lambda det`` at offsets ``a_n = u_n - sigma + delta_n`` is at most ``f(0) +
+    max_sigma grad_sigma f(0) . sigma + eps sum_n |grad_n f(0)| + rho^2 / 2 sum_{n,m} |H_nm|`` with exact slopes at
+    the centre, ``rho = eps + sqrt(2) r`` (every offset moves at most rho) and ``|H_nm|`` bounds of the norms of the
+    2 x 2 Hessian blocks over the whole set (``_hessian_norms``): the Lagrange remainder along the segment, and
+    ``|e^T H e| <= sum |e_n| |H_nm| |e_m|``. Its excess over the true worst case is second order in rho, where
+    the interval slopes of ``robust_cell_bounds`` leave a first-order excess."""
+    r, e = float(half_m), float(tolerance_m)
+    rho = e + math.sqrt(2.0) * r
+    p = np.asarray(centres_m, float)
+    lam = np.asarray(level_m2, float)
+    u = q_m[:, :, 0] - p[:, 0:1]
+    v = q_m[:, :, 1] - p[:, 1:2]
+    i, j = pair_indices(model.localization_slots)
+    tr_c, det_c = _point(model, u, v, i, j, 64.0 * EPS * model.localization_slots**2)
+    dtr, ddet = _offset_slopes(model, u, v)  # (C, L, 2) each
+    gf = dtr - lam[:, None, None] * ddet
+    gs = -gf.sum(1)  # d f / d sigma (C, 2)
+    verts = _cut_vertices(r, p, cut)
+    lin = _linear_max([(gs[:, 0], gs[:, 0]), (gs[:, 1], gs[:, 1])], r, verts)
+    moves = e * np.linalg.norm(gf, axis=-1).sum(1)
+    first = tr_c * (1.0 + 64.0 * EPS * model.localization_slots**2) - lam * det_c[0] + lin + moves
+    out = np.zeros(p.shape[0], bool)
+    todo = np.flatnonzero(np.isfinite(first) & (first < 0.0) & ~verts.empty)  # the second-order part only adds
+    if todo.size:
+        second = _quadratic_bound(model, u[todo], v[todo], rho, lam[todo])
+        scale = tr_c[todo] + lam[todo] * det_c[1][todo] + r * np.abs(gs[todo]).sum(1) + moves[todo] + second  # rounding
+        f_hi = first[todo] + second
+        out[todo] = np.isfinite(f_hi) & (f_hi + 1e3 * SAFETY * scale <= 0.0)
+    return out
+
+
+def _offset_slopes(model: Model, u: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """d trace / d a_n and d det / d a_n at offsets (u, v) (C, L): (C, L, 2) each (``position_slopes``' terms)."""
+    h2 = model.altitude_m**2
+    t = u * u + v * v + h2
+    w, wp = weight(model, t), weight_slope(model, t)
+    i, j = pair_indices(model.localization_slots)
+    inc_i, inc_j = _incidence(model.localization_slots)
+    c = u[:, i] * v[:, j] - u[:, j] * v[:, i]
+    ww = w[:, i] * w[:, j]
+    gslope = wp * (t - h2) + w
+    big_a = (w[:, j] * c * c) @ inc_i + (w[:, i] * c * c) @ inc_j
+    wc = ww * c
+    dx = 2.0 * wp * u * big_a + 2.0 * ((wc * v[:, j]) @ inc_i - (wc * v[:, i]) @ inc_j)
+    dy = 2.0 * wp * v * big_a + 2.0 * (-(wc * u[:, j]) @ inc_i + (wc * u[:, i]) @ inc_j)
+    return np.stack((2.0 * gslope * u, 2.0 * gslope * v), -1), np.stack((dx, dy), -1)
+
+
+def _quadratic_bound(model: Model, u: np.ndarray, v: np.ndarray, rho: float, lam: np.ndarray) -> np.ndarray:
+    """An upper bound of ``e^T H e / 2`` for the Hessian H of ``f = trace J - lam det J`` in the offsets, over every
+    offsets within ``rho`` of (u, v) (each ``|a_n - (u_n, v_n)| <= rho``) and every ``|e_n| <= rho``, (C,).
+
+    The 2 x 2 blocks of H are evaluated in interval arithmetic over the box ``a_n in (u_n, v_n) +- rho`` (the
+    formulas below), H = M + [-Rad, Rad] with M the midpoint, and ``e^T H e <= L rho^2 max(lambda_max(M), 0) +
+    rho^2 sum_{n,m} |Rad_nm|_F`` or, by the triangle inequality on the blocks, ``rho^2 sum_{n,m} |H_nm|_F``: the
+    smaller. trace: ``H_nn = 4 g'' a a^T + 2 g' I`` (g = w (t - H^2)). det, pair ``P = w_i w_j c^2``,
+    ``c = cross(a_i, a_j)``, ``p_i = grad_i c = (a_j,y, -a_j,x)``, ``p_j = (-a_i,y, a_i,x)``, ``R = [[0, 1], [-1, 0]]``:
+    ``H_ii = w_j (c^2 (4 w_i'' a_i a_i^T + 2 w_i' I) + 4 w_i' c (a_i p_i^T + p_i a_i^T)) + 2 w_i w_j p_i p_i^T``,
+    ``H_ij = 4 w_i' w_j' c^2 a_i a_j^T + 4 w_i w_j' c p_i a_j^T + 4 w_i' w_j c a_i p_j^T + 2 w_i w_j (p_i p_j^T + c R)``."""
+    eta, h2 = model.eta_m2, model.altitude_m**2
+    window = model.localization_slots
+    norm_u = np.hypot(u, v)
+    t_lo = np.maximum(norm_u - rho, 0.0) ** 2 + h2
+    t_hi = (norm_u + rho) ** 2 + h2
+    ilo, ihi = 1.0 / t_hi, 1.0 / t_lo  # 1/t over the set
+    w = (ilo * ilo * (eta * ilo + 8.0), ihi * ihi * (eta * ihi + 8.0))
+    w1 = (-(ihi**3) * (3.0 * eta * ihi + 16.0), -(ilo**3) * (3.0 * eta * ilo + 16.0))  # w' < 0, increasing
+    w2 = (ilo**4 * (12.0 * eta * ilo + 48.0), ihi**4 * (12.0 * eta * ihi + 48.0))  # w'' > 0, decreasing
+    s2 = (t_lo - h2, t_hi - h2)  # |a|^2
+    g1 = iv.add(iv.mul(w1, s2), w)
+    g2 = iv.add(iv.mul(w2, s2), iv.scale(w1, 2.0))
+    ax, ay = (u - rho, u + rho), (v - rho, v + rho)
+    mul = iv.mul
+
+    def outer(p, q):  # 2 x 2 interval matrix p q^T, entries [[xx, xy], [yx, yy]]
+        return [[mul(p[0], q[0]), mul(p[0], q[1])], [mul(p[1], q[0]), mul(p[1], q[1])]]
+
+    def madd(x, y):
+        return [[iv.add(x[r][c], y[r][c]) for c in (0, 1)] for r in (0, 1)]
+
+    def mscale(x, k):  # k an interval
+        return [[mul(x[r][c], k) for c in (0, 1)] for r in (0, 1)]
+
+    def eye(k):  # k I for an interval k
+        zero = (np.zeros_like(k[0]), np.zeros_like(k[0]))
+        return [[k, zero], [zero, k]]
+
+    a_vec = (ax, ay)
+    h_tr = madd(mscale(outer(a_vec, a_vec), iv.scale(g2, 4.0)), eye(iv.scale(g1, 2.0)))  # (C, L) entries
+    i, j = pair_indices(window)
+    sub = lambda x, k: (x[0][:, k], x[1][:, k])  # noqa: E731
+    ai, aj = (sub(ax, i), sub(ay, i)), (sub(ax, j), sub(ay, j))
+    pi = (aj[1], (-aj[0][1], -aj[0][0]))
+    pj = ((-ai[1][1], -ai[1][0]), ai[0])
+    c0 = u[:, i] * v[:, j] - u[:, j] * v[:, i]
+    crad = rho * (norm_u[:, i] + norm_u[:, j]) + rho * rho + 4.0 * EPS * (np.abs(u[:, i] * v[:, j]) + np.abs(u[:, j] * v[:, i]))
+    c = (c0 - crad, c0 + crad)
+    c2 = iv.square(c)
+    wi, wj, w1i, w1j, w2i, w2j = (sub(x, k) for x, k in ((w, i), (w, j), (w1, i), (w1, j), (w2, i), (w2, j)))
+    wij = iv.mul_pos(wi, wj)
+
+    def diag_block(w_self, w1_self, w2_self, w_other, a_self, p_self):
+        inner = madd(mscale(outer(a_self, a_self), iv.scale(mul(c2, w2_self), 4.0)), eye(iv.scale(mul(c2, w1_self), 2.0)))
+        cross_terms = mscale(madd(outer(a_self, p_self), outer(p_self, a_self)), iv.scale(mul(w1_self, c), 4.0))
+        return madd(mscale(madd(inner, cross_terms), w_other), mscale(outer(p_self, p_self), iv.scale(wij, 2.0)))
+
+    h_ii = diag_block(wi, w1i, w2i, wj, ai, pi)
+    h_jj = diag_block(wj, w1j, w2j, wi, aj, pj)
+    rot = [[zero_p := (np.zeros_like(c0), np.zeros_like(c0)), c], [(-c[1], -c[0]), zero_p]]
+    h_ij = madd(madd(mscale(outer(ai, aj), iv.scale(mul(mul(w1i, w1j), c2), 4.0)),
+                     mscale(outer(pi, aj), iv.scale(mul(mul(wi, w1j), c), 4.0))),
+                madd(mscale(outer(ai, pj), iv.scale(mul(mul(w1i, wj), c), 4.0)),
+                     mscale(madd(outer(pi, pj), rot), iv.scale(wij, 2.0))))
+    # assemble the interval Hessian of f = trace - lam det, (C, 2L, 2L), slot n at rows 2n, 2n+1: a diagonal block
+    # sums the pairs of its slot (incidence products), an off-diagonal block is one pair's
+    nc = u.shape[0]
+    inc_i, inc_j = _incidence(window)
+    lo = np.zeros((nc, 2 * window, 2 * window))
+    hi = np.zeros_like(lo)
+    lam_ = lam[:, None]
+    diag = 2 * np.arange(window)
+    for r_ in (0, 1):
+        for c_ in (0, 1):
+            d_lo = h_tr[r_][c_][0] - lam_ * (h_ii[r_][c_][1] @ inc_i + h_jj[r_][c_][1] @ inc_j)
+            d_hi = h_tr[r_][c_][1] - lam_ * (h_ii[r_][c_][0] @ inc_i + h_jj[r_][c_][0] @ inc_j)
+            lo[:, diag + r_, diag + c_], hi[:, diag + r_, diag + c_] = d_lo, d_hi
+            o_lo, o_hi = -lam_ * h_ij[r_][c_][1], -lam_ * h_ij[r_][c_][0]
+            lo[:, 2 * i + r_, 2 * j + c_], hi[:, 2 * i + r_, 2 * j + c_] = o_lo, o_hi
+            lo[:, 2 * j + c_, 2 * i + r_], hi[:, 2 * j + c_, 2 * i + r_] = o_lo, o_hi  # the block (j, i) = (i, j)^T
+    mid, rad = 0.5 * (lo + hi), 0.5 * (hi - lo)
+    mag = np.maximum(np.abs(lo), np.abs(hi))
+    blocks = lambda x: np.sqrt((x.reshape(nc, window, 2, window, 2) ** 2).sum(axis=(2, 4))).sum(axis=(1, 2))  # noqa: E731
+    with np.errstate(invalid="ignore"):
+        top = np.linalg.eigvalsh(0.5 * (mid + np.swapaxes(mid, 1, 2)))[:, -1]
+    spectral = window * np.maximum(top, 0.0) + blocks(rad)
+    out = 0.5 * rho * rho * np.minimum(np.where(np.isfinite(spectral), spectral, np.inf), blocks(mag))
+    return np.where(np.isfinite(out), out, np.inf)
+
+
+def _neg(x: iv.Interval) -> iv.Interval:
+    return -x[1], -x[0]
+
+
+def position_slopes(model: Model, q_m: np.ndarray, targets_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Phi (R,) and dPhi/dq_n (R, L, 2) for windows of echo positions ``q_m`` (R, L, 2) and targets (R, 2)
+    (``eq:crb`` in the Cauchy-Binet form of ``terms.py``; +inf and NaN slopes where the FIM is singular)."""
+    s = np.asarray(targets_m, float).reshape(-1, 2)
+    u = q_m[:, :, 0] - s[:, 0:1]
+    vv = q_m[:, :, 1] - s[:, 1:2]
+    h2 = model.altitude_m**2
+    t = u * u + vv * vv + h2
+    w, wp = weight(model, t), weight_slope(model, t)
+    i, j = pair_indices(model.localization_slots)
+    inc_i, inc_j = _incidence(model.localization_slots)
+    c = u[:, i] * vv[:, j] - u[:, j] * vv[:, i]
+    ww = w[:, i] * w[:, j]
+    tr = (w * (t - h2)).sum(1)
+    det = (ww * c * c).sum(1)
+    gslope = wp * (t - h2) + w  # g'(t)
+    big_a = (w[:, j] * c * c) @ inc_i + (w[:, i] * c * c) @ inc_j
+    wc = ww * c
+    dx = 2.0 * wp * u * big_a + 2.0 * ((wc * vv[:, j]) @ inc_i - (wc * vv[:, i]) @ inc_j)
+    dy = 2.0 * wp * vv * big_a + 2.0 * (-(wc * u[:, j]) @ inc_i + (wc * u[:, i]) @ inc_j)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        phi = np.where(det > 0.0, tr / np.where(det > 0.0, det, 1.0), np.inf)
+        dtr_x, dtr_y = 2.0 * gslope * u, 2.0 * gslope * vv
+        gx = (dtr_x * det[:, None] - tr[:, None] * dx) / det[:, None] ** 2
+        gy = (dtr_y * det[:, None] - tr[:, None] * dy) / det[:, None] ** 2
+    return phi, np.stack((gx, gy), -1)
+
+
+def worst_displacements(model: Model, q_m: np.ndarray, targets_m: np.ndarray, tolerance_m: float,
+                        steps: int = ASCENT_STEPS) -> tuple[np.ndarray, np.ndarray]:
+    """Displaced echo positions (R, L, 2), each within ``tolerance_m`` of ``q_m``, that locally maximise Phi at the
+    targets, and a rigorous lower bound of Phi there (R,) (module docstring; the best of the steps is kept)."""
+    from uav_isac_ros.certificate.terms import crb_bounds_of_positions
+
+    e = float(tolerance_m) * INSIDE_DISC
+    best_q = np.array(q_m, float)
+    best = crb_bounds_of_positions(model, best_q, targets_m)[0]
+    if e <= 0.0:
+        return best_q, best
+    cur = best_q.copy()
+    for _ in range(steps):
+        _, g = position_slopes(model, cur, targets_m)
+        norm = np.linalg.norm(g, axis=-1, keepdims=True)
+        ok = np.isfinite(norm) & (norm > 0.0)
+        step = np.where(ok, g / np.where(ok, norm, 1.0), 0.0)
+        cur = q_m + e * step
+        val = crb_bounds_of_positions(model, cur, targets_m)[0]
+        better = val > best
+        best[better], best_q[better] = val[better], cur[better]
+    return best_q, best
