@@ -163,3 +163,21 @@ def fisher_for_windows(model: Model, xy_m: np.ndarray, start_slots: np.ndarray, 
 def crb_for_windows(model: Model, xy_m: np.ndarray, start_slots: np.ndarray, points_m: np.ndarray) -> np.ndarray:
     """Phi for paired (start slot, point) rows: ``out[i] = Phi_{points[i]}^[start_slots[i]]``."""
     return fisher_for_windows(model, xy_m, start_slots, points_m).crb_m2
+
+
+def fisher_for_positions(model: Model, window_xy_m: np.ndarray, points_m: np.ndarray) -> Fisher:
+    """FIM entries (``eq:crb_a`` to ``eq:crb_c``) of paired rows from explicit window positions, each of shape
+    (P,): row i sums the L positions ``window_xy_m[i]`` (P, L, 2) seen from ``points_m[i]`` (P, 2). The positions
+    need not be poses of one trajectory (e.g. the positions flown in a window's slots)."""
+    q = np.asarray(window_xy_m, float)
+    p = np.asarray(points_m, float).reshape(-1, 2)
+    u = q[..., 0] - p[:, 0:1]
+    v = q[..., 1] - p[:, 1:2]
+    w = slot_weights(model, u * u + v * v + model.altitude_m**2)
+    return Fisher((w * u * u).sum(1), (w * v * v).sum(1), (w * u * v).sum(1))
+
+
+def crb_for_positions(model: Model, window_xy_m: np.ndarray, points_m: np.ndarray) -> np.ndarray:
+    """Phi (``eq:crb``) of paired rows from explicit window positions (P, L, 2) and points (P, 2), (P,);
+    +inf where the FIM is singular."""
+    return fisher_for_positions(model, window_xy_m, points_m).crb_m2
