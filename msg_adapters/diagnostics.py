@@ -33,6 +33,10 @@ LOCALIZATION_STATUS = "sensing: localization"
 DETECTION_KEYS = ("slot", "snr_db", "threshold_db", "detected", "inside_region", "target_x_m", "target_y_m", "request_stamp")
 LOCALIZATION_KEYS = ("start_slot", "slots", "crb_m2", "crb_max_m2", "satisfied", "inside_region", "target_x_m",
                      "target_y_m", "request_stamp")
+# CONTRACT section 5: what an answer gains from the flown positions, right after the keys above
+DETECTION_FLOWN_KEYS = ("snr_flown_db", "flown", "within_tolerance")
+LOCALIZATION_FLOWN_KEYS = ("crb_flown_m2", "flown", "within_tolerance")
+FLOWN_STATES = ("complete", "partial", "none")  # the values of ``flown`` (operations.flown.FLOWN_STATES)
 
 
 def value_to_text(value: Any) -> str:
@@ -106,14 +110,26 @@ def plan_state_status(state: str, level: bytes, message: str, iteration: int = -
     return status_to_ros(planner_status_name(method), level, message, values, hardware_id)
 
 
+def flown_values(flown: str, within_tolerance: bool, value_key: str, value: float) -> dict[str, Any]:
+    """The flown keys of an answer (``value_key`` is ``snr_flown_db`` or ``crb_flown_m2``); raises ``ValueError``
+    for a ``flown`` that is not complete, partial or none."""
+    if flown not in FLOWN_STATES:
+        raise ValueError(f"flown must be one of {', '.join(FLOWN_STATES)}, got {flown!r}")
+    return {value_key: float(value), "flown": flown, "within_tolerance": bool(within_tolerance)}
+
+
 def detection_status(level: bytes, message: str, request_stamp: RosTime, target_xy_m: Sequence[float],
                      slot: Optional[int] = None, snr_db: float = float("nan"), threshold_db: float = float("nan"),
                      detected: bool = False, inside_region: bool = False, extra: Optional[Mapping[str, Any]] = None,
-                     hardware_id: str = "") -> RosDiagnosticStatus:
-    """``sensing: detection`` with the contract's keys (slot -1 when no slot applies), then ``extra``."""
+                     hardware_id: str = "", snr_flown_db: float = float("nan"), flown: Optional[str] = None,
+                     within_tolerance: bool = False) -> RosDiagnosticStatus:
+    """``sensing: detection`` with the contract's keys (slot -1 when no slot applies), with ``flown`` given the
+    flown keys (``DETECTION_FLOWN_KEYS``: the echo SNR from the flown position), then ``extra``."""
     values = {"slot": -1 if slot is None else int(slot), "snr_db": snr_db, "threshold_db": threshold_db, "detected": detected,
               "inside_region": inside_region, "target_x_m": float(target_xy_m[0]), "target_y_m": float(target_xy_m[1]),
               "request_stamp": stamp_to_text(request_stamp)}
+    if flown is not None:
+        values.update(flown_values(flown, within_tolerance, "snr_flown_db", snr_flown_db))
     values.update(extra or {})
     return status_to_ros(DETECTION_STATUS, level, message, values, hardware_id)
 
@@ -121,11 +137,17 @@ def detection_status(level: bytes, message: str, request_stamp: RosTime, target_
 def localization_status(level: bytes, message: str, request_stamp: RosTime, target_xy_m: Sequence[float],
                         start_slot: Optional[int] = None, slots: Sequence[int] = (), crb_m2: float = float("nan"),
                         crb_max_m2: float = float("nan"), satisfied: bool = False, inside_region: bool = False,
-                        extra: Optional[Mapping[str, Any]] = None, hardware_id: str = "") -> RosDiagnosticStatus:
-    """``sensing: localization`` with the contract's keys; ``slots`` is the comma-separated list of the L slots."""
+                        extra: Optional[Mapping[str, Any]] = None, hardware_id: str = "",
+                        crb_flown_m2: float = float("nan"), flown: Optional[str] = None,
+                        within_tolerance: bool = False) -> RosDiagnosticStatus:
+    """``sensing: localization`` with the contract's keys; ``slots`` is the comma-separated list of the L slots;
+    with ``flown`` given the flown keys (``LOCALIZATION_FLOWN_KEYS``: the CRB of the positions flown), then
+    ``extra``. ``crb_m2`` and ``satisfied`` are the planned trajectory's."""
     values = {"start_slot": -1 if start_slot is None else int(start_slot), "slots": ",".join(str(int(s)) for s in slots),
               "crb_m2": crb_m2, "crb_max_m2": crb_max_m2, "satisfied": satisfied, "inside_region": inside_region,
               "target_x_m": float(target_xy_m[0]), "target_y_m": float(target_xy_m[1]),
               "request_stamp": stamp_to_text(request_stamp)}
+    if flown is not None:
+        values.update(flown_values(flown, within_tolerance, "crb_flown_m2", crb_flown_m2))
     values.update(extra or {})
     return status_to_ros(LOCALIZATION_STATUS, level, message, values, hardware_id)

@@ -9,11 +9,21 @@ was planned with (the planner's latched ``plan_parameters``). Run it with
 The node holds no sensing rule: the model, the slot of a request, the verdicts and the
 ``~/check_region`` audit are ``operations.sensing`` and ``operations.audit``; the node takes
 parameters and messages, calls them and publishes what they return.
+
+The flown positions (CONTRACT section 5) are ``operations.flown``: the node records the ``vehicle_pose``
+messages in a ``FlownRecord`` (per slot of the active trajectory the pose nearest the slot's time: one period
+of poses) and answers with the flown fields beside the planned ones. The record is cleared when a trajectory
+with another slot grid (period start, slot length, N) or frame becomes active: its slots are times at or after
+its own start, so no window of it uses a pose of the trajectory before (a continuous switch starts the new
+trajectory at the switch time). The same trajectory again (a restored plan), or a change of parameters only,
+keeps the record.
 """
 from __future__ import annotations
 
+import math
 import sys
 import threading
+import time
 from dataclasses import dataclass
 from typing import Any, Optional
 
@@ -26,13 +36,14 @@ from rclpy.lifecycle import LifecycleState, TransitionCallbackReturn
 from diagnostic_msgs.msg import DiagnosticArray as RosDiagnosticArray
 from geometry_msgs.msg import PointStamped as RosPointStamped
 from geometry_msgs.msg import PolygonInstanceStamped as RosPolygonInstanceStamped
+from geometry_msgs.msg import PoseStamped as RosPoseStamped
 from geometry_msgs.msg import PoseWithCovarianceStamped as RosPoseWithCovarianceStamped
 from nav_msgs.msg import Path as RosPath
 from std_srvs.srv import Trigger as RosTrigger
 
 from msg_adapters import diagnostics as diag
 from msg_adapters.conversions import (estimate_to_ros, path_from_ros, point_from_ros, polygon_from_ros,
-                                      regions_from_polygons, stamp_to_text, time_to_ros)
+                                      regions_from_polygons, stamp_to_text, time_to_ros, vehicle_pose_from_ros)
 from msg_adapters.parameters import (MODEL_KEYS, PLAN_PARAMETERS_TOPIC, check_parameter, flag_descriptor,
                                      plan_parameters_from_ros, scenario_values)
 
@@ -41,14 +52,16 @@ from uav_isac_ros.model.loop import TimedTrajectory
 from uav_isac_ros.model.regions import Polygon, Region
 from uav_isac_ros.model.system import Model
 from uav_isac_ros.nodes.base import (DROPPED, ManagedNode, convert_input, declare_scenario_parameters, latched_qos,
-                                     request_qos, results_qos, run_node, take_pending)
+                                     request_qos, results_qos, run_node, take_pending, vehicle_pose_qos)
 from uav_isac_ros.operations.audit import audit_for, audit_region, audit_summary
+from uav_isac_ros.operations.flown import FlownPositions, FlownRecord, window_global_slots
 from uav_isac_ros.operations.sensing import (detection_verdicts, localization_verdicts, plan_model, request_slots,
                                              request_times, sensing_model, simulated_estimates, simulated_ranges,
                                              trajectory_mismatches)
 from uav_isac_ros.scenario import ScenarioError
 
 NODE_STATUS = "sensing: node"
+POSE_WARNING_INTERVAL_S = 1.0  # a stream of bad poses warns once a second per reason, not at its rate
 
 
 @dataclass(frozen=True)
@@ -81,17 +94,24 @@ class SensingNode(ManagedNode):
           ``detection_requests``, ``localization_requests`` (geometry_msgs/PointStamped, reliable, KEEP_ALL):
             a ground point and the request time ``header.stamp`` (zero: now); every request gets exactly one
             answer, pending ones are answered together. RViz: remap ``localization_requests`` from ``/clicked_point``.
+          ``vehicle_pose`` (geometry_msgs/PoseStamped, best effort, volatile, depth 10): the flown position (x, y)
+            at ``header.stamp``, in the frame in force; recorded for the active trajectory's slots (one period).
+            A pose in another frame, non-finite or stamped zero is dropped with a warning (once a second per
+            reason); poses before any active trajectory are not recorded.
         Publications (reliable, KEEP_LAST 2000):
           ``detection_results`` (diagnostic_msgs/DiagnosticArray): status ``sensing: detection`` with slot,
-            snr_db, threshold_db, detected, inside_region, target_x_m, target_y_m, request_stamp.
+            snr_db, threshold_db, detected, inside_region, target_x_m, target_y_m, request_stamp, then
+            snr_flown_db, flown, within_tolerance (CONTRACT section 5, ``operations.flown``).
           ``localization_results`` (diagnostic_msgs/DiagnosticArray): status ``sensing: localization`` with
-            start_slot, slots, crb_m2, crb_max_m2, satisfied, inside_region, target_x_m, target_y_m, request_stamp.
+            start_slot, slots, crb_m2, crb_max_m2, satisfied, inside_region, target_x_m, target_y_m, request_stamp,
+            then crb_flown_m2, flown, within_tolerance.
           ``localization_estimates`` (geometry_msgs/PoseWithCovarianceStamped): the target (or, with
             ``simulate_measurements``, its WLS estimate) with the 2 x 2 CRB matrix as the x/y covariance block.
-          Extra keys after the contract's: request_time_s, region_known, trajectory_stamp, parameters (and for
-          localization simulated, estimate_x_m, estimate_y_m); see docs/ros_interfaces.md. Results are stamped
-          with the request's stamp. Level OK: detected / satisfied; WARN: not; ERROR: inactive node, no active
-          trajectory, or a bad request (the message says why).
+          Extra keys after the contract's: request_time_s, region_known, trajectory_stamp, parameters,
+          tracking_tolerance_m, max_tracking_error_m (and for localization simulated, estimate_x_m, estimate_y_m);
+          see docs/ros_interfaces.md. Results are stamped with the request's stamp. Level OK: detected /
+          satisfied (the planned trajectory) and flown within tolerance; WARN: not, or a slot flown outside its
+          disc; ERROR: inactive node, no active trajectory, or a bad request (the message says why; flown none).
           ``/diagnostics`` (diagnostic_msgs/DiagnosticArray, 1 Hz while the node exists): status ``sensing: node``.
         Services:
           ``~/check_region`` (std_srvs/Trigger): exact audit of the active trajectory over the whole region.
@@ -115,6 +135,10 @@ class SensingNode(ManagedNode):
         self._region_frame = ""
         self._audit: Optional[RegionAudit] = None
         self._answered = {"detection": 0, "localization": 0}
+        self._flown: Optional[FlownRecord] = None  # the flown poses of the active trajectory's slots
+        self._flown_key: Optional[tuple] = None  # (start ns, slot s, N, frame) the record belongs to
+        self._poses = {"recorded": 0, "dropped": 0, "ignored": 0}  # ignored: before any active trajectory
+        self._pose_warning: tuple[str, float] = ("", -math.inf)  # (reason, monotonic time) of the last warning
         self._declare_parameters()
         self._rng = np.random.default_rng(self._param("random_seed"))
         self._hw = self.get_fully_qualified_name()
@@ -123,6 +147,7 @@ class SensingNode(ManagedNode):
         det_group, loc_group = MutuallyExclusiveCallbackGroup(), MutuallyExclusiveCallbackGroup()  # answers in order
         self._audit_group = MutuallyExclusiveCallbackGroup()  # the audit must not hold up requests
         status_group = MutuallyExclusiveCallbackGroup()
+        pose_group = MutuallyExclusiveCallbackGroup()  # poses never wait behind a region check or a burst
         self.create_subscription(RosPath, "trajectory", self._on_trajectory, latched_qos(1), callback_group=inputs)
         self.create_subscription(RosParameterEvent, PLAN_PARAMETERS_TOPIC, self._on_plan_parameters, latched_qos(1),
                                  callback_group=inputs)
@@ -132,6 +157,8 @@ class SensingNode(ManagedNode):
                                                  callback_group=det_group)
         self._sub_loc = self.create_subscription(RosPointStamped, "localization_requests", self._on_localization,
                                                  request_qos(), callback_group=loc_group)
+        self.create_subscription(RosPoseStamped, "vehicle_pose", self._on_vehicle_pose, vehicle_pose_qos(),
+                                 callback_group=pose_group)
         self._pub_detection = self.create_publisher(RosDiagnosticArray, "detection_results", results_qos())
         self._pub_localization = self.create_publisher(RosDiagnosticArray, "localization_results", results_qos())
         self._pub_estimate = self.create_publisher(RosPoseWithCovarianceStamped, "localization_estimates", results_qos())
@@ -284,6 +311,9 @@ class SensingNode(ManagedNode):
             return
         with self._lock:
             self._active = active
+            key = (traj.start_ns, traj.slot_s, traj.num_slots, frame)
+            if key != self._flown_key:  # another slot grid or frame: no window of it uses the poses recorded so far
+                self._flown, self._flown_key = FlownRecord(traj.start_ns, traj.slot_s, traj.num_slots), key
             self._refresh_region()
         m = active.model
         self.get_logger().info(f"active trajectory: {traj.num_slots} slots of {traj.slot_s:g} s at {traj.altitude_m:g} m "
@@ -316,6 +346,39 @@ class SensingNode(ManagedNode):
             f"once a trajectory in '{msg.header.frame_id}' is active)")
         self.get_logger().info(f"sensing_regions: {count} regions in '{frame}'{other}")
 
+    def _on_vehicle_pose(self, msg: RosPoseStamped) -> None:
+        """Record a flown position for the active trajectory's slots (a bad pose is dropped with a warning)."""
+        try:
+            with self._lock:
+                record, frame = self._flown, self._frame_in_force()
+            try:
+                xy, stamp_ns = vehicle_pose_from_ros(msg, frame)
+            except ValueError as exc:
+                self._drop_pose(str(exc))
+                return
+            with self._lock:
+                if record is None or record is not self._flown:  # none yet, or a new trajectory just became active
+                    self._poses["ignored"] += 1
+                    return
+                record.add(np.array([stamp_ns], np.int64), xy[None, :])
+                self._poses["recorded"] += 1
+        except Exception as exc:  # never raise out of a callback
+            self.get_logger().error(f"vehicle_pose callback failed: {exc!r}")
+
+    def _drop_pose(self, reason: str) -> None:
+        """Count a dropped pose; warn at once for a new reason, else at most once per ``POSE_WARNING_INTERVAL_S``."""
+        now = time.monotonic()
+        with self._lock:
+            self._poses["dropped"] += 1
+            last_reason, last_s = self._pose_warning
+            due = reason != last_reason or now - last_s >= POSE_WARNING_INTERVAL_S
+            if due:
+                self._pose_warning = (reason, now)
+            dropped = self._poses["dropped"]
+        if due:
+            self.get_logger().warning(f"dropped a vehicle_pose message: {reason}; keeping the previous flown positions "
+                                      f"({dropped} poses dropped so far)")
+
     # -- requests -----------------------------------------------------------------------------------
     def _on_detection(self, msg: RosPointStamped) -> None:
         self._answer_all("detection", [msg] + take_pending(self._sub_det))
@@ -342,7 +405,7 @@ class SensingNode(ManagedNode):
 
     def _error(self, kind: str, msg: RosPointStamped, xy, text: str):
         build = diag.detection_status if kind == "detection" else diag.localization_status
-        return build(diag.ERROR, text, msg.header.stamp, xy, hardware_id=self._hw)
+        return build(diag.ERROR, text, msg.header.stamp, xy, hardware_id=self._hw, flown="none")
 
     def _frame_in_force(self) -> str:
         active = self._active
@@ -375,12 +438,23 @@ class SensingNode(ManagedNode):
             times = request_times(np.array(stamps, dtype=np.int64), now_ns)
             slots = request_slots(times, traj.start_ns, traj.slot_s, traj.num_slots, traj.pose_offsets_ns)
             common = {"region_known": region is not None, "trajectory_stamp": stamp_to_text(time_to_ros(traj.start_ns)),
-                      "parameters": active.source}
+                      "parameters": active.source, "tracking_tolerance_m": active.model.tracking_tolerance_m}
+            flown = self._flown_positions(active, times, active.model.localization_slots if kind == "localization" else 1)
             answer = self._detections if kind == "detection" else self._localizations
-            rows = answer(active, pts, slots, region, times, common, [msgs[i] for i in good])
+            rows = answer(active, pts, slots, region, times, common, [msgs[i] for i in good], flown)
             for i, row in zip(good, rows):
                 out[i] = row
         return out
+
+    def _flown_positions(self, active: Active, times: np.ndarray, window: int) -> FlownPositions:
+        """The flown positions of each request's ``window`` slots (P, window), from the record of ``active``."""
+        traj = active.trajectory
+        slots = window_global_slots(times, traj.start_ns, traj.slot_s, traj.num_slots, window, traj.pose_offsets_ns)
+        with self._lock:
+            record, key = self._flown, self._flown_key
+            if record is None or key != (traj.start_ns, traj.slot_s, traj.num_slots, active.frame_id):
+                return FlownPositions.nothing(slots.shape)  # a trajectory switch landed since the request was taken
+            return record.lookup(slots)
 
     def _waiting_note(self) -> str:
         with self._lock:
@@ -389,21 +463,25 @@ class SensingNode(ManagedNode):
             return f"; a trajectory waits for its {self.resolve_topic_name(PLAN_PARAMETERS_TOPIC)}"
         return ""
 
-    def _detections(self, active: Active, pts, slots, region, times, common, msgs) -> list:
-        v = detection_verdicts(active.model, active.trajectory.xy_m, slots, pts, region)
+    def _detections(self, active: Active, pts, slots, region, times, common, msgs, flown: FlownPositions) -> list:
+        v = detection_verdicts(active.model, active.trajectory.xy_m, slots, pts, region, flown)
         rows = []
         for k, (m, text) in enumerate(zip(msgs, v.texts())):
-            detected = bool(v.detected[k])
-            status = diag.detection_status(diag.OK if detected else diag.WARN, text, m.header.stamp, pts[k],
+            status = diag.detection_status(diag.OK if v.level_ok[k] else diag.WARN, text, m.header.stamp, pts[k],
                                            slot=int(v.slot[k]), snr_db=float(v.snr_db[k]), threshold_db=v.threshold_db,
-                                           detected=detected, inside_region=bool(v.inside_region[k]),
-                                           extra={"request_time_s": times[k] / 1e9, **common}, hardware_id=self._hw)
+                                           detected=bool(v.detected[k]), inside_region=bool(v.inside_region[k]),
+                                           snr_flown_db=float(v.snr_flown_db[k]), flown=str(v.flown[k]),
+                                           within_tolerance=bool(v.within_tolerance[k]),
+                                           extra={"request_time_s": times[k] / 1e9, **common,
+                                                  "max_tracking_error_m": float(v.tracking_error_m[k])},
+                                           hardware_id=self._hw)
             rows.append((status, None))
         return rows
 
-    def _localizations(self, active: Active, pts, slots, region, times, common, msgs) -> list:
+    def _localizations(self, active: Active, pts, slots, region, times, common, msgs, flown: FlownPositions) -> list:
         model, xy = active.model, active.trajectory.xy_m
-        v = localization_verdicts(model, xy, slots, pts, region)
+        v = localization_verdicts(model, xy, slots, pts, region, flown)
+        max_error = np.fmax.reduce(v.tracking_errors_m, axis=1)  # NaN where nothing was flown
         simulate = self._simulate
         points = pts
         if simulate and v.has_estimate.any():  # the WLS estimate of simulated ranges instead of the true point
@@ -415,16 +493,19 @@ class SensingNode(ManagedNode):
         rows = []
         for k, (m, text) in enumerate(zip(msgs, v.texts())):
             satisfied = bool(v.satisfied[k])
-            extra: dict[str, Any] = {"request_time_s": times[k] / 1e9, **common, "simulated": simulate}
+            extra: dict[str, Any] = {"request_time_s": times[k] / 1e9, **common,
+                                     "max_tracking_error_m": float(max_error[k]), "simulated": simulate}
             estimate = None
             if v.has_estimate[k]:
                 if simulate:
                     extra.update(estimate_x_m=float(points[k][0]), estimate_y_m=float(points[k][1]))
                 estimate = estimate_to_ros(points[k], v.crb_matrix_m2[k], active.frame_id, m.header.stamp)
-            status = diag.localization_status(diag.OK if satisfied else diag.WARN, text, m.header.stamp, pts[k],
+            status = diag.localization_status(diag.OK if v.level_ok[k] else diag.WARN, text, m.header.stamp, pts[k],
                                               start_slot=int(v.start_slot[k]), slots=v.slots[k].tolist(),
                                               crb_m2=float(v.crb_m2[k]), crb_max_m2=v.crb_max_m2, satisfied=satisfied,
-                                              inside_region=bool(v.inside_region[k]), extra=extra, hardware_id=self._hw)
+                                              inside_region=bool(v.inside_region[k]), extra=extra, hardware_id=self._hw,
+                                              crb_flown_m2=float(v.crb_flown_m2[k]), flown=str(v.flown[k]),
+                                              within_tolerance=bool(v.within_tolerance[k]))
             rows.append((status, estimate))
         return rows
 
@@ -470,7 +551,8 @@ class SensingNode(ManagedNode):
             values: dict[str, Any] = {"state": state, "frame_id": self._frame_in_force(),
                                       "answered_detection": self._answered["detection"],
                                       "answered_localization": self._answered["localization"],
-                                      "parameters": active.source if active is not None else "none"}
+                                      "parameters": active.source if active is not None else "none",
+                                      **{f"poses_{k}": n for k, n in self._poses.items()}}
             if active is not None:
                 values.update(trajectory_stamp=stamp_to_text(time_to_ros(active.trajectory.start_ns)),
                               crb_max_m2=active.model.crb_max_m2)
