@@ -108,9 +108,9 @@ def world(proc):
         spinner.close()
 
 
-def slot_time_ns(w, k: int) -> int:
+def slot_time_ns(w, k: int, start_ns: int = START_NS) -> int:
     """The time of global slot k (slot k mod N of occurrence k div N)."""
-    return START_NS + k * w.slot_ns
+    return start_ns + k * w.slot_ns
 
 
 def ask(w, kind: str, t_ns: int, xy=TARGET):
@@ -129,20 +129,21 @@ def pose_msg(xy, stamp_ns: int, frame: str = "map") -> PoseStamped:
     return msg
 
 
-def fly(w, occurrence: int, offset_m=(0.0, 0.0)) -> np.ndarray:
+def fly(w, occurrence: int, offset_m=(0.0, 0.0), xy=None, start_ns: int = START_NS) -> np.ndarray:
     """Publish one period of poses at the slots' times of ``occurrence``, each pose displaced by ``offset_m``."""
-    flown = w.xy + np.asarray(offset_m, float)
+    flown = (w.xy if xy is None else xy) + np.asarray(offset_m, float)
     for n in range(w.model.num_slots):
-        w.pub_pose.publish(pose_msg(flown[n], slot_time_ns(w, occurrence * w.model.num_slots + n)))
+        w.pub_pose.publish(pose_msg(flown[n], slot_time_ns(w, occurrence * w.model.num_slots + n, start_ns)))
         time.sleep(POSE_INTERVAL_S)  # the pace of a pose stream (a depth-10 best-effort reader), not a wait
     return flown
 
 
-def ask_after_flying(w, kind: str, t_ns: int, occurrence: int, offset_m=(0.0, 0.0), timeout_s: float = 30.0):
+def ask_after_flying(w, kind: str, t_ns: int, occurrence: int, offset_m=(0.0, 0.0), timeout_s: float = 30.0,
+                     **trajectory):
     """Fly ``occurrence`` (again, while best effort lost a pose) until the answer at ``t_ns`` is ``complete``."""
     deadline = time.monotonic() + timeout_s
     while True:
-        fly(w, occurrence, offset_m)
+        fly(w, occurrence, offset_m, **trajectory)
         st, v = ask(w, kind, t_ns)
         if v["flown"] == "complete":
             return st, v
@@ -230,6 +231,39 @@ def test_a_pose_in_another_frame_or_with_nan_is_dropped_with_a_warning_and_the_n
     st, v = ask(w, "localization", slot_time_ns(w, 50) + 10**9)
     assert (v["flown"], v["within_tolerance"], st.level) == ("complete", "true", dg.OK)
     assert log.alive()
+
+
+def publish_trajectory(w, xy, start_ns: int) -> None:
+    w.pub_params.publish(plan_parameters_to_ros(w.sc.to_dict(), f"{NS}/planner", start_ns))
+    w.pub_path.publish(cv.path_to_ros(xy, w.sc.altitude_m, start_ns, w.model.slot_s, "map"))
+
+
+def test_the_same_trajectory_again_keeps_the_flown_positions(world):
+    w = world
+    log = w.proc.sensing
+    before = log.text().count("active trajectory:")
+    publish_trajectory(w, w.xy, START_NS)  # as a restored plan: the same stamps and poses
+    log.wait_for_log("active trajectory:", 20.0, count=before + 1)
+    st, v = ask(w, "localization", slot_time_ns(w, 50) + 10**9)
+    assert (v["flown"], v["within_tolerance"], st.level) == ("complete", "true", dg.OK)
+
+
+def test_a_trajectory_with_another_start_clears_the_record(world):
+    w = world
+    # a new trajectory whose start (occurrence 1 of the old one) precedes the poses flown for occurrence 2: kept,
+    # they would count for its slots, although they were flown following the old trajectory
+    start = START_NS + 25 * w.slot_ns
+    xy = np.roll(w.xy, 3, axis=0)
+    publish_trajectory(w, xy, start)
+    stamp = cv.stamp_to_text(cv.time_to_ros(start))
+    wait_until(lambda: ask(w, "localization", start + 1)[1]["trajectory_stamp"] == stamp, 20.0,
+               "the sensing node to make the new trajectory active", poll_s=0.1)
+    t = slot_time_ns(w, 25, start) + 10**9  # the new trajectory's occurrence 1, slots 0..4: the old occurrence 2
+    st, v = ask(w, "localization", t)
+    assert (v["flown"], v["crb_flown_m2"], v["start_slot"]) == ("none", "nan", "0")
+    st, v = ask_after_flying(w, "localization", t, occurrence=1, xy=xy, start_ns=start)
+    assert (v["within_tolerance"], st.level) == ("true", dg.OK)
+    assert float(v["crb_flown_m2"]) == pytest.approx(float(v["crb_m2"]), rel=1e-12)
 
 
 def test_the_node_stops_cleanly(world):
