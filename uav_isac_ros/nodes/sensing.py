@@ -137,7 +137,7 @@ class SensingNode(ManagedNode):
         self._answered = {"detection": 0, "localization": 0}
         self._flown: Optional[FlownRecord] = None  # the flown poses of the active trajectory's slots
         self._flown_key: Optional[tuple] = None  # (start ns, slot s, N, frame) the record belongs to
-        self._poses = {"recorded": 0, "dropped": 0, "ignored": 0}  # ignored: before any active trajectory
+        self._poses = {"recorded": 0, "dropped": 0, "ignored": 0}  # ignored: no active trajectory yet
         self._pose_warning: tuple[str, float] = ("", -math.inf)  # (reason, monotonic time) of the last warning
         self._declare_parameters()
         self._rng = np.random.default_rng(self._param("random_seed"))

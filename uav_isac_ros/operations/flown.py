@@ -109,10 +109,11 @@ class FlownRecord:
         return np.int64(self.start_ns) + np.rint(k * self._slot_ns).astype(np.int64)
 
     def add(self, stamps_ns: np.ndarray, xy_m: np.ndarray) -> int:
-        """Record poses (stamps int64 ns (P,), horizontal positions (P, 2)); returns how many slot entries changed
-        (at most one per slot in a batch). Each pose counts for the slot whose time is nearest (within half a slot); a slot keeps
-        the nearest pose of its latest occurrence. Poses before the trajectory's first slot time less half a
-        slot belong to no slot of it and only advance ``latest_stamp_ns``."""
+        """Record poses (stamps int64 ns (P,), horizontal positions (P, 2)); returns how many slot entries
+        changed (at most one per slot in a batch). Each pose counts for the slot whose time is nearest (within
+        half a slot); a slot keeps the nearest pose of its latest occurrence (of equally near poses the first).
+        Poses more than half a slot before the trajectory's start belong to no slot of it and only advance
+        ``latest_stamp_ns``."""
         t = np.asarray(stamps_ns, np.int64).reshape(-1)
         xy = np.asarray(xy_m, float).reshape(-1, 2)
         if t.shape[0] != xy.shape[0]:
