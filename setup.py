@@ -49,6 +49,7 @@ setup(
         "console_scripts": [
             "planner = uav_isac_ros.nodes.launch:planner",
             "sensing = uav_isac_ros.nodes.launch:sensing",
+            "follower = uav_isac_ros.nodes.launch:follower",
             "uav-isac-plan = uav_isac_ros.cli.plan:main",
             "uav-isac-verify = uav_isac_ros.cli.verify:main",
             "uav-isac-export = uav_isac_ros.cli.export:main",

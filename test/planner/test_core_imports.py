@@ -21,7 +21,8 @@ import pytest
 import yaml
 
 # The ROS glue: these import rclpy and the message packages by design (they are the nodes).
-ROS_GLUE = ("uav_isac_ros.nodes.planner", "uav_isac_ros.nodes.sensing", "uav_isac_ros.nodes.base")
+ROS_GLUE = ("uav_isac_ros.nodes.planner", "uav_isac_ros.nodes.sensing", "uav_isac_ros.nodes.follower",
+            "uav_isac_ros.nodes.base")
 # Modules that run something when imported (``python -m`` entries), not imported by the walk.
 NOT_IMPORTED = ("uav_isac_ros.reproduce.__main__",)
 
@@ -85,7 +86,8 @@ def test_importing_every_core_module_loads_no_ros():
     # the walk really covered the layers (a broken walk must not pass by importing nothing)
     for layer in ("uav_isac_ros.model.system", "uav_isac_ros.planner.pipeline", "uav_isac_ros.methods.nlp.method",
                   "uav_isac_ros.methods.scp.method", "uav_isac_ros.check.exact", "uav_isac_ros.certificate",
-                  "uav_isac_ros.cli.plan", "uav_isac_ros.nodes.domain", "uav_isac_ros.scenario"):
+                  "uav_isac_ros.cli.plan", "uav_isac_ros.nodes.domain", "uav_isac_ros.scenario",
+                  "uav_isac_ros.flight.follower_dynamics", "uav_isac_ros.flight.tracking_monitor"):
         assert layer in imported, f"{layer} not found by the walk"
     ros = [m for m in out["modules"] if is_ros_module(m)]
     assert not ros, f"importing the core loaded ROS modules: {ros[:20]}"

@@ -1,4 +1,4 @@
-"""The console scripts ``planner`` and ``sensing``: a stop signal at any moment ends the process quietly.
+"""The console scripts ``planner``, ``sensing`` and ``follower``: a stop signal at any moment ends the process quietly.
 
 This module imports nothing heavy, so its handlers are in place before rclpy, numpy or the planner
 load: a SIGINT or SIGTERM during those imports ends the process at once with code 0 and no traceback
@@ -38,3 +38,11 @@ def sensing(args: Optional[list[str]] = None) -> int:
 
     return main(args)
 
+
+
+def follower(args: Optional[list[str]] = None) -> int:
+    """``ros2 run uav_isac_ros follower`` (the simulated vehicle)."""
+    _quiet_signals()
+    from uav_isac_ros.nodes.follower import main
+
+    return main(args)

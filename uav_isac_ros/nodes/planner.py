@@ -30,6 +30,7 @@ from geometry_msgs.msg import PolygonInstanceStamped as RosPolygonInstanceStampe
 from geometry_msgs.msg import PolygonStamped as RosPolygonStamped
 from geometry_msgs.msg import PoseArray as RosPoseArray
 from geometry_msgs.msg import PoseStamped as RosPoseStamped
+from geometry_msgs.msg import TwistStamped as RosTwistStamped
 from nav_msgs.msg import Path as RosPath
 from sensor_msgs.msg import NavSatFix as RosNavSatFix
 from std_msgs.msg import Float64MultiArray as RosFloat64MultiArray
@@ -39,16 +40,19 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory as RosMultiDOFJointTraje
 from msg_adapters import diagnostics as diag
 from msg_adapters.conversions import (boundary_to_ros, origin_to_ros, path_to_ros, points_to_ros, polygon_from_ros,
                                       schedule_to_ros, setpoint_to_ros, stamp_to_text, time_to_ros, trajectory_timed_to_ros,
-                                      users_from_ros)
+                                      users_from_ros, vehicle_pose_from_ros)
 from msg_adapters.parameters import (MODEL_KEYS, PLAN_PARAMETERS_TOPIC, PLANNER_KEYS, check_parameter, flag_descriptor,
                                      origin_descriptor, origin_parameter_error, plan_parameters_to_ros,
                                      positive_descriptor, text_descriptor)
 from msg_adapters.scenario_inputs import scenario_from_inputs
+from msg_adapters.tracking import setpoint_velocity_to_ros, tracking_status
 
+from uav_isac_ros.flight.tracking_monitor import TrackingLevel, TrackingMonitor
 from uav_isac_ros.geo.origin import ORIGIN_KEYS
-from uav_isac_ros.model.loop import NS_PER_S, Loop
+from uav_isac_ros.model.loop import NS_PER_S, Loop, leg_velocities_mps, slots_at
 from uav_isac_ros.model.regions import Polygon
-from uav_isac_ros.nodes.base import DROPPED, ManagedNode, convert_input, declare_scenario_parameters, latched_qos, run_node
+from uav_isac_ros.nodes.base import (DROPPED, ManagedNode, convert_input, declare_scenario_parameters, latched_qos, run_node,
+                                     vehicle_pose_qos)
 from uav_isac_ros.operations.plan_store import default_state_dir, load_plan, save_plan
 from uav_isac_ros.operations.switching import (Switch, SwitchKind, decide_switch, failure_hint, late_by_s,
                                                needs_unpinned_plan, next_overrun_s, planned_scenario, unpinned_text)
@@ -68,6 +72,17 @@ class Published:
     loop: Loop
     frame_id: str
     altitude_m: float
+
+    def velocity_at(self, t_ns: int) -> np.ndarray:
+        """The commanded velocity at time t (2,): the constant velocity of leg n, n the slot of t (the
+        ``trajectory_timed`` velocity of point n)."""
+        n = slots_at(np.array([t_ns]), self.loop.start_ns, self.loop.slot_s, self.loop.num_slots)[0]
+        return leg_velocities_mps(self.loop.xy_m, self.loop.slot_s)[n]
+
+    @property
+    def tolerance_m(self) -> float:
+        """``tracking_tolerance_m`` the plan was planned (and proven) with."""
+        return float(getattr(self.result.scenario, "tracking_tolerance_m", 0.0))
 
 
 @dataclass(frozen=True)
@@ -118,10 +133,19 @@ class PlannerNode(ManagedNode):
         Other publications:
           ``setpoint`` (geometry_msgs/PoseStamped, reliable, depth 10, at ``setpoint_rate_hz`` while active):
             the commanded position p(now) and heading of the published trajectory.
+          ``setpoint_velocity`` (geometry_msgs/TwistStamped, reliable, depth 10, with every ``setpoint``, same stamp):
+            the commanded velocity, the constant velocity of the leg flown at that time (the feed-forward).
           ``/diagnostics`` (diagnostic_msgs/DiagnosticArray, depth 10): status ``planner: <method>`` once a second
             while the node exists (state idle, running, waiting, inactive, unconfigured) and at every plan
             event (started, planning (one per iteration), done, failed, busy, cancelled).
+          ``/diagnostics`` status ``planner: tracking`` once a second (and at once when a slot is first flown
+            outside its disc): ``error_m``, ``max_error_m``, ``tolerance_m``, ``slots_outside``, ``poses_judged``;
+            OK, WARN ("the guarantee does not cover slots ...") or STALE (no ``vehicle_pose`` for 1 s after one
+            was seen); decided by ``uav_isac_ros.flight.tracking_monitor``.
           On failure nothing but diagnostics is published: the last good outputs stay latched.
+        Subscription ``vehicle_pose`` (geometry_msgs/PoseStamped, best effort, volatile, depth 10), in every
+          lifecycle state: the flown position, in the plan's frame (before a plan: ``frame_id``); a pose in another
+          frame, with a non-finite coordinate or a zero stamp is dropped with a warning (throttled: every 5 s).
         Parameters:
           every scalar scenario key (``msg_adapters.parameters.scalar_descriptor``: description with unit,
             range), defaults from the installed ``config/params.yaml``, solver keys ``method``,
@@ -167,6 +191,9 @@ class PlannerNode(ManagedNode):
         self._replan_pending = False
         self._setpoint_timer = None
         self._worker = PlanWorker()  # the process starts at configure (in the background)
+        self._tracking = TrackingMonitor()
+        self._tracking_lock = threading.Lock()
+        self._tracking_level = TrackingLevel.OK  # the level last published (a new WARN is published at once)
         self._declare_parameters()
         self._state_dir = Path(self._param("state_dir") or default_state_dir(self.get_fully_qualified_name()))
         limit = float(self._param("worker_memory_limit_mb"))
@@ -176,6 +203,7 @@ class PlannerNode(ManagedNode):
         self._io_group = MutuallyExclusiveCallbackGroup()  # input subscriptions
         self._cancel_group = MutuallyExclusiveCallbackGroup()  # ~/cancel answers during a plan
         self._status_group = MutuallyExclusiveCallbackGroup()  # setpoint and the 1 Hz status
+        self._pose_group = MutuallyExclusiveCallbackGroup()  # vehicle_pose (20 Hz or more: never behind a plan's input)
         self.create_subscription(RosPoseArray, "users", self._on_users, latched_qos(1), callback_group=self._io_group)
         self.create_subscription(RosPolygonInstanceStamped, "sensing_regions", self._on_region, latched_qos(32),
                                  callback_group=self._io_group)
@@ -187,6 +215,9 @@ class PlannerNode(ManagedNode):
         self._pub_reference = self.create_publisher(RosPoseArray, "reference_targets", latched_qos())
         self._pub_plan_parameters = self.create_publisher(RosParameterEvent, PLAN_PARAMETERS_TOPIC, latched_qos())
         self._pub_setpoint = self.create_publisher(RosPoseStamped, "setpoint", 10)
+        self._pub_setpoint_velocity = self.create_publisher(RosTwistStamped, "setpoint_velocity", 10)
+        self.create_subscription(RosPoseStamped, "vehicle_pose", self._on_vehicle_pose, vehicle_pose_qos(),
+                                 callback_group=self._pose_group)
         self._pub_diag = self.create_publisher(RosDiagnosticArray, "/diagnostics", 10)
         self.create_service(RosTrigger, "~/plan", self._on_plan, callback_group=self._plan_group)
         self.create_service(RosTrigger, "~/cancel", self._on_cancel, callback_group=self._cancel_group)
@@ -609,6 +640,8 @@ class PlannerNode(ManagedNode):
         self._published_late_ms = (t_pub - new.loop.start_ns) / 1e6
         with self._state_lock:
             self._published = new
+        with self._tracking_lock:
+            self._tracking.set_plan(new.loop, new.tolerance_m)
         self._pub_schedule.publish(out.schedule)
         self._pub_omega.publish(out.omega)
         self._pub_reference.publish(out.reference)
@@ -662,11 +695,54 @@ class PlannerNode(ManagedNode):
             now = self.get_clock().now().nanoseconds
             xy, yaw = pub.loop.pose_at(now)
             self._pub_setpoint.publish(setpoint_to_ros(xy, pub.altitude_m, yaw, pub.frame_id, now))
+            self._pub_setpoint_velocity.publish(setpoint_velocity_to_ros(pub.velocity_at(now), pub.frame_id, now))
         except Exception as exc:  # never raise out of a timer
             self.get_logger().error(f"setpoint failed: {exc!r}")
 
+    # -- the flown poses -----------------------------------------------------------------------------
+    def _on_vehicle_pose(self, msg: RosPoseStamped) -> None:
+        """Judge a flown pose against the published trajectory (``planner: tracking``); a bad pose is dropped."""
+        try:
+            pub = self._published
+            frame = pub.frame_id if pub is not None else str(self._param("frame_id"))
+            try:
+                xy, stamp = vehicle_pose_from_ros(msg, frame)
+            except ValueError as exc:
+                self.get_logger().warning(f"dropped a vehicle_pose message: {exc}", throttle_duration_sec=5.0)
+                return
+            now = self.get_clock().now().nanoseconds
+            with self._tracking_lock:
+                self._tracking.add_pose(xy, stamp, now)
+                report = self._tracking.report(now)
+            if report.level == TrackingLevel.WARN and self._tracking_level != TrackingLevel.WARN:
+                self._publish_tracking(report)
+        except Exception as exc:  # never raise out of a callback
+            self.get_logger().error(f"vehicle_pose callback failed: {exc!r}")
+
+    def _publish_tracking(self, report=None) -> None:
+        """``planner: tracking`` (the monitor's report now, unless given)."""
+        with self._tracking_lock:  # the pose callback and the 1 Hz status may both publish
+            if report is None:
+                report = self._tracking.report(self.get_clock().now().nanoseconds)
+            changed = report.level != self._tracking_level
+            self._tracking_level = report.level
+        if changed and report.level != TrackingLevel.OK:
+            log = self.get_logger().warning if report.level == TrackingLevel.WARN else self.get_logger().info
+            log(f"tracking: {report.message}")
+        self._publish_diag(tracking_status(report, self.get_fully_qualified_name()))
+
+    @property
+    def tracking(self) -> TrackingMonitor:
+        """The record of the flown poses (read it under no lock only in tests)."""
+        return self._tracking
+
     def _publish_heartbeat(self) -> None:
-        """``planner: <method>`` once a second in every state, so an aggregator never marks the node stale."""
+        """``planner: <method>`` once a second in every state, so an aggregator never marks the node stale;
+        then ``planner: tracking``."""
+        try:
+            self._publish_tracking()
+        except Exception as exc:  # a status must never take the node down
+            self.get_logger().error(f"tracking status failed: {exc!r}")
         try:
             state = self.lifecycle_state()
             pub, rec = self._published, self._last_record

@@ -1,0 +1,214 @@
+"""The simulated vehicle node ``follower`` (CONTRACT section 5): flies the planner's setpoints and publishes
+``vehicle_pose``, so the planner's tracking diagnostics and the sensing node's flown answers can be tried
+without a vehicle (``make demo`` runs it beside the planner and the sensing node).
+
+The dynamics are ``uav_isac_ros.flight.follower_dynamics`` (a critically damped second-order response per
+axis, acceleration limit, Gaussian position noise); this node only converts, steps and publishes. Run it with
+``ros2 run uav_isac_ros follower`` (or ``.venv/bin/follower``), in the planner's namespace.
+"""
+from __future__ import annotations
+
+import math
+import sys
+import threading
+from dataclasses import dataclass
+from typing import Any, Optional
+
+import numpy as np
+from rcl_interfaces.msg import ParameterDescriptor as RosParameterDescriptor
+from rcl_interfaces.msg import ParameterType as RosParameterType
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.node import Node
+
+from geometry_msgs.msg import PoseStamped as RosPoseStamped
+from geometry_msgs.msg import TwistStamped as RosTwistStamped
+
+from msg_adapters.conversions import setpoint_from_ros
+from msg_adapters.parameters import positive_descriptor
+from msg_adapters.tracking import setpoint_velocity_from_ros, vehicle_pose_to_ros
+
+from uav_isac_ros.flight.follower_dynamics import SimulatedVehicle, check_parameters
+from uav_isac_ros.model.loop import NS_PER_S
+from uav_isac_ros.nodes.base import DROPPED, convert_input, run_node
+
+FEEDFORWARD_MATCH_S = 0.5  # a setpoint_velocity is the feed-forward of a setpoint stamped within this of it
+MAX_EXTRAPOLATION_S = 1.0  # the reference is extrapolated along the feed-forward for at most this long
+MAX_STEP_S = 1.0  # a longer gap between ticks (a paused process) is integrated as this much
+
+
+@dataclass(frozen=True)
+class Setpoint:
+    """The last ``setpoint``: position, altitude, heading, stamp, frame."""
+
+    xy_m: np.ndarray
+    z_m: float
+    yaw_rad: float
+    stamp_ns: int
+    frame_id: str
+
+
+class FollowerNode(Node):
+    """A simulated vehicle that follows ``setpoint`` (and ``setpoint_velocity``) and publishes ``vehicle_pose``.
+
+    A plain node, not a managed one: it stands in for a vehicle (or MAVROS), which no lifecycle manager
+    configures; it has nothing to prepare, holds no resource, and "active" would only mean "flying", which it
+    does as soon as setpoints arrive. Stopping the setpoints stops it in place (it then holds its position).
+    """
+
+    def __init__(self, node_name: str = "follower", **kwargs: Any):
+        """Create the follower.
+
+        Subscriptions (reliable, volatile, depth 10: the planner's publishers):
+          ``setpoint`` (geometry_msgs/PoseStamped): the reference position, altitude and heading; the first one
+            puts the vehicle there at rest; before it nothing is published.
+          ``setpoint_velocity`` (geometry_msgs/TwistStamped): the feed-forward velocity; used with the setpoint
+            stamped within 0.5 s of it, the reference then moves along it between setpoints. Without it the
+            last setpoint is held (and followed with the lag ``2 v / omega``).
+          A setpoint or velocity with a non-finite value (or a velocity in another frame than the setpoint)
+          is dropped with a warning.
+        Publication ``vehicle_pose`` (geometry_msgs/PoseStamped, reliable, volatile, depth 10: matches the
+          nodes' best-effort subscriptions and reliable ones alike), at ``rate_hz`` once a setpoint arrived:
+          the simulated position plus noise, z and heading of the setpoint, in the setpoint's frame, stamped
+          with the current time.
+        Parameters (validated on set; all but ``random_seed`` can change while it flies):
+          ``bandwidth_hz`` (double, 1.0, > 0): natural frequency / 2 pi of the critically damped response;
+          ``max_acceleration_mps2`` (double, 5.0, > 0): limit of the horizontal acceleration's norm;
+          ``noise_std_m`` (double, 0.0, >= 0): standard deviation of the Gaussian noise per axis of the pose;
+          ``random_seed`` (int, 0, read-only): seed of the noise;
+          ``rate_hz`` (double, 20.0, > 0): integration and publication rate.
+        ``kwargs`` go to ``rclpy.node.Node`` (``context``, ``namespace``, ``parameter_overrides``, ...).
+        """
+        super().__init__(node_name, **kwargs)
+        self._lock = threading.Lock()
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.add_post_set_parameters_callback(self._after_set_parameters)
+        self.declare_parameter("bandwidth_hz", 1.0, positive_descriptor(
+            "bandwidth_hz", "natural frequency / 2 pi of the critically damped position response [Hz]"))
+        self.declare_parameter("max_acceleration_mps2", 5.0, positive_descriptor(
+            "max_acceleration_mps2", "limit of the norm of the horizontal acceleration [m/s^2]"))
+        noise = positive_descriptor("noise_std_m", "standard deviation of the Gaussian position noise per axis [m]")
+        noise.additional_constraints = ">= 0"
+        self.declare_parameter("noise_std_m", 0.0, noise)
+        self.declare_parameter("random_seed", 0, RosParameterDescriptor(
+            name="random_seed", type=RosParameterType.PARAMETER_INTEGER, read_only=True,
+            description="seed of the position noise; read at start only"))
+        self.declare_parameter("rate_hz", 20.0, positive_descriptor(
+            "rate_hz", "integration and vehicle_pose publication rate [Hz]"))
+        self._vehicle = SimulatedVehicle(float(self._param("bandwidth_hz")), float(self._param("max_acceleration_mps2")),
+                                         float(self._param("noise_std_m")), int(self._param("random_seed")))
+        self._setpoint: Optional[Setpoint] = None
+        self._velocity: Optional[tuple[np.ndarray, int, str]] = None  # (velocity, stamp, frame)
+        self._last_tick_ns: Optional[int] = None
+        self.create_subscription(RosPoseStamped, "setpoint", self._on_setpoint, 10)
+        self.create_subscription(RosTwistStamped, "setpoint_velocity", self._on_velocity, 10)
+        self._pub_pose = self.create_publisher(RosPoseStamped, "vehicle_pose", 10)
+        self._timer = None
+        self._start_timer()
+        self.ready_text = (f"follower ready: {self._param('bandwidth_hz'):g} Hz, {self._param('max_acceleration_mps2'):g} "
+                           f"m/s^2, noise {self._param('noise_std_m'):g} m, {self._param('rate_hz'):g} Hz; waiting for "
+                           f"{self.resolve_topic_name('setpoint')}")
+
+    def _param(self, name: str) -> Any:
+        return self.get_parameter(name).value
+
+    # -- parameters ---------------------------------------------------------------------------------
+    def _on_set_parameters(self, params: list) -> SetParametersResult:
+        values = {n: self._param(n) for n in ("bandwidth_hz", "max_acceleration_mps2", "noise_std_m")
+                  if self.has_parameter(n)}
+        for p in params:
+            if p.name in ("bandwidth_hz", "max_acceleration_mps2", "noise_std_m", "rate_hz"):
+                if not isinstance(p.value, float):
+                    return SetParametersResult(successful=False, reason=f"{p.name} must be a double (write 5.0, not 5), "
+                                                                        f"got {p.value!r}")
+                if p.name == "rate_hz" and not (math.isfinite(p.value) and p.value > 0):
+                    return SetParametersResult(successful=False, reason=f"rate_hz must be a finite number > 0, got {p.value!r}")
+                if p.name != "rate_hz":
+                    values[p.name] = p.value
+        try:
+            check_parameters(values.get("bandwidth_hz", 1.0), values.get("max_acceleration_mps2", 1.0),
+                             values.get("noise_std_m", 0.0))
+        except ValueError as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
+        return SetParametersResult(successful=True)
+
+    def _after_set_parameters(self, params: list) -> None:
+        if not hasattr(self, "_vehicle"):
+            return  # declaring, before the vehicle exists
+        names = {p.name for p in params}
+        with self._lock:
+            self._vehicle.bandwidth_hz = float(self._param("bandwidth_hz"))
+            self._vehicle.max_acceleration_mps2 = float(self._param("max_acceleration_mps2"))
+            self._vehicle.noise_std_m = float(self._param("noise_std_m"))
+        if "rate_hz" in names:
+            self._start_timer()
+
+    def _start_timer(self) -> None:
+        if self._timer is not None:
+            self._timer.cancel()
+            self.destroy_timer(self._timer)
+        self._timer = self.create_timer(1.0 / float(self._param("rate_hz")), self._tick)
+
+    # -- inputs -------------------------------------------------------------------------------------
+    def _on_setpoint(self, msg: RosPoseStamped) -> None:
+        def convert() -> Setpoint:
+            xy, z, yaw, stamp = setpoint_from_ros(msg)
+            if not (np.all(np.isfinite(xy)) and math.isfinite(z) and math.isfinite(yaw)):
+                raise ValueError("setpoint: non-finite position or heading")
+            return Setpoint(xy, z, yaw, stamp, msg.header.frame_id)
+        sp = convert_input(self, "setpoint", "setpoint", convert)
+        if sp is DROPPED:
+            return
+        with self._lock:
+            first = self._setpoint is None
+            self._setpoint = sp
+        if first:
+            self.get_logger().info(f"first setpoint ({sp.xy_m[0]:.2f}, {sp.xy_m[1]:.2f}) m in '{sp.frame_id}': flying")
+
+    def _on_velocity(self, msg: RosTwistStamped) -> None:
+        parsed = convert_input(self, "setpoint_velocity", "feed-forward", lambda: setpoint_velocity_from_ros(msg))
+        if parsed is DROPPED:
+            return
+        with self._lock:
+            self._velocity = (parsed[0], parsed[1], msg.header.frame_id)
+
+    def _feedforward(self, sp: Setpoint) -> Optional[np.ndarray]:
+        """The velocity that goes with the setpoint (same frame, stamped within 0.5 s of it), else None."""
+        vel = self._velocity
+        if vel is None or vel[2] != sp.frame_id or abs(vel[1] - sp.stamp_ns) > FEEDFORWARD_MATCH_S * NS_PER_S:
+            return None
+        return vel[0]
+
+    # -- the vehicle --------------------------------------------------------------------------------
+    def _tick(self) -> None:
+        """Step the vehicle to now and publish its pose (nothing before the first setpoint)."""
+        try:
+            now = self.get_clock().now().nanoseconds
+            with self._lock:
+                sp = self._setpoint
+                if sp is None:
+                    return
+                ff = self._feedforward(sp)
+                dt_s = (1.0 / float(self._param("rate_hz")) if self._last_tick_ns is None
+                        else min(max((now - self._last_tick_ns) / NS_PER_S, 1e-6), MAX_STEP_S))
+                self._last_tick_ns = now
+                reference = sp.xy_m
+                if ff is not None:  # the setpoint moves along its leg since its stamp
+                    age_s = min(max((now - sp.stamp_ns) / NS_PER_S, 0.0), MAX_EXTRAPOLATION_S)
+                    reference = sp.xy_m + ff * age_s
+                flown = self._vehicle.advance(reference, ff, dt_s)
+            self._pub_pose.publish(vehicle_pose_to_ros(flown, sp.z_m, sp.yaw_rad, sp.frame_id, now))
+        except Exception as exc:  # never raise out of a timer
+            self.get_logger().error(f"follower step failed: {exc!r}")
+
+    @property
+    def vehicle(self) -> SimulatedVehicle:
+        """The simulated vehicle (its true position and velocity, for tests)."""
+        return self._vehicle
+
+
+def main(args: Optional[list[str]] = None) -> int:
+    return run_node(FollowerNode, "follower", num_threads=2, args=args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
