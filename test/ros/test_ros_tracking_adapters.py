@@ -1,0 +1,107 @@
+"""``msg_adapters.tracking`` both ways (round trips and messages built by hand) and the follower node in process
+(nothing before a setpoint, its parameters validated on set)."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
+from geometry_msgs.msg import PoseStamped, TwistStamped
+from rclpy.parameter import Parameter
+
+from msg_adapters import tracking as tr
+from msg_adapters.conversions import setpoint_to_ros, time_from_ros, vehicle_pose_from_ros
+from uav_isac_ros.flight.tracking_monitor import TrackingLevel, TrackingReport
+from uav_isac_ros.nodes.base import vehicle_pose_qos
+from uav_isac_ros.nodes.follower import FollowerNode
+
+from .rostest_utils import Collector, Spinner, wait_until
+
+
+def test_setpoint_velocity_round_trip_and_by_hand():
+    msg = tr.setpoint_velocity_to_ros([3.5, -1.25], "map", 1_700_000_000_123_456_789)
+    assert msg.header.frame_id == "map" and time_from_ros(msg.header.stamp) == 1_700_000_000_123_456_789
+    assert (msg.twist.linear.x, msg.twist.linear.y, msg.twist.linear.z) == (3.5, -1.25, 0.0)
+    v, stamp = tr.setpoint_velocity_from_ros(msg, "map")
+    assert v.tolist() == [3.5, -1.25] and stamp == 1_700_000_000_123_456_789
+    hand = TwistStamped()
+    hand.header.frame_id, hand.header.stamp.sec, hand.header.stamp.nanosec = "odom", 7, 5
+    hand.twist.linear.x, hand.twist.linear.y = -2.0, 4.0
+    v, stamp = tr.setpoint_velocity_from_ros(hand)
+    assert v.tolist() == [-2.0, 4.0] and stamp == 7_000_000_005
+    with pytest.raises(ValueError, match="frame_id is 'odom'"):
+        tr.setpoint_velocity_from_ros(hand, "map")
+    hand.twist.linear.y = math.nan
+    with pytest.raises(ValueError, match="non-finite"):
+        tr.setpoint_velocity_from_ros(hand)
+    with pytest.raises(ValueError, match="non-finite"):
+        tr.setpoint_velocity_to_ros([math.inf, 0.0], "map", 1)
+
+
+def test_vehicle_pose_round_trip_through_the_planner_reader():
+    msg = tr.vehicle_pose_to_ros([12.5, -3.0], 20.0, 0.5, "map", 42_000_000_001)
+    xy, stamp = vehicle_pose_from_ros(msg, "map")
+    assert xy.tolist() == [12.5, -3.0] and stamp == 42_000_000_001 and msg.pose.position.z == 20.0
+    assert msg.pose.orientation.z == pytest.approx(math.sin(0.25))
+
+
+@pytest.mark.parametrize("level", [TrackingLevel.OK, TrackingLevel.WARN, TrackingLevel.STALE])
+def test_tracking_status_round_trip(level):
+    report = TrackingReport(level, "text", 1.25, 3.5, 2.0, (3, 17) if level != TrackingLevel.OK else (), 40)
+    status = tr.tracking_status(report, "/flight/planner")
+    assert status.name == "planner: tracking" and status.hardware_id == "/flight/planner"
+    assert [kv.key for kv in status.values][:4] == list(tr.TRACKING_KEYS)
+    assert status.level == bytes([int(level)])
+    assert tr.tracking_from_ros(status) == report
+
+
+def test_a_tracking_status_built_by_hand_is_read():
+    values = {"error_m": "0.5", "max_error_m": "nan", "tolerance_m": "2.0", "slots_outside": "4,5"}
+    status = DiagnosticStatus(level=b"\x01", name="planner: tracking", message="m",
+                              values=[KeyValue(key=k, value=v) for k, v in values.items()])
+    r = tr.tracking_from_ros(status)
+    assert r.level == TrackingLevel.WARN and r.slots_outside == (4, 5) and r.error_m == 0.5 and math.isnan(r.max_error_m)
+    assert r.poses_judged == 0
+    with pytest.raises(ValueError, match="lacks slots_outside"):
+        tr.tracking_from_ros(DiagnosticStatus(name="planner: tracking", values=status.values[:3]))
+    with pytest.raises(ValueError, match="not a 'planner: tracking' status"):
+        tr.tracking_from_ros(DiagnosticStatus(name="planner: default"))
+
+
+@pytest.fixture
+def spinner():
+    s = Spinner(num_threads=3)
+    yield s
+    s.close()
+
+
+def test_the_follower_waits_for_a_setpoint_then_flies_from_it(spinner):
+    follower = spinner.add(FollowerNode(context=spinner.context, namespace="/inproc",
+                                        parameter_overrides=[Parameter("rate_hz", value=50.0)]))
+    client = spinner.node("follower_client")
+    pub = client.create_publisher(PoseStamped, "/inproc/setpoint", 10)
+    poses = Collector(client, PoseStamped, "/inproc/vehicle_pose", vehicle_pose_qos())
+    wait_until(lambda: pub.get_subscription_count() >= 1 and poses.sub.get_publisher_count() >= 1, 10.0, "discovery")
+    # half a second at 50 Hz without a setpoint: nothing is published
+    with pytest.raises(AssertionError, match="timed out"):
+        wait_until(lambda: poses.messages, 0.5, "a pose before any setpoint")
+    t = client.get_clock().now().nanoseconds
+    pub.publish(setpoint_to_ros([30.0, 40.0], 20.0, 0.0, "map", t))
+    first = poses.wait_for(lambda m: True, 5.0, "a pose after the setpoint")
+    xy, _ = vehicle_pose_from_ros(first, "map")
+    np.testing.assert_allclose(xy, [30.0, 40.0], atol=1e-9)  # it starts at rest on the setpoint
+    assert first.pose.position.z == 20.0 and not follower.vehicle.velocity_mps.any()
+
+
+def test_the_follower_refuses_bad_parameters(spinner):
+    follower = spinner.add(FollowerNode(context=spinner.context, namespace="/inproc2"))
+    for name, value, why in (("bandwidth_hz", 0.0, "bandwidth_hz must be a finite number > 0"),
+                             ("noise_std_m", -0.1, "noise_std_m must be a finite number >= 0"),
+                             ("max_acceleration_mps2", 5, "must be a double"),
+                             ("rate_hz", math.inf, "rate_hz must be a finite number > 0")):
+        result = follower.set_parameters([Parameter(name, value=value)])[0]
+        assert not result.successful and why in result.reason, (name, result.reason)
+    assert follower.set_parameters([Parameter("noise_std_m", value=0.5)])[0].successful
+    assert follower.vehicle.noise_std_m == 0.5
+    assert not follower.set_parameters([Parameter("random_seed", value=3)])[0].successful  # read-only
