@@ -97,8 +97,8 @@ def test_the_follower_waits_for_a_setpoint_then_flies_from_it(spinner):
 def test_the_follower_refuses_bad_parameters(spinner):
     follower = spinner.add(FollowerNode(context=spinner.context, namespace="/inproc2"))
     for name, value, why in (("bandwidth_hz", 0.0, "bandwidth_hz must be a finite number > 0"),
-                             ("noise_std_m", -0.1, "noise_std_m must be a finite number >= 0"),
-                             ("max_acceleration_mps2", 5, "must be a double"),
+                             ("noise_std_m", -0.1, "noise_std_m"),  # the descriptor's range refuses it first
+                             ("max_acceleration_mps2", 5, "expected 'Type.DOUBLE'"),  # a double parameter: rclpy refuses an int
                              ("rate_hz", math.inf, "rate_hz must be a finite number > 0")):
         result = follower.set_parameters([Parameter(name, value=value)])[0]
         assert not result.successful and why in result.reason, (name, result.reason)

@@ -116,10 +116,7 @@ class FollowerNode(Node):
         values = {n: self._param(n) for n in ("bandwidth_hz", "max_acceleration_mps2", "noise_std_m")
                   if self.has_parameter(n)}
         for p in params:
-            if p.name in ("bandwidth_hz", "max_acceleration_mps2", "noise_std_m", "rate_hz"):
-                if not isinstance(p.value, float):
-                    return SetParametersResult(successful=False, reason=f"{p.name} must be a double (write 5.0, not 5), "
-                                                                        f"got {p.value!r}")
+            if p.name in ("bandwidth_hz", "max_acceleration_mps2", "noise_std_m", "rate_hz"):  # doubles (rclpy checks the type)
                 if p.name == "rate_hz" and not (math.isfinite(p.value) and p.value > 0):
                     return SetParametersResult(successful=False, reason=f"rate_hz must be a finite number > 0, got {p.value!r}")
                 if p.name != "rate_hz":
