@@ -21,13 +21,19 @@ Copy it and adapt it. It uses standard ROS 2 messages only:
    ``demo_out/demo_plan.json``: trajectory, origin, and the scenario the planner planned: its
    parameters with the users and regions as published);
 5. saves a plot of the planned trajectory (default ``demo_out/demo_plan.png``), with the
-   latitude/longitude grid when there is an origin.
+   latitude/longitude grid when there is an origin;
+6. the flight (CONTRACT section 5, ``docs/flight.md``): prints the planner's ``planner: tracking``
+   diagnostics (tracking error, max over the period, tolerance, slots flown outside their discs) once a
+   ``vehicle_pose`` source (the ``follower``, or MAVROS) flies the setpoints, and asks the sensing node
+   about a slot already flown, printing its flown answers (``snr_flown_db``, ``crb_flown_m2``, ``flown``,
+   ``within_tolerance``) when the sensing node reports them.
 
 Start the nodes first (three terminals, or ``make demo`` which does all of it)::
 
     .venv/bin/planner --ros-args --params-file config/params.yaml \
         -p origin_lat_deg:=47.3977 -p origin_lon_deg:=8.5456 -p origin_alt_m:=488.0
     .venv/bin/sensing --ros-args --params-file config/params.yaml
+    .venv/bin/follower                 # optional: a simulated vehicle publishing vehicle_pose
     .venv/bin/python examples/ground_station.py --scenario config/paper_geo.yaml
 
 A scenario file with an origin must have the planner's origin (its users and regions are sent in
@@ -63,6 +69,7 @@ from msg_adapters.conversions import (boundary_from_ros, duration_from_ros, orig
                                       trajectory_timed_from_ros, users_to_ros)
 from msg_adapters.diagnostics import diagnostic_values
 from msg_adapters.parameters import PLAN_PARAMETERS_TOPIC, plan_parameters_from_ros
+from msg_adapters.tracking import TRACKING_STATUS, tracking_from_ros
 from uav_isac_ros.geo.origin import ORIGIN_KEYS, Origin
 from uav_isac_ros.model.regions import Region
 from uav_isac_ros.paths import default_scenario_path
@@ -109,8 +116,13 @@ class GroundStation:
         node.create_subscription(DiagnosticArray, "detection_results", self.results.append, requests())
         node.create_subscription(DiagnosticArray, "localization_results", self.results.append, requests())
         node.create_subscription(PoseWithCovarianceStamped, "localization_estimates", self.estimates.append, requests())
+        self.tracking: list = []  # the planner's ``planner: tracking`` statuses
+        node.create_subscription(DiagnosticArray, "/diagnostics", self._on_diagnostics, 50)
         self.plan_client = node.create_client(Trigger, "planner/plan")
         self.check_client = node.create_client(Trigger, "sensing/check_region")
+
+    def _on_diagnostics(self, msg: DiagnosticArray) -> None:
+        self.tracking += [st for st in msg.status if st.name == TRACKING_STATUS]
 
     def spin_until(self, done: Callable[[], bool], timeout_s: float, what: str) -> None:
         deadline = time.monotonic() + timeout_s
@@ -274,6 +286,46 @@ def print_table(rows: list[dict]) -> None:
               f"{loc['satisfied']:>9} {d['inside_region']:>5}")
 
 
+def print_tracking(gs: GroundStation, traj, timeout_s: float) -> None:
+    """The planner's latest ``planner: tracking`` once it judged flown poses of this plan (a few seconds of
+    flight), or why there is none (no ``vehicle_pose`` source: not an error, the plan stands)."""
+    def judged():
+        return any(tracking_from_ros(st).poses_judged > 0 for st in gs.tracking)
+    try:
+        gs.spin_until(judged, timeout_s, "a planner: tracking status with flown poses")
+    except GroundStationError:
+        last = tracking_from_ros(gs.tracking[-1]).message if gs.tracking else "no planner: tracking status"
+        print(f"tracking: no flown poses judged ({last}; is a follower or vehicle_pose source running?)")
+        return
+    gs.spin_for(1.2)  # one more 1 Hz status: more poses of the flight
+    st = gs.tracking[-1]
+    r = tracking_from_ros(st)
+    level = {0: "OK", 1: "WARN", 3: "STALE"}.get(int(r.level), str(int(r.level)))
+    print(f"tracking: {level} {r.message} (error_m {r.error_m:.2f}, max_error_m {r.max_error_m:.2f}, tolerance_m "
+          f"{r.tolerance_m:g}, slots_outside [{', '.join(map(str, r.slots_outside))}], {r.poses_judged} poses)")
+    if r.tolerance_m == 0.0:
+        print("tracking: tracking_tolerance_m is 0: the plan covers no deviation; set it to the eps of docs/flight.md")
+
+
+def print_flown(gs: GroundStation, traj, target, timeout_s: float) -> None:
+    """Ask detection and localization for slot 1 once it has been flown (1.5 slots after the period start), and
+    print the flown answers the sensing node reports (keys read with ``.get``: an older sensing node has none)."""
+    t_slot1 = traj.start_ns + int(round(traj.slot_s * 1e9))
+    gs.spin_until(lambda: gs.node.get_clock().now().nanoseconds >= t_slot1 + int(0.5 * traj.slot_s * 1e9),
+                  traj.slot_s * 2 + timeout_s, "slot 1 to be flown")
+    (row,) = ask(gs, traj, [target], [traj.slot_s], timeout_s)
+    det, loc = row["det"], row["loc"]
+    if not any(k in det or k in loc for k in ("snr_flown_db", "crb_flown_m2", "flown", "within_tolerance")):
+        print("flown answers: not reported by this sensing node (no snr_flown_db / crb_flown_m2)")
+        return
+    print(f"flown answers at ({row['x']:.1f}, {row['y']:.1f}) m for slot {det['slot']}, t-start {traj.slot_s:g} s:")
+    print(f"  detection: snr_db {float(det['snr_db']):.2f}, snr_flown_db {det.get('snr_flown_db', 'n/a')}, "
+          f"flown {det.get('flown', 'n/a')}, within_tolerance {det.get('within_tolerance', 'n/a')}")
+    print(f"  localization slots {loc['slots']}: crb_m2 {float(loc['crb_m2']):.4f}, crb_flown_m2 "
+          f"{loc.get('crb_flown_m2', 'n/a')}, flown {loc.get('flown', 'n/a')}, within_tolerance "
+          f"{loc.get('within_tolerance', 'n/a')}, level {loc['level']}: {loc['message']}")
+
+
 def main(argv: Optional[list[str]] = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--scenario", default=str(default_scenario_path()), help="scenario YAML (users and regions)")
@@ -309,6 +361,8 @@ def main(argv: Optional[list[str]] = None) -> int:
         offsets = [0.0, 3.5 * traj.slot_s, traj.period_s + 10.0 * traj.slot_s]
         rows = ask(gs, traj, targets, offsets, args.timeout)
         print_table(rows)
+        print_flown(gs, traj, center, args.timeout)  # waits until slot 1 is flown: the tracking status has seconds of flight
+        print_tracking(gs, traj, min(args.timeout, 15.0))
         audit = gs.call(gs.check_client, args.timeout)
         print(f"check_region: {audit.message}")
         gs.spin_until(lambda: all(k in gs.latest for k in ("schedule", "deployment_region", "reference_targets")), 10.0,

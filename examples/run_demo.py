@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""``make demo``: start the planner and sensing nodes, run the ground station, stop everything, export the plan.
+"""``make demo``: start the planner, sensing and follower nodes, run the ground station, stop everything, export the plan.
 
 The nodes are the venv's console scripts (``planner``, ``sensing`` beside this
 Python) started with ``--ros-args --params-file config/params.yaml`` on an
@@ -11,8 +11,11 @@ folder without restoring an earlier one (``state_dir``, ``restore_plan:=false``:
 plans anew), and the ground station sends that scenario's users and region. The ground station writes the plan it received
 (``demo_plan.json``) beside its plot, and ``uav-isac-export`` (the console script beside
 this Python) turns it into ``demo_plan.plan`` (QGroundControl), ``demo_plan.waypoints``
-(QGC WPL 110) and ``demo_plan.geojson``, printing its lap-time prediction. Node logs go to
-``demo_out/planner.log`` and ``demo_out/sensing.log`` (``--out DIR`` to change the folder).
+(QGC WPL 110) and ``demo_plan.geojson``, printing its lap-time prediction. The ``follower`` (the simulated
+vehicle: ``bandwidth_hz`` 1, ``max_acceleration_mps2`` 5, ``noise_std_m`` 0.5) flies the planner's setpoints and
+publishes ``vehicle_pose``, so the ground station prints the planner's tracking status and the sensing node's
+flown answers (``docs/flight.md``). Node logs go to ``demo_out/planner.log``, ``demo_out/sensing.log`` and
+``demo_out/follower.log`` (``--out DIR`` to change the folder).
 Exit code 0 on success; otherwise a message says what failed.
 """
 from __future__ import annotations
@@ -34,6 +37,7 @@ from uav_isac_ros.nodes.domain import isolated_env  # noqa: E402
 PARAMS = ROOT / "config" / "params.yaml"
 SCENARIO = ROOT / "config" / "paper_geo.yaml"  # config/paper.yaml with an origin, users and region in degrees
 EXPORTS = (("qgc", ".plan"), ("wpl", ".waypoints"), ("geojson", ".geojson"))
+FOLLOWER = ("-p", "bandwidth_hz:=1.0", "-p", "max_acceleration_mps2:=5.0", "-p", "noise_std_m:=0.5")
 
 
 def origin_arguments(scenario_path: Path) -> list[str]:
@@ -57,11 +61,18 @@ def console_script(name: str) -> Path:
     return exe
 
 
+def node_command(name: str) -> list[str]:
+    """The console script of a node; a venv installed before the ``follower`` existed lacks that one, which then
+    runs its entry point (``uav_isac_ros.nodes.launch:follower``) through this Python."""
+    if name == "follower" and not (BIN / name).exists():
+        return [sys.executable, "-c", "import sys; from uav_isac_ros.nodes.launch import follower; sys.exit(follower())"]
+    return [str(console_script(name))]
+
+
 def start_node(name: str, env: dict[str, str], out: Path, extra: tuple[str, ...] = ()) -> tuple[subprocess.Popen, Path]:
-    exe = console_script(name)
     log = out / f"{name}.log"
     with open(log, "w") as fh:
-        proc = subprocess.Popen([str(exe), "--ros-args", "--params-file", str(PARAMS), *extra], stdout=fh,
+        proc = subprocess.Popen([*node_command(name), "--ros-args", "--params-file", str(PARAMS), *extra], stdout=fh,
                                 stderr=subprocess.STDOUT, env=env, cwd=ROOT)
     return proc, log
 
@@ -109,7 +120,7 @@ def stop_node(proc: subprocess.Popen, name: str, timeout_s: float = 10.0) -> str
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description="start planner and sensing, run the ground station, stop them")
+    parser = argparse.ArgumentParser(description="start planner, sensing and follower, run the ground station, stop them")
     parser.add_argument("--out", type=Path, default=ROOT / "demo_out", help="folder of the plot and the node logs")
     out = parser.parse_args(argv).out.resolve()
     out.mkdir(parents=True, exist_ok=True)
@@ -123,9 +134,10 @@ def main(argv: list[str] | None = None) -> int:
         fresh = ("-p", f"state_dir:={out / 'planner_state'}", "-p", "restore_plan:=false")  # each demo plans anew
         nodes.append(("planner", *start_node("planner", env, out, (*origin_arguments(SCENARIO), *fresh))))
         nodes.append(("sensing", *start_node("sensing", env, out)))
+        nodes.append(("follower", *start_node("follower", env, out, FOLLOWER)))
         gs = subprocess.run([sys.executable, str(ROOT / "examples" / "ground_station.py"), "--scenario", str(SCENARIO),
                              "--plot", str(out / "demo_plan.png"), "--plan-json", str(plan_json), "--timeout", "40"],
-                            env=env, cwd=ROOT, timeout=90)
+                            env=env, cwd=ROOT, timeout=120)
         if gs.returncode != 0:
             problems.append(f"ground station exited with code {gs.returncode}")
     except (RuntimeError, OSError, KeyError, ValueError, subprocess.TimeoutExpired) as exc:

@@ -1,5 +1,6 @@
 """``make demo`` end to end: nodes as subprocesses, the ground station, a clean stop, exit code 0, and the
-plan it received exported (issue 17: origin, trajectory_timed, .plan, WPL and GeoJSON beside the plot)."""
+plan it received exported (issue 17: origin, trajectory_timed, .plan, WPL and GeoJSON beside the plot), and the
+follower's flight judged by the planner's tracking status (the flight issue)."""
 from __future__ import annotations
 
 import json
@@ -21,6 +22,12 @@ def test_run_demo_plans_answers_and_stops_cleanly(tmp_path):
     inside = [line.split() for line in table if line.split()[-1] == "true"]
     assert len(inside) == 6 and all(row[6] == "true" and row[10] == "true" for row in inside), out  # guaranteed over D
     assert "check_region: pass" in out and "nodes stopped cleanly" in out
+    # the follower flew the setpoints: the planner judged its poses (tolerance 0 in the demo: any deviation WARNs)
+    tracking = re.search(r"tracking: (OK|WARN|STALE) .*\(error_m ([\d.]+), max_error_m ([\d.]+), tolerance_m 0, "
+                         r"slots_outside \[[\d, ]*\], (\d+) poses\)", out)
+    assert tracking and int(tracking.group(4)) > 20 and float(tracking.group(2)) <= float(tracking.group(3)), out
+    assert tracking.group(1) != "STALE" and float(tracking.group(3)) < 20.0, out  # the ~10 m start-up transient at most
+    assert "flown answers" in out, out
     png = tmp_path / "demo_plan.png"
     assert png.is_file() and png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
