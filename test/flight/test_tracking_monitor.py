@@ -170,3 +170,31 @@ def test_a_batch_gives_the_same_record_as_the_poses_one_by_one(samples, toleranc
     since = (stamps - START_NS) / (SLOT_S * NS_PER_S)
     latest = np.floor(since[-1])
     assert a.max_error_m == pytest.approx(errors[np.floor(since) > latest - N].max())
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.lists(st.tuples(st.floats(0.0, 3 * N * SLOT_S), st.floats(-3.0, 3.0), st.floats(-3.0, 3.0)),
+                min_size=1, max_size=60, unique_by=lambda s: s[0]), st.floats(0.0, 2.5))
+def test_slots_outside_are_the_decided_slots_whose_nearest_pose_left_its_disc(samples, tolerance_m):
+    """Against a direct computation: per slot time of the last period already reached, the nearest pose."""
+    samples.sort()
+    stamps = START_NS + np.round(np.array([s[0] for s in samples]) * NS_PER_S).astype(np.int64)
+    loop = square_loop()
+    xy = loop.position_at(stamps) + np.array([[s[1], s[2]] for s in samples])
+    m = monitor(tolerance_m)
+    m.add_poses(xy, stamps, int(stamps[-1]))
+    slot_ns = SLOT_S * NS_PER_S
+    since = stamps - START_NS
+    latest = int(np.round(since[-1] / slot_ns))
+    expected = set()
+    for j in range(max(latest - N + 1, 0), latest + 1):
+        t_j = round(j * slot_ns)
+        if t_j > since[-1]:
+            continue  # not decided yet
+        near = np.abs(since - t_j)
+        k = int(np.argmin(near))
+        if near[k] > slot_ns / 2 or int(np.round(since[k] / slot_ns)) != j:
+            continue  # no pose within half a slot of this slot time
+        if np.linalg.norm(xy[k] - loop.xy_m[j % N]) > tolerance_m:
+            expected.add(j % N)
+    assert m.report(int(stamps[-1])).slots_outside == tuple(sorted(expected))
