@@ -9,6 +9,7 @@ processes (the module's own ROS domain from ``conftest.py``, discovery on this m
 from __future__ import annotations
 
 import sys
+from pathlib import Path as FilePath
 from types import SimpleNamespace
 
 import numpy as np
@@ -40,7 +41,7 @@ def follower_process(logs) -> NodeProcess:
     if (BIN / "follower").exists():
         return NodeProcess("follower", args, logs)
     code = "import sys; from uav_isac_ros.nodes.launch import follower; sys.exit(follower())"
-    return NodeProcess("follower", ["-c", code, *args], logs, exe=__import__("pathlib").Path(sys.executable))
+    return NodeProcess("follower", ["-c", code, *args], logs, exe=FilePath(sys.executable))
 
 
 @pytest.fixture(scope="module")

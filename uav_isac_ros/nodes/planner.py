@@ -731,11 +731,6 @@ class PlannerNode(ManagedNode):
             log(f"tracking: {report.message}")
         self._publish_diag(tracking_status(report, self.get_fully_qualified_name()))
 
-    @property
-    def tracking(self) -> TrackingMonitor:
-        """The record of the flown poses (read it under no lock only in tests)."""
-        return self._tracking
-
     def _publish_heartbeat(self) -> None:
         """``planner: <method>`` once a second in every state, so an aggregator never marks the node stale;
         then ``planner: tracking``."""
