@@ -105,3 +105,24 @@ def test_the_follower_refuses_bad_parameters(spinner):
     assert follower.set_parameters([Parameter("noise_std_m", value=0.5)])[0].successful
     assert follower.vehicle.noise_std_m == 0.5
     assert not follower.set_parameters([Parameter("random_seed", value=3)])[0].successful  # read-only
+
+
+def test_the_follower_holds_the_last_setpoint_when_the_stream_stops(spinner):
+    spinner.add(FollowerNode(context=spinner.context, namespace="/inproc3",
+                                        parameter_overrides=[Parameter("rate_hz", value=50.0)]))
+    client = spinner.node("follower_client3")
+    pub = client.create_publisher(PoseStamped, "/inproc3/setpoint", 10)
+    pub_v = client.create_publisher(TwistStamped, "/inproc3/setpoint_velocity", 10)
+    poses = Collector(client, PoseStamped, "/inproc3/vehicle_pose", vehicle_pose_qos())
+    wait_until(lambda: pub.get_subscription_count() >= 1 and pub_v.get_subscription_count() >= 1
+               and poses.sub.get_publisher_count() >= 1, 10.0, "discovery")
+    t = client.get_clock().now().nanoseconds
+    pub_v.publish(tr.setpoint_velocity_to_ros([5.0, 0.0], "map", t))  # one setpoint moving at 5 m/s, then nothing
+    pub.publish(setpoint_to_ros([0.0, 0.0], 20.0, 0.0, "map", t))
+    poses.wait_for(lambda m: True, 5.0, "a pose")
+    # first it flies along the feed-forward, then (1 s after the setpoint) holds the setpoint: it comes back
+    poses.wait_for(lambda m: vehicle_pose_from_ros(m)[0][0] > 1.0, 3.0, "the vehicle moving along the feed-forward")
+    last = poses.wait_for(lambda m: time_from_ros(m.header.stamp) > t + 5 * 10**9, 10.0, "5 s of flight")
+    xy, _ = vehicle_pose_from_ros(last, "map")
+    # back near the setpoint (the saturated response still swings about it); flying on would be 25 m away
+    assert np.linalg.norm(xy) < 2.0, xy

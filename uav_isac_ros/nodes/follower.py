@@ -32,7 +32,7 @@ from uav_isac_ros.model.loop import NS_PER_S
 from uav_isac_ros.nodes.base import DROPPED, convert_input, run_node
 
 FEEDFORWARD_MATCH_S = 0.5  # a setpoint_velocity is the feed-forward of a setpoint stamped within this of it
-MAX_EXTRAPOLATION_S = 1.0  # the reference is extrapolated along the feed-forward for at most this long
+SETPOINT_TIMEOUT_S = 1.0  # a setpoint older than this is held, without feed-forward (the stream stopped)
 MAX_STEP_S = 1.0  # a longer gap between ticks (a paused process) is integrated as this much
 
 
@@ -63,7 +63,8 @@ class FollowerNode(Node):
             puts the vehicle there at rest; before it nothing is published.
           ``setpoint_velocity`` (geometry_msgs/TwistStamped): the feed-forward velocity; used with the setpoint
             stamped within 0.5 s of it, the reference then moves along it between setpoints. Without it the
-            last setpoint is held (and followed with the lag ``2 v / omega``).
+            last setpoint is held (and followed with the lag ``2 v / omega``). When setpoints stop for 1 s the
+            vehicle holds the last one (no feed-forward) and goes on publishing.
           A setpoint or velocity with a non-finite value (or a velocity in another frame than the setpoint)
           is dropped with a warning.
         Publication ``vehicle_pose`` (geometry_msgs/PoseStamped, reliable, volatile, depth 10: matches the
@@ -184,14 +185,14 @@ class FollowerNode(Node):
                 sp = self._setpoint
                 if sp is None:
                     return
-                ff = self._feedforward(sp)
+                age_s = (now - sp.stamp_ns) / NS_PER_S
+                ff = self._feedforward(sp) if age_s <= SETPOINT_TIMEOUT_S else None
                 dt_s = (1.0 / float(self._param("rate_hz")) if self._last_tick_ns is None
                         else min(max((now - self._last_tick_ns) / NS_PER_S, 1e-6), MAX_STEP_S))
                 self._last_tick_ns = now
                 reference = sp.xy_m
                 if ff is not None:  # the setpoint moves along its leg since its stamp
-                    age_s = min(max((now - sp.stamp_ns) / NS_PER_S, 0.0), MAX_EXTRAPOLATION_S)
-                    reference = sp.xy_m + ff * age_s
+                    reference = sp.xy_m + ff * max(age_s, 0.0)
                 flown = self._vehicle.advance(reference, ff, dt_s)
             self._pub_pose.publish(vehicle_pose_to_ros(flown, sp.z_m, sp.yaw_rad, sp.frame_id, now))
         except Exception as exc:  # never raise out of a timer
