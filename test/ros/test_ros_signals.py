@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import signal
 import subprocess
+import sys
 import time
 
 import pytest
@@ -38,15 +39,21 @@ def _wait_for_handlers(pid: int, timeout_s: float = 20.0) -> None:
     raise AssertionError(f"process {pid} did not install its signal handlers within {timeout_s:g} s")
 
 
-@pytest.mark.parametrize("name", ["planner", "sensing"])
+def node_command(name: str) -> list[str]:
+    """The console script; a venv installed before the ``follower`` existed runs its entry point through Python."""
+    if name == "follower" and not (BIN / name).exists():
+        return [sys.executable, "-c", "import sys; from uav_isac_ros.nodes.launch import follower; sys.exit(follower())"]
+    return [str(BIN / name)]
+
+
+@pytest.mark.parametrize("name", ["planner", "sensing", "follower"])
 @pytest.mark.parametrize("delay_s", DELAYS_S)
 def test_a_stop_signal_at_any_moment_exits_0_without_a_traceback(name, delay_s, tmp_path):
     sig = signal.SIGINT if DELAYS_S.index(delay_s) % 2 == 0 else signal.SIGTERM
     log = tmp_path / f"{name}.log"
+    extra = ["-p", f"state_dir:={tmp_path / 'state'}"] if name == "planner" else []
     with open(log, "w") as fh:
-        proc = subprocess.Popen([str(BIN / name), "--ros-args", "--params-file", str(PARAMS), "-p",
-                                 f"state_dir:={tmp_path / 'state'}"] if name == "planner" else
-                                [str(BIN / name), "--ros-args", "--params-file", str(PARAMS)],
+        proc = subprocess.Popen([*node_command(name), "--ros-args", "--params-file", str(PARAMS), *extra],
                                 stdout=fh, stderr=subprocess.STDOUT)
     try:
         _wait_for_handlers(proc.pid)
