@@ -110,13 +110,21 @@ def farthest_points_m(scenario: Scenario, xy_m: np.ndarray) -> np.ndarray:
     return best
 
 
-def verify(scenario: Scenario, xy_m: np.ndarray, tolerance: float = 1e-3, cell_budget: Optional[int] = None) -> dict:
-    """Check speed, detection and the proven CRB; returns the report (also the ``--json`` content)."""
+def verify(scenario: Scenario, xy_m: np.ndarray, tolerance: float = 1e-3, cell_budget: Optional[int] = None,
+           tracking_tolerance_m: Optional[float] = None) -> dict:
+    """Check speed, detection and the proven CRB; returns the report (also the ``--json`` content).
+
+    ``tracking_tolerance_m`` (default: the scenario's ``tracking_tolerance_m``): detection and the CRB are proven
+    for every echo position within it of its pose (CONTRACT section 5)."""
     from uav_isac_ros.certificate import certify
     from uav_isac_ros.model.system import Model
     from uav_isac_ros.check.exact import min_echo_snr
 
+    if tracking_tolerance_m is not None:
+        scenario = scenario.with_updates(tracking_tolerance_m=tracking_tolerance_m)
     model = Model.from_scenario(scenario)
+    eps = model.tracking_tolerance_m
+    within = f" from a position within {eps:g} m of its pose" if eps > 0.0 else ""
     xy = np.asarray(xy_m, float)
     n = model.num_slots
     failures: list[str] = []
@@ -127,8 +135,8 @@ def verify(scenario: Scenario, xy_m: np.ndarray, tolerance: float = 1e-3, cell_b
     snr = min_echo_snr(model, scenario.region, xy)
     far = farthest_points_m(scenario, xy)
     for k in np.flatnonzero(snr < model.detection_snr_threshold):
-        failures.append(f"detection: slot {k}: echo SNR {10 * math.log10(snr[k]):.4f} dB at ({far[k, 0]:.4f}, {far[k, 1]:.4f}) m "
-                        f"< threshold {10 * math.log10(model.detection_snr_threshold):.4f} dB")
+        failures.append(f"detection: slot {k}: echo SNR {10 * math.log10(snr[k]):.4f} dB at ({far[k, 0]:.4f}, {far[k, 1]:.4f}) m"
+                        f"{within} < threshold {10 * math.log10(model.detection_snr_threshold):.4f} dB")
     cert = certify(model, scenario.region, xy, limit_m2=model.crb_max_m2, tolerance=tolerance, cell_budget=cell_budget)
     failures += cert.failures()
     violated = any(not f.startswith("CRB") for f in failures) or cert.violated_slots.size > 0
@@ -144,6 +152,7 @@ def verify(scenario: Scenario, xy_m: np.ndarray, tolerance: float = 1e-3, cell_b
                       "threshold_db": float(10 * np.log10(model.detection_snr_threshold)),
                       "per_slot_min_echo_snr_db": (10 * np.log10(snr)).tolist(), "per_slot_farthest_point_m": far.tolist()},
         "crb": {"ok": cert.proven, "crb_max_m2": model.crb_max_m2, "certificate": cert.to_json_dict()},
+        "tracking_tolerance_m": eps,
     }
 
 
@@ -155,6 +164,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", metavar="REPORT.json", help="write the full report as JSON")
     p.add_argument("--tolerance", type=float, default=1e-3, metavar="T",
                    help="relative gap of the CRB bounds per start slot (default 1e-3)")
+    p.add_argument("--tracking-tolerance", type=float, default=None, metavar="EPS", dest="tracking_tolerance",
+                   help="prove the plan for every vehicle position within EPS m of its pose in every slot "
+                        "(default: the scenario's tracking_tolerance_m, else 0)")
     p.add_argument("--cell-budget", type=int, default=None, metavar="N",
                    help="most cells the certificate may bound (default 4000 per start slot)")
     return p
@@ -169,6 +181,14 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     if args.cell_budget is not None and args.cell_budget < 1:
         print(f"uav-isac-verify: bad input: --cell-budget must be a positive integer, got {args.cell_budget}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    if args.tracking_tolerance is not None:
+        from uav_isac_ros.scenario import check_scalar
+
+        try:
+            check_scalar("tracking_tolerance_m", args.tracking_tolerance)
+        except ScenarioError as exc:
+            print(f"uav-isac-verify: bad input: --tracking-tolerance: {exc}", file=sys.stderr)
+            return EXIT_BAD_INPUT
     try:
         scenario = load_scenario(args.scenario)
         xy = read_trajectory(args.trajectory, scenario)
@@ -176,7 +196,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         print(f"uav-isac-verify: bad input: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
     try:
-        report = verify(scenario, xy, tolerance=args.tolerance, cell_budget=args.cell_budget)
+        report = verify(scenario, xy, tolerance=args.tolerance, cell_budget=args.cell_budget,
+                        tracking_tolerance_m=args.tracking_tolerance)
     except Exception as exc:  # noqa: BLE001 - an internal error must not read as exit 1, "violated"
         print(f"uav-isac-verify: internal error: {type(exc).__name__}: {exc}", file=sys.stderr)
         return EXIT_ERROR
@@ -187,7 +208,9 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     lb = max(math.inf if v is None else v for v in cert["per_slot_lower_bound_m2"])
     bound = f"in [{lb:.6g}, {ub:.6g}] m^2"
     speed, det = report["speed"], report["detection"]
-    print(f"{report['status']}: whole-region max CRB {bound} (limit {scenario.crb_max_m2:g} m^2, {cert['cells']} cells, "
+    eps = report["tracking_tolerance_m"]
+    flown = f" for every position within {eps:g} m of the poses" if eps > 0.0 else ""
+    print(f"{report['status']}: whole-region max CRB{flown} {bound} (limit {scenario.crb_max_m2:g} m^2, {cert['cells']} cells, "
           f"{cert['elapsed_s']:.3f} s); max step {speed['max_step_m']:.4g} m (limit {speed['max_step_limit_m']:.4g}); "
           f"min echo SNR {det['min_echo_snr_db']:.3f} dB (threshold {det['threshold_db']:.3f})")
     if args.json:

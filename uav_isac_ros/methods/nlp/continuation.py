@@ -69,8 +69,9 @@ def continuation(ctx: PlanContext, nlp: TrajectoryNlp, xy0_m: np.ndarray, label:
         if should_stop():
             break
         rows = tracked_rows(ctx, ExchangeState(label, end.xy_m, end.shares))
-        sol = solve_or_fail(nlp, end.xy_m, end.shares, rows, end.t_ref, time_limit_s=max(ctx.remaining_s(), 0.0),
-                        should_stop=should_stop, margin=1.0 - factor, warm=end.duals)
+        with nlp.nominal_rows():  # relaxed limits: the poses' CRB is guidance enough (the exchange plans for eps)
+            sol = solve_or_fail(nlp, end.xy_m, end.shares, rows, end.t_ref, time_limit_s=max(ctx.remaining_s(), 0.0),
+                                should_stop=should_stop, margin=1.0 - factor, warm=end.duals)
         if not (sol.success and np.all(np.isfinite(sol.xy_m)) and _simple_constraints_hold(ctx, sol.xy_m)):
             # IPOPT did not converge (or it left the speed limit or Omega): the path ends where it was
             why = ("IPOPT did not converge" if not sol.success else "no finite solution"

@@ -102,7 +102,8 @@ def run_exchange(ctx: PlanContext, nlp: TrajectoryNlp, xy0_m: np.ndarray, label:
     """
     xy0 = np.asarray(xy0_m, float)
     lp_shares, _ = best_schedule(ctx.slot_rates(xy0))
-    st = ExchangeState(label, xy0, lp_shares if shares0 is None else shares0, margin=nlp.margin, duals=duals0)
+    st = ExchangeState(label, xy0, lp_shares if shares0 is None else shares0, margin=max(nlp.margin, nlp.margin_floor),
+                       duals=duals0, margin_floor=nlp.margin_floor)
     chk = check0 if check0 is not None else ctx.check(xy0)
     start = ctx.iterate(xy0, lp_shares, optimal_schedule=False, check=chk)
     if chk.ok:
@@ -175,6 +176,7 @@ def run_exchange(ctx: PlanContext, nlp: TrajectoryNlp, xy0_m: np.ndarray, label:
             # further below it from now on (kept after an accepted round; doubled while undecided)
             st.margin_floor = min(MAX_MARGIN, max(2.0 * st.margin_floor, UNDECIDED_MARGIN))
             st.margin = max(st.margin, st.margin_floor)
+            nlp.margin_floor = max(nlp.margin_floor, st.margin_floor)
         viol = chk.worst.violations(ctx.model.crb_max_m2)
         st.witness_slots += viol.tolist()
         st.witness_points_m += [p.copy() for p in chk.worst.per_slot_point_m[viol]]

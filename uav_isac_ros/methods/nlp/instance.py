@@ -7,6 +7,7 @@ solution exactly.
 """
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import time
 from dataclasses import dataclass
@@ -98,6 +99,10 @@ class TrajectoryNlp:
         self.users_m = np.asarray(users_m, float)
         self.omega = omega
         self.margin = margin
+        # a tracking tolerance: the CRB rows are the robust ones (``kernels._crb_core``), except inside
+        # ``nominal_rows``; ``margin_floor``: the margin undecided robust candidates showed (kept across exchanges)
+        self.robust_rows = model.tracking_tolerance_m > 0.0
+        self.margin_floor = 0.0
         self.fixed_start_m = None if fixed_start_m is None else np.asarray(fixed_start_m, float)
         self.max_iterations = max_iterations
         self.penalty = penalty  # weight of the CRB rows' elastic slack (log units) against tau (t_ref units)
@@ -121,6 +126,15 @@ class TrajectoryNlp:
         margin = self.margin if margin is None else margin
         return np.array([t_ref, m.crb_max_m2 * (1.0 - margin) / u**2, m.g0_m2 / u**2, m.altitude_m / u,
                          m.eta_m2 / u**2, m.slot_s, m.max_step_m / u, self.penalty, m.tracking_tolerance_m / u])
+
+    @contextlib.contextmanager
+    def nominal_rows(self):
+        """Within: the CRB rows at the poses only (a continuation path at relaxed limits needs no robust rows)."""
+        saved, self.robust_rows = self.robust_rows, False
+        try:
+            yield self
+        finally:
+            self.robust_rows = saved
 
     def solve(self, xy_m: np.ndarray, shares: np.ndarray, rows: list[CrbRow], t_ref: float,
               time_limit_s: float, should_stop: Callable[[], bool] = lambda: False,
@@ -194,7 +208,7 @@ class TrajectoryNlp:
         centers_m, radii_m = self.omega.centers_m[disc_ids_all], self.omega.radii_m[disc_ids_all]
         lay = Layout(model.num_slots, self.users_m.shape[0], model.localization_slots, radii_m.size,
                      tuple(int(r.slot) for r in linear), tuple(int(r.slot) for r in arcs),
-                     robust=model.tracking_tolerance_m > 0.0)
+                     robust=self.robust_rows)
         comp = self._solver(lay, warm is not None)
         n, k = lay.n, lay.k
         z0 = np.zeros(lay.num_variables)

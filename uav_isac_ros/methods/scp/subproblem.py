@@ -91,7 +91,24 @@ class Subproblem:
         """The normalised CRB rows (value ``Phi_r/xi - 1`` at r, minus the margin)."""
         k = sg.crb_coeffs(self.sc, rows, np.asarray(xy_r_m, float) / self.sc.unit_m, self.settings.psi_floor)
         xi = self.model.crb_max_m2 / self.sc.unit_m**2
-        return sg.crb_row_values(ops, self.sc, rows, k, x, y, xi, xi * (1.0 - self.settings.margin))
+        return sg.crb_row_values(ops, self.sc, rows, k, x, y, xi, xi * (1.0 - self.settings.margin) / self.robust_factor(rows, xy_r_m))
+
+    def robust_factor(self, rows: sg.CrbRows, xy_r_m: np.ndarray):
+        """With a tracking tolerance eps, per row ``1 + eps sum_n |grad_{q_n} Phi| / Phi`` at the linearisation point
+        (the first-order worst case over the echo positions within eps, as the NLP's robust rows): each row plans
+        against xi over it, fixed within one subproblem. 1.0 without a tolerance."""
+        eps = self.model.tracking_tolerance_m
+        if eps <= 0.0:
+            return 1.0
+        from uav_isac_ros.certificate.robust import position_slopes
+        from uav_isac_ros.certificate.terms import window_positions
+
+        q = window_positions(self.model, np.asarray(xy_r_m, float), np.asarray(rows.start_slot, int))
+        targets_m = np.asarray(rows.targets, float)[np.asarray(rows.target, int)] * self.sc.unit_m  # each row's point
+        phi, slopes = position_slopes(self.model, q, targets_m)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            factor = 1.0 + eps * np.linalg.norm(slopes, axis=-1).sum(1) / phi
+        return np.where(np.isfinite(factor) & (factor >= 1.0), factor, 1.0)
 
     def _solve(self, prob: cp.Problem, time_limit_s: float | None) -> tuple[str, float]:
         """Clarabel on ``prob``; a numerical failure is retried with the settings of ``CLARABEL_RETRIES``

@@ -351,11 +351,15 @@ def pair_terms(ops, rows: CrbRows, k: CrbCoeffs, x, y, t_hat):
     return -ops.multiply(k.kb, ops.square(b) + ops.pow4_pos(m_hat)) + psi_tilde
 
 
-def row_matrices(rows: CrbRows, k: CrbCoeffs, xi: float, xi_bound: float) -> tuple[sp.csr_matrix, sp.csr_matrix]:
-    """Weights so that row = M1 @ G1 - M2 @ Gp is (g1 - xi_bound*g2)/(xi*det_r)."""
+def row_matrices(rows: CrbRows, k: CrbCoeffs, xi: float, xi_bound) -> tuple[sp.csr_matrix, sp.csr_matrix]:
+    """Weights so that row = M1 @ G1 - M2 @ Gp is (g1 - xi_bound*g2)/(xi*det_r); ``xi_bound`` one number or one per
+    row (a tracking tolerance tightens each row by its own sensitivity, ``subproblem.Subproblem.crb_expression``)."""
     inv = sp.diags(1.0 / (xi * k.det_r))
+    if np.ndim(xi_bound) == 0:
+        m2 = (inv @ rows.pair_matrix @ sp.diags(xi_bound * k.pair_scale)).tocsr()
+    else:
+        m2 = (sp.diags(np.asarray(xi_bound, float)) @ inv @ rows.pair_matrix @ sp.diags(k.pair_scale)).tocsr()
     m1 = (inv @ rows.slot_matrix @ sp.diags(k.slot_scale)).tocsr()
-    m2 = (inv @ rows.pair_matrix @ sp.diags(xi_bound * k.pair_scale)).tocsr()
     return m1, m2
 
 
