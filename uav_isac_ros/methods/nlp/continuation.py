@@ -91,4 +91,7 @@ def continuation(ctx: PlanContext, nlp: TrajectoryNlp, xy0_m: np.ndarray, label:
                             if len(e.stage_loops) > i and same_loop(sol.xy_m, e.stage_loops[i], tol_m)), None)
         if end.same_as is not None:
             break
+        if (ctx.model.tracking_tolerance_m > 0.0 and ctx.best is not None
+                and sol.min_throughput_bits_per_hz < ctx.best.min_throughput):
+            break  # robust planning: a relaxed stage already below the best plan (method._behind_the_best skips it)
     return end

@@ -169,9 +169,16 @@ def run_exchange(ctx: PlanContext, nlp: TrajectoryNlp, xy0_m: np.ndarray, label:
         if not (sol.success and chk.speed_ok and chk.detection_ok) or not log_over <= PROGRESS * st.least_over:
             st.refused += 1
         st.least_over = min(st.least_over, log_over)
-        if chk.speed_ok and chk.detection_ok and 0.0 < over < MAX_MARGIN:
+        robust = ctx.model.tracking_tolerance_m > 0.0
+        if chk.speed_ok and chk.detection_ok and 0.0 < over < MAX_MARGIN and robust:
+            # the robust rows are first order: their error is a fraction of the limit that stays, so the margin grows
+            # by the overshoot on top of the margin it was planned at, and is kept (the floor)
+            st.margin_floor = min(MAX_MARGIN, st.margin + MARGIN_GAIN * over)
+            st.margin = max(st.margin, st.margin_floor)
+            nlp.margin_floor = max(nlp.margin_floor, st.margin_floor)
+        elif chk.speed_ok and chk.detection_ok and 0.0 < over < MAX_MARGIN:
             st.margin = min(MAX_MARGIN, max(st.margin, MARGIN_GAIN * over))
-        if ctx.model.tracking_tolerance_m > 0.0 and chk.speed_ok and chk.detection_ok and chk.crb_undecided:
+        if robust and chk.speed_ok and chk.detection_ok and chk.crb_undecided:
             # within the robust bound's excess of the limit (its second-order part, certificate/robust.py): plan
             # further below it from now on (kept after an accepted round; doubled while undecided)
             st.margin_floor = min(MAX_MARGIN, max(2.0 * st.margin_floor, UNDECIDED_MARGIN))

@@ -89,6 +89,10 @@ def solve_or_fail(nlp: "TrajectoryNlp", *args, **kwargs) -> NlpSolution:
                                nlp.users_m.shape[0], len(args[2]) if len(args) > 2 else 0)
 
 
+ROBUST_FIRST_MARGIN = 0.002  # with a tracking tolerance, the first margin floor: the certificate's second-order excess
+# at eps 0.5-1 m on the paper's scenario is 0.1-0.3 %, so a plan at the very limit would be undecided
+
+
 class TrajectoryNlp:
     """The NLP of one scenario (users, Omega, model constants) in the scaled unit."""
 
@@ -102,7 +106,7 @@ class TrajectoryNlp:
         # a tracking tolerance: the CRB rows are the robust ones (``kernels._crb_core``), except inside
         # ``nominal_rows``; ``margin_floor``: the margin undecided robust candidates showed (kept across exchanges)
         self.robust_rows = model.tracking_tolerance_m > 0.0
-        self.margin_floor = 0.0
+        self.margin_floor = ROBUST_FIRST_MARGIN if self.robust_rows else 0.0
         self.fixed_start_m = None if fixed_start_m is None else np.asarray(fixed_start_m, float)
         self.max_iterations = max_iterations
         self.penalty = penalty  # weight of the CRB rows' elastic slack (log units) against tau (t_ref units)

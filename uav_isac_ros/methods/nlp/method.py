@@ -53,6 +53,16 @@ def _crb_slack(ctx: PlanContext, converged: bool) -> bool:
     return converged and ctx.best is not None and ctx.best.check.worst.max_crb_m2 < limit
 
 
+def _behind_the_best(ctx: PlanContext, end: PathEnd) -> bool:
+    """With a tracking tolerance: a start whose continuation (at relaxed limits, where the throughput is at least what
+    the limit allows) already ends below the best accepted plan is not worth its exchange (a robust exchange costs
+    more certificates). Without one the starts run as they always did (the plans stay as they are)."""
+    if ctx.model.tracking_tolerance_m <= 0.0 or ctx.best is None:
+        return False
+    _, value = best_schedule(ctx.slot_rates(end.xy_m))
+    return value < ctx.best.min_throughput
+
+
 def plan_nlp(ctx: PlanContext, warm_xy_m: Optional[np.ndarray] = None) -> Outcome:
     """Run the exchange from every start within the time limit; ``ctx.best`` is the result."""
     nlp = TrajectoryNlp(ctx.model, ctx.users_m, ctx.omega, MARGIN, fixed_start_m=ctx.fixed_start_m, max_iterations=IPOPT_ITERATIONS)
@@ -84,6 +94,11 @@ def plan_nlp(ctx: PlanContext, warm_xy_m: Optional[np.ndarray] = None) -> Outcom
                        accepted=False,
                        note=f"{label}: its continuation path joined the path from "
                             f"{todo[end.same_as + (1 if todo[0][0] == 'warm' else 0)][0]}")
+            continue
+        if _behind_the_best(ctx, end):
+            ctx.record(iteration=0, phase=Phase.CONTINUATION, iterate=None, max_crb_m2=float("nan"), solver_status="skipped",
+                       accepted=False, note=f"{label}: skipped: its relaxed path ends below the best plan's min throughput "
+                                            f"(robust planning: the exchange could only lose more)")
             continue
         st = run_exchange(ctx, nlp, end.xy_m, label, deadline_s=deadline, tolerance=tol, shares0=end.shares,
                           duals0=end.duals, t_ref=end.t_ref)
