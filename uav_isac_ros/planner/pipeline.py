@@ -149,6 +149,10 @@ def _warm_start_shape(ctx: PlanContext, xy_m: Optional[np.ndarray]) -> Optional[
 
 def _result(ctx: PlanContext, method: str, status: PlanStatus, reason: str = "",
             reason_code: ReasonCode = ReasonCode.NONE) -> PlanResult:
+    eps = ctx.model.tracking_tolerance_m
+    if eps > 0.0 and status in (PlanStatus.INFEASIBLE, PlanStatus.FAILED) and "tracking_tolerance_m" not in reason:
+        reason += (f" (planned for tracking_tolerance_m = {eps:g} m: the CRB must be proven for every echo position within "
+                   f"it of its pose; a smaller tolerance, a looser crb_max_m2 or a higher altitude may be feasible)")
     return PlanResult(status=PlanStatus(status), method=method, scenario=ctx.scenario, omega=ctx.omega, reason=reason,
                       reason_code=reason_code, reference_targets_m=ctx.reference_m.copy(), iterations=list(ctx.records),
                       elapsed_s=ctx.elapsed_s)
