@@ -32,6 +32,8 @@ MAX_ROUNDS = 30
 NEAR_BINDING = 0.9  # maxima at least this fraction of xi enter F
 MARGIN_GAIN = 1.5  # a refused round's overshoot times this is the next round's margin ...
 MAX_MARGIN = 0.05  # ... up to this
+ROBUST_MARGIN_GAIN = 1.0  # robust rows: the overshoot is added to the margin they were planned at (once)
+ROBUST_MARGIN_GROWTH = 1.5  # ... and an undecided candidate multiplies the margin floor by this
 UNDECIDED_MARGIN = 0.002  # the first margin floor after an undecided robust candidate (then doubled)
 MARGIN_DECAY = 0.0  # an accepted round keeps this fraction of the raised margin (0: back to the base)
 TRUST_SHRINK = 0.5  # after a solve that broke the speed limit or left Omega: trust region = this times its step
@@ -173,7 +175,7 @@ def run_exchange(ctx: PlanContext, nlp: TrajectoryNlp, xy0_m: np.ndarray, label:
         if chk.speed_ok and chk.detection_ok and 0.0 < over < MAX_MARGIN and robust:
             # the robust rows are first order: their error is a fraction of the limit that stays, so the margin grows
             # by the overshoot on top of the margin it was planned at, and is kept (the floor)
-            st.margin_floor = min(MAX_MARGIN, st.margin + MARGIN_GAIN * over)
+            st.margin_floor = min(MAX_MARGIN, st.margin + ROBUST_MARGIN_GAIN * over)
             st.margin = max(st.margin, st.margin_floor)
             nlp.margin_floor = max(nlp.margin_floor, st.margin_floor)
         elif chk.speed_ok and chk.detection_ok and 0.0 < over < MAX_MARGIN:
@@ -181,7 +183,7 @@ def run_exchange(ctx: PlanContext, nlp: TrajectoryNlp, xy0_m: np.ndarray, label:
         if robust and chk.speed_ok and chk.detection_ok and chk.crb_undecided:
             # within the robust bound's excess of the limit (its second-order part, certificate/robust.py): plan
             # further below it from now on (kept after an accepted round; doubled while undecided)
-            st.margin_floor = min(MAX_MARGIN, max(2.0 * st.margin_floor, UNDECIDED_MARGIN))
+            st.margin_floor = min(MAX_MARGIN, max(ROBUST_MARGIN_GROWTH * st.margin_floor, UNDECIDED_MARGIN))
             st.margin = max(st.margin, st.margin_floor)
             nlp.margin_floor = max(nlp.margin_floor, st.margin_floor)
         viol = chk.worst.violations(ctx.model.crb_max_m2)

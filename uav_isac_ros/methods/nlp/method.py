@@ -53,6 +53,9 @@ def _crb_slack(ctx: PlanContext, converged: bool) -> bool:
     return converged and ctx.best is not None and ctx.best.check.worst.max_crb_m2 < limit
 
 
+ROBUST_RELAX_FLOOR = 0.75  # the margin floor the exchanges learned, times this, for the relaxed pass (0 without eps)
+
+
 def _behind_the_best(ctx: PlanContext, end: PathEnd) -> bool:
     """With a tracking tolerance: a start whose continuation (at relaxed limits, where the throughput is at least what
     the limit allows) already ends below the best accepted plan is not worth its exchange (a robust exchange costs
@@ -106,6 +109,7 @@ def plan_nlp(ctx: PlanContext, warm_xy_m: Optional[np.ndarray] = None) -> Outcom
     for _ in range(RELAX_ROUNDS):
         if ctx.best is None or ctx.remaining_s() <= 0.0 or _crb_slack(ctx, best_converged):
             break
+        nlp.margin_floor *= ROBUST_RELAX_FLOOR  # robust planning: the relaxed pass tries a smaller margin (it grows back)
         best_value = ctx.best.min_throughput
         ctx.start_label = ctx.best_start
         stop = lambda: ctx.remaining_s() <= 0.0  # noqa: E731
