@@ -32,6 +32,7 @@ bench: venv
 	$(PY) bench/bench_worker.py
 	$(PY) bench/bench_sweep.py
 	$(PY) bench/bench_soak.py
+	$(PY) bench/bench_tracking.py --methods default,scp
 	$(PY) bench/bench_follower.py
 
 reproduce: venv
