@@ -78,7 +78,9 @@ def mutation(draw):
         if value == "huge":
             return "users huge", lambda d: d.__setitem__("users", _huge_list(MAX_USERS + 1))
         point = draw(POINT)
-        return f"users[0] = {point!r}", lambda d: d.__setitem__("users", [point] + list(d.get("users") or [])[1:])
+        rest = lambda d: d["users"][1:] if isinstance(d.get("users"), list) else []  # noqa: E731 (an earlier change
+        # may have made users a scalar)
+        return f"users[0] = {point!r}", lambda d: d.__setitem__("users", [point] + rest(d))
     if kind == "regions":
         part = draw(st.sampled_from(["empty", "huge", "circle", "polygon", "garbage"]))
         if part == "empty":
