@@ -22,11 +22,14 @@ Copy it and adapt it. It uses standard ROS 2 messages only:
    parameters with the users and regions as published);
 5. saves a plot of the planned trajectory (default ``demo_out/demo_plan.png``), with the
    latitude/longitude grid when there is an origin;
-6. the flight (CONTRACT section 5, ``docs/flight.md``): prints the planner's ``planner: tracking``
-   diagnostics (tracking error, max over the period, tolerance, slots flown outside their discs) once a
-   ``vehicle_pose`` source (the ``follower``, or MAVROS) flies the setpoints, and asks the sensing node
-   about a slot already flown, printing its flown answers (``snr_flown_db``, ``crb_flown_m2``, ``flown``,
-   ``within_tolerance``) when the sensing node reports them.
+6. the flight (CONTRACT section 5, ``docs/flight.md``): once the first localization window (slots 0..L-1)
+   has been flown by a ``vehicle_pose`` source (the ``follower``, or MAVROS), asks detection and
+   localization at the centre and the right edge of the region for the period start and prints the planned
+   ``snr_db`` / ``crb_m2`` beside the flown ``snr_flown_db`` / ``crb_flown_m2``, ``flown``,
+   ``within_tolerance`` and the answer's level (WARN: a slot was flown outside its disc, the guarantee does
+   not cover that answer); then prints the planner's ``planner: tracking`` diagnostics (tracking error, max
+   over the period, tolerance, slots flown outside their discs) and says whether the guarantee covers the
+   flight.
 
 Start the nodes first (three terminals, or ``make demo`` which does all of it)::
 
@@ -300,30 +303,58 @@ def print_tracking(gs: GroundStation, traj, timeout_s: float) -> None:
     gs.spin_for(1.2)  # one more 1 Hz status: more poses of the flight
     st = gs.tracking[-1]
     r = tracking_from_ros(st)
-    level = {0: "OK", 1: "WARN", 3: "STALE"}.get(int(r.level), str(int(r.level)))
+    level = LEVELS.get(int(r.level), str(int(r.level)))
     print(f"tracking: {level} {r.message} (error_m {r.error_m:.2f}, max_error_m {r.max_error_m:.2f}, tolerance_m "
           f"{r.tolerance_m:g}, slots_outside [{', '.join(map(str, r.slots_outside))}], {r.poses_judged} poses)")
     if r.tolerance_m == 0.0:
         print("tracking: tracking_tolerance_m is 0: the plan covers no deviation; set it to the eps of docs/flight.md")
+    elif r.slots_outside:
+        print(f"flight: WARN: slots {', '.join(map(str, r.slots_outside))} were flown outside the {r.tolerance_m:g} m discs "
+              "of their poses: the plan's guarantee does not cover the answers for them")
+    elif r.level == 0:
+        print(f"flight: every slot judged so far was flown within {r.tolerance_m:g} m of its pose: the plan's guarantee "
+              "covers the flight (max_error_m is over the whole loop: the swing out of the corners, after the slot times)")
 
 
-def print_flown(gs: GroundStation, traj, target, timeout_s: float) -> None:
-    """Ask detection and localization for slot 1 once it has been flown (1.5 slots after the period start), and
-    print the flown answers the sensing node reports (keys read with ``.get``: an older sensing node has none)."""
-    t_slot1 = traj.start_ns + int(round(traj.slot_s * 1e9))
-    gs.spin_until(lambda: gs.node.get_clock().now().nanoseconds >= t_slot1 + int(0.5 * traj.slot_s * 1e9),
-                  traj.slot_s * 2 + timeout_s, "slot 1 to be flown")
-    (row,) = ask(gs, traj, [target], [traj.slot_s], timeout_s)
-    det, loc = row["det"], row["loc"]
-    if not any(k in det or k in loc for k in ("snr_flown_db", "crb_flown_m2", "flown", "within_tolerance")):
+LEVELS = {0: "OK", 1: "WARN", 2: "ERROR", 3: "STALE"}  # diagnostic_msgs/DiagnosticStatus levels
+
+
+def print_flown(gs: GroundStation, traj, targets, window_slots: int, timeout_s: float) -> None:
+    """Ask detection and localization at ``targets`` for the period start (t-start 0: slot 0, and the localization
+    window of slots 0..L-1) once that window has been flown, and print the planned values beside the flown ones
+    (``snr_flown_db``, ``crb_flown_m2``, ``flown``, ``within_tolerance``) with each answer's level (WARN: not covered
+    by the plan's guarantee). Keys are read with ``.get``: an older sensing node reports none of them."""
+    slot_ns = int(round(traj.slot_s * 1e9))
+    flown_by_ns = traj.start_ns + (window_slots - 1) * slot_ns  # the window's last slot time
+    gs.spin_until(lambda: gs.node.get_clock().now().nanoseconds >= flown_by_ns + 200_000_000,
+                  window_slots * traj.slot_s + timeout_s, f"slots 0..{window_slots - 1} to be flown")
+    deadline = time.monotonic() + timeout_s
+    while True:  # a pose after the last slot time completes a partial window; until the sensing node has it, ask again
+        rows = ask(gs, traj, targets, [0.0], timeout_s)
+        if all(r["loc"].get("flown") != "partial" for r in rows) or time.monotonic() > deadline:
+            break
+        gs.spin_for(0.2)
+    if not any(k in r["det"] or k in r["loc"] for r in rows for k in ("snr_flown_db", "crb_flown_m2", "flown")):
         print("flown answers: not reported by this sensing node (no snr_flown_db / crb_flown_m2)")
         return
-    print(f"flown answers at ({row['x']:.1f}, {row['y']:.1f}) m for slot {det['slot']}, t-start {traj.slot_s:g} s:")
-    print(f"  detection: snr_db {float(det['snr_db']):.2f}, snr_flown_db {det.get('snr_flown_db', 'n/a')}, "
-          f"flown {det.get('flown', 'n/a')}, within_tolerance {det.get('within_tolerance', 'n/a')}")
-    print(f"  localization slots {loc['slots']}: crb_m2 {float(loc['crb_m2']):.4f}, crb_flown_m2 "
-          f"{loc.get('crb_flown_m2', 'n/a')}, flown {loc.get('flown', 'n/a')}, within_tolerance "
-          f"{loc.get('within_tolerance', 'n/a')}, level {loc['level']}: {loc['message']}")
+    if all(r["loc"].get("flown") == "none" for r in rows):
+        print("flown answers: none: the sensing node has no flown position of slots 0.."
+              f"{window_slots - 1} (is a follower or vehicle_pose source running?)")
+    eps = rows[0]["loc"].get("tracking_tolerance_m", "n/a")
+    print(f"flown answers for t-start 0 s (slot 0; localization window of {window_slots} slots, flown by now; "
+          f"tracking_tolerance_m {eps}):")
+    for r in rows:
+        det, loc = r["det"], r["loc"]
+        where = f"({r['x']:.1f}, {r['y']:.1f}) m"
+        print(f"  detection    at {where}, slot {det['slot']}: snr_db {float(det['snr_db']):.2f} planned, snr_flown_db "
+              f"{float(det.get('snr_flown_db', 'nan')):.2f} flown, flown {det.get('flown', 'n/a')}, within_tolerance "
+              f"{det.get('within_tolerance', 'n/a')}: {LEVELS.get(det['level'], det['level'])}")
+        print(f"  localization at {where}, slots {loc['slots']}: crb_m2 {float(loc['crb_m2']):.4f} planned, crb_flown_m2 "
+              f"{float(loc.get('crb_flown_m2', 'nan')):.4f} flown, flown {loc.get('flown', 'n/a')}, within_tolerance "
+              f"{loc.get('within_tolerance', 'n/a')}: {LEVELS.get(loc['level'], loc['level'])}")
+        for kind, answer in (("detection", det), ("localization", loc)):
+            if answer["level"] != 0:
+                print(f"    {kind} {LEVELS.get(answer['level'], answer['level'])}: {answer['message']}")
 
 
 def main(argv: Optional[list[str]] = None) -> int:
@@ -361,7 +392,8 @@ def main(argv: Optional[list[str]] = None) -> int:
         offsets = [0.0, 3.5 * traj.slot_s, traj.period_s + 10.0 * traj.slot_s]
         rows = ask(gs, traj, targets, offsets, args.timeout)
         print_table(rows)
-        print_flown(gs, traj, center, args.timeout)  # waits until slot 1 is flown: the tracking status has seconds of flight
+        window = int(params.get("localization_slots", 1))
+        print_flown(gs, traj, targets[:2], window, args.timeout)  # waits until the first window is flown (L slots)
         print_tracking(gs, traj, min(args.timeout, 15.0))
         audit = gs.call(gs.check_client, args.timeout)
         print(f"check_region: {audit.message}")

@@ -8,13 +8,15 @@ isolated ROS domain (a ``ROS_DOMAIN_ID`` no DDS participant of this machine uses
 ROS 2 processes on the network; the planner also gets the origin of
 ``config/paper_geo.yaml`` (``-p origin_lat_deg:=...``) and keeps its plan in the output
 folder without restoring an earlier one (``state_dir``, ``restore_plan:=false``: every demo
-plans anew), and the ground station sends that scenario's users and region. The ground station writes the plan it received
-(``demo_plan.json``) beside its plot, and ``uav-isac-export`` (the console script beside
+plans anew) and ``tracking_tolerance_m:=3.0`` (eps, ``TRACKING_TOLERANCE_M``: the plan is planned and proven for the
+vehicle anywhere within 3 m of pose n in slot n), and the ground station sends that scenario's users and region.
+The ground station writes the plan it received (``demo_plan.json``) beside its plot, and ``uav-isac-export`` (the console script beside
 this Python) turns it into ``demo_plan.plan`` (QGroundControl), ``demo_plan.waypoints``
 (QGC WPL 110) and ``demo_plan.geojson``, printing its lap-time prediction. The ``follower`` (the simulated
 vehicle: ``bandwidth_hz`` 1, ``max_acceleration_mps2`` 5, ``noise_std_m`` 0.5) flies the planner's setpoints and
-publishes ``vehicle_pose``, so the ground station prints the planner's tracking status and the sensing node's
-flown answers (``docs/flight.md``). Node logs go to ``demo_out/planner.log``, ``demo_out/sensing.log`` and
+publishes ``vehicle_pose``, so the ground station prints the planner's tracking status (OK, or WARN naming the
+slots flown outside their discs) and the sensing node's answers from the flown positions beside the planned ones
+(``docs/flight.md``). Node logs go to ``demo_out/planner.log``, ``demo_out/sensing.log`` and
 ``demo_out/follower.log`` (``--out DIR`` to change the folder).
 Exit code 0 on success; otherwise a message says what failed.
 """
@@ -37,7 +39,14 @@ from uav_isac_ros.nodes.domain import isolated_env  # noqa: E402
 PARAMS = ROOT / "config" / "params.yaml"
 SCENARIO = ROOT / "config" / "paper_geo.yaml"  # config/paper.yaml with an origin, users and region in degrees
 EXPORTS = (("qgc", ".plan"), ("wpl", ".waypoints"), ("geojson", ".geojson"))
+# The simulated vehicle: a 1 Hz position loop with velocity feed-forward, 5 m/s^2, 0.5 m of position noise per axis
+# (a PX4-like multicopter with a noisy estimate). The README's "Flying it: tracking error and the tracking tolerance"
+# measures it at the slot times: 1.74 m in steady flight ("eps >=" 1.8 m), and bench_follower's dynamics give 2.2 m
+# over the first period with the start from rest; eps 3 m covers that with 0.8 m for process timing on a loaded
+# machine. (The follower's noise is its whole position-estimate error: no GPS error to add.) Planning the paper
+# scenario at eps 3 m takes ~4 s, at the same min throughput as at eps 0.
 FOLLOWER = ("-p", "bandwidth_hz:=1.0", "-p", "max_acceleration_mps2:=5.0", "-p", "noise_std_m:=0.5")
+TRACKING_TOLERANCE_M = 3.0
 
 
 def origin_arguments(scenario_path: Path) -> list[str]:
@@ -119,6 +128,26 @@ def stop_node(proc: subprocess.Popen, name: str, timeout_s: float = 10.0) -> str
     return "" if code == 0 else f"{name} exited with code {code} after SIGINT"
 
 
+def print_node_warnings(nodes: list, limit: int = 10) -> None:
+    """The nodes' WARN and ERROR log lines (a node held up on a loaded machine, setpoints that stopped, a slot
+    flown outside its disc), or that there were none: the demo says what happened during the flight."""
+    lines = []
+    for name, _, log in nodes:
+        try:
+            text = log.read_text()
+        except OSError:
+            continue
+        lines += [f"{name}: {line.strip()}" for line in text.splitlines() if line.startswith(("[WARN]", "[ERROR]"))]
+    if not lines:
+        print("node warnings: none")
+        return
+    print(f"node warnings ({len(lines)}):")
+    for line in lines[:limit]:
+        print(f"  {line}")
+    if len(lines) > limit:
+        print(f"  ... {len(lines) - limit} more in the node logs")
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description="start planner, sensing and follower, run the ground station, stop them")
     parser.add_argument("--out", type=Path, default=ROOT / "demo_out", help="folder of the plot and the node logs")
@@ -132,7 +161,8 @@ def main(argv: list[str] | None = None) -> int:
     plan_json = out / "demo_plan.json"
     try:
         fresh = ("-p", f"state_dir:={out / 'planner_state'}", "-p", "restore_plan:=false")  # each demo plans anew
-        nodes.append(("planner", *start_node("planner", env, out, (*origin_arguments(SCENARIO), *fresh))))
+        eps = ("-p", f"tracking_tolerance_m:={TRACKING_TOLERANCE_M!r}")  # planned and proven for it; judged against it
+        nodes.append(("planner", *start_node("planner", env, out, (*origin_arguments(SCENARIO), *fresh, *eps))))
         nodes.append(("sensing", *start_node("sensing", env, out)))
         nodes.append(("follower", *start_node("follower", env, out, FOLLOWER)))
         gs = subprocess.run([sys.executable, str(ROOT / "examples" / "ground_station.py"), "--scenario", str(SCENARIO),
@@ -143,10 +173,11 @@ def main(argv: list[str] | None = None) -> int:
     except (RuntimeError, OSError, KeyError, ValueError, subprocess.TimeoutExpired) as exc:
         problems.append(str(exc))
     finally:
-        for name, proc, log in nodes:
+        for name, proc, log in reversed(nodes):  # the follower first: it never flies on without setpoints
             err = stop_node(proc, name)
             if err:
                 problems.append(f"{err} (log: {log})")
+        print_node_warnings(nodes)
     if not problems:
         try:
             problems += export_plan(plan_json)

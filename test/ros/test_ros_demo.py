@@ -22,12 +22,35 @@ def test_run_demo_plans_answers_and_stops_cleanly(tmp_path):
     inside = [line.split() for line in table if line.split()[-1] == "true"]
     assert len(inside) == 6 and all(row[6] == "true" and row[10] == "true" for row in inside), out  # guaranteed over D
     assert "check_region: pass" in out and "nodes stopped cleanly" in out
-    # the follower flew the setpoints: the planner judged its poses (tolerance 0 in the demo: any deviation WARNs)
-    tracking = re.search(r"tracking: (OK|WARN|STALE) .*\(error_m ([\d.]+), max_error_m ([\d.]+), tolerance_m 0, "
-                         r"slots_outside \[[\d, ]*\], (\d+) poses\)", out)
-    assert tracking and int(tracking.group(4)) > 20 and float(tracking.group(2)) <= float(tracking.group(3)), out
-    assert tracking.group(1) != "STALE" and float(tracking.group(3)) < 40.0, out  # ~10 m start-up transient; a leg is 40 m
-    assert "flown answers" in out, out
+    # the follower flew the setpoints: the planner judged its poses against the demo's eps (run_demo.TRACKING_TOLERANCE_M)
+    tracking = re.search(r"tracking: (OK|WARN|STALE) .*\(error_m ([\d.]+), max_error_m ([\d.]+), tolerance_m 3, "
+                         r"slots_outside \[([\d, ]*)\], (\d+) poses\)", out)
+    assert tracking and int(tracking.group(5)) > 0 and float(tracking.group(2)) <= float(tracking.group(3)), out
+    assert tracking.group(1) != "STALE", out
+    covered = tracking.group(4).strip() == ""
+    assert (tracking.group(1) == "OK") == covered, out
+    if covered:  # poses at 20 Hz for the ~16 s of the first window; up to ~10 m off between the slot times (corners)
+        assert int(tracking.group(5)) > 100 and float(tracking.group(3)) < 40.0, out
+    else:  # an honest WARN: the demo must say why (a node held up on a loaded machine, setpoints that stopped)
+        assert re.search(r"node warnings \(\d+\):\n(  .*\n)*  (planner|follower): \[WARN\].*(held up|no setpoint)", out), out
+    assert ("flight: every slot judged so far was flown within 3 m" in out) == covered, out
+    assert ("flight: WARN: slots " in out) == (not covered), out
+    # the flown answers of the first window (slots 0..4, flown by then) at the two points of D
+    assert "flown answers for t-start 0 s (slot 0; localization window of 5 slots, flown by now; tracking_tolerance_m 3.0)" \
+        in out, out
+    det = re.findall(r"  detection    at \(([-\d.]+), ([-\d.]+)\) m, slot 0: snr_db ([-\d.]+) planned, snr_flown_db "
+                     r"([-\d.]+|nan) flown, flown (\w+), within_tolerance (\w+): (OK|WARN)", out)
+    loc = re.findall(r"  localization at \(([-\d.]+), ([-\d.]+)\) m, slots 0,1,2,3,4: crb_m2 ([\d.]+) planned, "
+                     r"crb_flown_m2 ([\d.]+|nan) flown, flown (\w+), within_tolerance (\w+): (OK|WARN)", out)
+    assert len(det) == 2 and len(loc) == 2, out
+    threshold_db = float(table[0].split()[5])
+    for rows in (det, loc):
+        for _, _, _, _, flown, within, level in rows:
+            assert flown in ("complete", "partial", "none") and within in ("true", "false"), out
+            assert (level == "OK") == (within == "true"), out
+    if covered:  # flown within eps: the plan's proof covers the flown positions (both points are in D)
+        assert all(r[4] == "complete" and r[5] == "true" for r in det + loc), out
+        assert all(float(r[3]) >= threshold_db for r in det) and all(float(r[3]) <= 10.0 for r in loc), out
     png = tmp_path / "demo_plan.png"
     assert png.is_file() and png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 

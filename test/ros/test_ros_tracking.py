@@ -30,14 +30,20 @@ from uav_isac_ros.scenario import load_scenario
 from .rostest_utils import BIN, PAPER, PARAMS, Collector, NodeProcess, Spinner, call, repeat_until, wait_until
 
 NS = "/flight"
-TOLERANCE_M = 15.0  # above the ~10 m a 5 m/s^2 vehicle trails at the loop's sharpest corners and at start (bench_follower.py)
+# eps the plan is planned and proven for (the planner plans at eps: the paper scenario at 15 m is infeasible), above
+# the follower's slot-time error: 1 Hz with feed-forward, no noise, 2.0 m at most over the first period with the
+# start from rest (bench_follower.py's dynamics; README "Flying it: tracking error and the tracking tolerance")
+TOLERANCE_M = 3.0
+# the continuous error |q(t) - p(t)|: up to ~10 m between the slot times, where a 5 m/s^2 vehicle swings out of the
+# loop's sharpest corners (bench_follower.py's max column)
+CONTINUOUS_ERROR_BOUND_M = 15.0
 ROS_ARGS = ["--ros-args", "--params-file", str(PARAMS), "-r", f"__ns:={NS}"]
 
 
 def follower_process(logs) -> NodeProcess:
     """The follower console script; a venv installed before the follower existed lacks it: then the same entry
     point through this Python."""
-    args = ROS_ARGS + ["-p", "bandwidth_hz:=2.0", "-p", "max_acceleration_mps2:=5.0"]
+    args = ROS_ARGS + ["-p", "bandwidth_hz:=1.0", "-p", "max_acceleration_mps2:=5.0"]
     if (BIN / "follower").exists():
         return NodeProcess("follower", args, logs)
     code = "import sys; from uav_isac_ros.nodes.launch import follower; sys.exit(follower())"
@@ -142,7 +148,7 @@ def test_the_follower_publishes_vehicle_pose_on_the_setpoint(world):
     rate_hz = (len(stamps) - 1) / ((stamps[-1] - stamps[0]) / NS_PER_S)
     assert 10.0 < rate_hz < 30.0, rate_hz  # rate_hz 20
     errors = np.hypot(*(xy - w.traj.loop().position_at(stamps)).T)
-    assert errors.max() < TOLERANCE_M, errors.max()  # within the ~10 m of the start and the sharp corners
+    assert errors.max() < CONTINUOUS_ERROR_BOUND_M, errors.max()  # within the ~10 m of the sharp corners
 
 
 def test_the_tracking_status_is_ok_while_the_follower_flies(world):
@@ -150,7 +156,8 @@ def test_the_tracking_status_is_ok_while_the_follower_flies(world):
     w.diag.clear()
     r = wait_for_report(w, lambda r: r.poses_judged > 0, 10.0, "a tracking status with judged poses")
     assert r.level == TrackingLevel.OK, r.message
-    assert r.tolerance_m == TOLERANCE_M and r.slots_outside == () and 0.0 <= r.error_m <= r.max_error_m < TOLERANCE_M
+    assert r.tolerance_m == TOLERANCE_M and r.slots_outside == ()
+    assert 0.0 <= r.error_m <= r.max_error_m < CONTINUOUS_ERROR_BOUND_M, r
     assert r.message.startswith("within the tolerance")
 
 

@@ -34,6 +34,7 @@ from uav_isac_ros.nodes.base import DROPPED, convert_input, run_node
 FEEDFORWARD_MATCH_S = 0.5  # a setpoint_velocity is the feed-forward of a setpoint stamped within this of it
 SETPOINT_TIMEOUT_S = 1.0  # a setpoint older than this is held, without feed-forward (the stream stopped)
 MAX_STEP_S = 1.0  # a longer gap between ticks (a paused process) is integrated as this much
+TICK_GAP_WARN_S = 0.5  # a longer gap between ticks is logged (the process was held up)
 
 
 @dataclass(frozen=True)
@@ -64,7 +65,8 @@ class FollowerNode(Node):
           ``setpoint_velocity`` (geometry_msgs/TwistStamped): the feed-forward velocity; used with the setpoint
             stamped within 0.5 s of it, the reference then moves along it between setpoints. Without it the
             last setpoint is held (and followed with the lag ``2 v / omega``). When setpoints stop for 1 s the
-            vehicle holds the last one (no feed-forward) and goes on publishing.
+            vehicle holds the last one (no feed-forward) and goes on publishing, with a warning (and one for a
+            step more than 0.5 s late: the process was held up).
           A setpoint or velocity with a non-finite value (or a velocity in another frame than the setpoint)
           is dropped with a warning.
         Publication ``vehicle_pose`` (geometry_msgs/PoseStamped, reliable, volatile, depth 10: matches the
@@ -100,6 +102,7 @@ class FollowerNode(Node):
         self._setpoint: Optional[Setpoint] = None
         self._velocity: Optional[tuple[np.ndarray, int, str]] = None  # (velocity, stamp, frame)
         self._last_tick_ns: Optional[int] = None
+        self._holding = False  # the setpoint stream stopped: the last setpoint is held without feed-forward
         self.create_subscription(RosPoseStamped, "setpoint", self._on_setpoint, 10)
         self.create_subscription(RosTwistStamped, "setpoint_velocity", self._on_velocity, 10)
         self._pub_pose = self.create_publisher(RosPoseStamped, "vehicle_pose", 10)
@@ -186,15 +189,26 @@ class FollowerNode(Node):
                 if sp is None:
                     return
                 age_s = (now - sp.stamp_ns) / NS_PER_S
-                ff = self._feedforward(sp) if age_s <= SETPOINT_TIMEOUT_S else None
-                dt_s = (1.0 / float(self._param("rate_hz")) if self._last_tick_ns is None
-                        else min(max((now - self._last_tick_ns) / NS_PER_S, 1e-6), MAX_STEP_S))
+                stale = age_s > SETPOINT_TIMEOUT_S
+                ff = self._feedforward(sp) if not stale else None
+                gap_s = None if self._last_tick_ns is None else (now - self._last_tick_ns) / NS_PER_S
+                dt_s = 1.0 / float(self._param("rate_hz")) if gap_s is None else min(max(gap_s, 1e-6), MAX_STEP_S)
                 self._last_tick_ns = now
+                holding_changed, self._holding = stale != self._holding, stale
                 reference = sp.xy_m
                 if ff is not None:  # the setpoint moves along its leg since its stamp
                     reference = sp.xy_m + ff * max(age_s, 0.0)
                 flown = self._vehicle.advance(reference, ff, dt_s)
             self._pub_pose.publish(vehicle_pose_to_ros(flown, sp.z_m, sp.yaw_rad, sp.frame_id, now))
+            if gap_s is not None and gap_s > TICK_GAP_WARN_S:
+                self.get_logger().warning(f"{gap_s:.2f} s since the previous step (rate {self._param('rate_hz'):g} Hz): "
+                                          f"the process was held up (integrated as {dt_s:.2f} s)",
+                                          throttle_duration_sec=5.0)
+            if holding_changed:
+                if stale:
+                    self.get_logger().warning(f"no setpoint for {age_s:.2f} s: holding the last one without feed-forward")
+                else:
+                    self.get_logger().info("setpoints resumed: flying them")
         except Exception as exc:  # never raise out of a timer
             self.get_logger().error(f"follower step failed: {exc!r}")
 

@@ -61,6 +61,7 @@ from uav_isac_ros.planner.worker import PlanWorker
 from uav_isac_ros.scenario import Scenario, combination_error
 
 OMEGA_BOUNDARY_POINTS = 90
+SETPOINT_GAP_WARN_S = 0.5  # a longer pause between two setpoints is logged (PX4 leaves OFFBOARD below 2 Hz)
 MIN_SWITCH_LEAD_S = 1.0
 
 
@@ -190,6 +191,7 @@ class PlannerNode(ManagedNode):
         self._replan_timer = None
         self._replan_pending = False
         self._setpoint_timer = None
+        self._setpoint_last_s: Optional[float] = None  # monotonic time of the last setpoint published
         self._worker = PlanWorker()  # the process starts at configure (in the background)
         self._tracking = TrackingMonitor()
         self._tracking_lock = threading.Lock()
@@ -682,6 +684,7 @@ class PlannerNode(ManagedNode):
                                                  callback_group=self._status_group)
 
     def _stop_setpoint(self) -> None:
+        self._setpoint_last_s = None
         if self._setpoint_timer is not None:
             self._setpoint_timer.cancel()
             self.destroy_timer(self._setpoint_timer)
@@ -690,12 +693,19 @@ class PlannerNode(ManagedNode):
     def _publish_setpoint(self) -> None:
         pub = self._published
         if pub is None or not self._serving:
+            self._setpoint_last_s = None
             return
         try:
             now = self.get_clock().now().nanoseconds
             xy, yaw = pub.loop.pose_at(now)
             self._pub_setpoint.publish(setpoint_to_ros(xy, pub.altitude_m, yaw, pub.frame_id, now))
             self._pub_setpoint_velocity.publish(setpoint_velocity_to_ros(pub.velocity_at(now), pub.frame_id, now))
+            mono, last = time.monotonic(), self._setpoint_last_s
+            self._setpoint_last_s = mono
+            if last is not None and mono - last > SETPOINT_GAP_WARN_S:  # the node was held up (a loaded machine)
+                self.get_logger().warning(f"setpoint: {mono - last:.2f} s since the previous one (rate "
+                                          f"{float(self._param('setpoint_rate_hz')):g} Hz): the stream was held up; a "
+                                          "vehicle on it lost its reference meanwhile", throttle_duration_sec=5.0)
         except Exception as exc:  # never raise out of a timer
             self.get_logger().error(f"setpoint failed: {exc!r}")
 
