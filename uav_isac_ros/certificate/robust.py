@@ -168,7 +168,7 @@ def taylor_below_level(model: Model, q_m: np.ndarray, centres_m: np.ndarray, hal
     ``f(sigma, delta) = trace - lambda det`` at offsets ``a_n = u_n - sigma + delta_n`` is at most ``f(0) +
     max_sigma grad_sigma f(0) . sigma + eps sum_n |grad_n f(0)| + rho^2 / 2 sum_{n,m} |H_nm|`` with exact slopes at
     the centre, ``rho = eps + sqrt(2) r`` (every offset moves at most rho) and ``|H_nm|`` bounds of the norms of the
-    2 x 2 Hessian blocks over the whole set (``_hessian_norms``): the Lagrange remainder along the segment, and
+    2 x 2 Hessian blocks over the whole set (``_quadratic_bound``): the Lagrange remainder along the segment, and
     ``|e^T H e| <= sum |e_n| |H_nm| |e_m|``. Its excess over the true worst case is second order in rho, where
     the interval slopes of ``robust_cell_bounds`` leave a first-order excess."""
     r, e = float(half_m), float(tolerance_m)
@@ -310,30 +310,23 @@ def _neg(x: iv.Interval) -> iv.Interval:
 
 def position_slopes(model: Model, q_m: np.ndarray, targets_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Phi (R,) and dPhi/dq_n (R, L, 2) for windows of echo positions ``q_m`` (R, L, 2) and targets (R, 2)
-    (``eq:crb`` in the Cauchy-Binet form of ``terms.py``; +inf and NaN slopes where the FIM is singular)."""
+    (``eq:crb`` in the Cauchy-Binet form of ``terms.py``, the slopes of ``_offset_slopes`` by the quotient rule;
+    +inf and NaN slopes where the FIM is singular)."""
     s = np.asarray(targets_m, float).reshape(-1, 2)
     u = q_m[:, :, 0] - s[:, 0:1]
-    vv = q_m[:, :, 1] - s[:, 1:2]
+    v = q_m[:, :, 1] - s[:, 1:2]
     h2 = model.altitude_m**2
-    t = u * u + vv * vv + h2
-    w, wp = weight(model, t), weight_slope(model, t)
+    t = u * u + v * v + h2
+    w = weight(model, t)
     i, j = pair_indices(model.localization_slots)
-    inc_i, inc_j = _incidence(model.localization_slots)
-    c = u[:, i] * vv[:, j] - u[:, j] * vv[:, i]
-    ww = w[:, i] * w[:, j]
+    c = u[:, i] * v[:, j] - u[:, j] * v[:, i]
     tr = (w * (t - h2)).sum(1)
-    det = (ww * c * c).sum(1)
-    gslope = wp * (t - h2) + w  # g'(t)
-    big_a = (w[:, j] * c * c) @ inc_i + (w[:, i] * c * c) @ inc_j
-    wc = ww * c
-    dx = 2.0 * wp * u * big_a + 2.0 * ((wc * vv[:, j]) @ inc_i - (wc * vv[:, i]) @ inc_j)
-    dy = 2.0 * wp * vv * big_a + 2.0 * (-(wc * u[:, j]) @ inc_i + (wc * u[:, i]) @ inc_j)
+    det = (w[:, i] * w[:, j] * c * c).sum(1)
+    dtr, ddet = _offset_slopes(model, u, v)
     with np.errstate(divide="ignore", invalid="ignore"):
         phi = np.where(det > 0.0, tr / np.where(det > 0.0, det, 1.0), np.inf)
-        dtr_x, dtr_y = 2.0 * gslope * u, 2.0 * gslope * vv
-        gx = (dtr_x * det[:, None] - tr[:, None] * dx) / det[:, None] ** 2
-        gy = (dtr_y * det[:, None] - tr[:, None] * dy) / det[:, None] ** 2
-    return phi, np.stack((gx, gy), -1)
+        grad = (dtr * det[:, None, None] - tr[:, None, None] * ddet) / det[:, None, None] ** 2
+    return phi, grad
 
 
 def worst_displacements(model: Model, q_m: np.ndarray, targets_m: np.ndarray, tolerance_m: float,

@@ -243,11 +243,12 @@ class TrajectoryNlp:
         ordered = tuple(linear + arcs)
         if ordered:  # each slack starts at its row's violation (log units), so the start meets every row
             pts = np.array([r.feature.point_m for r in ordered], float)
-            phi = crb_for_windows(model, xy, np.array([r.slot for r in ordered], int), pts)
+            slots = np.array([r.slot for r in ordered], int)
             if lay.robust:  # the robust row's value: Phi + eps sum_n |dPhi/dq_n| (``kernels._crb_core``)
-                q = window_positions(model, xy, np.array([r.slot for r in ordered], int))
-                _, slopes = position_slopes(model, q, pts)
+                phi, slopes = position_slopes(model, window_positions(model, xy, slots), pts)
                 phi = phi + model.tracking_tolerance_m * np.linalg.norm(slopes, axis=-1).sum(1)
+            else:
+                phi = crb_for_windows(model, xy, slots, pts)
             over = np.log(np.maximum(phi, 1e-300) / (model.crb_max_m2 * (1.0 - margin)))
             z0[lay.rho] = np.clip(np.nan_to_num(over, nan=50.0, posinf=50.0), 0.0, 50.0)
         deadline = time.perf_counter() + max(time_limit_s, 0.0)
