@@ -5,19 +5,28 @@ the thin ROS nodes) and ``msg_adapters`` (pure core <-> ROS message
 conversions). ``setup.cfg`` puts the console scripts in ``lib/uav_isac_ros`` for
 ``ros2 run`` when colcon builds it; ``pip install`` puts them in the venv's bin.
 """
+import xml.etree.ElementTree as ET
 from glob import glob
+from pathlib import Path
 
 from setuptools import find_packages, setup
 
 PACKAGE = "uav_isac_ros"
+HERE = Path(__file__).resolve().parent
+
+
+def package_xml_version() -> str:
+    """The package's one version: package.xml's ``<version>`` (REP 149); CHANGELOG.rst carries it too."""
+    return ET.parse(HERE / "package.xml").getroot().findtext("version").strip()
+
 
 setup(
     name=PACKAGE,
-    version="0.1.0",
+    version=package_xml_version(),
     packages=find_packages(include=[PACKAGE, f"{PACKAGE}.*", "msg_adapters", "msg_adapters.*"]),
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
-        (f"share/{PACKAGE}", ["package.xml"]),
+        (f"share/{PACKAGE}", ["package.xml", "LICENSE", "CHANGELOG.rst"]),
         (f"share/{PACKAGE}/config", sorted(glob("config/*.yaml"))),
     ],
     python_requires=">=3.11",
@@ -41,8 +50,8 @@ setup(
                  "pymavlink>=2.4.40,<3", "jsonschema>=4.20,<5", "geojson>=3.1,<4", "shapely>=2.0,<3", "ruff>=0.15,<0.18"],
     },
     zip_safe=True,
-    maintainer="uav_isac_ros developers",
-    maintainer_email="dev@uav-isac.invalid",
+    maintainer="uav_isac_ros maintainers",
+    maintainer_email="uav-isac-ros@users.noreply.github.com",
     description="UAV ISAC trajectory planner with on-demand sensing guarantees (ROS 2 Jazzy).",
     license="Apache-2.0",
     entry_points={

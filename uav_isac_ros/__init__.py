@@ -8,4 +8,15 @@ proof), ``planner/`` (the pipeline, the method registry, records, statuses, resu
 (what the nodes decide, without ROS), ``cli/`` (the command-line tools), ``nodes/`` (the ROS 2
 glue: the only part that imports rclpy), ``reproduce/`` (the paper's Section V).
 """
-__version__ = "0.1.0"
+
+
+def __getattr__(name: str):
+    """``__version__``: the installed distribution's, which setup.py reads from package.xml (the one version);
+    looked up on first use, so importing the package imports no ``importlib.metadata``."""
+    if name == "__version__":
+        from importlib.metadata import PackageNotFoundError, version
+        try:
+            return version("uav_isac_ros")
+        except PackageNotFoundError:
+            raise AttributeError("__version__: uav_isac_ros is not installed (package.xml holds the version)") from None
+    raise AttributeError(f"module 'uav_isac_ros' has no attribute {name!r}")

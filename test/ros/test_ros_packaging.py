@@ -13,7 +13,7 @@ import sys
 
 from .rostest_utils import BIN, ROOT, NodeProcess
 
-SOURCES = ("setup.py", "setup.cfg", "package.xml", "resource", "config", "uav_isac_ros", "msg_adapters")
+SOURCES = ("setup.py", "setup.cfg", "package.xml", "LICENSE", "CHANGELOG.rst", "resource", "config", "uav_isac_ros", "msg_adapters")
 
 
 def test_colcon_install_layout_and_the_installed_planner_starts(tmp_path):
