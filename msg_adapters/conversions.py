@@ -320,17 +320,21 @@ def point_from_ros(msg: RosPointStamped, frame_id: Optional[str] = None) -> tupl
     return xy, time_from_ros(msg.header.stamp)
 
 
+UNKNOWN_VARIANCE = 1e9  # [m^2, rad^2] a covariance entry nothing measures (z, rotations of an estimate)
+
+
 def point_to_ros(xy_m: Sequence[float], frame_id: str, stamp_ns: int) -> RosPointStamped:
     """A detection or localization request: ground point and request time (0: now)."""
     return RosPointStamped(header=header_to_ros(frame_id, stamp_ns), point=RosPoint(x=float(xy_m[0]), y=float(xy_m[1]), z=0.0))
 
 
 def estimate_to_ros(xy_m: Sequence[float], covariance_m2: np.ndarray, frame_id: str, stamp: RosTime,
-                    other_variance: float = 0.0) -> RosPoseWithCovarianceStamped:
+                    other_variance: float = UNKNOWN_VARIANCE) -> RosPoseWithCovarianceStamped:
     """Target pose with the 2 x 2 CRB matrix as the x/y block of the 6 x 6 covariance (row-major).
 
-    z and the three rotations get ``other_variance`` (0: the target is on the ground and has no
-    orientation, so RViz draws only the x/y error ellipse).
+    The CRB says nothing about z and the three rotations: their diagonal entries get ``other_variance``
+    (``UNKNOWN_VARIANCE``, 1e9: a variance so large that a consumer fusing the estimate takes these axes as
+    unknown; a 0 would claim them perfectly known), their cross terms 0.
     """
     c = np.asarray(covariance_m2, float)
     if c.shape != (2, 2) or not np.all(np.isfinite(c)) or abs(c[0, 1] - c[1, 0]) > 1e-9 * max(1.0, abs(c).max()):

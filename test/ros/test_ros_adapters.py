@@ -285,7 +285,15 @@ def test_estimate_round_trip_and_by_hand():
     msg = cv.estimate_to_ros([3.0, 4.0], c, "map", Time(sec=1, nanosec=2))
     cov = np.asarray(msg.pose.covariance)
     assert (cov[0], cov[1], cov[6], cov[7]) == (2.0, 0.5, 0.5, 1.0)  # row-major x/y block of the 6 x 6
-    assert np.count_nonzero(cov) == 4 and msg.pose.pose.position.z == 0.0
+    assert np.count_nonzero(cov[[0, 1, 6, 7]]) == 4 and msg.pose.pose.position.z == 0.0
+    # z and the rotations are unknown: a large variance on the diagonal (never 0: "perfectly known"), no cross terms
+    full = cov.reshape(6, 6)
+    assert cv.UNKNOWN_VARIANCE >= 1e6 and np.diag(full)[2:].tolist() == [cv.UNKNOWN_VARIANCE] * 4
+    off = full - np.diag(np.diag(full))
+    off[:2, :2] = 0.0
+    assert not off.any() and np.count_nonzero(cov) == 8
+    assert np.diag(np.asarray(cv.estimate_to_ros([0, 0], c, "map", Time(), other_variance=7.0).pose.covariance)
+                           .reshape(6, 6))[2:].tolist() == [7.0] * 4
     xy, back = cv.estimate_from_ros(msg)
     assert xy.tolist() == [3.0, 4.0] and np.array_equal(back, c)
     hand = PoseWithCovarianceStamped()
