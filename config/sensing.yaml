@@ -1,0 +1,49 @@
+# ROS 2 parameters of the sensing node (uav_isac_ros/nodes/sensing.py): every parameter it declares, with its default.
+#   .venv/bin/sensing --ros-args --params-file config/sensing.yaml
+# The scenario keys it shares with the other nodes equal config/params.yaml (and config/paper.yaml).
+# test/ros/test_ros_params_files.py loads this file: the node takes every value, and no key is unknown.
+/**:
+  ros__parameters:
+    # UAV altitude H [m] (> 0)
+    altitude_m: 20.0
+    # trajectory period T [s] (> 0)
+    period_s: 100.0
+    # number of slots N per period (>= 3)
+    num_slots: 25
+    # maximum UAV speed V [m/s] (> 0)
+    max_speed_mps: 10.0
+    # echo slots L per localization (>= 3)
+    localization_slots: 5
+    # transmit power P [dBm]
+    transmit_power_dbm: 20.0
+    # reference channel gain beta at 1 m [dB]
+    channel_gain_db: -60.0
+    # communication noise power sigma^2 [dBm]
+    comm_noise_dbm: -100.0
+    # sensing noise power sigma_0^2 [dBm]
+    sensing_noise_dbm: -100.0
+    # radar cross section times receive gain sigma_r*G_r [dB]
+    rcs_gain_db: 53.0
+    # range-noise scale alpha_t (variance = alpha_t / SNR) (> 0)
+    range_noise_scale: 100.0
+    # localization CRB limit xi_l [m^2] (> 0)
+    crb_max_m2: 10.0
+    # horizontal detection radius d0_bar [m] (> 0)
+    detection_radius_m: 250.0
+    # frame of every coordinate
+    frame_id: map
+    # seed of every random draw (>= 0)
+    random_seed: 0
+    # echo-SNR detection threshold xi_d [dB] (NaN (default): use detection_radius_m; a finite value overrides
+    # detection_radius_m)
+    detection_snr_db: .nan
+    # tracking tolerance eps: the vehicle is anywhere within eps of pose n in slot n, and the plan is proven
+    # for all such positions [m] (>= 0)
+    tracking_tolerance_m: 0.0
+    # publish the WLS estimate from simulated noisy ranges instead of the true point
+    simulate_measurements: false
+    # judge requests with the parameters the active trajectory was planned with (the planner's plan_parameters
+    # topic); false: with this node's own parameters
+    use_plan_parameters: true
+    # configure and activate the node at start (lifecycle); read at start only; read-only
+    autostart: true
