@@ -1,4 +1,4 @@
-"""The sweeps' engine against a plain loop (README "Sweeps"): the same runs planned one after the other in
+"""The sweeps' engine against a plain loop (docs/sweeps.md): the same runs planned one after the other in
 this process, then by ``uav-isac-sweep``'s code (``run_sweep``) on a local Dask cluster of 1 and of 2
 workers; prints runs per minute of each, the cluster's start-up, the workers' warm-up (imports and a first
 plan, which the loop also had before its clock started; the command pays it in its first runs), and the

@@ -40,7 +40,7 @@ PARAMS = ROOT / "config" / "params.yaml"
 SCENARIO = ROOT / "config" / "paper_geo.yaml"  # config/paper.yaml with an origin, users and region in degrees
 EXPORTS = (("qgc", ".plan"), ("wpl", ".waypoints"), ("geojson", ".geojson"))
 # The simulated vehicle: a 1 Hz position loop with velocity feed-forward, 5 m/s^2, 0.5 m of position noise per axis
-# (a PX4-like multicopter with a noisy estimate). The README's "Flying it: tracking error and the tracking tolerance"
+# (a PX4-like multicopter with a noisy estimate). docs/flight.md's "Choosing eps from the measured tracking error"
 # measures it at the slot times: 1.74 m in steady flight ("eps >=" 1.8 m), and bench_follower's dynamics give 2.2 m
 # over the first period with the start from rest; eps 3 m covers that with 0.8 m for process timing on a loaded
 # machine. (The follower's noise is its whole position-estimate error: no GPS error to add.) Planning the paper

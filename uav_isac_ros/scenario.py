@@ -101,7 +101,7 @@ MAX_COORDINATE_M = 1e7  # (UTM northings reach 1e7 m) |x|, |y| of every user, ve
 #   slot x vertex; 500 000 predicts at most 7.5 GB.
 # - slots x users: ``default`` at 50 slots: 146 MB with 10 users, 198 MB with 640; the shares are N x K numbers.
 # - the cone-program methods (scp, paper, taylor-*): CVXPY's compiled (P2) grows as (slots x users)^2, about
-#   7.5e-4 MB x (N K)^2: 245 MB at 50 x 8, 873 MB at 100 x 10, 11.6 GB at 200 x 20 (``make bench``, README);
+#   7.5e-4 MB x (N K)^2: 245 MB at 50 x 8, 873 MB at 100 x 10, 11.6 GB at 200 x 20 (``make bench``, docs/benchmarks.md);
 #   4000 (the largest measured that fit) predicts 12 GB, 4600 would pass 16 GB.
 MAX_NUM_SLOTS = 2000
 MAX_USERS = 1000

@@ -52,7 +52,7 @@ def _circle_points(radius_m: float) -> np.ndarray:
 def test_a_flat_earth_shortcut_errs_where_the_tangent_plane_does_not():
     ring = _circle_points
     err_1km, err_5km = ORIGIN.flat_earth_error_m(ring(1000.0)).max(), ORIGIN.flat_earth_error_m(ring(5000.0)).max()
-    assert 0.01 < err_1km < err_5km  # centimetres at 1 km, metres at 5 km: the README's figures come from here
+    assert 0.01 < err_1km < err_5km  # centimetres at 1 km, metres at 5 km: docs/export.md's figures come from here
     ll = ORIGIN.to_geodetic(ring(5000.0))
     assert np.abs(ORIGIN.to_enu(ll[:, 0], ll[:, 1]) - ring(5000.0)).max() < 1e-6
 

@@ -32,7 +32,7 @@ from .rostest_utils import BIN, PAPER, PARAMS, Collector, NodeProcess, Spinner, 
 NS = "/flight"
 # eps the plan is planned and proven for (the planner plans at eps: the paper scenario at 15 m is infeasible), above
 # the follower's slot-time error: 1 Hz with feed-forward, no noise, 2.0 m at most over the first period with the
-# start from rest (bench_follower.py's dynamics; README "Flying it: tracking error and the tracking tolerance")
+# start from rest (bench_follower.py's dynamics; docs/flight.md "Choosing eps from the measured tracking error")
 TOLERANCE_M = 3.0
 # the continuous error |q(t) - p(t)|: up to ~10 m between the slot times, where a 5 m/s^2 vehicle swings out of the
 # loop's sharpest corners (bench_follower.py's max column)
