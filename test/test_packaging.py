@@ -149,6 +149,11 @@ def test_package_xml_is_format_3_with_a_real_maintainer_and_a_license_file():
     assert "Apache License" in text and "Version 2.0, January 2004" in text
     assert "END OF TERMS AND CONDITIONS" in text and text.count("\n") >= 200  # the full text, not a notice
     assert root.find("export/build_type").text == "ament_python"
+    catkin_pkg = pytest.importorskip("catkin_pkg.package")  # colcon's own reader of package.xml (the test extra)
+    warnings: list[str] = []
+    package = catkin_pkg.parse_package(ROOT, warnings=warnings)
+    package.validate()
+    assert warnings == [] and package.version == root.findtext("version")
 
 
 def test_one_version_package_xml_setup_py_and_the_changelog():
