@@ -30,7 +30,7 @@ NODES = {"planner": "uav_isac_ros.nodes.planner", "sensing": "uav_isac_ros.nodes
 # merged; the server branch's node must declare exactly config/trajectory_server.yaml's keys (add the rest there).
 PENDING = {"follower": {"vehicle_model", "airframe", "wind_mps", "tilt_max_deg"}}
 # another valid value for each string parameter (numbers and flags are changed by rule, see _changed)
-OTHER_TEXT = {"frame_id": "odom", "method": "scp", "vehicle_model": "rotorpy"}
+OTHER_TEXT = {"frame_id": "odom", "method": "scp"}  # vehicle_model stays: rotorpy needs the RotorPy package
 
 
 def _file(name: str) -> dict[str, Any]:
