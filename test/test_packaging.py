@@ -102,6 +102,17 @@ def test_every_runtime_import_is_an_exec_dependency_of_package_xml():
     run = declared["exec_depend"] | declared["depend"] | _pypi_named(comments)
     assert "numpy" in imports and "rclpy" in imports  # the scan sees the package
     assert _check(imports, run) == []
+    # a PyPI-only dependency has no rosdep key to install it: pip must (setup.py's install_requires)
+    required = {re.split(r"[<>=~!\[ ;]", r, maxsplit=1)[0].lower() for r in _install_requires()}
+    pypi_only = {MODULE_KEYS[m].removeprefix("pypi:") for m in imports if MODULE_KEYS.get(m, "").startswith("pypi:")}
+    assert pypi_only and pypi_only <= required, f"PyPI-only imports missing from setup.py: {pypi_only - required}"
+
+
+def _install_requires() -> list[str]:
+    call = next(n for n in ast.walk(ast.parse((ROOT / "setup.py").read_text()))
+                if isinstance(n, ast.Call) and getattr(n.func, "id", "") == "setup")
+    (kw,) = [k for k in call.keywords if k.arg == "install_requires"]
+    return [ast.literal_eval(e) for e in kw.value.elts]
 
 
 def test_every_test_import_is_a_run_or_test_dependency():
