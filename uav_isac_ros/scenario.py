@@ -17,21 +17,14 @@ from typing import Any, Mapping, Optional
 import numpy as np
 import yaml
 
+from uav_isac_ros.geo.inputs import metric_inputs
 from uav_isac_ros.geo.origin import ORIGIN_KEYS, Origin
 from uav_isac_ros.methods import METHOD_NAMES
 from uav_isac_ros.model.regions import Circle, Polygon, Region
 from uav_isac_ros.model.units import max_detection_distance_m
+from uav_isac_ros.scenario_errors import ScenarioError  # re-exported: callers import it from here
 
 METHODS = METHOD_NAMES  # the registered planning methods (methods/__init__.py)
-
-
-class ScenarioError(ValueError):
-    """Bad scenario input; ``key`` names the key (dotted path for nested items)."""
-
-    def __init__(self, key: str, problem: str):
-        self.key = key
-        self.problem = problem
-        super().__init__(f"scenario key '{key}': {problem}")
 
 
 # name -> (kind, lower bound or None, lower bound inclusive, description with unit)
@@ -274,8 +267,6 @@ class Scenario:
         unknown = sorted((k for k in data if k not in allowed), key=str)  # a YAML key may be a number, null, ...
         if unknown:
             raise ScenarioError(str(unknown[0]), "unknown key (allowed: " + ", ".join(allowed) + ")")
-        from .geo.inputs import metric_inputs  # here: geo/inputs.py raises this module's ScenarioError
-
         data, origin = metric_inputs(data, base_dir)
         for key in REQUIRED_KEYS + LIST_KEYS:
             if key not in data:

@@ -26,7 +26,7 @@ from typing import Any, Mapping, Optional
 import numpy as np
 
 from uav_isac_ros.model.regions import Polygon
-from uav_isac_ros.scenario import ScenarioError
+from uav_isac_ros.scenario_errors import ScenarioError
 from uav_isac_ros.geo.origin import MAX_DISTANCE_M, ORIGIN_KEYS, Origin
 
 GEO_KEYS = ("users_geo", "geojson")
