@@ -23,7 +23,7 @@ from uav_isac_ros.model.system import Model
 from uav_isac_ros.model.scaling import default_unit_m
 from uav_isac_ros.methods.nlp.maxima import Feature
 from uav_isac_ros.methods.nlp.problem import STEP_MARGIN, Layout, build
-from uav_isac_ros.methods.nlp.tracking import arc_maps, point_maps
+from uav_isac_ros.methods.nlp.maxima_motion import arc_maps, point_maps
 
 
 BUILT_KEPT = 4  # built solvers kept per scenario
@@ -292,7 +292,7 @@ class TrajectoryNlp:
         return np.concatenate((xy[w, 0], xy[w, 1]), axis=1) / self.unit_m
 
     def _linear_params(self, xy: np.ndarray, rows: list[CrbRow]) -> np.ndarray:
-        """(R, 2 + 4L): o, B (x row, y row) per row; B from ``tracking.point_maps`` (0 for fixed points)."""
+        """(R, 2 + 4L): o, B (x row, y row) per row; B from ``maxima_motion.point_maps`` (0 for fixed points)."""
         l = self.model.localization_slots
         if not rows:
             return np.zeros((0, 2 + 4 * l))
@@ -309,7 +309,7 @@ class TrajectoryNlp:
         return out
 
     def _arc_params(self, xy: np.ndarray, rows: list[CrbRow]) -> np.ndarray:
-        """(R, 4 + 2L): c, rho, theta_0, b per row; b from ``tracking.arc_maps``."""
+        """(R, 4 + 2L): c, rho, theta_0, b per row; b from ``maxima_motion.arc_maps``."""
         l = self.model.localization_slots
         if not rows:
             return np.zeros((0, 4 + 2 * l))

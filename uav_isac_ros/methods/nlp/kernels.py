@@ -9,7 +9,7 @@ iteration evaluates each row's second derivatives once. All lengths are in the s
   its shares a (K users), ``eq:op_obj``.
 * ``linear`` row: ``log Phi - log xi = log(Theta_a + Theta_b) - log(Theta_a Theta_b - Theta_c^2) - log xi``
   at the point ``s = o + B q_w`` (``eq:crb_a`` to ``eq:crb``; the point moves with the window,
-  ``tracking.py``). The log form is scaled alike far from and near the limit.
+  ``maxima_motion.py``). The log form is scaled alike far from and near the limit.
 * ``arc`` row: the same at ``s = c + rho (cos theta, sin theta)``, ``theta = theta_0 + b . q_w``.
 
 Derivative outputs: the gradient in the kernel's own variables, and lambda times the upper

@@ -16,7 +16,7 @@ near the limit (the conditioning note of ERRATA), det J is taken in its Cauchy-B
 (``kernels._fim``: a sum of non-negative terms), and the slacks keep the NLP feasible from a
 start that violates the CRB (the l1 elastic mode: an exact penalty, every rho_r = 0 at a
 solution of (OP) once w exceeds the rows' multipliers). ``xi' = xi (1 - margin)``. A row's point moves
-with its window (``kernels.LinearPoint``, ``kernels.ArcPoint``, ``tracking.py``).
+with its window (``kernels.LinearPoint``, ``kernels.ArcPoint``, ``maxima_motion.py``).
 
 The graph is MX: every term is a ``map`` of a small SX kernel over whole arrays of slots or
 rows (``kernels.py``); the Jacobian of the constraints and the upper triangle of the

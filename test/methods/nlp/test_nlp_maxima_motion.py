@@ -1,7 +1,7 @@
-"""Where the NLP's CRB rows sit: ``tracking`` (first-order motion of a window's CRB maximum) and
+"""Where the NLP's CRB rows sit: ``maxima_motion`` (first-order motion of a window's CRB maximum) and
 ``maxima.features`` (interior / edge / vertex / arc classification).
 
-Tracking is checked against a direct numerical maximization that shares nothing with the
+The motion maps are checked against a direct numerical maximization that shares nothing with the
 CasADi kernels: Phi in numpy (complex arithmetic), exact gradients by the complex step,
 Newton's method to the maximum. For random windows, the maximum of the perturbed window must
 sit where ``s* + B dq`` (interior, edge) or ``theta* + b . dq`` (circle) predicts, to second
@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 from uav_isac_ros.methods.nlp.maxima import crb_gradient_at_points, features
-from uav_isac_ros.methods.nlp.tracking import arc_maps, point_maps
+from uav_isac_ros.methods.nlp.maxima_motion import arc_maps, point_maps
 from uav_isac_ros.model.regions import Circle, Polygon, Region
 from uav_isac_ros.model.scaling import default_unit_m
 
