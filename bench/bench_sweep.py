@@ -35,7 +35,7 @@ def main() -> None:
 
     from uav_isac_ros.sweep import parse_sweep
     from uav_isac_ros.cli.sweep import _task, run_sweep
-    from uav_isac_ros.sweep.engine import connect
+    from uav_isac_ros.jobs.cluster import connect
     from uav_isac_ros.sweep.results import read_csv
     from uav_isac_ros.sweep.runs import plan_run
 

@@ -7,7 +7,6 @@ cannot rot. ``make reproduce`` itself (the full size) is not part of ``make test
 """
 from __future__ import annotations
 
-import io
 import json
 import math
 import time
@@ -107,15 +106,6 @@ def test_markdown_shows_every_figure_and_the_run(quick_run):
         assert f"](figures/{name}.png)" in md
     assert "wall time" in md and "UTC" in md
     assert "## Every run" in md
-
-
-def test_progress_bar_writes_one_line_per_update_off_a_terminal():
-    buf = io.StringIO()
-    bar = rp.ProgressBar(2, stream=buf)
-    bar.update("a")
-    bar.update("b")
-    lines = buf.getvalue().splitlines()
-    assert len(lines) == 2 and "2/2" in lines[1] and "100%" in lines[1]
 
 
 def test_monotone_tolerance():

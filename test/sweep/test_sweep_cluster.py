@@ -20,7 +20,8 @@ import numpy as np
 import yaml
 
 from uav_isac_ros.cli import sweep as sweep_cli
-from uav_isac_ros.sweep import engine, load_sweep
+from uav_isac_ros.jobs import cluster
+from uav_isac_ros.sweep import load_sweep
 from uav_isac_ros.sweep.results import plan_path, read_csv
 
 from .conftest import BIN, THREADS_ENV, stop
@@ -152,7 +153,7 @@ def test_a_half_done_dir_resumes_with_only_the_missing_runs(tmp_path):
 def test_an_unreachable_scheduler_is_one_line_and_exit_2(tmp_path, monkeypatch):
     from .conftest import free_port
 
-    monkeypatch.setattr(engine, "CONNECT_TIMEOUT_S", 2.0)
+    monkeypatch.setattr(cluster, "CONNECT_TIMEOUT_S", 2.0)
     path, out = write_sweep(tmp_path), tmp_path / "out"
     code, err = run_cli([str(path), "--output", str(out), "--scheduler", f"tcp://127.0.0.1:{free_port()}"])
     assert code == 2

@@ -183,18 +183,3 @@ def test_rows_csv_and_summary_plot(tmp_path):
     png = plot_summary(tmp_path, sweep, rows)
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 10_000
 
-
-def test_progress_off_a_terminal_is_a_line_per_run_with_done_failed_and_time_left():
-    from uav_isac_ros.sweep.engine import Item, Progress
-
-    buf = io.StringIO()
-    bar = Progress(3, total_cost=6.0, stream=buf, dashboard="http://127.0.0.1:8787/status")
-    bar.update(Item("a", None, cost=3.0, label="big run"))
-    bar.update(Item("b", None, cost=2.0), failed=True)
-    bar.update(Item("c", None, cost=1.0))
-    bar.close()
-    lines = buf.getvalue().splitlines()
-    assert lines[0] == "Dask dashboard: http://127.0.0.1:8787/status"
-    assert lines[1].startswith("1/3 runs done, 0 failed") and "left | big run" in lines[1]
-    assert lines[2].startswith("2/3 runs done, 1 failed") and lines[3].startswith("3/3 runs done, 1 failed")
-    assert "~0:00 left" in lines[3]

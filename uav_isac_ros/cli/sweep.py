@@ -18,7 +18,8 @@ import time
 from pathlib import Path
 from typing import Optional, Sequence
 
-from uav_isac_ros.sweep.engine import EngineError, Item, Progress, connect, dashboard_link, run_tasks
+from uav_isac_ros.jobs import EngineError, Item, Progress, run_items
+from uav_isac_ros.jobs.cluster import connect, dashboard_link
 from uav_isac_ros.sweep.results import failed_row, plot_summary, read_plan, row_from_plan, write_csv, write_plan
 from uav_isac_ros.sweep.runs import plan_run
 from uav_isac_ros.sweep.spec import Run, Sweep, SweepError, load_sweep
@@ -72,7 +73,7 @@ def run_sweep(sweep: Sweep, out_dir: str | Path, client, progress: bool = True, 
 
     try:
         if items:
-            run_tasks(client, plan_run, items, on_result, progress=bar, retries=RETRIES)
+            run_items(plan_run, items, on_result, client=client, progress=bar, retries=RETRIES)
     finally:
         bar.close()
         write_csv(out, sweep, ordered())

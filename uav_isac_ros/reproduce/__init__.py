@@ -28,15 +28,15 @@ Experiments (the seed's figure labels):
 plus ``reference_miss`` (beyond the paper): how often a random feasible
 trajectory that meets the CRB at every point of F violates it elsewhere in D.
 
-Modules: ``settings`` (what runs), ``jobs`` (the work units), ``runner`` (worker
-processes and the progress bar; with ``--scheduler`` the sweeps' Dask engine), ``experiments`` (jobs per experiment and the
-assembly of their numbers), ``claims``, ``figures``, ``report`` (results.md) and
-``run`` (``reproduce()`` and the command).
+Modules: ``settings`` (what runs), ``jobs`` (the work units), ``runner`` (the jobs on the job
+engine, ``uav_isac_ros.jobs``: worker processes, or with ``--scheduler`` a Dask cluster; its progress
+bar), ``experiments`` (jobs per experiment and the assembly of their numbers), ``claims``, ``figures``,
+``report`` (results.md) and ``run`` (``reproduce()`` and the command).
 """
 from uav_isac_ros.reproduce.claims import CLAIM_IDS, evaluate_claims, monotone
 from uav_isac_ros.reproduce.run import main, render, reproduce
-from uav_isac_ros.reproduce.runner import ProgressBar, run_jobs
+from uav_isac_ros.reproduce.runner import run_jobs
 from uav_isac_ros.reproduce.settings import FIGURES, METHOD_ORDER, Settings
 
-__all__ = ["CLAIM_IDS", "FIGURES", "METHOD_ORDER", "ProgressBar", "Settings", "evaluate_claims", "main", "monotone",
+__all__ = ["CLAIM_IDS", "FIGURES", "METHOD_ORDER", "Settings", "evaluate_claims", "main", "monotone",
            "render", "reproduce", "run_jobs"]

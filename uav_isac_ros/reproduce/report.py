@@ -5,7 +5,7 @@ from pathlib import Path
 
 
 from uav_isac_ros.reproduce.claims import fmt, non_increasing, yes_no
-from uav_isac_ros.reproduce.runner import hms
+from uav_isac_ros.jobs import hms
 from uav_isac_ros.reproduce.settings import FIGURES, reference_radius
 from uav_isac_ros.scenario import Scenario
 

@@ -17,11 +17,12 @@ from typing import Any, Optional, Sequence
 
 import numpy as np
 
+from uav_isac_ros.jobs import EngineError, hms
 from uav_isac_ros.reproduce.claims import evaluate_claims
 from uav_isac_ros.reproduce.experiments import assemble, build_jobs, miss_follow_up
 from uav_isac_ros.reproduce.figures import make_figures
 from uav_isac_ros.reproduce.report import write_markdown
-from uav_isac_ros.reproduce.runner import hms, run_jobs
+from uav_isac_ros.reproduce.runner import run_jobs
 from uav_isac_ros.reproduce.settings import DEFAULT_SCENARIO, FIGURES, REPO_ROOT, Settings, base_scenario
 from uav_isac_ros.scenario import Scenario
 
@@ -118,8 +119,6 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         print(f"rewrote {args.output}/results.md and {len(FIGURES)} figures from {args.output}/results.json", file=sys.stderr)
         return 0
     cmd = "python -m uav_isac_ros.reproduce " + " ".join(argv if argv is not None else sys.argv[1:])
-    from uav_isac_ros.sweep.engine import EngineError
-
     try:
         data = reproduce(args.output, quick=args.quick, workers=args.workers, scenario_path=args.scenario,
                          progress=not args.no_progress, command=cmd.strip(), scheduler=args.scheduler)

@@ -19,18 +19,6 @@ from pathlib import Path
 
 import yaml
 
-THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
-
-
-def limit_native_threads(env: dict | None = None) -> dict:
-    """One BLAS/OpenMP thread per process (the workers already use every core); returns ``env`` (default
-    ``os.environ``) with the variables set where unset. Only effective before numpy loads in that process."""
-    env = os.environ if env is None else env
-    for var in THREAD_VARS:
-        env.setdefault(var, "1")
-    return env
-
-
 def worker_name() -> str:
     """The Dask worker's address when running on one, else ``host:pid``."""
     try:
