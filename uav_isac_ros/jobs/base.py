@@ -4,10 +4,7 @@ from __future__ import annotations
 
 import os
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any, Callable, Optional
-
-if TYPE_CHECKING:
-    from uav_isac_ros.jobs.progress import Progress
+from typing import Any, Callable, Optional, Protocol
 
 THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
 
@@ -44,8 +41,16 @@ def limit_native_threads(env: dict | None = None) -> dict:
     return env
 
 
+class Bar(Protocol):
+    """What the back ends ask of a progress bar (``progress.Progress``)."""
+
+    def update(self, item: Item, failed: bool = False, label: Optional[str] = None) -> None: ...
+
+    def add(self, item: Item) -> None: ...
+
+
 def deliver(item: Item, out: Any, error: Optional[BaseException], on_result: OnResult,
-            progress: Optional["Progress"], label: Optional[Label]) -> list[Item]:
+            progress: Optional[Bar], label: Optional[Label]) -> list[Item]:
     """One finished item: the progress bar moves, ``on_result`` sees it; returns its follow-ups (each
     already counted on the bar)."""
     if progress is not None:

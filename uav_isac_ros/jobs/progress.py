@@ -7,10 +7,9 @@ import importlib.util
 import shutil
 import sys
 import time
-from typing import TYPE_CHECKING, Optional
+from typing import Optional
 
-if TYPE_CHECKING:
-    from uav_isac_ros.jobs.base import Item
+from uav_isac_ros.jobs.base import Item
 
 
 def hms(s: float) -> str:
@@ -46,7 +45,7 @@ class Progress:
         if enabled and dashboard:
             self.stream.write(f"Dask dashboard: {dashboard}\n")
 
-    def add(self, item: "Item") -> None:
+    def add(self, item: Item) -> None:
         """A follow-up item: it takes an expected place, or adds one to the total."""
         if self.expected > 0:
             self.expected -= 1
@@ -69,7 +68,7 @@ class Progress:
                 f"{hms(time.perf_counter() - self.t0)} elapsed, ~{hms(left) if left == left else '?'} left"
                 + (f" | {label}" if label else ""))
 
-    def update(self, item: "Item", failed: bool = False, label: Optional[str] = None) -> None:
+    def update(self, item: Item, failed: bool = False, label: Optional[str] = None) -> None:
         """One item finished (``label``: its text on the line, default ``item.label``)."""
         self.done += 1
         self.failed += int(failed)
