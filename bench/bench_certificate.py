@@ -56,16 +56,16 @@ def _best_time(fn, repeat: int) -> tuple[float, object]:
 
 def bench_trajectories(cases, repeat: int) -> list[dict]:
     from uav_isac_ros.certificate import RegionCells, certify
-    from uav_isac_ros.model.system import Model
     from uav_isac_ros.check.audit import RegionAudit
     from uav_isac_ros.check.exact import exact_check
+    from uav_isac_ros.scenario import model_of
 
     rows = []
     print("| trajectory | N | max CRB found [m^2] | proven UB (gap) [m^2] | search [ms] | decide [ms] | decide cells | "
           "decide / search | exact check [ms] | check / search | gap 1e-3 [ms] | gap cells |")
     print("|---|---|---|---|---|---|---|---|---|---|---|---|")
     for name, sc, xy in cases:
-        model = Model.from_scenario(sc)
+        model = model_of(sc)
         audit = RegionAudit(sc.region)
         cells = RegionCells(sc.region)
         xi = model.crb_max_m2

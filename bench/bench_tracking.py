@@ -62,6 +62,7 @@ def main(argv=None) -> int:
     ap.add_argument("--output", default=str(ROOT / "bench" / "tracking_results.json"))
     args = ap.parse_args(argv)
     from uav_isac_ros.planner.naive_robust import naive_robust_plan
+    from uav_isac_ros.planner.problem import PlanProblem
 
     eps_list = [float(e) for e in args.eps.split(",")]
     methods = [m.strip() for m in args.methods.split(",") if m.strip()]
@@ -82,8 +83,9 @@ def main(argv=None) -> int:
                 print(f"[{label}] eps {eps:g} m {method}: {r['status']} {r['min_throughput_bits_per_hz']} bits/Hz, "
                       f"{r['time_s']:.2f} s, proven {r['proven_bound_m2']}", flush=True)
             if eps > 0.0 and not args.no_naive:
-                nv = naive_robust_plan(sc, progress=lambda line, label=label, eps=eps: print(f"[{label}] eps {eps:g} m {line}",
-                                                                                             flush=True))
+                nv = naive_robust_plan(PlanProblem.from_scenario(sc),
+                                       progress=lambda line, label=label, eps=eps: print(f"[{label}] eps {eps:g} m {line}",
+                                                                                         flush=True))
                 row["naive"] = {"margin_c": nv.margin, "min_throughput_bits_per_hz": nv.min_throughput_bits_per_hz
                                 if nv.result is not None else None,
                                 "proven_bound_m2": nv.proven_max_crb_m2 if nv.result is not None else None,

@@ -115,10 +115,9 @@ def small_scenario():
 
 @pytest.fixture(scope="session")
 def paper_model():
-    from uav_isac_ros.model.system import Model
-    from uav_isac_ros.scenario import Scenario
+    from uav_isac_ros.scenario import Scenario, model_of
 
-    return Model.from_scenario(Scenario.from_dict(_paper_scenario_dict()))
+    return model_of(Scenario.from_dict(_paper_scenario_dict()))
 
 
 # ----------------------------------------------------------------------------------------------

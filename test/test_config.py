@@ -9,8 +9,7 @@ import pytest
 import yaml
 
 from uav_isac_ros import paths
-from uav_isac_ros.model.system import Model
-from uav_isac_ros.scenario import LIST_KEYS, Scenario, load_scenario
+from uav_isac_ros.scenario import LIST_KEYS, Scenario, load_scenario, model_of
 
 CONFIG = Path(__file__).resolve().parent.parent / "config"
 
@@ -30,7 +29,7 @@ def test_paper_yaml_loads_with_the_paper_parameters():
     assert disc.center_m == (0.0, 0.0) and disc.radius_m == 50.0
     # users inside the 400 m x 400 m area
     assert np.all(np.abs(sc.users_m) <= 200.0)
-    m = Model.from_scenario(sc)
+    m = model_of(sc)
     assert m.slot_s == pytest.approx(4.0) and m.max_step_m == pytest.approx(40.0)
 
 

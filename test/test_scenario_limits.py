@@ -16,7 +16,7 @@ import yaml
 
 from uav_isac_ros import scenario as sm
 from uav_isac_ros.cli import plan as cli
-from uav_isac_ros.scenario import PHYSICAL_RANGES, Scenario, ScenarioError, load_scenario
+from uav_isac_ros.scenario import PHYSICAL_RANGES, Scenario, ScenarioError, load_scenario, model_of
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -192,7 +192,6 @@ def test_the_speed_bound_is_below_the_whole_region_crb_of_random_loops(paper_sce
     """``speed_crb_lower_bound_m2`` is a proof: every loop within the speed limit has a whole-region max CRB at least it."""
     from uav_isac_ros.model.crb import crb_m2
     from uav_isac_ros.model.regions import canonical_region
-    from uav_isac_ros.model.system import Model
     from uav_isac_ros.planner.pipeline import speed_crb_lower_bound_m2
 
     rng = np.random.default_rng(3)
@@ -203,7 +202,7 @@ def test_the_speed_bound_is_below_the_whole_region_crb_of_random_loops(paper_sce
             for parts in regions:
                 sc = Scenario.from_dict(dict(paper_scenario_dict, max_speed_mps=speed, localization_slots=window,
                                              num_slots=slots, sensing_regions=parts))
-                model, region = Model.from_scenario(sc), canonical_region(sc.region)
+                model, region = model_of(sc), canonical_region(sc.region)
                 bound, _ = speed_crb_lower_bound_m2(model, region)
                 points = region.dense_samples(2.0)
                 for _ in range(5):  # a closed random walk, scaled into the speed limit
@@ -236,12 +235,11 @@ def test_the_speed_pre_check_ends_the_plan_with_its_reason_code(paper_scenario_d
 
 def test_the_speed_pre_check_lets_a_plannable_speed_through(paper_scenario_dict):
     from uav_isac_ros.model.regions import canonical_region
-    from uav_isac_ros.model.system import Model
     from uav_isac_ros.planner.pipeline import speed_crb_lower_bound_m2
 
     for speed in (0.3, 10.0):
         sc = Scenario.from_dict(dict(paper_scenario_dict, max_speed_mps=speed))
-        assert speed_crb_lower_bound_m2(Model.from_scenario(sc), canonical_region(sc.region))[0] < sc.crb_max_m2
+        assert speed_crb_lower_bound_m2(model_of(sc), canonical_region(sc.region))[0] < sc.crb_max_m2
 
 
 def test_an_unbounded_p4_is_infeasible_naming_the_speed_limit(small_scenario):

@@ -20,7 +20,8 @@ import yaml
 from uav_isac_ros.geo.origin import ORIGIN_KEYS, Origin
 from uav_isac_ros.methods import METHOD_NAMES
 from uav_isac_ros.model.regions import Circle, Polygon, Region
-from uav_isac_ros.model.units import max_detection_distance_m
+from uav_isac_ros.model.system import MODEL_VALUE_NAMES, Model
+from uav_isac_ros.model.units import max_detection_distance_m, radar_constant_m4
 
 METHODS = METHOD_NAMES  # the registered planning methods (methods/__init__.py)
 
@@ -277,37 +278,16 @@ class Scenario:
         from .geo.inputs import metric_inputs  # here: geo/inputs.py raises this module's ScenarioError
 
         data, origin = metric_inputs(data, base_dir)
-        for key in REQUIRED_KEYS + LIST_KEYS:
-            if key not in data:
-                raise ScenarioError(key, "missing (required)")
-            if data[key] is None:  # ``key:`` with nothing after it in YAML
-                raise ScenarioError(key, "missing a value (required), got null")
-        det = [k for k in DETECTION_KEYS if data.get(k) is not None]
-        if len(det) != 1:
-            raise ScenarioError(DETECTION_KEYS[0], f"give exactly one of {' or '.join(DETECTION_KEYS)}, got {len(det)}")
-        values = {k: check_scalar(k, data[k]) for k in SCALAR_KEYS if data.get(k) is not None}
-        for k, v in {**SOLVER_DEFAULTS, **OPTIONAL_DEFAULTS}.items():
-            values.setdefault(k, v)
-        error = combination_error(values)
-        if error is not None:
-            raise error
+        _require(data, REQUIRED_KEYS + LIST_KEYS)
+        values = _scalar_values(data)
         users = parse_users(data["users"])
         region = parse_regions(data["sensing_regions"])
         size_error = product_error(values["num_slots"], len(users), region, values["method"])
         if size_error is not None:
             raise size_error
         sc = cls(users_m=users, region=region, origin=origin, **values)
-        sc.check_detection()
+        _check_detection(values)
         return sc
-
-    def check_detection(self) -> None:
-        """The SNR threshold must be reachable directly below the UAV (d_max > H)."""
-        if self.detection_snr_db is not None:
-            d_max = max_detection_distance_m(self)
-            if d_max <= self.altitude_m:
-                raise ScenarioError("detection_snr_db", f"threshold {self.detection_snr_db:g} dB is not reachable even "
-                                                        f"straight below the UAV "
-                                    f"(max detection distance {d_max:.3g} m <= altitude {self.altitude_m:g} m)")
 
     def with_updates(self, **changes: Any) -> "Scenario":
         """A validated copy with some keys changed (same names as ``from_dict``)."""
@@ -344,6 +324,64 @@ class Scenario:
     @property
     def num_users(self) -> int:
         return int(self.users_m.shape[0])
+
+
+def _require(data: Mapping[str, Any], keys: tuple[str, ...]) -> None:
+    """Every key of ``keys`` is in ``data`` with a value."""
+    for key in keys:
+        if key not in data:
+            raise ScenarioError(key, "missing (required)")
+        if data[key] is None:  # ``key:`` with nothing after it in YAML
+            raise ScenarioError(key, "missing a value (required), got null")
+
+
+def _scalar_values(data: Mapping[str, Any]) -> dict[str, Any]:
+    """The validated scalar keys of ``data`` with the defaults: exactly one detection key, each key's type and
+    range (``check_scalar``), the rules between keys (``combination_error``)."""
+    det = [k for k in DETECTION_KEYS if data.get(k) is not None]
+    if len(det) != 1:
+        raise ScenarioError(DETECTION_KEYS[0], f"give exactly one of {' or '.join(DETECTION_KEYS)}, got {len(det)}")
+    values = {k: check_scalar(k, data[k]) for k in SCALAR_KEYS if data.get(k) is not None}
+    for k, v in {**SOLVER_DEFAULTS, **OPTIONAL_DEFAULTS}.items():
+        values.setdefault(k, v)
+    error = combination_error(values)
+    if error is not None:
+        raise error
+    return values
+
+
+def _check_detection(values: Mapping[str, Any]) -> None:
+    """An SNR threshold must be reachable directly below the UAV (d_max > H)."""
+    snr_db = values.get("detection_snr_db")
+    if snr_db is not None:
+        radar = radar_constant_m4(values["rcs_gain_db"], values["channel_gain_db"], values["transmit_power_dbm"],
+                                  values["sensing_noise_dbm"])
+        d_max = max_detection_distance_m(radar, snr_db)
+        if d_max <= values["altitude_m"]:
+            raise ScenarioError("detection_snr_db", f"threshold {snr_db:g} dB is not reachable even "
+                                                    f"straight below the UAV "
+                                f"(max detection distance {d_max:.3g} m <= altitude {values['altitude_m']:g} m)")
+
+
+def model_values(data: Mapping[str, Any]) -> dict[str, Any]:
+    """The validated scalar keys of a model that has no users and no regions (the sensing node's model of a
+    trajectory): the rules of ``Scenario.from_dict`` for the scalar keys, each error a ``ScenarioError`` naming
+    the key. Keys other than the scalar keys are ignored."""
+    data = {k: v for k, v in data.items() if k in SCALAR_KEYS}
+    _require(data, REQUIRED_KEYS)
+    values = _scalar_values(data)
+    _check_detection(values)
+    return values
+
+
+def model_from_values(values: Mapping[str, Any]) -> Model:
+    """``Model.from_values`` of validated scalar keys (``model_values``, or a scenario's ``to_dict``)."""
+    return Model.from_values(**{k: values[k] for k in MODEL_VALUE_NAMES if values.get(k) is not None})
+
+
+def model_of(scenario: "Scenario") -> Model:
+    """The SI model of a scenario (``Model.from_values`` of its physical keys)."""
+    return Model.from_values(**{k: getattr(scenario, k) for k in MODEL_VALUE_NAMES})
 
 
 def combination_error(values: Mapping[str, Any]) -> Optional[ScenarioError]:

@@ -16,10 +16,9 @@ from uav_isac_ros.certificate import PROVEN, UNCHECKED, UNDECIDED, VIOLATED, Reg
 from uav_isac_ros.model.crb import crb_for_windows
 from uav_isac_ros.model.omega import Omega
 from uav_isac_ros.methods.scp.initialization import circle
-from uav_isac_ros.model.system import Model
 from uav_isac_ros.check.audit import RegionAudit
 from uav_isac_ros.methods.scp.reference_targets import random_trajectories
-from uav_isac_ros.scenario import Scenario
+from uav_isac_ros.scenario import Scenario, model_of
 from uav_isac_ros.check.exact import exact_check
 
 REGIONS = {
@@ -50,7 +49,7 @@ def _grid_max(sc, model, xy, physics):
 def test_upper_bound_is_at_least_a_dense_grid_maximum_on_random_trajectories(scenario_dict_factory, physics, region, seed,
                                                                               window, altitude):
     sc = _scenario(scenario_dict_factory(), region, localization_slots=window, altitude_m=altitude)
-    model = Model.from_scenario(sc)
+    model = model_of(sc)
     rng = np.random.default_rng(seed)
     xy = random_trajectories(model, Omega.of(sc.region, model.detection_radius_m), rng, 1)[0]
     cert = certify(model, sc.region, xy, tolerance=TOL)
@@ -73,7 +72,7 @@ def test_upper_bound_is_at_least_a_dense_grid_maximum_on_random_trajectories(sce
 
 @pytest.fixture(scope="module")
 def small(small_scenario):
-    return small_scenario, Model.from_scenario(small_scenario)
+    return small_scenario, model_of(small_scenario)
 
 
 def test_a_known_violating_trajectory_gets_witnesses_inside_d_above_the_limit(small, physics):
@@ -214,7 +213,7 @@ def test_far_from_the_origin_the_certificate_is_the_same(small_scenario_dict):
     d = dict(small_scenario_dict, sensing_regions=[{"circle": {"center": off.tolist(), "radius": 20.0}}],
              users=(np.asarray(small_scenario_dict["users"]) + off).tolist())
     far = Scenario.from_dict(d)
-    model = Model.from_scenario(near)
+    model = model_of(near)
     xy = circle(np.zeros(2), 30.0, model.num_slots)
     a = certify(model, near.region, xy, limit_m2=model.crb_max_m2, tolerance=TOL)
     b = certify(model, far.region, xy + off, limit_m2=model.crb_max_m2, tolerance=TOL)

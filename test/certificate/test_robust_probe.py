@@ -22,9 +22,8 @@ import pytest
 from scipy.optimize import minimize
 
 from uav_isac_ros.certificate import certify
-from uav_isac_ros.model.system import Model
 from uav_isac_ros.planner.pipeline import plan
-from uav_isac_ros.scenario import load_scenario
+from uav_isac_ros.scenario import load_scenario, model_of
 
 PAPER = Path(__file__).resolve().parents[2] / "config" / "paper.yaml"
 SHRINK = 1.0 - 1e-9
@@ -189,7 +188,7 @@ def paper():
     regions = sc.to_dict()["sensing_regions"]
     assert len(regions) == 1 and "circle" in regions[0]
     disc = regions[0]["circle"]
-    return sc, Model.from_scenario(sc), tuple(float(c) for c in disc["center"]), float(disc["radius"])
+    return sc, model_of(sc), tuple(float(c) for c in disc["center"]), float(disc["radius"])
 
 
 @pytest.fixture(scope="module")
@@ -266,7 +265,7 @@ def test_eps_zero_changes_nothing(paper, planned):
     for xy in (planned, _loop(model, 75.0)):
         plain = certify(model, sc.region, xy, limit_m2=LIMIT, tolerance=TOL)
         zero = certify(model, sc.region, xy, limit_m2=LIMIT, tolerance=TOL, tracking_tolerance_m=0.0)
-        moved = Model.from_scenario(sc.with_updates(tracking_tolerance_m=1.0))
+        moved = model_of(sc.with_updates(tracking_tolerance_m=1.0))
         zero_over = certify(moved, sc.region, xy, limit_m2=LIMIT, tolerance=TOL, tracking_tolerance_m=0.0)
         for c in (zero, zero_over):
             assert c.tracking_tolerance_m == 0.0 and c.per_slot_witness_positions_m is None
@@ -324,7 +323,7 @@ def test_small_scenario_random_loops_upper_bound_covers_the_probe(scenario_dict_
     from uav_isac_ros.scenario import Scenario
 
     sc = Scenario.from_dict(scenario_dict_factory())
-    model = Model.from_scenario(sc)
+    model = model_of(sc)
     disc = sc.to_dict()["sensing_regions"][0]["circle"]
     centre, radius = tuple(float(c) for c in disc["center"]), float(disc["radius"])
     rng = np.random.default_rng(seed)

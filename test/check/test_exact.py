@@ -6,14 +6,14 @@ import pytest
 
 from uav_isac_ros.model.crb import crb_m2
 from uav_isac_ros.methods.scp.initialization import circle
-from uav_isac_ros.model.system import Model
 from uav_isac_ros.check.audit import RegionAudit
 from uav_isac_ros.check.exact import exact_check
+from uav_isac_ros.scenario import model_of
 
 
 @pytest.fixture(scope="module")
 def setup(small_scenario):
-    model = Model.from_scenario(small_scenario)
+    model = model_of(small_scenario)
     return model, RegionAudit(small_scenario.region)
 
 

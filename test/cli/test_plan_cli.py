@@ -12,8 +12,7 @@ import pytest
 import yaml
 
 from uav_isac_ros.cli import plan as cli
-from uav_isac_ros.model.system import Model
-from uav_isac_ros.scenario import Scenario
+from uav_isac_ros.scenario import Scenario, model_of
 
 PROGRESS = re.compile(r"iter\s+\d+.*min throughput.*max CRB.*elapsed", re.IGNORECASE)
 PLAN_KEYS = {"status", "reason", "method", "scenario", "trajectory", "schedule", "throughput_bits_per_hz",
@@ -150,7 +149,7 @@ def test_plan_json_types_and_shapes(happy):
         assert plan["scenario"][key] == value
     # the numbers are those of the trajectory: U_k recomputed from x, y and the schedule
     xy = np.column_stack((tr["x_m"], tr["y_m"]))
-    assert Model.from_scenario(sc).throughput_bits_per_hz(xy, sched, sc.users_m) == pytest.approx(u, rel=1e-9)
+    assert model_of(sc).throughput_bits_per_hz(xy, sched, sc.users_m) == pytest.approx(u, rel=1e-9)
 
 
 def test_plot_png_is_written(happy):

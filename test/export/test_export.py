@@ -22,9 +22,8 @@ from uav_isac_ros.export.mission import (MAV_CMD_DO_CHANGE_SPEED, MAV_CMD_DO_JUM
 from uav_isac_ros.export.source import ExportPlan, load_plan
 from uav_isac_ros.export.timing import leg_lengths_m, predict_lap
 from uav_isac_ros.geo import Origin
-from uav_isac_ros.model.system import Model
 from uav_isac_ros.model.regions import Circle
-from uav_isac_ros.scenario import load_scenario
+from uav_isac_ros.scenario import load_scenario, model_of
 from uav_isac_ros.planner import plan
 
 CONFIG = Path(__file__).resolve().parents[2] / "config"
@@ -231,7 +230,7 @@ def test_geofence_lies_inside_omega(exported, export_plan):
     v = export_plan.origin.to_enu(*np.array(fence["polygon"]).T)
     assert np.all(export_plan.omega.max_violation_m(v) <= 0.0)
     # Lemma 1 again, independently of Omega: every vertex within d0_bar of every point of D
-    d0 = Model.from_scenario(export_plan.scenario).detection_radius_m
+    d0 = model_of(export_plan.scenario).detection_radius_m
     for part in export_plan.scenario.region.parts:
         if isinstance(part, Circle):
             far = np.hypot(*(v - np.asarray(part.center_m)).T) + part.radius_m

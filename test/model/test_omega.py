@@ -15,8 +15,7 @@ import numpy as np
 import pytest
 
 from uav_isac_ros.model.omega import Omega, essential_discs
-from uav_isac_ros.model.system import Model
-from uav_isac_ros.scenario import Scenario, parse_regions
+from uav_isac_ros.scenario import Scenario, parse_regions, model_of
 from uav_isac_ros.check.exact import farthest_distance_m, min_echo_snr
 
 SPACING = 0.5  # m; circle boundary error <= 20 m * (2*pi/252)^2/8 = 1.6 mm for the largest circle here
@@ -147,7 +146,7 @@ def test_min_echo_snr_is_the_minimum_over_dense_samples(name, small_scenario_dic
     parts, d0 = REGIONS[name]
     small_scenario_dict.update(sensing_regions=parts, detection_radius_m=d0)
     sc = Scenario.from_dict(small_scenario_dict)
-    model = Model.from_scenario(sc)
+    model = model_of(sc)
     rng = np.random.default_rng(5)
     xy = rng.uniform(-60, 60, size=(12, 2))
     samples = physics.region_points(parts, SPACING)
@@ -164,7 +163,7 @@ def test_min_echo_snr_is_the_minimum_over_dense_samples(name, small_scenario_dic
 
 
 def test_echo_snr_formula(small_scenario):
-    model = Model.from_scenario(small_scenario)
+    model = model_of(small_scenario)
     xy = np.array([[30.0, 40.0]])
     s = np.array([[0.0, 0.0]])
     d2 = 50.0**2 + model.altitude_m**2
@@ -179,7 +178,7 @@ def test_detection_snr_threshold_converts_to_a_consistent_radius(small_scenario_
     d = dict(small_scenario_dict)
     d.pop("detection_radius_m")
     d["detection_snr_db"] = snr_db
-    model = Model.from_scenario(Scenario.from_dict(d))
+    model = model_of(Scenario.from_dict(d))
     xi_d = 10 ** (snr_db / 10)
     assert model.detection_snr_threshold == pytest.approx(xi_d, rel=1e-12)
     expect = np.sqrt(np.sqrt(model.radar_m4 / xi_d) - model.altitude_m**2)
@@ -189,7 +188,7 @@ def test_detection_snr_threshold_converts_to_a_consistent_radius(small_scenario_
     # the reverse: giving that radius gives back the threshold
     d2 = dict(small_scenario_dict)
     d2["detection_radius_m"] = model.detection_radius_m
-    m2 = Model.from_scenario(Scenario.from_dict(d2))
+    m2 = model_of(Scenario.from_dict(d2))
     assert 10 * np.log10(m2.detection_snr_threshold) == pytest.approx(snr_db, abs=1e-9)
 
 

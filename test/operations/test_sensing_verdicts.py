@@ -12,9 +12,8 @@ from uav_isac_ros.model import crb
 from uav_isac_ros.model.localization import simulate_ranges, wls_estimate
 from uav_isac_ros.model.loop import NS_PER_S
 from uav_isac_ros.model.regions import Circle, Polygon, Region
-from uav_isac_ros.model.system import Model
 from uav_isac_ros.operations import sensing as ops
-from uav_isac_ros.scenario import Scenario, ScenarioError
+from uav_isac_ros.scenario import Scenario, ScenarioError, model_of
 
 START_NS = 1_715_000_000_123_456_789
 
@@ -42,13 +41,13 @@ def test_the_model_of_the_plan_parameters_is_the_scenario_model_whatever_the_use
     assert got == paper_model
     # users and regions never enter it: another scenario with other users and region, the same model
     other = dict(paper_scenario_dict, users=[[1.0, 2.0]], sensing_regions=[{"polygon": [[0, 0], [9, 0], [0, 9]]}])
-    assert Model.from_scenario(Scenario.from_dict(other)) == got
+    assert model_of(Scenario.from_dict(other)) == got
 
 
 def test_the_trajectory_gives_n_period_and_altitude_and_other_keys_are_ignored(paper_scenario_dict):
     values = dict(_plan_values(paper_scenario_dict), method="scp", max_iterations=3, something_else="x")
     m = ops.sensing_model(values, 10, 30.0, 35.0)
-    want = Model.from_scenario(Scenario.from_dict(dict(paper_scenario_dict, num_slots=10, period_s=30.0, altitude_m=35.0)))
+    want = model_of(Scenario.from_dict(dict(paper_scenario_dict, num_slots=10, period_s=30.0, altitude_m=35.0)))
     assert m == want and (m.num_slots, m.slot_s, m.altitude_m) == (10, 3.0, 35.0)
 
 

@@ -5,9 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from uav_isac_ros.model.system import Model
 from uav_isac_ros.check.audit import RegionAudit
-from uav_isac_ros.scenario import Scenario
+from uav_isac_ros.scenario import Scenario, model_of
 from uav_isac_ros.planner import plan
 from uav_isac_ros.check.exact import exact_check
 
@@ -32,7 +31,7 @@ def test_fixed_start_with_the_old_loop_as_warm_start(scenario, cold, method):
     res = plan(scenario, method=method, fixed_start_m=pin, initial_xy_m=np.roll(cold.xy_m, -3, axis=0))
     assert res.feasible, res.reason
     assert np.array_equal(res.xy_m[0], pin)
-    chk = exact_check(Model.from_scenario(scenario), RegionAudit(scenario.region), res.xy_m, fixed_start_m=pin)
+    chk = exact_check(model_of(scenario), RegionAudit(scenario.region), res.xy_m, fixed_start_m=pin)
     assert chk.ok, chk.failures()
     assert res.min_throughput_bits_per_hz >= cold.min_throughput_bits_per_hz * (1 - 1e-9) or method != "default"
 
@@ -43,12 +42,12 @@ def test_fixed_start_without_warm_start(scenario, cold):
     res = plan(scenario, method="default", fixed_start_m=pin)
     assert res.feasible, res.reason
     assert np.array_equal(res.xy_m[0], pin)
-    chk = exact_check(Model.from_scenario(scenario), RegionAudit(scenario.region), res.xy_m, fixed_start_m=pin)
+    chk = exact_check(model_of(scenario), RegionAudit(scenario.region), res.xy_m, fixed_start_m=pin)
     assert chk.ok, chk.failures()
 
 
 def test_a_trajectory_off_the_fixed_start_fails_the_check(scenario, cold):
-    model = Model.from_scenario(scenario)
+    model = model_of(scenario)
     pin = cold.xy_m[0] + np.array([0.01, 0.0])
     chk = exact_check(model, RegionAudit(scenario.region), cold.xy_m, fixed_start_m=pin)
     assert chk.speed_ok and chk.detection_ok and chk.crb_ok
@@ -56,7 +55,7 @@ def test_a_trajectory_off_the_fixed_start_fails_the_check(scenario, cold):
 
 
 def test_fixed_start_outside_omega_is_infeasible_and_says_so(scenario):
-    model = Model.from_scenario(scenario)
+    model = model_of(scenario)
     far = np.array([10.0 * model.detection_radius_m, 0.0])
     res = plan(scenario, fixed_start_m=far)
     assert res.status == "infeasible" and not res.feasible
@@ -90,7 +89,7 @@ def test_should_stop_cancels_a_running_plan(scenario):
 def test_warm_and_cold_are_both_tried_and_the_better_wins_scp(scenario, cold):
     # a warm start that is feasible but poor: the cold plan's loop shrunk toward its centroid
     c = cold.xy_m.mean(axis=0)
-    model = Model.from_scenario(scenario)
+    model = model_of(scenario)
     audit = RegionAudit(scenario.region)
     warm = None
     for lam in (0.9, 0.8, 0.7):

@@ -19,11 +19,11 @@ from uav_isac_ros.certificate import certify
 from uav_isac_ros.certificate.terms import crb_bounds_of_positions, window_positions
 from uav_isac_ros.check.exact import farthest_distance_m
 from uav_isac_ros.cli import verify as verify_cli
-from uav_isac_ros.model.system import Model
 from uav_isac_ros.planner import plan
 from uav_isac_ros.planner.naive_robust import naive_robust_plan, naive_scenario
+from uav_isac_ros.planner.problem import PlanProblem
 from uav_isac_ros.planner.status import PlanStatus, ReasonCode
-from uav_isac_ros.scenario import ScenarioError, load_scenario
+from uav_isac_ros.scenario import ScenarioError, load_scenario, model_of
 
 ROOT = Path(__file__).resolve().parents[2]
 PAPER = ROOT / "config" / "paper.yaml"
@@ -54,7 +54,7 @@ def test_the_key_is_optional_and_zero_by_default(paper):
     data = paper.to_dict()
     data.pop("tracking_tolerance_m")
     sc = type(paper).from_dict(data)
-    assert sc.tracking_tolerance_m == 0.0 and Model.from_scenario(sc).tracking_tolerance_m == 0.0
+    assert sc.tracking_tolerance_m == 0.0 and model_of(sc).tracking_tolerance_m == 0.0
 
 
 @pytest.mark.parametrize("eps_m, text", [(260.0, "not below the detection radius"), (220.0, "less tracking_tolerance_m")])
@@ -74,7 +74,7 @@ def test_a_plan_at_eps_is_proven_for_every_position_within_eps(paper, plans, key
     doc = res.to_json_dict()
     assert doc["certificate"]["tracking_tolerance_m"] == 1.0 and doc["certificate"]["proven"] is True
     # detection from every position within eps: the farthest point of D seen from eps farther still detects
-    model = Model.from_scenario(paper.with_updates(tracking_tolerance_m=1.0))
+    model = model_of(paper.with_updates(tracking_tolerance_m=1.0))
     far = farthest_distance_m(paper.region, res.xy_m) + 1.0
     assert np.all(model.echo_snr_at_horizontal_distance(far) >= model.detection_snr_threshold)
     # the witnesses are flights within eps of the poses, and their CRB is the reported lower bound
@@ -90,7 +90,7 @@ def test_planning_for_eps_costs_throughput_and_the_eps0_plan_fails_at_eps(paper,
     p0, p1 = plans["default 0"], plans["default 1"]
     assert p1.min_throughput_bits_per_hz < p0.min_throughput_bits_per_hz
     assert p1.min_throughput_bits_per_hz > 0.95 * p0.min_throughput_bits_per_hz  # measured: 0.3 % less
-    model1 = Model.from_scenario(paper.with_updates(tracking_tolerance_m=1.0))
+    model1 = model_of(paper.with_updates(tracking_tolerance_m=1.0))
     cert = certify(model1, paper.region, p0.xy_m, limit_m2=paper.crb_max_m2)
     assert cert.violated_slots.size > 0
     assert p0.certificate.tracking_tolerance_m == 0.0 and p0.certificate.per_slot_witness_positions_m is None
@@ -128,7 +128,7 @@ def test_the_verifier_refuses_an_eps0_plan_at_eps_2_with_a_displaced_witness(pap
     cert = doc["crb"]["certificate"]
     q = np.array(cert["per_slot_witness_positions_m"][slot], float)
     s = np.array(cert["per_slot_witness_m"][slot], float)
-    model = Model.from_scenario(paper.with_updates(tracking_tolerance_m=2.0))
+    model = model_of(paper.with_updates(tracking_tolerance_m=2.0))
     poses = window_positions(model, plans["default 0"].xy_m, np.array([slot]))[0]
     assert np.all(np.linalg.norm(q - poses, axis=-1) <= 2.0)
     assert crb_bounds_of_positions(model, q[None], s[None])[0][0] > paper.crb_max_m2
@@ -152,11 +152,12 @@ def test_the_verifier_refuses_a_bad_tolerance_exit_2(paper, plans, tmp_path, val
 def test_the_naive_baseline_finds_the_smallest_passing_margin(paper):
     sc = paper.with_updates(tracking_tolerance_m=0.5)
     lines: list[str] = []
-    nv = naive_robust_plan(sc, progress=lines.append)
+    problem = PlanProblem.from_scenario(sc)
+    nv = naive_robust_plan(problem, progress=lines.append)
     assert nv.result is not None and nv.check.ok and nv.margin > 0.0
     assert nv.check.certificate.tracking_tolerance_m == 0.5 and nv.proven_max_crb_m2 <= 2.5
     assert nv.plans == len(lines) and any("refused" in ln for ln in lines) and any("passes" in ln for ln in lines)
     # the plan it returns was made at eps 0 with the tighter limit and Omega shrunk by eps
-    ns = naive_scenario(sc, nv.margin)
+    ns = naive_scenario(problem, nv.margin)
     assert ns.tracking_tolerance_m == 0.0 and math.isclose(ns.crb_max_m2, 2.5 * (1.0 - nv.margin))
-    assert math.isclose(Model.from_scenario(ns).detection_radius_m, Model.from_scenario(sc).detection_radius_m - 0.5)
+    assert math.isclose(model_of(ns).detection_radius_m, model_of(sc).detection_radius_m - 0.5)

@@ -22,10 +22,9 @@ from msg_adapters import conversions as cv
 from msg_adapters import diagnostics as dg
 from uav_isac_ros.model.crb import crb_for_windows, crb_matrix_m2
 from uav_isac_ros.model.omega import Omega
-from uav_isac_ros.model.system import Model
 from uav_isac_ros.nodes.base import latched_qos, request_qos, results_qos
 from uav_isac_ros.check.audit import RegionAudit
-from uav_isac_ros.scenario import load_scenario
+from uav_isac_ros.scenario import load_scenario, model_of
 from uav_isac_ros.check.exact import exact_check
 
 from .rostest_utils import PAPER, PARAMS, Collector, NodeProcess, Spinner, call, repeat_until, wait_until
@@ -128,7 +127,7 @@ def test_plan_and_check_the_path_with_the_exact_core_formulas(world):
     traj = cv.path_from_ros(path, "map")
     region = cv.regions_from_polygons(dict(cv.polygon_from_ros(m, "map") for m in regions))
     sc = w.sc.with_updates(sensing_regions=[{"polygon": [list(v) for v in p.vertices_m]} for p in region.parts])
-    model = Model.from_scenario(sc)
+    model = model_of(sc)
     assert traj.num_slots == 25 and traj.slot_s == pytest.approx(4.0) and traj.altitude_m == 20.0
     assert all(p.header.frame_id == "map" and p.pose.position.z == 20.0 for p in path.poses)
     np.testing.assert_allclose(traj.headings_rad, cv.trajectory_headings(traj.xy_m), atol=1e-9)

@@ -27,10 +27,9 @@ from msg_adapters import conversions as cv
 from msg_adapters import diagnostics as dg
 from msg_adapters.parameters import PLAN_PARAMETERS_TOPIC, plan_parameters_to_ros
 from uav_isac_ros.model.crb import crb_for_positions, crb_for_windows, window_indices
-from uav_isac_ros.model.system import Model
 from uav_isac_ros.nodes.base import latched_qos, request_qos, results_qos
 from uav_isac_ros.operations.flown import FLOWN_STATES
-from uav_isac_ros.scenario import load_scenario
+from uav_isac_ros.scenario import load_scenario, model_of
 
 from .rostest_utils import PAPER, PARAMS, Collector, NodeProcess, Spinner, wait_until
 
@@ -78,7 +77,7 @@ def proc(tmp_path_factory):
 @pytest.fixture(scope="module")
 def world(proc):
     sc = load_scenario(PAPER).with_updates(tracking_tolerance_m=TOLERANCE_M)
-    model = Model.from_scenario(sc)
+    model = model_of(sc)
     ang = 2 * np.pi * np.arange(sc.num_slots) / sc.num_slots
     xy = 60.0 * np.column_stack((np.cos(ang), np.sin(ang)))
     spinner = Spinner()

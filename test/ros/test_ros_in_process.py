@@ -23,11 +23,10 @@ from std_srvs.srv import Trigger
 from msg_adapters import conversions as cv
 from msg_adapters import diagnostics as dg
 from uav_isac_ros.model.crb import crb_for_windows, crb_matrix_m2
-from uav_isac_ros.model.system import Model
 from uav_isac_ros.paths import default_params_path
 from uav_isac_ros.nodes.base import latched_qos
 from uav_isac_ros.nodes.planner import PlannerNode
-from uav_isac_ros.scenario import load_scenario
+from uav_isac_ros.scenario import load_scenario, model_of
 from uav_isac_ros.nodes.sensing import SensingNode
 
 from .rostest_utils import PAPER, PARAMS, Collector, Spinner, call, wait_until
@@ -201,7 +200,7 @@ def test_sensing_answers_are_the_cores_exact_values(world):
     traj = cv.path_from_ros(path, "map")
     wait_until(lambda: w.sensing.active_trajectory is not None and w.sensing.active_trajectory.start_ns == traj.start_ns, 10.0,
                "the sensing node to take the trajectory")
-    model = Model.from_scenario(result.scenario)
+    model = model_of(result.scenario)
     for xy, dt_slots in (([0.0, 0.0], 0.5), ([40.0, -20.0], 7.2), ([300.0, 0.0], 30.0)):
         t = traj.start_ns + int(dt_slots * traj.slot_s * 1e9)
         n = int(dt_slots) % traj.num_slots

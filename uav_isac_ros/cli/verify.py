@@ -24,69 +24,22 @@ import json
 import math
 import sys
 from pathlib import Path
-from typing import Any, Optional, Sequence
+from typing import Optional, Sequence
 
 import numpy as np
 
 from uav_isac_ros.certificate.branch_and_bound import MIN_TOLERANCE
-from uav_isac_ros.scenario import Scenario, ScenarioError, load_scenario
+from uav_isac_ros.plan_json import PlanFileError, load_document
+from uav_isac_ros.plan_json import read_trajectory as read_plan_trajectory
+from uav_isac_ros.scenario import Scenario, ScenarioError, load_scenario, model_of
 
 EXIT_PROVEN, EXIT_VIOLATED, EXIT_BAD_INPUT, EXIT_UNDECIDED, EXIT_ERROR = 0, 1, 2, 3, 4
 
 
-class TrajectoryError(ValueError):
-    """The trajectory file is unusable; ``key`` names what is wrong."""
-
-    def __init__(self, key: str, message: str):
-        super().__init__(f"{key}: {message}")
-        self.key = key
-
-
 def read_trajectory(path: str | Path, scenario: Scenario) -> np.ndarray:
-    """The (N, 2) positions from a PLAN.json or any JSON with ``trajectory.x_m``/``y_m`` or ``x_m``/``y_m``."""
-    try:
-        text = Path(path).read_text()
-    except OSError as exc:
-        raise TrajectoryError("<file>", f"cannot read {path}: {exc.strerror}") from None
-    try:
-        data = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise TrajectoryError("<file>", f"{path} is not valid JSON: {exc}") from None
-    if not isinstance(data, dict):
-        raise TrajectoryError("<file>", f"{path} must hold a JSON object with trajectory.x_m/y_m or x_m/y_m")
-    if isinstance(data.get("trajectory"), dict):
-        src, prefix = data["trajectory"], "trajectory."
-    elif "x_m" in data or "y_m" in data:
-        src, prefix = data, ""
-    else:
-        status = f" (status {data['status']!r}: {data.get('reason', '')})" if "status" in data else ""
-        raise TrajectoryError("trajectory", f"no trajectory.x_m/y_m or x_m/y_m in {path}{status}")
-    n = scenario.num_slots
-    cols = [_coordinates(src, prefix + key, key, n) for key in ("x_m", "y_m")]
-    for key, want in (("altitude_m", scenario.altitude_m), ("slot_s", scenario.period_s / n)):
-        if key in src:
-            got = src[key]
-            if not _is_number(got) or not math.isclose(float(got), want, rel_tol=1e-9, abs_tol=1e-12):
-                raise TrajectoryError(prefix + key, f"is {got!r}, but the scenario gives {want:g}")
-    return np.column_stack(cols)
-
-
-def _is_number(v: Any) -> bool:
-    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(float(v))
-
-
-def _coordinates(src: dict, name: str, key: str, n: int) -> np.ndarray:
-    if key not in src:
-        raise TrajectoryError(name, "missing")
-    vals = src[key]
-    if not isinstance(vals, list):
-        raise TrajectoryError(name, f"must be a list of {n} numbers, got {type(vals).__name__}")
-    if len(vals) != n:
-        raise TrajectoryError(name, f"has {len(vals)} values, but the scenario has num_slots = {n}")
-    for i, v in enumerate(vals):
-        if not _is_number(v):
-            raise TrajectoryError(f"{name}[{i}]", f"must be a finite number, got {v!r}")
-    return np.asarray(vals, float)
+    """The (N, 2) positions from a PLAN.json or any JSON with ``trajectory.x_m``/``y_m`` or ``x_m``/``y_m``
+    (``plan_json.read_trajectory``: N = the scenario's, altitude and slot length, if given, the scenario's)."""
+    return read_plan_trajectory(load_document(path, field="<file>"), scenario, bare=True).xy_m
 
 
 def farthest_points_m(scenario: Scenario, xy_m: np.ndarray) -> np.ndarray:
@@ -117,12 +70,11 @@ def verify(scenario: Scenario, xy_m: np.ndarray, tolerance: float = 1e-3, cell_b
     ``tracking_tolerance_m`` (default: the scenario's ``tracking_tolerance_m``): detection and the CRB are proven
     for every echo position within it of its pose (CONTRACT section 5)."""
     from uav_isac_ros.certificate import certify
-    from uav_isac_ros.model.system import Model
     from uav_isac_ros.check.exact import min_echo_snr
 
     if tracking_tolerance_m is not None:
         scenario = scenario.with_updates(tracking_tolerance_m=tracking_tolerance_m)
-    model = Model.from_scenario(scenario)
+    model = model_of(scenario)
     eps = model.tracking_tolerance_m
     within = f" from a position within {eps:g} m of its pose" if eps > 0.0 else ""
     xy = np.asarray(xy_m, float)
@@ -192,7 +144,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     try:
         scenario = load_scenario(args.scenario)
         xy = read_trajectory(args.trajectory, scenario)
-    except (ScenarioError, TrajectoryError) as exc:
+    except (ScenarioError, PlanFileError) as exc:
         print(f"uav-isac-verify: bad input: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
     try:

@@ -1,8 +1,9 @@
-"""What an export reads: a feasible PLAN.json's trajectory, scenario and origin (CONTRACT sections 2, 5)."""
+"""What an export reads: a feasible PLAN.json's trajectory, scenario and origin (CONTRACT sections 2, 5).
+
+The file is read by ``plan_json``'s readers; their ``PlanFileError`` becomes an ``ExportError`` naming the same
+field, so the command's bad-input answer (exit 2) names it."""
 from __future__ import annotations
 
-import json
-import math
 from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
@@ -10,14 +11,16 @@ from typing import Optional, Sequence
 
 import numpy as np
 
-from uav_isac_ros.model.omega import Omega
 from uav_isac_ros.geo.origin import Origin
-from uav_isac_ros.model.system import Model
-from uav_isac_ros.scenario import Scenario, ScenarioError
+from uav_isac_ros.model.omega import Omega
+from uav_isac_ros.plan_json import PlanFileError, load_document, read_origin, read_scenario, read_trajectory
+from uav_isac_ros.planner.problem import PlanProblem
+from uav_isac_ros.scenario import Scenario
 
 
 class ExportError(ValueError):
-    """Bad export input; ``field`` names it (a PLAN.json key or a command-line option)."""
+    """Bad export input; ``field`` names it (a PLAN.json key, from ``plan_json.PlanFileError``, or a command-line
+    option)."""
 
     def __init__(self, field: str, problem: str):
         self.field = field
@@ -49,60 +52,34 @@ class ExportPlan:
         return self.origin.to_geodetic(self.xy_m)
 
     @cached_property
+    def problem(self) -> PlanProblem:
+        """The plan's problem (model, canonical region, Omega), built once."""
+        return PlanProblem.from_scenario(self.scenario)
+
+    @property
     def omega(self) -> Omega:
-        """The deployment region of the plan's scenario (Lemma 1): where detection of all of D holds."""
-        return Omega.of(self.scenario.region, Model.from_scenario(self.scenario).detection_radius_m)
-
-
-def _number(doc: dict, key: str, where: str) -> float:
-    v = doc.get(key)
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(float(v)):
-        raise ExportError(f"{where}.{key}", f"must be a finite number, got {v!r}")
-    return float(v)
+        """The deployment region of the plan (Lemma 1 at d0_bar - eps): where detection of all of D holds."""
+        return self.problem.omega
 
 
 def load_plan(path: str | Path, origin: Optional[Sequence[float]] = None) -> ExportPlan:
-    """Read a PLAN.json; ``origin`` (lat, lon, alt) replaces the plan's own ``origin``."""
+    """Read a PLAN.json (``plan_json``); ``origin`` (lat, lon, alt) replaces the plan's own ``origin``."""
     try:
-        doc = json.loads(Path(path).read_text())
-    except OSError as exc:
-        raise ExportError("PLAN.json", f"cannot read {path}: {exc.strerror}") from None
-    except ValueError as exc:
-        raise ExportError("PLAN.json", f"{path} is not valid JSON: {exc}") from None
-    if not isinstance(doc, dict):
-        raise ExportError("PLAN.json", "must be a JSON object (uav-isac-plan --output)")
-    if "trajectory" not in doc:
-        raise ExportError("status", f"the plan has no trajectory to export (status {doc.get('status')!r}: "
-                          f"{doc.get('reason', '')})")
-    traj = doc["trajectory"]
-    if not isinstance(traj, dict):
-        raise ExportError("trajectory", "must be an object with x_m, y_m, altitude_m, slot_s")
-    x, y = traj.get("x_m"), traj.get("y_m")
-    if not isinstance(x, list) or not isinstance(y, list) or len(x) != len(y) or len(x) < 3:
-        raise ExportError("trajectory.x_m", "x_m and y_m must be lists of the same length >= 3")
-    xy = np.column_stack((np.asarray(x, float), np.asarray(y, float)))
-    if not np.all(np.isfinite(xy)):
-        raise ExportError("trajectory.x_m", "every coordinate must be finite")
-    altitude_m, slot_s = _number(traj, "altitude_m", "trajectory"), _number(traj, "slot_s", "trajectory")
-    if altitude_m <= 0 or slot_s <= 0:
-        raise ExportError("trajectory.slot_s" if slot_s <= 0 else "trajectory.altitude_m", "must be > 0")
-    try:
-        scenario = Scenario.from_dict(doc.get("scenario") or {})
-    except ScenarioError as exc:
-        raise ExportError(f"scenario.{exc.key}", exc.problem) from None
+        doc = load_document(path)
+        traj = read_trajectory(doc)
+        scenario = read_scenario(doc)
+        own = read_origin(doc) if origin is None else None
+    except PlanFileError as exc:
+        raise ExportError(exc.field, exc.problem) from None
     if origin is not None:
         try:
             geo = Origin(*origin)
         except (TypeError, ValueError) as exc:
             raise ExportError("--origin", str(exc)) from None
-    elif isinstance(doc.get("origin"), dict):
-        lat, lon, alt = (_number(doc["origin"], k, "origin") for k in ("lat_deg", "lon_deg", "alt_m"))
-        try:
-            geo = Origin(lat, lon, alt)
-        except ValueError as exc:
-            raise ExportError("origin", str(exc)) from None
+    elif own is not None:
+        geo = own
     elif scenario.origin is not None:
         geo = scenario.origin
     else:
         raise ExportError("origin", "the plan has no origin: give --origin LAT LON ALT (degrees, degrees, metres AMSL)")
-    return ExportPlan(xy, altitude_m, slot_s, geo, scenario)
+    return ExportPlan(traj.xy_m, traj.altitude_m, traj.slot_s, geo, scenario)

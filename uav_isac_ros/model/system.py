@@ -1,4 +1,4 @@
-"""The SI system model of Section II, built once from a scenario.
+"""The SI system model of Section II, built once from explicit physical values (``Model.from_values``).
 
 The model holds the derived constants and the exact formulas every other module checks against:
 
@@ -10,22 +10,25 @@ The model holds the derived constants and the exact formulas every other module 
 * ``detection_radius_m``: the horizontal detection radius d0_bar of Section
   III-A, given directly or from the SNR threshold xi_d.
 
-The dB conversions are in ``units.py``.
+The dB conversions are in ``units.py``. The model knows no input schema: ``scenario.model_of`` builds it
+from a scenario, ``operations/sensing.py`` from a plan's parameters.
 """
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import Optional
 
 import numpy as np
 
 from uav_isac_ros.model.units import db_to_linear, dbm_to_watt, max_detection_distance_m, radar_constant_m4
 
-if TYPE_CHECKING:  # the model needs only a scenario's attributes; no import cycle with scenario.py
-    from uav_isac_ros.scenario import Scenario
+__all__ = ["Model", "MODEL_VALUE_NAMES", "db_to_linear", "dbm_to_watt", "max_detection_distance_m", "radar_constant_m4"]
 
-__all__ = ["Model", "db_to_linear", "dbm_to_watt", "max_detection_distance_m", "radar_constant_m4"]
+# The keyword arguments of ``Model.from_values`` (the physical values a model is made of).
+MODEL_VALUE_NAMES = ("altitude_m", "period_s", "num_slots", "max_speed_mps", "localization_slots", "transmit_power_dbm",
+                     "channel_gain_db", "comm_noise_dbm", "sensing_noise_dbm", "rcs_gain_db", "range_noise_scale",
+                     "crb_max_m2", "detection_radius_m", "detection_snr_db", "tracking_tolerance_m")
 
 
 @dataclass(frozen=True)
@@ -47,29 +50,37 @@ class Model:
     tracking_tolerance_m: float = 0.0  # eps: the vehicle is within eps of pose n in slot n (CONTRACT section 5)
 
     @classmethod
-    def from_scenario(cls, sc: Scenario) -> "Model":
-        radar = radar_constant_m4(sc)
-        h = sc.altitude_m
-        if sc.detection_radius_m is not None:
-            d0_bar = sc.detection_radius_m
+    def from_values(cls, *, altitude_m: float, period_s: float, num_slots: int, max_speed_mps: float,
+                    localization_slots: int, transmit_power_dbm: float, channel_gain_db: float, comm_noise_dbm: float,
+                    sensing_noise_dbm: float, rcs_gain_db: float, range_noise_scale: float, crb_max_m2: float,
+                    detection_radius_m: Optional[float] = None, detection_snr_db: Optional[float] = None,
+                    tracking_tolerance_m: float = 0.0) -> "Model":
+        """The model of explicit physical values (H, T, N, V, L, P, beta, sigma^2, sigma_0^2, sigma_r G_r, alpha_t,
+        xi_l, and the detection radius d0_bar or the threshold xi_d, eps). With ``detection_radius_m`` the threshold
+        is the echo SNR at d0_bar (``eq:snr_detect``); otherwise d0_bar is the horizontal radius where the echo SNR
+        reaches ``detection_snr_db`` (Section III-A). The values are not validated here (``scenario.py`` does)."""
+        radar = radar_constant_m4(rcs_gain_db, channel_gain_db, transmit_power_dbm, sensing_noise_dbm)
+        h = altitude_m
+        if detection_radius_m is not None:
+            d0_bar = detection_radius_m
             xi_d = radar / (d0_bar**2 + h**2) ** 2
         else:
-            xi_d = db_to_linear(sc.detection_snr_db)
-            d0_bar = math.sqrt(max_detection_distance_m(sc) ** 2 - h**2)
+            xi_d = db_to_linear(detection_snr_db)
+            d0_bar = math.sqrt(max_detection_distance_m(radar, detection_snr_db) ** 2 - h**2)
         return cls(
             altitude_m=h,
-            period_s=sc.period_s,
-            num_slots=sc.num_slots,
-            slot_s=sc.period_s / sc.num_slots,
-            max_speed_mps=sc.max_speed_mps,
-            localization_slots=sc.localization_slots,
-            g0_m2=db_to_linear(sc.channel_gain_db) * dbm_to_watt(sc.transmit_power_dbm) / dbm_to_watt(sc.comm_noise_dbm),
+            period_s=period_s,
+            num_slots=num_slots,
+            slot_s=period_s / num_slots,
+            max_speed_mps=max_speed_mps,
+            localization_slots=localization_slots,
+            g0_m2=db_to_linear(channel_gain_db) * dbm_to_watt(transmit_power_dbm) / dbm_to_watt(comm_noise_dbm),
             radar_m4=radar,
-            eta_m2=radar / sc.range_noise_scale,
-            crb_max_m2=sc.crb_max_m2,
+            eta_m2=radar / range_noise_scale,
+            crb_max_m2=crb_max_m2,
             detection_radius_m=d0_bar,
             detection_snr_threshold=xi_d,
-            tracking_tolerance_m=float(getattr(sc, "tracking_tolerance_m", 0.0)),
+            tracking_tolerance_m=float(tracking_tolerance_m),
         )
 
     @property

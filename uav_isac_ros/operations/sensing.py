@@ -31,16 +31,11 @@ from uav_isac_ros.model.system import Model
 from uav_isac_ros.operations.flown import (FLOWN_COMPLETE, FLOWN_NONE, FLOWN_PARTIAL, FlownPositions, flown_crb_m2,
                                            flown_snr, flown_state, outside_tolerance, tracking_errors_m,
                                            within_tolerance)
-from uav_isac_ros.scenario import SCALAR_KEYS, SOLVER_DEFAULTS, Scenario
+from uav_isac_ros.scenario import SCALAR_KEYS, SOLVER_DEFAULTS, model_from_values, model_values
 
 MODEL_KEYS = tuple(k for k in SCALAR_KEYS if k not in SOLVER_DEFAULTS)  # the scalar keys a sensing model reads
 TRAJECTORY_KEYS = ("num_slots", "period_s", "altitude_m")  # what a trajectory itself says
 AGREEMENT_RTOL = 1e-6  # a plan's N, period and altitude agree with its trajectory's to this
-
-# The sensing model reads no user and no region, but the scenario schema requires both: these stand in for
-# its validation only (they never reach the model).
-_SCHEMA_USERS = [[0.0, 0.0]]
-_SCHEMA_REGION = [{"circle": {"center": [0.0, 0.0], "radius": 1.0}}]
 
 
 def db(linear: float) -> float:
@@ -66,11 +61,11 @@ def trajectory_mismatches(values: Mapping[str, Any], num_slots: int, period_s: f
 def sensing_model(values: Mapping[str, Any], num_slots: int, period_s: float, altitude_m: float) -> Model:
     """The model of scalar scenario values (the ``MODEL_KEYS``, exactly one detection key; others are
     ignored) for a trajectory of ``num_slots`` slots over ``period_s`` at ``altitude_m``, which replace
-    the values' own. Raises ``ScenarioError`` naming a bad key (e.g. L > N)."""
+    the values' own. The values are validated as a scenario's (``scenario.model_values``: no users or regions
+    needed); raises ``ScenarioError`` naming a bad key (e.g. L > N)."""
     data: dict[str, Any] = {k: v for k, v in values.items() if k in MODEL_KEYS}
-    data.update(num_slots=num_slots, period_s=period_s, altitude_m=altitude_m, users=_SCHEMA_USERS,
-                sensing_regions=_SCHEMA_REGION)
-    return Model.from_scenario(Scenario.from_dict(data))
+    data.update(num_slots=num_slots, period_s=period_s, altitude_m=altitude_m)
+    return model_from_values(model_values(data))
 
 
 def plan_model(values: Mapping[str, Any], num_slots: int, period_s: float, altitude_m: float) -> Model:

@@ -1,14 +1,16 @@
-"""Shared state of one planning run: model, Omega, audit, clock, reference set F, accepted iterates, progress.
+"""The solve state of one planning run: clock, reference set F, accepted iterates, best, progress records.
 
 Every method (``methods/nlp``, ``methods/scp``) plans through a ``PlanContext``, so the exact
 check, the reference set F, the iteration records and the time limit work the same way
-whichever method runs. It holds nothing of any one method (the SCP family builds its convex
-subproblem itself), so a method loads only its own solver.
+whichever method runs. The problem itself (model, canonical region, Omega, audit, users, pin) is the
+frozen ``planner.problem.PlanProblem`` the context holds; ``ctx.model``, ``ctx.omega`` and the others
+read it. The context holds nothing of any one method (the SCP family builds its convex subproblem
+itself), so a method loads only its own solver.
 """
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Callable, Optional
 
 import numpy as np
@@ -17,13 +19,14 @@ from uav_isac_ros.check.audit import RegionAudit
 from uav_isac_ros.check.exact import CheckReport, exact_check
 from uav_isac_ros.model.crb import crb_m2
 from uav_isac_ros.model.omega import Omega
+from uav_isac_ros.model.regions import Region
+from uav_isac_ros.model.schedule import best_schedule
 from uav_isac_ros.model.system import Model
-from uav_isac_ros.model.regions import canonical_region
 from uav_isac_ros.planner.errors import PlanStopped, PlanTimeout
+from uav_isac_ros.planner.problem import PlanProblem
 from uav_isac_ros.planner.records import IterationRecord, Phase, ProgressCallback
 from uav_isac_ros.planner.status import PlanStatus
 from uav_isac_ros.scenario import Scenario
-from uav_isac_ros.model.schedule import best_schedule
 
 
 @dataclass
@@ -61,20 +64,15 @@ class Outcome:
 
 @dataclass
 class PlanContext:
-    scenario: Scenario
+    """The solve state of one plan of ``problem``: its clock starts at ``t0`` (default: now; ``plan()`` passes
+    the time it started, before the problem was built)."""
+
+    problem: PlanProblem
     progress: Optional[ProgressCallback] = None
-    fixed_start_m: Optional[np.ndarray] = None  # q_0 of every trajectory (a continuous plan switch), metres
     should_stop: Optional[Callable[[], bool]] = None  # polled with the clock: True cancels the plan
+    t0: float = field(default_factory=time.perf_counter)
 
     def __post_init__(self) -> None:
-        self.t0 = time.perf_counter()
-        self.model = Model.from_scenario(self.scenario)
-        self.users_m = self.scenario.users_m
-        self.region = canonical_region(self.scenario.region)  # the description does not change the plan
-        self.omega = Omega.of(self.region, self.model.guaranteed_detection_radius_m)  # shrunk by eps
-        self.audit = RegionAudit(self.region)
-        if self.fixed_start_m is not None:
-            self.fixed_start_m = np.asarray(self.fixed_start_m, float).reshape(2)
         self.stopped = False  # set once ``should_stop`` returned True
         self.start_label = "cold"  # the start the running iterations came from ("warm" or "cold")
         self.best_start = ""  # the start of ``best``
@@ -83,6 +81,36 @@ class PlanContext:
         self.reference_m = np.empty((0, 2))
         self.accepted: list[Iterate] = []  # every accepted iterate, oldest first (fallbacks for the final check)
         self.best: Optional[Iterate] = None  # the accepted iterate with the highest returned objective
+
+    # -- the problem (frozen, ``PlanProblem``) ------------------------------------------------------
+    @property
+    def scenario(self) -> Scenario:
+        return self.problem.scenario
+
+    @property
+    def model(self) -> Model:
+        return self.problem.model
+
+    @property
+    def users_m(self) -> np.ndarray:
+        return self.problem.users_m
+
+    @property
+    def region(self) -> Region:
+        return self.problem.region
+
+    @property
+    def omega(self) -> Omega:
+        return self.problem.omega
+
+    @property
+    def audit(self) -> RegionAudit:
+        return self.problem.audit
+
+    @property
+    def fixed_start_m(self) -> Optional[np.ndarray]:
+        """q_0 of every trajectory (a continuous plan switch), metres; None when unpinned."""
+        return self.problem.fixed_start_m
 
     # -- clock --------------------------------------------------------------------------------------
     @property

@@ -16,11 +16,9 @@ import time
 from dataclasses import dataclass
 from typing import Callable, Optional
 
-from uav_isac_ros.check.audit import RegionAudit
 from uav_isac_ros.check.exact import PUBLISHED_TOLERANCE, CheckReport, exact_check
-from uav_isac_ros.model.regions import canonical_region
-from uav_isac_ros.model.system import Model
 from uav_isac_ros.planner.pipeline import plan
+from uav_isac_ros.planner.problem import PlanProblem
 from uav_isac_ros.planner.result import PlanResult
 from uav_isac_ros.scenario import Scenario
 
@@ -49,25 +47,23 @@ class NaiveRobust:
         return float("nan") if self.check is None else self.check.certificate.max_upper_bound_m2
 
 
-def naive_scenario(scenario: Scenario, margin: float) -> Scenario:
-    """The scenario the baseline plans: eps 0, limit xi_l (1 - margin), detection radius d0_bar - eps."""
-    model = Model.from_scenario(scenario)
+def naive_scenario(problem: PlanProblem, margin: float) -> Scenario:
+    """The scenario the baseline plans for ``problem``: eps 0, limit xi_l (1 - margin), detection radius d0_bar - eps."""
+    scenario = problem.scenario
     return scenario.with_updates(tracking_tolerance_m=0.0, crb_max_m2=scenario.crb_max_m2 * (1.0 - margin),
-                                 detection_radius_m=model.guaranteed_detection_radius_m, detection_snr_db=None)
+                                 detection_radius_m=problem.model.guaranteed_detection_radius_m, detection_snr_db=None)
 
 
-def naive_robust_plan(scenario: Scenario, progress: Callable[[str], None] = lambda line: None) -> NaiveRobust:
-    """Search the smallest margin c whose eps-0 plan passes the exact check at the scenario's eps (module docstring)."""
+def naive_robust_plan(problem: PlanProblem, progress: Callable[[str], None] = lambda line: None) -> NaiveRobust:
+    """Search the smallest margin c whose eps-0 plan passes the exact check at the problem's eps (module docstring)."""
     t0 = time.perf_counter()
-    robust_model = Model.from_scenario(scenario)
-    audit = RegionAudit(canonical_region(scenario.region))
     tried: dict[float, tuple[Optional[PlanResult], Optional[CheckReport]]] = {}
 
     def attempt(c: float) -> bool:
-        res = plan(naive_scenario(scenario, c))
+        res = plan(naive_scenario(problem, c))
         chk = None
         if res.xy_m is not None:
-            chk = exact_check(robust_model, audit, res.xy_m, tolerance=PUBLISHED_TOLERANCE)
+            chk = exact_check(problem.model, problem.audit, res.xy_m, tolerance=PUBLISHED_TOLERANCE)
         ok = chk is not None and chk.ok
         tried[c] = (res if ok else None, chk if ok else None)
         worst = "-" if chk is None else f"{chk.worst.max_crb_m2:.4f}"

@@ -9,6 +9,7 @@ certificate. Whatever the method, a trajectory leaves only through ``_final``.
 """
 from __future__ import annotations
 
+import time
 from typing import Callable, Optional
 
 import numpy as np
@@ -18,6 +19,7 @@ from uav_isac_ros.model.regions import Circle, Polygon, Region
 from uav_isac_ros.model.system import Model
 from uav_isac_ros.planner.context import Outcome, PlanContext
 from uav_isac_ros.planner.errors import PlanEnded, PlanStopped
+from uav_isac_ros.planner.problem import PlanProblem
 from uav_isac_ros.planner.records import Phase, ProgressCallback
 from uav_isac_ros.planner.registry import method_for
 from uav_isac_ros.planner.result import PlanResult
@@ -30,11 +32,13 @@ FINAL_FALLBACKS = 3  # accepted iterates tried, latest first, if the final check
 CANCELLED_TEXT = "cancelled: the caller asked the plan to stop"
 
 
-def plan(scenario: Scenario, method: Optional[str] = None, progress: Optional[ProgressCallback] = None,
+def plan(scenario: Scenario | PlanProblem, method: Optional[str] = None, progress: Optional[ProgressCallback] = None,
          initial_xy_m: Optional[np.ndarray] = None, fixed_start_m: Optional[np.ndarray] = None,
          should_stop: Optional[Callable[[], bool]] = None) -> PlanResult:
     """Plan a trajectory and schedule for the scenario (the core entry point).
 
+    ``scenario``: a ``Scenario``, or a ``PlanProblem`` already built for one (then ``fixed_start_m``, if
+    given, replaces its pin).
     ``method``: a registered method's name (default: the scenario's ``method``).
     ``initial_xy_m``: a warm start (N, 2); when it passes the exact check the method runs from it
     *and* from its cold starts, and the better plan wins (``PlanResult.start`` says which).
@@ -43,13 +47,15 @@ def plan(scenario: Scenario, method: Optional[str] = None, progress: Optional[Pr
     ``should_stop``: polled with the clock; once it returns True the plan ends with status
     ``cancelled`` and no trajectory.
     """
-    name = method or scenario.method
+    problem = scenario if isinstance(scenario, PlanProblem) else None
+    name = method or (problem.scenario if problem is not None else scenario).method
     planner = method_for(name)  # an unknown name is a ValueError naming the known ones
-    if fixed_start_m is not None:
-        fixed_start_m = np.asarray(fixed_start_m, float)
-        if fixed_start_m.shape != (2,) or not np.all(np.isfinite(fixed_start_m)):
-            raise ValueError(f"fixed_start_m must be two finite numbers [x, y] in metres, got {fixed_start_m!r}")
-    ctx = PlanContext(scenario, progress, fixed_start_m=fixed_start_m, should_stop=should_stop)
+    t0 = time.perf_counter()  # the plan's clock includes building the problem
+    if problem is None:
+        problem = PlanProblem.from_scenario(scenario, fixed_start_m)  # a bad pin is a ValueError
+    elif fixed_start_m is not None:
+        problem = problem.with_fixed_start(fixed_start_m)
+    ctx = PlanContext(problem, progress, should_stop=should_stop, t0=t0)
     ended = _omega_ends_the_plan(ctx) or _speed_ends_the_plan(ctx)
     if ended is not None:
         return _result(ctx, name, ended.status, ended.message, ended.code)

@@ -1,4 +1,4 @@
-"""PlanResult: what every method returns, and its PLAN.json form (CONTRACT section 2)."""
+"""PlanResult: what every method returns, and its PLAN.json form (CONTRACT section 2; written by ``plan_json``)."""
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -10,6 +10,7 @@ from uav_isac_ros.certificate import Certificate
 from uav_isac_ros.planner.records import IterationRecord, Phase
 from uav_isac_ros.planner.status import PlanStatus, ReasonCode
 from uav_isac_ros.model.omega import Omega
+from uav_isac_ros.plan_json import PlanTrajectory, plan_document
 from uav_isac_ros.scenario import Scenario
 
 @dataclass
@@ -94,28 +95,17 @@ class PlanResult:
                    else f"{self.accepted_iterations} iterations") + f", {self.elapsed_s:.2f} s")
 
     def to_json_dict(self) -> dict:
-        """PLAN.json; for an infeasible or failed plan only ``status`` and ``reason``."""
+        """PLAN.json (``plan_json.plan_document``); for an infeasible or failed plan only ``status`` and ``reason``."""
         if not self.feasible:
-            return {"status": self.status, "reason": self.reason}
-        return {
-            "status": self.status,
-            "reason": self.reason,
-            "method": self.method,
-            "scenario": self.scenario.to_dict(),
-            **({"origin": self.scenario.origin.to_dict()} if self.scenario.origin is not None else {}),  # CONTRACT section 5
-            "trajectory": {"x_m": self.xy_m[:, 0].tolist(), "y_m": self.xy_m[:, 1].tolist(),
-                           "altitude_m": self.scenario.altitude_m, "slot_s": self.slot_s},
-            "schedule": self.schedule.tolist(),
-            "throughput_bits_per_hz": self.throughput_bits_per_hz.tolist(),
-            "min_throughput_bits_per_hz": self.min_throughput_bits_per_hz,
-            "max_crb_m2": self.max_crb_m2,
-            "per_slot_max_crb_m2": self.per_slot_max_crb_m2.tolist(),
-            "certificate": self.certificate.to_json_dict() if self.certificate is not None else None,
-            "min_echo_snr_db": self.min_echo_snr_db,
-            "reference_targets_m": self.reference_targets_m.tolist(),
-            "iterations": [r.to_dict() for r in self.iterations if r.phase not in (Phase.FEASIBILITY, Phase.CONTINUATION)],
-            "feasibility_iterations": [r.to_dict() for r in self.iterations if r.phase == Phase.FEASIBILITY],
-            "continuation_iterations": [r.to_dict() for r in self.iterations if r.phase == Phase.CONTINUATION],
-            "start": self.start,
-            "elapsed_s": self.elapsed_s,
-        }
+            return plan_document(status=self.status, reason=self.reason)
+        return plan_document(
+            status=self.status, reason=self.reason, method=self.method, scenario=self.scenario,
+            trajectory=PlanTrajectory(self.xy_m, self.scenario.altitude_m, self.slot_s), schedule=self.schedule,
+            throughput_bits_per_hz=self.throughput_bits_per_hz, min_throughput_bits_per_hz=self.min_throughput_bits_per_hz,
+            max_crb_m2=self.max_crb_m2, per_slot_max_crb_m2=self.per_slot_max_crb_m2,
+            certificate=self.certificate.to_json_dict() if self.certificate is not None else None,
+            min_echo_snr_db=self.min_echo_snr_db, reference_targets_m=self.reference_targets_m,
+            iterations=[r.to_dict() for r in self.iterations if r.phase not in (Phase.FEASIBILITY, Phase.CONTINUATION)],
+            feasibility_iterations=[r.to_dict() for r in self.iterations if r.phase == Phase.FEASIBILITY],
+            continuation_iterations=[r.to_dict() for r in self.iterations if r.phase == Phase.CONTINUATION],
+            start=self.start, elapsed_s=self.elapsed_s)

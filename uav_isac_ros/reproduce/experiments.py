@@ -8,7 +8,7 @@ import numpy as np
 
 from uav_isac_ros.reproduce.jobs import MISS_SETS, plan_job
 from uav_isac_ros.reproduce.settings import DETECTION_ONLY_XI, METHOD_ORDER, SPEED_ONLY, SPEED_ONLY_D0_M, Settings, disc, reference_radius
-from uav_isac_ros.scenario import Scenario
+from uav_isac_ros.scenario import Scenario, model_of
 
 def _key(xi: float, radius: float) -> str:
     return f"xi={xi:g},r={radius:g}"
@@ -16,9 +16,7 @@ def _key(xi: float, radius: float) -> str:
 
 def detection_scenarios(settings: Settings, base: Scenario) -> dict[float, dict]:
     """Two disjoint discs; the echo-SNR threshold is the one that gives d0_bar = 250 m at 20 dBm."""
-    from uav_isac_ros.model.system import Model
-
-    xi_d = Model.from_scenario(base).detection_snr_threshold  # the reference scenario's threshold (its d0_bar at its P)
+    xi_d = model_of(base).detection_snr_threshold  # the reference scenario's threshold (its d0_bar at its P)
     regions = [{"circle": {"center": [cx, cy], "radius": r}} for cx, cy, r in settings.detection_discs]
     out = {}
     for p in settings.detection_powers_dbm:
@@ -96,7 +94,6 @@ def run_row(out: dict, **extra) -> dict:
 def assemble(settings: Settings, base: Scenario, done: list[tuple[dict, dict]]) -> dict:
     """Turn the finished jobs into one entry per experiment."""
     from uav_isac_ros.model.omega import Omega
-    from uav_isac_ros.model.system import Model
     from uav_isac_ros.model.regions import polygon_area
 
     plans = {(j["name"], j["method"]): o for j, o in done if j["kind"] == "plan"}
@@ -111,7 +108,7 @@ def assemble(settings: Settings, base: Scenario, done: list[tuple[dict, dict]]) 
     entries = []
     for p in settings.detection_powers_dbm:
         sc = Scenario.from_dict(det[p])
-        model = Model.from_scenario(sc)
+        model = model_of(sc)
         omega = Omega.of(sc.region, model.detection_radius_m)
         bnd = omega.boundary_polygon(360)
         rnd = next(o for j, o in refs if j["name"] == f"detection,P={p:g}")
@@ -124,7 +121,7 @@ def assemble(settings: Settings, base: Scenario, done: list[tuple[dict, dict]]) 
                                       "detection_snr_db": det[settings.detection_powers_dbm[0]]["detection_snr_db"],
                                       "transmit_power_dbm": list(settings.detection_powers_dbm), "crb_max_m2": xi0,
                                       "note": "echo-SNR threshold xi_d fixed at the value that gives d0_bar = "
-                                              f"{Model.from_scenario(base).detection_radius_m:g} m at "
+                                              f"{model_of(base).detection_radius_m:g} m at "
                                               f"{base.transmit_power_dbm:g} dBm; F randomized with seed 0, certified F "
                                               "from a `default` plan"},
                            "powers": entries}
@@ -169,7 +166,7 @@ def assemble(settings: Settings, base: Scenario, done: list[tuple[dict, dict]]) 
                                    "detection_only_crb_max_m2": DETECTION_ONLY_XI},
                         "runs": rows, "detection_only": det_only}
     traj = runs_at(settings.trajectory_xis)
-    omega0 = Omega.of(base.region, Model.from_scenario(base).detection_radius_m)
+    omega0 = Omega.of(base.region, model_of(base).detection_radius_m)
     exp["trajectory"] = {"inputs": {"crb_max_m2": list(settings.trajectory_xis), "users_m": base.users_m.tolist(),
                                     "sensing_regions": base.to_dict()["sensing_regions"]},
                          "omega_boundary_m": omega0.boundary_polygon(360).tolist(),

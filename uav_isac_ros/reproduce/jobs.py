@@ -3,10 +3,14 @@ from __future__ import annotations
 
 import time
 import warnings
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from uav_isac_ros.scenario import Scenario
+
+if TYPE_CHECKING:  # the planner loads in the worker that runs a job
+    from uav_isac_ros.planner.problem import PlanProblem
 
 def plan_job(name: str, scenario: dict, method: str, dense_audit_samples: int) -> dict:
     return {"kind": "plan", "name": name, "scenario": scenario, "method": method,
@@ -26,9 +30,11 @@ def run_job(job: dict) -> dict:
 def _plan(job: dict) -> dict:
     from uav_isac_ros.check.audit import RegionAudit
     from uav_isac_ros.planner import plan
+    from uav_isac_ros.planner.problem import PlanProblem
 
     sc = Scenario.from_dict(job["scenario"])
-    res = plan(sc, method=job["method"])
+    problem = PlanProblem.from_scenario(sc)
+    res = plan(problem, method=job["method"])
     recs = [r.to_dict() for r in res.iterations]
     its = [r for r in res.iterations if r.phase in ("scp", "nlp") and r.accepted]
     # the SCP's own objective at each accepted iterate; the NLP runs from several starts, so for it the
@@ -49,10 +55,9 @@ def _plan(job: dict) -> dict:
         "crb_max_m2": sc.crb_max_m2,
     }
     if res.feasible:
-        from uav_isac_ros.model.system import Model
-
-        model = Model.from_scenario(sc)
-        dense = RegionAudit(sc.region, target_samples=job["dense_audit_samples"]).worst(model, res.xy_m, refine_above_m2=0.0)
+        model = problem.model
+        dense = RegionAudit(problem.region, target_samples=job["dense_audit_samples"]).worst(model, res.xy_m,
+                                                                                              refine_above_m2=0.0)
         out.update({
             "min_throughput_bits_per_hz": res.min_throughput_bits_per_hz,
             "throughput_bits_per_hz": res.throughput_bits_per_hz.tolist(),
@@ -65,11 +70,11 @@ def _plan(job: dict) -> dict:
         if (job["method"].startswith("taylor") and last is not None and not last.accepted
                 and "final check refused" not in res.reason):
             # (when the final check returned an earlier iterate there is no refused step to re-derive)
-            out["refused_step"] = _refused_step(sc, res)
+            out["refused_step"] = _refused_step(problem, res)
     return out
 
 
-def _refused_step(sc: Scenario, res) -> dict:
+def _refused_step(problem: "PlanProblem", res) -> dict:
     """Re-derive the benchmark's last (refused) step from its final iterate, checked over the whole region.
 
     The Taylor iteration is deterministic given the local point, its shares and F
@@ -83,7 +88,7 @@ def _refused_step(sc: Scenario, res) -> dict:
     from uav_isac_ros.planner.context import PlanContext
     from uav_isac_ros.planner.registry import method_for
 
-    ctx = PlanContext(sc)
+    ctx = PlanContext(problem)
     ctx.reference_m = np.asarray(res.reference_targets_m, float).reshape(-1, 2).copy()
     cur = ctx.iterate(res.xy_m, res.schedule, False)
     xy_s, a_s, status, _ = taylor_step(ctx, build_subproblem(ctx), cur)
@@ -102,14 +107,11 @@ def _refused_step(sc: Scenario, res) -> dict:
 
 def _reference(job: dict) -> dict:
     """The seed's randomized F for one scenario and seed."""
-    from uav_isac_ros.model.omega import Omega
-    from uav_isac_ros.model.system import Model
     from uav_isac_ros.methods.scp.reference_targets import paper_reference_targets
+    from uav_isac_ros.planner.problem import PlanProblem
 
-    sc = Scenario.from_dict(job["scenario"])
-    model = Model.from_scenario(sc)
-    omega = Omega.of(sc.region, model.detection_radius_m)
-    f = paper_reference_targets(model, sc.region, omega, np.random.default_rng(job["seed"]))
+    problem = PlanProblem.from_scenario(Scenario.from_dict(job["scenario"]))
+    f = paper_reference_targets(problem.model, problem.region, problem.omega, np.random.default_rng(job["seed"]))
     return {"reference_targets_m": f.tolist(), "size": int(f.shape[0])}
 
 
@@ -135,18 +137,15 @@ def _miss(job: dict) -> dict:
     denser grid with every slot's maxima refined.
     """
     from uav_isac_ros.model.crb import crb_m2
-    from uav_isac_ros.model.omega import Omega
-    from uav_isac_ros.model.system import Model
     from uav_isac_ros.check.audit import RegionAudit
     from uav_isac_ros.methods.scp.reference_targets import paper_reference_targets, random_trajectories
+    from uav_isac_ros.planner.problem import PlanProblem
 
-    sc = Scenario.from_dict(job["scenario"])
-    xi = sc.crb_max_m2
-    model = Model.from_scenario(sc)
-    omega = Omega.of(sc.region, model.detection_radius_m)
-    audit = RegionAudit(sc.region)
-    truth = RegionAudit(sc.region, target_samples=job["truth_samples"])
-    f_sets = {"randomized": paper_reference_targets(model, sc.region, omega, np.random.default_rng(job["seed"])),
+    problem = PlanProblem.from_scenario(Scenario.from_dict(job["scenario"]))
+    xi = problem.scenario.crb_max_m2
+    model, omega, audit = problem.model, problem.omega, problem.audit
+    truth = RegionAudit(problem.region, target_samples=job["truth_samples"])
+    f_sets = {"randomized": paper_reference_targets(model, problem.region, omega, np.random.default_rng(job["seed"])),
               "certified": np.asarray(job["certified_reference_m"], float).reshape(-1, 2)}
     trajs = random_trajectories(model, omega, np.random.default_rng(10_000 + job["seed"]), job["count"])
     stats = {k: {"reference_size": int(f_sets[k].shape[0]) if k in f_sets else None, "drawn": int(trajs.shape[0]),

@@ -7,7 +7,7 @@ from pathlib import Path
 from uav_isac_ros.reproduce.claims import fmt, non_increasing, yes_no
 from uav_isac_ros.reproduce.runner import hms
 from uav_isac_ros.reproduce.settings import FIGURES, reference_radius
-from uav_isac_ros.scenario import Scenario
+from uav_isac_ros.scenario import Scenario, model_of
 
 
 def write_markdown(data: dict, base: Scenario, path: Path) -> None:
@@ -24,14 +24,13 @@ def write_markdown(data: dict, base: Scenario, path: Path) -> None:
     w(f"**Summary.** {len(held)} of {len(data['claims'])} checked claims hold; the table below gives the measured numbers of "
       "each. Not reproduced, or only in part: " + ("; ".join(f"*{c['claim']}*" for c in failed) if failed else "nothing")
       + ".\n")
-    from uav_isac_ros.model.system import Model
 
     sc = base
     w(f"**Scenario** (`{meta['scenario_file']}`, the paper's Section V parameters): {sc.num_slots} slots over T = {sc.period_s:g} s, "
       f"V = {sc.max_speed_mps:g} m/s, H = {sc.altitude_m:g} m, L = {sc.localization_slots}, P = {sc.transmit_power_dbm:g} dBm, "
       f"beta = {sc.channel_gain_db:g} dB, sigma^2 = sigma_0^2 = {sc.comm_noise_dbm:g} dBm, sigma_r G_r = {sc.rcs_gain_db:g} dB, "
       f"alpha_t = {sc.range_noise_scale:g}, xi_l = {sc.crb_max_m2:g} m^2 unless varied, d0_bar = "
-      f"{Model.from_scenario(sc).detection_radius_m:g} m, a sensing disc of radius "
+      f"{model_of(sc).detection_radius_m:g} m, a sensing disc of radius "
       f"{reference_radius(sc):g} m at the centre, {sc.num_users} users at the project's positions (the paper gives none). "
       f"Every plan has an iteration cap of {sc.max_iterations}, a relative stopping tolerance of {sc.tolerance:g} and a time limit "
       f"of {meta['time_limit_s']['paper']:g} s (`paper`) or {meta['time_limit_s']['default']:g} s (others).\n")

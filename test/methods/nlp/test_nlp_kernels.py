@@ -29,7 +29,7 @@ from uav_isac_ros.methods.nlp.instance import CrbRow, TrajectoryNlp, MATCH_STEPS
 from uav_isac_ros.methods.nlp.kernels import arc_row_kernel, linear_row_kernel, slot_kernel, triu_indices
 from uav_isac_ros.methods.nlp.maxima import Feature
 from uav_isac_ros.methods.nlp.problem import SCALARS, STEP_MARGIN, Layout, build
-from uav_isac_ros.scenario import Scenario
+from uav_isac_ros.scenario import Scenario, model_of
 from uav_isac_ros.model.scaling import default_unit_m
 
 FD_STEP = 1e-6  # scaled units (positions are O(1))
@@ -437,7 +437,7 @@ def recorded(monkeypatch):
 
 def _small(physics_dict):
     sc = Scenario.from_dict(physics_dict)
-    return sc, Model.from_scenario(sc)
+    return sc, model_of(sc)
 
 
 def _start_and_rows(sc, model, rng):

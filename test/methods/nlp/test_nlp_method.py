@@ -19,7 +19,7 @@ import pytest
 from uav_isac_ros.model.system import Model
 from uav_isac_ros.methods.nlp.instance import NlpSolution, TrajectoryNlp
 from uav_isac_ros.check.audit import RegionAudit
-from uav_isac_ros.scenario import Scenario
+from uav_isac_ros.scenario import Scenario, model_of
 from uav_isac_ros.planner.pipeline import CERTIFICATE_TOLERANCE, plan
 from uav_isac_ros.check.exact import exact_check
 
@@ -31,7 +31,7 @@ def _assert_checked(res, fixed_start_m=None):
     """A plan with a trajectory that passes the exact check (independently re-run) and carries a proven certificate."""
     assert res.feasible, res.reason
     sc = res.scenario
-    model = Model.from_scenario(sc)
+    model = model_of(sc)
     chk = exact_check(model, RegionAudit(sc.region), res.xy_m, fixed_start_m=fixed_start_m)
     assert chk.ok, chk.failures()
     cert = res.certificate
@@ -111,7 +111,7 @@ def test_one_user_loose_crb_hovers_over_the_user(small_scenario_dict, user, radi
     small_scenario_dict.update(users=[list(user)], crb_max_m2=1e6,
                                sensing_regions=[{"circle": {"center": [0.0, 0.0], "radius": radius}}])
     sc = Scenario.from_dict(small_scenario_dict)
-    model = Model.from_scenario(sc)
+    model = model_of(sc)
     assert model.detection_radius_m - radius > np.linalg.norm(user)  # the user is inside Omega
     res = plan(sc, method="default")
     _assert_checked(res)
@@ -225,7 +225,7 @@ def test_ipopt_failing_with_garbage_falls_back_to_the_feasibility_phase(small, m
     refused = [r for r in res.iterations if r.phase == "nlp" and r.solver_status == "Restoration_Failed" and "refused" in r.note]
     assert refused and all("IPOPT Restoration_Failed" in r.note and "detection" in r.note for r in refused)
     assert not any(r.accepted for r in res.iterations if r.solver_status == "Restoration_Failed")
-    assert not np.allclose(res.xy_m, _far_loop(Model.from_scenario(small), small.num_slots))
+    assert not np.allclose(res.xy_m, _far_loop(model_of(small), small.num_slots))
 
 
 def test_ipopt_raising_falls_back_and_says_why(small, monkeypatch):
@@ -294,7 +294,7 @@ def test_a_time_limit_too_short_for_any_nlp_solve_still_ends_clearly(small):
 def test_a_time_limit_with_no_feasible_initial_loop_fails_naming_the_time_limit(small, monkeypatch):
     import uav_isac_ros.methods.nlp.method as nm
 
-    far = _far_loop(Model.from_scenario(small), small.num_slots)
+    far = _far_loop(model_of(small), small.num_slots)
     monkeypatch.setattr(nm, "initial_trajectory", lambda ctx: far)  # a loop that never passes the check
     res = plan(small.with_updates(time_limit_s=1e-3), method="default")
     assert res.status == "failed" and not res.feasible and res.exit_code == 4
@@ -453,7 +453,7 @@ def test_working_set_adds_the_violated_discs_and_hands_their_multipliers_over(sm
 
     d = dict(small_scenario_dict, sensing_regions=[{"polygon": _regular_polygon(300, 20.0)}])
     sc = Scenario.from_dict(d)
-    model = Model.from_scenario(sc)
+    model = model_of(sc)
     omega = Omega.of(sc.region, model.detection_radius_m)
     j = omega.radii_m.size
     nlp = TrajectoryNlp(model, sc.users_m, omega, margin=2e-4)

@@ -6,10 +6,9 @@ import pytest
 
 from uav_isac_ros.model.crb import crb_for_windows, crb_m2
 from uav_isac_ros.model.omega import Omega
-from uav_isac_ros.model.system import Model
 from uav_isac_ros.check.audit import RegionAudit
 from uav_isac_ros.methods.scp.reference_targets import paper_reference_targets, random_trajectories
-from uav_isac_ros.scenario import Scenario
+from uav_isac_ros.scenario import Scenario, model_of
 
 REGIONS = {
     "disc": [{"circle": {"center": [0.0, 0.0], "radius": 20.0}}],
@@ -32,7 +31,7 @@ def _trajectories(center, n, rng):
 def test_region_audit_worst_is_at_least_the_dense_grid_maximum(name, small_scenario_dict, physics):
     small_scenario_dict["sensing_regions"] = REGIONS[name]
     sc = Scenario.from_dict(small_scenario_dict)
-    model = Model.from_scenario(sc)
+    model = model_of(sc)
     audit = RegionAudit(sc.region)
     # an independent grid 4x denser than the audit's, with every vertex and the boundary
     dense = physics.region_points(REGIONS[name], audit.spacing_m / 4)
@@ -53,7 +52,7 @@ def test_region_audit_worst_is_at_least_the_dense_grid_maximum(name, small_scena
 
 
 def test_region_audit_without_refinement_is_the_grid_maximum(small_scenario, physics):
-    model = Model.from_scenario(small_scenario)
+    model = model_of(small_scenario)
     audit = RegionAudit(small_scenario.region)
     ang = 2 * np.pi * np.arange(model.num_slots) / model.num_slots
     xy = np.column_stack((30 * np.cos(ang), 30 * np.sin(ang)))
@@ -72,7 +71,7 @@ def test_worst_case_violations_lists_the_slots_above_the_limit():
 
 
 def _paper_setup(small_scenario):
-    model = Model.from_scenario(small_scenario)
+    model = model_of(small_scenario)
     omega = Omega.of(small_scenario.region, model.detection_radius_m)
     return model, omega
 
@@ -117,7 +116,7 @@ def test_paper_reference_targets_point_where_a_remaining_trajectory_fails(small_
 
 def test_paper_reference_targets_stop_when_asked(small_scenario, physics):
     """The randomized procedure honours ``should_stop`` (the plan's time limit) before each round."""
-    model = Model.from_scenario(small_scenario)
+    model = model_of(small_scenario)
     omega = Omega.of(small_scenario.region, model.detection_radius_m)
     f = paper_reference_targets(model, small_scenario.region, omega, np.random.default_rng(0), should_stop=lambda: True)
     assert f.shape == (0, 2)

@@ -14,9 +14,8 @@ import json
 import numpy as np
 import pytest
 
-from uav_isac_ros.model.system import Model
 from uav_isac_ros.check.audit import RegionAudit
-from uav_isac_ros.scenario import METHODS, Scenario
+from uav_isac_ros.scenario import METHODS, Scenario, model_of
 from uav_isac_ros.planner import plan
 from uav_isac_ros.check.exact import exact_check
 
@@ -50,7 +49,7 @@ def planned_mixed(small_scenario_dict):
 
 def _brute_force(sc, res, physics):
     """Independent check of speed, detection and the CRB over a dense grid of D; returns the grid CRB (N, S)."""
-    model = Model.from_scenario(sc)
+    model = model_of(sc)
     xy = res.xy_m
     pts = physics.region_points(sc.to_dict()["sensing_regions"], GRID_M)
     steps = np.linalg.norm(np.roll(xy, -1, axis=0) - xy, axis=1)
@@ -71,7 +70,7 @@ def test_every_method_returns_a_feasible_plan(planned):
     assert res.xy_m.shape == (sc.num_slots, 2)
     assert res.schedule.shape == (sc.num_slots, sc.num_users)
     assert np.all(res.schedule >= 0) and res.schedule.sum(1) == pytest.approx(np.ones(sc.num_slots), abs=1e-9)
-    model = Model.from_scenario(sc)
+    model = model_of(sc)
     assert model.throughput_bits_per_hz(res.xy_m, res.schedule, sc.users_m) == pytest.approx(res.throughput_bits_per_hz, rel=1e-9)
     assert seen == res.iterations  # the progress callback saw every record
 
@@ -96,7 +95,7 @@ def test_accepted_scp_objective_never_decreases(planned):
 
 def test_returned_trajectory_passes_the_exact_check(planned):
     sc, res, _ = planned
-    model = Model.from_scenario(sc)
+    model = model_of(sc)
     chk = exact_check(model, RegionAudit(sc.region), res.xy_m, refine_above_m2=0.0)
     assert chk.ok, chk.failures()
     cert = res.certificate  # the published certificate: proven, within the tolerance, at the limit at most
@@ -148,7 +147,7 @@ def test_non_convex_disconnected_region_plan_is_certified(planned_mixed, physics
     assert res.feasible, res.reason
     phi = _brute_force(sc, res, physics)
     assert res.max_crb_m2 >= phi.max() * (1 - 1e-9)
-    assert exact_check(Model.from_scenario(sc), RegionAudit(sc.region), res.xy_m, refine_above_m2=0.0).ok
+    assert exact_check(model_of(sc), RegionAudit(sc.region), res.xy_m, refine_above_m2=0.0).ok
 
 
 # -- a known optimum --------------------------------------------------------------------------
@@ -164,7 +163,7 @@ def test_single_reachable_user_the_uav_settles_over_it(small_scenario_dict, phys
     sc = Scenario.from_dict(d)
     res = plan(sc, method="default")
     assert res.feasible, res.reason
-    model = Model.from_scenario(sc)
+    model = model_of(sc)
     hover = sc.period_s * np.log2(1.0 + model.g0_m2 / sc.altitude_m**2)
     u = res.min_throughput_bits_per_hz
     assert u <= hover * (1 + 1e-12)
@@ -195,7 +194,7 @@ def test_feasible_crb_limit_is_not_reported_infeasible(small_scenario_dict, phys
     here certified by the exact check and the brute force. So the planner must not report 'infeasible'."""
     small_scenario_dict.update(crb_max_m2=0.01, max_iterations=3)
     sc = Scenario.from_dict(small_scenario_dict)
-    model = Model.from_scenario(sc)
+    model = model_of(sc)
     ang = 2 * np.pi * 2 * np.arange(sc.num_slots) / sc.num_slots
     witness = 29.0 * np.column_stack((np.cos(ang), np.sin(ang)))
     assert exact_check(model, RegionAudit(sc.region), witness, refine_above_m2=0.0).ok
@@ -233,7 +232,7 @@ def test_warm_start_that_fails_the_check_is_refused_and_planning_continues(small
     # scp refuses it as a start; the NLP starts from it too, but never accepts it
     refused = "warm start refused" if method == "scp" else "warm: start (not feasible"
     assert any(refused in r.note and not r.accepted for r in res.iterations)
-    assert exact_check(Model.from_scenario(sc), RegionAudit(sc.region), res.xy_m, refine_above_m2=0.0).ok
+    assert exact_check(model_of(sc), RegionAudit(sc.region), res.xy_m, refine_above_m2=0.0).ok
 
 
 def test_plan_json_is_strict_json_even_when_a_record_has_an_infinite_crb(small_scenario_dict):

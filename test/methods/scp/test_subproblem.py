@@ -12,8 +12,8 @@ from uav_isac_ros.model import crb
 from uav_isac_ros.methods.scp import surrogates as sg
 from uav_isac_ros.model.omega import Omega
 from uav_isac_ros.methods.scp.initialization import circle
-from uav_isac_ros.model.system import Model
 from uav_isac_ros.methods.scp.subproblem import Subproblem, SubproblemSettings
+from uav_isac_ros.scenario import model_of
 
 
 class CapturingSubproblem(Subproblem):
@@ -28,7 +28,7 @@ class CapturingSubproblem(Subproblem):
 
 @pytest.fixture(scope="module")
 def setup(small_scenario):
-    model = Model.from_scenario(small_scenario)
+    model = model_of(small_scenario)
     omega = Omega.of(small_scenario.region, model.detection_radius_m)
     sub = CapturingSubproblem(model, small_scenario.users_m, omega)
     xy_r = circle(np.zeros(2), 25.0, model.num_slots)  # inside Omega (radius 100 m), steps 15.5 m < 40 m
