@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import argparse
 import itertools
-import json
 import math
 import sys
 from pathlib import Path
@@ -43,10 +42,10 @@ def load_trajectory(plan_path: Path | None) -> tuple[np.ndarray, float]:
 
         result = plan(load_scenario(ROOT / "config" / "paper.yaml"))
         return np.asarray(result.xy_m, float), float(result.slot_s)
-    doc = json.loads(plan_path.read_text())
-    xy = np.column_stack([doc["trajectory"]["x_m"], doc["trajectory"]["y_m"]]).astype(float)
-    sc = doc["scenario"]
-    return xy, float(sc["period_s"]) / int(sc["num_slots"])
+    from uav_isac_ros.plan_json import load_document, read_trajectory
+
+    traj = read_trajectory(load_document(plan_path))  # the file's own altitude and slot length
+    return traj.xy_m, traj.slot_s
 
 
 def fly(loop: Loop, feedforward: np.ndarray, bandwidth_hz: np.ndarray, noise_std_m: np.ndarray, a_max: float,

@@ -247,8 +247,9 @@ def test_an_unbounded_p4_is_infeasible_naming_the_speed_limit(small_scenario):
     from uav_isac_ros.methods.scp.feasibility import feasibility_phase
     from uav_isac_ros.planner.context import PlanContext
     from uav_isac_ros.planner.errors import Infeasible
+    from uav_isac_ros.planner.problem import PlanProblem
 
-    ctx = PlanContext(small_scenario, None)
+    ctx = PlanContext(PlanProblem.from_scenario(small_scenario), None)
     ang = 2 * math.pi * np.arange(small_scenario.num_slots) / small_scenario.num_slots
     xy0 = np.column_stack((np.cos(ang), np.sin(ang)))  # a 1 m loop: finite CRB above the 0.05 m^2 limit
     assert not ctx.check(xy0).ok

@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 
 from uav_isac_ros.planner.context import PlanContext
+from uav_isac_ros.planner.problem import PlanProblem
 from uav_isac_ros.methods.scp.initialization import circle, initial_trajectory, regular_loop
 from uav_isac_ros.scenario import Scenario
 
@@ -20,7 +21,7 @@ def test_circle_is_a_regular_polygon():
 def test_initial_loop_meets_speed_and_omega(small_scenario_dict, change):
     """Centred at Omega's Chebyshev centre, within both the speed limit and Omega (a slow UAV, a tiny Omega)."""
     small_scenario_dict.update(change)
-    ctx = PlanContext(Scenario.from_dict(small_scenario_dict))
+    ctx = PlanContext(PlanProblem.from_scenario(Scenario.from_dict(small_scenario_dict)))
     xy = initial_trajectory(ctx)
     assert xy.shape == (ctx.model.num_slots, 2)
     assert ctx.model.step_lengths_m(xy).max() <= ctx.model.max_step_m
@@ -40,7 +41,7 @@ def test_a_star_polygon_is_chosen_when_no_circle_meets_the_crb(small_scenario_di
     """With a tight CRB limit no circle is feasible, but a star polygon (more angular diversity
     between consecutive echoes) is: the initial trajectory must be one that meets the limit."""
     small_scenario_dict["crb_max_m2"] = 0.01
-    ctx = PlanContext(Scenario.from_dict(small_scenario_dict))
+    ctx = PlanContext(PlanProblem.from_scenario(Scenario.from_dict(small_scenario_dict)))
     c0, r0 = ctx.omega.chebyshev()
     r_speed = ctx.model.max_step_m / (2 * np.sin(np.pi / ctx.model.num_slots))
     circles = [circle(c0, f * min(r0, r_speed), ctx.model.num_slots) for f in np.linspace(0.1, 1.0, 10)]
