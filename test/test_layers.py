@@ -36,13 +36,14 @@ LAYERS: dict[str, tuple[str, ...]] = {
     "planner": ("uav_isac_ros.planner",),
     # ... and the frame a method implements and works in, below them (a method never imports the pipeline)
     "planner frame": ("uav_isac_ros.planner.context", "uav_isac_ros.planner.registry", "uav_isac_ros.planner.errors",
-                      "uav_isac_ros.planner.records", "uav_isac_ros.planner.status"),
+                      "uav_isac_ros.planner.records", "uav_isac_ros.planner.status", "uav_isac_ros.planner.problem"),
     "methods/nlp": ("uav_isac_ros.methods.nlp",),
     "methods/scp": ("uav_isac_ros.methods.scp",),
     "method names": ("uav_isac_ros.methods",),  # methods/__init__.py: METHOD_MODULES, data only
     "check": ("uav_isac_ros.check",),
     "certificate": ("uav_isac_ros.certificate",),
     "flight": ("uav_isac_ros.flight",),
+    "plan file": ("uav_isac_ros.plan_json",),  # PLAN.json: schema, writer, readers (at the scenario's level)
     "scenario": ("uav_isac_ros.scenario",),
     "geo": ("uav_isac_ros.geo",),
     "scenario errors": ("uav_isac_ros.scenario_errors",),
@@ -61,7 +62,7 @@ ARROWS: dict[str, tuple[str, ...]] = {
     "cli": ("export", "planner"),
     "export": ("planner",),
     "jobs": (),
-    "planner": ("methods/nlp", "methods/scp", "planner frame"),
+    "planner": ("methods/nlp", "methods/scp", "planner frame", "plan file"),
     "methods/nlp": ("methods/scp", "planner frame"),  # the NLP's last resort borrows the SCP feasibility phase
     "methods/scp": ("planner frame",),
     "planner frame": ("check", "scenario", "method names"),
@@ -69,6 +70,7 @@ ARROWS: dict[str, tuple[str, ...]] = {
     "check": ("certificate",),
     "certificate": ("model",),
     "flight": ("model",),
+    "plan file": ("scenario",),
     "scenario": ("geo", "method names"),
     "geo": ("scenario errors", "model"),
     "scenario errors": (),
@@ -79,11 +81,7 @@ ARROWS: dict[str, tuple[str, ...]] = {
 
 #: Imports against the arrows that are known and being removed, each naming who removes it. Delete the entry
 #: once its import is gone (``test_every_allowed_until_fixed_import_is_still_there`` says when).
-ALLOWED_UNTIL_FIXED: set[tuple[str, str]] = {
-    # model/system.py builds a Model from the Scenario (the input schema): issue 22 item 1, the `problem`
-    # engineer's Model.from_values removes it (nothing in model/ imports scenario).
-    ("uav_isac_ros.model.system", "uav_isac_ros.scenario"),
-}
+ALLOWED_UNTIL_FIXED: set[tuple[str, str]] = set()
 
 #: Top-level names of ROS: the client library, its tools and the interface (message) packages.
 ROS_NAMES = ("rclpy", "rcl", "rosidl_runtime_py", "rosidl_parser", "launch", "launch_ros", "tf2_ros", "message_filters",
