@@ -84,23 +84,19 @@ class Certificate:
     def failures(self) -> list[str]:
         """One line per slot that is not proven: slot, witness point, value, limit."""
         out = []
-        lim = f"{self.limit_m2:.6g}" if self.limit_m2 is not None else "-"
+        disp = self.per_slot_witness_positions_m
         for m in self.violated_slots:
-            x, y = self.per_slot_witness_m[m]
-            out.append(f"CRB: start slot {m}: {self.per_slot_lower_bound_m2[m]:.6g} m^2 at ({x:.4f}, {y:.4f}) m > limit {lim} m^2"
-                       + self.displaced_text(m))
+            out.append(crb_violated_line(m, self.per_slot_lower_bound_m2[m], self.per_slot_witness_m[m], self.limit_m2,
+                                         None if disp is None else disp[m], self.tracking_tolerance_m))
         for m in self.undecided_slots:
-            out.append(f"CRB: start slot {m}: undecided within the cell budget (whole-region max in "
-                       f"[{self.per_slot_lower_bound_m2[m]:.6g}, {self.per_slot_upper_bound_m2[m]:.6g}] m^2, limit {lim} m^2)")
+            out.append(crb_undecided_line(m, self.per_slot_lower_bound_m2[m], self.per_slot_upper_bound_m2[m],
+                                          self.limit_m2))
         return out
 
     def displaced_text(self, slot: int) -> str:
         """With a tracking tolerance, the displaced echo positions of a witness, for a violation's line."""
-        if self.per_slot_witness_positions_m is None or self.tracking_tolerance_m <= 0.0:
-            return ""
-        q = self.per_slot_witness_positions_m[slot]
-        pts = ", ".join(f"({x:.3f}, {y:.3f})" for x, y in q)
-        return f" with the echo positions displaced within {self.tracking_tolerance_m:g} m to {pts} m"
+        disp = self.per_slot_witness_positions_m
+        return displaced_text(None if disp is None else disp[slot], self.tracking_tolerance_m)
 
     def to_json_dict(self) -> dict:
         """The PLAN.json ``certificate`` object (CONTRACT section 4), plus the limit and per-slot status.
@@ -123,6 +119,32 @@ class Certificate:
             **({} if self.per_slot_witness_positions_m is None else {"per_slot_witness_positions_m": [
                 [[_finite(x), _finite(y)] for x, y in q] for q in self.per_slot_witness_positions_m]}),
         }
+
+
+def _limit_text(limit_m2: Optional[float]) -> str:
+    return "-" if limit_m2 is None or math.isnan(limit_m2) else f"{limit_m2:.6g}"
+
+
+def displaced_text(positions_m: Optional[np.ndarray], tracking_tolerance_m: float) -> str:
+    """`` with the echo positions displaced within eps m to (x, y), ... m`` for a violated CRB line; "" at eps 0."""
+    if positions_m is None or tracking_tolerance_m <= 0.0:
+        return ""
+    pts = ", ".join(f"({x:.3f}, {y:.3f})" for x, y in positions_m)
+    return f" with the echo positions displaced within {tracking_tolerance_m:g} m to {pts} m"
+
+
+def crb_violated_line(slot: int, value_m2: float, witness_m: np.ndarray, limit_m2: Optional[float],
+                      displaced_m: Optional[np.ndarray] = None, tracking_tolerance_m: float = 0.0) -> str:
+    """The line of a violated start slot: slot, witness point, value, limit (and the displaced echo positions)."""
+    x, y = witness_m
+    return (f"CRB: start slot {slot}: {value_m2:.6g} m^2 at ({x:.4f}, {y:.4f}) m > limit {_limit_text(limit_m2)} m^2"
+            + displaced_text(displaced_m, tracking_tolerance_m))
+
+
+def crb_undecided_line(slot: int, lower_m2: float, upper_m2: float, limit_m2: Optional[float]) -> str:
+    """The line of a start slot the certificate left undecided within its cell budget."""
+    return (f"CRB: start slot {slot}: undecided within the cell budget (whole-region max in "
+            f"[{lower_m2:.6g}, {upper_m2:.6g}] m^2, limit {_limit_text(limit_m2)} m^2)")
 
 
 def _finite(v: float) -> Optional[float]:

@@ -9,6 +9,7 @@ It is a search, not a proof: the certificate (``certificate/``) is the proof.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -46,8 +47,12 @@ class RegionAudit:
             lo, hi = region.bounding_box()
             spacing_m = float(np.sqrt(np.prod(hi - lo) / target_samples))
         self.spacing_m = float(spacing_m)
-        self.samples_m = region.dense_samples(self.spacing_m)
         self.top_k = top_k
+
+    @cached_property
+    def samples_m(self) -> np.ndarray:
+        """The dense samples of D at ``spacing_m`` (made on first use: a check that refines nothing needs none)."""
+        return self.region.dense_samples(self.spacing_m)
 
     def worst(self, model: Model, xy_m: np.ndarray, refine_above_m2: float = 0.0) -> WorstCase:
         """Worst point of D per start slot.

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import cached_property
 from typing import Optional
 
 import numpy as np
@@ -26,26 +27,49 @@ import numpy as np
 from uav_isac_ros.certificate import Certificate, certify
 from uav_isac_ros.model.system import Model
 from uav_isac_ros.check.audit import RegionAudit, WorstCase
+from uav_isac_ros.check.verdict import (SlotVerdict, VerdictState, crb_verdicts, detection_verdicts, overall_state,
+                                        step_verdicts)
+from uav_isac_ros.model.crb import window_indices
 from uav_isac_ros.model.regions import Region
 
 FIXED_START_TOLERANCE_M = 1e-6  # a pinned first pose is set exactly; this only absorbs rounding
 
 
-def farthest_distance_m(region: Region, xy_m: np.ndarray) -> np.ndarray:
-    """max_{s in D} |q_n - s| per slot: a polygon's farthest point is a vertex, a circle's is radial."""
+def farthest_points_m(region: Region, xy_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The point of D farthest from each slot position (where the echo SNR is lowest) and its distance
+    max_{s in D} |q_n - s|, (N, 2) and (N,): a polygon's farthest point is a vertex, a circle's is radial."""
     xy = np.atleast_2d(np.asarray(xy_m, float))
-    far = np.zeros(xy.shape[0])
+    best_d = np.full(xy.shape[0], -np.inf)
+    best = np.zeros_like(xy)
     for c in region.circles:
-        far = np.maximum(far, np.linalg.norm(xy - np.asarray(c.center_m), axis=1) + c.radius_m)
+        d = xy - np.asarray(c.center_m)
+        r = np.linalg.norm(d, axis=1)
+        unit = np.where(r[:, None] > 0, -d / np.where(r > 0, r, 1.0)[:, None], np.array([1.0, 0.0]))
+        pt, dist = np.asarray(c.center_m) + c.radius_m * unit, r + c.radius_m
+        best = np.where((dist > best_d)[:, None], pt, best)
+        best_d = np.maximum(best_d, dist)
     for p in region.polygons:
-        far = np.maximum(far, np.linalg.norm(xy[:, None, :] - p.vertices[None, :, :], axis=-1).max(axis=1))
-    return far
+        dist = np.linalg.norm(xy[:, None, :] - p.vertices[None, :, :], axis=-1)
+        k = np.argmax(dist, axis=1)
+        far = dist[np.arange(xy.shape[0]), k]
+        best = np.where((far > best_d)[:, None], p.vertices[k], best)
+        best_d = np.maximum(best_d, far)
+    return best, np.maximum(best_d, 0.0)
+
+
+def farthest_distance_m(region: Region, xy_m: np.ndarray) -> np.ndarray:
+    """max_{s in D} |q_n - s| per slot (``farthest_points_m``)."""
+    return farthest_points_m(region, xy_m)[1]
 
 
 def min_echo_snr(model: Model, region: Region, xy_m: np.ndarray) -> np.ndarray:
     """The smallest echo SNR over D in every slot (``eq:snr_detect`` at the farthest point), linear; from every
     position within the tracking tolerance eps of the slot's pose (the farthest point is eps farther)."""
-    return model.echo_snr_at_horizontal_distance(farthest_distance_m(region, xy_m) + model.tracking_tolerance_m)
+    return _echo_snr_at_farthest(model, farthest_distance_m(region, xy_m))
+
+
+def _echo_snr_at_farthest(model: Model, farthest_m: np.ndarray) -> np.ndarray:
+    return model.echo_snr_at_horizontal_distance(farthest_m + model.tracking_tolerance_m)
 
 
 @dataclass(frozen=True)
@@ -58,6 +82,33 @@ class CheckReport:
     crb_limit_m2: float
     certificate: Certificate  # the judge of the CRB (decide mode at crb_limit_m2)
     start_offset_m: float = 0.0  # |q_0 - fixed start| when the plan pins its first pose, else 0
+    # per slot, for the typed verdicts (``verdicts``): the poses (N, 2), the steps (N,), the smallest echo SNR over
+    # D (N,, linear) and the farthest point of D (N, 2) of each slot, and the window length L
+    xy_m: Optional[np.ndarray] = None
+    per_slot_step_m: Optional[np.ndarray] = None
+    per_slot_snr: Optional[np.ndarray] = None
+    per_slot_farthest_m: Optional[np.ndarray] = None
+    localization_slots: int = 0
+
+    @cached_property
+    def verdicts(self) -> tuple[SlotVerdict, ...]:
+        """One typed verdict per constraint and slot (``check.verdict``): every step's speed, every slot's
+        detection, every start slot's CRB, in that order."""
+        xy = self.xy_m
+        n = xy.shape[0]
+        windows = xy[window_indices(n, self.localization_slots, np.arange(n))]
+        return (*step_verdicts(xy, self.per_slot_step_m, self.max_step_limit_m),
+                *detection_verdicts(xy, self.per_slot_snr, self.per_slot_farthest_m, self.snr_threshold,
+                                    self.certificate.tracking_tolerance_m),
+                *crb_verdicts(self.certificate, windows))
+
+    @property
+    def state(self) -> VerdictState:
+        """VIOLATED if a verdict is violated (or the fixed start is missed), else UNDECIDED if a CRB verdict is
+        undecided, else PROVEN (``ok``)."""
+        if not self.start_ok:
+            return VerdictState.VIOLATED
+        return overall_state(self.verdicts)
 
     @property
     def start_ok(self) -> bool:
@@ -139,18 +190,25 @@ def exact_check(model: Model, audit: RegionAudit, xy_m: np.ndarray, refine_above
     The CRB is judged by ``certify(..., limit_m2=crb_max_m2)`` (decide mode); with ``tolerance``
     the same call also closes the gap (UB - LB <= tolerance LB per slot: the final check of a
     plan, whose certificate goes to PLAN.json). ``refine_above_m2``: the slots whose best point is
-    refined by pattern search for ``worst`` (all by default); it never changes the verdict.
+    refined by pattern search for ``worst`` (all by default; ``math.inf``: none, so the certificate's own
+    lower bounds and witnesses are reported, as ``uav-isac-verify`` does); it never changes the verdict.
+    ``CheckReport.verdicts`` holds the typed verdict of every constraint and slot.
     """
     xy = np.asarray(xy_m, float)
     cert = certify(model, audit.region, xy, limit_m2=model.crb_max_m2, tolerance=tolerance, cell_budget=cell_budget)
     worst = worst_points(audit, model, xy, cert, refine_above_m2)
+    steps = model.step_lengths_m(xy)
+    far_m, far_dist_m = farthest_points_m(audit.region, xy)
+    snr = _echo_snr_at_farthest(model, far_dist_m)
     return CheckReport(
-        max_step_m=float(model.step_lengths_m(xy).max()),
+        max_step_m=float(steps.max()),
         max_step_limit_m=model.max_step_m,
-        min_snr=float(min_echo_snr(model, audit.region, xy).min()),
+        min_snr=float(snr.min()),
         snr_threshold=model.detection_snr_threshold,
         worst=worst,
         crb_limit_m2=model.crb_max_m2,
         certificate=cert.with_points(worst.per_slot_crb_m2, worst.per_slot_point_m),
         start_offset_m=0.0 if fixed_start_m is None else float(np.linalg.norm(xy[0] - np.asarray(fixed_start_m, float))),
+        xy_m=xy, per_slot_step_m=steps, per_slot_snr=snr, per_slot_farthest_m=far_m,
+        localization_slots=model.localization_slots,
     )

@@ -4,7 +4,8 @@
 
 TRAJECTORY.json is a PLAN.json, or any JSON object with ``trajectory.x_m``/``trajectory.y_m`` or
 top-level ``x_m``/``y_m`` (N numbers each, metres, N = the scenario's ``num_slots``). Checked
-with the exact formulas of Section II, independently of whatever tool made the trajectory:
+with the exact formulas of Section II, independently of whatever tool made the trajectory, by the planner's own
+judge (``check.exact_check``; this module only formats its typed verdicts, ``check.verdict``):
 
 * speed: every step, the closing one included, at most ``delta V`` (eq. 1);
 * detection: the echo SNR at the farthest point of D in every slot at least xi_d (``eq:detect_con``);
@@ -24,14 +25,20 @@ import json
 import math
 import sys
 from pathlib import Path
-from typing import Any, Optional, Sequence
+from typing import TYPE_CHECKING, Any, Optional, Sequence
 
 import numpy as np
 
 from uav_isac_ros.certificate.branch_and_bound import MIN_TOLERANCE
+from uav_isac_ros.check.verdict import ConstraintKind, VerdictState
 from uav_isac_ros.scenario import Scenario, ScenarioError, load_scenario
 
+if TYPE_CHECKING:
+    from uav_isac_ros.check.exact import CheckReport
+
 EXIT_PROVEN, EXIT_VIOLATED, EXIT_BAD_INPUT, EXIT_UNDECIDED, EXIT_ERROR = 0, 1, 2, 3, 4
+EXIT_CODES = {VerdictState.PROVEN: EXIT_PROVEN, VerdictState.VIOLATED: EXIT_VIOLATED,
+              VerdictState.UNDECIDED: EXIT_UNDECIDED}
 
 
 class TrajectoryError(ValueError):
@@ -89,70 +96,49 @@ def _coordinates(src: dict, name: str, key: str, n: int) -> np.ndarray:
     return np.asarray(vals, float)
 
 
-def farthest_points_m(scenario: Scenario, xy_m: np.ndarray) -> np.ndarray:
-    """The point of D farthest from each slot position (where the echo SNR is lowest), (N, 2)."""
-    xy = np.asarray(xy_m, float)
-    best_d = np.full(xy.shape[0], -np.inf)
-    best = np.zeros_like(xy)
-    for c in scenario.region.circles:
-        d = xy - np.asarray(c.center_m)
-        r = np.linalg.norm(d, axis=1)
-        unit = np.where(r[:, None] > 0, -d / np.where(r > 0, r, 1.0)[:, None], np.array([1.0, 0.0]))
-        pt, dist = np.asarray(c.center_m) + c.radius_m * unit, r + c.radius_m
-        best = np.where((dist > best_d)[:, None], pt, best)
-        best_d = np.maximum(best_d, dist)
-    for p in scenario.region.polygons:
-        dist = np.linalg.norm(xy[:, None, :] - p.vertices[None, :, :], axis=-1)
-        k = np.argmax(dist, axis=1)
-        far = dist[np.arange(xy.shape[0]), k]
-        best = np.where((far > best_d)[:, None], p.vertices[k], best)
-        best_d = np.maximum(best_d, far)
-    return best
-
-
 def verify(scenario: Scenario, xy_m: np.ndarray, tolerance: float = 1e-3, cell_budget: Optional[int] = None,
            tracking_tolerance_m: Optional[float] = None) -> dict:
-    """Check speed, detection and the proven CRB; returns the report (also the ``--json`` content).
+    """``check.exact_check`` of the trajectory, formatted: returns the report (also the ``--json`` content).
 
     ``tracking_tolerance_m`` (default: the scenario's ``tracking_tolerance_m``): detection and the CRB are proven
-    for every echo position within it of its pose (CONTRACT section 5)."""
-    from uav_isac_ros.certificate import certify
+    for every echo position within it of its pose (CONTRACT section 5). The certificate's own lower bounds and
+    witnesses are reported (no pattern-search refinement)."""
+    from uav_isac_ros.check.audit import RegionAudit
+    from uav_isac_ros.check.exact import exact_check
     from uav_isac_ros.model.system import Model
-    from uav_isac_ros.check.exact import min_echo_snr
 
     if tracking_tolerance_m is not None:
         scenario = scenario.with_updates(tracking_tolerance_m=tracking_tolerance_m)
     model = Model.from_scenario(scenario)
-    eps = model.tracking_tolerance_m
-    within = f" from a position within {eps:g} m of its pose" if eps > 0.0 else ""
-    xy = np.asarray(xy_m, float)
-    n = model.num_slots
-    failures: list[str] = []
-    steps = model.step_lengths_m(xy)
-    for k in np.flatnonzero(steps > model.max_step_m):
-        failures.append(f"speed: slot {k} -> {(k + 1) % n}: step {steps[k]:.6g} m > limit {model.max_step_m:.6g} m "
-                        f"(from ({xy[k, 0]:.4f}, {xy[k, 1]:.4f}) to ({xy[(k + 1) % n, 0]:.4f}, {xy[(k + 1) % n, 1]:.4f}) m)")
-    snr = min_echo_snr(model, scenario.region, xy)
-    far = farthest_points_m(scenario, xy)
-    for k in np.flatnonzero(snr < model.detection_snr_threshold):
-        failures.append(f"detection: slot {k}: echo SNR {10 * math.log10(snr[k]):.4f} dB at ({far[k, 0]:.4f}, {far[k, 1]:.4f}) m"
-                        f"{within} < threshold {10 * math.log10(model.detection_snr_threshold):.4f} dB")
-    cert = certify(model, scenario.region, xy, limit_m2=model.crb_max_m2, tolerance=tolerance, cell_budget=cell_budget)
-    failures += cert.failures()
-    violated = any(not f.startswith("CRB") for f in failures) or cert.violated_slots.size > 0
-    status = "violated" if violated else ("undecided" if cert.undecided_slots.size else "proven")
+    chk = exact_check(model, RegionAudit(scenario.region), xy_m, refine_above_m2=math.inf, tolerance=tolerance,
+                      cell_budget=cell_budget)
+    return report_of(chk)
+
+
+def report_of(chk: CheckReport) -> dict:
+    """The report of an exact check: status and exit code (CONTRACT section 4), one line per constraint and slot
+    that is not proven (speed, detection, then the CRB's violated and undecided start slots), the values."""
+    verdicts = chk.verdicts
+    n = chk.xy_m.shape[0]
+    failing = [v for v in verdicts if v.state is not VerdictState.PROVEN]
+    crb = [v for v in failing if v.kind is ConstraintKind.CRB]
+    ordered = ([v for v in failing if v.kind is not ConstraintKind.CRB]
+               + [v for v in crb if v.state is VerdictState.VIOLATED] + [v for v in crb if v.state is VerdictState.UNDECIDED])
+    state = chk.state
+    snr, steps = chk.per_slot_snr, chk.per_slot_step_m
     return {
-        "status": status,
-        "exit_code": {"proven": EXIT_PROVEN, "violated": EXIT_VIOLATED, "undecided": EXIT_UNDECIDED}[status],
-        "failures": failures,
-        "speed": {"ok": bool(np.all(steps <= model.max_step_m)), "max_step_m": float(steps.max()),
-                  "max_step_limit_m": model.max_step_m, "per_slot_step_m": steps.tolist()},
-        "detection": {"ok": bool(np.all(snr >= model.detection_snr_threshold)),
-                      "min_echo_snr_db": float(10 * np.log10(snr.min())),
-                      "threshold_db": float(10 * np.log10(model.detection_snr_threshold)),
-                      "per_slot_min_echo_snr_db": (10 * np.log10(snr)).tolist(), "per_slot_farthest_point_m": far.tolist()},
-        "crb": {"ok": cert.proven, "crb_max_m2": model.crb_max_m2, "certificate": cert.to_json_dict()},
-        "tracking_tolerance_m": eps,
+        "status": state.value,
+        "exit_code": EXIT_CODES[state],
+        "failures": [v.line(n) for v in ordered],
+        "speed": {"ok": chk.speed_ok, "max_step_m": chk.max_step_m,
+                  "max_step_limit_m": chk.max_step_limit_m, "per_slot_step_m": steps.tolist()},
+        "detection": {"ok": chk.detection_ok,
+                      "min_echo_snr_db": float(10 * np.log10(chk.min_snr)),
+                      "threshold_db": float(10 * np.log10(chk.snr_threshold)),
+                      "per_slot_min_echo_snr_db": (10 * np.log10(snr)).tolist(),
+                      "per_slot_farthest_point_m": chk.per_slot_farthest_m.tolist()},
+        "crb": {"ok": chk.crb_ok, "crb_max_m2": chk.crb_limit_m2, "certificate": chk.certificate.to_json_dict()},
+        "tracking_tolerance_m": chk.certificate.tracking_tolerance_m,
     }
 
 
