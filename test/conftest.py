@@ -2,7 +2,7 @@
 
 Nothing here imports ROS: test/ros/ has its own conftest, and this file is also
 loaded for it (pytest applies a conftest to every directory below it), so it only
-defines fixtures and never changes global state (no hypothesis profile, no
+defines fixtures and the hypothesis profiles, and changes no other global state (no
 environment variables). One fixture is autouse: ``_every_published_plan_is_proven``
 wraps the planner's packaging step (``scp._final``, restored after each test) and
 fails the test if a plan with a trajectory lacks a proven certificate.
@@ -11,15 +11,38 @@ The helpers below are *independent* of the core: the exact FIM and CRB are built
 from the measurement model of ``eq:local_d`` with explicit 2 x 2 matrices and
 ``np.linalg.inv``, and the region sampling for brute-force checks does not use
 ``Region.dense_samples``.
+
+Property tests are reproducible: the ``ci`` hypothesis profile (``derandomize``: the examples
+follow from each test's own code, no example database, no deadline) is loaded when ``CI`` is set
+(``.ci/run`` sets it) or ``HYPOTHESIS_PROFILE=ci``; elsewhere ``dev`` (random, with the local
+database, and the blob to reproduce a failure printed). Every example that ever failed stays in its
+test as an explicit ``@example``, so both profiles run it.
 """
 from __future__ import annotations
 
 import copy
 import math
+import os
 from types import SimpleNamespace
 
 import numpy as np
 import pytest
+from hypothesis import settings
+
+# both from hypothesis's own "default" (hypothesis loads a CI profile of its own when it sees a CI variable)
+settings.register_profile("ci", parent=settings.get_profile("default"), derandomize=True, database=None, deadline=None,
+                          print_blob=True)
+settings.register_profile("dev", parent=settings.get_profile("default"), derandomize=False, print_blob=True)
+
+
+def _hypothesis_profile() -> str:
+    """``HYPOTHESIS_PROFILE`` if given, else ``ci`` when the ``CI`` variable is set (not empty, 0 or false)."""
+    if os.environ.get("HYPOTHESIS_PROFILE"):
+        return os.environ["HYPOTHESIS_PROFILE"]
+    return "ci" if os.environ.get("CI", "").strip().lower() not in ("", "0", "false", "no") else "dev"
+
+
+settings.load_profile(_hypothesis_profile())
 
 
 def _small_scenario_dict() -> dict:

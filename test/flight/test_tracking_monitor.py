@@ -4,11 +4,12 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from uav_isac_ros.flight.tracking_monitor import TrackingLevel, TrackingMonitor
 from uav_isac_ros.model.loop import NS_PER_S, Loop
+from uav_isac_ros.model.nearest_pose import TOLERANCE_SLACK_M
 
 N, SLOT_S = 8, 2.0
 START_NS = 1_000 * NS_PER_S
@@ -175,8 +176,10 @@ def test_a_batch_gives_the_same_record_as_the_poses_one_by_one(samples, toleranc
 @settings(max_examples=40, deadline=None)
 @given(st.lists(st.tuples(st.floats(0.0, 3 * N * SLOT_S), st.floats(-3.0, 3.0), st.floats(-3.0, 3.0)),
                 min_size=1, max_size=60, unique_by=lambda s: s[0]), st.floats(0.0, 2.5))
+@example(samples=[(0.0, 0.0, 2.225073858507e-311)], tolerance_m=0.0)  # issue 22: a subnormal offset on a 0 m disc
 def test_slots_outside_are_the_decided_slots_whose_nearest_pose_left_its_disc(samples, tolerance_m):
-    """Against a direct computation: per slot time of the last period already reached, the nearest pose."""
+    """Against a direct computation: per slot time of the last period already reached, the nearest pose, outside
+    its disc when farther than tolerance + TOLERANCE_SLACK_M (the documented boundary rule)."""
     samples.sort()
     stamps = START_NS + np.round(np.array([s[0] for s in samples]) * NS_PER_S).astype(np.int64)
     loop = square_loop()
@@ -195,6 +198,20 @@ def test_slots_outside_are_the_decided_slots_whose_nearest_pose_left_its_disc(sa
         k = int(np.argmin(near))
         if near[k] > slot_ns / 2 or int(np.round(since[k] / slot_ns)) != j:
             continue  # no pose within half a slot of this slot time
-        if np.linalg.norm(xy[k] - loop.xy_m[j % N]) > tolerance_m:
+        if np.linalg.norm(xy[k] - loop.xy_m[j % N]) > tolerance_m + TOLERANCE_SLACK_M:
             expected.add(j % N)
     assert m.report(int(stamps[-1])).slots_outside == tuple(sorted(expected))
+
+
+def test_a_position_on_the_disc_edge_or_within_rounding_of_it_is_inside():
+    """The boundary rule (``model.nearest_pose``): at most tolerance + 1 nm from the pose is inside, for the monitor
+    as for the flown answers (``operations.flown.within_tolerance``); the issue-22 case is a subnormal offset at 0 m."""
+    from uav_isac_ros.operations.flown import within_tolerance
+
+    pose0 = START_NS
+    for tol, offset, outside in ((0.0, 2.225073858507e-311, False), (0.0, 0.5e-9, False), (0.0, 2e-9, True),
+                                 (1.0, 1.0, False), (1.0, 1.0 + 0.5e-9, False), (1.0, 1.0 + 2e-9, True)):
+        m = monitor(tol)
+        m.add_pose(m.loop.xy_m[0] + [0.0, offset], pose0, pose0)
+        assert m.report(pose0).slots_outside == ((0,) if outside else ()), (tol, offset)
+        assert bool(within_tolerance(np.array([[offset]]), tol)[0]) is (not outside), (tol, offset)

@@ -6,9 +6,10 @@ its ``tracking_tolerance_m`` eps, every flown pose (xy, stamp) gives
 * the tracking error ``|q - p(stamp)|`` (``error_m``: the last one; ``max_error_m``: the largest over the last
   period, kept per slot);
 * the flown position of a slot: the pose nearest to the slot's time ``start + n*slot`` within half a slot
-  (the rule the sensing node's flown answers use), which must lie in the disc of radius eps around pose n.
-  The plan's guarantee holds for any position of that disc; a slot whose flown position is outside it is
-  listed in ``slots_outside``. A slot is decided once a pose at or after its time arrived (poses come in
+  (the rule the sensing node's flown answers use, ``model.nearest_pose``), which must lie in the disc of radius
+  eps around pose n. The plan's guarantee holds for any position of that disc; a slot whose flown position is
+  outside it (farther than eps + 1 nm: on the edge, or within rounding of it, is inside, ``outside_disc``, as in
+  the flown answers) is listed in ``slots_outside``. A slot is decided once a pose at or after its time arrived (poses come in
   time order, so no later pose is nearer); a slot without a pose within half a slot is not judged.
 
 (A pose is *not* compared with pose n over the whole slot n: p(t) itself moves from pose n to pose n+1
@@ -29,6 +30,7 @@ from typing import Optional
 import numpy as np
 
 from uav_isac_ros.model.loop import NS_PER_S, Loop
+from uav_isac_ros.model.nearest_pose import NearestPoses, outside_disc
 
 STALE_AFTER_S = 1.0
 _NONE = np.iinfo(np.int64).min  # "no entry" in the per-slot absolute indices
@@ -75,9 +77,10 @@ class TrackingMonitor:
     def _reset(self, num_slots: int) -> None:
         self._err_index = np.full(num_slots, _NONE, np.int64)  # absolute slot (floor) whose max error is kept
         self._err_max = np.zeros(num_slots)
-        self._near_index = np.full(num_slots, _NONE, np.int64)  # absolute slot (nearest slot time) of the kept pose
-        self._near_dt = np.zeros(num_slots, np.int64)  # |stamp - slot time| of the kept pose, ns
-        self._near_outside = np.zeros(num_slots, bool)
+        start_ns = 0 if self.loop is None else self.loop.start_ns
+        slot_ns = 1.0 if self.loop is None else self.loop.slot_s * NS_PER_S
+        self._nearest = NearestPoses(start_ns, slot_ns, num_slots)  # the flown pose of each slot (model.nearest_pose)
+        self._near_outside = np.zeros(num_slots, bool)  # whether it left its disc
         self._latest_stamp_ns: Optional[int] = None
         self._last_error_m = float("nan")
         self.poses_judged = 0
@@ -115,7 +118,6 @@ class TrackingMonitor:
         xy, stamps = xy[keep], stamps[keep]
         if stamps.size == 0:
             return
-        n_slots = loop.num_slots
         slot_ns = loop.slot_s * NS_PER_S
         since = (stamps - np.int64(loop.start_ns)).astype(float)
         errors = np.hypot(*(xy - loop.position_at(stamps)).T)
@@ -125,19 +127,19 @@ class TrackingMonitor:
         # the largest error per slot (absolute slot index j = floor((t - start) / slot))
         j = np.floor(since / slot_ns).astype(np.int64)
         self._merge(self._err_index, j, errors, self._err_max, larger_is_better=True)
-        # the pose nearest each slot time (absolute slot index of the nearest slot time), and its disc
-        jn = np.round(since / slot_ns).astype(np.int64)
-        dt = np.abs(stamps - (np.int64(loop.start_ns) + np.round(jn * slot_ns).astype(np.int64)))
-        outside = np.hypot(*(xy - loop.xy_m[jn % n_slots]).T) > self.tolerance_m
-        order = np.lexsort((dt, jn))  # by slot, nearest first
-        first = np.ones(order.size, bool)
-        first[1:] = jn[order][1:] != jn[order][:-1]
-        pick = order[first]
-        m = jn[pick] % n_slots
-        old = self._near_index[m]
-        better = (old < jn[pick]) | ((old == jn[pick]) & (dt[pick] < self._near_dt[m]))
-        m, pick = m[better], pick[better]
-        self._near_index[m], self._near_dt[m], self._near_outside[m] = jn[pick], dt[pick], outside[pick]
+        # the pose nearest each slot time (``model.nearest_pose``, the rule of the flown answers), and its disc
+        slots, pick = self._nearest.update(stamps)
+        self._near_outside[slots] = outside_disc(np.hypot(*(xy[pick] - loop.xy_m[slots]).T), self.tolerance_m)
+
+    @property
+    def _near_index(self) -> np.ndarray:
+        """Per slot the absolute slot (nearest slot time) of its flown pose, -1: none."""
+        return self._nearest.global_slot
+
+    @property
+    def _near_dt(self) -> np.ndarray:
+        """Per slot |stamp - slot time| of its flown pose, ns."""
+        return self._nearest.offset_ns
 
     @staticmethod
     def _merge(index: np.ndarray, j: np.ndarray, values: np.ndarray, kept: np.ndarray, larger_is_better: bool) -> None:
@@ -173,7 +175,7 @@ class TrackingMonitor:
         latest = int(np.round(since_latest / slot_ns))
         index = self._near_index
         slot_time = np.round(index.astype(float) * slot_ns)
-        decided = (index != _NONE) & (index > latest - self.loop.num_slots) & (slot_time <= since_latest)
+        decided = (index >= 0) & (index > latest - self.loop.num_slots) & (slot_time <= since_latest)
         return tuple(int(s) for s in np.flatnonzero(decided & self._near_outside))
 
     def report(self, now_ns: int) -> TrackingReport:

@@ -7,13 +7,13 @@ slots_at``) uses the L global slots ``K0, ..., K0+L-1`` with ``K0 = c*N + m`` an
 contains t (``window_global_slots``); a window reaching past pose N-1 goes on into the next occurrence.
 
 The flown position of global slot k is the vehicle pose nearest ``t_k`` within half a slot (horizontal
-position only; the altitude is the plan's). ``FlownRecord`` keeps, per slot n of the trajectory, the pose
-nearest the time of slot n in the latest occurrence seen: N entries, so memory is one period of poses however
-long the vehicle flies (an occurrence replaces the one before it, a pose farther from the slot's time
-never replaces a nearer one of the same occurrence). A slot has a flown position only once its time is not
-after the latest pose's stamp (so a pose arriving later can no longer be nearer; with poses in order the
-answer is final), and only while its occurrence is the latest recorded one (a window more than a period
-older than the latest pose is forgotten).
+position only; the altitude is the plan's; ``model.nearest_pose``, the tracking monitor's rule too).
+``FlownRecord`` keeps, per slot n of the trajectory, the pose nearest the time of slot n in the latest
+occurrence seen: N entries, so memory is one period of poses however long the vehicle flies (an occurrence
+replaces the one before it, a pose farther from the slot's time never replaces a nearer one of the same
+occurrence). A slot has a flown position only once its time is not after the latest pose's stamp (so a pose
+arriving later can no longer be nearer; with poses in order the answer is final), and only while its
+occurrence is the latest recorded one (a window more than a period older than the latest pose is forgotten).
 
 What a window's answer gains (``flown_state``, ``tracking_errors_m``, ``within_tolerance``, ``flown_crb_m2``,
 ``flown_snr``), vectorized over a batch of P requests:
@@ -40,11 +40,12 @@ import numpy as np
 
 from uav_isac_ros.model.crb import crb_for_positions
 from uav_isac_ros.model.loop import NS_PER_S, slots_at
+from uav_isac_ros.model.nearest_pose import NearestPoses, outside_disc, slot_times_ns
+from uav_isac_ros.model.nearest_pose import TOLERANCE_SLACK_M  # noqa: F401 (the disc rule's slack, re-exported)
 from uav_isac_ros.model.system import Model
 
 FLOWN_COMPLETE, FLOWN_PARTIAL, FLOWN_NONE = "complete", "partial", "none"
 FLOWN_STATES = (FLOWN_COMPLETE, FLOWN_PARTIAL, FLOWN_NONE)
-TOLERANCE_SLACK_M = 1e-9  # a flown position exactly on its disc's edge, re-expressed in floating point, is inside
 
 
 def window_global_slots(times_ns: np.ndarray, start_ns: int, slot_s: float, num_slots: int, window: int,
@@ -83,9 +84,8 @@ class FlownRecord:
             raise ValueError(f"a flown record needs num_slots >= 1 and slot_s > 0, got {num_slots} and {slot_s}")
         self.start_ns, self.slot_s, self.num_slots = int(start_ns), float(slot_s), int(num_slots)
         self._slot_ns = self.slot_s * NS_PER_S
-        self._global_slot = np.full(num_slots, -1, np.int64)  # the global slot whose pose entry n holds; -1: none
+        self._nearest = NearestPoses(self.start_ns, self._slot_ns, self.num_slots)  # which pose each entry holds
         self._stamp_ns = np.zeros(num_slots, np.int64)
-        self._offset_ns = np.full(num_slots, np.inf)  # |stamp - slot time|
         self._xy_m = np.full((num_slots, 2), np.nan)
         self.latest_stamp_ns = 0  # the latest pose's stamp (0: no pose yet)
         self.poses_added = 0
@@ -97,16 +97,16 @@ class FlownRecord:
     @property
     def size(self) -> int:
         """Entries kept: N, whatever the number of poses added."""
-        return int(self._global_slot.shape[0])
+        return int(self._nearest.global_slot.shape[0])
 
     @property
     def nbytes(self) -> int:
-        return int(self._global_slot.nbytes + self._stamp_ns.nbytes + self._offset_ns.nbytes + self._xy_m.nbytes)
+        near = self._nearest
+        return int(near.global_slot.nbytes + self._stamp_ns.nbytes + near.offset_ns.nbytes + self._xy_m.nbytes)
 
     def slot_times_ns(self, global_slots: np.ndarray) -> np.ndarray:
         """``t0 + k*delta`` of global slots (int64 ns, the Path's pose stamps in the first occurrence)."""
-        k = np.asarray(global_slots, np.int64)
-        return np.int64(self.start_ns) + np.rint(k * self._slot_ns).astype(np.int64)
+        return slot_times_ns(global_slots, self.start_ns, self._slot_ns)
 
     def add(self, stamps_ns: np.ndarray, xy_m: np.ndarray) -> int:
         """Record poses (stamps int64 ns (P,), horizontal positions (P, 2)); returns how many slot entries
@@ -122,27 +122,16 @@ class FlownRecord:
             return 0
         self.latest_stamp_ns = max(self.latest_stamp_ns, int(t.max()))
         self.poses_added += int(t.size)
-        k = np.rint((t - np.int64(self.start_ns)).astype(float) / self._slot_ns).astype(np.int64)
-        offset = np.abs((t - self.slot_times_ns(k)).astype(float))
-        keep = (k >= 0) & (offset <= 0.5 * self._slot_ns)
-        t, xy, k, offset = t[keep], xy[keep], k[keep], offset[keep]
-        n = k % self.num_slots
-        order = np.lexsort((offset, -k, n))  # per slot n: the latest occurrence first, then the nearest pose
-        n_sorted = n[order]
-        best = order[np.r_[True, n_sorted[1:] != n_sorted[:-1]]] if order.size else order
-        nb, kb, ob = n[best], k[best], offset[best]
-        better = (kb > self._global_slot[nb]) | ((kb == self._global_slot[nb]) & (ob < self._offset_ns[nb]))
-        sel, slots = best[better], nb[better]
-        self._global_slot[slots], self._offset_ns[slots] = k[sel], offset[sel]
-        self._stamp_ns[slots], self._xy_m[slots] = t[sel], xy[sel]
-        return int(sel.size)
+        slots, pick = self._nearest.update(t)  # ``model.nearest_pose``: the rule the tracking monitor uses too
+        self._stamp_ns[slots], self._xy_m[slots] = t[pick], xy[pick]
+        return int(slots.size)
 
     def lookup(self, global_slots: np.ndarray) -> FlownPositions:
         """The flown positions of global slots (any shape): a slot has one if its entry holds that very global
         slot and the slot's time is not after the latest pose. New arrays (the record may change after)."""
         k = np.asarray(global_slots, np.int64)
         n = k % self.num_slots
-        has = (k >= 0) & (self._global_slot[n] == k) & (self.slot_times_ns(k) <= self.latest_stamp_ns)
+        has = (k >= 0) & (self._nearest.global_slot[n] == k) & (self.slot_times_ns(k) <= self.latest_stamp_ns)
         return FlownPositions(np.where(has[..., None], self._xy_m[n], np.nan), has)
 
 
@@ -161,9 +150,9 @@ def tracking_errors_m(planned_xy_m: np.ndarray, flown: FlownPositions) -> np.nda
 
 
 def outside_tolerance(errors_m: np.ndarray, tolerance_m: float) -> np.ndarray:
-    """Slots whose flown position left its disc of radius ``tolerance_m`` (+ 1 nm), (P, L) bool."""
-    e = np.asarray(errors_m, float)
-    return np.isfinite(e) & (e > tolerance_m + TOLERANCE_SLACK_M)
+    """Slots whose flown position left its disc of radius ``tolerance_m`` (``model.nearest_pose.outside_disc``: on
+    the edge, or within 1 nm of it, is inside; the tracking monitor's rule), (P, L) bool."""
+    return outside_disc(errors_m, tolerance_m)
 
 
 def within_tolerance(errors_m: np.ndarray, tolerance_m: float) -> np.ndarray:
