@@ -36,7 +36,9 @@ import numpy as np
 from uav_isac_ros.model.system import Model
 from uav_isac_ros.certificate import intervals as iv
 from uav_isac_ros.certificate.geometry import Cut
-from uav_isac_ros.certificate.terms import EPS, pair_indices, peak_t_m2, trace_term, weight, weight_slope
+from uav_isac_ros.certificate.terms import (EPS, pair_indices, peak_t_m2, rigorous_trace_det, trace_slope_parts, trace_term,
+                                            weight, weight_slope)
+from uav_isac_ros.model.crb import pair_incidence, window_terms_of_offsets
 
 SAFETY = 1e-9  # relative safety factor on every upper bound (rounding of the few dozen operations)
 
@@ -59,7 +61,7 @@ def cell_bounds(model: Model, q_m: np.ndarray, centres_m: np.ndarray, half_m: fl
     With ``level_m2`` (C,), also the test ``trace - level det <= 0`` on the cell (its mean-value form
     needs no quotient, so it proves ``Phi <= level`` on more cells than the bound of Phi does).
     """
-    h2, eta = model.altitude_m**2, model.eta_m2
+    h2 = model.altitude_m**2
     r = float(half_m)
     p = np.asarray(centres_m, float)
     u = q_m[:, :, 0] - p[:, 0:1]  # (C, L): q - p, so that q - s ranges over u +- r
@@ -74,9 +76,8 @@ def cell_bounds(model: Model, q_m: np.ndarray, centres_m: np.ndarray, half_m: fl
     g_peak = trace_term(model, np.clip(peak_t_m2(model), t_lo, t_hi))
     g_low = np.minimum(trace_term(model, t_lo), trace_term(model, t_hi))
     inv_lo, inv_hi = 1.0 / t_hi, 1.0 / t_lo  # 1/t over the cell
-    pos = lambda inv: h2 * inv**3 * (3.0 * eta * inv + 16.0)  # the positive part of g'(t), decreasing in t
-    neg = lambda inv: inv**2 * (2.0 * eta * inv + 8.0)  # the negative part (subtracted), decreasing in t
-    gp = (pos(inv_lo) - neg(inv_hi), pos(inv_hi) - neg(inv_lo))
+    (pos_lo, neg_lo), (pos_hi, neg_hi) = trace_slope_parts(model, inv_lo), trace_slope_parts(model, inv_hi)
+    gp = (pos_lo - neg_hi, pos_hi - neg_lo)  # g' = pos - neg, both parts decreasing in t
     dt = [((-2.0) * (u + r), (-2.0) * (u - r)), ((-2.0) * (v + r), (-2.0) * (v - r))]  # dt/ds_x, dt/ds_y
     dtr = [iv.sum_last(iv.mul(gp, d)) for d in dt]
 
@@ -144,30 +145,14 @@ def cell_bounds(model: Model, q_m: np.ndarray, centres_m: np.ndarray, half_m: fl
 
 
 def _point(model: Model, u: np.ndarray, v: np.ndarray, i: np.ndarray, j: np.ndarray, rel: float):
-    """trace J and a rigorous interval of det J at the points where q - s = (u, v) (Cauchy-Binet)."""
-    t = u * u + v * v + model.altitude_m**2
-    w = weight(model, t)
-    a, b = u[:, i] * v[:, j], u[:, j] * v[:, i]
-    c = np.abs(a - b)
-    err = 4.0 * EPS * (np.abs(a) + np.abs(b))
-    ww = w[:, i] * w[:, j]
-    lo = np.maximum(c - err, 0.0)
-    hi = c + err
-    return (w * (t - model.altitude_m**2)).sum(1), ((ww * lo * lo).sum(1) * (1.0 - rel), (ww * hi * hi).sum(1) * (1.0 + rel))
-
-
-_INCIDENCE: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+    """trace J and a rigorous interval of det J at the points where q - s = (u, v) (Cauchy-Binet,
+    ``terms.rigorous_trace_det``; ``i, j`` are ``pair_indices``)."""
+    return rigorous_trace_det(window_terms_of_offsets(model, u, v), rel)
 
 
 def _incidence(window: int) -> tuple[np.ndarray, np.ndarray]:
-    """(P, L) matrices with a 1 at (pair, its first slot) and at (pair, its second slot)."""
-    if window not in _INCIDENCE:
-        i, j = pair_indices(window)
-        ei, ej = np.zeros((i.size, window)), np.zeros((i.size, window))
-        ei[np.arange(i.size), i] = 1.0
-        ej[np.arange(i.size), j] = 1.0
-        _INCIDENCE[window] = (ei, ej)
-    return _INCIDENCE[window]
+    """(P, L) pair incidence (``model.crb.pair_incidence``)."""
+    return pair_incidence(window)
 
 
 @dataclass(frozen=True)

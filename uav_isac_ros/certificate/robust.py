@@ -40,9 +40,11 @@ import numpy as np
 
 from uav_isac_ros.model.system import Model
 from uav_isac_ros.certificate import intervals as iv
-from uav_isac_ros.certificate.bounds import SAFETY, CellBounds, _cut_vertices, _incidence, _linear_max, _point
+from uav_isac_ros.certificate.bounds import SAFETY, CellBounds, _cut_vertices, _linear_max, _point
 from uav_isac_ros.certificate.geometry import Cut
-from uav_isac_ros.certificate.terms import EPS, pair_indices, peak_t_m2, trace_term, weight, weight_slope
+from uav_isac_ros.certificate.terms import EPS, pair_indices, peak_t_m2, trace_slope_parts, trace_term, weight, weight_slope
+from uav_isac_ros.model.crb import (crb_position_gradient, fim_position_slopes, pair_incidence, slot_weight_curvatures,
+                                    slot_weight_slopes, slot_weights)
 
 INSIDE_DISC = 1.0 - 1e-9  # displaced positions are put this fraction of eps from their poses (rounding stays inside)
 ASCENT_STEPS = 4  # fixed-point steps of ``worst_displacements``
@@ -53,7 +55,7 @@ def robust_cell_bounds(model: Model, q_m: np.ndarray, centres_m: np.ndarray, hal
     """``bounds.cell_bounds`` for cells ``|s - centres[c]|_inf <= half_m`` and window poses ``q_m[c]`` (C, L, 2)
     whose echo positions may each move within ``tolerance_m`` (module docstring). ``centre_*`` are bounds of
     Phi at the centre from the poses themselves (an allowed flight: a lower bound of the robust maximum)."""
-    h2, eta = model.altitude_m**2, model.eta_m2
+    h2 = model.altitude_m**2
     r, e = float(half_m), float(tolerance_m)
     big_r = r + e  # per coordinate, a_n lies in u_n +- big_r (the box around the cell's offsets and the disc)
     p = np.asarray(centres_m, float)
@@ -70,15 +72,14 @@ def robust_cell_bounds(model: Model, q_m: np.ndarray, centres_m: np.ndarray, hal
     g_peak = trace_term(model, np.clip(peak_t_m2(model), t_lo, t_hi))
     g_low = np.minimum(trace_term(model, t_lo), trace_term(model, t_hi))
     inv_lo, inv_hi = 1.0 / t_hi, 1.0 / t_lo
-    pos = lambda inv: h2 * inv**3 * (3.0 * eta * inv + 16.0)  # noqa: E731 (as in bounds.py)
-    neg = lambda inv: inv**2 * (2.0 * eta * inv + 8.0)  # noqa: E731
-    gp = (pos(inv_lo) - neg(inv_hi), pos(inv_hi) - neg(inv_lo))
+    (pos_lo, neg_lo), (pos_hi, neg_hi) = trace_slope_parts(model, inv_lo), trace_slope_parts(model, inv_hi)
+    gp = (pos_lo - neg_hi, pos_hi - neg_lo)  # g' = pos - neg, both parts decreasing in t (as in bounds.py)
     dtr_a = [iv.mul(gp, iv.scale(a_int[k], 2.0)) for k in (0, 1)]  # (C, L) per slot
     dtr_s = [_neg(iv.sum_last(dtr_a[k])) for k in (0, 1)]
 
     # det J: pair terms with the widened cross products
     i, j = pair_indices(model.localization_slots)
-    inc_i, inc_j = _incidence(model.localization_slots)
+    inc_i, inc_j = pair_incidence(model.localization_slots)
     w = (weight(model, t_hi), weight(model, t_lo))
     wp = (weight_slope(model, t_lo), weight_slope(model, t_hi))
     ui, uj, vi, vj = u[:, i], u[:, j], v[:, i], v[:, j]
@@ -179,7 +180,7 @@ def taylor_below_level(model: Model, q_m: np.ndarray, centres_m: np.ndarray, hal
     v = q_m[:, :, 1] - p[:, 1:2]
     i, j = pair_indices(model.localization_slots)
     tr_c, det_c = _point(model, u, v, i, j, 64.0 * EPS * model.localization_slots**2)
-    dtr, ddet = _offset_slopes(model, u, v)  # (C, L, 2) each
+    dtr, ddet = fim_position_slopes(model, u, v)  # (C, L, 2) each
     gf = dtr - lam[:, None, None] * ddet
     gs = -gf.sum(1)  # d f / d sigma (C, 2)
     verts = _cut_vertices(r, p, cut)
@@ -196,23 +197,6 @@ def taylor_below_level(model: Model, q_m: np.ndarray, centres_m: np.ndarray, hal
     return out
 
 
-def _offset_slopes(model: Model, u: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """d trace / d a_n and d det / d a_n at offsets (u, v) (C, L): (C, L, 2) each (``position_slopes``' terms)."""
-    h2 = model.altitude_m**2
-    t = u * u + v * v + h2
-    w, wp = weight(model, t), weight_slope(model, t)
-    i, j = pair_indices(model.localization_slots)
-    inc_i, inc_j = _incidence(model.localization_slots)
-    c = u[:, i] * v[:, j] - u[:, j] * v[:, i]
-    ww = w[:, i] * w[:, j]
-    gslope = wp * (t - h2) + w
-    big_a = (w[:, j] * c * c) @ inc_i + (w[:, i] * c * c) @ inc_j
-    wc = ww * c
-    dx = 2.0 * wp * u * big_a + 2.0 * ((wc * v[:, j]) @ inc_i - (wc * v[:, i]) @ inc_j)
-    dy = 2.0 * wp * v * big_a + 2.0 * (-(wc * u[:, j]) @ inc_i + (wc * u[:, i]) @ inc_j)
-    return np.stack((2.0 * gslope * u, 2.0 * gslope * v), -1), np.stack((dx, dy), -1)
-
-
 def _quadratic_bound(model: Model, u: np.ndarray, v: np.ndarray, rho: float, lam: np.ndarray) -> np.ndarray:
     """An upper bound of ``e^T H e / 2`` for the Hessian H of ``f = trace J - lam det J`` in the offsets, over every
     offsets within ``rho`` of (u, v) (each ``|a_n - (u_n, v_n)| <= rho``) and every ``|e_n| <= rho``, (C,).
@@ -224,15 +208,15 @@ def _quadratic_bound(model: Model, u: np.ndarray, v: np.ndarray, rho: float, lam
     ``c = cross(a_i, a_j)``, ``p_i = grad_i c = (a_j,y, -a_j,x)``, ``p_j = (-a_i,y, a_i,x)``, ``R = [[0, 1], [-1, 0]]``:
     ``H_ii = w_j (c^2 (4 w_i'' a_i a_i^T + 2 w_i' I) + 4 w_i' c (a_i p_i^T + p_i a_i^T)) + 2 w_i w_j p_i p_i^T``,
     ``H_ij = 4 w_i' w_j' c^2 a_i a_j^T + 4 w_i w_j' c p_i a_j^T + 4 w_i' w_j c a_i p_j^T + 2 w_i w_j (p_i p_j^T + c R)``."""
-    eta, h2 = model.eta_m2, model.altitude_m**2
+    h2 = model.altitude_m**2
     window = model.localization_slots
     norm_u = np.hypot(u, v)
     t_lo = np.maximum(norm_u - rho, 0.0) ** 2 + h2
     t_hi = (norm_u + rho) ** 2 + h2
-    ilo, ihi = 1.0 / t_hi, 1.0 / t_lo  # 1/t over the set
-    w = (ilo * ilo * (eta * ilo + 8.0), ihi * ihi * (eta * ihi + 8.0))
-    w1 = (-(ihi**3) * (3.0 * eta * ihi + 16.0), -(ilo**3) * (3.0 * eta * ilo + 16.0))  # w' < 0, increasing
-    w2 = (ilo**4 * (12.0 * eta * ilo + 48.0), ihi**4 * (12.0 * eta * ihi + 48.0))  # w'' > 0, decreasing
+    # the model's w, w', w'' at the ends of the range of t (w decreasing, w' < 0 increasing, w'' > 0 decreasing)
+    w = (slot_weights(model, t_hi), slot_weights(model, t_lo))
+    w1 = (slot_weight_slopes(model, t_lo), slot_weight_slopes(model, t_hi))
+    w2 = (slot_weight_curvatures(model, t_hi), slot_weight_curvatures(model, t_lo))
     s2 = (t_lo - h2, t_hi - h2)  # |a|^2
     g1 = iv.add(iv.mul(w1, s2), w)
     g2 = iv.add(iv.mul(w2, s2), iv.scale(w1, 2.0))
@@ -281,7 +265,7 @@ def _quadratic_bound(model: Model, u: np.ndarray, v: np.ndarray, rho: float, lam
     # assemble the interval Hessian of f = trace - lam det, (C, 2L, 2L), slot n at rows 2n, 2n+1: a diagonal block
     # sums the pairs of its slot (incidence products), an off-diagonal block is one pair's
     nc = u.shape[0]
-    inc_i, inc_j = _incidence(window)
+    inc_i, inc_j = pair_incidence(window)
     lo = np.zeros((nc, 2 * window, 2 * window))
     hi = np.zeros_like(lo)
     lam_ = lam[:, None]
@@ -308,25 +292,7 @@ def _neg(x: iv.Interval) -> iv.Interval:
     return -x[1], -x[0]
 
 
-def position_slopes(model: Model, q_m: np.ndarray, targets_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Phi (R,) and dPhi/dq_n (R, L, 2) for windows of echo positions ``q_m`` (R, L, 2) and targets (R, 2)
-    (``eq:crb`` in the Cauchy-Binet form of ``terms.py``, the slopes of ``_offset_slopes`` by the quotient rule;
-    +inf and NaN slopes where the FIM is singular)."""
-    s = np.asarray(targets_m, float).reshape(-1, 2)
-    u = q_m[:, :, 0] - s[:, 0:1]
-    v = q_m[:, :, 1] - s[:, 1:2]
-    h2 = model.altitude_m**2
-    t = u * u + v * v + h2
-    w = weight(model, t)
-    i, j = pair_indices(model.localization_slots)
-    c = u[:, i] * v[:, j] - u[:, j] * v[:, i]
-    tr = (w * (t - h2)).sum(1)
-    det = (w[:, i] * w[:, j] * c * c).sum(1)
-    dtr, ddet = _offset_slopes(model, u, v)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        phi = np.where(det > 0.0, tr / np.where(det > 0.0, det, 1.0), np.inf)
-        grad = (dtr * det[:, None, None] - tr[:, None, None] * ddet) / det[:, None, None] ** 2
-    return phi, grad
+position_slopes = crb_position_gradient  # Phi and dPhi/dq_n of windows of echo positions (``model.crb``)
 
 
 def worst_displacements(model: Model, q_m: np.ndarray, targets_m: np.ndarray, tolerance_m: float,

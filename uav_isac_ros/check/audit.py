@@ -13,7 +13,7 @@ from functools import cached_property
 
 import numpy as np
 
-from uav_isac_ros.model.crb import crb_for_windows, crb_m2, window_indices
+from uav_isac_ros.model.crb import crb_for_windows, crb_m2, window_positions
 from uav_isac_ros.model.system import Model
 from uav_isac_ros.model.regions import Region
 
@@ -104,7 +104,7 @@ class RegionAudit:
         """
         xy = np.asarray(xy_m, float)
         n = xy.shape[0]
-        win = xy[window_indices(n, model.localization_slots, np.arange(n))]  # (N, L, 2)
+        win = window_positions(model, xy, np.arange(n))  # (N, L, 2)
         centre = win.mean(axis=1)
         _, _, vt = np.linalg.svd(win - centre[:, None, :])
         direction = vt[:, 0, :]  # (N, 2): principal direction of each window

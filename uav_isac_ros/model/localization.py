@@ -10,14 +10,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from uav_isac_ros.model.crb import window_indices
+from uav_isac_ros.model import crb
 from uav_isac_ros.model.system import Model
 
 
 def window_positions(model: Model, xy_m: np.ndarray, start_slot: int) -> np.ndarray:
-    """UAV positions of the L slots start_slot, ..., start_slot+L-1 (cyclic), (L, 2)."""
-    idx = window_indices(np.asarray(xy_m).shape[0], model.localization_slots, start_slot)
-    return np.asarray(xy_m, float)[idx]
+    """UAV positions of the L slots start_slot, ..., start_slot+L-1 (cyclic), (L, 2) (``crb.window_positions``)."""
+    return crb.window_positions(model, xy_m, start_slot)
 
 
 def ranges_m(model: Model, positions_m: np.ndarray, target_m: np.ndarray) -> np.ndarray:

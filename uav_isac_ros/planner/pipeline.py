@@ -14,6 +14,7 @@ from typing import Callable, Optional
 import numpy as np
 
 from uav_isac_ros.check.exact import PUBLISHED_TOLERANCE, exact_check, min_echo_snr
+from uav_isac_ros.model.crb import slot_weights_by_powers
 from uav_isac_ros.model.regions import Circle, Polygon, Region
 from uav_isac_ros.model.system import Model
 from uav_isac_ros.planner.context import Outcome, PlanContext
@@ -114,8 +115,8 @@ def speed_crb_lower_bound_m2(model: Model, region: Region) -> tuple[float, float
     r = model.max_step_m * min(0.5 * (window - 1), model.num_slots / (2.0 * np.sqrt(3.0)))
     with np.errstate(over="ignore", divide="ignore", under="ignore"):  # numpy floats: an extreme scenario gives inf, not an error
         d2 = np.float64(max(rho - r, 0.0)) ** 2 + np.float64(h) ** 2
-        a = model.eta_m2 / d2**3 + 8.0 / d2**2
-        b = model.eta_m2 / d2**2 + 8.0 / d2
+        a = slot_weights_by_powers(model, d2)[0]  # w(d_min) (the model's weight, in this bound's operation order)
+        b = model.eta_m2 / d2**2 + 8.0 / d2  # w(d_min) d_min^2
         bound = 1.0 / (window * np.float64(r) ** 2 * a) + 1.0 / (window * b)
     return float(bound), float(r)
 

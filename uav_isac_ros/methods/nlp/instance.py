@@ -15,9 +15,7 @@ from typing import Callable, Optional
 
 import numpy as np
 
-from uav_isac_ros.model.crb import crb_for_windows
-from uav_isac_ros.certificate.robust import position_slopes
-from uav_isac_ros.certificate.terms import window_positions
+from uav_isac_ros.model.crb import crb_for_windows, crb_position_gradient, window_positions
 from uav_isac_ros.model.omega import Omega
 from uav_isac_ros.model.system import Model
 from uav_isac_ros.model.scaling import default_unit_m
@@ -245,7 +243,7 @@ class TrajectoryNlp:
             pts = np.array([r.feature.point_m for r in ordered], float)
             slots = np.array([r.slot for r in ordered], int)
             if lay.robust:  # the robust row's value: Phi + eps sum_n |dPhi/dq_n| (``kernels._crb_core``)
-                phi, slopes = position_slopes(model, window_positions(model, xy, slots), pts)
+                phi, slopes = crb_position_gradient(model, window_positions(model, xy, slots), pts)
                 phi = phi + model.tracking_tolerance_m * np.linalg.norm(slopes, axis=-1).sum(1)
             else:
                 phi = crb_for_windows(model, xy, slots, pts)

@@ -100,12 +100,11 @@ class Subproblem:
         eps = self.model.tracking_tolerance_m
         if eps <= 0.0:
             return 1.0
-        from uav_isac_ros.certificate.robust import position_slopes
-        from uav_isac_ros.certificate.terms import window_positions
+        from uav_isac_ros.model.crb import crb_position_gradient, window_positions
 
         q = window_positions(self.model, np.asarray(xy_r_m, float), np.asarray(rows.start_slot, int))
         targets_m = np.asarray(rows.targets, float)[np.asarray(rows.target, int)] * self.sc.unit_m  # each row's point
-        phi, slopes = position_slopes(self.model, q, targets_m)
+        phi, slopes = crb_position_gradient(self.model, q, targets_m)
         with np.errstate(divide="ignore", invalid="ignore"):
             factor = 1.0 + eps * np.linalg.norm(slopes, axis=-1).sum(1) / phi
         return np.where(np.isfinite(factor) & (factor >= 1.0), factor, 1.0)
