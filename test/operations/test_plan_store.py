@@ -38,7 +38,7 @@ def test_a_kept_plan_comes_back_with_the_same_poses_shares_and_period_start_and_
 
 def test_no_file_is_said_and_nothing_is_restored(tmp_path, node_values):
     kept, why = ps.load_plan(tmp_path, node_values)
-    assert kept is None and why.startswith("no kept plan")
+    assert kept is None and str(tmp_path) in why
 
 
 @pytest.mark.parametrize("damage", ["truncated", "not json", "other format", "bad stamp", "no trajectory"])
@@ -82,3 +82,29 @@ def test_an_edited_trajectory_that_breaks_a_constraint_is_never_restored(tmp_pat
 def test_the_default_state_dir_follows_ros_home_and_the_node_name():
     assert ps.default_state_dir("/uav1/planner", {"ROS_HOME": "/r"}) == ps.Path("/r/uav_isac_ros/uav1/planner")
     assert ps.default_state_dir("/planner", {"HOME": "/home/u"}) == ps.Path("/home/u/.ros/uav_isac_ros/planner")
+
+
+def test_the_store_answers_none_restored_or_ignored_typed(tmp_path, paper_plan, node_values):
+    store = ps.PlanStore(tmp_path / "state")
+    assert store.load(node_values).state == ps.KeptState.NONE and store.load(node_values).plan is None
+    path = store.save(paper_plan, 42)
+    assert path == tmp_path / "state" / ps.PLAN_FILE  # the folder is made on the first save
+    load = store.load(node_values)
+    assert load.state == ps.KeptState.RESTORED and load.plan.start_ns == 42
+    np.testing.assert_array_equal(load.plan.result.xy_m, paper_plan.xy_m)
+    ignored = store.load(dict(node_values, crb_max_m2=5.0))
+    assert ignored.state == ps.KeptState.IGNORED and ignored.plan is None and "crb_max_m2" in ignored.why
+
+
+def test_the_store_never_raises_on_a_kept_plan_it_cannot_read(tmp_path, node_values):
+    store = ps.PlanStore(tmp_path)
+    (tmp_path / ps.PLAN_FILE).mkdir()  # a folder where the file should be: reading it raises
+    load = store.load(node_values)
+    assert load.state == ps.KeptState.IGNORED and load.plan is None
+
+
+def test_a_save_replaces_the_kept_plan_atomically(tmp_path, paper_plan, node_values):
+    store = ps.PlanStore(tmp_path)
+    store.save(paper_plan, 1)
+    store.save(paper_plan, 2)
+    assert store.load(node_values).plan.start_ns == 2 and [p.name for p in tmp_path.iterdir()] == [ps.PLAN_FILE]

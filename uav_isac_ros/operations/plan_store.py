@@ -6,6 +6,10 @@ new one, never a part). It holds the PLAN.json of the published plan and the per
 loop, so the restored loop goes on in time: same stamps, same poses. Loading it judges everything
 again: a file that is unreadable, partial, of another version, planned with other parameters than
 the node's, or whose trajectory no longer passes the exact check is refused with the reason.
+
+``PlanStore`` is the node's handle on its ``state_dir``: ``save`` at every publication, ``load`` at
+activation, answering a typed ``KeptLoad`` (``KeptState.NONE``: nothing kept, ``RESTORED``, or
+``IGNORED`` with the reason); loading never raises.
 """
 from __future__ import annotations
 
@@ -14,6 +18,7 @@ import math
 import os
 import tempfile
 from dataclasses import dataclass
+from enum import StrEnum
 from pathlib import Path
 from typing import Any, Mapping, Optional
 
@@ -31,6 +36,46 @@ class KeptPlan:
 
     result: PlanResult
     start_ns: int
+
+
+class KeptState(StrEnum):
+    """What ``PlanStore.load`` found."""
+
+    NONE = "none"  # no kept plan (a first start)
+    RESTORED = "restored"  # a kept plan, proven again
+    IGNORED = "ignored"  # a kept plan that is unreadable, of another version, other parameters, or not proven
+
+
+@dataclass(frozen=True)
+class KeptLoad:
+    """The answer of ``PlanStore.load``: the kept plan (``RESTORED`` only) or why there is none."""
+
+    state: KeptState
+    plan: Optional[KeptPlan] = None
+    why: str = ""
+
+
+class PlanStore:
+    """The kept plan of one node: ``<directory>/plan.json``."""
+
+    def __init__(self, directory: Path):
+        self.directory = Path(directory)
+
+    def save(self, result: PlanResult, start_ns: int) -> Path:
+        """Write the published plan and its period start atomically (raises ``OSError`` on a full disk)."""
+        return save_plan(self.directory, result, start_ns)
+
+    def load(self, node_values: Mapping[str, Any]) -> KeptLoad:
+        """The kept plan if it is readable, planned with ``node_values`` and proven again; never raises."""
+        if not (self.directory / PLAN_FILE).exists():
+            return KeptLoad(KeptState.NONE, why=f"no kept plan in {self.directory}")
+        try:
+            kept, why = load_plan(self.directory, node_values)
+        except Exception as exc:  # noqa: BLE001 - a kept plan never stops the node
+            return KeptLoad(KeptState.IGNORED, why=f"kept plan in {self.directory} could not be read: {exc!r}; ignored")
+        if kept is None:
+            return KeptLoad(KeptState.IGNORED, why=why)
+        return KeptLoad(KeptState.RESTORED, kept)
 
 
 def default_state_dir(node_fqn: str, environ: Optional[Mapping[str, str]] = None) -> Path:
