@@ -62,7 +62,7 @@ def world(tmp_path_factory):
         w.pub_users.publish(cv.users_to_ros(sc.users_m, "map", stamp))
         for msg in cv.region_to_ros(sc.region, "map", stamp):
             w.pub_regions.publish(msg)
-        wait_until(lambda: planner._users is not None and planner._users.shape == (5, 2) and len(planner._regions) == 1,
+        wait_until(lambda: planner.inputs.users is not None and planner.inputs.users.shape == (5, 2) and len(planner.inputs.regions) == 1,
                    10.0, "the planner to take the users and the region")
         yield w
     finally:

@@ -6,6 +6,7 @@ first ones see the nodes before any input or trajectory.
 from __future__ import annotations
 
 import math
+import threading
 import time
 from types import SimpleNamespace
 
@@ -120,11 +121,11 @@ def test_plan_without_users_or_region_fails_with_the_reason(world):
     res = call(w.plan, Trigger.Request(), 10.0)
     assert not res.success and res.message.startswith("no users")
     publish_users(w, np.empty((0, 2)))  # the empty set is kept as "no users"
-    wait_until(lambda: w.planner._users is not None, 10.0, "the planner to take the empty user set")
+    wait_until(lambda: w.planner.inputs.users is not None, 10.0, "the planner to take the empty user set")
     res = call(w.plan, Trigger.Request(), 10.0)
     assert not res.success and "no users" in res.message and "empty" in res.message
     publish_users(w, w.sc.users_m)
-    wait_until(lambda: w.planner._users is not None and w.planner._users.shape == (5, 2), 10.0, "the users")
+    wait_until(lambda: w.planner.inputs.users is not None and w.planner.inputs.users.shape == (5, 2), 10.0, "the users")
     res = call(w.plan, Trigger.Request(), 10.0)
     assert not res.success and res.message.startswith("no region")
     assert w.path.messages == []  # nothing published on failure
@@ -154,7 +155,7 @@ def test_parameters_have_descriptors_defaults_and_on_set_validation(world):
 def test_plan_publishes_latched_outputs_and_refuses_a_concurrent_request(world):
     w = world
     publish_paper_regions(w)
-    wait_until(lambda: len(w.planner._regions) == 1, 10.0, "the region")
+    wait_until(lambda: len(w.planner.inputs.regions) == 1, 10.0, "the region")
     w.diag.clear()
     first = w.plan.call_async(Trigger.Request())
     wait_until(lambda: any(s.name == "planner: default" and dg.diagnostic_values(s)["state"] == "started"
@@ -254,18 +255,18 @@ def test_bad_inputs_are_dropped_with_a_warning_and_the_last_good_state_stays(wor
     bow.polygon.polygon.points = [cv.RosPoint32(x=x, y=y) for x, y in BOW_TIE]
     w.pub_regions.publish(bow)
     warned(w, "sensing region 5: polygon is self-intersecting")
-    np.testing.assert_array_equal(w.planner._users, w.sc.users_m)
-    assert sorted(w.planner._regions) == [0] and sorted(w.sensing._regions) == [0]
+    np.testing.assert_array_equal(w.planner.inputs.users, w.sc.users_m)
+    assert sorted(w.planner.inputs.regions) == [0] and sorted(w.sensing._regions) == [0]
     # a failed plan keeps the published outputs
     publish_users(w, np.empty((0, 2)))
-    wait_until(lambda: w.planner._users.shape == (0, 2), 10.0, "the empty user set")
+    wait_until(lambda: w.planner.inputs.users.shape == (0, 2), 10.0, "the empty user set")
     res = call(w.plan, Trigger.Request(), 10.0)
     assert not res.success and "no users" in res.message
     late = Collector(w.client, Path, "trajectory", latched_qos())
     assert late.wait_for(lambda m: True, 10.0, "the latched trajectory").header.stamp == stamp_before
     assert w.planner.active_result is good
     publish_users(w, w.sc.users_m)
-    wait_until(lambda: w.planner._users.shape == (5, 2), 10.0, "the users again")
+    wait_until(lambda: w.planner.inputs.users.shape == (5, 2), 10.0, "the users again")
     res = call(w.plan, Trigger.Request(), PLAN_TIMEOUT_S)
     assert res.success, res.message
     np.testing.assert_array_equal(w.planner.active_result.scenario.users_m, w.sc.users_m)
@@ -274,13 +275,13 @@ def test_bad_inputs_are_dropped_with_a_warning_and_the_last_good_state_stays(wor
 def test_an_empty_polygon_removes_its_region(world):
     w = world
     w.pub_regions.publish(cv.region_removal_to_ros(0, "map", now_ns(w)))
-    wait_until(lambda: not w.planner._regions and not w.sensing._regions, 10.0, "both nodes to drop region 0")
+    wait_until(lambda: not w.planner.inputs.regions and not w.sensing._regions, 10.0, "both nodes to drop region 0")
     res = call(w.plan, Trigger.Request(), 10.0)
     assert not res.success and res.message.startswith("no region")
     res = call(w.check, Trigger.Request(), 10.0)
     assert not res.success and "no sensing region" in res.message
     publish_paper_regions(w)
-    wait_until(lambda: sorted(w.planner._regions) == [0] and sorted(w.sensing._regions) == [0], 10.0, "region 0 again")
+    wait_until(lambda: sorted(w.planner.inputs.regions) == [0] and sorted(w.sensing._regions) == [0], 10.0, "region 0 again")
 
 
 def test_auto_replan_debounces_and_warm_starts(world):
@@ -308,28 +309,57 @@ def test_auto_replan_debounces_and_warm_starts(world):
 
 def test_auto_replan_that_finds_a_plan_running_runs_when_it_ends(world):
     """A replan whose debounce fires while a plan runs is not lost: it is marked pending and the
-    running plan restarts the debounce when it ends, so a newer trajectory follows."""
+    running plan restarts the debounce when it ends, so a newer trajectory follows. Deterministic: the
+    running plan is held at the start of its solve until the test has fired the debounce (the rule itself is
+    ``test/operations/test_plan_job.py``)."""
     w = world
     publish_users(w, w.sc.users_m)
     publish_paper_regions(w)
-    wait_until(lambda: w.planner._users is not None and w.planner._users.shape == (5, 2) and w.planner._regions,
-               10.0, "the users and the region")
+    wait_until(lambda: w.planner.inputs.users is not None and w.planner.inputs.users.shape == (5, 2)
+               and w.planner.inputs.regions, 10.0, "the users and the region")
     assert set_param(w, w.planner_params, "auto_replan_delay_s", 0.3).successful
-    assert set_param(w, w.planner_params, "auto_replan", True).successful
+    entered, release = threading.Event(), threading.Event()
+    solve = w.planner._worker.plan
+
+    def held(*args, **kwargs):
+        if not entered.is_set():  # only the first plan is held
+            entered.set()
+            assert release.wait(PLAN_TIMEOUT_S)
+        return solve(*args, **kwargs)
+    w.planner._worker.plan = held
     try:
         assert w.plan.wait_for_service(timeout_sec=20.0)
         running = w.plan.call_async(Trigger.Request())
-        wait_until(w.planner._plan_lock.locked, 20.0, "the plan to start")
+        assert entered.wait(20.0), "the plan did not start"
+        assert set_param(w, w.planner_params, "auto_replan", True).successful
         w.planner._on_replan_timer()  # the debounce fires during the plan: refused as busy, kept pending
-        assert w.planner._replan_pending
+        assert w.planner._job.pending and w.planner._job.running
+        release.set()
         wait_until(running.done, PLAN_TIMEOUT_S, "the running plan")
         assert running.result().success, running.result().message
         after_first = cv.time_from_ros(w.path.messages[-1].header.stamp)
         w.path.wait_for(lambda m: cv.time_from_ros(m.header.stamp) > after_first, PLAN_TIMEOUT_S,
                         "the trajectory of the pending replan")
-        assert not w.planner._replan_pending
+        assert not w.planner._job.pending
     finally:
+        release.set()
+        w.planner._worker.plan = solve
         assert set_param(w, w.planner_params, "auto_replan", False).successful
+
+
+def test_the_planner_publishes_no_setpoint(world):
+    """CONTRACT section 6: the trajectory server is the one source of setpoints; the planner has no publisher
+    of them and no vehicle_pose subscription (its tracking monitor moved there too)."""
+    w = world
+    names = {name for name, _ in w.planner.get_publisher_names_and_types_by_node(w.planner.get_name(),
+                                                                                   w.planner.get_namespace())}
+    assert "/trajectory" in names and "/trajectory_timed" in names  # the graph is seen
+    assert not names & {"/setpoint", "/setpoint_velocity", "/setpoint_trajectory"}
+    subscribed = {name for name, _ in w.planner.get_subscriber_names_and_types_by_node(w.planner.get_name(),
+                                                                                        w.planner.get_namespace())}
+    assert "/users" in subscribed and "/vehicle_pose" not in subscribed
+    statuses = [s.name for m in w.diag.messages for s in m.status if s.hardware_id == w.planner.get_fully_qualified_name()]
+    assert statuses and "planner: tracking" not in statuses
 
 
 def test_nodes_still_answer_after_everything(world):

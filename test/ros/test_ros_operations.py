@@ -88,8 +88,8 @@ def publish_inputs(w, users, region=None, frame="map"):
         w.pub_regions.publish(m)
     sent = {k: cv.Polygon(tuple((float(np.float32(x)), float(np.float32(y))) for x, y in p.vertices_m))  # as Point32 carries them
             for k, p in (cv.polygon_from_ros(m) for m in msgs)}
-    wait_until(lambda: w.planner._users is not None and np.array_equal(w.planner._users, np.asarray(users, float))
-               and all(w.planner._regions.get(k) == p and w.sensing._regions.get(k) == (frame, p) for k, p in sent.items()),
+    wait_until(lambda: w.planner.inputs.users is not None and np.array_equal(w.planner.inputs.users, np.asarray(users, float))
+               and all(w.planner.inputs.regions.get(k) == p and w.sensing._regions.get(k) == (frame, p) for k, p in sent.items()),
                10.0, "the inputs")
 
 
@@ -371,10 +371,10 @@ def test_a_1000_vertex_region_is_accepted_while_the_sensing_node_keeps_answering
         assert 7 not in w.sensing._regions  # still being checked: the answers did not wait for it
     finally:
         release.set()
-    wait_until(lambda: 7 in w.sensing._regions and 7 in w.planner._regions, 10.0, "both nodes to accept the region")
-    assert len(w.planner._regions[7].vertices_m) == n
+    wait_until(lambda: 7 in w.sensing._regions and 7 in w.planner.inputs.regions, 10.0, "both nodes to accept the region")
+    assert len(w.planner.inputs.regions[7].vertices_m) == n
     w.pub_regions.publish(cv.region_removal_to_ros(7, "map", now_ns(w)))
-    wait_until(lambda: 7 not in w.sensing._regions and 7 not in w.planner._regions, 10.0, "region 7 removed")
+    wait_until(lambda: 7 not in w.sensing._regions and 7 not in w.planner.inputs.regions, 10.0, "region 7 removed")
 
 
 def test_nodes_still_answer_after_everything(world):
