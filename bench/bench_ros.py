@@ -16,6 +16,10 @@ node does: the objective of the cold start, of the warm start and of the plan re
 one), against an unpinned cold plan (what a discontinuous switch could reach), with the gap at
 t_s and the largest step over the speed limit's step.
 
+**region**: the sensing node as in burst answers a localization request every 20 ms while 1000-vertex
+regions arrive on ``sensing_regions`` (one a second): the latency of the answers to the requests sent around
+each arrival (CONTRACT: answers go on; issue 22: within 0.2 s), against the others.
+
 **polygons**: validation and planning times of the reference scenario with its disc replaced by
 polygons of 4 to 1000 vertices, and the Omega discs before and after pruning.
 
@@ -167,6 +171,125 @@ def run(args) -> dict:
     return out
 
 
+def region_latency(args) -> dict:
+    """Answers while 1000-vertex regions arrive: a localization request every ``--region-period-ms`` for
+    ``--region-s`` seconds; ``--region-count`` star polygons of 1000 vertices (new ids) are published one per
+    second from the first second on. Latency = answer received - request published, of the requests sent from
+    0.1 s before a region was published to 1.5 s after (the arrival window), and of the others."""
+    domain = free_domain_id()
+    os.environ.update(isolated_env(domain))
+    import numpy as np
+    import rclpy
+    from diagnostic_msgs.msg import DiagnosticArray
+    from geometry_msgs.msg import PointStamped, PolygonInstanceStamped
+    from nav_msgs.msg import Path as RosPath
+    from rcl_interfaces.msg import ParameterEvent
+    from rclpy.executors import SingleThreadedExecutor
+
+    from msg_adapters import conversions as cv
+    from msg_adapters.parameters import PLAN_PARAMETERS_TOPIC, plan_parameters_to_ros
+    from uav_isac_ros.model.regions import Polygon
+    from uav_isac_ros.nodes.base import latched_qos, request_qos
+    from uav_isac_ros.scenario import load_scenario
+
+    log = Path(args.log_dir) / "bench_sensing_region.log"
+    log.parent.mkdir(parents=True, exist_ok=True)
+    proc = start_sensing(Path(args.source).resolve(), isolated_env(domain), log)
+    rclpy.init()
+    node = rclpy.create_node("bench_region_client")
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    threading.Thread(target=executor.spin, daemon=True).start()
+    received: dict[int, float] = {}
+    lock = threading.Lock()
+
+    def on_result(msg):
+        t = time.perf_counter()
+        with lock:
+            received.setdefault(cv.time_from_ros(msg.header.stamp), t)
+    try:
+        sc = load_scenario(ROOT / "config" / "paper.yaml")
+        ang = np.linspace(0.0, 2 * np.pi, sc.num_slots, endpoint=False)
+        xy = np.column_stack((100.0 * np.cos(ang), 100.0 * np.sin(ang)))
+        start_ns = node.get_clock().now().nanoseconds
+        pub_path = node.create_publisher(RosPath, "trajectory", latched_qos())
+        pub_params = node.create_publisher(ParameterEvent, PLAN_PARAMETERS_TOPIC, latched_qos())
+        pub_regions = node.create_publisher(PolygonInstanceStamped, "sensing_regions", latched_qos(32))
+        pub = node.create_publisher(PointStamped, "localization_requests", request_qos())
+        node.create_subscription(DiagnosticArray, "localization_results", on_result, request_qos())
+        pub_params.publish(plan_parameters_to_ros(sc.to_dict(), "/planner", start_ns))
+        pub_path.publish(cv.path_to_ros(xy, sc.altitude_m, start_ns, sc.period_s / sc.num_slots, "map"))
+        for msg in cv.region_to_ros(sc.region, "map", start_ns):
+            pub_regions.publish(msg)
+        deadline = time.monotonic() + 60.0
+        probe = 1
+        while True:  # until the node answers (and has the trajectory)
+            if time.monotonic() > deadline or proc.poll() is not None:
+                raise RuntimeError(f"the sensing node did not come up (see {log})")
+            pub.publish(cv.point_to_ros([0.0, 0.0], "map", probe))
+            time.sleep(0.2)
+            with lock:
+                if probe in received:
+                    break
+            probe += 1
+        time.sleep(1.0)
+        rng = np.random.default_rng(1)
+        polys = []
+        for k in range(args.region_count):
+            n = 1000
+            a = 2 * np.pi * (np.arange(n) + rng.uniform(0.1, 0.9, n)) / n
+            r = rng.uniform(30, 50, n)
+            polys.append(cv.polygon_to_ros(Polygon(tuple(zip(200.0 * (k + 1) + r * np.cos(a), r * np.sin(a)))),
+                                           100 + k, "map", start_ns))
+        sent: dict[int, float] = {}
+        region_at: list[float] = []
+        t0 = time.perf_counter()
+        stamp = start_ns + 10**9
+        period_s = args.region_period_ms / 1e3
+        k = 0
+        while time.perf_counter() - t0 < args.region_s:
+            now = time.perf_counter()
+            if len(region_at) < len(polys) and now - t0 >= 1.0 + len(region_at):
+                region_at.append(time.perf_counter())
+                pub_regions.publish(polys[len(region_at) - 1])
+            stamp += 1
+            sent[stamp] = time.perf_counter()
+            pub.publish(cv.point_to_ros([0.0, 0.0], "map", stamp))
+            k += 1
+            time.sleep(max(0.0, t0 + k * period_s - time.perf_counter()))
+        time.sleep(2.0)
+        with lock:
+            got = dict(received)
+        during, other, lost = [], [], 0
+        for s, t in sent.items():
+            if s not in got:
+                lost += 1
+                continue
+            ms = 1e3 * (got[s] - t)
+            (during if any(ra - 0.1 <= t <= ra + 1.5 for ra in region_at) else other).append(ms)
+        return {"regions": len(region_at), "vertices": 1000, "requests": len(sent), "lost": lost,
+                "during_max_ms": max(during) if during else float("nan"), "during_p99_ms": percentile(during, 99),
+                "during_p50_ms": percentile(during, 50), "other_max_ms": max(other) if other else float("nan"),
+                "other_p50_ms": percentile(other, 50), "source": str(args.source)}
+    finally:
+        executor.shutdown(timeout_sec=5.0)
+        node.destroy_node()
+        rclpy.try_shutdown()
+        if proc.poll() is None:
+            proc.send_signal(signal.SIGINT)
+            try:
+                proc.wait(timeout=15)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+
+
+def print_region(r: dict) -> None:
+    print(f"\nsensing answers while {r['regions']} regions of {r['vertices']} vertices arrive ({r['source']}): "
+          f"{r['requests']} localization requests, {r['lost']} lost")
+    print(f"  arrival windows: max {r['during_max_ms']:.1f} ms, p99 {r['during_p99_ms']:.1f} ms, p50 {r['during_p50_ms']:.1f} ms;"
+          f" otherwise: max {r['other_max_ms']:.1f} ms, p50 {r['other_p50_ms']:.1f} ms")
+
+
 def _warm_objective(result) -> str:
     """The best min throughput the warm start's iterations reached (records before the cold start's), or
     "refused" when the warm start failed the exact check."""
@@ -299,7 +422,11 @@ def print_polygons(rows: list[dict], source: str) -> None:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--parts", default="burst,replan,polygons", help="comma-separated: burst, replan, polygons")
+    ap.add_argument("--parts", default="burst,region,replan,polygons",
+                    help="comma-separated: burst, region, replan, polygons")
+    ap.add_argument("--region-count", type=int, default=3, help="region: 1000-vertex regions published, one a second")
+    ap.add_argument("--region-s", type=float, default=6.0, help="region: how long requests are sent [s]")
+    ap.add_argument("--region-period-ms", type=float, default=20.0, help="region: one request every this long [ms]")
     ap.add_argument("--time-limit", type=float, default=120.0, help="time limit of every plan [s]")
     ap.add_argument("--burst", type=int, default=1000, help="requests per burst")
     ap.add_argument("--source", default=str(ROOT), help="checkout whose sensing node runs (default: this one)")
@@ -313,6 +440,9 @@ def main(argv=None) -> int:
     if "burst" in parts:
         res["burst"] = run(args)
         print_burst(res["burst"], args.burst)
+    if "region" in parts:
+        res["region"] = region_latency(args)
+        print_region(res["region"])
     if "replan" in parts:
         res["replan"] = replan_figures(args.time_limit)
         print_replan(res["replan"])

@@ -256,7 +256,7 @@ def test_bad_inputs_are_dropped_with_a_warning_and_the_last_good_state_stays(wor
     w.pub_regions.publish(bow)
     warned(w, "sensing region 5: polygon is self-intersecting")
     np.testing.assert_array_equal(w.planner.inputs.users, w.sc.users_m)
-    assert sorted(w.planner.inputs.regions) == [0] and sorted(w.sensing._regions) == [0]
+    assert sorted(w.planner.inputs.regions) == [0] and sorted(w.sensing.regions.by_id) == [0]
     # a failed plan keeps the published outputs
     publish_users(w, np.empty((0, 2)))
     wait_until(lambda: w.planner.inputs.users.shape == (0, 2), 10.0, "the empty user set")
@@ -275,13 +275,13 @@ def test_bad_inputs_are_dropped_with_a_warning_and_the_last_good_state_stays(wor
 def test_an_empty_polygon_removes_its_region(world):
     w = world
     w.pub_regions.publish(cv.region_removal_to_ros(0, "map", now_ns(w)))
-    wait_until(lambda: not w.planner.inputs.regions and not w.sensing._regions, 10.0, "both nodes to drop region 0")
+    wait_until(lambda: not w.planner.inputs.regions and not w.sensing.regions.by_id, 10.0, "both nodes to drop region 0")
     res = call(w.plan, Trigger.Request(), 10.0)
     assert not res.success and res.message.startswith("no region")
     res = call(w.check, Trigger.Request(), 10.0)
     assert not res.success and "no sensing region" in res.message
     publish_paper_regions(w)
-    wait_until(lambda: sorted(w.planner.inputs.regions) == [0] and sorted(w.sensing._regions) == [0], 10.0, "region 0 again")
+    wait_until(lambda: sorted(w.planner.inputs.regions) == [0] and sorted(w.sensing.regions.by_id) == [0], 10.0, "region 0 again")
 
 
 def test_auto_replan_debounces_and_warm_starts(world):

@@ -89,7 +89,7 @@ def publish_inputs(w, users, region=None, frame="map"):
     sent = {k: cv.Polygon(tuple((float(np.float32(x)), float(np.float32(y))) for x, y in p.vertices_m))  # as Point32 carries them
             for k, p in (cv.polygon_from_ros(m) for m in msgs)}
     wait_until(lambda: w.planner.inputs.users is not None and np.array_equal(w.planner.inputs.users, np.asarray(users, float))
-               and all(w.planner.inputs.regions.get(k) == p and w.sensing._regions.get(k) == (frame, p) for k, p in sent.items()),
+               and all(w.planner.inputs.regions.get(k) == p and w.sensing.regions.by_id.get(k) == (frame, p) for k, p in sent.items()),
                10.0, "the inputs")
 
 
@@ -368,13 +368,13 @@ def test_a_1000_vertex_region_is_accepted_while_the_sensing_node_keeps_answering
             w.pub_loc.publish(cv.point_to_ros([0.0, 0.0], "map", t))
         for t in stamps:
             w.loc.wait_for(lambda m, t=t: cv.time_from_ros(m.header.stamp) == t, 10.0, "an answer during the region check")
-        assert 7 not in w.sensing._regions  # still being checked: the answers did not wait for it
+        assert 7 not in w.sensing.regions.by_id  # still being checked: the answers did not wait for it
     finally:
         release.set()
-    wait_until(lambda: 7 in w.sensing._regions and 7 in w.planner.inputs.regions, 10.0, "both nodes to accept the region")
+    wait_until(lambda: 7 in w.sensing.regions.by_id and 7 in w.planner.inputs.regions, 10.0, "both nodes to accept the region")
     assert len(w.planner.inputs.regions[7].vertices_m) == n
     w.pub_regions.publish(cv.region_removal_to_ros(7, "map", now_ns(w)))
-    wait_until(lambda: 7 not in w.sensing._regions and 7 not in w.planner.inputs.regions, 10.0, "region 7 removed")
+    wait_until(lambda: 7 not in w.sensing.regions.by_id and 7 not in w.planner.inputs.regions, 10.0, "region 7 removed")
 
 
 def test_nodes_still_answer_after_everything(world):
