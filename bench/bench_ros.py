@@ -449,7 +449,9 @@ def main(argv=None) -> int:
     if "polygons" in parts:
         res["polygons"] = polygon_figures(Path(args.source).resolve(), args.time_limit)
         print_polygons(res["polygons"], args.source)
-    Path(args.output).write_text(json.dumps(res, indent=2) + "\n")
+    out = Path(args.output)
+    kept = json.loads(out.read_text()) if out.exists() else {}
+    out.write_text(json.dumps({**kept, **res}, indent=2) + "\n")  # the parts not run keep their figures
     return 0
 
 
