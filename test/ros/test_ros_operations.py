@@ -1,4 +1,4 @@
-"""Operations (issue 10), in process: continuous plan switches, managed nodes, cancel, setpoint,
+"""Operations (issue 10), in process: continuous plan switches, managed nodes, cancel,
 1 Hz diagnostics, one source of truth for the plan's parameters and frame, large polygons.
 
 The tests share one planner, one sensing node and a client, and run in file order; the first
@@ -13,7 +13,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray
-from geometry_msgs.msg import PointStamped, PolygonInstanceStamped, PoseArray, PoseStamped
+from geometry_msgs.msg import PointStamped, PolygonInstanceStamped, PoseArray
 from lifecycle_msgs.msg import State, Transition
 from lifecycle_msgs.srv import ChangeState, GetState
 from nav_msgs.msg import Path
@@ -54,7 +54,6 @@ def world():
             pub_det=client.create_publisher(PointStamped, "detection_requests", request_qos()),
             pub_loc=client.create_publisher(PointStamped, "localization_requests", request_qos()),
             path=Collector(client, Path, "trajectory", latched_qos()),
-            setpoint=Collector(client, PoseStamped, "setpoint", 100),
             diag=Collector(client, DiagnosticArray, "/diagnostics", 500),
             det=Collector(client, DiagnosticArray, "detection_results", results_qos()),
             loc=Collector(client, DiagnosticArray, "localization_results", results_qos()),
@@ -154,22 +153,10 @@ def test_both_nodes_publish_diagnostics_once_a_second_between_plans(world):
 # -- continuous switches ------------------------------------------------------------------------------
 def test_replan_with_the_same_users_switches_continuously(world):
     w = world
-    w.setpoint.clear()
     res, old, new, done, asked = replan(w)
     assert_continuous(w, old, new, done, asked)
     assert "continuous switch at" in res.message and done["start"] in ("warm", "cold") and f"{done['start']} start" in res.message
-    # the setpoint follows the active trajectory and stays continuous across the switch
-    ts = new.loop.start_ns
-    after = w.setpoint.wait_for(lambda m: cv.time_from_ros(m.header.stamp) > ts + 200_000_000, 10.0, "setpoints after the switch")
-    pts = [cv.setpoint_from_ros(m) for m in w.setpoint.messages if cv.time_from_ros(m.header.stamp) <= cv.time_from_ros(after.header.stamp)]
-    published_ns = ts + int((float(done["switch_published_after_ms"]) + 50.0) * 1e6)  # + the swap after publishing
-    for xy, z, yaw, t in pts:  # the old loop until the new Path is out (t_s plus a few ms), then the new one
-        loops = [new.loop] if t > published_ns else [old.loop] if t < ts else [old.loop, new.loop]
-        assert any(np.allclose(xy, lp.position_at(t), atol=1e-9) and yaw == pytest.approx(lp.heading_at(t), abs=1e-9)
-                   for lp in loops), (t - ts, xy)
-        assert z == 20.0
-    steps = [np.linalg.norm(b[0] - a[0]) - 10.0 * (b[3] - a[3]) / 1e9 for a, b in zip(pts, pts[1:])]
-    assert max(steps) <= CONTINUITY_M and any(t < ts for *_, t in pts) and any(t >= ts for *_, t in pts)
+    # the setpoint stream across the switch is the trajectory server's (CONTRACT section 6): its tests fly it
 
 
 def test_replan_with_changed_users_switches_continuously_by_auto_replan(world):

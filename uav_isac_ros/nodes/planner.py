@@ -71,8 +71,7 @@ class PlannerNode(ManagedNode):
         self._worker = PlanWorker()  # the process starts at configure (in the background)
         self._declare_parameters()
         self._store = PlanStore(Path(self._param("state_dir") or default_state_dir(self.get_fully_qualified_name())))
-        limit = float(self._param("worker_memory_limit_mb"))
-        self._worker.set_memory_limit(limit if limit > 0 else None)
+        self._worker.set_memory_limit(float(self._param("worker_memory_limit_mb")) or None)  # 0: no cap
         self._job = PlanJob(JobPorts(
             serving=lambda: self._serving, inactive_text=lambda: self.inactive_text("planner"), snapshot=self._snapshot,
             published=self._published_loop, switch_lead_s=lambda: float(self._param("switch_lead_s")),
@@ -152,8 +151,7 @@ class PlannerNode(ManagedNode):
 
     def _check_combination(self, changes: dict[str, Any]) -> Optional[str]:
         """The scenario's rules between keys (``scenario.combination_error``), checked at set time."""
-        values = {n: self.get_parameter(n).value for n in PLANNER_KEYS if self.has_parameter(n)}
-        error = combination_error({**values, **changes})
+        error = combination_error({**{n: self._param(n) for n in PLANNER_KEYS if self.has_parameter(n)}, **changes})
         return str(error) if error is not None else None
 
     def _on_set_parameters(self, params: list) -> SetParametersResult:
@@ -169,8 +167,7 @@ class PlannerNode(ManagedNode):
     def _after_set_parameters(self, params: list) -> None:
         names = {p.name for p in params}
         if "worker_memory_limit_mb" in names:
-            limit = float(self._param("worker_memory_limit_mb"))
-            self._worker.set_memory_limit(limit if limit > 0 else None)
+            self._worker.set_memory_limit(float(self._param("worker_memory_limit_mb")) or None)  # 0: no cap
         if names & set(PLANNER_KEYS) and self.has_parameter("auto_replan") and self._param("auto_replan"):
             self._input_changed()
 
@@ -282,7 +279,10 @@ class PlannerNode(ManagedNode):
         """Publish the kept plan again, unchanged (its loop goes on in time); report and ignore a bad one."""
         load = self._store.load({k: self._param(k) for k in MODEL_KEYS + ORIGIN_KEYS})
         if load.state != KeptState.RESTORED:
-            (self.get_logger().info if load.state == KeptState.NONE else self.get_logger().warning)(load.why)
+            if load.state == KeptState.NONE:  # a first start (rclpy: one severity per call site)
+                self.get_logger().info(load.why)
+            else:
+                self.get_logger().warning(load.why)
             return
         self._publish_outputs(self._prepare(load.plan.result, load.plan.start_ns))
         self._job.last_switch = {"switch": "restored"}
@@ -294,9 +294,9 @@ class PlannerNode(ManagedNode):
         """A plan event: ``planner: <method>`` on ``/diagnostics``, and the log for failures and publications."""
         self._publish_diag(event_status(event, self._job.last_switch, self.get_fully_qualified_name(),
                                         str(self._param("method"))))
-        if event.state == JobState.DONE:
-            (self.get_logger().info if event.level == Level.OK else self.get_logger().warning)(f"plan: {event.message}")
-        elif event.state in (JobState.FAILED, JobState.STARTED) and event.level != Level.OK:
+        if event.state == JobState.DONE and event.level == Level.OK:  # (rclpy: one severity per call site)
+            self.get_logger().info(f"plan: {event.message}")
+        elif event.state in (JobState.DONE, JobState.FAILED, JobState.STARTED) and event.level != Level.OK:
             self.get_logger().warning(f"plan: {event.message}")
 
     def _on_progress(self, record, scenario) -> None:
