@@ -19,6 +19,8 @@ from typing import Optional
 
 import numpy as np
 
+from .commanded import CommandedTrajectory, Interpolation
+
 NS_PER_S = 1_000_000_000
 
 
@@ -45,11 +47,29 @@ def leg_velocities_mps(xy_m: np.ndarray, slot_s: float) -> np.ndarray:
 
 @dataclass(frozen=True)
 class Loop:
-    """A periodic trajectory in time: poses ``xy_m`` (N, 2), pose n at ``start_ns + n*slot_s``."""
+    """A periodic trajectory in time: poses ``xy_m`` (N, 2), pose n at ``start_ns + n*slot_s``, flown as
+    ``interpolation`` says (linear by default; a spline may carry its pose velocities, as received)."""
 
     xy_m: np.ndarray
     start_ns: int
     slot_s: float
+    interpolation: Interpolation = Interpolation.LINEAR
+    pose_velocities_mps: Optional[np.ndarray] = None
+
+    @cached_property
+    def commanded(self) -> CommandedTrajectory:
+        """The commanded trajectory of one period (model/commanded.py), times from ``start_ns``."""
+        if Interpolation(self.interpolation) is Interpolation.LINEAR:
+            return CommandedTrajectory.linear(self.xy_m, self.slot_s)
+        if self.pose_velocities_mps is not None:
+            return CommandedTrajectory.hermite(self.xy_m, self.pose_velocities_mps, self.slot_s)
+        return CommandedTrajectory.spline(self.xy_m, self.slot_s)
+
+    def state_at(self, t_ns) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(position, velocity, acceleration) commanded at integer-nanosecond time(s): (2,) each for a
+        scalar, (k, 2) each for an array (the phase is taken in integer nanoseconds, then seconds)."""
+        phase_ns = np.mod(np.asarray(t_ns, dtype=np.int64) - int(self.start_ns), self.period_ns)
+        return self.commanded.state_at(phase_ns / NS_PER_S)
 
     @property
     def num_slots(self) -> int:
@@ -68,6 +88,8 @@ class Loop:
 
     def position_at(self, t_ns) -> np.ndarray:
         """The commanded position(s) at integer-nanosecond time(s): (2,) for a scalar, (k, 2) for an array."""
+        if Interpolation(self.interpolation) is not Interpolation.LINEAR:
+            return self.state_at(t_ns)[0]
         n, f = self._segment(np.atleast_1d(t_ns))
         xy = self.xy_m
         p = (1.0 - f)[:, None] * xy[n] + f[:, None] * xy[(n + 1) % self.num_slots]
