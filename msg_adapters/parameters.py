@@ -8,7 +8,9 @@ lower bound as a range, and the exact bound (``> 0`` or ``>= 3``) in
 ``detection_snr_db`` is special: the contract wants exactly one of
 ``detection_radius_m`` and ``detection_snr_db``. As ROS parameters both exist;
 ``detection_snr_db`` is ``NaN`` (unused) by default, and a finite value makes it
-the detection threshold, with ``detection_radius_m`` then ignored.
+the detection threshold, with ``detection_radius_m`` then ignored. The optional keys without a
+default (``scenario.UNSET_KEYS``: ``max_acceleration_mps2``) are ``NaN`` when not given, and left
+out of the scenario then.
 """
 from __future__ import annotations
 
@@ -28,7 +30,7 @@ from rcl_interfaces.msg import ParameterValue as RosParameterValue
 from msg_adapters.conversions import time_from_ros, time_to_ros
 from uav_isac_ros.geo.origin import Origin
 from uav_isac_ros.operations.sensing import MODEL_KEYS  # noqa: F401 - what both nodes need (the adapters' users import it here)
-from uav_isac_ros.scenario import OPTIONAL_DEFAULTS, SCALAR_KEYS, SOLVER_DEFAULTS, ScenarioError, check_scalar
+from uav_isac_ros.scenario import OPTIONAL_DEFAULTS, SCALAR_KEYS, SOLVER_DEFAULTS, UNSET_KEYS, ScenarioError, check_scalar
 
 INT64_MAX = 2**63 - 1
 PLANNER_KEYS = tuple(SCALAR_KEYS)  # the planner also takes the solver keys
@@ -43,6 +45,8 @@ def scalar_descriptor(key: str) -> RosParameterDescriptor:
     d = RosParameterDescriptor(name=key, type=_TYPES[kind], description=description)
     if key == "detection_snr_db":
         d.additional_constraints = "NaN (default): use detection_radius_m; a finite value overrides detection_radius_m"
+    elif key in UNSET_KEYS:  # NaN: not given (no range: a range would refuse the NaN default)
+        d.additional_constraints = f"NaN (default): not given; else {'>=' if inclusive else '>'} {lower:g}"
     elif lower is not None:
         d.additional_constraints = f"{'>=' if inclusive else '>'} {lower:g}"
         if kind == "int":
@@ -122,7 +126,7 @@ def parameter_defaults(params: Mapping[str, Any], keys: tuple[str, ...]) -> dict
             out[key] = SOLVER_DEFAULTS[key]
         elif key in OPTIONAL_DEFAULTS:
             out[key] = OPTIONAL_DEFAULTS[key]
-        elif key == "detection_snr_db":
+        elif key == "detection_snr_db" or key in UNSET_KEYS:
             out[key] = math.nan
         else:
             raise ValueError(f"parameter file has no value for '{key}'")
@@ -131,7 +135,7 @@ def parameter_defaults(params: Mapping[str, Any], keys: tuple[str, ...]) -> dict
 
 def check_parameter(key: str, value: Any) -> Optional[str]:
     """``None`` if ``value`` is valid for the scenario key, else the reason (naming the key)."""
-    if key == "detection_snr_db" and isinstance(value, float) and math.isnan(value):
+    if (key == "detection_snr_db" or key in UNSET_KEYS) and isinstance(value, float) and math.isnan(value):
         return None
     try:
         check_scalar(key, value)
@@ -142,7 +146,7 @@ def check_parameter(key: str, value: Any) -> Optional[str]:
 
 def scenario_values(values: Mapping[str, Any]) -> dict[str, Any]:
     """Parameter values as scenario keys: exactly one detection key (a finite detection_snr_db wins)."""
-    out = dict(values)
+    out = {k: v for k, v in values.items() if not (k in UNSET_KEYS and isinstance(v, float) and math.isnan(v))}
     snr = out.pop("detection_snr_db", math.nan)
     if isinstance(snr, (int, float)) and not math.isnan(snr):
         out.pop("detection_radius_m", None)

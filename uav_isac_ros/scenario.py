@@ -58,6 +58,9 @@ SCALAR_KEYS: dict[str, tuple[str, Optional[float], bool, str]] = {
     "time_limit_s": ("float", 0.0, False, "wall-clock limit of one plan [s]"),
     "tracking_tolerance_m": ("float", 0.0, True, "tracking tolerance eps: the vehicle is anywhere within eps of pose n "
                                                  "in slot n, and the plan is proven for all such positions [m]"),
+    "max_acceleration_mps2": ("float", 0.0, False, "maximum UAV acceleration A: with it the commanded trajectory is the "
+                                                   "periodic cubic spline through the poses, its speed and acceleration "
+                                                   "bounded by max_speed_mps and A at every time [m/s^2]"),
 }
 # name -> (min, max), both inclusive: physically sane values, far beyond any UAV use, so that every value the model
 # computes from them is a finite double (10^(dB/10) of +-200 dB is 1e+-20; the radar constant stays within 1e+-80).
@@ -80,6 +83,7 @@ PHYSICAL_RANGES: dict[str, tuple[float, float]] = {
     "tolerance": (1e-15, 1.0),
     "time_limit_s": (1e-9, 1e7),
     "tracking_tolerance_m": (0.0, 1e6),
+    "max_acceleration_mps2": (1e-9, 1e4),
 }
 MAX_COORDINATE_M = 1e7  # (UTM northings reach 1e7 m) |x|, |y| of every user, vertex and circle centre; a circle radius is at most this too
 
@@ -116,8 +120,13 @@ MAX_SLOTS_X_VERTICES = 500_000
 DETECTION_KEYS = ("detection_radius_m", "detection_snr_db")
 SOLVER_DEFAULTS: dict[str, Any] = {"method": "default", "max_iterations": 100, "tolerance": 1e-4, "time_limit_s": 120.0}
 OPTIONAL_DEFAULTS: dict[str, Any] = {"tracking_tolerance_m": 0.0}  # model keys a scenario may leave out (CONTRACT section 5)
+# optional keys without a default: absent means the seed's model (CONTRACT section 6: without max_acceleration_mps2 the
+# commanded position is linear between poses and a plan is what it was)
+UNSET_KEYS = ("max_acceleration_mps2",)
+# the seed's own methods plan the linear model only: they refuse a key that asks for the spline
+SPLINE_METHODS = ("default", "scp")
 REQUIRED_KEYS = tuple(k for k in SCALAR_KEYS if k not in DETECTION_KEYS and k not in SOLVER_DEFAULTS
-                      and k not in OPTIONAL_DEFAULTS)
+                      and k not in OPTIONAL_DEFAULTS and k not in UNSET_KEYS)
 LIST_KEYS = ("users", "sensing_regions")
 YAML_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)  # safe_load's rules, in C when libyaml is there (6x faster)
 GEO_INPUT_KEYS = ("users_geo", "geojson")  # converted to metres at load time (geo/inputs.py, CONTRACT section 5)
@@ -263,6 +272,7 @@ class Scenario:
     tolerance: float = SOLVER_DEFAULTS["tolerance"]
     time_limit_s: float = SOLVER_DEFAULTS["time_limit_s"]
     tracking_tolerance_m: float = OPTIONAL_DEFAULTS["tracking_tolerance_m"]
+    max_acceleration_mps2: Optional[float] = None  # A: the spline's limit (CONTRACT section 6); None: linear, the seed's
     origin: Optional[Origin] = None  # with it the frame is the ENU tangent plane at the origin (CONTRACT section 5)
 
     @classmethod
@@ -347,8 +357,14 @@ class Scenario:
 
 
 def combination_error(values: Mapping[str, Any]) -> Optional[ScenarioError]:
-    """The rules between scalar keys (a window fits in the loop: localization_slots <= num_slots); None when
-    they hold or a key is missing. The scenario loader and the nodes' parameter checks share it."""
+    """The rules between scalar keys (a window fits in the loop: localization_slots <= num_slots; the spline's
+    ``max_acceleration_mps2`` needs a method that plans it); None when they hold or a key is missing. The scenario
+    loader and the nodes' parameter checks share it."""
+    accel, method = values.get("max_acceleration_mps2"), values.get("method")
+    if accel is not None and not _unset(accel) and method is not None and method not in SPLINE_METHODS:
+        return ScenarioError("max_acceleration_mps2", f"method {method} plans the seed's linear path only; the spline "
+                             f"limits of max_acceleration_mps2 are planned by {' and '.join(SPLINE_METHODS)} (remove "
+                             f"the key or choose one of those methods)")
     slots, window = values.get("num_slots"), values.get("localization_slots")
     if slots is None or window is None:
         return None
@@ -359,6 +375,11 @@ def combination_error(values: Mapping[str, Any]) -> Optional[ScenarioError]:
                              f"{slots * window * window} is more than this machine can plan (at most "
                              f"{MAX_SLOTS_X_LOCALIZATION_SLOTS_SQUARED}, limit MAX_SLOTS_X_LOCALIZATION_SLOTS_SQUARED)")
     return None
+
+
+def _unset(value: Any) -> bool:
+    """A NaN float: how a ROS parameter says an optional key is not given."""
+    return isinstance(value, float) and math.isnan(value)
 
 
 def product_error(num_slots: int, num_users: int, region: Region, method: str = "default") -> Optional[ScenarioError]:

@@ -26,6 +26,7 @@ import numpy as np
 from uav_isac_ros.certificate import Certificate, certify
 from uav_isac_ros.model.system import Model
 from uav_isac_ros.check.audit import RegionAudit, WorstCase
+from uav_isac_ros.check.motion import MotionCheck, check_motion
 from uav_isac_ros.model.regions import Region
 
 FIXED_START_TOLERANCE_M = 1e-6  # a pinned first pose is set exactly; this only absorbs rounding
@@ -58,6 +59,16 @@ class CheckReport:
     crb_limit_m2: float
     certificate: Certificate  # the judge of the CRB (decide mode at crb_limit_m2)
     start_offset_m: float = 0.0  # |q_0 - fixed start| when the plan pins its first pose, else 0
+    motion: MotionCheck = MotionCheck()  # the commanded spline's speed and acceleration (CONTRACT 6); linear: empty
+
+    @property
+    def acceleration_ok(self) -> bool:
+        return self.motion.acceleration_ok
+
+    @property
+    def motion_ok(self) -> bool:
+        """Speed (the per-slot step, and the spline's bound at every time) and acceleration: the limits of motion."""
+        return self.speed_ok and self.acceleration_ok
 
     @property
     def start_ok(self) -> bool:
@@ -65,7 +76,7 @@ class CheckReport:
 
     @property
     def speed_ok(self) -> bool:
-        return self.max_step_m <= self.max_step_limit_m
+        return self.max_step_m <= self.max_step_limit_m and self.motion.speed_ok
 
     @property
     def detection_ok(self) -> bool:
@@ -83,12 +94,13 @@ class CheckReport:
 
     @property
     def ok(self) -> bool:
-        return self.speed_ok and self.detection_ok and self.crb_ok and self.start_ok
+        return self.motion_ok and self.detection_ok and self.crb_ok and self.start_ok
 
     def failures(self) -> list[str]:
         out = []
-        if not self.speed_ok:
+        if not self.max_step_m <= self.max_step_limit_m:
             out.append(f"speed: step {self.max_step_m:.6g} m > {self.max_step_limit_m:.6g} m")
+        out += self.motion.failures()
         if not self.detection_ok:
             out.append(f"detection: echo SNR {10 * math.log10(self.min_snr):.4f} dB < {10 * math.log10(self.snr_threshold):.4f} dB")
         cert = self.certificate
@@ -134,7 +146,9 @@ def exact_check(model: Model, audit: RegionAudit, xy_m: np.ndarray, refine_above
                 fixed_start_m: np.ndarray | None = None, tolerance: Optional[float] = None,
                 cell_budget: Optional[int] = None) -> CheckReport:
     """Check speed, detection over D and the proven CRB over D for every start slot (and, with
-    ``fixed_start_m``, that the first pose is that point: a continuous plan switch).
+    ``fixed_start_m``, that the first pose is that point: a continuous plan switch). With the model's
+    ``max_acceleration_mps2`` the commanded spline's speed and acceleration bounds of every segment too
+    (``check/motion.py``): they must be at most max_speed_mps and max_acceleration_mps2.
 
     The CRB is judged by ``certify(..., limit_m2=crb_max_m2)`` (decide mode); with ``tolerance``
     the same call also closes the gap (UB - LB <= tolerance LB per slot: the final check of a
@@ -153,4 +167,5 @@ def exact_check(model: Model, audit: RegionAudit, xy_m: np.ndarray, refine_above
         crb_limit_m2=model.crb_max_m2,
         certificate=cert.with_points(worst.per_slot_crb_m2, worst.per_slot_point_m),
         start_offset_m=0.0 if fixed_start_m is None else float(np.linalg.norm(xy[0] - np.asarray(fixed_start_m, float))),
+        motion=check_motion(model, xy),
     )

@@ -16,16 +16,21 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any, Optional
 
 import numpy as np
 
+from uav_isac_ros.model.commanded import Interpolation
 from uav_isac_ros.model.units import db_to_linear, dbm_to_watt, max_detection_distance_m, radar_constant_m4
 
 if TYPE_CHECKING:  # the model needs only a scenario's attributes; no import cycle with scenario.py
     from uav_isac_ros.scenario import Scenario
 
 __all__ = ["Model", "db_to_linear", "dbm_to_watt", "max_detection_distance_m", "radar_constant_m4"]
+
+
+def _optional_float(value: Any) -> Optional[float]:
+    return None if value is None else float(value)
 
 
 @dataclass(frozen=True)
@@ -45,6 +50,9 @@ class Model:
     detection_radius_m: float
     detection_snr_threshold: float
     tracking_tolerance_m: float = 0.0  # eps: the vehicle is within eps of pose n in slot n (CONTRACT section 5)
+    # A: the commanded trajectory is the periodic cubic spline with |p'| <= V and |p''| <= A at every time
+    # (CONTRACT section 6, ``model/commanded.py``); None: linear between poses (the seed's model)
+    max_acceleration_mps2: Optional[float] = None
 
     @classmethod
     def from_scenario(cls, sc: Scenario) -> "Model":
@@ -70,7 +78,17 @@ class Model:
             detection_radius_m=d0_bar,
             detection_snr_threshold=xi_d,
             tracking_tolerance_m=float(getattr(sc, "tracking_tolerance_m", 0.0)),
+            max_acceleration_mps2=_optional_float(getattr(sc, "max_acceleration_mps2", None)),
         )
+
+    @property
+    def spline(self) -> bool:
+        """The commanded trajectory is the periodic cubic spline (``max_acceleration_mps2`` given)."""
+        return self.max_acceleration_mps2 is not None
+
+    @property
+    def interpolation(self) -> Interpolation:
+        return Interpolation.CUBIC_SPLINE if self.spline else Interpolation.LINEAR
 
     @property
     def guaranteed_detection_radius_m(self) -> float:

@@ -7,6 +7,7 @@ from typing import Optional
 import numpy as np
 
 from uav_isac_ros.certificate import Certificate
+from uav_isac_ros.model.commanded import CommandedTrajectory, Interpolation
 from uav_isac_ros.planner.records import IterationRecord, Phase
 from uav_isac_ros.planner.status import PlanStatus, ReasonCode
 from uav_isac_ros.model.omega import Omega
@@ -93,6 +94,26 @@ class PlanResult:
                 + (f"{self.ipopt_solves} NLP solves, {self.accepted_iterations} accepted after the start" if self.method == "default"
                    else f"{self.accepted_iterations} iterations") + f", {self.elapsed_s:.2f} s")
 
+    @property
+    def interpolation(self) -> Interpolation:
+        """How the commanded position moves between poses: the spline when the plan has ``max_acceleration_mps2``."""
+        return Interpolation.LINEAR if self.scenario.max_acceleration_mps2 is None else Interpolation.CUBIC_SPLINE
+
+    def commanded(self) -> CommandedTrajectory:
+        """The commanded trajectory of the plan (``model/commanded.py``)."""
+        return CommandedTrajectory.from_poses(self.xy_m, self.slot_s, self.interpolation)
+
+    def trajectory_json(self) -> dict:
+        """PLAN.json ``trajectory`` (CONTRACT sections 2 and 6): poses, altitude, slot length, the interpolation and,
+        per pose, the commanded velocity and acceleration at its time (linear: the leg velocity and 0)."""
+        traj = self.commanded()
+        v, a = traj.pose_velocities_mps, traj.pose_accelerations_mps2
+        return {"x_m": self.xy_m[:, 0].tolist(), "y_m": self.xy_m[:, 1].tolist(),
+                "altitude_m": self.scenario.altitude_m, "slot_s": self.slot_s,
+                "interpolation": traj.interpolation.value,
+                "vx_mps": v[:, 0].tolist(), "vy_mps": v[:, 1].tolist(),
+                "ax_mps2": a[:, 0].tolist(), "ay_mps2": a[:, 1].tolist()}
+
     def to_json_dict(self) -> dict:
         """PLAN.json; for an infeasible or failed plan only ``status`` and ``reason``."""
         if not self.feasible:
@@ -103,8 +124,7 @@ class PlanResult:
             "method": self.method,
             "scenario": self.scenario.to_dict(),
             **({"origin": self.scenario.origin.to_dict()} if self.scenario.origin is not None else {}),  # CONTRACT section 5
-            "trajectory": {"x_m": self.xy_m[:, 0].tolist(), "y_m": self.xy_m[:, 1].tolist(),
-                           "altitude_m": self.scenario.altitude_m, "slot_s": self.slot_s},
+            "trajectory": self.trajectory_json(),
             "schedule": self.schedule.tolist(),
             "throughput_bits_per_hz": self.throughput_bits_per_hz.tolist(),
             "min_throughput_bits_per_hz": self.min_throughput_bits_per_hz,

@@ -168,19 +168,19 @@ def run_exchange(ctx: PlanContext, nlp: TrajectoryNlp, xy0_m: np.ndarray, label:
         # Rounds that keep cutting the overshoot (a maximum being chased down) do not count as refusals.
         over = chk.worst.max_crb_m2 / ctx.model.crb_max_m2 - 1.0
         log_over = float(np.log1p(over)) if np.isfinite(over) and over > -1.0 else np.inf
-        if not (sol.success and chk.speed_ok and chk.detection_ok) or not log_over <= PROGRESS * st.least_over:
+        if not (sol.success and chk.motion_ok and chk.detection_ok) or not log_over <= PROGRESS * st.least_over:
             st.refused += 1
         st.least_over = min(st.least_over, log_over)
         robust = ctx.model.tracking_tolerance_m > 0.0
-        if chk.speed_ok and chk.detection_ok and 0.0 < over < MAX_MARGIN and robust:
+        if chk.motion_ok and chk.detection_ok and 0.0 < over < MAX_MARGIN and robust:
             # the robust rows are first order: their error is a fraction of the limit that stays, so the margin grows
             # by the overshoot on top of the margin it was planned at, and is kept (the floor)
             st.margin_floor = min(MAX_MARGIN, st.margin + ROBUST_MARGIN_GAIN * over)
             st.margin = max(st.margin, st.margin_floor)
             nlp.margin_floor = max(nlp.margin_floor, st.margin_floor)
-        elif chk.speed_ok and chk.detection_ok and 0.0 < over < MAX_MARGIN:
+        elif chk.motion_ok and chk.detection_ok and 0.0 < over < MAX_MARGIN:
             st.margin = min(MAX_MARGIN, max(st.margin, MARGIN_GAIN * over))
-        if robust and chk.speed_ok and chk.detection_ok and chk.crb_undecided:
+        if robust and chk.motion_ok and chk.detection_ok and chk.crb_undecided:
             # within the robust bound's excess of the limit (its second-order part, certificate/robust.py): plan
             # further below it from now on (kept after an accepted round; doubled while undecided)
             st.margin_floor = min(MAX_MARGIN, max(ROBUST_MARGIN_GROWTH * st.margin_floor, UNDECIDED_MARGIN))
@@ -194,7 +194,7 @@ def run_exchange(ctx: PlanContext, nlp: TrajectoryNlp, xy0_m: np.ndarray, label:
                    solve_s=sol.solve_s, crb_rows=sol.rows_used, solver_status=sol.status, accepted=False,
                    note=note + "; refused: " + "; ".join(chk.failures()), ipopt_solve=True)
         base_xy = st.xy_m
-        if sol.success and chk.speed_ok and chk.detection_ok and np.isfinite(log_over):  # IPOPT converged, only the
+        if sol.success and chk.motion_ok and chk.detection_ok and np.isfinite(log_over):  # IPOPT converged, only the
             # CRB fails (finitely: a singular window would give its witness row log(inf) at the next start): continue
             # from the candidate (its maxima are tracked next)
             st.xy_m, st.shares, st.duals = sol.xy_m, sol.shares, sol.duals

@@ -212,7 +212,7 @@ class TrajectoryNlp:
         centers_m, radii_m = self.omega.centers_m[disc_ids_all], self.omega.radii_m[disc_ids_all]
         lay = Layout(model.num_slots, self.users_m.shape[0], model.localization_slots, radii_m.size,
                      tuple(int(r.slot) for r in linear), tuple(int(r.slot) for r in arcs),
-                     robust=self.robust_rows)
+                     robust=self.robust_rows, spline=model.spline)
         comp = self._solver(lay, warm is not None)
         n, k = lay.n, lay.k
         z0 = np.zeros(lay.num_variables)
@@ -233,6 +233,9 @@ class TrajectoryNlp:
         lbg[lay.g_throughput], ubg[lay.g_throughput] = 0.0, np.inf
         lbg[lay.g_simplex], ubg[lay.g_simplex] = 1.0, 1.0
         ubg[lay.g_speed] = 1.0 - STEP_MARGIN
+        ubg[lay.g_motion] = 1.0 - STEP_MARGIN
+        if lay.spline:  # delta^2 A in the scaled unit (``problem.spline_rows_matrix``)
+            p[lay.p_motion] = model.slot_s**2 * model.max_acceleration_mps2 / u
         ubg[lay.g_omega] = 1.0 - STEP_MARGIN
         if self.fixed_start_m is not None:
             for sl, c in ((lay.x, 0), (lay.y, 1)):

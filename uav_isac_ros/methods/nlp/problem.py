@@ -9,6 +9,7 @@ an elastic slack rho_r >= 0 per CRB row. With t_ref a throughput scale and w a p
          sum_k a_{n,k} = 1, 0 <= a <= 1                                                    (eq:op_a)
          |q_{n+1} - q_n|^2 / (delta V)^2 <= 1 (cyclic)                                     (eq:speed)
          |q_n - c_j|^2 / r_j^2 <= 1 for every disc of Omega                                 (Lemma 1)
+         |v_n|^2, |c1_n|^2 <= (delta V)^2, |M_n|^2 <= (delta^2 A)^2 (spline only, CONTRACT 6)
          log(Theta_a + Theta_b) - log(det J) - log xi' <= rho_r at each CRB row r          (eq:crb)
 
 The CRB row is ``log Phi <= log xi' + rho_r``: the log keeps rows scaled alike far from and
@@ -28,11 +29,13 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
+from typing import Optional
 
 import casadi as ca
 import numpy as np
 import scipy.sparse as sp
 
+from uav_isac_ros.model.spline_limits import spline_rows_matrix
 from uav_isac_ros.methods.nlp.kernels import ArcPoint, LinearPoint, arc_row_kernel, linear_row_kernel, slot_kernel, triu_indices
 
 STEP_MARGIN = 1e-6  # relative shrink of speed and Omega (the exact check has no tolerance)
@@ -50,6 +53,7 @@ class Layout:
     linear_slots: tuple[int, ...]  # start slot of each linear row
     arc_slots: tuple[int, ...]
     robust: bool = False  # CRB rows for a tracking tolerance eps > 0 (``kernels._crb_core``)
+    spline: bool = False  # the spline's speed and acceleration rows (``max_acceleration_mps2``, CONTRACT section 6)
 
     # variables
     @property
@@ -99,8 +103,12 @@ class Layout:
         return slice(self.g_simplex.stop, self.g_simplex.stop + self.n)
 
     @property
+    def g_motion(self) -> slice:  # the spline's rows: pose velocities v (N), middle hodograph points c1 (N), M (N)
+        return slice(self.g_speed.stop, self.g_speed.stop + (3 * self.n if self.spline else 0))
+
+    @property
     def g_omega(self) -> slice:  # (N, J) row-major
-        return slice(self.g_speed.stop, self.g_speed.stop + self.n * self.discs)
+        return slice(self.g_motion.stop, self.g_motion.stop + self.n * self.discs)
 
     @property
     def g_linear(self) -> slice:
@@ -138,8 +146,12 @@ class Layout:
         return slice(o, o + ArcPoint.width(self.window) * len(self.arc_slots))
 
     @property
+    def p_motion(self) -> slice:  # delta^2 A in the scaled unit (spline only): the acceleration rows' scale
+        return slice(self.p_arc.stop, self.p_arc.stop + (1 if self.spline else 0))
+
+    @property
     def num_parameters(self) -> int:
-        return self.p_arc.stop
+        return self.p_motion.stop
 
     def window_columns(self, slots: tuple[int, ...]) -> np.ndarray:
         """Variable indices [x of the L window slots, y of them] of each row, (R, 2L)."""
@@ -178,6 +190,29 @@ class _Assembler:
         return ca.MX(sparsity, nz)
 
 
+def _motion_rows(lay: Layout, x: ca.MX, y: ca.MX, step: ca.MX, accel_step: ca.MX, lam: ca.MX, g_blocks: list,
+                 jac: "_Assembler", hess: "_Assembler") -> None:
+    """The spline's 3N rows ``w_r (|G_r x|^2 + |G_r y|^2) <= 1`` (``model.spline_limits.spline_rows_matrix``: the pose
+    velocities, middle hodograph control points and pose accelerations at delta = 1; w = 1/step^2 for the
+    2N velocity rows, 1/(delta^2 A)^2 for the N acceleration rows), smooth squared norms as the speed rows;
+    the Jacobian ``2 w_r (G_r x) G_r`` and the Hessian ``2 G^T diag(lam w) G`` (x-x and y-y) are dense."""
+    n = lay.n
+    g = spline_rows_matrix(n)
+    gm = ca.DM(g)
+    w = ca.vertcat(ca.repmat(1.0 / step**2, 2 * n, 1), ca.repmat(1.0 / accel_step**2, n, 1))  # (3N, 1)
+    gx, gy = ca.mtimes(gm, x), ca.mtimes(gm, y)
+    g_blocks.append(w * (gx * gx + gy * gy))
+    rows = lay.g_motion.start + np.arange(3 * n)[:, None] + np.zeros((1, n), int)  # (3N, N)
+    cols = np.arange(n)[None, :] + np.zeros((3 * n, 1), int)
+    jac.add(rows, cols, ca.repmat(2 * w * gx, 1, n) * gm)
+    jac.add(rows, n + cols, ca.repmat(2 * w * gy, 1, n) * gm)
+    hm = 2 * ca.mtimes(gm.T, ca.mtimes(ca.diag(lam * w), gm))  # (N, N), the same for x and y
+    iu, ju = np.triu_indices(n)
+    upper = ca.vec(hm)[(ju * n + iu).tolist()]  # column-major nonzeros of the upper triangle
+    hess.add(iu, ju, upper)
+    hess.add(n + iu, n + ju, upper)
+
+
 class _Stop(ca.Callback):
     """IPOPT's iteration callback: 1 (stop) once ``should_stop()`` is true."""
 
@@ -214,6 +249,8 @@ class Compiled:
     solver: ca.Function
     hook: _Stop
     build_s: float
+    jac_g: Optional[ca.Function] = None  # (z, p) -> (g, dg/dz): what IPOPT is given (tests compare it with AD)
+    hess_lag: Optional[ca.Function] = None  # (z, p, lam_f, lam_g) -> the upper triangle of the Lagrangian's Hessian
 
 
 WARM_START_OPTIONS = {  # IPOPT started from a previous round's primal-dual point
@@ -288,6 +325,9 @@ def build(lay: Layout, max_iterations: int = 3000, warm_start: bool = False) -> 
         hess.add(i1, i1, lsp)
         hess.add(i0, i1, -lsp)
 
+    if lay.spline:
+        _motion_rows(lay, x, y, step, p[lay.p_motion][0], lam_g[lay.g_motion], g_blocks, jac, hess)
+
     # Omega: |q_n - c_j|^2 / r_j^2, rows (n, j) row-major
     ox = ca.repmat(x, 1, j) - ca.repmat(discs[:, 0].T, n, 1)  # (N, J)
     oy = ca.repmat(y, 1, j) - ca.repmat(discs[:, 1].T, n, 1)
@@ -346,4 +386,4 @@ def build(lay: Layout, max_iterations: int = 3000, warm_start: bool = False) -> 
     if warm_start:
         opts.update(WARM_START_OPTIONS)
     solver = ca.nlpsol("op", "ipopt", {"x": z, "p": p, "f": -tau + penalty * ca.sum1(rho), "g": g}, opts)
-    return Compiled(lay, solver, hook, time.perf_counter() - t0)
+    return Compiled(lay, solver, hook, time.perf_counter() - t0, jac_fun, hess_fun)

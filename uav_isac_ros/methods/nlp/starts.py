@@ -14,7 +14,9 @@ radius, the users' positions as a set, and the speed limit.
   diversity per window than a circle, for strict CRB limits).
 
 With a fixed start (a continuous plan switch) each loop is translated, then shrunk about the
-fixed start, so that its first pose is the fixed start.
+fixed start, so that its first pose is the fixed start. With ``max_acceleration_mps2`` each loop is
+then shrunk (about the Chebyshev centre, or the fixed start) until its spline meets the speed and
+acceleration limits (``model.spline_limits.fit_motion``; a linear model's starts are unchanged).
 """
 from __future__ import annotations
 
@@ -26,6 +28,7 @@ import numpy as np
 from uav_isac_ros.model.omega import Omega
 from uav_isac_ros.model.system import Model
 from uav_isac_ros.model.shapes import regular_loop
+from uav_isac_ros.model.spline_limits import fit_motion
 
 SHRINK = 0.999  # margin inside the speed limit
 ZIGZAG = 0.2  # amplitude of the tour's zigzag, a fraction of the longest step delta*V
@@ -126,4 +129,5 @@ def starts(model: Model, omega: Omega, users_m: np.ndarray, warm_m: Optional[np.
     out.append(("star", star) if star is not None else ("circle", circle_start(model, omega)))
     if fixed_start_m is not None:
         out = [(name, q if name == "warm" else pin(model, omega, q, fixed_start_m)) for name, q in out]
-    return out
+    anchor = omega.chebyshev()[0] if fixed_start_m is None else np.asarray(fixed_start_m, float)
+    return [(name, q if name == "warm" else fit_motion(model, q, anchor)) for name, q in out]

@@ -35,7 +35,7 @@ def feasibility_phase(ctx: PlanContext, sub: Subproblem, xy0_m: np.ndarray, sele
     if not np.isfinite(chk.worst.max_crb_m2):  # a singular FIM: (P4) has nothing to linearize
         raise Infeasible(f"CRB limit cannot be met: crb_max_m2 = {xi:g} m^2, and the best initial loop inside the deployment "
                          f"region gives echoes that cannot localize (singular Fisher information)")
-    if not (chk.speed_ok and chk.detection_ok):
+    if not (chk.motion_ok and chk.detection_ok):
         raise SolverFailure("initial trajectory fails the exact check: " + "; ".join(chk.failures()))
     stall = 0
     for it in range(1, max_iterations + 1):
@@ -50,7 +50,7 @@ def feasibility_phase(ctx: PlanContext, sub: Subproblem, xy0_m: np.ndarray, sele
         if not res.ok:
             raise SolverFailure(f"feasibility subproblem (P4) failed: {res.status}")
         cand = ctx.check(res.xy_m)
-        improved = cand.speed_ok and cand.detection_ok and cand.worst.max_crb_m2 < chk.worst.max_crb_m2
+        improved = cand.motion_ok and cand.detection_ok and cand.worst.max_crb_m2 < chk.worst.max_crb_m2
         ctx.record(iteration=it, phase=Phase.FEASIBILITY, iterate=None, max_crb_m2=cand.worst.max_crb_m2,
                    solve_s=res.solve_s, crb_rows=rows.size, solver_status=res.status, accepted=improved)
         selector.violations(cand.worst)

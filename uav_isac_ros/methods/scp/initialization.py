@@ -11,7 +11,8 @@ largest that Omega and the speed limit allow (chord ``2*r*sin(pi*k/N) <= delta*V
 With a fixed start (a continuous plan switch), every loop is placed so that its
 first pose is that point, centred toward the Chebyshev centre; loops that leave
 Omega are skipped (the smallest ones shrink onto the fixed start, which is in
-Omega). The pick: the best max-min throughput (exact LP schedule) among candidates whose
+Omega). With ``max_acceleration_mps2`` every loop is shrunk until its spline meets the speed and
+acceleration limits (``model.spline_limits.fit_motion``). The pick: the best max-min throughput (exact LP schedule) among candidates whose
 grid CRB meets the limit, else the smallest grid CRB, so that the feasibility
 phase starts as close to feasible as such a loop can. This step always completes
 (at most 10 * N/2 grid audits, no solver), whatever the time limit: a plan whose
@@ -24,6 +25,7 @@ import math
 import numpy as np
 
 from uav_isac_ros.model.shapes import circle, loop_through, regular_loop
+from uav_isac_ros.model.spline_limits import fit_motion
 from uav_isac_ros.planner.context import PlanContext
 from uav_isac_ros.model.schedule import best_schedule
 
@@ -45,6 +47,7 @@ def _best(ctx: PlanContext, steps) -> tuple[np.ndarray, tuple[bool, float]]:
                 xy = loop_through(pin, c0, frac * r_max, model.num_slots, k)
                 if not np.all(ctx.omega.contains(xy[1:])):
                     continue
+            xy = fit_motion(model, xy, c0 if pin is None else pin)  # the spline's limits (unchanged when linear)
             # rank on the grid CRB (no refinement); the feasibility phase checks the chosen loop exactly
             grid_max = ctx.audit.worst(model, xy, refine_above_m2=np.inf).max_crb_m2
             feasible = grid_max <= 0.99 * model.crb_max_m2

@@ -184,7 +184,7 @@ def _proposed(ctx: PlanContext, sub: Subproblem, cfg: MethodConfig, selector: Ro
             if chk.ok:
                 cand = ctx.iterate(res.xy_m, res.schedule, False, chk)
                 break
-            if not (chk.speed_ok and chk.detection_ok):
+            if not (chk.motion_ok and chk.detection_ok):
                 note = failure = "candidate refused by the exact check: " + "; ".join(chk.failures())
                 break
             out.rejected_max_crb_m2 = max(out.rejected_max_crb_m2 or 0.0, chk.worst.max_crb_m2)

@@ -18,6 +18,7 @@ import numpy as np
 
 from uav_isac_ros.methods.scp import surrogates as sg
 from uav_isac_ros.model.omega import Omega
+from uav_isac_ros.model.spline_limits import spline_rows_matrix
 from uav_isac_ros.model.system import Model
 from uav_isac_ros.model.schedule import to_simplex
 
@@ -70,11 +71,25 @@ class Subproblem:
         n = self.model.num_slots
         nxt = (np.arange(n) + 1) % n
         step = self.model.max_step_m / self.sc.unit_m * (1.0 - self.settings.margin)
-        cons = [cp.norm(cp.vstack([x[nxt] - x, y[nxt] - y]), 2, axis=0) <= step]
+        cons = [cp.norm(cp.vstack([x[nxt] - x, y[nxt] - y]), 2, axis=0) <= step] + self._motion_constraints(x, y, step)
         if self.fixed_start_m is None:
             return cons + [self.omega.cvxpy_constraint(x, y, self.sc.unit_m, self.settings.margin)]
         p = self.fixed_start_m / self.sc.unit_m
         return cons + [x[0] == p[0], y[0] == p[1], self.omega.cvxpy_constraint(x[1:], y[1:], self.sc.unit_m, self.settings.margin)]
+
+    def _motion_constraints(self, x: cp.Variable, y: cp.Variable, step: float) -> list[cp.Constraint]:
+        """With ``max_acceleration_mps2`` (CONTRACT section 6): the commanded spline's pose velocities and middle
+        hodograph control points within delta V (the convex hull bound of |p'| at every time) and its pose
+        accelerations within delta^2 A (exact), second-order cones over whole arrays of the dense N x N maps
+        (``nlp.problem.spline_rows_matrix``, at delta = 1 in the scaled unit); none for the linear model."""
+        if not self.model.spline:
+            return []
+        n = self.model.num_slots
+        g = spline_rows_matrix(n)
+        gv, ga = g[:2 * n], g[2 * n:]
+        accel = self.model.slot_s**2 * self.model.max_acceleration_mps2 / self.sc.unit_m * (1.0 - self.settings.margin)
+        return [cp.norm(cp.vstack([gv @ x, gv @ y]), 2, axis=0) <= step,
+                cp.norm(cp.vstack([ga @ x, ga @ y]), 2, axis=0) <= accel]
 
     def trajectory_m(self, x_value: np.ndarray, y_value: np.ndarray) -> np.ndarray:
         """A solver's (x, y) in metres, (N, 2); a fixed start is set exactly (the solver meets it to its tolerance)."""
