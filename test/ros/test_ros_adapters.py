@@ -19,7 +19,7 @@ from msg_adapters import diagnostics as dg
 from msg_adapters import parameters as pa
 from uav_isac_ros.planner.records import IterationRecord
 from uav_isac_ros.model.regions import Circle, Polygon, Region
-from uav_isac_ros.scenario import SCALAR_KEYS, load_scenario
+from uav_isac_ros.scenario import SCALAR_KEYS, UNSET_KEYS, load_scenario
 
 from .rostest_utils import PAPER, PARAMS
 
@@ -347,7 +347,9 @@ def test_every_scalar_key_has_a_descriptor_with_unit_and_range():
         assert d.name == key and d.description == description
         assert d.type == {"float": ParameterType.PARAMETER_DOUBLE, "int": ParameterType.PARAMETER_INTEGER,
                           "str": ParameterType.PARAMETER_STRING}[kind]
-        if lower is not None and kind == "int":
+        if key in UNSET_KEYS:  # NaN means not given: no range (it would refuse the NaN default), the bound in text
+            assert not d.floating_point_range and d.additional_constraints.endswith(f"> {lower:g}")
+        elif lower is not None and kind == "int":
             assert d.integer_range[0].from_value == lower and d.additional_constraints == f">= {lower:g}"
         elif lower is not None:
             assert d.floating_point_range[0].from_value == lower
@@ -364,6 +366,10 @@ def test_check_parameter_names_the_key():
     assert "frame_id" in pa.check_parameter("frame_id", "  ")
     assert pa.check_parameter("detection_snr_db", float("nan")) is None  # unset
     assert "crb_max_m2" in pa.check_parameter("crb_max_m2", float("inf"))
+    assert pa.check_parameter("max_acceleration_mps2", float("nan")) is None  # unset
+    assert "max_acceleration_mps2" in pa.check_parameter("max_acceleration_mps2", 0.0)
+    assert pa.scenario_values({"max_acceleration_mps2": float("nan"), "altitude_m": 20.0}) == {"altitude_m": 20.0}
+    assert pa.scenario_values({"max_acceleration_mps2": 3.0}) == {"max_acceleration_mps2": 3.0}
 
 
 def test_params_file_equals_the_paper_scenario():

@@ -84,7 +84,8 @@ class MotionCheck:
         """The report's ``motion`` entry (``uav-isac-verify --json``)."""
         def listed(b):
             return None if b is None else b.tolist()
-        return {"ok": self.ok, "interpolation": self.interpolation.value, "speed_limit_mps": self.speed_limit_mps,
+        speed = self.speed_limit_mps if np.isfinite(self.speed_limit_mps) else None  # linear: none judged here
+        return {"ok": self.ok, "interpolation": self.interpolation.value, "speed_limit_mps": speed,
                 "acceleration_limit_mps2": self.acceleration_limit_mps2,
                 "max_speed_bound_mps": None if self.segment_speed_bound_mps is None else self.max_speed_bound_mps,
                 "max_acceleration_bound_mps2": (None if self.segment_acceleration_bound_mps2 is None

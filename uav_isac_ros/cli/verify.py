@@ -6,7 +6,10 @@ TRAJECTORY.json is a PLAN.json, or any JSON object with ``trajectory.x_m``/``tra
 top-level ``x_m``/``y_m`` (N numbers each, metres, N = the scenario's ``num_slots``). Checked
 with the exact formulas of Section II, independently of whatever tool made the trajectory:
 
-* speed: every step, the closing one included, at most ``delta V`` (eq. 1);
+* speed: every step, the closing one included, at most ``delta V`` (eq. 1); for the commanded spline
+  (the scenario's ``max_acceleration_mps2``, or ``trajectory.interpolation: cubic_spline``) also its
+  proven speed bound on every segment at most ``max_speed_mps`` and its acceleration at most
+  ``max_acceleration_mps2`` (``check/motion.py``; one line per limit: the segment, the bound, the limit);
 * detection: the echo SNR at the farthest point of D in every slot at least xi_d (``eq:detect_con``);
 * localization: the CRB of every start slot at every point of D at most xi_l (``eq:local_con``),
   proven by the branch-and-bound certificate (``certificate.certify``, decide mode and a gap of
@@ -29,6 +32,7 @@ from typing import Any, Optional, Sequence
 import numpy as np
 
 from uav_isac_ros.certificate.branch_and_bound import MIN_TOLERANCE
+from uav_isac_ros.model.commanded import Interpolation
 from uav_isac_ros.scenario import Scenario, ScenarioError, load_scenario
 
 EXIT_PROVEN, EXIT_VIOLATED, EXIT_BAD_INPUT, EXIT_UNDECIDED, EXIT_ERROR = 0, 1, 2, 3, 4
@@ -71,6 +75,25 @@ def read_trajectory(path: str | Path, scenario: Scenario) -> np.ndarray:
     return np.column_stack(cols)
 
 
+def read_commanded(path: str | Path, scenario: Scenario) -> tuple[Optional[Interpolation], Optional[np.ndarray]]:
+    """The file's ``trajectory.interpolation`` (None if absent) and, for ``cubic_spline``, its pose velocities
+    ``vx_mps``/``vy_mps`` (N, 2) if it carries them (CONTRACT section 6; files without the keys are read as ever).
+    Call after ``read_trajectory`` (which has checked the file is a JSON object with a trajectory)."""
+    data = json.loads(Path(path).read_text())
+    src, prefix = (data["trajectory"], "trajectory.") if isinstance(data.get("trajectory"), dict) else (data, "")
+    if "interpolation" not in src:
+        return None, None
+    try:
+        kind = Interpolation(src["interpolation"])
+    except ValueError:
+        raise TrajectoryError(prefix + "interpolation", f"must be one of {', '.join(i.value for i in Interpolation)}, "
+                                                        f"got {src['interpolation']!r}") from None
+    if kind is Interpolation.LINEAR or not ("vx_mps" in src or "vy_mps" in src):
+        return kind, None
+    n = scenario.num_slots
+    return kind, np.column_stack([_coordinates(src, prefix + key, key, n) for key in ("vx_mps", "vy_mps")])
+
+
 def _is_number(v: Any) -> bool:
     return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(float(v))
 
@@ -111,14 +134,20 @@ def farthest_points_m(scenario: Scenario, xy_m: np.ndarray) -> np.ndarray:
 
 
 def verify(scenario: Scenario, xy_m: np.ndarray, tolerance: float = 1e-3, cell_budget: Optional[int] = None,
-           tracking_tolerance_m: Optional[float] = None) -> dict:
+           tracking_tolerance_m: Optional[float] = None, interpolation: Optional[Interpolation] = None,
+           velocities_mps: Optional[np.ndarray] = None) -> dict:
     """Check speed, detection and the proven CRB; returns the report (also the ``--json`` content).
+
+    The commanded spline (the scenario's ``max_acceleration_mps2``, or ``interpolation`` ``cubic_spline`` from the
+    file, with the file's pose velocities when it carries them) is judged by ``check.motion.check_motion``: its
+    proven speed bound at most max_speed_mps and its acceleration at most max_acceleration_mps2 on every segment.
 
     ``tracking_tolerance_m`` (default: the scenario's ``tracking_tolerance_m``): detection and the CRB are proven
     for every echo position within it of its pose (CONTRACT section 5)."""
     from uav_isac_ros.certificate import certify
     from uav_isac_ros.model.system import Model
     from uav_isac_ros.check.exact import min_echo_snr
+    from uav_isac_ros.check.motion import check_motion
 
     if tracking_tolerance_m is not None:
         scenario = scenario.with_updates(tracking_tolerance_m=tracking_tolerance_m)
@@ -132,6 +161,8 @@ def verify(scenario: Scenario, xy_m: np.ndarray, tolerance: float = 1e-3, cell_b
     for k in np.flatnonzero(steps > model.max_step_m):
         failures.append(f"speed: slot {k} -> {(k + 1) % n}: step {steps[k]:.6g} m > limit {model.max_step_m:.6g} m "
                         f"(from ({xy[k, 0]:.4f}, {xy[k, 1]:.4f}) to ({xy[(k + 1) % n, 0]:.4f}, {xy[(k + 1) % n, 1]:.4f}) m)")
+    motion = check_motion(model, xy, interpolation, velocities_mps)
+    failures += motion.failures()
     snr = min_echo_snr(model, scenario.region, xy)
     far = farthest_points_m(scenario, xy)
     for k in np.flatnonzero(snr < model.detection_snr_threshold):
@@ -145,15 +176,26 @@ def verify(scenario: Scenario, xy_m: np.ndarray, tolerance: float = 1e-3, cell_b
         "status": status,
         "exit_code": {"proven": EXIT_PROVEN, "violated": EXIT_VIOLATED, "undecided": EXIT_UNDECIDED}[status],
         "failures": failures,
-        "speed": {"ok": bool(np.all(steps <= model.max_step_m)), "max_step_m": float(steps.max()),
+        "speed": {"ok": bool(np.all(steps <= model.max_step_m)) and motion.speed_ok, "max_step_m": float(steps.max()),
                   "max_step_limit_m": model.max_step_m, "per_slot_step_m": steps.tolist()},
         "detection": {"ok": bool(np.all(snr >= model.detection_snr_threshold)),
                       "min_echo_snr_db": float(10 * np.log10(snr.min())),
                       "threshold_db": float(10 * np.log10(model.detection_snr_threshold)),
                       "per_slot_min_echo_snr_db": (10 * np.log10(snr)).tolist(), "per_slot_farthest_point_m": far.tolist()},
         "crb": {"ok": cert.proven, "crb_max_m2": model.crb_max_m2, "certificate": cert.to_json_dict()},
+        "motion": motion.to_json_dict(),
         "tracking_tolerance_m": eps,
     }
+
+
+def _motion_text(motion: dict) -> str:
+    """The summary's spline part (nothing for a linear trajectory)."""
+    if motion["interpolation"] != Interpolation.CUBIC_SPLINE.value:
+        return ""
+    accel = motion["acceleration_limit_mps2"]
+    return (f"; spline speed <= {motion['max_speed_bound_mps']:.4g} m/s (limit {motion['speed_limit_mps']:.4g}), "
+            f"acceleration <= {motion['max_acceleration_bound_mps2']:.4g} m/s^2"
+            + (f" (limit {accel:.4g})" if accel is not None else " (no limit)"))
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -192,12 +234,14 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     try:
         scenario = load_scenario(args.scenario)
         xy = read_trajectory(args.trajectory, scenario)
+        interpolation, velocities = read_commanded(args.trajectory, scenario)
     except (ScenarioError, TrajectoryError) as exc:
         print(f"uav-isac-verify: bad input: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
     try:
         report = verify(scenario, xy, tolerance=args.tolerance, cell_budget=args.cell_budget,
-                        tracking_tolerance_m=args.tracking_tolerance)
+                        tracking_tolerance_m=args.tracking_tolerance, interpolation=interpolation,
+                        velocities_mps=velocities)
     except Exception as exc:  # noqa: BLE001 - an internal error must not read as exit 1, "violated"
         print(f"uav-isac-verify: internal error: {type(exc).__name__}: {exc}", file=sys.stderr)
         return EXIT_ERROR
@@ -212,7 +256,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     flown = f" for every position within {eps:g} m of the poses" if eps > 0.0 else ""
     print(f"{report['status']}: whole-region max CRB{flown} {bound} (limit {scenario.crb_max_m2:g} m^2, {cert['cells']} cells, "
           f"{cert['elapsed_s']:.3f} s); max step {speed['max_step_m']:.4g} m (limit {speed['max_step_limit_m']:.4g}); "
-          f"min echo SNR {det['min_echo_snr_db']:.3f} dB (threshold {det['threshold_db']:.3f})")
+          f"min echo SNR {det['min_echo_snr_db']:.3f} dB (threshold {det['threshold_db']:.3f})" + _motion_text(report["motion"]))
     if args.json:
         Path(args.json).write_text(json.dumps(report, indent=1, allow_nan=False) + "\n")
     return report["exit_code"]
