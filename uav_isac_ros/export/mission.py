@@ -50,12 +50,14 @@ def home_item(plan: ExportPlan) -> MissionItem:
     return MissionItem(MAV_CMD_NAV_WAYPOINT, MAV_FRAME_GLOBAL, (0.0, 0.0, 0.0, 0.0, o.lat_deg, o.lon_deg, o.alt_m))
 
 
-def mission_items(plan: ExportPlan, laps: int, acceptance_radius_m: float) -> list[MissionItem]:
-    """Sequence 1 on: takeoff, the poses with their speeds, the DO_JUMP for ``laps``, the closing waypoint."""
+def mission_items(plan: ExportPlan, laps: int, acceptance_radius_m: float, leg_speed_mps=None) -> list[MissionItem]:
+    """Sequence 1 on: takeoff, the poses with their speeds, the DO_JUMP for ``laps``, the closing waypoint.
+    ``leg_speed_mps`` (N,): every leg's DO_CHANGE_SPEED (a spline plan's cruise speeds, ``timing.predict_lap``);
+    default L_n / slot (0: a hold)."""
     if isinstance(laps, bool) or not isinstance(laps, int) or not 1 <= laps <= MAX_JUMP_REPEAT + 1:
         raise ExportError("--laps", f"must be an integer in [1, {MAX_JUMP_REPEAT + 1}] (DO_JUMP repeats laps - 1 times), "
                           f"got {laps!r}")
-    speed = leg_speeds_mps(plan.xy_m, plan.slot_s)
+    speed = leg_speeds_mps(plan.xy_m, plan.slot_s) if leg_speed_mps is None else np.asarray(leg_speed_mps, float)
     yaw = compass_yaw_deg(plan.xy_m)
     ll = plan.latlon_deg
     h = plan.altitude_m

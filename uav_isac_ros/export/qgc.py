@@ -36,12 +36,12 @@ def fence_latlon_deg(plan: ExportPlan) -> np.ndarray:
     return plan.origin.to_geodetic(inscribed_polygon_m(plan.omega))
 
 
-def plan_dict(plan: ExportPlan, laps: int, acceptance_radius_m: float, firmware: str) -> dict:
-    """The ``.plan`` document."""
-    speed = leg_speeds_mps(plan.xy_m, plan.slot_s)
+def plan_dict(plan: ExportPlan, laps: int, acceptance_radius_m: float, firmware: str, leg_speed_mps=None) -> dict:
+    """The ``.plan`` document (``leg_speed_mps``: see ``mission_items``)."""
+    speed = leg_speeds_mps(plan.xy_m, plan.slot_s) if leg_speed_mps is None else np.asarray(leg_speed_mps, float)
     cruise = float(speed.max()) if speed.max() > 0 else 1.0
     o = plan.origin
-    items = [simple_item(it, i) for i, it in enumerate(mission_items(plan, laps, acceptance_radius_m), start=1)]
+    items = [simple_item(it, i) for i, it in enumerate(mission_items(plan, laps, acceptance_radius_m, leg_speed_mps), start=1)]
     return {
         "fileType": "Plan",
         "version": 1,
@@ -62,5 +62,5 @@ def plan_dict(plan: ExportPlan, laps: int, acceptance_radius_m: float, firmware:
     }
 
 
-def plan_text(plan: ExportPlan, laps: int, acceptance_radius_m: float, firmware: str) -> str:
-    return json.dumps(plan_dict(plan, laps, acceptance_radius_m, firmware), indent=2) + "\n"
+def plan_text(plan: ExportPlan, laps: int, acceptance_radius_m: float, firmware: str, leg_speed_mps=None) -> str:
+    return json.dumps(plan_dict(plan, laps, acceptance_radius_m, firmware, leg_speed_mps), indent=2) + "\n"

@@ -10,6 +10,7 @@ from typing import Optional, Sequence
 
 import numpy as np
 
+from uav_isac_ros.model.commanded import CommandedTrajectory, Interpolation
 from uav_isac_ros.model.omega import Omega
 from uav_isac_ros.geo.origin import Origin
 from uav_isac_ros.model.system import Model
@@ -34,6 +35,28 @@ class ExportPlan:
     slot_s: float
     origin: Origin
     scenario: Scenario
+    interpolation: Interpolation = Interpolation.LINEAR  # PLAN.json trajectory.interpolation (CONTRACT section 6)
+    velocities_mps: Optional[np.ndarray] = None  # (N, 2) the spline's pose velocities when PLAN.json carries them
+
+    @property
+    def spline(self) -> bool:
+        """The commanded path is the periodic cubic spline (the plan has ``max_acceleration_mps2``)."""
+        return self.interpolation is Interpolation.CUBIC_SPLINE or self.scenario.max_acceleration_mps2 is not None
+
+    @property
+    def max_acceleration_mps2(self) -> Optional[float]:
+        """The plan's acceleration limit A (None: the seed's linear path, no limit)."""
+        return self.scenario.max_acceleration_mps2
+
+    @cached_property
+    def segment_speed_bound_mps(self) -> Optional[np.ndarray]:
+        """(N,) a spline plan's proven speed bound on every segment (pose n to n+1), as ``uav-isac-verify`` proves it
+        (the file's pose velocities when carried); None for the linear path."""
+        if not self.spline:
+            return None
+        traj = (CommandedTrajectory.spline(self.xy_m, self.slot_s) if self.velocities_mps is None
+                else CommandedTrajectory.hermite(self.xy_m, self.velocities_mps, self.slot_s))
+        return traj.speed_bound_mps
 
     @property
     def num_slots(self) -> int:
@@ -105,4 +128,15 @@ def load_plan(path: str | Path, origin: Optional[Sequence[float]] = None) -> Exp
         geo = scenario.origin
     else:
         raise ExportError("origin", "the plan has no origin: give --origin LAT LON ALT (degrees, degrees, metres AMSL)")
-    return ExportPlan(xy, altitude_m, slot_s, geo, scenario)
+    kind = traj.get("interpolation", Interpolation.LINEAR.value)
+    if kind not in {i.value for i in Interpolation}:
+        raise ExportError("trajectory.interpolation", f"must be one of {sorted(i.value for i in Interpolation)}, got {kind!r}")
+    velocities = None
+    vx, vy = traj.get("vx_mps"), traj.get("vy_mps")
+    if Interpolation(kind) is Interpolation.CUBIC_SPLINE and vx is not None and vy is not None:
+        if not isinstance(vx, list) or not isinstance(vy, list) or len(vx) != len(x) or len(vy) != len(x):
+            raise ExportError("trajectory.vx_mps", "vx_mps and vy_mps must be lists as long as x_m")
+        velocities = np.column_stack((np.asarray(vx, float), np.asarray(vy, float)))
+        if not np.all(np.isfinite(velocities)):
+            raise ExportError("trajectory.vx_mps", "every velocity must be finite")
+    return ExportPlan(xy, altitude_m, slot_s, geo, scenario, Interpolation(kind), velocities)

@@ -13,6 +13,14 @@ within the acceptance radius, and accelerates again. The prediction here (``pred
   around the loop), and each leg flown with a trapezoidal speed profile from c_n to c_{n+1} at most
   v_n (a hold of one slot for a leg of length 0: NAV_WAYPOINT's hold time).
 
+A plan with ``max_acceleration_mps2`` (its commanded path the periodic cubic spline, CONTRACT section 6) is
+timed at its limits (``predict_lap(..., speed_cap_mps=...)``): the acceleration is the plan's A, and a leg
+may cruise faster than L_n / slot, to make up what its corners cost, up to the spline's proven speed bound
+on that segment (``model/commanded.py``; at most ``max_speed_mps`` for a proven plan): the cruise speed is
+the lowest that flies the leg in one slot, or that bound when none does. The profile then never goes above
+the plan's speed and acceleration limits. Without ``speed_cap_mps`` (the seed's linear path) a leg cruises
+at L_n / slot.
+
 Jerk limits, wind and the cut corners' shorter paths are left out: it says how far the timing goes,
 not where the vehicle is. The slots drift by the difference between when pose n is reached and
 ``n * slot``.
@@ -20,6 +28,7 @@ not where the vehicle is. The slots drift by the difference between when pose n 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Optional
 
 import numpy as np
 
@@ -37,6 +46,8 @@ class LapTiming:
     slot_s: float
     acceleration_mps2: float
     acceptance_radius_m: float
+    cruise_speed_mps: Optional[np.ndarray] = None  # (N,) with speed caps: each leg's cruise (else leg_speed_mps)
+    speed_cap_mps: Optional[np.ndarray] = None  # (N,) the caps (the spline's proven speed bound per segment)
 
     @property
     def period_s(self) -> float:
@@ -63,6 +74,15 @@ class LapTiming:
     def summary(self) -> str:
         """What ``uav-isac-export`` prints."""
         excess = self.lap_s - self.period_s
+        if self.speed_cap_mps is not None:
+            return (f"predicted lap {self.lap_s:.2f} s against the period {self.period_s:.2f} s ({excess:+.2f} s, "
+                    f"{100.0 * excess / self.period_s:+.1f} %) at the plan's limits: acceleration "
+                    f"{self.acceleration_mps2:g} m/s^2, each leg cruising at most at the commanded spline's proven speed "
+                    f"bound on it (up to {float(np.max(self.speed_cap_mps)):.2f} m/s; cruise up to "
+                    f"{float(np.max(self.cruise_speed_mps)):.2f} m/s), acceptance radius {self.acceptance_radius_m:g} m; "
+                    f"the slots drift by up to {self.max_drift_s:.2f} s over a lap (slot {self.slot_s:.2f} s).\n"
+                    "A mission keeps the path but not the slot timing (the autopilot slows down at every waypoint); "
+                    "the planner's setpoint stream keeps both.")
         return (f"predicted lap {self.lap_s:.2f} s against the period {self.period_s:.2f} s ({excess:+.2f} s, "
                 f"{100.0 * excess / self.period_s:+.1f} %) at acceleration {self.acceleration_mps2:g} m/s^2 and acceptance "
                 f"radius {self.acceptance_radius_m:g} m; the slots drift by up to {self.max_drift_s:.2f} s over a lap "
@@ -108,8 +128,26 @@ def _leg_time_s(length: float, v: float, v0: float, v1: float, accel: float) -> 
     return (peak - v0) / accel + (peak - v1) / accel
 
 
-def predict_lap(xy_m: np.ndarray, slot_s: float, acceleration_mps2: float, acceptance_radius_m: float) -> LapTiming:
-    """The steady lap of the mission (every leg at L_n / slot) as an autopilot would fly it."""
+def _cruise_for_one_slot(length: float, v0: float, v1: float, accel: float, slot_s: float, cap: float, floor: float) -> float:
+    """The lowest cruise speed in [floor, cap] whose trapezoid from v0 to v1 covers ``length`` in ``slot_s``; ``cap`` when
+    none does. With a cruise v reached, the time is (v - v0 - v1)/a + (L + (v0^2 + v1^2)/(2a))/v, decreasing in v:
+    the lower root of v^2 - (v0 + v1 + a slot) v + a (L + (v0^2 + v1^2)/(2a)) = 0."""
+    if _leg_time_s(length, floor, v0, v1, accel) <= slot_s:
+        return floor
+    b = v0 + v1 + accel * slot_s
+    k = accel * length + 0.5 * (v0 * v0 + v1 * v1)
+    disc = b * b - 4.0 * k
+    if disc < 0.0:
+        return cap
+    v = 0.5 * (b - np.sqrt(disc))
+    return float(min(cap, max(floor, v))) if v * v <= k else cap  # beyond sqrt(k) the cruise is not reached
+
+
+def predict_lap(xy_m: np.ndarray, slot_s: float, acceleration_mps2: float, acceptance_radius_m: float,
+                speed_cap_mps: Optional[np.ndarray] = None) -> LapTiming:
+    """The steady lap of the mission as an autopilot would fly it: every leg at L_n / slot, or, with
+    ``speed_cap_mps`` (N,) (a spline plan's proven per-segment speed bounds), each leg at the lowest cruise speed
+    in [L_n / slot, cap_n] that flies it in one slot (cap_n when none does)."""
     length = leg_lengths_m(xy_m)
     speed = leg_speeds_mps(xy_m, slot_s)
     a = float(acceleration_mps2)
@@ -120,5 +158,13 @@ def predict_lap(xy_m: np.ndarray, slot_s: float, acceleration_mps2: float, accep
             c[(k + 1) % n] = min(c[(k + 1) % n], np.sqrt(c[k] ** 2 + 2 * a * length[k]))
         for k in range(n - 1, -1, -1):  # backward: c_k can slow down to c_{k+1}
             c[k] = min(c[k], np.sqrt(c[(k + 1) % n] ** 2 + 2 * a * length[k]))
-    t = np.array([slot_s if speed[k] == 0.0 else _leg_time_s(length[k], speed[k], c[k], c[(k + 1) % n], a) for k in range(n)])
-    return LapTiming(length, speed, c, t, float(slot_s), a, float(acceptance_radius_m))
+    if speed_cap_mps is None:
+        t = np.array([slot_s if speed[k] == 0.0 else _leg_time_s(length[k], speed[k], c[k], c[(k + 1) % n], a)
+                      for k in range(n)])
+        return LapTiming(length, speed, c, t, float(slot_s), a, float(acceptance_radius_m))
+    cap = np.maximum(np.asarray(speed_cap_mps, float).reshape(n), speed)  # a cap is >= L_n / slot (mean value)
+    cruise = np.array([0.0 if speed[k] == 0.0 else
+                       _cruise_for_one_slot(length[k], c[k], c[(k + 1) % n], a, slot_s, cap[k], speed[k]) for k in range(n)])
+    t = np.array([slot_s if speed[k] == 0.0 else _leg_time_s(length[k], cruise[k], c[k], c[(k + 1) % n], a)
+                  for k in range(n)])
+    return LapTiming(length, speed, c, t, float(slot_s), a, float(acceptance_radius_m), cruise, cap)

@@ -19,8 +19,8 @@ def wpl_row(seq: int, item: MissionItem, current: bool = False) -> str:
     return "\t".join(fields)
 
 
-def wpl_text(plan: ExportPlan, laps: int, acceptance_radius_m: float) -> str:
-    """The whole file."""
+def wpl_text(plan: ExportPlan, laps: int, acceptance_radius_m: float, leg_speed_mps=None) -> str:
+    """The whole file (``leg_speed_mps``: see ``mission_items``)."""
     rows = [HEADER, wpl_row(0, home_item(plan), current=True)]
-    rows += [wpl_row(i, item) for i, item in enumerate(mission_items(plan, laps, acceptance_radius_m), start=1)]
+    rows += [wpl_row(i, item) for i, item in enumerate(mission_items(plan, laps, acceptance_radius_m, leg_speed_mps), start=1)]
     return "\n".join(rows) + "\n"
