@@ -27,10 +27,13 @@ from typing import Any, Mapping, Optional, Sequence
 import numpy as np
 
 from uav_isac_ros.geo.origin import Origin
+from uav_isac_ros.model.commanded import Interpolation
 from uav_isac_ros.scenario import Scenario, ScenarioError
 
 TRAJECTORY = "trajectory"
 POSE_KEYS = ("x_m", "y_m")  # per pose: N numbers each
+VELOCITY_KEYS = ("vx_mps", "vy_mps")  # per pose, optional (CONTRACT section 6): the commanded velocity at its time
+ACCELERATION_KEYS = ("ax_mps2", "ay_mps2")  # per pose, optional: the commanded acceleration at its time
 SHARE_ATOL = 1e-9  # a share may be this far below 0
 SHARE_SUM_ATOL = 1e-6  # a schedule row's shares sum to 1 within this
 AGREEMENT_RTOL, AGREEMENT_ATOL = 1e-9, 1e-12  # a trajectory's altitude and slot length agree with its scenario's
@@ -47,21 +50,34 @@ class PlanFileError(ValueError):
 
 @dataclass(frozen=True)
 class PlanTrajectory:
-    """PLAN.json ``trajectory``: pose n at ``xy_m[n]`` at the slot time n * ``slot_s``, at ``altitude_m``.
+    """PLAN.json ``trajectory``: pose n at ``xy_m[n]`` at the slot time n * ``slot_s``, at ``altitude_m``; how the
+    commanded position moves between poses (``interpolation``, CONTRACT section 6) and, per pose, the commanded
+    velocity and acceleration at its time.
 
-    Read from a file, ``altitude_m`` and ``slot_s`` are None when the file leaves them to its scenario."""
+    Read from a file, ``altitude_m`` and ``slot_s`` are None when the file leaves them to its scenario, and
+    ``interpolation``, ``velocities_mps``, ``accelerations_mps2`` are None when the file has no such keys (a
+    PLAN.json written before CONTRACT section 6)."""
 
     xy_m: np.ndarray  # (N, 2), metres
     altitude_m: Optional[float] = None
     slot_s: Optional[float] = None
+    interpolation: Optional[Interpolation] = None
+    velocities_mps: Optional[np.ndarray] = None  # (N, 2): vx_mps, vy_mps
+    accelerations_mps2: Optional[np.ndarray] = None  # (N, 2): ax_mps2, ay_mps2
 
     @property
     def num_slots(self) -> int:
         return int(self.xy_m.shape[0])
 
     def to_json_dict(self) -> dict[str, Any]:
-        return {"x_m": self.xy_m[:, 0].tolist(), "y_m": self.xy_m[:, 1].tolist(),
-                "altitude_m": self.altitude_m, "slot_s": self.slot_s}
+        out: dict[str, Any] = {"x_m": self.xy_m[:, 0].tolist(), "y_m": self.xy_m[:, 1].tolist(),
+                               "altitude_m": self.altitude_m, "slot_s": self.slot_s}
+        if self.interpolation is not None:
+            out["interpolation"] = Interpolation(self.interpolation).value
+        for keys, value in ((VELOCITY_KEYS, self.velocities_mps), (ACCELERATION_KEYS, self.accelerations_mps2)):
+            if value is not None:
+                out.update({keys[0]: value[:, 0].tolist(), keys[1]: value[:, 1].tolist()})
+        return out
 
 
 # -- the writer ------------------------------------------------------------------------------------
@@ -180,7 +196,23 @@ def read_trajectory(doc: Mapping[str, Any], scenario: Optional[Scenario] = None,
         if key in wanted and not math.isclose(got, wanted[key], rel_tol=AGREEMENT_RTOL, abs_tol=AGREEMENT_ATOL):
             raise PlanFileError(prefix + key, f"is {src[key]!r}, but the scenario gives {wanted[key]:g}")
         timing[key] = got
-    return PlanTrajectory(np.column_stack((x, y)), **timing)
+    return PlanTrajectory(np.column_stack((x, y)), **timing, **_commanded_fields(src, prefix, x.size))
+
+
+def _commanded_fields(src: Mapping[str, Any], prefix: str, num_slots: int) -> dict[str, Any]:
+    """``interpolation`` and the per-pose derivatives, each None when the file has no such key (a pair is read
+    when either of its keys is there: the other is then missing)."""
+    out: dict[str, Any] = {"interpolation": None, "velocities_mps": None, "accelerations_mps2": None}
+    if "interpolation" in src:
+        kind = src["interpolation"]
+        if kind not in {i.value for i in Interpolation}:
+            raise PlanFileError(prefix + "interpolation",
+                                f"must be one of {', '.join(i.value for i in Interpolation)}, got {kind!r}")
+        out["interpolation"] = Interpolation(kind)
+    for name, keys in (("velocities_mps", VELOCITY_KEYS), ("accelerations_mps2", ACCELERATION_KEYS)):
+        if any(k in src for k in keys):
+            out[name] = np.column_stack([_pose_column(src, k, prefix + k, num_slots) for k in keys])
+    return out
 
 
 def read_scenario(doc: Mapping[str, Any]) -> Scenario:

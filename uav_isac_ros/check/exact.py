@@ -27,8 +27,10 @@ import numpy as np
 from uav_isac_ros.certificate import Certificate, certify
 from uav_isac_ros.model.system import Model
 from uav_isac_ros.check.audit import RegionAudit, WorstCase
-from uav_isac_ros.check.verdict import (SlotVerdict, VerdictState, crb_verdicts, detection_verdicts, overall_state,
-                                        step_verdicts)
+from uav_isac_ros.check.motion import MotionCheck, check_motion
+from uav_isac_ros.check.verdict import (SlotVerdict, VerdictState, crb_verdicts, detection_verdicts, motion_verdicts,
+                                        overall_state, step_verdicts)
+from uav_isac_ros.model.commanded import Interpolation
 from uav_isac_ros.model.crb import window_indices
 from uav_isac_ros.model.regions import Region
 
@@ -89,18 +91,21 @@ class CheckReport:
     per_slot_snr: Optional[np.ndarray] = None
     per_slot_farthest_m: Optional[np.ndarray] = None
     localization_slots: int = 0
+    motion: MotionCheck = MotionCheck()  # the commanded spline's speed and acceleration (CONTRACT 6); linear: empty
 
     @cached_property
     def verdicts(self) -> tuple[SlotVerdict, ...]:
         """One typed verdict per constraint and slot (``check.verdict``): every step's speed, every slot's
-        detection, every start slot's CRB, in that order."""
+        detection, every start slot's CRB, then (the commanded spline only) every segment's speed and acceleration
+        bound, in that order."""
         xy = self.xy_m
         n = xy.shape[0]
         windows = xy[window_indices(n, self.localization_slots, np.arange(n))]
         return (*step_verdicts(xy, self.per_slot_step_m, self.max_step_limit_m),
                 *detection_verdicts(xy, self.per_slot_snr, self.per_slot_farthest_m, self.snr_threshold,
                                     self.certificate.tracking_tolerance_m),
-                *crb_verdicts(self.certificate, windows))
+                *crb_verdicts(self.certificate, windows),
+                *motion_verdicts(self.motion, xy))
 
     @property
     def state(self) -> VerdictState:
@@ -111,12 +116,21 @@ class CheckReport:
         return overall_state(self.verdicts)
 
     @property
+    def acceleration_ok(self) -> bool:
+        return self.motion.acceleration_ok
+
+    @property
+    def motion_ok(self) -> bool:
+        """Speed (the per-slot step, and the spline's bound at every time) and acceleration: the limits of motion."""
+        return self.speed_ok and self.acceleration_ok
+
+    @property
     def start_ok(self) -> bool:
         return self.start_offset_m <= FIXED_START_TOLERANCE_M
 
     @property
     def speed_ok(self) -> bool:
-        return self.max_step_m <= self.max_step_limit_m
+        return self.max_step_m <= self.max_step_limit_m and self.motion.speed_ok
 
     @property
     def detection_ok(self) -> bool:
@@ -134,12 +148,13 @@ class CheckReport:
 
     @property
     def ok(self) -> bool:
-        return self.speed_ok and self.detection_ok and self.crb_ok and self.start_ok
+        return self.motion_ok and self.detection_ok and self.crb_ok and self.start_ok
 
     def failures(self) -> list[str]:
         out = []
-        if not self.speed_ok:
+        if not self.max_step_m <= self.max_step_limit_m:
             out.append(f"speed: step {self.max_step_m:.6g} m > {self.max_step_limit_m:.6g} m")
+        out += self.motion.failures()
         if not self.detection_ok:
             out.append(f"detection: echo SNR {10 * math.log10(self.min_snr):.4f} dB < {10 * math.log10(self.snr_threshold):.4f} dB")
         cert = self.certificate
@@ -183,9 +198,13 @@ def worst_points(audit: RegionAudit, model: Model, xy_m: np.ndarray, cert: Certi
 
 def exact_check(model: Model, audit: RegionAudit, xy_m: np.ndarray, refine_above_m2: float = 0.0,
                 fixed_start_m: np.ndarray | None = None, tolerance: Optional[float] = None,
-                cell_budget: Optional[int] = None) -> CheckReport:
+                cell_budget: Optional[int] = None, interpolation: Optional[Interpolation] = None,
+                velocities_mps: Optional[np.ndarray] = None) -> CheckReport:
     """Check speed, detection over D and the proven CRB over D for every start slot (and, with
-    ``fixed_start_m``, that the first pose is that point: a continuous plan switch).
+    ``fixed_start_m``, that the first pose is that point: a continuous plan switch). With the model's
+    ``max_acceleration_mps2`` the commanded spline's speed and acceleration bounds of every segment too
+    (``check/motion.py``): they must be at most max_speed_mps and max_acceleration_mps2; ``interpolation`` and
+    ``velocities_mps`` (a trajectory file's, ``uav-isac-verify``) judge a file's spline without the key.
 
     The CRB is judged by ``certify(..., limit_m2=crb_max_m2)`` (decide mode); with ``tolerance``
     the same call also closes the gap (UB - LB <= tolerance LB per slot: the final check of a
@@ -211,4 +230,5 @@ def exact_check(model: Model, audit: RegionAudit, xy_m: np.ndarray, refine_above
         start_offset_m=0.0 if fixed_start_m is None else float(np.linalg.norm(xy[0] - np.asarray(fixed_start_m, float))),
         xy_m=xy, per_slot_step_m=steps, per_slot_snr=snr, per_slot_farthest_m=far_m,
         localization_slots=model.localization_slots,
+        motion=check_motion(model, xy, interpolation, velocities_mps),
     )

@@ -28,7 +28,10 @@ class ConstraintKind(str, enum.Enum):
     SPEED = "speed"  # a step (or a commanded segment) against max_speed_mps
     DETECTION = "detection"  # the echo SNR at the farthest point of D against xi_d
     CRB = "crb"  # the whole-region CRB of a start slot against xi_l
-    # ACCELERATION = "acceleration"  (the commanded trajectory's per-segment bound, CONTRACT section 6)
+    # the commanded spline (CONTRACT section 6): a segment's proven speed bound against max_speed_mps, its
+    # acceleration bound against max_acceleration_mps2 (``check/motion.py``)
+    COMMANDED_SPEED = "commanded_speed"
+    ACCELERATION = "acceleration"
 
 
 class VerdictState(str, enum.Enum):
@@ -73,6 +76,10 @@ class SlotVerdict:
             (x0, y0), (x1, y1) = self.positions_m
             return (f"speed: slot {self.slot} -> {(self.slot + 1) % num_slots}: step {self.value:.6g} m > limit "
                     f"{self.limit:.6g} m (from ({x0:.4f}, {y0:.4f}) to ({x1:.4f}, {y1:.4f}) m)")
+        if self.kind in (ConstraintKind.COMMANDED_SPEED, ConstraintKind.ACCELERATION):
+            what, unit = (("speed", "m/s") if self.kind is ConstraintKind.COMMANDED_SPEED else ("acceleration", "m/s^2"))
+            return (f"{what}: the commanded spline's proven bound {self.value:.6g} {unit} > limit {self.limit:.6g} {unit} "
+                    f"on segment {self.slot} (pose {self.slot} to pose {(self.slot + 1) % num_slots})")
         if self.kind is ConstraintKind.DETECTION:
             x, y = self.witness_m
             eps = self.tracking_tolerance_m
@@ -113,6 +120,24 @@ def detection_verdicts(xy_m: np.ndarray, snr: np.ndarray, farthest_m: np.ndarray
                         float(snr[k]), float(threshold), farthest_m[k], xy[k:k + 1],
                         tracking_tolerance_m=float(tracking_tolerance_m))
             for k in range(xy.shape[0])]
+
+
+def motion_verdicts(motion, xy_m: np.ndarray) -> list[SlotVerdict]:
+    """The commanded spline's limits (``check.motion.MotionCheck``), per segment n (pose n to pose n+1): the proven
+    speed bound at most max_speed_mps, the acceleration bound at most max_acceleration_mps2 (when there is one).
+    None for the linear path (its speed is the step's verdict)."""
+    xy = np.asarray(xy_m, float)
+    nxt = np.roll(xy, -1, axis=0)
+    out = []
+    for kind, bound, limit in ((ConstraintKind.COMMANDED_SPEED, motion.segment_speed_bound_mps, motion.speed_limit_mps),
+                               (ConstraintKind.ACCELERATION, motion.segment_acceleration_bound_mps2,
+                                motion.acceleration_limit_mps2)):
+        if bound is None or limit is None:
+            continue
+        ok = bound <= limit
+        out += [SlotVerdict(kind, int(k), VerdictState.PROVEN if ok[k] else VerdictState.VIOLATED, float(bound[k]),
+                            float(limit), None, np.stack((xy[k], nxt[k]))) for k in range(bound.shape[0])]
+    return out
 
 
 _CRB_STATE = {"proven": VerdictState.PROVEN, "violated": VerdictState.VIOLATED}

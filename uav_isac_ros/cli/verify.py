@@ -7,7 +7,10 @@ top-level ``x_m``/``y_m`` (N numbers each, metres, N = the scenario's ``num_slot
 with the exact formulas of Section II, independently of whatever tool made the trajectory, by the planner's own
 judge (``check.exact_check``; this module only formats its typed verdicts, ``check.verdict``):
 
-* speed: every step, the closing one included, at most ``delta V`` (eq. 1);
+* speed: every step, the closing one included, at most ``delta V`` (eq. 1); for the commanded spline
+  (the scenario's ``max_acceleration_mps2``, or ``trajectory.interpolation: cubic_spline``) also its
+  proven speed bound on every segment at most ``max_speed_mps`` and its acceleration at most
+  ``max_acceleration_mps2`` (``check/motion.py``; one line per limit: the segment, the bound, the limit);
 * detection: the echo SNR at the farthest point of D in every slot at least xi_d (``eq:detect_con``);
 * localization: the CRB of every start slot at every point of D at most xi_l (``eq:local_con``),
   proven by the branch-and-bound certificate (``certificate.certify``, decide mode and a gap of
@@ -31,7 +34,8 @@ import numpy as np
 
 from uav_isac_ros.certificate.branch_and_bound import MIN_TOLERANCE
 from uav_isac_ros.check.verdict import ConstraintKind, VerdictState
-from uav_isac_ros.plan_json import PlanFileError, load_document
+from uav_isac_ros.model.commanded import Interpolation
+from uav_isac_ros.plan_json import PlanFileError, PlanTrajectory, load_document
 from uav_isac_ros.plan_json import read_trajectory as read_plan_trajectory
 from uav_isac_ros.scenario import Scenario, ScenarioError, load_scenario, model_of
 
@@ -46,12 +50,24 @@ EXIT_CODES = {VerdictState.PROVEN: EXIT_PROVEN, VerdictState.VIOLATED: EXIT_VIOL
 def read_trajectory(path: str | Path, scenario: Scenario) -> np.ndarray:
     """The (N, 2) positions from a PLAN.json or any JSON with ``trajectory.x_m``/``y_m`` or ``x_m``/``y_m``
     (``plan_json.read_trajectory``: N = the scenario's, altitude and slot length, if given, the scenario's)."""
-    return read_plan_trajectory(load_document(path, field="<file>"), scenario, bare=True).xy_m
+    return read_commanded(path, scenario).xy_m
+
+
+def read_commanded(path: str | Path, scenario: Scenario) -> PlanTrajectory:
+    """The file's trajectory (``plan_json.read_trajectory``): the poses and, when the file carries them, its
+    ``interpolation`` and pose velocities (CONTRACT section 6; files without the keys are read as ever)."""
+    return read_plan_trajectory(load_document(path, field="<file>"), scenario, bare=True)
 
 
 def verify(scenario: Scenario, xy_m: np.ndarray, tolerance: float = 1e-3, cell_budget: Optional[int] = None,
-           tracking_tolerance_m: Optional[float] = None) -> dict:
+           tracking_tolerance_m: Optional[float] = None, interpolation: Optional[Interpolation] = None,
+           velocities_mps: Optional[np.ndarray] = None) -> dict:
     """``check.exact_check`` of the trajectory, formatted: returns the report (also the ``--json`` content).
+
+
+    The commanded spline (the scenario's ``max_acceleration_mps2``, or ``interpolation`` ``cubic_spline`` from the
+    file, with the file's pose velocities when it carries them) is judged by ``check.motion.check_motion``: its
+    proven speed bound at most max_speed_mps and its acceleration at most max_acceleration_mps2 on every segment.
 
     ``tracking_tolerance_m`` (default: the scenario's ``tracking_tolerance_m``): detection and the CRB are proven
     for every echo position within it of its pose (CONTRACT section 5). The certificate's own lower bounds and
@@ -63,7 +79,7 @@ def verify(scenario: Scenario, xy_m: np.ndarray, tolerance: float = 1e-3, cell_b
         scenario = scenario.with_updates(tracking_tolerance_m=tracking_tolerance_m)
     model = model_of(scenario)
     chk = exact_check(model, RegionAudit(scenario.region), xy_m, refine_above_m2=math.inf, tolerance=tolerance,
-                      cell_budget=cell_budget)
+                      cell_budget=cell_budget, interpolation=interpolation, velocities_mps=velocities_mps)
     return report_of(chk)
 
 
@@ -90,8 +106,19 @@ def report_of(chk: CheckReport) -> dict:
                       "per_slot_min_echo_snr_db": (10 * np.log10(snr)).tolist(),
                       "per_slot_farthest_point_m": chk.per_slot_farthest_m.tolist()},
         "crb": {"ok": chk.crb_ok, "crb_max_m2": chk.crb_limit_m2, "certificate": chk.certificate.to_json_dict()},
+        "motion": chk.motion.to_json_dict(),
         "tracking_tolerance_m": chk.certificate.tracking_tolerance_m,
     }
+
+
+def _motion_text(motion: dict) -> str:
+    """The summary's spline part (nothing for a linear trajectory)."""
+    if motion["interpolation"] != Interpolation.CUBIC_SPLINE.value:
+        return ""
+    accel = motion["acceleration_limit_mps2"]
+    return (f"; spline speed <= {motion['max_speed_bound_mps']:.4g} m/s (limit {motion['speed_limit_mps']:.4g}), "
+            f"acceleration <= {motion['max_acceleration_bound_mps2']:.4g} m/s^2"
+            + (f" (limit {accel:.4g})" if accel is not None else " (no limit)"))
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -129,13 +156,15 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             return EXIT_BAD_INPUT
     try:
         scenario = load_scenario(args.scenario)
-        xy = read_trajectory(args.trajectory, scenario)
+        commanded = read_commanded(args.trajectory, scenario)
     except (ScenarioError, PlanFileError) as exc:
         print(f"uav-isac-verify: bad input: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
     try:
-        report = verify(scenario, xy, tolerance=args.tolerance, cell_budget=args.cell_budget,
-                        tracking_tolerance_m=args.tracking_tolerance)
+        velocities = commanded.velocities_mps if commanded.interpolation is Interpolation.CUBIC_SPLINE else None
+        report = verify(scenario, commanded.xy_m, tolerance=args.tolerance, cell_budget=args.cell_budget,
+                        tracking_tolerance_m=args.tracking_tolerance, interpolation=commanded.interpolation,
+                        velocities_mps=velocities)
     except Exception as exc:  # noqa: BLE001 - an internal error must not read as exit 1, "violated"
         print(f"uav-isac-verify: internal error: {type(exc).__name__}: {exc}", file=sys.stderr)
         return EXIT_ERROR
@@ -150,7 +179,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     flown = f" for every position within {eps:g} m of the poses" if eps > 0.0 else ""
     print(f"{report['status']}: whole-region max CRB{flown} {bound} (limit {scenario.crb_max_m2:g} m^2, {cert['cells']} cells, "
           f"{cert['elapsed_s']:.3f} s); max step {speed['max_step_m']:.4g} m (limit {speed['max_step_limit_m']:.4g}); "
-          f"min echo SNR {det['min_echo_snr_db']:.3f} dB (threshold {det['threshold_db']:.3f})")
+          f"min echo SNR {det['min_echo_snr_db']:.3f} dB (threshold {det['threshold_db']:.3f})" + _motion_text(report["motion"]))
     if args.json:
         Path(args.json).write_text(json.dumps(report, indent=1, allow_nan=False) + "\n")
     return report["exit_code"]

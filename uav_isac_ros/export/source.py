@@ -12,6 +12,7 @@ from typing import Optional, Sequence
 import numpy as np
 
 from uav_isac_ros.geo.origin import Origin
+from uav_isac_ros.model.commanded import CommandedTrajectory, Interpolation
 from uav_isac_ros.model.omega import Omega
 from uav_isac_ros.plan_json import PlanFileError, load_document, read_origin, read_scenario, read_trajectory
 from uav_isac_ros.planner.problem import PlanProblem
@@ -37,6 +38,28 @@ class ExportPlan:
     slot_s: float
     origin: Origin
     scenario: Scenario
+    interpolation: Interpolation = Interpolation.LINEAR  # PLAN.json trajectory.interpolation (CONTRACT section 6)
+    velocities_mps: Optional[np.ndarray] = None  # (N, 2) the spline's pose velocities when PLAN.json carries them
+
+    @property
+    def spline(self) -> bool:
+        """The commanded path is the periodic cubic spline (the plan has ``max_acceleration_mps2``)."""
+        return self.interpolation is Interpolation.CUBIC_SPLINE or self.scenario.max_acceleration_mps2 is not None
+
+    @property
+    def max_acceleration_mps2(self) -> Optional[float]:
+        """The plan's acceleration limit A (None: the seed's linear path, no limit)."""
+        return self.scenario.max_acceleration_mps2
+
+    @cached_property
+    def segment_speed_bound_mps(self) -> Optional[np.ndarray]:
+        """(N,) a spline plan's proven speed bound on every segment (pose n to n+1), as ``uav-isac-verify`` proves it
+        (the file's pose velocities when carried); None for the linear path."""
+        if not self.spline:
+            return None
+        traj = (CommandedTrajectory.spline(self.xy_m, self.slot_s) if self.velocities_mps is None
+                else CommandedTrajectory.hermite(self.xy_m, self.velocities_mps, self.slot_s))
+        return traj.speed_bound_mps
 
     @property
     def num_slots(self) -> int:
@@ -82,4 +105,6 @@ def load_plan(path: str | Path, origin: Optional[Sequence[float]] = None) -> Exp
         geo = scenario.origin
     else:
         raise ExportError("origin", "the plan has no origin: give --origin LAT LON ALT (degrees, degrees, metres AMSL)")
-    return ExportPlan(traj.xy_m, traj.altitude_m, traj.slot_s, geo, scenario)
+    kind = traj.interpolation or Interpolation.LINEAR
+    velocities = traj.velocities_mps if kind is Interpolation.CUBIC_SPLINE else None
+    return ExportPlan(traj.xy_m, traj.altitude_m, traj.slot_s, geo, scenario, kind, velocities)

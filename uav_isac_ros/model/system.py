@@ -17,10 +17,11 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Optional
+from typing import Any, Optional
 
 import numpy as np
 
+from uav_isac_ros.model.commanded import Interpolation
 from uav_isac_ros.model.units import db_to_linear, dbm_to_watt, max_detection_distance_m, radar_constant_m4
 
 __all__ = ["Model", "MODEL_VALUE_NAMES", "db_to_linear", "dbm_to_watt", "max_detection_distance_m", "radar_constant_m4"]
@@ -28,7 +29,12 @@ __all__ = ["Model", "MODEL_VALUE_NAMES", "db_to_linear", "dbm_to_watt", "max_det
 # The keyword arguments of ``Model.from_values`` (the physical values a model is made of).
 MODEL_VALUE_NAMES = ("altitude_m", "period_s", "num_slots", "max_speed_mps", "localization_slots", "transmit_power_dbm",
                      "channel_gain_db", "comm_noise_dbm", "sensing_noise_dbm", "rcs_gain_db", "range_noise_scale",
-                     "crb_max_m2", "detection_radius_m", "detection_snr_db", "tracking_tolerance_m")
+                     "crb_max_m2", "detection_radius_m", "detection_snr_db", "tracking_tolerance_m",
+                     "max_acceleration_mps2")
+
+
+def _optional_float(value: Any) -> Optional[float]:
+    return None if value is None else float(value)
 
 
 @dataclass(frozen=True)
@@ -48,17 +54,21 @@ class Model:
     detection_radius_m: float
     detection_snr_threshold: float
     tracking_tolerance_m: float = 0.0  # eps: the vehicle is within eps of pose n in slot n (CONTRACT section 5)
+    # A: the commanded trajectory is the periodic cubic spline with |p'| <= V and |p''| <= A at every time
+    # (CONTRACT section 6, ``model/commanded.py``); None: linear between poses (the seed's model)
+    max_acceleration_mps2: Optional[float] = None
 
     @classmethod
     def from_values(cls, *, altitude_m: float, period_s: float, num_slots: int, max_speed_mps: float,
                     localization_slots: int, transmit_power_dbm: float, channel_gain_db: float, comm_noise_dbm: float,
                     sensing_noise_dbm: float, rcs_gain_db: float, range_noise_scale: float, crb_max_m2: float,
                     detection_radius_m: Optional[float] = None, detection_snr_db: Optional[float] = None,
-                    tracking_tolerance_m: float = 0.0) -> "Model":
+                    tracking_tolerance_m: float = 0.0, max_acceleration_mps2: Optional[float] = None) -> "Model":
         """The model of explicit physical values (H, T, N, V, L, P, beta, sigma^2, sigma_0^2, sigma_r G_r, alpha_t,
         xi_l, and the detection radius d0_bar or the threshold xi_d, eps). With ``detection_radius_m`` the threshold
         is the echo SNR at d0_bar (``eq:snr_detect``); otherwise d0_bar is the horizontal radius where the echo SNR
-        reaches ``detection_snr_db`` (Section III-A). The values are not validated here (``scenario.py`` does)."""
+        reaches ``detection_snr_db`` (Section III-A). ``max_acceleration_mps2`` (A, CONTRACT section 6): the commanded
+        trajectory is the periodic cubic spline (None: linear between poses). The values are not validated here (``scenario.py`` does)."""
         radar = radar_constant_m4(rcs_gain_db, channel_gain_db, transmit_power_dbm, sensing_noise_dbm)
         h = altitude_m
         if detection_radius_m is not None:
@@ -81,7 +91,17 @@ class Model:
             detection_radius_m=d0_bar,
             detection_snr_threshold=xi_d,
             tracking_tolerance_m=float(tracking_tolerance_m),
+            max_acceleration_mps2=_optional_float(max_acceleration_mps2),
         )
+
+    @property
+    def spline(self) -> bool:
+        """The commanded trajectory is the periodic cubic spline (``max_acceleration_mps2`` given)."""
+        return self.max_acceleration_mps2 is not None
+
+    @property
+    def interpolation(self) -> Interpolation:
+        return Interpolation.CUBIC_SPLINE if self.spline else Interpolation.LINEAR
 
     @property
     def guaranteed_detection_radius_m(self) -> float:

@@ -7,6 +7,7 @@ from typing import Optional
 import numpy as np
 
 from uav_isac_ros.certificate import Certificate
+from uav_isac_ros.model.commanded import CommandedTrajectory, Interpolation
 from uav_isac_ros.planner.records import IterationRecord, Phase
 from uav_isac_ros.planner.status import PlanStatus, ReasonCode
 from uav_isac_ros.model.omega import Omega
@@ -94,13 +95,29 @@ class PlanResult:
                 + (f"{self.ipopt_solves} NLP solves, {self.accepted_iterations} accepted after the start" if self.method == "default"
                    else f"{self.accepted_iterations} iterations") + f", {self.elapsed_s:.2f} s")
 
+    @property
+    def interpolation(self) -> Interpolation:
+        """How the commanded position moves between poses: the spline when the plan has ``max_acceleration_mps2``."""
+        return Interpolation.LINEAR if self.scenario.max_acceleration_mps2 is None else Interpolation.CUBIC_SPLINE
+
+    def commanded(self) -> CommandedTrajectory:
+        """The commanded trajectory of the plan (``model/commanded.py``)."""
+        return CommandedTrajectory.from_poses(self.xy_m, self.slot_s, self.interpolation)
+
+    def plan_trajectory(self) -> PlanTrajectory:
+        """PLAN.json ``trajectory`` (CONTRACT sections 2 and 6): poses, altitude, slot length, the interpolation and,
+        per pose, the commanded velocity and acceleration at its time (linear: the leg velocity and 0)."""
+        traj = self.commanded()
+        return PlanTrajectory(self.xy_m, self.scenario.altitude_m, self.slot_s, traj.interpolation,
+                              traj.pose_velocities_mps, traj.pose_accelerations_mps2)
+
     def to_json_dict(self) -> dict:
         """PLAN.json (``plan_json.plan_document``); for an infeasible or failed plan only ``status`` and ``reason``."""
         if not self.feasible:
             return plan_document(status=self.status, reason=self.reason)
         return plan_document(
             status=self.status, reason=self.reason, method=self.method, scenario=self.scenario,
-            trajectory=PlanTrajectory(self.xy_m, self.scenario.altitude_m, self.slot_s), schedule=self.schedule,
+            trajectory=self.plan_trajectory(), schedule=self.schedule,
             throughput_bits_per_hz=self.throughput_bits_per_hz, min_throughput_bits_per_hz=self.min_throughput_bits_per_hz,
             max_crb_m2=self.max_crb_m2, per_slot_max_crb_m2=self.per_slot_max_crb_m2,
             certificate=self.certificate.to_json_dict() if self.certificate is not None else None,
