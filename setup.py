@@ -50,6 +50,7 @@ setup(
             "planner = uav_isac_ros.nodes.launch:planner",
             "sensing = uav_isac_ros.nodes.launch:sensing",
             "follower = uav_isac_ros.nodes.launch:follower",
+            "trajectory_server = uav_isac_ros.nodes.launch:trajectory_server",
             "uav-isac-plan = uav_isac_ros.cli.plan:main",
             "uav-isac-verify = uav_isac_ros.cli.verify:main",
             "uav-isac-export = uav_isac_ros.cli.export:main",

@@ -115,6 +115,19 @@ def call(client, request, timeout_s: float, what: str = ""):
     return future.result()
 
 
+def console_script(name: str, folder: Path) -> Path:
+    """The venv's console script ``name``, or (a venv installed before the script existed) an equivalent
+    wrapper written to ``folder`` that calls the same ``uav_isac_ros.nodes.launch`` function."""
+    exe = BIN / name
+    if exe.exists():
+        return exe
+    wrapper = folder / f"{name}-script"
+    wrapper.write_text(f"#!{sys.executable}\nimport sys\nfrom uav_isac_ros.nodes.launch import {name.replace('-', '_')}\n"
+                       f"sys.exit({name.replace('-', '_')}())\n")
+    wrapper.chmod(0o755)
+    return wrapper
+
+
 class NodeProcess:
     """A console-script node (venv bin) in a subprocess, its output in a log file."""
 

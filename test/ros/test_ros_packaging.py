@@ -35,11 +35,12 @@ def test_colcon_install_layout_and_the_installed_planner_starts(tmp_path):
     assert build.returncode == 0, f"colcon build failed:\n{build.stdout[-3000:]}\n{build.stderr[-3000:]}"
     prefix = ws / "install"
     for rel in ("lib/uav_isac_ros/planner", "lib/uav_isac_ros/sensing", "lib/uav_isac_ros/follower",
+                "lib/uav_isac_ros/trajectory_server",
                 "lib/uav_isac_ros/uav-isac-plan",
                 "share/ament_index/resource_index/packages/uav_isac_ros", "share/uav_isac_ros/package.xml",
                 "share/uav_isac_ros/config/params.yaml", "share/uav_isac_ros/config/paper.yaml"):
         assert (prefix / rel).is_file(), f"{rel} missing from the colcon install prefix"
-    for exe in ("planner", "sensing", "follower"):
+    for exe in ("planner", "sensing", "follower", "trajectory_server"):
         assert os.access(prefix / "lib/uav_isac_ros" / exe, os.X_OK), f"lib/uav_isac_ros/{exe} is not executable"
     (site,) = list(prefix.glob("lib/python3*/site-packages"))
     assert (site / "uav_isac_ros" / "nodes" / "planner.py").is_file() and (site / "msg_adapters" / "conversions.py").is_file()

@@ -1,4 +1,4 @@
-"""The console scripts ``planner``, ``sensing`` and ``follower``: a stop signal at any moment ends the process quietly.
+"""The console scripts ``planner``, ``sensing``, ``trajectory_server`` and ``follower``: a stop signal at any moment ends the process quietly.
 
 This module imports nothing heavy, so its handlers are in place before rclpy, numpy or the planner
 load: a SIGINT or SIGTERM during those imports ends the process at once with code 0 and no traceback
@@ -38,6 +38,13 @@ def sensing(args: Optional[list[str]] = None) -> int:
 
     return main(args)
 
+
+def trajectory_server(args: Optional[list[str]] = None) -> int:
+    """``ros2 run uav_isac_ros trajectory_server`` (the onboard source of setpoints)."""
+    _quiet_signals()
+    from uav_isac_ros.nodes.trajectory_server import main
+
+    return main(args)
 
 
 def follower(args: Optional[list[str]] = None) -> int:

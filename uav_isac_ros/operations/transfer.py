@@ -48,6 +48,7 @@ SPEED_PIECES = 16  # sub-intervals of the hodograph's hull bound
 GRID_POINTS = 240  # durations tried (geometric) before refining
 GRID_MIN_S = 0.05
 REFINE_STEPS = 24  # bisection steps between the first proven grid point and the one before
+ACCEPT_MARGIN = 1.0 - 1e-12  # a bound recomputed for one piece may differ from the batch's by an ulp
 
 
 @dataclass(frozen=True)
@@ -159,7 +160,8 @@ def _search(p0: np.ndarray, v0: np.ndarray, t0_ns: int, loop: Loop, V: float, A:
         t_ns = t0_ns + np.round(T * NS_PER_S).astype(np.int64)
         T = (t_ns - t0_ns) / NS_PER_S  # the duration the piece really has (whole ns)
         p1, v1, _ = loop.state_at(t_ns)
-        ok = (speed_bounds(p0, v0, p1, v1, T) <= V) & (acceleration_bounds(p0, v0, p1, v1, T) <= A)
+        ok = ((speed_bounds(p0, v0, p1, v1, T) <= V * ACCEPT_MARGIN)
+              & (acceleration_bounds(p0, v0, p1, v1, T) <= A * ACCEPT_MARGIN))
         return ok, T, t_ns
 
     ok, grid, _ = proven(grid)
@@ -201,4 +203,9 @@ def plan_transfer(p0, v0, t0_ns: int, loop: Loop, max_speed_mps: float, max_acce
         raise ValueError(f"no transfer onto the loop within V={V:g} m/s and A={A:g} m/s^2 was proven (is the loop's "
                          f"speed above V?)")
     pieces.append(piece)
-    return Transfer(tuple(pieces), max(p.speed_bound_mps for p in pieces), max(p.acceleration_bound_mps2 for p in pieces))
+    transfer = Transfer(tuple(pieces), max(p.speed_bound_mps for p in pieces),
+                        max(p.acceleration_bound_mps2 for p in pieces))
+    if transfer.speed_bound_mps > V or transfer.acceleration_bound_mps2 > A:  # never an unproven curve
+        raise ValueError(f"the transfer's bounds {transfer.speed_bound_mps:g} m/s, {transfer.acceleration_bound_mps2:g} "
+                         f"m/s^2 exceed V={V:g}, A={A:g}")
+    return transfer

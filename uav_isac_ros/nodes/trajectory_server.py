@@ -1,0 +1,285 @@
+"""The trajectory server node (CONTRACT section 6): the one source of setpoints, made to run on the vehicle.
+
+It streams the planner's latched ``trajectory_timed`` whatever the planner does (stopped, killed, restarted,
+unreachable): the stream's decisions (transfer, loop, hold, resume, a new trajectory at its stamp) are
+``uav_isac_ros.operations.streaming``, the curves and their proven limits ``operations.transfer``, the
+tracking verdicts ``flight.tracking_monitor``; this node converts, calls and publishes. Run it with
+``ros2 run uav_isac_ros trajectory_server`` (or ``.venv/bin/trajectory_server``), in the planner's namespace.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+import sys
+import threading
+import time
+from typing import Any, Optional
+
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
+from rclpy.lifecycle import LifecycleState, TransitionCallbackReturn
+
+from diagnostic_msgs.msg import DiagnosticArray as RosDiagnosticArray
+from geometry_msgs.msg import PoseStamped as RosPoseStamped
+from geometry_msgs.msg import TwistStamped as RosTwistStamped
+from rcl_interfaces.msg import ParameterEvent as RosParameterEvent
+from std_srvs.srv import Trigger as RosTrigger
+from trajectory_msgs.msg import MultiDOFJointTrajectory as RosMultiDOFJointTrajectory
+
+from msg_adapters import diagnostics as diag
+from msg_adapters.conversions import setpoint_to_ros, stamp_to_text, time_to_ros, vehicle_pose_from_ros
+from msg_adapters.parameters import PLAN_PARAMETERS_TOPIC, plan_parameters_from_ros, positive_descriptor, text_descriptor
+from msg_adapters.setpoints import (received_trajectory_from_ros, server_tracking_status, setpoint_trajectory_to_ros,
+                                    stream_status)
+from msg_adapters.tracking import setpoint_velocity_to_ros
+
+from uav_isac_ros.flight.tracking_monitor import TrackingLevel, TrackingMonitor
+from uav_isac_ros.nodes.base import DROPPED, ManagedNode, convert_input, latched_qos, run_node, vehicle_pose_qos
+from uav_isac_ros.operations.streaming import Stream, StreamEvent, StreamMode, StreamTarget, VehicleState
+
+SETPOINT_GAP_WARN_S = 0.5  # a longer pause between two setpoints is logged (PX4 leaves OFFBOARD below 2 Hz)
+EVENT_TEXT = {
+    StreamEvent.TRANSFER_STARTED: "transfer from the vehicle's position onto the loop",
+    StreamEvent.STARTED_WITHOUT_POSE: "no vehicle_pose younger than 1 s: the stream starts ON THE LOOP, not at the "
+                                      "vehicle (a vehicle far from it is commanded a jump)",
+    StreamEvent.SCHEDULED: "a new trajectory takes over at its stamp",
+    StreamEvent.SAME_TRAJECTORY: "the trajectory received is the active one: nothing changes",
+    StreamEvent.HOLDING: "holding: decelerating to a stop within the acceleration limit",
+    StreamEvent.NOT_HOLDING: "not holding: nothing to resume",
+    StreamEvent.NO_TRAJECTORY: "no trajectory yet",
+    StreamEvent.RESUMED: "resumed: transfer back onto the loop",
+    StreamEvent.TRANSFER_FAILED: "no transfer within the limits was proven: the stream starts ON THE LOOP",
+    StreamEvent.WAITING: "trajectory kept: the server is not active",
+    StreamEvent.NONE: "",
+}
+WARN_EVENTS = (StreamEvent.STARTED_WITHOUT_POSE, StreamEvent.TRANSFER_FAILED)
+
+
+class TrajectoryServerNode(ManagedNode):
+    """Streams the active trajectory as setpoints, with transfers, holds and the tracking monitor."""
+
+    def __init__(self, node_name: str = "trajectory_server", **kwargs: Any):
+        """Create the server (a managed node: with ``autostart`` it configures and activates itself).
+
+        Subscriptions, taken in every lifecycle state:
+          ``trajectory_timed`` (trajectory_msgs/MultiDOFJointTrajectory, latched: reliable, transient local, depth 1):
+            the planner's loop (``msg_adapters.setpoints.received_trajectory_from_ros``: interpolation from its
+            accelerations); it takes over at its header.stamp. A bad one is dropped with a warning.
+          ``plan_parameters`` (rcl_interfaces/ParameterEvent, latched): ``max_speed_mps``, ``max_acceleration_mps2``
+            and ``tracking_tolerance_m`` of the trajectory with the same stamp.
+          ``vehicle_pose`` (geometry_msgs/PoseStamped, best effort, volatile, depth 10): the flown position (the
+            transfer's start, the tracking monitor's input); another frame or a zero stamp is dropped.
+        Publications while active (reliable, volatile, depth 10), at ``setpoint_rate_hz``, all with one stamp (now):
+          ``setpoint`` (geometry_msgs/PoseStamped): commanded position at the altitude, heading along the velocity;
+          ``setpoint_velocity`` (geometry_msgs/TwistStamped): the commanded velocity;
+          ``setpoint_trajectory`` (trajectory_msgs/MultiDOFJointTrajectory, one point): position, velocity and
+            acceleration of the commanded trajectory at the stamp.
+          On deactivation it holds (decelerates to a stop) and streams until stopped, then stops.
+          ``/diagnostics`` once a second: ``trajectory_server: stream`` (``mode``: idle, transfer, loop, hold;
+            ``trajectory_stamp``; WARN while idle with a trajectory or after starting without a pose) and
+            ``trajectory_server: tracking`` (section 5's ``planner: tracking`` keys: OK, WARN, STALE).
+        Services (std_srvs/Trigger): ``~/hold`` (stop within the acceleration limit and hold, streaming on),
+          ``~/resume`` (transfer back onto the loop); both answer "inactive" when not active.
+        Parameters: ``setpoint_rate_hz`` (double, 10, > 0, read at activation); ``transfer_acceleration_mps2``
+          (double, 2, > 0: A when the plan has no ``max_acceleration_mps2``); ``tracking_tolerance_m`` (double,
+          NaN: the plan's; >= 0 overrides it); ``frame_id`` (string, "map": the frame of vehicle poses before a
+          trajectory); ``autostart`` (bool, true, read-only).
+        """
+        super().__init__(node_name, **kwargs)
+        self._lock = threading.Lock()
+        self._declare()
+        self._stream = Stream(float(self._param("transfer_acceleration_mps2")), enabled=False)
+        self._plan_values: dict[int, dict] = {}  # plan_parameters by stamp (the last few)
+        self._vehicle: Optional[VehicleState] = None
+        self._monitor = TrackingMonitor()
+        self._monitored = None  # the target the monitor judges against
+        self._tracking_level = TrackingLevel.OK
+        self._last_event = StreamEvent.NONE
+        self._last_setpoint_s: Optional[float] = None
+        self._timer = None
+        self._stream_group = MutuallyExclusiveCallbackGroup()  # the setpoint timer alone: never behind anything
+        io, pose, srv, status = (MutuallyExclusiveCallbackGroup() for _ in range(4))
+        self.create_subscription(RosMultiDOFJointTrajectory, "trajectory_timed", self._on_trajectory, latched_qos(),
+                                 callback_group=io)
+        self.create_subscription(RosParameterEvent, PLAN_PARAMETERS_TOPIC, self._on_plan_parameters, latched_qos(),
+                                 callback_group=io)
+        self.create_subscription(RosPoseStamped, "vehicle_pose", self._on_vehicle_pose, vehicle_pose_qos(),
+                                 callback_group=pose)
+        self._pub_setpoint = self.create_publisher(RosPoseStamped, "setpoint", 10)
+        self._pub_velocity = self.create_publisher(RosTwistStamped, "setpoint_velocity", 10)
+        self._pub_trajectory = self.create_publisher(RosMultiDOFJointTrajectory, "setpoint_trajectory", 10)
+        self._pub_diag = self.create_publisher(RosDiagnosticArray, "/diagnostics", 10)
+        self.create_service(RosTrigger, "~/hold", self._on_hold, callback_group=srv)
+        self.create_service(RosTrigger, "~/resume", self._on_resume, callback_group=srv)
+        self.create_timer(1.0, self._publish_status, callback_group=status)
+        self.ready_text = "trajectory_server ready: streaming setpoints of trajectory_timed"
+        self.start_lifecycle()
+
+    def _param(self, name: str) -> Any:
+        return self.get_parameter(name).value
+
+    def _declare(self) -> None:
+        self.declare_parameter("setpoint_rate_hz", 10.0, positive_descriptor(
+            "setpoint_rate_hz", "rate of setpoint, setpoint_velocity and setpoint_trajectory [Hz] (read at activation)"))
+        self.declare_parameter("transfer_acceleration_mps2", 2.0, positive_descriptor(
+            "transfer_acceleration_mps2", "acceleration limit of transfers and holds when the plan has no "
+                                          "max_acceleration_mps2 [m/s^2] (read at start)"))
+        tol = positive_descriptor("tracking_tolerance_m", "disc radius of the tracking monitor [m]; NaN: the plan's")
+        tol.additional_constraints = ">= 0, or NaN (the plan's tracking_tolerance_m)"
+        self.declare_parameter("tracking_tolerance_m", float("nan"), tol)
+        self.declare_parameter("frame_id", "map", text_descriptor("frame_id", "frame of vehicle poses before a trajectory"))
+        self.declare_autostart()
+        for name in ("setpoint_rate_hz", "transfer_acceleration_mps2"):
+            value = self._param(name)
+            if not (isinstance(value, float) and math.isfinite(value) and value > 0):
+                raise ValueError(f"{name} must be a finite double > 0, got {value!r}")
+
+    # -- lifecycle ----------------------------------------------------------------------------------
+    def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._serving = True
+        with self._lock:
+            self._note(self._stream.activate(self._now(), self._vehicle))
+        if self._timer is None:
+            self._timer = self.create_timer(1.0 / float(self._param("setpoint_rate_hz")), self._on_tick,
+                                            callback_group=self._stream_group)
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._serving = False
+        with self._lock:
+            self._stream.deactivate(self._now())  # the timer streams the stop, then the stream is idle
+        self.get_logger().info("inactive: holding, then the stream stops")
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
+        with self._lock:
+            self._stream.deactivate(self._now())
+        return super().on_shutdown(state)
+
+    # -- inputs -------------------------------------------------------------------------------------
+    def _now(self) -> int:
+        return self.get_clock().now().nanoseconds
+
+    def _target(self, received, values: dict) -> StreamTarget:
+        tol = float(self._param("tracking_tolerance_m"))
+        if not (math.isfinite(tol) and tol >= 0):
+            tol = float(values.get("tracking_tolerance_m", 0.0) or 0.0)
+        return StreamTarget(received.loop, received.altitude_m, received.frame_id,
+                            float(values.get("max_speed_mps", math.nan)),
+                            float(values.get("max_acceleration_mps2", math.nan) or math.nan), tol)
+
+    def _on_trajectory(self, msg: RosMultiDOFJointTrajectory) -> None:
+        received = convert_input(self, "trajectory_timed", "trajectory", lambda: received_trajectory_from_ros(msg))
+        if received is DROPPED:
+            return
+        with self._lock:
+            target = self._target(received, self._plan_values.get(received.loop.start_ns, {}))
+            self._note(self._stream.take(target, self._now(), self._vehicle))
+        self.get_logger().info(f"trajectory_timed: {received.loop.num_slots} poses "
+                               f"({received.loop.interpolation.value}), stamp {stamp_to_text(msg.header.stamp)}")
+
+    def _on_plan_parameters(self, msg: RosParameterEvent) -> None:
+        got = convert_input(self, PLAN_PARAMETERS_TOPIC, "limits", lambda: plan_parameters_from_ros(msg))
+        if got is DROPPED:
+            return
+        stamp, values = got
+        with self._lock:
+            self._plan_values = {**dict(list(self._plan_values.items())[-3:]), stamp: values}
+            for name in ("active", "pending"):  # the trajectory came first: give it its limits now
+                target = getattr(self._stream, name)
+                if target is not None and target.loop.start_ns == stamp:
+                    new = self._target(target, values)
+                    setattr(self._stream, name, dataclasses.replace(target, max_speed_mps=new.max_speed_mps,
+                                                                    max_acceleration_mps2=new.max_acceleration_mps2,
+                                                                    tolerance_m=new.tolerance_m))
+
+    def _on_vehicle_pose(self, msg: RosPoseStamped) -> None:
+        active = self._stream.active
+        frame = active.frame_id if active is not None else str(self._param("frame_id"))
+        try:
+            xy, stamp = vehicle_pose_from_ros(msg, frame)
+        except ValueError as exc:
+            self.get_logger().warning(f"dropped a vehicle_pose message: {exc}", throttle_duration_sec=5.0)
+            return
+        with self._lock:
+            self._vehicle = VehicleState(xy, stamp)
+            self._monitor.add_pose(xy, stamp, self._now())
+
+    # -- services -----------------------------------------------------------------------------------
+    def _on_hold(self, request, response):
+        return self._answer(response, lambda now: self._stream.hold(now), StreamEvent.HOLDING)
+
+    def _on_resume(self, request, response):
+        return self._answer(response, lambda now: self._stream.resume(now, self._vehicle), StreamEvent.RESUMED)
+
+    def _answer(self, response, act, success: StreamEvent):
+        if not self._serving:
+            response.success, response.message = False, self.inactive_text("trajectory server")
+            return response
+        with self._lock:
+            event = act(self._now())
+            self._note(event)
+        response.success, response.message = event == success, EVENT_TEXT[event]
+        return response
+
+    def _note(self, event: StreamEvent) -> None:
+        """Log a stream event (a WARN for a start on the loop); called with the lock held."""
+        if event in (StreamEvent.NONE, StreamEvent.SAME_TRAJECTORY):
+            return
+        self._last_event = event
+        (self.get_logger().warning if event in WARN_EVENTS else self.get_logger().info)(EVENT_TEXT[event])
+
+    # -- the stream ---------------------------------------------------------------------------------
+    def _on_tick(self) -> None:
+        try:
+            now = self._now()
+            with self._lock:
+                sp = self._stream.setpoint(now)
+                active = self._stream.active
+                if active is not None and active is not self._monitored:
+                    self._monitored = active
+                    self._monitor.set_plan(active.loop, active.tolerance_m)
+            if sp is None:
+                self._last_setpoint_s = None
+                return
+            self._pub_setpoint.publish(setpoint_to_ros(sp.xy_m, sp.altitude_m, sp.yaw_rad, sp.frame_id, now))
+            self._pub_velocity.publish(setpoint_velocity_to_ros(sp.velocity_mps, sp.frame_id, now))
+            self._pub_trajectory.publish(setpoint_trajectory_to_ros(sp.xy_m, sp.altitude_m, sp.yaw_rad, sp.velocity_mps,
+                                                                    sp.acceleration_mps2, sp.frame_id, now))
+            mono, last = time.monotonic(), self._last_setpoint_s
+            self._last_setpoint_s = mono
+            if last is not None and mono - last > SETPOINT_GAP_WARN_S:
+                self.get_logger().warning(f"setpoint: {mono - last:.2f} s since the previous one: the stream was held up",
+                                          throttle_duration_sec=5.0)
+        except Exception as exc:  # never raise out of a timer
+            self.get_logger().error(f"setpoint failed: {exc!r}", throttle_duration_sec=5.0)
+
+    def _publish_status(self) -> None:
+        try:
+            now = self._now()
+            with self._lock:
+                self._stream.advance(now)
+                mode, active = self._stream.mode, self._stream.active
+                report = self._monitor.report(now)
+            stamp = stamp_to_text(time_to_ros(active.loop.start_ns)) if active is not None else ""
+            warn = (active is not None and mode == StreamMode.IDLE and self._serving) or (
+                mode == StreamMode.LOOP and self._last_event in WARN_EVENTS)
+            text = EVENT_TEXT[self._last_event] or (f"mode {mode.value}" if active is not None else "no trajectory yet")
+            statuses = [stream_status(mode.value, stamp, diag.WARN if warn else diag.OK, text,
+                                      self.get_fully_qualified_name(), {"lifecycle_state": self.lifecycle_state()}),
+                        server_tracking_status(report, self.get_fully_qualified_name())]
+            if report.level != self._tracking_level and report.level != TrackingLevel.OK:
+                log = self.get_logger().warning if report.level == TrackingLevel.WARN else self.get_logger().info
+                log(f"tracking: {report.message}")
+            self._tracking_level = report.level
+            if self.context.ok():
+                self._pub_diag.publish(diag.array_to_ros(statuses, self.get_clock().now().to_msg()))
+        except Exception as exc:  # a status must never take the node down
+            self.get_logger().error(f"status failed: {exc!r}", throttle_duration_sec=5.0)
+
+
+def main(args: Optional[list[str]] = None) -> int:
+    return run_node(TrajectoryServerNode, "trajectory_server", num_threads=4, args=args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
