@@ -21,7 +21,9 @@ from rclpy.lifecycle import LifecycleState, TransitionCallbackReturn
 from diagnostic_msgs.msg import DiagnosticArray as RosDiagnosticArray
 from geometry_msgs.msg import PoseStamped as RosPoseStamped
 from geometry_msgs.msg import TwistStamped as RosTwistStamped
+from rcl_interfaces.msg import ParameterDescriptor as RosParameterDescriptor
 from rcl_interfaces.msg import ParameterEvent as RosParameterEvent
+from rcl_interfaces.msg import ParameterType as RosParameterType
 from std_srvs.srv import Trigger as RosTrigger
 from trajectory_msgs.msg import MultiDOFJointTrajectory as RosMultiDOFJointTrajectory
 
@@ -123,9 +125,10 @@ class TrajectoryServerNode(ManagedNode):
         self.declare_parameter("transfer_acceleration_mps2", 2.0, positive_descriptor(
             "transfer_acceleration_mps2", "acceleration limit of transfers and holds when the plan has no "
                                           "max_acceleration_mps2 [m/s^2] (read at start)"))
-        tol = positive_descriptor("tracking_tolerance_m", "disc radius of the tracking monitor [m]; NaN: the plan's")
-        tol.additional_constraints = ">= 0, or NaN (the plan's tracking_tolerance_m)"
-        self.declare_parameter("tracking_tolerance_m", float("nan"), tol)
+        self.declare_parameter("tracking_tolerance_m", float("nan"), RosParameterDescriptor(
+            name="tracking_tolerance_m", type=RosParameterType.PARAMETER_DOUBLE, read_only=True,
+            description="disc radius of the tracking monitor [m]; NaN: the plan's tracking_tolerance_m",
+            additional_constraints=">= 0, or NaN (the plan's)"))
         self.declare_parameter("frame_id", "map", text_descriptor("frame_id", "frame of vehicle poses before a trajectory"))
         self.declare_autostart()
         for name in ("setpoint_rate_hz", "transfer_acceleration_mps2"):
@@ -231,8 +234,8 @@ class TrajectoryServerNode(ManagedNode):
     # -- the stream ---------------------------------------------------------------------------------
     def _on_tick(self) -> None:
         try:
-            now = self._now()
-            with self._lock:
+            with self._lock:  # the time is read under the lock: a hold or resume never starts after it
+                now = self._now()
                 sp = self._stream.setpoint(now)
                 active = self._stream.active
                 if active is not None and active is not self._monitored:
@@ -258,14 +261,20 @@ class TrajectoryServerNode(ManagedNode):
             now = self._now()
             with self._lock:
                 self._stream.advance(now)
-                mode, active = self._stream.mode, self._stream.active
+                mode, active, transfer = self._stream.mode, self._stream.active, self._stream.transfer
                 report = self._monitor.report(now)
+            extra: dict[str, Any] = {"lifecycle_state": self.lifecycle_state()}
+            if active is not None:
+                extra.update(zip(("max_speed_mps", "max_acceleration_mps2"), self._stream.limits(active)))
+            if transfer is not None:  # the proven bounds of the transfer flown now, and when it joins the loop
+                extra.update(transfer_speed_bound_mps=transfer.speed_bound_mps, transfer_join=stamp_to_text(
+                    time_to_ros(transfer.join_ns)), transfer_acceleration_bound_mps2=transfer.acceleration_bound_mps2)
             stamp = stamp_to_text(time_to_ros(active.loop.start_ns)) if active is not None else ""
             warn = (active is not None and mode == StreamMode.IDLE and self._serving) or (
                 mode == StreamMode.LOOP and self._last_event in WARN_EVENTS)
             text = EVENT_TEXT[self._last_event] or (f"mode {mode.value}" if active is not None else "no trajectory yet")
             statuses = [stream_status(mode.value, stamp, diag.WARN if warn else diag.OK, text,
-                                      self.get_fully_qualified_name(), {"lifecycle_state": self.lifecycle_state()}),
+                                      self.get_fully_qualified_name(), extra),
                         server_tracking_status(report, self.get_fully_qualified_name())]
             if report.level != self._tracking_level and report.level != TrackingLevel.OK:
                 log = self.get_logger().warning if report.level == TrackingLevel.WARN else self.get_logger().info
