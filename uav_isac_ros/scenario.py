@@ -17,21 +17,14 @@ from typing import Any, Mapping, Optional
 import numpy as np
 import yaml
 
+from uav_isac_ros.geo.inputs import metric_inputs
 from uav_isac_ros.geo.origin import ORIGIN_KEYS, Origin
 from uav_isac_ros.methods import METHOD_NAMES
 from uav_isac_ros.model.regions import Circle, Polygon, Region
 from uav_isac_ros.model.units import max_detection_distance_m
+from uav_isac_ros.scenario_errors import ScenarioError  # re-exported: callers import it from here
 
 METHODS = METHOD_NAMES  # the registered planning methods (methods/__init__.py)
-
-
-class ScenarioError(ValueError):
-    """Bad scenario input; ``key`` names the key (dotted path for nested items)."""
-
-    def __init__(self, key: str, problem: str):
-        self.key = key
-        self.problem = problem
-        super().__init__(f"scenario key '{key}': {problem}")
 
 
 # name -> (kind, lower bound or None, lower bound inclusive, description with unit)
@@ -101,7 +94,7 @@ MAX_COORDINATE_M = 1e7  # (UTM northings reach 1e7 m) |x|, |y| of every user, ve
 #   slot x vertex; 500 000 predicts at most 7.5 GB.
 # - slots x users: ``default`` at 50 slots: 146 MB with 10 users, 198 MB with 640; the shares are N x K numbers.
 # - the cone-program methods (scp, paper, taylor-*): CVXPY's compiled (P2) grows as (slots x users)^2, about
-#   7.5e-4 MB x (N K)^2: 245 MB at 50 x 8, 873 MB at 100 x 10, 11.6 GB at 200 x 20 (``make bench``, README);
+#   7.5e-4 MB x (N K)^2: 245 MB at 50 x 8, 873 MB at 100 x 10, 11.6 GB at 200 x 20 (``make bench``, docs/benchmarks.md);
 #   4000 (the largest measured that fit) predicts 12 GB, 4600 would pass 16 GB.
 MAX_NUM_SLOTS = 2000
 MAX_USERS = 1000
@@ -274,8 +267,6 @@ class Scenario:
         unknown = sorted((k for k in data if k not in allowed), key=str)  # a YAML key may be a number, null, ...
         if unknown:
             raise ScenarioError(str(unknown[0]), "unknown key (allowed: " + ", ".join(allowed) + ")")
-        from .geo.inputs import metric_inputs  # here: geo/inputs.py raises this module's ScenarioError
-
         data, origin = metric_inputs(data, base_dir)
         for key in REQUIRED_KEYS + LIST_KEYS:
             if key not in data:
