@@ -55,8 +55,6 @@
     # a re-plan's trajectory takes over this long after the request; the plan's time limit ends before [s] (>=
     # 1)
     switch_lead_s: 5.0
-    # rate of the setpoint topic (commanded position and heading) [Hz] (> 0)
-    setpoint_rate_hz: 10.0
     # folder of the kept plan (empty: $ROS_HOME/uav_isac_ros/<node's fully qualified name>/); read-only
     state_dir: ""
     # on activation, publish the kept plan again (same stamps and poses); read-only

@@ -26,8 +26,7 @@ NODES = {"planner": "uav_isac_ros.nodes.planner", "sensing": "uav_isac_ros.nodes
          "follower": "uav_isac_ros.nodes.follower", "trajectory_server": "uav_isac_ros.nodes.trajectory_server"}
 # Keys of CONTRACT section 6 that a branch of this round adds to its node; until it lands the file may hold them
 # although the node does not declare them yet (once declared they are checked like every other key).
-# INTEGRATOR: empty this once the vehicle branch (follower: vehicle_model, airframe, wind_mps, tilt_max_deg) is
-# merged; the server branch's node must declare exactly config/trajectory_server.yaml's keys (add the rest there).
+# INTEGRATOR: empty this once the vehicle branch (follower: vehicle_model, airframe, wind_mps, tilt_max_deg) is merged.
 PENDING = {"follower": {"vehicle_model", "airframe", "wind_mps", "tilt_max_deg"}}
 # another valid value for each string parameter (numbers and flags are changed by rule, see _changed)
 OTHER_TEXT = {"frame_id": "odom", "method": "scp"}  # vehicle_model stays: rotorpy needs the RotorPy package
