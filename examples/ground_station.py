@@ -27,15 +27,16 @@ Copy it and adapt it. It uses standard ROS 2 messages only:
    localization at the centre and the right edge of the region for the period start and prints the planned
    ``snr_db`` / ``crb_m2`` beside the flown ``snr_flown_db`` / ``crb_flown_m2``, ``flown``,
    ``within_tolerance`` and the answer's level (WARN: a slot was flown outside its disc, the guarantee does
-   not cover that answer); then prints the planner's ``planner: tracking`` diagnostics (tracking error, max
-   over the period, tolerance, slots flown outside their discs) and says whether the guarantee covers the
+   not cover that answer); then prints the trajectory server's ``trajectory_server: tracking`` diagnostics
+   (tracking error, max over the period, tolerance, slots flown outside their discs) and says whether the guarantee covers the
    flight.
 
-Start the nodes first (three terminals, or ``make demo`` which does all of it)::
+Start the nodes first (four terminals, or ``make demo`` which does all of it)::
 
     .venv/bin/planner --ros-args --params-file config/params.yaml \
         -p origin_lat_deg:=47.3977 -p origin_lon_deg:=8.5456 -p origin_alt_m:=488.0
     .venv/bin/sensing --ros-args --params-file config/params.yaml
+    .venv/bin/trajectory_server        # the setpoints (streams the planner's trajectory_timed)
     .venv/bin/follower                 # optional: a simulated vehicle publishing vehicle_pose
     .venv/bin/python examples/ground_station.py --scenario config/paper_geo.yaml
 
@@ -72,7 +73,7 @@ from msg_adapters.conversions import (boundary_from_ros, duration_from_ros, orig
                                       trajectory_timed_from_ros, users_to_ros)
 from msg_adapters.diagnostics import diagnostic_values
 from msg_adapters.parameters import PLAN_PARAMETERS_TOPIC, plan_parameters_from_ros
-from msg_adapters.tracking import TRACKING_STATUS, tracking_from_ros
+from msg_adapters.setpoints import SERVER_TRACKING_STATUS, server_tracking_from_ros
 from uav_isac_ros.geo.origin import ORIGIN_KEYS, Origin
 from uav_isac_ros.model.regions import Region
 from uav_isac_ros.paths import default_scenario_path
@@ -119,13 +120,13 @@ class GroundStation:
         node.create_subscription(DiagnosticArray, "detection_results", self.results.append, requests())
         node.create_subscription(DiagnosticArray, "localization_results", self.results.append, requests())
         node.create_subscription(PoseWithCovarianceStamped, "localization_estimates", self.estimates.append, requests())
-        self.tracking: list = []  # the planner's ``planner: tracking`` statuses
+        self.tracking: list = []  # the trajectory server's ``trajectory_server: tracking`` statuses
         node.create_subscription(DiagnosticArray, "/diagnostics", self._on_diagnostics, 50)
         self.plan_client = node.create_client(Trigger, "planner/plan")
         self.check_client = node.create_client(Trigger, "sensing/check_region")
 
     def _on_diagnostics(self, msg: DiagnosticArray) -> None:
-        self.tracking += [st for st in msg.status if st.name == TRACKING_STATUS]
+        self.tracking += [st for st in msg.status if st.name == SERVER_TRACKING_STATUS]
 
     def spin_until(self, done: Callable[[], bool], timeout_s: float, what: str) -> None:
         deadline = time.monotonic() + timeout_s
@@ -290,19 +291,19 @@ def print_table(rows: list[dict]) -> None:
 
 
 def print_tracking(gs: GroundStation, traj, timeout_s: float) -> None:
-    """The planner's latest ``planner: tracking`` once it judged flown poses of this plan (a few seconds of
-    flight), or why there is none (no ``vehicle_pose`` source: not an error, the plan stands)."""
+    """The trajectory server's latest ``trajectory_server: tracking`` once it judged flown poses of this plan (a few
+    seconds of flight), or why there is none (no ``vehicle_pose`` source: not an error, the plan stands)."""
     def judged():
-        return any(tracking_from_ros(st).poses_judged > 0 for st in gs.tracking)
+        return any(server_tracking_from_ros(st).poses_judged > 0 for st in gs.tracking)
     try:
-        gs.spin_until(judged, timeout_s, "a planner: tracking status with flown poses")
+        gs.spin_until(judged, timeout_s, "a trajectory_server: tracking status with flown poses")
     except GroundStationError:
-        last = tracking_from_ros(gs.tracking[-1]).message if gs.tracking else "no planner: tracking status"
+        last = server_tracking_from_ros(gs.tracking[-1]).message if gs.tracking else "no trajectory_server: tracking status"
         print(f"tracking: no flown poses judged ({last}; is a follower or vehicle_pose source running?)")
         return
     gs.spin_for(1.2)  # one more 1 Hz status: more poses of the flight
     st = gs.tracking[-1]
-    r = tracking_from_ros(st)
+    r = server_tracking_from_ros(st)
     level = LEVELS.get(int(r.level), str(int(r.level)))
     print(f"tracking: {level} {r.message} (error_m {r.error_m:.2f}, max_error_m {r.max_error_m:.2f}, tolerance_m "
           f"{r.tolerance_m:g}, slots_outside [{', '.join(map(str, r.slots_outside))}], {r.poses_judged} poses)")

@@ -1,5 +1,6 @@
 #!/usr/bin/env python3
-"""``make demo``: start the planner, sensing and follower nodes, run the ground station, stop everything, export the plan.
+"""``make demo``: start the planner, sensing, trajectory server and follower nodes, run the ground station, stop
+everything, export the plan.
 
 The nodes are the venv's console scripts (``planner``, ``sensing`` beside this
 Python) started with ``--ros-args --params-file config/params.yaml`` on an
@@ -13,11 +14,13 @@ vehicle anywhere within 3 m of pose n in slot n), and the ground station sends t
 The ground station writes the plan it received (``demo_plan.json``) beside its plot, and ``uav-isac-export`` (the console script beside
 this Python) turns it into ``demo_plan.plan`` (QGroundControl), ``demo_plan.waypoints``
 (QGC WPL 110) and ``demo_plan.geojson``, printing its lap-time prediction. The ``follower`` (the simulated
-vehicle: ``bandwidth_hz`` 1, ``max_acceleration_mps2`` 5, ``noise_std_m`` 0.5) flies the planner's setpoints and
-publishes ``vehicle_pose``, so the ground station prints the planner's tracking status (OK, or WARN naming the
-slots flown outside their discs) and the sensing node's answers from the flown positions beside the planned ones
-(``docs/flight.md``). Node logs go to ``demo_out/planner.log``, ``demo_out/sensing.log`` and
-``demo_out/follower.log`` (``--out DIR`` to change the folder).
+vehicle: ``bandwidth_hz`` 1, ``max_acceleration_mps2`` 5, ``noise_std_m`` 0.5) flies the setpoints of the
+``trajectory_server`` (which streams the planner's ``trajectory_timed``; the follower appears at the first setpoint,
+so the server starts on the loop and says so in a WARN) and publishes ``vehicle_pose``, so the ground station prints
+the server's tracking status (OK, or WARN naming the slots flown outside their discs) and the sensing node's
+answers from the flown positions beside the planned ones (``docs/flight.md``). Node logs go to
+``demo_out/planner.log``, ``demo_out/sensing.log``, ``demo_out/trajectory_server.log`` and ``demo_out/follower.log``
+(``--out DIR`` to change the folder).
 Exit code 0 on success; otherwise a message says what failed.
 """
 from __future__ import annotations
@@ -71,10 +74,10 @@ def console_script(name: str) -> Path:
 
 
 def node_command(name: str) -> list[str]:
-    """The console script of a node; a venv installed before the ``follower`` existed lacks that one, which then
-    runs its entry point (``uav_isac_ros.nodes.launch:follower``) through this Python."""
-    if name == "follower" and not (BIN / name).exists():
-        return [sys.executable, "-c", "import sys; from uav_isac_ros.nodes.launch import follower; sys.exit(follower())"]
+    """The console script of a node; a venv installed before the ``follower`` or the ``trajectory_server`` existed
+    lacks that one, which then runs its entry point (``uav_isac_ros.nodes.launch:<name>``) through this Python."""
+    if name in ("follower", "trajectory_server") and not (BIN / name).exists():
+        return [sys.executable, "-c", f"import sys; from uav_isac_ros.nodes.launch import {name}; sys.exit({name}())"]
     return [str(console_script(name))]
 
 
@@ -149,7 +152,8 @@ def print_node_warnings(nodes: list, limit: int = 10) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description="start planner, sensing and follower, run the ground station, stop them")
+    parser = argparse.ArgumentParser(description="start planner, sensing, trajectory_server and follower, run the ground station, "
+                                                 "stop them")
     parser.add_argument("--out", type=Path, default=ROOT / "demo_out", help="folder of the plot and the node logs")
     out = parser.parse_args(argv).out.resolve()
     out.mkdir(parents=True, exist_ok=True)
@@ -164,6 +168,9 @@ def main(argv: list[str] | None = None) -> int:
         eps = ("-p", f"tracking_tolerance_m:={TRACKING_TOLERANCE_M!r}")  # planned and proven for it; judged against it
         nodes.append(("planner", *start_node("planner", env, out, (*origin_arguments(SCENARIO), *fresh, *eps))))
         nodes.append(("sensing", *start_node("sensing", env, out)))
+        # the one source of setpoints (CONTRACT section 6): it streams the planner's trajectory_timed and judges the
+        # follower's poses against the plan's eps (its tracking_tolerance_m is NaN: the plan's)
+        nodes.append(("trajectory_server", *start_node("trajectory_server", env, out)))
         nodes.append(("follower", *start_node("follower", env, out, FOLLOWER)))
         gs = subprocess.run([sys.executable, str(ROOT / "examples" / "ground_station.py"), "--scenario", str(SCENARIO),
                              "--plot", str(out / "demo_plan.png"), "--plan-json", str(plan_json), "--timeout", "40"],
@@ -173,7 +180,7 @@ def main(argv: list[str] | None = None) -> int:
     except (RuntimeError, OSError, KeyError, ValueError, subprocess.TimeoutExpired) as exc:
         problems.append(str(exc))
     finally:
-        for name, proc, log in reversed(nodes):  # the follower first: it never flies on without setpoints
+        for name, proc, log in reversed(nodes):  # the follower first, then the server: never a vehicle without setpoints
             err = stop_node(proc, name)
             if err:
                 problems.append(f"{err} (log: {log})")

@@ -1,6 +1,6 @@
 """``make demo`` end to end: nodes as subprocesses, the ground station, a clean stop, exit code 0, and the
 plan it received exported (issue 17: origin, trajectory_timed, .plan, WPL and GeoJSON beside the plot), and the
-follower's flight judged by the planner's tracking status (the flight issue)."""
+follower's flight (setpoints of the trajectory server) judged by the server's tracking status (the flight issue)."""
 from __future__ import annotations
 
 import json
@@ -22,7 +22,7 @@ def test_run_demo_plans_answers_and_stops_cleanly(tmp_path):
     inside = [line.split() for line in table if line.split()[-1] == "true"]
     assert len(inside) == 6 and all(row[6] == "true" and row[10] == "true" for row in inside), out  # guaranteed over D
     assert "check_region: pass" in out and "nodes stopped cleanly" in out
-    # the follower flew the setpoints: the planner judged its poses against the demo's eps (run_demo.TRACKING_TOLERANCE_M)
+    # the follower flew the server's setpoints: the server judged its poses against the demo's eps (run_demo.TRACKING_TOLERANCE_M)
     tracking = re.search(r"tracking: (OK|WARN|STALE) .*\(error_m ([\d.]+), max_error_m ([\d.]+), tolerance_m 3, "
                          r"slots_outside \[([\d, ]*)\], (\d+) poses\)", out)
     assert tracking and int(tracking.group(5)) > 0 and float(tracking.group(2)) <= float(tracking.group(3)), out
@@ -32,7 +32,7 @@ def test_run_demo_plans_answers_and_stops_cleanly(tmp_path):
     if covered:  # poses at 20 Hz for the ~16 s of the first window; up to ~10 m off between the slot times (corners)
         assert int(tracking.group(5)) > 100 and float(tracking.group(3)) < 40.0, out
     else:  # an honest WARN: the demo must say why (a node held up on a loaded machine, setpoints that stopped)
-        assert re.search(r"node warnings \(\d+\):\n(  .*\n)*  (planner|follower): \[WARN\].*(held up|no setpoint)", out), out
+        assert re.search(r"node warnings \(\d+\):\n(  .*\n)*  (trajectory_server|follower): \[WARN\].*(held up|no setpoint)", out), out
     assert ("flight: every slot judged so far was flown within 3 m" in out) == covered, out
     assert ("flight: WARN: slots " in out) == (not covered), out
     # the flown answers of the first window (slots 0..4, flown by then) at the two points of D

@@ -1,11 +1,11 @@
 """Faults across processes (CONTRACT section 5): a planner killed mid-flight comes back with its plan,
 and a planning worker killed during a solve fails that plan only.
 
-The planner runs as its console script with its own ``state_dir``; a client publishes the paper
-scenario, plans, follows ``setpoint``, then SIGKILLs the planner and starts it again with the same
-parameters: the Path must come back unasked with the same stamps and poses, ``setpoint`` must resume,
-and the commanded position must continue the same loop (no jump beyond what the speed limit allows
-over the silence).
+The planner runs as its console script with its own ``state_dir``, the ``trajectory_server`` (CONTRACT section 6:
+the one source of ``setpoint``) beside it; a client publishes the paper scenario, plans, follows ``setpoint``, then
+SIGKILLs the planner and starts it again with the same parameters: the Path must come back unasked with the same
+stamps and poses, and the commanded position must continue the same loop (no jump beyond what the speed limit allows
+over a silence; the server streams on through the restart).
 """
 from __future__ import annotations
 
@@ -29,7 +29,7 @@ from uav_isac_ros.model.loop import NS_PER_S
 from uav_isac_ros.nodes.base import latched_qos
 from uav_isac_ros.scenario import load_scenario
 
-from .rostest_utils import PAPER, PARAMS, Collector, NodeProcess, Spinner, call, wait_until
+from .rostest_utils import PAPER, PARAMS, Collector, NodeProcess, Spinner, call, console_script, wait_until
 
 
 def _start(logs, state_dir, tag):
@@ -45,6 +45,8 @@ def world(tmp_path_factory):
     state_dir = logs / "state"
     spinner = Spinner()
     procs = []
+    server = NodeProcess("trajectory_server", ["--ros-args", "--params-file", str(PARAMS)], logs,
+                         exe=console_script("trajectory_server", logs))
     try:
         client = spinner.add(rclpy.create_node("restart_client", context=spinner.context))
         w = SimpleNamespace(
@@ -54,7 +56,8 @@ def world(tmp_path_factory):
             path=Collector(client, Path, "trajectory", latched_qos()),
             setpoint=Collector(client, PoseStamped, "setpoint", 10),
             diag=Collector(client, DiagnosticArray, "/diagnostics", 200),
-            plan=client.create_client(Trigger, "planner/plan"), client=client)
+            plan=client.create_client(Trigger, "planner/plan"), client=client, server=server)
+        server.wait_for_log("trajectory_server ready", 60.0)
         procs.append(_start(logs, state_dir, "first"))
         procs[-1].wait_for_log("planner ready", 60.0)
         yield w
@@ -62,6 +65,7 @@ def world(tmp_path_factory):
         spinner.close()
         for p in procs:
             p.stop()
+        server.stop()
 
 
 def _children(pid: int) -> list[int]:
@@ -172,3 +176,4 @@ def test_a_corrupt_kept_plan_is_reported_and_ignored_and_the_planner_starts(worl
     w.procs[-1].wait_for_log("planner ready", 60.0)
     assert "is unreadable" in w.procs[-1].text() and "ignored" in w.procs[-1].text()
     assert w.procs[-1].alive()
+    assert w.server.alive() and "Traceback" not in w.server.text()  # the setpoints streamed through all of it

@@ -1,9 +1,11 @@
-"""The flight topics across processes (CONTRACT section 5): ``planner`` and ``follower`` as separate processes.
+"""The flight topics across processes (CONTRACT sections 5 and 6): ``planner``, ``trajectory_server`` and ``follower``
+as separate processes.
 
-``setpoint_velocity`` arrives with the stamps of ``setpoint`` and is the leg velocity of the published Path;
-the follower publishes ``vehicle_pose`` on the setpoint; the planner's ``planner: tracking`` goes OK, then WARN
-when a test publisher sends poses far off (the follower stopped), STALE when poses stop; poses in another frame
-or with NaN are dropped with a warning and never crash the planner. Tests run in file order and share the
+The server streams the planner's trajectory: ``setpoint_velocity`` arrives with the stamps of ``setpoint`` and is the
+leg velocity of the published Path; the follower publishes ``vehicle_pose`` on the setpoint; the server's
+``trajectory_server: tracking`` (section 5's ``planner: tracking`` keys, section 6) goes OK, then WARN when a test
+publisher sends poses far off (the follower stopped), STALE when poses stop; poses in another frame or with NaN are
+dropped with a warning and never crash the server. Tests run in file order and share the
 processes (the module's own ROS domain from ``conftest.py``, discovery on this machine).
 """
 from __future__ import annotations
@@ -22,12 +24,14 @@ from std_srvs.srv import Trigger
 
 from msg_adapters import conversions as cv
 from msg_adapters import tracking as tr
+from msg_adapters.setpoints import SERVER_TRACKING_STATUS, server_tracking_from_ros
 from uav_isac_ros.flight.tracking_monitor import TrackingLevel
 from uav_isac_ros.model.loop import NS_PER_S, leg_velocities_mps, slots_at
 from uav_isac_ros.nodes.base import latched_qos, vehicle_pose_qos
 from uav_isac_ros.scenario import load_scenario
 
-from .rostest_utils import BIN, PAPER, PARAMS, Collector, NodeProcess, Spinner, call, repeat_until, wait_until
+from .rostest_utils import (BIN, PAPER, PARAMS, Collector, NodeProcess, Spinner, call, console_script, repeat_until,
+                            wait_until)
 
 NS = "/flight"
 # eps the plan is planned and proven for (the planner plans at eps: the paper scenario at 15 m is infeasible), above
@@ -55,15 +59,18 @@ def procs(tmp_path_factory):
     logs = tmp_path_factory.mktemp("nodes")
     planner = NodeProcess("planner", ROS_ARGS + ["-p", "max_iterations:=4", "-p", f"tracking_tolerance_m:={TOLERANCE_M}"],
                           logs)
+    server = NodeProcess("trajectory_server", ROS_ARGS, logs, exe=console_script("trajectory_server", logs))
     follower = follower_process(logs)
-    p = SimpleNamespace(planner=planner, follower=follower)
+    p = SimpleNamespace(planner=planner, server=server, follower=follower)
     try:
         planner.wait_for_log("planner ready", 60.0)
+        server.wait_for_log("trajectory_server ready", 60.0)
         follower.wait_for_log("follower ready", 60.0)
         yield p
     finally:
-        planner.stop()
         follower.stop()
+        server.stop()
+        planner.stop()
 
 
 @pytest.fixture(scope="module")
@@ -85,7 +92,7 @@ def world(procs):
         )
         wait_until(lambda: w.pub_users.get_subscription_count() >= 1 and w.pub_regions.get_subscription_count() >= 1
                    and w.pub_pose.get_subscription_count() >= 1 and w.plan.service_is_ready(), 30.0,
-                   "discovery of the planner")
+                   "discovery of the planner and the trajectory server")
         w.pub_users.publish(cv.users_to_ros(w.sc.users_m, "map", now_ns(w)))
         for m in cv.region_to_ros(w.sc.region, "map", now_ns(w)):
             w.pub_regions.publish(m)
@@ -106,7 +113,7 @@ def now_ns(w) -> int:
 
 
 def tracking_reports(w) -> list:
-    return [tr.tracking_from_ros(s) for m in w.diag.messages for s in m.status if s.name == tr.TRACKING_STATUS]
+    return [server_tracking_from_ros(s) for m in w.diag.messages for s in m.status if s.name == SERVER_TRACKING_STATUS]
 
 
 def wait_for_report(w, predicate, timeout_s: float, what: str):
@@ -177,7 +184,7 @@ def test_poses_far_off_make_it_warn_naming_the_slots(world):
                      3 * w.traj.slot_s, "a WARN tracking status", every_s=0.05)
     assert r.message.startswith("the guarantee does not cover slots") and r.slots_outside, r.message
     assert r.error_m == pytest.approx(TOLERANCE_M + 10.0, abs=0.5) and r.max_error_m >= r.error_m
-    assert "tracking: the guarantee does not cover slots" in w.procs.planner.text()
+    assert "tracking: the guarantee does not cover slots" in w.procs.server.text()
 
 
 def test_bad_poses_are_dropped_with_a_warning_and_poses_that_stop_go_stale(world):
@@ -188,20 +195,21 @@ def test_bad_poses_are_dropped_with_a_warning_and_poses_that_stop_go_stale(world
     nan = tr.vehicle_pose_to_ros([float("nan"), 0.0], 20.0, 0.0, "map", now_ns(w))
     for msg in (other, nan):
         repeat_until(lambda m=msg: w.pub_pose.publish(m), lambda: "dropped a vehicle_pose message" in
-                     w.procs.planner.text(), 10.0, "the warning of a dropped pose", every_s=0.2)
-    log = w.procs.planner.text()
+                     w.procs.server.text(), 10.0, "the warning of a dropped pose", every_s=0.2)
+    log = w.procs.server.text()
     assert "vehicle_pose: header.frame_id is 'odom', expected 'map'" in log
     # the NaN pose's warning is throttled behind the frame's (every 5 s): it comes on a later send
     wait_until(lambda: (w.pub_pose.publish(nan), "vehicle_pose: position has a non-finite coordinate" in
-                        w.procs.planner.text())[1], 15.0, "the warning of a NaN pose", poll_s=0.5)
+                        w.procs.server.text())[1], 15.0, "the warning of a NaN pose", poll_s=0.5)
     # dropped poses are no poses: the status goes stale (level 3) a second after the last good one
     r = wait_for_report(w, lambda r: r.level == TrackingLevel.STALE, 10.0, "a STALE tracking status")
     assert r.message.startswith("no vehicle_pose for") and r.slots_outside  # still says which slots left their disc
-    arr = next(m for m in reversed(w.diag.messages) for s in m.status if s.name == tr.TRACKING_STATUS)
-    assert next(s for s in arr.status if s.name == tr.TRACKING_STATUS).level == b"\x03"
-    assert w.procs.planner.alive() and "Traceback" not in w.procs.planner.text()
+    arr = next(m for m in reversed(w.diag.messages) for s in m.status if s.name == SERVER_TRACKING_STATUS)
+    assert next(s for s in arr.status if s.name == SERVER_TRACKING_STATUS).level == b"\x03"
+    assert w.procs.server.alive() and "Traceback" not in w.procs.server.text()
 
 
-def test_the_planner_stops_cleanly(world):
-    assert world.procs.planner.stop() == 0, world.procs.planner.text()[-3000:]
-    assert "Traceback" not in world.procs.planner.text()
+def test_the_server_and_the_planner_stop_cleanly(world):
+    for proc in (world.procs.server, world.procs.planner):
+        assert proc.stop() == 0, proc.text()[-3000:]
+        assert "Traceback" not in proc.text()

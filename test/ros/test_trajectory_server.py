@@ -8,7 +8,6 @@ started beside it and killed. Tests run in file order and share the processes (t
 from __future__ import annotations
 
 import signal
-import time
 from types import SimpleNamespace
 
 import numpy as np
@@ -37,11 +36,30 @@ ROS_ARGS = ["--ros-args", "--params-file", str(PARAMS), "-r", f"__ns:={NS}"]
 V_MPS, A_MPS2 = 25.0, 6.0  # the hand-made plan's limits
 ALTITUDE_M = 30.0
 MAX_GAP_S = 0.25  # between two setpoints at 10 Hz
+VEHICLE_START_M = (250.0, 0.0)  # 200 m outside the circle of 50 m the first trajectory flies
 
 
 def circle(radius_m: float, center=(0.0, 0.0), n: int = 20) -> np.ndarray:
     th = np.linspace(0, 2 * np.pi, n, endpoint=False)
     return np.c_[center[0] + radius_m * np.cos(th), center[1] + radius_m * np.sin(th)]
+
+
+class Vehicle:
+    """A perfect vehicle: it publishes ``vehicle_pose`` at 20 Hz, at ``start_xy_m`` until the first setpoint, then at
+    the last setpoint received (the tracking monitor sees a vehicle on the commanded path)."""
+
+    def __init__(self, node, start_xy_m):
+        self.node, self.xy_m, self.sent = node, np.asarray(start_xy_m, float), 0
+        self.pub = node.create_publisher(PoseStamped, "vehicle_pose", 10)
+        node.create_subscription(PoseStamped, "setpoint", self._on_setpoint, 10)
+        node.create_timer(0.05, self._tick)
+
+    def _on_setpoint(self, msg) -> None:
+        self.xy_m = np.asarray(cv.setpoint_from_ros(msg)[0], float)
+
+    def _tick(self) -> None:
+        self.pub.publish(vehicle_pose_to_ros(self.xy_m, ALTITUDE_M, 0.0, "map", self.node.get_clock().now().nanoseconds))
+        self.sent += 1
 
 
 @pytest.fixture(scope="module")
@@ -53,11 +71,12 @@ def world(tmp_path_factory):
     try:
         server.wait_for_log("trajectory_server ready", 60.0)
         client = spinner.add(rclpy.create_node("server_client", namespace=NS, context=spinner.context))
+        vehicle_node = spinner.add(rclpy.create_node("vehicle", namespace=NS, context=spinner.context))
         w = SimpleNamespace(
-            server=server, client=client, logs=logs, planner=None,  # noqa: F841 (the planner of the last tests)
+            server=server, client=client, logs=logs, planner=None,  # the planner of the kill test
             pub_timed=client.create_publisher(MultiDOFJointTrajectory, "trajectory_timed", latched_qos()),
             pub_params=client.create_publisher(ParameterEvent, PLAN_PARAMETERS_TOPIC, latched_qos()),
-            pub_pose=client.create_publisher(PoseStamped, "vehicle_pose", 10),
+            vehicle=Vehicle(vehicle_node, VEHICLE_START_M),
             setpoint=Collector(client, PoseStamped, "setpoint", 100),
             velocity=Collector(client, TwistStamped, "setpoint_velocity", 100),
             traj=Collector(client, MultiDOFJointTrajectory, "setpoint_trajectory", 100),
@@ -65,7 +84,7 @@ def world(tmp_path_factory):
             hold=client.create_client(Trigger, "trajectory_server/hold"),
             resume=client.create_client(Trigger, "trajectory_server/resume"),
         )
-        wait_until(lambda: w.pub_timed.get_subscription_count() >= 1 and w.pub_pose.get_subscription_count() >= 1
+        wait_until(lambda: w.pub_timed.get_subscription_count() >= 1 and w.vehicle.pub.get_subscription_count() >= 1
                    and w.pub_params.get_subscription_count() >= 1 and w.hold.service_is_ready()
                    and w.resume.service_is_ready(), 30.0, "discovery of the trajectory server")
         yield w
@@ -113,11 +132,9 @@ def check_limits_observed(seq, V: float, A: float) -> None:
 
 def test_transfer_from_a_vehicle_200_m_off_the_loop(world):
     w = world
-    vehicle = np.array([250.0, 0.0])  # 200 m outside the circle of 50 m
-    send = lambda: w.pub_pose.publish(vehicle_pose_to_ros(vehicle, ALTITUDE_M, 0.0, "map", now_ns(w)))  # noqa: E731
-    for _ in range(20):  # 1 s of poses at 20 Hz (best effort: one lost pose does not matter)
-        send()
-        time.sleep(0.05)
+    vehicle = np.array(VEHICLE_START_M)
+    sent = w.vehicle.sent
+    wait_until(lambda: w.vehicle.sent >= sent + 10, 10.0, "half a second of vehicle poses")  # (best effort: some)
     w.loop = publish_plan(w, circle(50.0), now_ns(w))
     first = w.traj.wait_for(lambda m: True, 10.0, "the first setpoint_trajectory")
     first = sp.setpoint_trajectory_from_ros(first, "map")
@@ -153,15 +170,18 @@ def test_hold_stops_within_the_acceleration_limit_and_resume_returns_to_the_loop
     w.diag.clear()
     asked = now_ns(w)
     res = call(w.hold, Trigger.Request(), 10.0)
+    answered = now_ns(w)  # the hold began between asked and answered
     assert res.success, res.message
     stop_s = V_MPS / A_MPS2 + 1.0
     wait_until(lambda: states(w) and states(w)[-1].stamp_ns > asked + int(stop_s * NS_PER_S), stop_s + 10.0, "the stop")
     seq = states(w, asked)
+    check_limits_observed(seq, V_MPS, A_MPS2)  # the loop, the deceleration and the stop: within V and A
     speeds = np.array([np.linalg.norm(s.velocity_mps) for s in seq])
-    check_limits_observed(seq, V_MPS, A_MPS2)
-    assert speeds[-1] == 0.0 and np.all(np.diff(speeds) <= 1e-9)  # down to 0 and never up again
+    after = speeds[[s.stamp_ns >= answered for s in seq]]
+    assert after[-1] == 0.0 and np.all(np.diff(after) <= 1e-9)  # down to 0 and never up again
     stopped = np.flatnonzero(speeds == 0.0)[0]
-    assert (seq[stopped].stamp_ns - asked) / NS_PER_S <= speeds[0] / A_MPS2 + 0.5
+    # the commanded speed falls at A: it reaches 0 within |v(asked)| / A of the hold (one setpoint period of slack)
+    assert (seq[stopped].stamp_ns - answered) / NS_PER_S <= speeds[0] / A_MPS2 + 0.15, (speeds[0], stopped)
     held = np.array([s.xy_m for s in seq[stopped:]])
     assert np.ptp(held, axis=0).max() == 0.0  # holding one position, streaming on
     wait_until(lambda: stream_values(w, lambda v: v["mode"] == "hold"), 3.0, "mode hold")
@@ -226,6 +246,7 @@ def test_streaming_goes_on_through_a_planner_kill_9(world):
         res = call(plan, Trigger.Request(), 60.0)
         return res if not res.message.startswith(("no users", "no region")) else None
     before = stream_values(w, lambda v: True)[-1]["trajectory_stamp"]  # the hand-made trajectory's
+    w.diag.clear()
     assert wait_until(attempt, 60.0, "a plan", poll_s=0.2).success
     stamp = wait_until(lambda: stream_values(w, lambda v: v["mode"] in ("transfer", "loop") and
                                              v["trajectory_stamp"] != before), 10.0, "the planner's trajectory")
@@ -245,7 +266,7 @@ def test_streaming_goes_on_through_a_planner_kill_9(world):
                "setpoints after the restart")
     assert_no_gap(w, restarted, "the restart")
     assert stamp[-1]["trajectory_stamp"] == stream_values(w, lambda v: True)[-1]["trajectory_stamp"]
-    assert w.server.alive() and "Traceback" not in w.server.text()
+    assert w.server.alive() and "Traceback" not in w.server.text() and "failed:" not in w.server.text()
 
 
 def test_the_server_stops_cleanly(world):

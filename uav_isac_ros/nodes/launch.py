@@ -1,4 +1,5 @@
-"""The console scripts ``planner``, ``sensing``, ``trajectory_server`` and ``follower``: a stop signal at any moment ends the process quietly.
+"""The console scripts ``planner``, ``sensing``, ``trajectory_server`` and ``follower``: a stop signal at any moment
+ends the process quietly.
 
 This module imports nothing heavy, so its handlers are in place before rclpy, numpy or the planner
 load: a SIGINT or SIGTERM during those imports ends the process at once with code 0 and no traceback

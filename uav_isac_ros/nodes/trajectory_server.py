@@ -70,7 +70,8 @@ class TrajectoryServerNode(ManagedNode):
             and ``tracking_tolerance_m`` of the trajectory with the same stamp.
           ``vehicle_pose`` (geometry_msgs/PoseStamped, best effort, volatile, depth 10): the flown position (the
             transfer's start, the tracking monitor's input); another frame or a zero stamp is dropped.
-        Publications while active (reliable, volatile, depth 10), at ``setpoint_rate_hz``, all with one stamp (now):
+        Publications while active (reliable, volatile, depth 10), at ``setpoint_rate_hz`` from a thread of their own,
+          all with one stamp (now):
           ``setpoint`` (geometry_msgs/PoseStamped): commanded position at the altitude, heading along the velocity;
           ``setpoint_velocity`` (geometry_msgs/TwistStamped): the commanded velocity;
           ``setpoint_trajectory`` (trajectory_msgs/MultiDOFJointTrajectory, one point): position, velocity and
@@ -97,8 +98,8 @@ class TrajectoryServerNode(ManagedNode):
         self._tracking_level = TrackingLevel.OK
         self._last_event = StreamEvent.NONE
         self._last_setpoint_s: Optional[float] = None
-        self._timer = None
-        self._stream_group = MutuallyExclusiveCallbackGroup()  # the setpoint timer alone: never behind anything
+        self._stream_thread: Optional[threading.Thread] = None  # the setpoint stream: a thread of its own
+        self._stream_stop = threading.Event()
         io, pose, srv, status = (MutuallyExclusiveCallbackGroup() for _ in range(4))
         self.create_subscription(RosMultiDOFJointTrajectory, "trajectory_timed", self._on_trajectory, latched_qos(),
                                  callback_group=io)
@@ -141,9 +142,10 @@ class TrajectoryServerNode(ManagedNode):
         self._serving = True
         with self._lock:
             self._note(self._stream.activate(self._now(), self._vehicle))
-        if self._timer is None:
-            self._timer = self.create_timer(1.0 / float(self._param("setpoint_rate_hz")), self._on_tick,
-                                            callback_group=self._stream_group)
+        if self._stream_thread is None:
+            self._stream_thread = threading.Thread(target=self._stream_loop, name="setpoints", daemon=True,
+                                                   args=(1.0 / float(self._param("setpoint_rate_hz")),))
+            self._stream_thread.start()
         return TransitionCallbackReturn.SUCCESS
 
     def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
@@ -157,6 +159,12 @@ class TrajectoryServerNode(ManagedNode):
         with self._lock:
             self._stream.deactivate(self._now())
         return super().on_shutdown(state)
+
+    def destroy_node(self) -> None:
+        self._stream_stop.set()  # the stream's thread ends before its publishers do
+        if self._stream_thread is not None and self._stream_thread is not threading.current_thread():
+            self._stream_thread.join(timeout=5.0)
+        super().destroy_node()
 
     # -- inputs -------------------------------------------------------------------------------------
     def _now(self) -> int:
@@ -232,6 +240,20 @@ class TrajectoryServerNode(ManagedNode):
         (self.get_logger().warning if event in WARN_EVENTS else self.get_logger().info)(EVENT_TEXT[event])
 
     # -- the stream ---------------------------------------------------------------------------------
+    def _stream_loop(self, period_s: float) -> None:
+        """Tick every ``period_s`` on a monotonic grid, in this thread rather than an executor timer: a setpoint
+        waits for no executor dispatch and no other callback (measured: the executor's timer let 0.27 s pass
+        between two setpoints on a loaded 2-core machine while a planner process started beside the server)."""
+        next_s = time.monotonic()
+        while not self._stream_stop.is_set():
+            self._on_tick()
+            next_s += period_s
+            late_s = time.monotonic() - next_s
+            if late_s > period_s:  # held up for over a period: the grid restarts now (no burst to catch up)
+                next_s += late_s
+            if self._stream_stop.wait(max(next_s - time.monotonic(), 0.0)):
+                return
+
     def _on_tick(self) -> None:
         try:
             with self._lock:  # the time is read under the lock: a hold or resume never starts after it
@@ -241,7 +263,7 @@ class TrajectoryServerNode(ManagedNode):
                 if active is not None and active is not self._monitored:
                     self._monitored = active
                     self._monitor.set_plan(active.loop, active.tolerance_m)
-            if sp is None:
+            if sp is None or not self.context.ok():
                 self._last_setpoint_s = None
                 return
             self._pub_setpoint.publish(setpoint_to_ros(sp.xy_m, sp.altitude_m, sp.yaw_rad, sp.frame_id, now))
@@ -276,9 +298,10 @@ class TrajectoryServerNode(ManagedNode):
             statuses = [stream_status(mode.value, stamp, diag.WARN if warn else diag.OK, text,
                                       self.get_fully_qualified_name(), extra),
                         server_tracking_status(report, self.get_fully_qualified_name())]
-            if report.level != self._tracking_level and report.level != TrackingLevel.OK:
-                log = self.get_logger().warning if report.level == TrackingLevel.WARN else self.get_logger().info
-                log(f"tracking: {report.message}")
+            if report.level != self._tracking_level and report.level == TrackingLevel.WARN:
+                self.get_logger().warning(f"tracking: {report.message}")  # one severity per call site (rclpy)
+            elif report.level != self._tracking_level and report.level != TrackingLevel.OK:
+                self.get_logger().info(f"tracking: {report.message}")
             self._tracking_level = report.level
             if self.context.ok():
                 self._pub_diag.publish(diag.array_to_ros(statuses, self.get_clock().now().to_msg()))
