@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from uav_isac_ros.model.commanded import Interpolation
@@ -92,6 +92,8 @@ def test_transfer_refuses_a_loop_faster_than_v():
 @settings(max_examples=25, deadline=None)
 @given(st.integers(4, 12), st.floats(2.0, 4.0), st.integers(0, 2**31 - 1), st.sampled_from(list(Interpolation)),
        st.floats(0.5, 5.0))
+# a start speed above V, scaled to V: the stop piece's widened bound was V + 1 ulp (found by hypothesis)
+@example(n=10, slot_s=3.5, seed=208, kind=Interpolation.CUBIC_SPLINE, A=1.0)
 def test_transfer_is_proven_on_random_loops(n, slot_s, seed, kind, A):
     rng = np.random.default_rng(seed)
     xy = rng.uniform(-40, 40, (n, 2))

@@ -192,7 +192,7 @@ def plan_transfer(p0, v0, t0_ns: int, loop: Loop, max_speed_mps: float, max_acce
     v0 = np.asarray(v0, float).reshape(2)
     speed0 = float(np.linalg.norm(v0))
     if speed0 > V:
-        v0 = v0 * (V / speed0) / BOUND_SAFETY
+        v0 = v0 * (V / speed0) / BOUND_SAFETY**2  # its widened bound (the stop piece's |v0| * BOUND_SAFETY) stays <= V
     pieces: list[HermitePiece] = []
     piece = _search(p0, v0, t0_ns, loop, V, A)
     if piece is None:
