@@ -237,7 +237,10 @@ class TrajectoryServerNode(ManagedNode):
         if event in (StreamEvent.NONE, StreamEvent.SAME_TRAJECTORY):
             return
         self._last_event = event
-        (self.get_logger().warning if event in WARN_EVENTS else self.get_logger().info)(EVENT_TEXT[event])
+        if event in WARN_EVENTS:  # one severity per call site: rclpy refuses a change (ValueError)
+            self.get_logger().warning(EVENT_TEXT[event])
+        else:
+            self.get_logger().info(EVENT_TEXT[event])
 
     # -- the stream ---------------------------------------------------------------------------------
     def _stream_loop(self, period_s: float) -> None:
