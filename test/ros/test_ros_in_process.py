@@ -358,8 +358,10 @@ def test_the_planner_publishes_no_setpoint(world):
     subscribed = {name for name, _ in w.planner.get_subscriber_names_and_types_by_node(w.planner.get_name(),
                                                                                         w.planner.get_namespace())}
     assert "/users" in subscribed and "/vehicle_pose" not in subscribed
-    statuses = [s.name for m in w.diag.messages for s in m.status if s.hardware_id == w.planner.get_fully_qualified_name()]
-    assert statuses and "planner: tracking" not in statuses
+    statuses = wait_until(lambda: [s.name for m in w.diag.messages for s in m.status
+                                   if s.hardware_id == w.planner.get_fully_qualified_name()], 10.0,
+                          "a diagnostics status of the planner")  # (alone, no earlier test waited for one)
+    assert "planner: tracking" not in statuses
 
 
 def test_nodes_still_answer_after_everything(world):

@@ -210,6 +210,8 @@ def test_bad_poses_are_dropped_with_a_warning_and_poses_that_stop_go_stale(world
 
 
 def test_the_server_and_the_planner_stop_cleanly(world):
+    # the follower appears at the first setpoint: no pose before it, so the stream started on the loop and said so
+    assert "[WARN]" in world.procs.server.text() and "the stream starts ON THE LOOP" in world.procs.server.text()
     for proc in (world.procs.server, world.procs.planner):
         assert proc.stop() == 0, proc.text()[-3000:]
         assert "Traceback" not in proc.text()

@@ -225,6 +225,7 @@ def assert_no_gap(w, event_ns: int, what: str) -> None:
     assert t.size > 10
     gaps = np.diff(t) / NS_PER_S
     k = int(np.argmax(gaps))
+    print(f"setpoints around {what}: largest gap {gaps[k]:.3f} s, median {np.median(gaps):.3f} s, {t.size} setpoints")
     assert gaps[k] <= MAX_GAP_S, (f"a {gaps[k]:.3f} s gap between setpoints, {(t[k] - event_ns) / NS_PER_S:+.2f} s from "
                                   f"{what} (median gap {np.median(gaps):.3f} s)")
 
