@@ -373,22 +373,29 @@ def duration_from_ros(d: RosDuration) -> int:
 
 
 def trajectory_timed_to_ros(xy_m: np.ndarray, altitude_m: float, start_ns: int, slot_s: float, frame_id: str,
-                            joint_name: str = TRAJECTORY_JOINT) -> RosMultiDOFJointTrajectory:
+                            joint_name: str = TRAJECTORY_JOINT, velocities_mps: Optional[np.ndarray] = None,
+                            accelerations_mps2: Optional[np.ndarray] = None) -> RosMultiDOFJointTrajectory:
     """``trajectory_timed``: one point per slot, transform = pose (x, y, altitude; rotation = heading),
-    velocity = the leg velocity to the next pose, acceleration zero (constant within a leg),
-    time_from_start = n * slot (whole ns, as the Path's stamps), header.stamp = period start."""
+    time_from_start = n * slot (whole ns, as the Path's stamps), header.stamp = period start; velocity and
+    acceleration the commanded trajectory's at the pose's time (CONTRACT section 6; the linear path's by default:
+    the leg velocity to the next pose and acceleration zero, constant within a leg;
+    ``msg_adapters.setpoints.commanded_timed_to_ros`` gives the spline's)."""
     xy = _finite(np.asarray(xy_m, float).reshape(-1, 2), "trajectory")
     if not (math.isfinite(slot_s) and slot_s > 0):
         raise ValueError(f"slot length must be a finite number > 0, got {slot_s!r}")
     msg = RosMultiDOFJointTrajectory(header=header_to_ros(frame_id, start_ns), joint_names=[joint_name])
     yaw = trajectory_headings(xy)
-    vel = leg_velocities_mps(xy, slot_s)
+    vel = leg_velocities_mps(xy, slot_s) if velocities_mps is None else _finite(
+        np.asarray(velocities_mps, float).reshape(-1, 2), "trajectory_timed velocity")
+    acc = None if accelerations_mps2 is None else _finite(
+        np.asarray(accelerations_mps2, float).reshape(-1, 2), "trajectory_timed acceleration")
     for n, (x, y) in enumerate(xy):
         point = RosMultiDOFJointTrajectoryPoint(time_from_start=duration_to_ros(round(n * slot_s * NS_PER_S)))
         point.transforms = [RosTransform(translation=RosVector3(x=float(x), y=float(y), z=float(altitude_m)),
                                          rotation=heading_to_ros(yaw[n]))]
         point.velocities = [RosTwist(linear=RosVector3(x=float(vel[n, 0]), y=float(vel[n, 1]), z=0.0))]
-        point.accelerations = [RosTwist()]
+        point.accelerations = [RosTwist() if acc is None else
+                               RosTwist(linear=RosVector3(x=float(acc[n, 0]), y=float(acc[n, 1]), z=0.0))]
         msg.points.append(point)
     return msg
 
@@ -396,7 +403,9 @@ def trajectory_timed_to_ros(xy_m: np.ndarray, altitude_m: float, start_ns: int, 
 def trajectory_timed_from_ros(msg: RosMultiDOFJointTrajectory, frame_id: Optional[str] = None,
                               min_points: int = 3) -> TimedTrajectory:
     """The loop of a ``trajectory_timed`` message; checks one joint, uniform times from 0, one altitude,
-    and that each velocity is the leg to the next pose over the slot."""
+    and, for the linear path (every acceleration zero), that each velocity is the leg to the next pose over the
+    slot. A message with accelerations is the commanded spline (CONTRACT section 6): its velocities are taken as
+    carried (``msg_adapters.setpoints.received_trajectory_from_ros`` checks them against the spline)."""
     check_frame(msg.header.frame_id, frame_id, "trajectory_timed")
     if len(msg.joint_names) != 1:
         raise ValueError(f"trajectory_timed: needs exactly one joint, got {list(msg.joint_names)}")
@@ -422,8 +431,10 @@ def trajectory_timed_from_ros(msg: RosMultiDOFJointTrajectory, frame_id: Optiona
         raise ValueError(f"trajectory_timed: every point must have the same altitude z > 0, got {z.min():g}..{z.max():g} m")
     slot_s = float(slot_ns) / NS_PER_S
     legs = leg_velocities_mps(xyz[:, :2], slot_s)
+    spline = any(p.accelerations and (p.accelerations[0].linear.x != 0.0 or p.accelerations[0].linear.y != 0.0)
+                 for p in msg.points)
     bad = np.flatnonzero(np.hypot(*(vel - legs).T) > 1e-6 * max(1.0, float(np.abs(legs).max())))
-    if bad.size:
+    if bad.size and not spline:
         raise ValueError(f"trajectory_timed point {int(bad[0])}: velocity is not the leg to the next pose over the slot")
     yaw = np.array([heading_from_ros(p.transforms[0].rotation) for p in msg.points])
     return TimedTrajectory(xyz[:, :2].copy(), float(z[0]), time_from_ros(msg.header.stamp), slot_s, yaw,

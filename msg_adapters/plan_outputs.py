@@ -15,9 +15,9 @@ from sensor_msgs.msg import NavSatFix as RosNavSatFix
 from std_msgs.msg import Float64MultiArray as RosFloat64MultiArray
 from trajectory_msgs.msg import MultiDOFJointTrajectory as RosMultiDOFJointTrajectory
 
-from msg_adapters.conversions import (boundary_to_ros, origin_to_ros, path_to_ros, points_to_ros, schedule_to_ros,
-                                      trajectory_timed_to_ros)
+from msg_adapters.conversions import boundary_to_ros, origin_to_ros, path_to_ros, points_to_ros, schedule_to_ros
 from msg_adapters.parameters import plan_parameters_to_ros
+from msg_adapters.setpoints import commanded_timed_to_ros
 
 from uav_isac_ros.model.loop import Loop
 from uav_isac_ros.planner.result import PlanResult
@@ -53,10 +53,11 @@ def plan_outputs(result: PlanResult, start_ns: int, node_fqn: str) -> PlanOutput
     """The messages of a PlanResult (its trajectory passed the core's exact check) with period start ``start_ns``."""
     sc, frame = result.scenario, result.scenario.frame_id
     return PlanOutputs(
-        Published(result, Loop(np.asarray(result.xy_m, float), start_ns, result.slot_s), frame, sc.altitude_m),
+        Published(result, Loop(np.asarray(result.xy_m, float), start_ns, result.slot_s, result.interpolation), frame,
+                  sc.altitude_m),
         plan_parameters_to_ros(sc.to_dict(), node_fqn, start_ns),
         path_to_ros(result.xy_m, sc.altitude_m, start_ns, result.slot_s, frame),
-        trajectory_timed_to_ros(result.xy_m, sc.altitude_m, start_ns, result.slot_s, frame),
+        commanded_timed_to_ros(result.commanded(), sc.altitude_m, start_ns, frame),
         origin_to_ros(sc.origin, frame, start_ns) if sc.origin is not None else None,
         schedule_to_ros(result.schedule),
         boundary_to_ros(result.omega.boundary_polygon(OMEGA_BOUNDARY_POINTS), frame, start_ns),

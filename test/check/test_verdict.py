@@ -30,7 +30,7 @@ def test_a_feasible_circle_has_one_proven_verdict_per_constraint_and_slot(setup)
     chk = exact_check(model, audit, xy)
     assert [v.kind for v in chk.verdicts] == [ConstraintKind.SPEED] * n + [ConstraintKind.DETECTION] * n + [
         ConstraintKind.CRB] * n
-    for kind in ConstraintKind:
+    for kind in (ConstraintKind.SPEED, ConstraintKind.DETECTION, ConstraintKind.CRB):
         assert [v.slot for v in _of(chk, kind)] == list(range(n))
     assert all(v.state is VerdictState.PROVEN for v in chk.verdicts) and chk.state is VerdictState.PROVEN and chk.ok
     # speed: the step from pose n to pose n+1 (cyclic) against delta V, with both poses
@@ -129,3 +129,28 @@ def test_refining_nothing_reports_the_certificate_as_it_is(setup):
     cert = certify(model, region, xy, limit_m2=model.crb_max_m2, tolerance=1e-3)
     np.testing.assert_array_equal(chk.certificate.per_slot_lower_bound_m2, cert.per_slot_lower_bound_m2)
     np.testing.assert_array_equal(chk.certificate.per_slot_witness_m, cert.per_slot_witness_m)
+
+
+def test_the_commanded_spline_has_a_speed_and_an_acceleration_verdict_per_segment(setup):
+    """With ``max_acceleration_mps2`` every segment's proven bounds are verdicts too (CONTRACT section 6); a limit
+    below a segment's bound violates exactly the segments over it, and their line names the segment."""
+    from dataclasses import replace
+
+    from uav_isac_ros.model.commanded import CommandedTrajectory
+
+    model, audit, _ = setup
+    n = model.num_slots
+    xy = circle(np.zeros(2), 30.0, n) * np.array([1.0, 0.6])  # an ellipse: the segments' bounds differ
+    traj = CommandedTrajectory.spline(xy, model.slot_s)
+    limit = float(np.median(traj.acceleration_bound_mps2))
+    assert traj.acceleration_bound_mps2.max() > limit
+    chk = exact_check(replace(model, max_acceleration_mps2=limit), audit, xy)
+    speed, accel = _of(chk, ConstraintKind.COMMANDED_SPEED), _of(chk, ConstraintKind.ACCELERATION)
+    assert [v.slot for v in speed] == [v.slot for v in accel] == list(range(n))
+    np.testing.assert_array_equal([v.value for v in accel], traj.acceleration_bound_mps2)
+    over = [v.slot for v in accel if v.state is VerdictState.VIOLATED]
+    assert over == np.flatnonzero(traj.acceleration_bound_mps2 > limit).tolist()
+    assert over and chk.state is VerdictState.VIOLATED and not chk.ok and not chk.motion_ok
+    line = next(v for v in accel if v.slot == over[0]).line(n)
+    assert line.startswith("acceleration:") and f"segment {over[0]}" in line
+    assert all(v.state is VerdictState.PROVEN for v in speed) == bool(np.all(traj.speed_bound_mps <= model.max_speed_mps))
