@@ -118,3 +118,18 @@ def test_server_diagnostics():
     assert sp.server_tracking_from_ros(status) == report
     with pytest.raises(ValueError, match="not a 'trajectory_server: tracking'"):
         sp.server_tracking_from_ros(DiagnosticStatus(name="planner: tracking"))
+
+
+def test_the_planner_s_spline_message_is_read_by_the_ground_station_s_reader():
+    """A spline plan's ``trajectory_timed`` (the planner's ``plan_outputs``) carries the spline's velocities: the
+    plain reader (``conversions.trajectory_timed_from_ros``, the ground station's) takes them as carried, while a
+    linear message whose velocities are not the legs is still refused."""
+    from msg_adapters.conversions import trajectory_timed_from_ros
+
+    spline = CommandedTrajectory.from_poses(XY, 2.5, Interpolation.CUBIC_SPLINE)
+    got = trajectory_timed_from_ros(sp.commanded_timed_to_ros(spline, 30.0, NS, "map"), "map")
+    np.testing.assert_array_equal(got.xy_m, XY)
+    np.testing.assert_array_equal(got.velocities_mps, spline.pose_velocities_mps)
+    wrong = trajectory_timed_to_ros(XY, 30.0, NS, 2.5, "map", velocities_mps=spline.pose_velocities_mps)
+    with pytest.raises(ValueError, match="not the leg"):
+        trajectory_timed_from_ros(wrong)
