@@ -82,13 +82,13 @@ class LapTiming:
                     f"{float(np.max(self.cruise_speed_mps)):.2f} m/s), acceptance radius {self.acceptance_radius_m:g} m; "
                     f"the slots drift by up to {self.max_drift_s:.2f} s over a lap (slot {self.slot_s:.2f} s).\n"
                     "A mission keeps the path but not the slot timing (the autopilot slows down at every waypoint); "
-                    "the planner's setpoint stream keeps both.")
+                    "the trajectory server's setpoint stream keeps both.")
         return (f"predicted lap {self.lap_s:.2f} s against the period {self.period_s:.2f} s ({excess:+.2f} s, "
                 f"{100.0 * excess / self.period_s:+.1f} %) at acceleration {self.acceleration_mps2:g} m/s^2 and acceptance "
                 f"radius {self.acceptance_radius_m:g} m; the slots drift by up to {self.max_drift_s:.2f} s over a lap "
                 f"(slot {self.slot_s:.2f} s).\n"
                 "A mission keeps the path but not the slot timing (the autopilot slows down at every waypoint); "
-                "the planner's setpoint stream keeps both.")
+                "the trajectory server's setpoint stream keeps both.")
 
 
 def leg_lengths_m(xy_m: np.ndarray) -> np.ndarray:
