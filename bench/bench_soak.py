@@ -1,11 +1,15 @@
-"""Soak benchmark (issue 16, point 5; ``make bench``, not a test): both nodes as processes for a long run
-with moving users, a steady request stream, a vehicle pose stream and planner kills.
+"""Soak benchmark (issue 16, point 5; issue 23; ``make bench``, not a test): the planner, sensing and trajectory
+server nodes as processes for a long run with moving users, a steady request stream, a vehicle pose stream and
+planner kills.
 
-Both nodes run as users run them (``.venv/bin/planner`` and ``.venv/bin/sensing`` with
-``--ros-args --params-file config/params.yaml``) on a free ROS domain with discovery limited to
-this machine (``uav_isac_ros.nodes.domain.isolated_env``); the planner gets ``-p state_dir:=DIR``,
-DIR in a fresh temporary folder (so a kept plan never comes from another run). A client node in
-this process, for ``--duration-s`` seconds (default 1800):
+The nodes run as users run them (``.venv/bin/planner`` and ``.venv/bin/sensing`` with ``--ros-args --params-file
+config/params.yaml``; ``.venv/bin/trajectory_server`` with ``--params-file config/trajectory_server.yaml -p
+setpoint_rate_hz:=R``, or, in a venv installed before that script existed, its entry point
+``uav_isac_ros.nodes.launch:trajectory_server`` through this Python, as ``examples/run_demo.py`` does) on a free ROS
+domain with discovery limited to this machine (``uav_isac_ros.nodes.domain.isolated_env``); the planner gets ``-p
+state_dir:=DIR``, DIR in a fresh temporary folder (so a kept plan never comes from another run). The trajectory
+server is the one source of ``setpoint`` (it streams the planner's latched ``trajectory_timed``); it is never
+killed. A client node in this process, for ``--minutes`` (or ``--duration-s``; default 30 min):
 
 - **re-plans** every ``--replan-every-s`` (20 s): the users (those of ``config/paper.yaml``) drift
   ``--drift-m`` metres (random walk, seeded) inside the paper's 400 m x 400 m area and within
@@ -16,29 +20,37 @@ this process, for ``--duration-s`` seconds (default 1800):
   ``request_stamp``; a request not answered within ``--lost-after-s`` (5 s) is lost, a second answer
   is a duplicate; in-region answers that are not detected / not satisfied are counted (must be 0);
 - **a vehicle**: ``vehicle_pose`` (geometry_msgs/PoseStamped, best effort) at ``--pose-rate-hz`` (20)
-  that follows the last ``setpoint`` at up to 1.5 times the speed limit;
+  that follows the last ``setpoint`` at up to 1.5 times the speed limit (the server's transfer start and
+  tracking monitor input);
 - **planner kills**: SIGKILL of the planner process at ``--kill-offset-s + k * --kill-every-s`` (600 s;
   the offset, default half a re-plan period, puts the kill between two re-plans: mid-flight, not
-  mid-solve) and an immediate restart with the same arguments; measured: the time from the restart to
-  the first ``setpoint`` and to the first ``trajectory``, whether both came unasked (before the next
-  ``planner/plan`` call), whether the Path came back with the header.stamp (and poses) it had before
-  the kill, the distance of the first new setpoint from where the old loop commands the vehicle at
-  that time, and processes of the killed planner's process group left running (workers);
+  mid-solve) and an immediate restart with the same arguments; measured per kill: **setpoint continuity**,
+  the largest gap between consecutive setpoints from ``--kill-window-before-s`` (5 s) before the kill to
+  ``--kill-window-after-s`` (30 s) after it, against ``--max-setpoint-gap-s`` (default 2.5 setpoint periods: 0.25 s
+  at 10 Hz, issue 23): by stamp (the server stamps a setpoint when it publishes it: its stream, the verdict) and by
+  arrival in this client (that adds the transport and this process's own delays on a shared machine: reported,
+  with a verdict of its own, not in the exit code), the setpoints received there against the rate, the largest
+  distance of a setpoint from the old loop from the kill to the next ``planner/plan`` call (the server keeps
+  streaming it); the time from the restart to the first ``trajectory``, whether it came unasked (before the next
+  ``planner/plan`` call) and with the header.stamp (and poses) it had before the kill; and processes of the killed
+  planner's process group left running (workers);
 - throughout: every step between consecutive ``setpoint`` messages (by stamp) against the speed limit
   (``max_speed_mps`` of the params file): |dp| / dt <= V (1 + ``--speed-rel-tol``) + ``--speed-abs-tol-m``
   / dt; the largest implied speed and every step above it (a jump), with times; the longest gap
-  between setpoints; the RSS of both nodes (and of their child processes) from /proc every
-  ``--rss-every-s`` (10 s): first, max, last, per planner process and for the sensing node.
+  between setpoints (by stamp and by arrival) and the measured setpoint rate; the server's WARN lines (a
+  held-up stream, tracking); the RSS of the three nodes (and of their child processes) from /proc every
+  ``--rss-every-s`` (10 s): first, max, last, per planner process, for the sensing node and the server.
 
 A progress line every ``--progress-every-s`` (30 s), a table at the end, everything in
 ``bench/soak_results.json`` (``--output``). Every wait is bounded, every process is ended in a
 ``finally`` (SIGINT, then SIGKILL). Node logs go to the temporary folder (printed; kept).
 
-A short run: ``--duration-s 120 --kill-every-s 60 --replan-every-s 20``. ``--source DIR`` runs both
-nodes from another checkout (``git archive HEAD | tar -x -C DIR``) with this venv's Python.
+A short run: ``--minutes 3 --kill-every-s 60 --output /tmp/soak_3min.json`` (kills at 70 s and 130 s). ``--source
+DIR`` runs the nodes from another checkout (``git archive HEAD | tar -x -C DIR``) with this venv's Python.
 ``--no-state-dir-param`` leaves ``state_dir`` out: the planner declares it (read-only) since issue 16, and
 an older planner ignores the override (rclpy ignores overrides of undeclared parameters), so it is passed
-by default. Exit code 0 when no answer was lost and no setpoint step exceeded the speed limit, else 1.
+by default. Exit code 0 when no answer was lost, no setpoint step exceeded the speed limit and no gap between
+setpoints around a kill (by stamp) exceeded ``--max-setpoint-gap-s``, else 1.
 """
 from __future__ import annotations
 
@@ -158,18 +170,36 @@ def group_rss_mb(pgid: int, leader: int) -> float:
     return sum(rss_mb(p) or 0.0 for p in group_members(pgid) if p != leader)
 
 
-def node_cmd(name: str, source: Path, extra: list[str]) -> list[str]:
-    ros_args = ["--ros-args", "--params-file", str(ROOT / "config" / "params.yaml"), *extra]
+PARAMS = ROOT / "config" / "params.yaml"
+SERVER_PARAMS = ROOT / "config" / "trajectory_server.yaml"
+
+
+def node_cmd(name: str, source: Path, extra: list[str], params: Path = PARAMS) -> list[str]:
+    """The command of a node: the venv's console script, or from another checkout its module's ``main`` through this
+    Python. A venv installed before the ``trajectory_server`` existed lacks that script: it then runs its entry point
+    (``uav_isac_ros.nodes.launch:trajectory_server``) through this Python, as ``examples/run_demo.py`` does."""
+    ros_args = ["--ros-args", "--params-file", str(params), *extra]
     if source.resolve() == ROOT:
         exe = Path(sys.executable).parent / name
         if not exe.exists():
             exe = ROOT / ".venv" / "bin" / name
+        if not exe.exists() and name == "trajectory_server":
+            return [sys.executable, "-c", f"import sys; from uav_isac_ros.nodes.launch import {name}; sys.exit({name}())",
+                    *ros_args]
         if not exe.exists():
             raise RuntimeError(f"{exe} not found: run `make venv` first (it installs the console scripts)")
         return [str(exe), *ros_args]
     code = (f"import sys; sys.path.insert(0, {str(source)!r}); from uav_isac_ros.nodes.{name} import main; "
             "sys.exit(main())")
     return [sys.executable, "-c", code, *ros_args]
+
+
+def server_rate_hz() -> float:
+    """``setpoint_rate_hz`` of config/trajectory_server.yaml (the server's default rate)."""
+    import yaml
+
+    data = yaml.safe_load(SERVER_PARAMS.read_text()) or {}
+    return float(data["/**"]["ros__parameters"]["setpoint_rate_hz"])
 
 
 # -- statistics ----------------------------------------------------------------------------------------
@@ -225,7 +255,8 @@ class Soak:
         self.steps_checked = 0
         self.max_speed = (0.0, None)  # (implied speed, info)
         self.jumps: list[dict] = []
-        self.max_gap = (0.0, None)
+        self.max_gap = (0.0, None)  # by stamp
+        self.max_arrival_gap = (0.0, None)  # by arrival here (soak seconds)
         self.out_of_order = 0
         self.last_sp: Optional[tuple[int, float, float]] = None
         self.trajectories: list[dict] = []  # stamp, received t_s, wall ns, poses
@@ -242,6 +273,8 @@ class Soak:
         x, y = float(msg.pose.position.x), float(msg.pose.position.y)
         t = self.t()
         with self.lock:
+            if self.setpoints and t - self.setpoints[-1][3] > self.max_arrival_gap[0]:
+                self.max_arrival_gap = (t - self.setpoints[-1][3], {"t_s": round(t, 3), "dt_s": t - self.setpoints[-1][3]})
             self.setpoints.append((s, x, y, t))
             prev = self.last_sp
             if prev is not None and s <= prev[0]:
@@ -447,6 +480,7 @@ def run(args) -> dict:
     from diagnostic_msgs.msg import DiagnosticArray
     from geometry_msgs.msg import PointStamped, PolygonInstanceStamped, PoseArray, PoseStamped
     from nav_msgs.msg import Path as RosPath
+    from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
     from rclpy.executors import MultiThreadedExecutor
     from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
     from std_srvs.srv import Trigger
@@ -477,8 +511,9 @@ def run(args) -> dict:
 
     planners: list[NodeProc] = []
     sensing: Optional[NodeProc] = None
+    server: Optional[NodeProc] = None
     stops: list[dict] = []
-    rss: dict[str, list] = {"sensing": [], "sensing_children": []}
+    rss: dict[str, list] = {"sensing": [], "sensing_children": [], "server": [], "server_children": []}
     planner_rss: list[list] = []
     planner_children_rss: list[list] = []
     restarts: list[dict] = []
@@ -501,6 +536,9 @@ def run(args) -> dict:
 
     try:
         sensing = NodeProc("sensing", node_cmd("sensing", source, []), env, log_dir / "sensing.log")
+        server = NodeProc("trajectory_server", node_cmd("trajectory_server", source,
+                                                        ["-p", f"setpoint_rate_hz:={float(args.setpoint_rate_hz)!r}"],
+                                                        SERVER_PARAMS), env, log_dir / "trajectory_server.log")
         start_planner(0)
         node = rclpy.create_node("soak_client", context=context)
         executor = MultiThreadedExecutor(num_threads=4, context=context)
@@ -514,8 +552,10 @@ def run(args) -> dict:
         pubs = {k: node.create_publisher(PointStamped, f"{k}_requests", request_qos()) for k in ("localization", "detection")}
         pose_qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.BEST_EFFORT)
         pub_pose = node.create_publisher(PoseStamped, "vehicle_pose", pose_qos)
+        # a callback group of its own: the setpoints' arrival is not held up behind the 50 Hz answers
         node.create_subscription(PoseStamped, "setpoint", soak.on_setpoint,
-                                 QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=200, reliability=ReliabilityPolicy.RELIABLE))
+                                 QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=200, reliability=ReliabilityPolicy.RELIABLE),
+                                 callback_group=MutuallyExclusiveCallbackGroup())
         node.create_subscription(RosPath, "trajectory", soak.on_trajectory, latched_qos(1))
         for kind in ("localization", "detection"):
             node.create_subscription(DiagnosticArray, f"{kind}_results", lambda m, k=kind: soak.on_result(k, m), results_qos())
@@ -530,7 +570,8 @@ def run(args) -> dict:
             return True
 
         if not wait(lambda: pub_users.get_subscription_count() >= 1 and pub_regions.get_subscription_count() >= 2
-                    and pubs["localization"].get_subscription_count() >= 1 and pubs["detection"].get_subscription_count() >= 1,
+                    and pubs["localization"].get_subscription_count() >= 1 and pubs["detection"].get_subscription_count() >= 1
+                    and pub_pose.get_subscription_count() >= 1 and "trajectory_server ready" in server.text(),
                     args.startup_timeout_s):
             raise RuntimeError(f"the nodes did not come up within {args.startup_timeout_s:g} s (logs in {log_dir})")
         users = Users(sc.users_m, args.drift_m, args.max_offset_m, args.seed)
@@ -661,7 +702,8 @@ def run(args) -> dict:
         def sample_rss(t: float) -> None:
             p = planners[-1]
             for lst, val in ((planner_rss[-1], rss_mb(p.pid)), (planner_children_rss[-1], group_rss_mb(p.pid, p.pid)),
-                             (rss["sensing"], rss_mb(sensing.pid)), (rss["sensing_children"], group_rss_mb(sensing.pid, sensing.pid))):
+                             (rss["sensing"], rss_mb(sensing.pid)), (rss["sensing_children"], group_rss_mb(sensing.pid, sensing.pid)),
+                             (rss["server"], rss_mb(server.pid)), (rss["server_children"], group_rss_mb(server.pid, server.pid))):
                 if val is not None:
                     lst.append((round(t, 1), round(val, 2)))
 
@@ -675,9 +717,10 @@ def run(args) -> dict:
             ok = sum(1 for r in replans if r.get("success"))
             pr = planner_rss[-1][-1][1] if planner_rss[-1] else float("nan")
             sr = rss["sensing"][-1][1] if rss["sensing"] else float("nan")
+            tr = rss["server"][-1][1] if rss["server"] else float("nan")
             return (f"[{t:6.0f} s] planner #{len(planners) - 1} pid {planners[-1].pid} | plans {ok}/{len(replans)} ok | "
                     f"requests {sent} sent {ans} answered {pend} pending {lost} lost {dup} dup | setpoints {nsp}, max "
-                    f"{vmax:.2f} m/s, {jumps} jumps | RSS planner {pr:.0f} MB sensing {sr:.0f} MB")
+                    f"{vmax:.2f} m/s, {jumps} jumps | RSS planner {pr:.0f} MB sensing {sr:.0f} MB server {tr:.0f} MB")
 
         while True:
             now = time.monotonic()
@@ -686,6 +729,8 @@ def run(args) -> dict:
                 break
             if sensing.proc.poll() is not None:
                 raise RuntimeError(f"the sensing node exited with {sensing.proc.returncode} (log {sensing.log})")
+            if server.proc.poll() is not None:
+                raise RuntimeError(f"the trajectory server exited with {server.proc.returncode} (log {server.log})")
             if kill_times and t >= kill_times[0]:
                 kill_times.pop(0)
                 old = planners[-1]
@@ -694,7 +739,7 @@ def run(args) -> dict:
                     last_sp = soak.last_sp
                 old_path = before[-1] if before else None
                 busy = replan_busy.is_set()
-                kill_wall = wall_ns()
+                kill_wall, kill_t = wall_ns(), time.monotonic() - start
                 os.kill(old.pid, signal.SIGKILL)
                 old.proc.wait(timeout=10)
                 new = start_planner(len(planners))  # at once; then what is left of the old one's group
@@ -708,7 +753,8 @@ def run(args) -> dict:
                               "orphans_after_kill": len(orphans), "orphan_cmdlines": orphan_cmds,
                               "orphans_after_3s": len(orphans_3s), "orphans_killed": kill_group(old.pid)})
                 old.fh.close()
-                restart = {"t_s": round(new.started_mono - start, 3), "kill_wall_ns": kill_wall, "restart_wall_ns": new.started_wall_ns,
+                restart = {"t_s": round(new.started_mono - start, 3), "kill_t_s": round(kill_t, 3), "kill_wall_ns": kill_wall,
+                           "restart_wall_ns": new.started_wall_ns,
                            "planner": len(planners) - 1, "orphans_after_kill": len(orphans), "orphans_after_3s": len(orphans_3s),
                            "orphan_cmdlines": orphan_cmds,
                            "old_path": old_path,
@@ -768,41 +814,77 @@ def run(args) -> dict:
                 stops.append({"node": f"planner #{i}", "pid": p.pid, **p.stop()})
         if sensing is not None:
             stops.append({"node": "sensing", "pid": sensing.pid, **sensing.stop()})
+        if server is not None:
+            stops.append({"node": "trajectory_server", "pid": server.pid, **server.stop()})
         if executor is not None:
             executor.shutdown(timeout_sec=5.0)
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown(context=context)
     out.update(collect(soak, replans, restarts, stops, rss, planner_rss, planner_children_rss, planners, sensing, progress,
-                       state_dir, args))
+                       state_dir, args, server))
+    return out
+
+
+def setpoint_gaps(sps: list, lo_ns: int, hi_ns: int) -> dict:
+    """The setpoints (stamp ns, x, y, received t_s) stamped in [lo_ns, hi_ns]: how many, the largest gap between two
+    consecutive ones by stamp and by arrival here (with its time relative to ``lo_ns`` / the first arrival), the
+    largest implied speed."""
+    win = [sp for sp in sps if lo_ns <= sp[0] <= hi_ns]
+    out: dict = {"setpoints": len(win)}
+    if len(win) < 2:
+        return out
+    by_stamp = sorted(win)
+    ds = [(b[0] - a[0]) / NS for a, b in zip(by_stamp, by_stamp[1:])]
+    i = max(range(len(ds)), key=ds.__getitem__)
+    da = [b[3] - a[3] for a, b in zip(win, win[1:])]  # arrival order
+    j = max(range(len(da)), key=da.__getitem__)
+    speeds = [math.hypot(b[1] - a[1], b[2] - a[2]) / d for a, b, d in zip(by_stamp, by_stamp[1:], ds) if d > 0]
+    out.update(max_gap_s=ds[i], max_gap_at_s=(by_stamp[i][0] - lo_ns) / NS, max_arrival_gap_s=da[j],
+               max_arrival_gap_at_t_s=round(win[j + 1][3], 3), max_implied_speed_mps=max(speeds, default=float("nan")),
+               span_s=(by_stamp[-1][0] - by_stamp[0][0]) / NS)
     return out
 
 
 def finish_restart(r: dict, soak: Soak, replans: list, planners: list, Loop, np, args, start: float, force: bool) -> None:
-    """Fill in a restart's figures once its first setpoint and trajectory came (or at the end)."""
-    rw = r["restart_wall_ns"]
+    """Fill in a kill's figures once its setpoint window is over and the restarted planner's trajectory came (or at
+    the end of the run: then ``window_truncated`` says whether the window was cut short)."""
+    rw, kw = r["restart_wall_ns"], r["kill_wall_ns"]
+    lo = kw - int(args.kill_window_before_s * NS)
+    hi = kw + int(args.kill_window_after_s * NS)
     with soak.lock:
-        sps = [s for s in soak.setpoints if s[0] >= rw]
+        window_over = soak.last_sp is not None and soak.last_sp[0] >= hi
         trs = [tr for tr in soak.trajectories if tr["wall_ns"] >= rw]
-        before = [s for s in soak.setpoints if s[0] < r["kill_wall_ns"]]
+        if not force and (not window_over or not trs):
+            return
+        sps = list(soak.setpoints)
     calls = [c.get("called_wall_ns") for c in replans if c.get("called_wall_ns", 0) >= rw]
     first_call = min(calls) if calls else None
-    if not force and (not sps or not trs):
-        return
     r["first_plan_call_after_s"] = None if first_call is None else round((first_call - rw) / NS, 3)
-    if sps:
-        s = sps[0]
+    # setpoint continuity through the kill (the server streams on; the planner is gone and back)
+    g = setpoint_gaps(sps, lo, hi)
+    g["window_s"] = [-args.kill_window_before_s, args.kill_window_after_s]
+    g["window_truncated"] = not window_over
+    g["expected_setpoints"] = round((min(hi, max((sp[0] for sp in sps), default=lo)) - lo) / NS * args.setpoint_rate_hz, 1)
+    g["gap_limit_s"] = args.max_setpoint_gap_s
+    g["gap_ok"] = g.get("max_gap_s", math.inf) <= args.max_setpoint_gap_s  # the server's stream (stamped when published)
+    g["arrival_gap_ok"] = g.get("max_arrival_gap_s", math.inf) <= args.max_setpoint_gap_s  # and this client's delays
+    r["setpoint_continuity"] = g
+    after = [sp for sp in sps if sp[0] >= rw]
+    if after:
+        s = after[0]
         r["to_first_setpoint_s"] = round((s[0] - rw) / NS, 3)
-        r["setpoint_unasked"] = first_call is None or s[0] < first_call
-        if r["old_path"] is not None:
-            op = r["old_path"]
-            p_old = Loop(np.asarray(op["poses"]), op["stamp_ns"], op["slot_s"]).position_at(s[0])
+        op = r["old_path"]
+        if op is not None:
+            loop = Loop(np.asarray(op["poses"]), op["stamp_ns"], op["slot_s"])
+            p_old = loop.position_at(s[0])
             r["first_setpoint_from_old_loop_m"] = float(np.hypot(s[1] - p_old[0], s[2] - p_old[1]))
-        if before:
-            b = before[-1]
-            dt = (s[0] - b[0]) / NS
-            dp = math.hypot(s[1] - b[1], s[2] - b[2])
-            r["gap_step"] = {"dt_s": dt, "dp_m": dp, "speed_mps": dp / dt if dt > 0 else float("inf")}
+            until = first_call if first_call is not None else hi
+            kept = [sp for sp in sps if kw <= sp[0] < until]
+            if kept:
+                d = [float(np.hypot(sp[1] - q[0], sp[2] - q[1])) for sp in kept for q in [loop.position_at(sp[0])]]
+                r["setpoint_from_old_loop_max_m"] = max(d)
+                r["old_loop_checked_s"] = (kept[-1][0] - kept[0][0]) / NS
     else:
         r["to_first_setpoint_s"] = None
     if trs:
@@ -828,7 +910,7 @@ def first_plan_t(replans: list, planner: int) -> float:
 
 
 def collect(soak, replans, restarts, stops, rss, planner_rss, planner_children_rss, planners, sensing, progress,
-            state_dir: Path, args) -> dict:
+            state_dir: Path, args, server=None) -> dict:
     out: dict = {"progress": progress, "stops": stops}
     if soak is None:
         return out
@@ -847,9 +929,14 @@ def collect(soak, replans, restarts, stops, rss, planner_rss, planner_children_r
                              "max_at_s": round(soak.latency_max[1], 1)}
         out["inside_not_met_examples"] = soak.not_met_examples
         out["error_answer_examples"] = soak.error_examples
-        out["setpoints"] = {"received": len(soak.setpoints), "steps_checked": soak.steps_checked, "out_of_order": soak.out_of_order,
+        sps = soak.setpoints
+        span_s = (sps[-1][0] - sps[0][0]) / NS if len(sps) >= 2 else float("nan")
+        out["setpoints"] = {"source": "trajectory_server", "received": len(sps), "steps_checked": soak.steps_checked,
+                            "out_of_order": soak.out_of_order,
                             "max_implied_speed": soak.max_speed[1], "limit_mps": soak.v_max,
-                            "jumps": soak.jumps[:50], "jump_count": len(soak.jumps), "longest_gap": soak.max_gap[1]}
+                            "jumps": soak.jumps[:50], "jump_count": len(soak.jumps), "longest_gap": soak.max_gap[1],
+                            "longest_arrival_gap": soak.max_arrival_gap[1], "rate_hz_set": args.setpoint_rate_hz,
+                            "rate_hz_measured": (len(sps) - 1) / span_s if len(sps) >= 2 and span_s > 0 else float("nan")}
         out["vehicle"] = {"poses_sent": soak.poses_sent, "max_tracking_error_m": soak.vehicle_err_max}
         out["trajectories_received"] = len(soak.trajectories)
     out["replans"] = {"calls": len(replans), "ok": sum(1 for r in replans if r.get("success")),
@@ -861,13 +948,18 @@ def collect(soak, replans, restarts, stops, rss, planner_rss, planner_children_r
                       "records": [{k: v for k, v in r.items() if k != "called_wall_ns"} for r in replans]}
     out["restarts"] = [{k: v for k, v in r.items() if k not in ("old_path", "done", "last_setpoint_before")} for r in restarts]
     out["rss"] = {"sensing": rss_summary(rss["sensing"]), "sensing_children": rss_summary(rss["sensing_children"]),
+                  "server": rss_summary(rss["server"]), "server_children": rss_summary(rss["server_children"]),
                   "planner": [rss_summary(s, first_plan_t(replans, i)) for i, s in enumerate(planner_rss)],
                   "planner_children": [rss_summary(s, first_plan_t(replans, i)) for i, s in enumerate(planner_children_rss)],
-                  "samples": {"sensing": rss["sensing"], "planner": planner_rss}}
+                  "samples": {"sensing": rss["sensing"], "planner": planner_rss, "server": rss["server"]}}
     tracebacks = {}
-    for p in planners + ([sensing] if sensing is not None else []):
+    for p in planners + [q for q in (sensing, server) if q is not None]:
         tracebacks[p.log.name] = p.text().count("Traceback")
     out["tracebacks_in_logs"] = tracebacks
+    if server is not None:
+        warns = [ln.strip() for ln in server.text().splitlines() if ln.startswith(("[WARN]", "[ERROR]"))]
+        out["server_log"] = {"warnings": len(warns), "held_up_warnings": sum(1 for ln in warns if "since the previous one" in ln),
+                             "first_warnings": [ln[:300] for ln in warns[:10]]}
     try:
         out["state_dir_files"] = sorted(str(p.relative_to(state_dir)) for p in state_dir.rglob("*"))
     except OSError:
@@ -879,7 +971,13 @@ def collect(soak, replans, restarts, stops, rss, planner_rss, planner_children_r
                       "in_region_always_met": all(c["inside_not_met"] == 0 for c in counts.values()),
                       "sensing_rss_flat": out["rss"]["sensing"].get("flat"),
                       "planner_rss_flat": all(s.get("flat", True) for s in out["rss"]["planner"]),
-                      "restarts_restored": all(r.get("same_stamp") and r.get("trajectory_unasked") for r in restarts) if restarts else None}
+                      "server_rss_flat": out["rss"]["server"].get("flat"),
+                      "setpoint_gap_around_kills_ok": all((r.get("setpoint_continuity") or {}).get("gap_ok") for r in restarts)
+                      if restarts else None,
+                      "setpoint_arrival_gap_around_kills_ok": all((r.get("setpoint_continuity") or {}).get("arrival_gap_ok")
+                                                                  for r in restarts) if restarts else None,
+                      "restarts_restored": all(r.get("same_stamp") and r.get("trajectory_unasked") for r in restarts) if restarts else None,
+                      "server_never_held_up": out.get("server_log", {}).get("held_up_warnings", 0) == 0}
     return out
 
 
@@ -917,27 +1015,37 @@ def print_table(res: dict) -> None:
     sp = res["setpoints"]
     m = sp["max_implied_speed"] or {}
     g = sp["longest_gap"] or {}
-    print(f"  setpoints: {sp['received']} received, {sp['steps_checked']} steps checked, {sp['out_of_order']} out of order; "
+    ga = sp.get("longest_arrival_gap") or {}
+    print(f"  setpoints (trajectory server, {fmt(sp.get('rate_hz_set'), 'g')} Hz set, {fmt(sp.get('rate_hz_measured'), '.3f')} Hz "
+          f"measured): {sp['received']} received, {sp['steps_checked']} steps checked, {sp['out_of_order']} out of order; "
           f"largest implied speed {fmt(m.get('speed_mps'))} m/s at {fmt(m.get('t_s'), '.1f')} s "
-          f"(|dp| {fmt(m.get('dp_m'))} m in {fmt(m.get('dt_s'), '.3f')} s); longest gap {fmt(g.get('dt_s'), '.2f')} s at "
-          f"{fmt(g.get('t_s'), '.1f')} s")
+          f"(|dp| {fmt(m.get('dp_m'))} m in {fmt(m.get('dt_s'), '.3f')} s); longest gap {fmt(g.get('dt_s'), '.3f')} s by stamp "
+          f"at {fmt(g.get('t_s'), '.1f')} s, {fmt(ga.get('dt_s'), '.3f')} s by arrival at {fmt(ga.get('t_s'), '.1f')} s")
     print(f"  jumps over the speed limit: {sp['jump_count']}")
     for j in sp["jumps"][:10]:
         print(f"    at {j['t_s']:.1f} s (stamp {j['stamp']}): |dp| {j['dp_m']:.2f} m in {j['dt_s']:.3f} s = {j['speed_mps']:.1f} m/s")
     for r in res["restarts"]:
-        gs = r.get("gap_step") or {}
-        print(f"  restart at {r['t_s']:.1f} s (planner #{r['planner']}, during a plan call: {fmt(r['during_plan_call'])}): "
-              f"first setpoint after {fmt(r.get('to_first_setpoint_s'))} s (unasked: {fmt(r.get('setpoint_unasked'))}), "
+        c = r.get("setpoint_continuity") or {}
+        w = c.get("window_s") or [None, None]
+        print(f"  kill at {fmt(r.get('kill_t_s'), '.1f')} s, restart at {r['t_s']:.1f} s (planner #{r['planner']}, during a plan "
+              f"call: {fmt(r['during_plan_call'])}): setpoints from {fmt(w[0], 'g')} s to +{fmt(w[1], 'g')} s around the kill"
+              f"{' (window cut short by the end)' if c.get('window_truncated') else ''}: {c.get('setpoints', 0)} received "
+              f"({fmt(c.get('expected_setpoints'), 'g')} expected), largest gap {fmt(c.get('max_gap_s'), '.3f')} s by stamp, "
+              f"{fmt(c.get('max_arrival_gap_s'), '.3f')} s by arrival at {fmt(c.get('max_arrival_gap_at_t_s'), '.1f')} s (limit "
+              f"{fmt(c.get('gap_limit_s'), 'g')} s: stamps {'ok' if c.get('gap_ok') else 'OVER'}, arrival "
+              f"{'ok' if c.get('arrival_gap_ok') else 'OVER'}), largest implied speed {fmt(c.get('max_implied_speed_mps'))} m/s; "
+              f"setpoints from the kill to the next plan call at most {fmt(r.get('setpoint_from_old_loop_max_m'), '.3f')} m "
+              f"from the old loop ({fmt(r.get('old_loop_checked_s'), '.1f')} s checked); "
               f"trajectory after {fmt(r.get('to_trajectory_s'))} s (unasked: {fmt(r.get('trajectory_unasked'))}), "
-              f"same stamp: {fmt(r.get('same_stamp'))}, pose change {fmt(r.get('pose_change_max_m'))} m; first setpoint "
-              f"{fmt(r.get('first_setpoint_from_old_loop_m'))} m from the old loop; step over the gap {fmt(gs.get('dp_m'))} m in "
-              f"{fmt(gs.get('dt_s'))} s = {fmt(gs.get('speed_mps'))} m/s; processes of the killed planner's group left after "
-              f"0.2 s: {r['orphans_after_kill']}, after 3 s: {r['orphans_after_3s']}; "
-              f"next plan call {fmt(r.get('first_plan_call_after_s'))} s after the restart: "
+              f"same stamp: {fmt(r.get('same_stamp'))}, pose change {fmt(r.get('pose_change_max_m'))} m; "
+              f"processes of the killed planner's group left after 0.2 s: {r['orphans_after_kill']}, after 3 s: "
+              f"{r['orphans_after_3s']}; next plan call {fmt(r.get('first_plan_call_after_s'))} s after the restart: "
               f"{(r.get('next_plan') or {}).get('switch', '-')} switch")
     print(f"  {'RSS [MB]':<22} {'first':>7} {'base':>7} {'max':>7} {'last':>7} {'growth':>7} {'MB/h':>7} {'flat':>5}"
           "   (base: first sample after the process's first plan; growth = last - base)")
-    rows = [("sensing", res["rss"]["sensing"]), ("sensing children", res["rss"]["sensing_children"])]
+    rows = [("sensing", res["rss"]["sensing"]), ("sensing children", res["rss"]["sensing_children"]),
+            ("trajectory_server", res["rss"]["server"])]
+    rows += [("trajectory_server children", res["rss"]["server_children"])] if res["rss"]["server_children"].get("max_mb") else []
     rows += [(f"planner #{i}", s) for i, s in enumerate(res["rss"]["planner"])]
     rows += [(f"planner #{i} children", s) for i, s in enumerate(res["rss"]["planner_children"]) if s.get("max_mb")]
     for name, s in rows:
@@ -946,6 +1054,10 @@ def print_table(res: dict) -> None:
                   f"{s['growth_mb']:>7.1f} "
                   f"{fmt(s['slope_mb_per_h'], '.1f'):>7} {fmt(s['flat']):>5}")
     print(f"  vehicle_pose: {res['vehicle']['poses_sent']} sent, max tracking error {res['vehicle']['max_tracking_error_m']:.2f} m")
+    sl = res.get("server_log") or {}
+    print(f"  trajectory_server WARN/ERROR lines: {sl.get('warnings', '-')} (stream held up: {sl.get('held_up_warnings', '-')})")
+    for ln in sl.get("first_warnings", [])[:5]:
+        print(f"    {ln[:200]}")
     print(f"  state_dir files: {res.get('state_dir_files')}; tracebacks in logs: {res.get('tracebacks_in_logs')}")
     print("  node stops: " + "; ".join(f"{s.get('node')} {s.get('how')} -> exit {s.get('exit_code')}" for s in res["stops"]))
     print(f"  verdict: {res['verdict']}")
@@ -954,12 +1066,19 @@ def print_table(res: dict) -> None:
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--duration-s", type=float, default=1800.0, help="length of the soak after the first plan")
+    parser.add_argument("--minutes", type=float, default=None, help="length of the soak in minutes (overrides --duration-s)")
     parser.add_argument("--replan-every-s", type=float, default=20.0, help="period of the re-plans (users moving)")
     parser.add_argument("--rate-hz", type=float, default=50.0, help="requests per second, both kinds together")
     parser.add_argument("--kill-every-s", type=float, default=600.0, help="period of the planner kills (0: none)")
     parser.add_argument("--kill-offset-s", type=float, default=None,
                         help="kills at offset + k * period (default: half a re-plan period, between two re-plans)")
     parser.add_argument("--pose-rate-hz", type=float, default=20.0, help="rate of vehicle_pose")
+    parser.add_argument("--setpoint-rate-hz", type=float, default=None,
+                        help="the trajectory server's setpoint_rate_hz (default: config/trajectory_server.yaml's)")
+    parser.add_argument("--max-setpoint-gap-s", type=float, default=None,
+                        help="largest gap allowed between setpoints around a kill (default 2.5 periods: 0.25 s at 10 Hz)")
+    parser.add_argument("--kill-window-before-s", type=float, default=5.0, help="setpoint gaps checked from this before a kill")
+    parser.add_argument("--kill-window-after-s", type=float, default=30.0, help="... to this after it")
     parser.add_argument("--rss-every-s", type=float, default=10.0)
     parser.add_argument("--progress-every-s", type=float, default=30.0)
     parser.add_argument("--lost-after-s", type=float, default=5.0, help="a request not answered within this is lost")
@@ -978,12 +1097,19 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     if args.kill_offset_s is None:
         args.kill_offset_s = args.replan_every_s / 2.0
+    if args.minutes is not None:
+        args.duration_s = 60.0 * args.minutes
+    if args.setpoint_rate_hz is None:
+        args.setpoint_rate_hz = server_rate_hz()
+    if args.max_setpoint_gap_s is None:
+        args.max_setpoint_gap_s = 2.5 / args.setpoint_rate_hz
     res = run(args)
     print_table(res)
     Path(args.output).write_text(json.dumps(res, indent=1, default=str))
     print(f"results: {args.output}")
     v = res.get("verdict", {})
-    return 0 if "error" not in res and v.get("no_lost_answer") and v.get("no_jump_over_speed_limit") else 1
+    return 0 if ("error" not in res and v.get("no_lost_answer") and v.get("no_jump_over_speed_limit")
+                 and v.get("setpoint_gap_around_kills_ok") is not False) else 1
 
 
 if __name__ == "__main__":
