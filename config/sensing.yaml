@@ -40,6 +40,10 @@
     # tracking tolerance eps: the vehicle is anywhere within eps of pose n in slot n, and the plan is proven
     # for all such positions [m] (>= 0)
     tracking_tolerance_m: 0.0
+    # maximum UAV acceleration A: with it the commanded trajectory is the periodic cubic spline through the poses,
+    # its speed and acceleration bounded by max_speed_mps and A at every time [m/s^2] (NaN (default): unset, the
+    # seed's linear path; CONTRACT section 6)
+    max_acceleration_mps2: .nan
     # publish the WLS estimate from simulated noisy ranges instead of the true point
     simulate_measurements: false
     # judge requests with the parameters the active trajectory was planned with (the planner's plan_parameters
