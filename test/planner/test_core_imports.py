@@ -22,7 +22,7 @@ import yaml
 
 # The ROS glue: these import rclpy and the message packages by design (they are the nodes).
 ROS_GLUE = ("uav_isac_ros.nodes.planner", "uav_isac_ros.nodes.sensing", "uav_isac_ros.nodes.follower",
-            "uav_isac_ros.nodes.base")
+            "uav_isac_ros.nodes.trajectory_server", "uav_isac_ros.nodes.base")
 # Modules that run something when imported (``python -m`` entries), not imported by the walk.
 NOT_IMPORTED = ("uav_isac_ros.reproduce.__main__",)
 
