@@ -12,6 +12,8 @@ $(STAMP): setup.py constraints.txt package.xml
 	$(PYTHON) -m venv $(VENV)
 	$(VENV)/bin/pip install --quiet --upgrade "pip>=24" "setuptools>=70,<80" wheel
 	$(VENV)/bin/pip install --quiet -c constraints.txt -e ".[ros,test]"
+	# RotorPy without its declared requirements: the parts used need only numpy and scipy (see setup.py)
+	$(VENV)/bin/pip install --quiet --no-deps -c constraints.txt rotorpy==3.0.0
 	touch $(STAMP)
 
 lint: venv

@@ -32,6 +32,11 @@ setup(
         "pymap3d>=3.1,<4",  # geodesy of geo-referenced plans: WGS84 <-> ENU at the origin (CONTRACT section 5)
         "dask>=2024.8",  # uav-isac-sweep and the reproduction's --scheduler: Dask distributed is the engine
         "distributed>=2024.8",
+        # rotorpy==3.0.0 (constraints.txt): the follower's vehicle_model rotorpy and bench/bench_flight.py, imported
+        # lazily. Not listed here on purpose: RotorPy 3.0.0 declares cvxopt, pandas, gymnasium, timed_count, tqdm,
+        # matplotlib, pyyaml, but the parts used (rotorpy.vehicles.multirotor, rotorpy.controllers.quadrotor_control,
+        # rotorpy.wind.default_winds) import only numpy and scipy (required above). `make venv` installs it with
+        # `pip install --no-deps -c constraints.txt rotorpy==3.0.0`.
     ],
     extras_require={
         "ros": ["ros-jazzy-rclpy[fastrtps]>=7.1,<8", "ros-jazzy-common-interfaces>=5.3,<6"],
