@@ -1,0 +1,166 @@
+"""Flight bench (issue 23): RotorPy flies the plans, and the tracking tolerance is sized from the flight.
+
+For the paper scenario at xi_l 2.5 m^2 and the 50-slot scale scenario (``scale_n50_k8_xi2.5``), RotorPy's
+Hummingbird (drag on, SE(3) controller, tilt limit ``--tilt-max-deg`` 45) flies three periods of each
+commanded trajectory, fed directly (no ROS) with ``CommandedTrajectory.state_at`` at 100 Hz, judged from the
+second period (``uav_isac_ros/flight/flight_trial.py``):
+
+* ``linear, position``: today's path (linear between poses), position-only setpoints;
+* ``linear, position+velocity``: the same with the leg velocity as feed-forward;
+* ``spline A=2/3/5``: the periodic cubic spline planned with ``max_acceleration_mps2`` A, position + velocity
+  + acceleration feed-forward. Until the planner has the key (branch ``spline``), the spline through the
+  unconstrained plan's poses is flown instead and the row says so (``plan: unconstrained poses``).
+
+each with wind 0 and 5 m/s (along +x; ``--winds``). Per row: the error at the slot times (max, median), the max
+tilt and horizontal speed, the flown CRB of every judged window (proven over D from the positions flown at its
+slot times: windows over xi_l, the worst), and the plan's min throughput (what each A costs). The tolerance a
+flight supports is the max slot-time error over the judged periods rounded up to ``--round-m`` (0.25 m), per
+wind. Plans: planned here (``planner.plan``, method default, at ``--tracking-tolerance-m``), or read from
+PLAN.json files with ``--plan LABEL=PATH`` (labels ``paper-linear``, ``paper-A3``, ``scale-A2``, ...). Writes
+``bench/flight_results.json`` and prints a Markdown table; ``--quick`` flies the paper scenario only, A = 3, one
+period after the first. The real-time factor of each flight is reported (simulated s per wall s).
+
+    .venv/bin/python bench/bench_flight.py [--quick] [--plan paper-A3=PLAN.json ...]
+"""
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import math
+import os
+import platform
+import sys
+import time
+from datetime import date
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+SHARED = Path(os.environ.get("UAV_ISAC_SCENARIOS", ROOT.parent / "shared" / "scenarios"))
+SCALE_NAME = "scale_n50_k8_xi2.5"
+
+
+def _scenarios(quick: bool):
+    from uav_isac_ros.scenario import load_scenario
+
+    out = [("paper", load_scenario(ROOT / "config" / "paper.yaml").with_updates(crb_max_m2=2.5))]
+    if not quick and (SHARED / f"{SCALE_NAME}.yaml").exists():
+        out.append(("scale", load_scenario(SHARED / f"{SCALE_NAME}.yaml")))
+    return out
+
+
+def _supports_acceleration_limit(scenario) -> bool:
+    return any(f.name == "max_acceleration_mps2" for f in dataclasses.fields(scenario))
+
+
+def _plan(label: str, scenario, plans: dict, tolerance_m: float, accel):
+    """(PlanResult, how it was obtained) for a scenario label and an acceleration limit (None: unconstrained)."""
+    from uav_isac_ros.planner import plan
+    from uav_isac_ros.planner.restore import result_from_plan_json
+
+    key = f"{label}-{'linear' if accel is None else f'A{accel:g}'}"
+    if key in plans:
+        return result_from_plan_json(json.loads(Path(plans[key]).read_text())), f"PLAN.json {plans[key]}"
+    sc = scenario.with_updates(tracking_tolerance_m=tolerance_m)
+    if accel is not None:
+        sc = sc.with_updates(max_acceleration_mps2=accel)
+    t0 = time.perf_counter()
+    res = plan(sc, method="default")
+    return res, f"planned here ({time.perf_counter() - t0:.1f} s)"
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="paper scenario, A = 3, two periods")
+    ap.add_argument("--accelerations", default="2,3,5", help="spline acceleration limits A [m/s^2], comma separated")
+    ap.add_argument("--winds", default="0,5", help="wind speeds along +x [m/s], comma separated")
+    ap.add_argument("--periods", type=int, default=3, help="periods flown (judged from the second)")
+    ap.add_argument("--tilt-max-deg", type=float, default=45.0)
+    ap.add_argument("--airframe", default="hummingbird")
+    ap.add_argument("--tracking-tolerance-m", type=float, default=1.5,
+                    help="tracking tolerance the plans are made at (issue 23's done-when: 1.5 m)")
+    ap.add_argument("--paths", default="spline,linear-velocity,linear-position",
+                    help="which commanded paths to fly, in this order: spline, linear-velocity, linear-position")
+    ap.add_argument("--plan", action="append", default=[], help="LABEL=PATH: fly this PLAN.json (paper-linear, paper-A3, ...)")
+    ap.add_argument("--only", default=None, help="only the scenarios whose label contains this text")
+    ap.add_argument("--round-m", type=float, default=0.25, help="the picked tolerance is the max error rounded up to this")
+    ap.add_argument("--output", default=str(ROOT / "bench" / "flight_results.json"))
+    args = ap.parse_args(argv)
+    from uav_isac_ros.flight.flight_trial import FeedForward, fly, judge
+    from uav_isac_ros.model.commanded import CommandedTrajectory
+
+    accels = [3.0] if args.quick else [float(a) for a in args.accelerations.split(",")]
+    winds = [float(w) for w in args.winds.split(",")]
+    periods = 2 if args.quick else args.periods
+    plans = dict(p.split("=", 1) for p in args.plan)
+    paths = [p.strip() for p in args.paths.split(",") if p.strip()]
+    unknown = set(paths) - {"spline", "linear-velocity", "linear-position"}
+    if unknown:
+        ap.error(f"--paths: unknown {sorted(unknown)}")
+    rows = []
+    header = {"date": str(date.today()), "machine": platform.platform(), "python": sys.version.split()[0],
+              "command": " ".join(["bench/bench_flight.py", *(argv if argv is not None else sys.argv[1:])]),
+              "airframe": args.airframe, "tilt_max_deg": args.tilt_max_deg, "periods": periods, "judged_from_period": 2,
+              "setpoint_rate_hz": 100.0, "tracking_tolerance_m": args.tracking_tolerance_m, "rows": rows}
+
+    def write() -> None:  # after every row: a long run leaves its finished rows
+        Path(args.output).write_text(json.dumps(header, indent=1) + "\n")
+
+    for label, scenario in _scenarios(args.quick):
+        if args.only and args.only not in label:
+            continue
+        base, base_how = _plan(label, scenario, plans, args.tracking_tolerance_m, None)
+        if not base.feasible:
+            print(f"{label}: the unconstrained plan failed: {base.summary()}", file=sys.stderr)
+            continue
+        linear = CommandedTrajectory.linear(base.xy_m, base.slot_s)
+        by_path = {"linear-position": [("linear", "position", FeedForward.POSITION, base, base_how, linear)],
+                   "linear-velocity": [("linear", "position+velocity", FeedForward.VELOCITY, base, base_how, linear)],
+                   "spline": []}
+        for a in (accels if "spline" in paths else []):
+            if _supports_acceleration_limit(scenario) or f"{label}-A{a:g}" in plans:
+                res, how = _plan(label, scenario, plans, args.tracking_tolerance_m, a)
+            else:
+                res, how = base, "unconstrained poses (the planner has no max_acceleration_mps2 yet)"
+            if not res.feasible:
+                rows.append({"scenario": label, "path": f"spline A={a:g}", "plan": how, "plan_status": str(res.status),
+                             "reason": res.reason[:160]})
+                continue
+            by_path["spline"].append((f"spline A={a:g}", "full", FeedForward.FULL, res, how,
+                                      CommandedTrajectory.spline(res.xy_m, res.slot_s)))
+        cases = [c for p in paths for c in by_path[p]]
+        for path, feed_label, feed, res, how, traj in cases:
+            for wind in winds:
+                flight = fly(traj, feed, res.scenario.altitude_m, periods, (wind, 0.0), args.airframe, args.tilt_max_deg)
+                verdict = judge(res.scenario, traj, flight)
+                row = {"scenario": label, "path": path, "feed_forward": feed.value, "wind_mps": wind, "plan": how,
+                       "min_throughput_bits_per_hz": res.min_throughput_bits_per_hz,
+                       "max_speed_limit_mps": res.scenario.max_speed_mps,
+                       "commanded_max_speed_bound_mps": traj.max_speed_bound_mps,
+                       "commanded_max_acceleration_bound_mps2": traj.max_acceleration_bound_mps2,
+                       "real_time_factor": flight.real_time_factor, "flight_wall_s": flight.wall_s,
+                       **verdict.to_dict()}
+                row["picked_tolerance_m"] = math.ceil(verdict.max_error_m / args.round_m) * args.round_m
+                rows.append(row)
+                write()
+                print(f"{label:6s} {path:13s} {feed_label:18s} wind {wind:g}: max err {row['max_error_m']:.2f} m, "
+                      f"tilt {row['max_tilt_deg']:.1f} deg, speed {row['max_speed_mps']:.2f} m/s, windows over xi "
+                      f"{row['windows_over_xi']} (worst {row['worst_flown_crb_m2']:.3f}), RTF {flight.real_time_factor:.1f}",
+                      file=sys.stderr, flush=True)
+    write()
+    print("| scenario | path | feed-forward | wind m/s | error max / median m | tilt deg | speed m/s (V) | "
+          "windows over xi (worst m^2) | min throughput bits/Hz | picked tolerance m | RTF |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
+    for r in rows:
+        if "max_error_m" not in r:
+            print(f"| {r['scenario']} | {r['path']} | - | - | plan {r['plan_status']} | | | | | | |")
+            continue
+        print(f"| {r['scenario']} | {r['path']} | {r['feed_forward']} | {r['wind_mps']:g} | {r['max_error_m']:.2f} / "
+              f"{r['median_error_m']:.2f} | {r['max_tilt_deg']:.1f} | {r['max_speed_mps']:.2f} ({r['max_speed_limit_mps']:g}) | "
+              f"{r['windows_over_xi']}/{r['windows_judged']} ({r['worst_flown_crb_m2']:.3f}) | "
+              f"{r['min_throughput_bits_per_hz']:.2f} | {r['picked_tolerance_m']:g} | {r['real_time_factor']:.1f} |")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
