@@ -145,18 +145,23 @@ class RotorPyVehicle:
         self._min_vertical_n = MIN_VERTICAL_FORCE_FRACTION * self.mass_kg * GRAVITY_MPS2
         w = np.asarray(wind_mps, float).reshape(2)
         self._wind = ConstantWind(float(w[0]), float(w[1]), 0.0)
-        hover = math.sqrt(self.mass_kg * GRAVITY_MPS2 / (params["num_rotors"] * params["k_eta"]))
-        self._state = {"x": np.asarray(initial_position_m, float).reshape(3).copy(),
-                       "v": np.asarray(initial_velocity_mps, float).reshape(3).copy(),
-                       "q": np.array([0.0, 0.0, math.sin(yaw_rad / 2.0), math.cos(yaw_rad / 2.0)]),
-                       "w": np.zeros(3), "wind": np.array([w[0], w[1], 0.0]),
-                       "rotor_speeds": np.full(int(params["num_rotors"]), hover)}
-        self._vehicle = Multirotor(params, initial_state=self._state, control_abstraction="cmd_motor_speeds", aero=aero,
+        self._vehicle = Multirotor(params, control_abstraction="cmd_motor_speeds", aero=aero,
                                    integrator_kwargs=dict(INTEGRATOR_KWARGS))
-        self._controller = SE3Control(params)
         self._time_s = 0.0
-        self._carry_s = 0.0  # time asked for but not yet flown (less than one control period)
+        self.reset(initial_position_m, initial_velocity_mps, yaw_rad)
+        self._controller = SE3Control(params)
         self.last_commanded_tilt_rad = 0.0
+
+    def reset(self, position_m, velocity_mps=(0.0, 0.0, 0.0), yaw_rad: float = 0.0) -> None:
+        """Put the vehicle at ``position_m`` moving with ``velocity_mps``, level with heading ``yaw_rad``, body
+        rates zero and rotors at hover speed (the state a new vehicle starts in)."""
+        hover = math.sqrt(self.mass_kg * GRAVITY_MPS2 / (self._vehicle.num_rotors * self._vehicle.k_eta))
+        self._state = {"x": np.asarray(position_m, float).reshape(3).copy(),
+                       "v": np.asarray(velocity_mps, float).reshape(3).copy(),
+                       "q": np.array([0.0, 0.0, math.sin(yaw_rad / 2.0), math.cos(yaw_rad / 2.0)]),
+                       "w": np.zeros(3), "wind": self._wind.update(self._time_s, np.asarray(position_m, float)),
+                       "rotor_speeds": np.full(self._vehicle.num_rotors, hover)}
+        self._carry_s = 0.0
 
     @property
     def time_s(self) -> float:

@@ -2,8 +2,12 @@
 ``vehicle_pose``, so the planner's tracking diagnostics and the sensing node's flown answers can be tried
 without a vehicle (``make demo`` runs it beside the planner and the sensing node).
 
-The dynamics are ``uav_isac_ros.flight.follower_dynamics`` (a critically damped second-order response per
-axis, acceleration limit, Gaussian position noise); this node only converts, steps and publishes. Run it with
+Two vehicle models (``vehicle_model``, read at start): ``second_order`` (the default, for fast tests):
+``uav_isac_ros.flight.follower_dynamics`` (a critically damped second-order response per axis, acceleration
+limit, Gaussian position noise), fed by ``setpoint`` and ``setpoint_velocity``; ``rotorpy``: RotorPy's
+multirotor under its SE(3) controller with a tilt limit and wind (``uav_isac_ros.flight.rotorpy_vehicle``;
+RotorPy is imported only then), fed by ``setpoint_trajectory`` (position, velocity, acceleration). This node
+only converts, steps and publishes. Run it with
 ``ros2 run uav_isac_ros follower`` (or ``.venv/bin/follower``), in the planner's namespace.
 """
 from __future__ import annotations
@@ -23,16 +27,22 @@ from rclpy.node import Node
 from geometry_msgs.msg import PoseStamped as RosPoseStamped
 from geometry_msgs.msg import TwistStamped as RosTwistStamped
 
+from rcl_interfaces.msg import FloatingPointRange as RosFloatingPointRange
+from trajectory_msgs.msg import MultiDOFJointTrajectory as RosMultiDOFJointTrajectory
+
 from msg_adapters.conversions import setpoint_from_ros
-from msg_adapters.parameters import positive_descriptor
+from msg_adapters.parameters import positive_descriptor, text_descriptor
+from msg_adapters.setpoint_trajectory import TrajectorySetpoint, setpoint_trajectory_from_ros
 from msg_adapters.tracking import setpoint_velocity_from_ros, vehicle_pose_to_ros
 
+from uav_isac_ros.flight import rotorpy_vehicle as rotorpy_model
 from uav_isac_ros.flight.follower_dynamics import SimulatedVehicle, check_parameters
 from uav_isac_ros.model.loop import NS_PER_S
 from uav_isac_ros.nodes.base import DROPPED, convert_input, run_node
 
 FEEDFORWARD_MATCH_S = 0.5  # a setpoint_velocity is the feed-forward of a setpoint stamped within this of it
 SETPOINT_TIMEOUT_S = 1.0  # a setpoint older than this is held, without feed-forward (the stream stopped)
+VEHICLE_MODELS = ("second_order", "rotorpy")
 MAX_STEP_S = 1.0  # a longer gap between ticks (a paused process) is integrated as this much
 TICK_GAP_WARN_S = 0.5  # a longer gap between ticks is logged (the process was held up)
 
@@ -78,7 +88,16 @@ class FollowerNode(Node):
           ``max_acceleration_mps2`` (double, 5.0, > 0): limit of the horizontal acceleration's norm;
           ``noise_std_m`` (double, 0.0, >= 0): standard deviation of the Gaussian noise per axis of the pose;
           ``random_seed`` (int, 0, read-only): seed of the noise;
-          ``rate_hz`` (double, 20.0, > 0): integration and publication rate.
+          ``rate_hz`` (double, 20.0, > 0): integration and publication rate;
+          ``vehicle_model`` (string, ``second_order``, read-only): ``second_order`` (the parameters above) or
+            ``rotorpy``: RotorPy's multirotor (``airframe``, ``wind_mps``, ``tilt_max_deg``, all read-only:
+            ``airframe`` a RotorPy preset, default ``hummingbird``; ``wind_mps`` [x, y], default [0, 0];
+            ``tilt_max_deg`` in (0, 90), default 45 as PX4's MPC_TILTMAX_AIR). It then subscribes
+            ``setpoint_trajectory`` (trajectory_msgs/MultiDOFJointTrajectory, one point: transform, velocity,
+            acceleration) instead of ``setpoint`` and ``setpoint_velocity``: the first one puts the vehicle
+            there, level and moving with its velocity; between messages the setpoint moves on at constant
+            acceleration; after 1 s without one the last position is held without feed-forward. The published
+            pose is the flown position (x, y and altitude) and heading, without noise.
         ``kwargs`` go to ``rclpy.node.Node`` (``context``, ``namespace``, ``parameter_overrides``, ...).
         """
         super().__init__(node_name, **kwargs)
@@ -97,20 +116,58 @@ class FollowerNode(Node):
             description="seed of the position noise; read at start only"))
         self.declare_parameter("rate_hz", 20.0, positive_descriptor(
             "rate_hz", "integration and vehicle_pose publication rate [Hz]"))
+        self.declare_parameter("vehicle_model", "second_order", text_descriptor(
+            "vehicle_model", "second_order (today's simulated response) or rotorpy (RotorPy's multirotor, SE(3) "
+            "controller, fed by setpoint_trajectory); read at start", read_only=True))
+        self.declare_parameter("airframe", rotorpy_model.DEFAULT_AIRFRAME, text_descriptor(
+            "airframe", f"RotorPy preset with vehicle_model rotorpy: one of {', '.join(rotorpy_model.AIRFRAMES)}",
+            read_only=True))
+        self.declare_parameter("wind_mps", [0.0, 0.0], RosParameterDescriptor(
+            name="wind_mps", type=RosParameterType.PARAMETER_DOUBLE_ARRAY, read_only=True,
+            description="constant wind [x, y] in the setpoint frame with vehicle_model rotorpy [m/s]"))
+        tilt = RosParameterDescriptor(name="tilt_max_deg", type=RosParameterType.PARAMETER_DOUBLE, read_only=True,
+                                      description="limit of the commanded thrust direction's angle from vertical with "
+                                                  "vehicle_model rotorpy (as PX4's MPC_TILTMAX_AIR) [deg]",
+                                      additional_constraints="> 0 and < 90")
+        tilt.floating_point_range = [RosFloatingPointRange(from_value=0.0, to_value=90.0, step=0.0)]
+        self.declare_parameter("tilt_max_deg", rotorpy_model.DEFAULT_TILT_MAX_DEG, tilt)
+        self._model = str(self._param("vehicle_model"))
+        try:
+            if self._model not in VEHICLE_MODELS:
+                raise ValueError(f"vehicle_model must be one of {', '.join(VEHICLE_MODELS)}, got {self._model!r}")
+            if self._model == "rotorpy":
+                rotorpy_model.check_parameters(str(self._param("airframe")), list(self._param("wind_mps")),
+                                               float(self._param("tilt_max_deg")))
+        except ValueError:
+            self.destroy_node()  # it cannot start: leave no node behind in the caller's context
+            raise
+        self._rotorpy: Optional[rotorpy_model.RotorPyVehicle] = None  # made (RotorPy imported) here, not in a callback
+        if self._model == "rotorpy":
+            self._rotorpy = rotorpy_model.RotorPyVehicle(str(self._param("airframe")), list(self._param("wind_mps")),
+                                                         float(self._param("tilt_max_deg")))
+        self._trajectory_setpoint: Optional[TrajectorySetpoint] = None
         self._vehicle = SimulatedVehicle(float(self._param("bandwidth_hz")), float(self._param("max_acceleration_mps2")),
                                          float(self._param("noise_std_m")), int(self._param("random_seed")))
         self._setpoint: Optional[Setpoint] = None
         self._velocity: Optional[tuple[np.ndarray, int, str]] = None  # (velocity, stamp, frame)
         self._last_tick_ns: Optional[int] = None
         self._holding = False  # the setpoint stream stopped: the last setpoint is held without feed-forward
-        self.create_subscription(RosPoseStamped, "setpoint", self._on_setpoint, 10)
-        self.create_subscription(RosTwistStamped, "setpoint_velocity", self._on_velocity, 10)
+        if self._model == "rotorpy":
+            self.create_subscription(RosMultiDOFJointTrajectory, "setpoint_trajectory", self._on_setpoint_trajectory, 10)
+        else:
+            self.create_subscription(RosPoseStamped, "setpoint", self._on_setpoint, 10)
+            self.create_subscription(RosTwistStamped, "setpoint_velocity", self._on_velocity, 10)
         self._pub_pose = self.create_publisher(RosPoseStamped, "vehicle_pose", 10)
         self._timer = None
         self._start_timer()
-        self.ready_text = (f"follower ready: {self._param('bandwidth_hz'):g} Hz, {self._param('max_acceleration_mps2'):g} "
-                           f"m/s^2, noise {self._param('noise_std_m'):g} m, {self._param('rate_hz'):g} Hz; waiting for "
-                           f"{self.resolve_topic_name('setpoint')}")
+        if self._model == "rotorpy":
+            self.ready_text = (f"follower ready: RotorPy {self._param('airframe')}, tilt limit {self._param('tilt_max_deg'):g} "
+                               f"deg, wind {list(self._param('wind_mps'))} m/s, {self._param('rate_hz'):g} Hz; waiting for "
+                               f"{self.resolve_topic_name('setpoint_trajectory')}")
+        else:
+            self.ready_text = (f"follower ready: {self._param('bandwidth_hz'):g} Hz, {self._param('max_acceleration_mps2'):g} "
+                               f"m/s^2, noise {self._param('noise_std_m'):g} m, {self._param('rate_hz'):g} Hz; waiting for "
+                               f"{self.resolve_topic_name('setpoint')}")
 
     def _param(self, name: str) -> Any:
         return self.get_parameter(name).value
@@ -172,6 +229,19 @@ class FollowerNode(Node):
         with self._lock:
             self._velocity = (parsed[0], parsed[1], msg.header.frame_id)
 
+    def _on_setpoint_trajectory(self, msg: RosMultiDOFJointTrajectory) -> None:
+        sp = convert_input(self, "setpoint_trajectory", "setpoint", lambda: setpoint_trajectory_from_ros(msg))
+        if sp is DROPPED:
+            return
+        with self._lock:
+            first = self._trajectory_setpoint is None
+            if first:  # the vehicle starts at the first setpoint, level, moving with its velocity
+                self._rotorpy.reset(sp.position_m, sp.velocity_mps, sp.yaw_rad)
+            self._trajectory_setpoint = sp
+        if first:
+            self.get_logger().info(f"first setpoint_trajectory ({sp.position_m[0]:.2f}, {sp.position_m[1]:.2f}, "
+                                   f"{sp.position_m[2]:.2f}) m in '{sp.frame_id}': flying RotorPy {self._param('airframe')}")
+
     def _feedforward(self, sp: Setpoint) -> Optional[np.ndarray]:
         """The velocity that goes with the setpoint (same frame, stamped within 0.5 s of it), else None."""
         vel = self._velocity
@@ -182,6 +252,9 @@ class FollowerNode(Node):
     # -- the vehicle --------------------------------------------------------------------------------
     def _tick(self) -> None:
         """Step the vehicle to now and publish its pose (nothing before the first setpoint)."""
+        if self._model == "rotorpy":
+            self._tick_rotorpy()
+            return
         try:
             now = self.get_clock().now().nanoseconds
             with self._lock:
@@ -211,6 +284,50 @@ class FollowerNode(Node):
                     self.get_logger().info("setpoints resumed: flying them")
         except Exception as exc:  # never raise out of a timer
             self.get_logger().error(f"follower step failed: {exc!r}")
+
+    def _step_s(self, now: int) -> tuple[Optional[float], float]:
+        """(gap since the previous tick or None, the time to integrate: the gap capped at MAX_STEP_S)."""
+        gap_s = None if self._last_tick_ns is None else (now - self._last_tick_ns) / NS_PER_S
+        self._last_tick_ns = now
+        return gap_s, 1.0 / float(self._param("rate_hz")) if gap_s is None else min(max(gap_s, 1e-6), MAX_STEP_S)
+
+    def _tick_rotorpy(self) -> None:
+        """Step RotorPy to now on the latest setpoint_trajectory (moved on since its stamp; held without
+        feed-forward once stale) and publish the flown pose."""
+        try:
+            now = self.get_clock().now().nanoseconds
+            with self._lock:
+                sp, vehicle = self._trajectory_setpoint, self._rotorpy
+                if sp is None or vehicle is None:
+                    return
+                age_s = (now - sp.stamp_ns) / NS_PER_S
+                stale = age_s > SETPOINT_TIMEOUT_S
+                gap_s, dt_s = self._step_s(now)
+                holding_changed, self._holding = stale != self._holding, stale
+                if stale:  # hold the last position, no feed-forward
+                    target = rotorpy_model.VehicleSetpoint(sp.position_m, np.zeros(3), np.zeros(3), sp.yaw_rad)
+                else:
+                    target = rotorpy_model.VehicleSetpoint(*sp.at(age_s), sp.yaw_rad)
+                state = vehicle.step(target, dt_s)
+            q = state.quaternion_xyzw
+            yaw = math.atan2(2.0 * (q[3] * q[2] + q[0] * q[1]), 1.0 - 2.0 * (q[1] * q[1] + q[2] * q[2]))
+            self._pub_pose.publish(vehicle_pose_to_ros(state.position_m[:2], float(state.position_m[2]), yaw, sp.frame_id, now))
+            if gap_s is not None and gap_s > TICK_GAP_WARN_S:
+                self.get_logger().warning(f"{gap_s:.2f} s since the previous step (rate {self._param('rate_hz'):g} Hz): "
+                                          f"the process was held up (integrated as {dt_s:.2f} s)",
+                                          throttle_duration_sec=5.0)
+            if holding_changed:
+                if stale:
+                    self.get_logger().warning(f"no setpoint_trajectory for {age_s:.2f} s: holding the last position")
+                else:
+                    self.get_logger().info("setpoint_trajectory resumed: flying it")
+        except Exception as exc:  # never raise out of a timer
+            self.get_logger().error(f"follower step failed: {exc!r}")
+
+    @property
+    def rotorpy_vehicle(self) -> Optional[rotorpy_model.RotorPyVehicle]:
+        """The RotorPy vehicle with ``vehicle_model: rotorpy`` (its true state, for tests), else None."""
+        return self._rotorpy
 
     @property
     def vehicle(self) -> SimulatedVehicle:
