@@ -3,7 +3,7 @@
 For the paper scenario at xi_l 2.5 m^2 and the 50-slot scale scenario (``scale_n50_k8_xi2.5``), RotorPy's
 Hummingbird (drag on, SE(3) controller, tilt limit ``--tilt-max-deg`` 45) flies three periods of each
 commanded trajectory, fed directly (no ROS) with ``CommandedTrajectory.state_at`` at 100 Hz, judged from the
-second period (``uav_isac_ros/flight/flight_trial.py``):
+second period (``uav_isac_ros/operations/flight_trial.py``):
 
 * ``linear, position``: today's path (linear between poses), position-only setpoints;
 * ``linear, position+velocity``: the same with the leg velocity as feed-forward;
@@ -86,7 +86,7 @@ def main(argv=None) -> int:
     ap.add_argument("--round-m", type=float, default=0.25, help="the picked tolerance is the max error rounded up to this")
     ap.add_argument("--output", default=str(ROOT / "bench" / "flight_results.json"))
     args = ap.parse_args(argv)
-    from uav_isac_ros.flight.flight_trial import FeedForward, fly, judge
+    from uav_isac_ros.operations.flight_trial import FeedForward, fly, judge
     from uav_isac_ros.model.commanded import CommandedTrajectory
 
     accels = [3.0] if args.quick else [float(a) for a in args.accelerations.split(",")]

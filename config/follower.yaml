@@ -14,13 +14,13 @@
     random_seed: 0
     # integration and vehicle_pose publication rate [Hz] (> 0)
     rate_hz: 20.0
-    # --- CONTRACT section 6, declared by the follower once the vehicle branch (RotorPy) lands ---
-    # vehicle model: second_order (the critically damped response above) or rotorpy (RotorPy's multirotor with
-    # its SE(3) controller fed by setpoint_trajectory)
+    # vehicle model, read at start (read-only): second_order (the critically damped response above, fed by setpoint
+    # and setpoint_velocity) or rotorpy (RotorPy's multirotor with its SE(3) controller fed by setpoint_trajectory;
+    # bandwidth_hz, max_acceleration_mps2, noise_std_m and random_seed are second_order's)
     vehicle_model: second_order
-    # RotorPy airframe preset (vehicle_model rotorpy)
+    # RotorPy airframe preset (vehicle_model rotorpy): hummingbird, crazyflie, crazyflie_brushless or px4_sih_quadx; read-only
     airframe: hummingbird
-    # constant wind [x, y] in the plan frame [m/s] (vehicle_model rotorpy)
+    # constant wind [x, y] in the plan frame [m/s] (vehicle_model rotorpy); read-only
     wind_mps: [0.0, 0.0]
-    # tilt limit of the attitude command [deg] (as PX4's MPC_TILTMAX_AIR)
+    # tilt limit of the commanded thrust direction [deg] (as PX4's MPC_TILTMAX_AIR), in (0, 90); read-only
     tilt_max_deg: 45.0

@@ -130,3 +130,16 @@ def test_every_airframe_preset_loads_and_hovers():
         v = rv.RotorPyVehicle(airframe=name, initial_position_m=(0.0, 0.0, ALT_M))
         end = fly(v, hold((0.0, 0.0)), 0.5)[-1]
         assert np.linalg.norm(end.position_m - [0.0, 0.0, ALT_M]) < 0.05, name
+
+
+def test_a_setpoint_moves_on_at_constant_acceleration_and_holds_without_feed_forward():
+    sp = rv.VehicleSetpoint.horizontal((1.0, 2.0), (3.0, -1.0), (0.5, 0.25), ALT_M, 0.7)
+    moved = sp.moved_on(2.0)
+    np.testing.assert_allclose(moved.position_m, [1.0 + 6.0 + 1.0, 2.0 - 2.0 + 0.5, ALT_M])
+    np.testing.assert_allclose(moved.velocity_mps, [4.0, -0.5, 0.0])
+    np.testing.assert_array_equal(moved.acceleration_mps2, sp.acceleration_mps2)
+    assert moved.yaw_rad == 0.7
+    np.testing.assert_array_equal(sp.moved_on(-1.0).position_m, sp.position_m)  # a stamp from the future: as is
+    held = sp.held()
+    np.testing.assert_array_equal(held.position_m, sp.position_m)
+    assert not held.velocity_mps.any() and not held.acceleration_mps2.any()

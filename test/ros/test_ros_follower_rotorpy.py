@@ -7,7 +7,6 @@ import math
 import subprocess
 import sys
 
-import numpy as np
 import pytest
 from geometry_msgs.msg import PoseStamped as RosPoseStamped
 from rclpy.exceptions import InvalidParameterValueException
@@ -16,7 +15,7 @@ from rosgraph_msgs.msg import Clock as RosClock
 from trajectory_msgs.msg import MultiDOFJointTrajectory as RosMultiDOFJointTrajectory
 
 from msg_adapters.conversions import time_to_ros
-from msg_adapters.setpoint_trajectory import setpoint_trajectory_from_ros, setpoint_trajectory_to_ros
+from msg_adapters.setpoints import setpoint_trajectory_to_ros
 from .rostest_utils import Collector, Spinner, repeat_until, wait_until
 
 pytest.importorskip("rotorpy")
@@ -68,7 +67,7 @@ def test_a_rotorpy_follower_flies_a_setpoint_trajectory_stream(world):
         ns = int(round((start_s + t_s) * 1e9))
         clock.publish(RosClock(clock=time_to_ros(ns)))
         p, v, a = reference(t_s)
-        pub.publish(setpoint_trajectory_to_ros(p, v, a, 0.0, "map", ns))
+        pub.publish(setpoint_trajectory_to_ros(p[:2], p[2], 0.0, v[:2], a[:2], "map", ns))
 
     # the first setpoint and clock, repeated until the follower flies (discovery may drop the first ones)
     repeat_until(lambda: advance(0.0), lambda: follower.rotorpy_vehicle is not None and follower._trajectory_setpoint
@@ -87,25 +86,6 @@ def test_a_rotorpy_follower_flies_a_setpoint_trajectory_stream(world):
     state = follower.rotorpy_vehicle.state
     assert abs(state.velocity_mps[0] - SPEED_MPS) < 0.3 and abs(state.velocity_mps[1]) < 0.1
     assert math.degrees(state.tilt_rad) < 45.0
-
-
-def test_the_setpoint_trajectory_message_round_trips():
-    msg = setpoint_trajectory_to_ros([1.0, 2.0, 20.0], [3.0, -1.0], [0.5, 0.25, 0.0], 0.7, "map", 12_345_000_000)
-    sp = setpoint_trajectory_from_ros(msg, "map")
-    np.testing.assert_array_equal(sp.position_m, [1.0, 2.0, 20.0])
-    np.testing.assert_array_equal(sp.velocity_mps, [3.0, -1.0, 0.0])
-    np.testing.assert_array_equal(sp.acceleration_mps2, [0.5, 0.25, 0.0])
-    assert math.isclose(sp.yaw_rad, 0.7) and sp.stamp_ns == 12_345_000_000
-    p, v, a = sp.at(2.0)
-    np.testing.assert_allclose(p, [1.0 + 6.0 + 1.0, 2.0 - 2.0 + 0.5, 20.0])
-    np.testing.assert_allclose(v, [4.0, -0.5, 0.0])
-    with pytest.raises(ValueError):
-        setpoint_trajectory_from_ros(msg, "odom")
-    msg.points[0].velocities[0].linear.x = math.nan
-    with pytest.raises(ValueError):
-        setpoint_trajectory_from_ros(msg)
-    with pytest.raises(ValueError):
-        setpoint_trajectory_from_ros(RosMultiDOFJointTrajectory())
 
 
 @pytest.mark.parametrize("override", [Parameter("vehicle_model", value="quadratic"),

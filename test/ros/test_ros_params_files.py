@@ -25,9 +25,9 @@ BUILTIN = {"use_sim_time", "start_type_description_service"}  # declared by rclp
 NODES = {"planner": "uav_isac_ros.nodes.planner", "sensing": "uav_isac_ros.nodes.sensing",
          "follower": "uav_isac_ros.nodes.follower", "trajectory_server": "uav_isac_ros.nodes.trajectory_server"}
 # Keys of CONTRACT section 6 that a branch of this round adds to its node; until it lands the file may hold them
-# although the node does not declare them yet (once declared they are checked like every other key).
-# INTEGRATOR: empty this once the vehicle branch (follower: vehicle_model, airframe, wind_mps, tilt_max_deg) is merged.
-PENDING = {"follower": {"vehicle_model", "airframe", "wind_mps", "tilt_max_deg"}}
+# although the node does not declare them yet (once declared they are checked like every other key). Empty: the
+# follower declares vehicle_model, airframe, wind_mps and tilt_max_deg.
+PENDING: dict[str, set[str]] = {}
 # another valid value for each string parameter (numbers and flags are changed by rule, see _changed)
 OTHER_TEXT = {"frame_id": "odom", "method": "scp"}  # vehicle_model stays: rotorpy needs the RotorPy package
 

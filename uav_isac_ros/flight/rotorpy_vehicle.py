@@ -105,6 +105,18 @@ class VehicleSetpoint:
         a = np.array([*np.asarray(axy_mps2, float).reshape(2), 0.0])
         return cls(p, v, a, float(yaw_rad))
 
+    def moved_on(self, age_s: float) -> "VehicleSetpoint":
+        """The setpoint ``age_s`` after its stamp, moved on at constant acceleration (between two messages of a
+        stream); a negative age is read as 0."""
+        t = max(float(age_s), 0.0)
+        a = self.acceleration_mps2
+        return VehicleSetpoint(self.position_m + self.velocity_mps * t + 0.5 * a * t * t, self.velocity_mps + a * t,
+                               a, self.yaw_rad)
+
+    def held(self) -> "VehicleSetpoint":
+        """Hold this position: no velocity or acceleration feed-forward."""
+        return VehicleSetpoint(self.position_m, np.zeros(3), np.zeros(3), self.yaw_rad)
+
 
 @dataclass(frozen=True)
 class VehicleState:

@@ -32,7 +32,7 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory as RosMultiDOFJointTraje
 
 from msg_adapters.conversions import setpoint_from_ros
 from msg_adapters.parameters import positive_descriptor, text_descriptor
-from msg_adapters.setpoint_trajectory import TrajectorySetpoint, setpoint_trajectory_from_ros
+from msg_adapters.setpoints import setpoint_trajectory_from_ros
 from msg_adapters.tracking import setpoint_velocity_from_ros, vehicle_pose_to_ros
 
 from uav_isac_ros.flight import rotorpy_vehicle as rotorpy_model
@@ -145,7 +145,8 @@ class FollowerNode(Node):
         if self._model == "rotorpy":
             self._rotorpy = rotorpy_model.RotorPyVehicle(str(self._param("airframe")), list(self._param("wind_mps")),
                                                          float(self._param("tilt_max_deg")))
-        self._trajectory_setpoint: Optional[TrajectorySetpoint] = None
+        # the latest setpoint_trajectory: (setpoint, stamp, frame)
+        self._trajectory_setpoint: Optional[tuple[rotorpy_model.VehicleSetpoint, int, str]] = None
         self._vehicle = SimulatedVehicle(float(self._param("bandwidth_hz")), float(self._param("max_acceleration_mps2")),
                                          float(self._param("noise_std_m")), int(self._param("random_seed")))
         self._setpoint: Optional[Setpoint] = None
@@ -230,17 +231,20 @@ class FollowerNode(Node):
             self._velocity = (parsed[0], parsed[1], msg.header.frame_id)
 
     def _on_setpoint_trajectory(self, msg: RosMultiDOFJointTrajectory) -> None:
-        sp = convert_input(self, "setpoint_trajectory", "setpoint", lambda: setpoint_trajectory_from_ros(msg))
-        if sp is DROPPED:
+        state = convert_input(self, "setpoint_trajectory", "setpoint", lambda: setpoint_trajectory_from_ros(msg))
+        if state is DROPPED:
             return
+        sp = rotorpy_model.VehicleSetpoint.horizontal(state.xy_m, state.velocity_mps, state.acceleration_mps2,
+                                                      state.altitude_m, state.yaw_rad)
         with self._lock:
             first = self._trajectory_setpoint is None
             if first:  # the vehicle starts at the first setpoint, level, moving with its velocity
                 self._rotorpy.reset(sp.position_m, sp.velocity_mps, sp.yaw_rad)
-            self._trajectory_setpoint = sp
+            self._trajectory_setpoint = (sp, state.stamp_ns, msg.header.frame_id)
         if first:
             self.get_logger().info(f"first setpoint_trajectory ({sp.position_m[0]:.2f}, {sp.position_m[1]:.2f}, "
-                                   f"{sp.position_m[2]:.2f}) m in '{sp.frame_id}': flying RotorPy {self._param('airframe')}")
+                                   f"{sp.position_m[2]:.2f}) m in '{msg.header.frame_id}': flying RotorPy "
+                                   f"{self._param('airframe')}")
 
     def _feedforward(self, sp: Setpoint) -> Optional[np.ndarray]:
         """The velocity that goes with the setpoint (same frame, stamped within 0.5 s of it), else None."""
@@ -297,21 +301,19 @@ class FollowerNode(Node):
         try:
             now = self.get_clock().now().nanoseconds
             with self._lock:
-                sp, vehicle = self._trajectory_setpoint, self._rotorpy
-                if sp is None or vehicle is None:
+                latest, vehicle = self._trajectory_setpoint, self._rotorpy
+                if latest is None or vehicle is None:
                     return
-                age_s = (now - sp.stamp_ns) / NS_PER_S
+                sp, stamp_ns, frame_id = latest
+                age_s = (now - stamp_ns) / NS_PER_S
                 stale = age_s > SETPOINT_TIMEOUT_S
                 gap_s, dt_s = self._step_s(now)
                 holding_changed, self._holding = stale != self._holding, stale
-                if stale:  # hold the last position, no feed-forward
-                    target = rotorpy_model.VehicleSetpoint(sp.position_m, np.zeros(3), np.zeros(3), sp.yaw_rad)
-                else:
-                    target = rotorpy_model.VehicleSetpoint(*sp.at(age_s), sp.yaw_rad)
+                target = sp.held() if stale else sp.moved_on(age_s)  # stale: hold the last position
                 state = vehicle.step(target, dt_s)
             q = state.quaternion_xyzw
             yaw = math.atan2(2.0 * (q[3] * q[2] + q[0] * q[1]), 1.0 - 2.0 * (q[1] * q[1] + q[2] * q[2]))
-            self._pub_pose.publish(vehicle_pose_to_ros(state.position_m[:2], float(state.position_m[2]), yaw, sp.frame_id, now))
+            self._pub_pose.publish(vehicle_pose_to_ros(state.position_m[:2], float(state.position_m[2]), yaw, frame_id, now))
             if gap_s is not None and gap_s > TICK_GAP_WARN_S:
                 self.get_logger().warning(f"{gap_s:.2f} s since the previous step (rate {self._param('rate_hz'):g} Hz): "
                                           f"the process was held up (integrated as {dt_s:.2f} s)",
