@@ -69,6 +69,20 @@ def _plan(label: str, scenario, plans: dict, tolerance_m: float, accel):
     return res, f"planned here ({time.perf_counter() - t0:.1f} s)"
 
 
+SPEED_SLACK = 1.02  # issue 23's done-when: the flown speed at most 1.02 V
+
+
+def done_when(row: dict, tolerance_m: float, tilt_max_deg: float) -> dict:
+    """Issue 23's done-when on a judged flight row: every slot-time error within ``tolerance_m``, tilt at most
+    ``tilt_max_deg``, speed at most 1.02 V, the flown CRB proven at most xi_l in every window (each a flag,
+    and ``meets`` all of them)."""
+    flags = {"error_within_tolerance": row["max_error_m"] <= tolerance_m,
+             "tilt_within_limit": row["max_tilt_deg"] <= tilt_max_deg,
+             "speed_within_1.02V": row["max_speed_mps"] <= SPEED_SLACK * row["max_speed_limit_mps"],
+             "crb_proven_in_every_window": row["windows_not_proven"] == 0}
+    return {"judged_at_tolerance_m": tolerance_m, **flags, "meets": all(flags.values())}
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="paper scenario, A = 3, two periods")
@@ -84,9 +98,13 @@ def main(argv=None) -> int:
     ap.add_argument("--plan", action="append", default=[], help="LABEL=PATH: fly this PLAN.json (paper-linear, paper-A3, ...)")
     ap.add_argument("--only", default=None, help="only the scenarios whose label contains this text")
     ap.add_argument("--round-m", type=float, default=0.25, help="the picked tolerance is the max error rounded up to this")
+    ap.add_argument("--replan-rounds", type=int, default=3,
+                    help="with wind, a spline whose error exceeds the tolerance it was planned at is planned again at "
+                         "the picked tolerance and flown again, up to this many times (0: never)")
     ap.add_argument("--output", default=str(ROOT / "bench" / "flight_results.json"))
     args = ap.parse_args(argv)
     from uav_isac_ros.operations.flight_trial import FeedForward, fly, judge
+    from uav_isac_ros.planner import plan
     from uav_isac_ros.model.commanded import CommandedTrajectory
 
     accels = [3.0] if args.quick else [float(a) for a in args.accelerations.split(",")]
@@ -128,38 +146,77 @@ def main(argv=None) -> int:
                 continue
             by_path["spline"].append((f"spline A={a:g}", "full", FeedForward.FULL, res, how,
                                       CommandedTrajectory.spline(res.xy_m, res.slot_s)))
+        def fly_row(path, feed_label, feed, res, how, traj, wind, tolerance_m):
+            flight = fly(traj, feed, res.scenario.altitude_m, periods, (wind, 0.0), args.airframe, args.tilt_max_deg)
+            verdict = judge(res.scenario, traj, flight)
+            row = {"scenario": label, "path": path, "feed_forward": feed.value, "wind_mps": wind, "plan": how,
+                   "planned_tolerance_m": tolerance_m, "min_throughput_bits_per_hz": res.min_throughput_bits_per_hz,
+                   "max_speed_limit_mps": res.scenario.max_speed_mps,
+                   "commanded_max_speed_bound_mps": traj.max_speed_bound_mps,
+                   "commanded_max_acceleration_bound_mps2": traj.max_acceleration_bound_mps2,
+                   "real_time_factor": flight.real_time_factor, "flight_wall_s": flight.wall_s,
+                   **verdict.to_dict()}
+            row["picked_tolerance_m"] = math.ceil(verdict.max_error_m / args.round_m) * args.round_m
+            row["done_when"] = done_when(row, tolerance_m, args.tilt_max_deg)
+            rows.append(row)
+            write()
+            print(f"{label:6s} {path:13s} {feed_label:18s} wind {wind:g} tol {tolerance_m:g}: max err "
+                  f"{row['max_error_m']:.2f} m, tilt {row['max_tilt_deg']:.1f} deg, speed {row['max_speed_mps']:.2f} "
+                  f"m/s, windows over xi {row['windows_over_xi']} not proven {row['windows_not_proven']} (worst "
+                  f"{row['worst_flown_crb_m2']:.3f}), meets {row['done_when']['meets']}, RTF "
+                  f"{flight.real_time_factor:.1f}", file=sys.stderr, flush=True)
+            return row
+
         cases = [c for p in paths for c in by_path[p]]
         for path, feed_label, feed, res, how, traj in cases:
             for wind in winds:
-                flight = fly(traj, feed, res.scenario.altitude_m, periods, (wind, 0.0), args.airframe, args.tilt_max_deg)
-                verdict = judge(res.scenario, traj, flight)
-                row = {"scenario": label, "path": path, "feed_forward": feed.value, "wind_mps": wind, "plan": how,
-                       "min_throughput_bits_per_hz": res.min_throughput_bits_per_hz,
-                       "max_speed_limit_mps": res.scenario.max_speed_mps,
-                       "commanded_max_speed_bound_mps": traj.max_speed_bound_mps,
-                       "commanded_max_acceleration_bound_mps2": traj.max_acceleration_bound_mps2,
-                       "real_time_factor": flight.real_time_factor, "flight_wall_s": flight.wall_s,
-                       **verdict.to_dict()}
-                row["picked_tolerance_m"] = math.ceil(verdict.max_error_m / args.round_m) * args.round_m
-                rows.append(row)
-                write()
-                print(f"{label:6s} {path:13s} {feed_label:18s} wind {wind:g}: max err {row['max_error_m']:.2f} m, "
-                      f"tilt {row['max_tilt_deg']:.1f} deg, speed {row['max_speed_mps']:.2f} m/s, windows over xi "
-                      f"{row['windows_over_xi']} (worst {row['worst_flown_crb_m2']:.3f}), RTF {flight.real_time_factor:.1f}",
-                      file=sys.stderr, flush=True)
+                row = fly_row(path, feed_label, feed, res, how, traj, wind, args.tracking_tolerance_m)
+                # the tolerance the flight supports: plan the spline again at the picked tolerance and fly it again
+                # until its error stays within the tolerance it was planned at (or the rounds run out)
+                tolerance, rounds = args.tracking_tolerance_m, 0
+                while (feed is FeedForward.FULL and wind != 0.0 and not row["done_when"]["meets"]
+                       and rounds < args.replan_rounds):
+                    rounds += 1
+                    tolerance = max(row["picked_tolerance_m"], tolerance + args.round_m)
+                    a = float(path.split("=")[1])
+                    sc = scenario.with_updates(tracking_tolerance_m=tolerance, max_acceleration_mps2=a)
+                    t0 = time.perf_counter()
+                    res2 = plan(sc, method="default")
+                    how2 = f"planned here at {tolerance:g} m ({time.perf_counter() - t0:.1f} s)"
+                    if not res2.feasible:
+                        rows.append({"scenario": label, "path": path, "wind_mps": wind, "plan": how2,
+                                     "planned_tolerance_m": tolerance, "plan_status": str(res2.status),
+                                     "reason": res2.reason[:160]})
+                        write()
+                        print(f"{label} {path} wind {wind:g}: no plan at {tolerance:g} m: {res2.summary()}",
+                              file=sys.stderr, flush=True)
+                        break
+                    row = fly_row(path, feed_label, feed, res2, how2, CommandedTrajectory.spline(res2.xy_m, res2.slot_s),
+                                  wind, tolerance)
     write()
-    print("| scenario | path | feed-forward | wind m/s | error max / median m | tilt deg | speed m/s (V) | "
-          "windows over xi (worst m^2) | min throughput bits/Hz | picked tolerance m | RTF |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|")
+    print(table(rows))
+    return 0
+
+
+def table(rows: list[dict]) -> str:
+    """The Markdown table of the rows (docs/flight.md)."""
+    out = ["| scenario | path | feed-forward | wind m/s | planned at m | error max / median m | tilt deg | "
+           "speed m/s (V) | windows over xi / not proven / judged (worst m^2) | min throughput bits/Hz | "
+           "picked tolerance m | done-when | RTF |",
+           "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         if "max_error_m" not in r:
-            print(f"| {r['scenario']} | {r['path']} | - | - | plan {r['plan_status']} | | | | | | |")
+            out.append(f"| {r['scenario']} | {r['path']} | - | {r.get('wind_mps', '-')} | "
+                       f"{r.get('planned_tolerance_m', '-')} | plan {r['plan_status']} | | | | | | | |")
             continue
-        print(f"| {r['scenario']} | {r['path']} | {r['feed_forward']} | {r['wind_mps']:g} | {r['max_error_m']:.2f} / "
-              f"{r['median_error_m']:.2f} | {r['max_tilt_deg']:.1f} | {r['max_speed_mps']:.2f} ({r['max_speed_limit_mps']:g}) | "
-              f"{r['windows_over_xi']}/{r['windows_judged']} ({r['worst_flown_crb_m2']:.3f}) | "
-              f"{r['min_throughput_bits_per_hz']:.2f} | {r['picked_tolerance_m']:g} | {r['real_time_factor']:.1f} |")
-    return 0
+        out.append(f"| {r['scenario']} | {r['path']} | {r['feed_forward']} | {r['wind_mps']:g} | "
+                   f"{r['planned_tolerance_m']:g} | {r['max_error_m']:.2f} / {r['median_error_m']:.2f} | "
+                   f"{r['max_tilt_deg']:.1f} | {r['max_speed_mps']:.2f} ({r['max_speed_limit_mps']:g}) | "
+                   f"{r['windows_over_xi']} / {r['windows_not_proven']} / {r['windows_judged']} "
+                   f"({r['worst_flown_crb_m2']:.3f}) | {r['min_throughput_bits_per_hz']:.2f} | "
+                   f"{r['picked_tolerance_m']:g} | {'yes' if r['done_when']['meets'] else 'no'} | "
+                   f"{r['real_time_factor']:.1f} |")
+    return "\n".join(out)
 
 
 if __name__ == "__main__":
