@@ -127,14 +127,17 @@ def main(argv=None) -> int:
     for label, scenario in _scenarios(args.quick):
         if args.only and args.only not in label:
             continue
-        base, base_how = _plan(label, scenario, plans, args.tracking_tolerance_m, None)
-        if not base.feasible:
-            print(f"{label}: the unconstrained plan failed: {base.summary()}", file=sys.stderr)
-            continue
-        linear = CommandedTrajectory.linear(base.xy_m, base.slot_s)
-        by_path = {"linear-position": [("linear", "position", FeedForward.POSITION, base, base_how, linear)],
-                   "linear-velocity": [("linear", "position+velocity", FeedForward.VELOCITY, base, base_how, linear)],
-                   "spline": []}
+        by_path = {"linear-position": [], "linear-velocity": [], "spline": []}
+        base = None
+        if {"linear-position", "linear-velocity"} & set(paths) or not _supports_acceleration_limit(scenario):
+            base, base_how = _plan(label, scenario, plans, args.tracking_tolerance_m, None)
+            if not base.feasible:
+                print(f"{label}: the unconstrained plan failed: {base.summary()}", file=sys.stderr)
+                continue
+            linear = CommandedTrajectory.linear(base.xy_m, base.slot_s)
+            by_path["linear-position"].append(("linear", "position", FeedForward.POSITION, base, base_how, linear))
+            by_path["linear-velocity"].append(("linear", "position+velocity", FeedForward.VELOCITY, base, base_how,
+                                               linear))
         for a in (accels if "spline" in paths else []):
             if _supports_acceleration_limit(scenario) or f"{label}-A{a:g}" in plans:
                 res, how = _plan(label, scenario, plans, args.tracking_tolerance_m, a)
