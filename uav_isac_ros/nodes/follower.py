@@ -309,8 +309,14 @@ class FollowerNode(Node):
                 stale = age_s > SETPOINT_TIMEOUT_S
                 gap_s, dt_s = self._step_s(now)
                 holding_changed, self._holding = stale != self._holding, stale
-                target = sp.held() if stale else sp.moved_on(age_s)  # stale: hold the last position
-                state = vehicle.step(target, dt_s)
+                if stale:  # hold the last position, no feed-forward
+                    state = vehicle.step(sp.held(), dt_s)
+                else:  # each control period flies the setpoint moved on to that period's start
+                    period_s = vehicle.control_period_s
+                    periods = max(int(math.floor(dt_s / period_s + 1e-9)), 1)
+                    for i in range(periods):
+                        state = vehicle.step(sp.moved_on(age_s - dt_s + i * period_s),
+                                             period_s if i < periods - 1 else dt_s - (periods - 1) * period_s)
             q = state.quaternion_xyzw
             yaw = math.atan2(2.0 * (q[3] * q[2] + q[0] * q[1]), 1.0 - 2.0 * (q[1] * q[1] + q[2] * q[2]))
             self._pub_pose.publish(vehicle_pose_to_ros(state.position_m[:2], float(state.position_m[2]), yaw, frame_id, now))
