@@ -21,6 +21,7 @@ PLAN.json files with ``--plan LABEL=PATH`` (labels ``paper-linear``, ``paper-A3`
 period after the first. The real-time factor of each flight is reported (simulated s per wall s).
 
     .venv/bin/python bench/bench_flight.py [--quick] [--plan paper-A3=PLAN.json ...]
+    .venv/bin/python bench/bench_flight.py --table-from bench/flight_results*.json
 """
 from __future__ import annotations
 
@@ -102,7 +103,12 @@ def main(argv=None) -> int:
                     help="with wind, a spline whose error exceeds the tolerance it was planned at is planned again at "
                          "the picked tolerance and flown again, up to this many times (0: never)")
     ap.add_argument("--output", default=str(ROOT / "bench" / "flight_results.json"))
+    ap.add_argument("--table-from", nargs="+", metavar="RESULTS.json",
+                    help="print the table of these result files (rows in order) and fly nothing")
     args = ap.parse_args(argv)
+    if args.table_from:
+        print(table([r for f in args.table_from for r in json.loads(Path(f).read_text())["rows"]]))
+        return 0
     from uav_isac_ros.operations.flight_trial import FeedForward, fly, judge
     from uav_isac_ros.planner import plan
     from uav_isac_ros.model.commanded import CommandedTrajectory
