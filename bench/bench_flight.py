@@ -15,7 +15,10 @@ each with wind 0 and 5 m/s (along +x; ``--winds``). Per row: the error at the sl
 tilt and horizontal speed, the flown CRB of every judged window (proven over D from the positions flown at its
 slot times: windows over xi_l, the worst), and the plan's min throughput (what each A costs). The tolerance a
 flight supports is the max slot-time error over the judged periods rounded up to ``--round-m`` (0.25 m), per
-wind. Plans: planned here (``planner.plan``, method default, at ``--tracking-tolerance-m``), or read from
+wind; a row *meets* issue 23's done-when (``done_when``) when every slot-time error is within the tolerance the
+plan was made at, the tilt at most the limit, the speed at most 1.02 V and the flown CRB proven <= xi_l in every
+judged window. With wind, a spline row that does not meet it is planned again at the picked tolerance and flown
+again (``--replan-rounds``, 3): where that stops is the tolerance the flight supports. Plans: planned here (``planner.plan``, method default, at ``--tracking-tolerance-m``), or read from
 PLAN.json files with ``--plan LABEL=PATH`` (labels ``paper-linear``, ``paper-A3``, ``scale-A2``, ...). Writes
 ``bench/flight_results.json`` and prints a Markdown table; ``--quick`` flies the paper scenario only, A = 3, one
 period after the first. The real-time factor of each flight is reported (simulated s per wall s).
@@ -107,7 +110,8 @@ def main(argv=None) -> int:
                     help="print the table of these result files (rows in order) and fly nothing")
     args = ap.parse_args(argv)
     if args.table_from:
-        print(table([r for f in args.table_from for r in json.loads(Path(f).read_text())["rows"]]))
+        files = [json.loads(Path(f).read_text()) for f in args.table_from]
+        print(table([{"tilt_max_deg": d["tilt_max_deg"], **r} for d in files for r in d["rows"]]))
         return 0
     from uav_isac_ros.operations.flight_trial import FeedForward, fly, judge
     from uav_isac_ros.planner import plan
@@ -159,6 +163,7 @@ def main(argv=None) -> int:
             flight = fly(traj, feed, res.scenario.altitude_m, periods, (wind, 0.0), args.airframe, args.tilt_max_deg)
             verdict = judge(res.scenario, traj, flight)
             row = {"scenario": label, "path": path, "feed_forward": feed.value, "wind_mps": wind, "plan": how,
+                   "airframe": args.airframe, "tilt_max_deg": args.tilt_max_deg,
                    "planned_tolerance_m": tolerance_m, "min_throughput_bits_per_hz": res.min_throughput_bits_per_hz,
                    "max_speed_limit_mps": res.scenario.max_speed_mps,
                    "commanded_max_speed_bound_mps": traj.max_speed_bound_mps,
@@ -209,7 +214,7 @@ def main(argv=None) -> int:
 
 def table(rows: list[dict]) -> str:
     """The Markdown table of the rows (docs/flight.md)."""
-    out = ["| scenario | path | feed-forward | wind m/s | planned at m | error max / median m | tilt deg | "
+    out = ["| scenario | path | feed-forward | wind m/s | planned at m | error max / median m | tilt deg (limit) | "
            "speed m/s (V) | windows over xi / not proven / judged (worst m^2) | min throughput bits/Hz | "
            "picked tolerance m | done-when | RTF |",
            "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
@@ -220,7 +225,7 @@ def table(rows: list[dict]) -> str:
             continue
         out.append(f"| {r['scenario']} | {r['path']} | {r['feed_forward']} | {r['wind_mps']:g} | "
                    f"{r['planned_tolerance_m']:g} | {r['max_error_m']:.2f} / {r['median_error_m']:.2f} | "
-                   f"{r['max_tilt_deg']:.1f} | {r['max_speed_mps']:.2f} ({r['max_speed_limit_mps']:g}) | "
+                   f"{r['max_tilt_deg']:.1f} ({r['tilt_max_deg']:g}) | {r['max_speed_mps']:.2f} ({r['max_speed_limit_mps']:g}) | "
                    f"{r['windows_over_xi']} / {r['windows_not_proven']} / {r['windows_judged']} "
                    f"({r['worst_flown_crb_m2']:.3f}) | {r['min_throughput_bits_per_hz']:.2f} | "
                    f"{r['picked_tolerance_m']:g} | {'yes' if r['done_when']['meets'] else 'no'} | "
