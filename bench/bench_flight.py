@@ -18,8 +18,8 @@ flight supports is the max slot-time error over the judged periods rounded up to
 wind; a row *meets* issue 23's done-when (``done_when``) when every slot-time error is within the tolerance the
 plan was made at, the tilt at most the limit, the speed at most 1.02 V and the flown CRB proven <= xi_l in every
 judged window. With wind, a spline row that does not meet it is planned again at the picked tolerance and flown
-again (``--replan-rounds``, 3): where that stops is the tolerance the flight supports. Plans: planned here (``planner.plan``, method default, at ``--tracking-tolerance-m``), or read from
-PLAN.json files with ``--plan LABEL=PATH`` (labels ``paper-linear``, ``paper-A3``, ``scale-A2``, ...). Writes
+again (``--replan-rounds``, 3): where that stops is the tolerance the flight supports. Plans: planned here
+(``planner.plan``, method default, at ``--tracking-tolerance-m``), or read from PLAN.json files with ``--plan LABEL=PATH`` (labels ``paper-linear``, ``paper-A3``, ``scale-A2``, ...). Writes
 ``bench/flight_results.json`` and prints a Markdown table; ``--quick`` flies the paper scenario only, A = 3, one
 period after the first. The real-time factor of each flight is reported (simulated s per wall s).
 
@@ -220,8 +220,8 @@ def table(rows: list[dict]) -> str:
            "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         if "max_error_m" not in r:
-            out.append(f"| {r['scenario']} | {r['path']} | - | {r.get('wind_mps', '-')} | "
-                       f"{r.get('planned_tolerance_m', '-')} | plan {r['plan_status']} | | | | | | | |")
+            out.append(f"| {r['scenario']} | {r['path']} | - | {r.get('wind_mps', float('nan')):g} | "
+                       f"{r.get('planned_tolerance_m', float('nan')):g} | plan {r['plan_status']} | | | | | | | |")
             continue
         out.append(f"| {r['scenario']} | {r['path']} | {r['feed_forward']} | {r['wind_mps']:g} | "
                    f"{r['planned_tolerance_m']:g} | {r['max_error_m']:.2f} / {r['median_error_m']:.2f} | "
