@@ -19,7 +19,8 @@ wind; a row *meets* issue 23's done-when (``done_when``) when every slot-time er
 plan was made at, the tilt at most the limit, the speed at most 1.02 V and the flown CRB proven <= xi_l in every
 judged window. With wind, a spline row that does not meet it is planned again at the picked tolerance and flown
 again (``--replan-rounds``, 3): where that stops is the tolerance the flight supports. Plans: planned here
-(``planner.plan``, method default, at ``--tracking-tolerance-m``), or read from PLAN.json files with ``--plan LABEL=PATH`` (labels ``paper-linear``, ``paper-A3``, ``scale-A2``, ...). Writes
+(``planner.plan``, method default, at ``--tracking-tolerance-m``), or read from PLAN.json files with
+``--plan LABEL=PATH`` (labels ``paper-linear``, ``paper-A3``, ``scale-A2``, ...). Writes
 ``bench/flight_results.json`` and prints a Markdown table; ``--quick`` flies the paper scenario only, A = 3, one
 period after the first. The real-time factor of each flight is reported (simulated s per wall s).
 
