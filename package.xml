@@ -56,6 +56,7 @@
   <!-- optional, not required: tqdm (python3-tqdm) draws the sweeps' progress bar when it is installed -->
 
   <!-- tests (test/), the lint and the colcon layout test -->
+  <test_depend>rosgraph_msgs</test_depend>  <!-- /clock of the simulated-time follower test -->
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-hypothesis</test_depend>
   <test_depend>python3-jsonschema</test_depend>

@@ -23,6 +23,7 @@ MODULE_KEYS = {
     "builtin_interfaces": "builtin_interfaces", "std_msgs": "std_msgs", "std_srvs": "std_srvs",
     "geometry_msgs": "geometry_msgs", "nav_msgs": "nav_msgs", "diagnostic_msgs": "diagnostic_msgs",
     "sensor_msgs": "sensor_msgs", "trajectory_msgs": "trajectory_msgs", "ament_index_python": "ament_index_python",
+    "rosgraph_msgs": "rosgraph_msgs",
     # Python packages with a rosdep key (rosdistro rosdep/python.yaml)
     "numpy": "python3-numpy", "scipy": "python3-scipy", "yaml": "python3-yaml", "matplotlib": "python3-matplotlib",
     "casadi": "casadi-pip", "cvxpy": "python3-cvxpy-pip", "pymap3d": "python3-pymap3d",
@@ -34,11 +35,13 @@ MODULE_KEYS = {
 }
 # imported only when present (a feature that is off without it): not a dependency, named in a comment
 OPTIONAL_MODULES = {"tqdm": "sweep/engine.py draws tqdm's bar only when importlib finds tqdm"}
+# PyPI-only runtime imports that setup.py deliberately leaves out of install_requires, with the Makefile line that
+# installs them (its declared dependencies are not the ones the package uses: see setup.py's comment)
+NO_DEPS_PYPI = {"rotorpy": "pip install --quiet --no-deps -c constraints.txt rotorpy==3.0.0"}
 # declared dependencies the code uses without importing them by name
 INDIRECT_KEYS = {
     "lifecycle_msgs": "rclpy.lifecycle's services of the managed nodes",
     "pypi:clarabel": "the cone solver the SCP methods name (solver='CLARABEL')",
-    "pypi:rotorpy": "the follower's vehicle_model rotorpy (imported once the vehicle branch lands)",
     "python3-ruff-pip": "make lint / make test run ruff",
     "python3-colcon-common-extensions": "test/ros/test_ros_packaging.py runs colcon",
 }
@@ -105,7 +108,12 @@ def test_every_runtime_import_is_an_exec_dependency_of_package_xml():
     # a PyPI-only dependency has no rosdep key to install it: pip must (setup.py's install_requires)
     required = {re.split(r"[<>=~!\[ ;]", r, maxsplit=1)[0].lower() for r in _install_requires()}
     pypi_only = {MODULE_KEYS[m].removeprefix("pypi:") for m in imports if MODULE_KEYS.get(m, "").startswith("pypi:")}
-    assert pypi_only and pypi_only <= required, f"PyPI-only imports missing from setup.py: {pypi_only - required}"
+    makefile = (ROOT / "Makefile").read_text()
+    for name, line in NO_DEPS_PYPI.items():
+        assert line in makefile, f"{name}: left out of install_requires, but the Makefile does not run '{line}'"
+        assert name not in required, f"{name}: in install_requires and in NO_DEPS_PYPI"
+    missing = pypi_only - required - set(NO_DEPS_PYPI)
+    assert pypi_only and not missing, f"PyPI-only imports missing from setup.py: {missing}"
 
 
 def _install_requires() -> list[str]:
