@@ -51,6 +51,8 @@ def _scenarios(quick: bool):
     out = [("paper", load_scenario(ROOT / "config" / "paper.yaml").with_updates(crb_max_m2=2.5))]
     if not quick and (SHARED / f"{SCALE_NAME}.yaml").exists():
         out.append(("scale", load_scenario(SHARED / f"{SCALE_NAME}.yaml")))
+    elif not quick:
+        print(f"no {SHARED / SCALE_NAME}.yaml (set UAV_ISAC_SCENARIOS): the scale scenario is not flown", file=sys.stderr)
     return out
 
 
