@@ -12,6 +12,9 @@
     num_slots: 25
     # maximum UAV speed V [m/s] (> 0)
     max_speed_mps: 10.0
+    # acceleration limit A of the commanded periodic cubic spline [m/s^2] (NaN (default): no limit, the commanded
+    # position is linear between poses; > 0: the spline, |p'| <= max_speed_mps and |p''| <= A proven at every t)
+    max_acceleration_mps2: .nan
     # echo slots L per localization (>= 3)
     localization_slots: 5
     # transmit power P [dBm]
