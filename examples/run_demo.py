@@ -50,6 +50,13 @@ EXPORTS = (("qgc", ".plan"), ("wpl", ".waypoints"), ("geojson", ".geojson"))
 # scenario at eps 3 m takes ~4 s, at the same min throughput as at eps 0.
 FOLLOWER = ("-p", "bandwidth_hz:=1.0", "-p", "max_acceleration_mps2:=5.0", "-p", "noise_std_m:=0.5")
 TRACKING_TOLERANCE_M = 3.0
+# The flyable plan (CONTRACT section 6): the periodic cubic spline with |p''| <= A at every time, flown by RotorPy's
+# Hummingbird (the follower's vehicle_model rotorpy: SE(3) controller fed position, velocity and acceleration by
+# setpoint_trajectory, drag on, 45 deg tilt limit). docs/flight.md: at A = 3 it flies within about 1 m at the slot
+# times without wind; eps 3 m is the same margin as above. Not the default: in real time RotorPy's integration takes
+# about one core, and on this project's 2-core machine the follower fell behind (tracking errors up to 65 m).
+MAX_ACCELERATION_MPS2 = 3.0
+ROTORPY_FOLLOWER = ("-p", "vehicle_model:=rotorpy")
 
 
 def origin_arguments(scenario_path: Path) -> list[str]:
@@ -155,7 +162,13 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description="start planner, sensing, trajectory_server and follower, run the ground station, "
                                                  "stop them")
     parser.add_argument("--out", type=Path, default=ROOT / "demo_out", help="folder of the plot and the node logs")
-    out = parser.parse_args(argv).out.resolve()
+    parser.add_argument("--vehicle", choices=("second_order", "rotorpy"), default="second_order",
+                        help="the follower's vehicle model: second_order (the fast model flying the linear plan, the "
+                             "default) or rotorpy (RotorPy's multirotor flying the spline plan of max_acceleration_mps2 "
+                             "3; in real time it needs about one core, and on a 2-core machine it falls behind while "
+                             "the ground station queries: see docs/flight.md)")
+    args = parser.parse_args(argv)
+    out = args.out.resolve()
     out.mkdir(parents=True, exist_ok=True)
     env = isolated_env()
     print(f"demo: ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']}, discovery LOCALHOST; logs in {out}")
@@ -166,12 +179,15 @@ def main(argv: list[str] | None = None) -> int:
     try:
         fresh = ("-p", f"state_dir:={out / 'planner_state'}", "-p", "restore_plan:=false")  # each demo plans anew
         eps = ("-p", f"tracking_tolerance_m:={TRACKING_TOLERANCE_M!r}")  # planned and proven for it; judged against it
+        if args.vehicle == "rotorpy":
+            eps += ("-p", f"max_acceleration_mps2:={MAX_ACCELERATION_MPS2!r}")
         nodes.append(("planner", *start_node("planner", env, out, (*origin_arguments(SCENARIO), *fresh, *eps))))
         nodes.append(("sensing", *start_node("sensing", env, out)))
         # the one source of setpoints (CONTRACT section 6): it streams the planner's trajectory_timed and judges the
         # follower's poses against the plan's eps (its tracking_tolerance_m is NaN: the plan's)
         nodes.append(("trajectory_server", *start_node("trajectory_server", env, out)))
-        nodes.append(("follower", *start_node("follower", env, out, FOLLOWER)))
+        nodes.append(("follower", *start_node("follower", env, out,
+                                               ROTORPY_FOLLOWER if args.vehicle == "rotorpy" else FOLLOWER)))
         gs = subprocess.run([sys.executable, str(ROOT / "examples" / "ground_station.py"), "--scenario", str(SCENARIO),
                              "--plot", str(out / "demo_plan.png"), "--plan-json", str(plan_json), "--timeout", "40"],
                             env=env, cwd=ROOT, timeout=120)
