@@ -1,4 +1,5 @@
-"""The decisions of the planner's ``planner: tracking`` diagnostics (CONTRACT section 5), without ROS.
+"""The decisions of the tracking diagnostics (``trajectory_server: tracking``, with the keys of CONTRACT section 5's
+``planner: tracking``), without ROS.
 
 Given the active loop (the published trajectory: pose n at ``start + n*slot``, p(t) linear between poses) and
 its ``tracking_tolerance_m`` eps, every flown pose (xy, stamp) gives

@@ -1,6 +1,5 @@
-"""The simulated vehicle node ``follower`` (CONTRACT section 5): flies the planner's setpoints and publishes
-``vehicle_pose``, so the planner's tracking diagnostics and the sensing node's flown answers can be tried
-without a vehicle (``make demo`` runs it beside the planner and the sensing node).
+"""The simulated vehicle node ``follower`` (CONTRACT sections 5, 6): flies the trajectory server's setpoints and
+publishes ``vehicle_pose``, so the tracking monitor and the flown answers can be tried without a vehicle.
 
 Two vehicle models (``vehicle_model``, read at start): ``second_order`` (the default, for fast tests):
 ``uav_isac_ros.flight.follower_dynamics`` (a critically damped second-order response per axis, acceleration
