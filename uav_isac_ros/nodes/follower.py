@@ -100,7 +100,7 @@ class FollowerNode(Node):
         ``kwargs`` go to ``rclpy.node.Node`` (``context``, ``namespace``, ``parameter_overrides``, ...).
         """
         super().__init__(node_name, **kwargs)
-        self._lock = threading.Lock()
+        self._lock, self._vehicle_lock = threading.Lock(), threading.Lock()  # inputs; RotorPy's state (steps, reset)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.add_post_set_parameters_callback(self._after_set_parameters)
         self.declare_parameter("bandwidth_hz", 1.0, positive_descriptor(
@@ -235,15 +235,16 @@ class FollowerNode(Node):
             return
         sp = rotorpy_model.VehicleSetpoint.horizontal(state.xy_m, state.velocity_mps, state.acceleration_mps2,
                                                       state.altitude_m, state.yaw_rad)
-        with self._lock:
-            first = self._trajectory_setpoint is None
-            if first:  # the vehicle starts at the first setpoint, level, moving with its velocity
+        first = self._trajectory_setpoint is None  # (one subscription: no other writer)
+        if first:  # the vehicle starts at the first setpoint, level, moving with its velocity (before a tick flies it)
+            with self._vehicle_lock:
                 self._rotorpy.reset(sp.position_m, sp.velocity_mps, sp.yaw_rad)
+        with self._lock:
             self._trajectory_setpoint = (sp, state.stamp_ns, msg.header.frame_id)
         if first:
-            self.get_logger().info(f"first setpoint_trajectory ({sp.position_m[0]:.2f}, {sp.position_m[1]:.2f}, "
-                                   f"{sp.position_m[2]:.2f}) m in '{msg.header.frame_id}': flying RotorPy "
-                                   f"{self._param('airframe')}")
+            x, y, z = sp.position_m
+            self.get_logger().info(f"first setpoint_trajectory ({x:.2f}, {y:.2f}, {z:.2f}) m in "
+                                   f"'{msg.header.frame_id}': flying RotorPy {self._param('airframe')}")
 
     def _feedforward(self, sp: Setpoint) -> Optional[np.ndarray]:
         """The velocity that goes with the setpoint (same frame, stamped within 0.5 s of it), else None."""
@@ -295,12 +296,11 @@ class FollowerNode(Node):
         return gap_s, 1.0 / float(self._param("rate_hz")) if gap_s is None else min(max(gap_s, 1e-6), MAX_STEP_S)
 
     def _tick_rotorpy(self) -> None:
-        """Step RotorPy to now on the latest setpoint_trajectory (moved on since its stamp; held without
-        feed-forward once stale) and publish the flown pose."""
+        """Step RotorPy to now on the latest setpoint_trajectory (moved on since its stamp; held once stale); publish."""
         try:
             now = self.get_clock().now().nanoseconds
-            with self._lock:
-                latest, vehicle = self._trajectory_setpoint, self._rotorpy
+            with self._lock:  # the setpoint read together; RotorPy steps outside this lock, so a long step
+                latest, vehicle = self._trajectory_setpoint, self._rotorpy  # never holds up setpoint_trajectory
                 if latest is None or vehicle is None:
                     return
                 sp, stamp_ns, frame_id = latest
@@ -308,6 +308,7 @@ class FollowerNode(Node):
                 stale = age_s > SETPOINT_TIMEOUT_S
                 gap_s, dt_s = self._step_s(now)
                 holding_changed, self._holding = stale != self._holding, stale
+            with self._vehicle_lock:
                 if stale:  # hold the last position, no feed-forward
                     state = vehicle.step(sp.held(), dt_s)
                 else:  # each control period flies the setpoint moved on to that period's start
@@ -323,11 +324,10 @@ class FollowerNode(Node):
                 self.get_logger().warning(f"{gap_s:.2f} s since the previous step (rate {self._param('rate_hz'):g} Hz): "
                                           f"the process was held up (integrated as {dt_s:.2f} s)",
                                           throttle_duration_sec=5.0)
-            if holding_changed:
-                if stale:
-                    self.get_logger().warning(f"no setpoint_trajectory for {age_s:.2f} s: holding the last position")
-                else:
-                    self.get_logger().info("setpoint_trajectory resumed: flying it")
+            if holding_changed and stale:
+                self.get_logger().warning(f"no setpoint_trajectory for {age_s:.2f} s: holding the last position")
+            elif holding_changed:
+                self.get_logger().info("setpoint_trajectory resumed: flying it")
         except Exception as exc:  # never raise out of a timer
             self.get_logger().error(f"follower step failed: {exc!r}")
 
