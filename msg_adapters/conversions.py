@@ -400,6 +400,19 @@ def trajectory_timed_to_ros(xy_m: np.ndarray, altitude_m: float, start_ns: int, 
     return msg
 
 
+def trajectory_timed_slot_s(msg: RosMultiDOFJointTrajectory) -> float:
+    """The slot length of a ``trajectory_timed``: its points at time_from_start = n * slot (0 first, uniform to 1 us)."""
+    n = len(msg.points)
+    t = np.array([duration_from_ros(p.time_from_start) for p in msg.points], dtype=np.int64)
+    slot_ns = t[-1] / (n - 1)
+    if t[0] != 0 or slot_ns <= 0:
+        raise ValueError("trajectory_timed: time_from_start must be n * slot (0 for point 0, increasing)")
+    off = np.abs(t - np.arange(n) * slot_ns)
+    if off.max() > 1000:  # 1 us
+        raise ValueError(f"trajectory_timed: point {int(np.argmax(off))} is not at n * slot (times must be uniform)")
+    return float(slot_ns) / NS_PER_S
+
+
 def trajectory_timed_from_ros(msg: RosMultiDOFJointTrajectory, frame_id: Optional[str] = None,
                               min_points: int = 3) -> TimedTrajectory:
     """The loop of a ``trajectory_timed`` message; checks one joint, uniform times from 0, one altitude,
@@ -419,17 +432,10 @@ def trajectory_timed_from_ros(msg: RosMultiDOFJointTrajectory, frame_id: Optiona
                             for p in msg.points]), "trajectory_timed point")
     vel = _finite(np.array([[p.velocities[0].linear.x, p.velocities[0].linear.y] for p in msg.points]),
                   "trajectory_timed velocity")
-    t = np.array([duration_from_ros(p.time_from_start) for p in msg.points], dtype=np.int64)
-    slot_ns = t[-1] / (n - 1)
-    if t[0] != 0 or slot_ns <= 0:
-        raise ValueError("trajectory_timed: time_from_start must be n * slot (0 for point 0, increasing)")
-    off = np.abs(t - np.arange(n) * slot_ns)
-    if off.max() > 1000:  # 1 us
-        raise ValueError(f"trajectory_timed: point {int(np.argmax(off))} is not at n * slot (times must be uniform)")
+    slot_s = trajectory_timed_slot_s(msg)
     z = xyz[:, 2]
     if not (z[0] > 0 and np.allclose(z, z[0], rtol=0, atol=1e-6)):
         raise ValueError(f"trajectory_timed: every point must have the same altitude z > 0, got {z.min():g}..{z.max():g} m")
-    slot_s = float(slot_ns) / NS_PER_S
     legs = leg_velocities_mps(xyz[:, :2], slot_s)
     spline = any(p.accelerations and (p.accelerations[0].linear.x != 0.0 or p.accelerations[0].linear.y != 0.0)
                  for p in msg.points)

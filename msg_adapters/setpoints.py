@@ -31,8 +31,8 @@ from geometry_msgs.msg import Vector3 as RosVector3
 from trajectory_msgs.msg import MultiDOFJointTrajectory as RosMultiDOFJointTrajectory
 from trajectory_msgs.msg import MultiDOFJointTrajectoryPoint as RosMultiDOFJointTrajectoryPoint
 
-from msg_adapters.conversions import (NS_PER_S, TRAJECTORY_JOINT, check_frame, duration_from_ros, duration_to_ros,
-                                      header_to_ros, heading_from_ros, heading_to_ros, time_from_ros, trajectory_timed_to_ros)
+from msg_adapters.conversions import (TRAJECTORY_JOINT, check_frame, duration_to_ros, header_to_ros, heading_from_ros,
+                                      heading_to_ros, time_from_ros, trajectory_timed_slot_s, trajectory_timed_to_ros)
 from msg_adapters.diagnostics import status_to_ros
 from msg_adapters.tracking import TRACKING_STATUS, tracking_from_ros, tracking_status
 
@@ -82,18 +82,6 @@ def commanded_timed_to_ros(commanded: CommandedTrajectory, altitude_m: float, st
                                    accelerations_mps2=commanded.pose_accelerations_mps2)
 
 
-def _slot_s(msg: RosMultiDOFJointTrajectory) -> float:
-    n = len(msg.points)
-    t = np.array([duration_from_ros(p.time_from_start) for p in msg.points], dtype=np.int64)
-    slot_ns = t[-1] / (n - 1)
-    if t[0] != 0 or slot_ns <= 0:
-        raise ValueError("trajectory_timed: time_from_start must be n * slot (0 for point 0, increasing)")
-    off = np.abs(t - np.arange(n) * slot_ns)
-    if off.max() > 1000:  # 1 us
-        raise ValueError(f"trajectory_timed: point {int(np.argmax(off))} is not at n * slot (times must be uniform)")
-    return float(slot_ns) / NS_PER_S
-
-
 def received_trajectory_from_ros(msg: RosMultiDOFJointTrajectory, frame_id: Optional[str] = None,
                                  min_points: int = 3) -> ReceivedTrajectory:
     """The loop a ``trajectory_timed`` commands (interpolation from its accelerations, module docstring)."""
@@ -114,7 +102,7 @@ def received_trajectory_from_ros(msg: RosMultiDOFJointTrajectory, frame_id: Opti
     z = xyz[:, 2]
     if not (z[0] > 0 and np.allclose(z, z[0], rtol=0, atol=1e-6)):
         raise ValueError(f"trajectory_timed: every point must have the same altitude z > 0, got {z.min():g}..{z.max():g} m")
-    slot_s, xy = _slot_s(msg), xyz[:, :2].copy()
+    slot_s, xy = trajectory_timed_slot_s(msg), xyz[:, :2].copy()
     kind = Interpolation.CUBIC_SPLINE if np.any(acc != 0.0) else Interpolation.LINEAR
     rebuilt = (CommandedTrajectory.hermite(xy, vel, slot_s) if kind is Interpolation.CUBIC_SPLINE
                else CommandedTrajectory.linear(xy, slot_s))
