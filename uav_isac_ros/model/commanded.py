@@ -51,6 +51,21 @@ class Interpolation(str, Enum):
     CUBIC_SPLINE = "cubic_spline"
 
 
+def hermite_end_accelerations(p0, v0, p1, v1, T):
+    """(a0, a1): the acceleration at the start and the end of the cubic Hermite curve from (p0, v0) to (p1, v1) in
+    time T (the spline's segments, the trajectory server's transfers; broadcasts over leading axes)."""
+    d = p1 - p0
+    return 6.0 * d / T**2 - (4.0 * v0 + 2.0 * v1) / T, -6.0 * d / T**2 + (2.0 * v0 + 4.0 * v1) / T
+
+
+def hermite_state(p0, v0, a0, a1, T, tau):
+    """(position, velocity, acceleration) at time ``tau`` into the cubic from (p0, v0) with end accelerations
+    (a0, a1) over T (its jerk (a1 - a0) / T is constant)."""
+    jerk = (a1 - a0) / T
+    return (p0 + v0 * tau + a0 * tau**2 / 2.0 + jerk * tau**3 / 6.0, v0 + a0 * tau + jerk * tau**2 / 2.0,
+            a0 + jerk * tau)
+
+
 def _circulant(first_column: np.ndarray) -> np.ndarray:
     """The circulant matrix C with ``C[i, j] = first_column[(i - j) mod N]``."""
     n = first_column.shape[0]
@@ -151,10 +166,8 @@ class CommandedTrajectory:
         if self.interpolation is Interpolation.LINEAR:
             zero = np.zeros_like(self.xy_m)
             return zero, zero
-        d, v0, v1 = self._next_xy_m - self.xy_m, self.pose_velocities_mps, self._next_velocities_mps
-        a0 = 6.0 * d / self.slot_s**2 - (4.0 * v0 + 2.0 * v1) / self.slot_s
-        a1 = -6.0 * d / self.slot_s**2 + (2.0 * v0 + 4.0 * v1) / self.slot_s
-        return a0, a1
+        return hermite_end_accelerations(self.xy_m, self.pose_velocities_mps, self._next_xy_m,
+                                         self._next_velocities_mps, self.slot_s)
 
     @property
     def pose_accelerations_mps2(self) -> np.ndarray:
@@ -180,12 +193,7 @@ class CommandedTrajectory:
             a = np.zeros_like(p)
         else:
             a0, a1 = (x[n] for x in self._segment_accelerations_mps2)
-            v0 = self.pose_velocities_mps[n]
-            s = tau[:, None]
-            jerk = (a1 - a0) / self.slot_s
-            p = p0 + v0 * s + a0 * s**2 / 2.0 + jerk * s**3 / 6.0
-            v = v0 + a0 * s + jerk * s**2 / 2.0
-            a = a0 + jerk * s
+            p, v, a = hermite_state(p0, self.pose_velocities_mps[n], a0, a1, self.slot_s, tau[:, None])
             # the segment's end is exactly the next pose (Hermite end condition), whatever rounding did above
             at_end = tau >= self.slot_s
             p = np.where(at_end[:, None], p1, p)

@@ -48,7 +48,7 @@ def fit_motion(model, xy_m: np.ndarray, anchor_m: np.ndarray) -> np.ndarray:
     (no ``max_acceleration_mps2``) or a loop that meets them. Shrinking about a point of a convex Omega that
     holds the loop keeps it in Omega, and it shortens every step."""
     xy = np.asarray(xy_m, float)
-    if getattr(model, "max_acceleration_mps2", None) is None:
+    if not model.spline:
         return xy
     lam = motion_scale(xy, model.slot_s, model.max_speed_mps, model.max_acceleration_mps2)
     if lam >= 1.0:

@@ -41,7 +41,7 @@ from typing import Optional
 
 import numpy as np
 
-from uav_isac_ros.model.commanded import BOUND_SAFETY
+from uav_isac_ros.model.commanded import BOUND_SAFETY, hermite_end_accelerations, hermite_state
 from uav_isac_ros.model.loop import NS_PER_S, Loop
 
 SPEED_PIECES = 16  # sub-intervals of the hodograph's hull bound
@@ -74,9 +74,7 @@ class HermitePiece:
             return self.p1.copy(), self.v1.copy(), np.zeros(2)
         tau = min(max((int(t_ns) - self.t0_ns) / NS_PER_S, 0.0), T)
         a0, a1 = end_accelerations(self.p0, self.v0, self.p1, self.v1, T)
-        jerk = (a1 - a0) / T
-        p = self.p0 + self.v0 * tau + a0 * tau**2 / 2.0 + jerk * tau**3 / 6.0
-        return p, self.v0 + a0 * tau + jerk * tau**2 / 2.0, a0 + jerk * tau
+        return hermite_state(self.p0, self.v0, a0, a1, T, tau)
 
     @property
     def speed_bound_mps(self) -> float:
@@ -89,9 +87,8 @@ class HermitePiece:
 
 def end_accelerations(p0, v0, p1, v1, T):
     """(a0, a1): the Hermite cubic's acceleration at its start and end (broadcasts over leading axes)."""
-    d = p1 - p0
     T = np.asarray(T, float)[..., None] if np.ndim(T) else T
-    return 6.0 * d / T**2 - (4.0 * v0 + 2.0 * v1) / T, -6.0 * d / T**2 + (2.0 * v0 + 4.0 * v1) / T
+    return hermite_end_accelerations(p0, v0, p1, v1, T)
 
 
 def acceleration_bounds(p0, v0, p1, v1, T) -> np.ndarray:
