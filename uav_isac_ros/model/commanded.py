@@ -35,7 +35,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from enum import Enum
-from functools import cached_property
+from functools import cached_property, lru_cache
 
 import numpy as np
 
@@ -73,6 +73,20 @@ def _circulant(first_column: np.ndarray) -> np.ndarray:
     return first_column[idx]
 
 
+def _read_only_cache(build):
+    """Each (num_slots, slot_s) map is built once (a dense N x N solve; the SCP's subproblems, the exact check and
+    every start ask again) and shared read-only."""
+    @lru_cache(maxsize=64)
+    def cached(num_slots: int, slot_s: float) -> np.ndarray:
+        out = build(int(num_slots), float(slot_s))
+        out.flags.writeable = False
+        return out
+
+    cached.__doc__ = build.__doc__
+    return cached
+
+
+@_read_only_cache
 def spline_acceleration_matrix(num_slots: int, slot_s: float) -> np.ndarray:
     """A (N, N) with ``M = A @ p`` (per axis): the periodic cubic spline's second derivatives at the poses.
 
@@ -90,6 +104,7 @@ def spline_acceleration_matrix(num_slots: int, slot_s: float) -> np.ndarray:
     return np.linalg.solve(_circulant(c), _circulant(d2)) * (6.0 / slot_s**2)
 
 
+@_read_only_cache
 def spline_velocity_matrix(num_slots: int, slot_s: float) -> np.ndarray:
     """V (N, N) with ``v = V @ p`` (per axis): the periodic cubic spline's velocity at every pose,
     ``v_n = (p_{n+1} - p_n)/delta - delta (2 M_n + M_{n+1}) / 6``."""
@@ -99,6 +114,7 @@ def spline_velocity_matrix(num_slots: int, slot_s: float) -> np.ndarray:
     return forward / slot_s - slot_s * (2.0 * a + np.roll(a, -1, axis=0)) / 6.0
 
 
+@_read_only_cache
 def hodograph_middle_matrix(num_slots: int, slot_s: float) -> np.ndarray:
     """H (N, N) with ``c1 = H @ p``: the middle velocity control point of every spline segment,
     ``3 (p_{n+1} - p_n)/delta - v_n - v_{n+1}`` (the outer ones are the pose velocities ``V @ p``)."""

@@ -16,6 +16,8 @@ loop shrunk by ``lam`` about any point has its velocities and accelerations time
 """
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 from uav_isac_ros.model.commanded import (BOUND_SAFETY, CommandedTrajectory, hodograph_middle_matrix,
@@ -24,10 +26,14 @@ from uav_isac_ros.model.commanded import (BOUND_SAFETY, CommandedTrajectory, hod
 SHRINK = 0.999  # a start shrunk onto the limits keeps this margin inside them
 
 
+@functools.lru_cache(maxsize=64)
 def spline_rows_matrix(num_slots: int) -> np.ndarray:
-    """G (3N, N): pose velocities, middle hodograph control points and pose accelerations per axis at delta = 1."""
+    """G (3N, N): pose velocities, middle hodograph control points and pose accelerations per axis at delta = 1
+    (built once per N, read-only)."""
     n = int(num_slots)
-    return np.vstack((spline_velocity_matrix(n, 1.0), hodograph_middle_matrix(n, 1.0), spline_acceleration_matrix(n, 1.0)))
+    out = np.vstack((spline_velocity_matrix(n, 1.0), hodograph_middle_matrix(n, 1.0), spline_acceleration_matrix(n, 1.0)))
+    out.flags.writeable = False
+    return out
 
 
 def motion_scale(xy_m: np.ndarray, slot_s: float, max_speed_mps: float, max_acceleration_mps2: float) -> float:
