@@ -34,7 +34,7 @@ MODULE_KEYS = {
     "geojson": "python3-geojson", "shapely": "python3-shapely", "pymavlink": "python3-pymavlink-pip",
 }
 # imported only when present (a feature that is off without it): not a dependency, named in a comment
-OPTIONAL_MODULES = {"tqdm": "sweep/engine.py draws tqdm's bar only when importlib finds tqdm"}
+OPTIONAL_MODULES = {"tqdm": "jobs/progress.py draws tqdm's bar only when importlib finds tqdm"}
 # PyPI-only runtime imports that setup.py deliberately leaves out of install_requires, with the Makefile line that
 # installs them (its declared dependencies are not the ones the package uses: see setup.py's comment)
 NO_DEPS_PYPI = {"rotorpy": "pip install --quiet --no-deps -c constraints.txt rotorpy==3.0.0"}

@@ -47,12 +47,6 @@ EXIT_CODES = {VerdictState.PROVEN: EXIT_PROVEN, VerdictState.VIOLATED: EXIT_VIOL
               VerdictState.UNDECIDED: EXIT_UNDECIDED}
 
 
-def read_trajectory(path: str | Path, scenario: Scenario) -> np.ndarray:
-    """The (N, 2) positions from a PLAN.json or any JSON with ``trajectory.x_m``/``y_m`` or ``x_m``/``y_m``
-    (``plan_json.read_trajectory``: N = the scenario's, altitude and slot length, if given, the scenario's)."""
-    return read_commanded(path, scenario).xy_m
-
-
 def read_commanded(path: str | Path, scenario: Scenario) -> PlanTrajectory:
     """The file's trajectory (``plan_json.read_trajectory``): the poses and, when the file carries them, its
     ``interpolation`` and pose velocities (CONTRACT section 6; files without the keys are read as ever)."""
