@@ -2,13 +2,14 @@
 
 ``CheckReport.verdicts`` lists, in this order, the speed verdict of every step (eq. 1, the closing step
 included), the detection verdict of every slot (``eq:detect_con`` at the farthest point of D) and the CRB
-verdict of every start slot (``eq:local_con``, decided by the certificate). Each carries the slot, a state,
+verdict of every start slot (``eq:local_con``, decided by the certificate), then, for the commanded spline
+only, the speed and the acceleration verdict of every segment. Each carries the slot, a state,
 the value and the limit it was judged against, the point of D that shows the value (a witness) and the
 vehicle positions behind it; callers decide on ``state`` and ``kind``, never on text.
 
-Kinds: ``SPEED`` is the seed's step of slot n (pose n to pose n+1); a commanded trajectory with its own speed
-bounds (CONTRACT section 6) adds its per-segment speed verdicts under the same kind, and its acceleration
-bounds under a new kind ``ACCELERATION`` (the place for it is marked below).
+Kinds: ``SPEED`` is the seed's step of slot n (pose n to pose n+1); the commanded spline (CONTRACT section 6)
+adds ``COMMANDED_SPEED`` (a segment's proven speed bound against max_speed_mps) and ``ACCELERATION`` (its
+acceleration bound against max_acceleration_mps2), one each per segment n (pose n to pose n+1).
 """
 from __future__ import annotations
 
