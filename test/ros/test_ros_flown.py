@@ -138,13 +138,13 @@ def fly(w, occurrence: int, offset_m=(0.0, 0.0), xy=None, start_ns: int = START_
 
 
 def ask_after_flying(w, kind: str, t_ns: int, occurrence: int, offset_m=(0.0, 0.0), timeout_s: float = 30.0,
-                     **trajectory):
-    """Fly ``occurrence`` (again, while best effort lost a pose) until the answer at ``t_ns`` is ``complete``."""
+                     until: str = "complete", **trajectory):
+    """Fly ``occurrence`` (again, while best effort lost a pose) until the answer at ``t_ns`` is flown ``until``."""
     deadline = time.monotonic() + timeout_s
     while True:
         fly(w, occurrence, offset_m, **trajectory)
         st, v = ask(w, kind, t_ns)
-        if v["flown"] == "complete":
+        if v["flown"] == until:
             return st, v
         assert time.monotonic() < deadline, f"the flown positions of occurrence {occurrence} never arrived: {v}"
 
@@ -178,7 +178,7 @@ def test_flown_on_the_plan_is_complete_within_tolerance_and_the_planned_crb(worl
     assert (v["flown"], v["within_tolerance"], st.level) == ("complete", "true", dg.OK)
     assert float(v["snr_flown_db"]) == pytest.approx(float(v["snr_db"]), abs=1e-12)
     # slots 23, 24 flown, 25.. (the next occurrence) still to come: partial, the plan for the missing ones
-    st, v = ask(w, "localization", slot_time_ns(w, 23) + 10**9)
+    st, v = ask_after_flying(w, "localization", slot_time_ns(w, 23) + 10**9, occurrence=0, until="partial")
     assert (v["flown"], v["slots"], v["within_tolerance"]) == ("partial", "23,24,0,1,2", "true")
     assert float(v["crb_flown_m2"]) == pytest.approx(planned_crb(w, 23), rel=1e-12)
     # a window of the next occurrence: none
