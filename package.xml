@@ -37,7 +37,8 @@
 
   <!-- the planning core -->
   <exec_depend>python3-numpy</exec_depend>
-  <!-- scipy.optimize.linprog (HiGHS, bundled in SciPy) for the schedule's LP; scipy.spatial for Omega -->
+  <!-- the schedule's LP: SciPy's bundled HiGHS (the build scipy.optimize.linprog runs, loaded without
+       scipy.optimize; linprog itself where SciPy lacks it); scipy.sparse for the NLP; scipy.spatial for Omega -->
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
