@@ -33,7 +33,6 @@ from typing import Optional
 
 import casadi as ca
 import numpy as np
-import scipy.sparse as sp
 
 from uav_isac_ros.model.spline_limits import spline_rows_matrix
 from uav_isac_ros.methods.nlp.kernels import ArcPoint, LinearPoint, arc_row_kernel, linear_row_kernel, slot_kernel, triu_indices
@@ -184,9 +183,12 @@ class _Assembler:
         uniq, inv = np.unique(key, return_inverse=True)
         sparsity = ca.Sparsity.triplet(self.shape[0], self.shape[1], (uniq % self.shape[0]).tolist(),
                                        (uniq // self.shape[0]).tolist())
-        scatter = sp.csc_matrix((np.ones(r.size), (inv, np.arange(r.size))), shape=(uniq.size, r.size))
         values = ca.vertcat(*self.values)
-        nz = ca.mtimes(ca.DM(scatter), values) if uniq.size < r.size else values[np.argsort(inv, kind="stable").tolist()]
+        if uniq.size < r.size:  # duplicates add up: entry i into nonzero inv[i], a 0/1 matrix with one 1 per column
+            scatter = ca.DM(ca.Sparsity(uniq.size, r.size, np.arange(r.size + 1).tolist(), inv.tolist()), 1.0)
+            nz = ca.mtimes(scatter, values)
+        else:
+            nz = values[np.argsort(inv, kind="stable").tolist()]
         return ca.MX(sparsity, nz)
 
 
