@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
+from functools import cached_property
 from typing import Callable, Optional
 
 import numpy as np
@@ -76,11 +77,16 @@ class PlanContext:
         self.stopped = False  # set once ``should_stop`` returned True
         self.start_label = "cold"  # the start the running iterations came from ("warm" or "cold")
         self.best_start = ""  # the start of ``best``
-        self.rng = np.random.default_rng(self.scenario.random_seed)
         self.records: list[IterationRecord] = []
         self.reference_m = np.empty((0, 2))
         self.accepted: list[Iterate] = []  # every accepted iterate, oldest first (fallbacks for the final check)
         self.best: Optional[Iterate] = None  # the accepted iterate with the highest returned objective
+
+    @cached_property
+    def rng(self) -> np.random.Generator:
+        """The plan's generator (``random_seed``), made at its first use: only the SCP methods draw (the paper's
+        reference targets), and numpy.random costs a ``default`` plan's start-up some 30 ms of imports."""
+        return np.random.default_rng(self.scenario.random_seed)
 
     # -- the problem (frozen, ``PlanProblem``) ------------------------------------------------------
     @property
