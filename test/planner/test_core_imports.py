@@ -8,7 +8,9 @@ process cannot hide a stray import:
   ``*_srvs`` / ``*_interfaces`` message packages, ``rosidl*``, ``rmw*``);
 * a ``default`` plan (the NLP, CasADi) never imports ``cvxpy``, with a disc or a polygon region (Omega's
   Chebyshev centre is solved by SLSQP; its conic fallback would load CVXPY only if SLSQP failed);
-* an ``scp`` plan (CVXPY) never imports ``casadi``.
+* an ``scp`` plan (CVXPY) never imports ``casadi``;
+* a ``default`` plan of a disc region imports none of ``scipy.optimize``, ``scipy.sparse``, ``scipy.linalg``,
+  ``scipy.spatial`` (the start-up budget of issue 24: its LP runs SciPy's HiGHS extension alone).
 """
 from __future__ import annotations
 
@@ -106,6 +108,11 @@ def test_a_default_plan_never_imports_cvxpy(small_scenario_file):
     assert "casadi" in out["modules"]  # the method really ran
     loaded = [m for m in out["modules"] if m.split(".", 1)[0] == "cvxpy"]
     assert not loaded, f"'default' imported cvxpy: {loaded[:10]}"
+    # the start-up budget (issue 24, point 5): scipy.optimize and scipy.sparse cost more than numpy itself; the
+    # schedule's LP runs SciPy's HiGHS extension alone and the NLP's scatter matrices are CasADi's
+    assert "scipy.optimize._highspy._core" in out["modules"]  # the schedule's LP really ran
+    heavy = [m for m in out["modules"] if m in ("scipy.optimize", "scipy.sparse", "scipy.linalg", "scipy.spatial")]
+    assert not heavy, f"a 'default' plan of a disc region imported {heavy}"
 
 
 def test_a_default_plan_of_a_polygon_region_never_imports_cvxpy(tmp_path, small_scenario_dict):
