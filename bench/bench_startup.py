@@ -1,9 +1,22 @@
-"""Start-up benchmark (issue 14, point 3): what a whole process pays before and around the plan.
+"""Start-up benchmark (issue 14, point 3; issue 24, point 5): what a whole process pays before and around the plan.
 
-**imports**: ``python -X importtime uav-isac-plan config/paper.yaml --quiet --output PLAN.json``
-(``default``, the whole run), ``--imports-repeat`` times; per run the sum of the top-level cumulative
-times (the figure of the target, <= 0.5 s) and the sum of the self times, min and median, and the
-top-level packages that cost most (self times, in the fastest run).
+**imports** (target: ``uav-isac-plan`` imports at most 0.5 s, ``-X importtime``, bytecode cached): the
+project's bytecode is compiled first (``compileall``; the child processes run without
+``PYTHONDONTWRITEBYTECODE`` and with this tree first on ``PYTHONPATH``) and each command runs once
+unmeasured, then ``--imports-repeat`` times, interleaved so that a load that comes and goes hits all
+alike. Per run, the sum of the top-level cumulative times of ``-X importtime``:
+
+* ``uav-isac-plan config/paper.yaml --quiet --output PLAN.json`` (``default``, the whole run): every
+  import the process pays, the lazy ones inside the plan included (CasADi, numpy.random, SciPy's HiGHS
+  extension), and the same without the interpreter's own start-up (the top-level modules a bare
+  ``python -c pass`` imports: ``site`` with the venv's ``.pth`` hooks, ``encodings``); the latter is the
+  target's figure, the CLI's imports;
+* ``uav-isac-plan --help`` (argparse and the method names only);
+* the floor: ``import numpy, casadi, yaml`` alone, what a default plan cannot do without.
+
+Min and median are printed against 0.5 s, with the top-level imports of the plan that cost most
+(cumulative, the median over the runs), the packages by self time and which heavy modules the
+default run loaded (scipy.optimize, scipy.sparse, cvxpy, matplotlib, ...).
 
 **wall**: the whole process (``uav-isac-plan ... --quiet --output``), median of ``--repeat`` runs, of
 ``default`` on ``config/paper.yaml`` and of the seed's algorithm as published (``--method paper``
@@ -26,6 +39,7 @@ script would run, and the output says so. Prints a markdown table; results go to
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import json
 import os
 import platform
@@ -54,11 +68,21 @@ PARAMS = ROOT / "config" / "params.yaml"
 ENTRY_POINTS = {"uav-isac-plan": ("uav_isac_ros.cli.plan", "main"), "planner": ("uav_isac_ros.nodes.launch", "planner"),
                 "sensing": ("uav_isac_ros.nodes.launch", "sensing")}  # as setup.py's console_scripts
 PAPER_ITERATIONS = 15
-# what a default plan cannot do without: the arrays, the LP of the schedule (scipy.optimize.linprog, HiGHS),
-# the NLP (CasADi, IPOPT) and the scenario file; imported alone, they are the floor of the import time
-FLOOR_MODULES = ("numpy", "scipy.optimize", "casadi", "yaml")
+IMPORT_TARGET_S = 0.5
+# what a default plan cannot do without: the arrays, the NLP (CasADi, IPOPT) and the scenario file (the schedule's
+# LP is SciPy's HiGHS extension, loaded alone, about 15 ms); imported alone, they are the floor of the import time
+FLOOR_MODULES = ("numpy", "casadi", "yaml")
+WATCHED = ("cvxpy", "casadi", "scipy.optimize", "scipy.sparse", "scipy.linalg", "scipy.spatial", "scipy.stats", "matplotlib")
 READY = {"planner": "planner ready", "sensing": "sensing ready"}
 _IMPORT_LINE = re.compile(r"import time:\s+(\d+) \|\s+(\d+) \|( *)(\S+)")
+
+
+def child_env() -> dict:
+    """The environment of the measured processes: this tree first on PYTHONPATH (not the venv's editable
+    install of another checkout), bytecode written and read (no PYTHONDONTWRITEBYTECODE)."""
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
+    env["PYTHONPATH"] = os.pathsep.join([str(ROOT), *filter(None, [os.environ.get("PYTHONPATH")])])
+    return env
 
 
 def command(name: str) -> tuple[list[str], str]:
@@ -71,49 +95,130 @@ def command(name: str) -> tuple[list[str], str]:
     return [sys.executable, "-c", code], f"python -c 'from {module} import {func}' ({script} is missing or stale)"
 
 
-def import_times(stderr: str) -> tuple[float, float, Counter]:
-    """(sum of the top-level cumulative times, sum of the self times, self time per top-level package), s."""
+def import_times(stderr: str, exclude: frozenset = frozenset()) -> tuple[float, float, Counter, dict]:
+    """From ``-X importtime`` output: (sum of the top-level cumulative times, sum of the self times, self time per
+    top-level package, cumulative time per top-level module), s; top-level modules in ``exclude`` (and what they
+    imported) are left out of all four."""
     top = total_self = 0
     per_package: Counter = Counter()
+    per_top: dict = {}
+    pending: list = []  # (self, package) of lines below the next top-level one (importtime prints children first)
     for line in stderr.splitlines():
         m = _IMPORT_LINE.match(line)
         if not m:
             continue
         self_us, cumulative_us, indent, name = int(m[1]), int(m[2]), len(m[3]), m[4]
-        total_self += self_us
-        per_package[name.split(".", 1)[0]] += self_us
-        if indent == 1:
+        pending.append((self_us, name.split(".", 1)[0]))
+        if indent != 1:
+            continue
+        if name not in exclude:
             top += cumulative_us
-    return top / 1e6, total_self / 1e6, Counter({k: v / 1e6 for k, v in per_package.items()})
+            per_top[name] = per_top.get(name, 0.0) + cumulative_us / 1e6
+            for own, package in pending:
+                total_self += own
+                per_package[package] += own / 1e6
+        pending = []
+    return top / 1e6, total_self / 1e6, per_package, per_top
 
 
 def summary(values: list[float]) -> dict:
     return {"min": min(values), "median": statistics.median(values), "max": max(values), "runs": values}
 
 
+def compile_bytecode() -> dict:
+    """Compile the project's modules (what ``pip install`` does for an installed package) and say whether the
+    bytecode of the CLI's module is there and current."""
+    subprocess.run([sys.executable, "-m", "compileall", "-q", "uav_isac_ros", "msg_adapters"], cwd=ROOT, env=child_env(),
+                   check=True, capture_output=True)
+    source = ROOT / "uav_isac_ros" / "cli" / "plan.py"
+    cached = Path(importlib.util.cache_from_source(str(source)))
+    return {"pyc": str(cached.relative_to(ROOT)), "cached": cached.is_file() and cached.stat().st_mtime >= source.stat().st_mtime}
+
+
+# the replay: the plan's top-level imports in the plan's order, then SciPy's HiGHS extension as the first schedule
+# loads it (from its file, which -X importtime does not see); wall and CPU time of each part, as JSON
+_REPLAY = """
+import json, sys, time
+w0, c0 = time.perf_counter(), time.process_time()
+for name in json.loads(sys.argv[1]):
+    __import__(name)
+w1, c1 = time.perf_counter(), time.process_time()
+from uav_isac_ros.model import schedule
+w2, c2 = time.perf_counter(), time.process_time()
+assert schedule._highs_core() is not None
+w3, c3 = time.perf_counter(), time.process_time()
+print(json.dumps({"imports_wall_s": w1 - w0 + w2 - w1, "imports_cpu_s": c1 - c0 + c2 - c1, "highs_wall_s": w3 - w2,
+                  "highs_cpu_s": c3 - c2}))
+"""
+
+
+def _top_level_order(stderr: str, exclude: frozenset) -> list[str]:
+    """The top-level modules of an ``-X importtime`` run in the order they were imported, ``exclude`` left out."""
+    names = [m[4] for m in map(_IMPORT_LINE.match, stderr.splitlines()) if m and len(m[3]) == 1]
+    return [n for n in dict.fromkeys(names) if n not in exclude]
+
+
 def bench_imports(repeat: int, workdir: Path) -> dict:
     prefix, how = command("uav-isac-plan")
-    argv = [prefix[0], "-X", "importtime", *prefix[1:], str(SCENARIO), "--quiet", "--output", str(workdir / "imports.json")]
-    floor_argv = [sys.executable, "-X", "importtime", "-c", "import " + ", ".join(FLOOR_MODULES)]
-    tops, selfs, floors, best = [], [], [], None
-    for _ in range(repeat):  # interleaved with the floor, so that both see the same load
-        proc = subprocess.run(argv, capture_output=True, text=True, cwd=ROOT)
+    env = child_env()
+    bytecode = compile_bytecode()
+    out = workdir / "imports.json"
+    argvs = {"plan": [prefix[0], "-X", "importtime", *prefix[1:], str(SCENARIO), "--quiet", "--output", str(out)],
+             "help": [prefix[0], "-X", "importtime", *prefix[1:], "--help"],
+             "floor": [sys.executable, "-X", "importtime", "-c", "import " + ", ".join(FLOOR_MODULES)],
+             "bare": [sys.executable, "-X", "importtime", "-c", "pass"]}
+
+    def run(key: str) -> str:
+        proc = subprocess.run(argvs[key], capture_output=True, text=True, cwd=ROOT, env=env)
         if proc.returncode != 0:
-            raise RuntimeError(f"uav-isac-plan failed (exit {proc.returncode}): {proc.stderr[-2000:]}")
-        top, total_self, per_package = import_times(proc.stderr)
-        tops.append(top)
-        selfs.append(total_self)
-        if best is None or top < best[0]:
-            best = (top, per_package)
-        floor = subprocess.run(floor_argv, capture_output=True, text=True, cwd=ROOT)
-        floors.append(import_times(floor.stderr)[0])
-    modules = sorted(set(re.findall(r"\|\s*(\S+)$", proc.stderr, re.M)))
-    watched = ("cvxpy", "casadi", "scipy.optimize", "scipy.spatial", "scipy.stats", "matplotlib")
+            raise RuntimeError(f"{key} failed (exit {proc.returncode}): {proc.stderr[-2000:]}")
+        return proc.stderr
+
+    startup = frozenset(import_times(run("bare"))[3])  # the interpreter's own top-level imports (site, encodings, ...)
+    for key in ("plan", "help", "floor"):  # unmeasured: the page cache and any bytecode still missing
+        run(key)
+    order = _top_level_order(run("plan"), startup)
+    argvs["replay"] = [sys.executable, "-c", _REPLAY, json.dumps(order)]
+    figures: dict = {"plan": [], "plan_cli": [], "plan_cli_highs": [], "help": [], "floor": [], "highs": [],
+                     "replay_wall": [], "replay_cpu": []}
+    per_top_runs: dict = {}
+    per_package_runs: dict = {}
+    modules: set = set()
+    for _ in range(repeat):
+        err = run("plan")
+        total = import_times(err)[0]
+        cli, _, per_package, per_top = import_times(err, exclude=startup)
+        figures["plan"].append(total)
+        figures["plan_cli"].append(cli)
+        for name, t in per_top.items():
+            per_top_runs.setdefault(name, []).append(t)
+        for name, t in per_package.items():
+            per_package_runs.setdefault(name, []).append(t)
+        modules |= set(re.findall(r"\|\s*(\S+)$", err, re.M))
+        replay = subprocess.run(argvs["replay"], capture_output=True, text=True, cwd=ROOT, env=env, check=True)
+        replayed = json.loads(replay.stdout.strip().splitlines()[-1])
+        figures["highs"].append(replayed["highs_wall_s"])
+        figures["plan_cli_highs"].append(cli + replayed["highs_wall_s"])
+        figures["replay_wall"].append(replayed["imports_wall_s"] + replayed["highs_wall_s"])
+        figures["replay_cpu"].append(replayed["imports_cpu_s"] + replayed["highs_cpu_s"])
+        figures["help"].append(import_times(run("help"), exclude=startup)[0])
+        figures["floor"].append(import_times(run("floor"), exclude=startup)[0])
+    top_modules = sorted(((statistics.median(v), k) for k, v in per_top_runs.items()), reverse=True)[:12]
+    packages = sorted(((statistics.median(v), k) for k, v in per_package_runs.items()), reverse=True)[:8]
     return {"command": "python -X importtime uav-isac-plan config/paper.yaml --quiet --output PLAN.json",
-            "launcher": how, "top_level_cumulative_s": summary(tops), "self_sum_s": summary(selfs),
-            "floor_modules": list(FLOOR_MODULES), "floor_top_level_cumulative_s": summary(floors),
-            "packages_self_s": dict(best[1].most_common(8)),
-            "loaded": {m: any(x == m or x.startswith(m + ".") for x in modules) for m in watched}}
+            "launcher": how, "bytecode": bytecode, "interpreter_startup_modules": sorted(startup),
+            "target_s": IMPORT_TARGET_S,
+            "plan_all_top_level_cumulative_s": summary(figures["plan"]),
+            "plan_cli_top_level_cumulative_s": summary(figures["plan_cli"]),
+            "highs_extension_load_s": summary(figures["highs"]),
+            "plan_cli_with_highs_s": summary(figures["plan_cli_highs"]),
+            "replayed_modules": order,
+            "replay_wall_s": summary(figures["replay_wall"]), "replay_cpu_s": summary(figures["replay_cpu"]),
+            "help_cli_top_level_cumulative_s": summary(figures["help"]),
+            "floor_modules": list(FLOOR_MODULES), "floor_top_level_cumulative_s": summary(figures["floor"]),
+            "top_level_modules_cumulative_median_s": {k: v for v, k in top_modules},
+            "packages_self_median_s": {k: v for v, k in packages},
+            "loaded": {m: any(x == m or x.startswith(m + ".") for x in modules) for m in WATCHED}}
 
 
 def _children_cpu_s() -> float:
@@ -126,7 +231,7 @@ def run_plan(prefix: list[str], scenario: Path, method: str, out: Path) -> tuple
     cpu0 = _children_cpu_s()
     t0 = time.perf_counter()
     proc = subprocess.run([*prefix, str(scenario), "--method", method, "--quiet", "--output", str(out)],
-                          capture_output=True, text=True, cwd=ROOT)
+                          capture_output=True, text=True, cwd=ROOT, env=child_env())
     wall = time.perf_counter() - t0
     cpu = _children_cpu_s() - cpu0
     if proc.returncode != 0:
@@ -176,6 +281,7 @@ def start_to_ready(name: str, log_dir: Path, timeout_s: float) -> dict:
     domain = free_domain_id(seed=os.getpid() + int(time.time() * 1000))
     env = isolated_env(domain)
     env["ROS_LOG_DIR"] = str(log_dir)
+    env["PYTHONPATH"] = child_env()["PYTHONPATH"]
     seen: dict = {"event": threading.Event()}
     lines: list[str] = []
     t0 = time.perf_counter()
@@ -236,15 +342,22 @@ def main(argv=None) -> int:
     print("|---|---|---|---|---|")
     if "imports" in results:
         r = results["imports"]
-        n = len(r["top_level_cumulative_s"]["runs"])
-        top, own = r["top_level_cumulative_s"], r["self_sum_s"]
-        print(f"| `-X importtime` uav-isac-plan (default), sum of top-level cumulative [s] | {top['min']:.3f} | "
-              f"{top['median']:.3f} | <= 0.5 | {n} |")
-        print(f"| `-X importtime` uav-isac-plan (default), sum of self times [s] | {own['min']:.3f} | "
-              f"{own['median']:.3f} | | {n} |")
-        fl = r["floor_top_level_cumulative_s"]
-        print(f"| `-X importtime` of `import {', '.join(FLOOR_MODULES)}` alone (the floor) [s] | {fl['min']:.3f} | "
-              f"{fl['median']:.3f} | | {n} |")
+        n = len(r["plan_cli_top_level_cumulative_s"]["runs"])
+        rows = (("plan_cli_with_highs_s", "uav-isac-plan config/paper.yaml (default, whole run), the CLI's imports "
+                 "and SciPy's HiGHS extension", f"<= {IMPORT_TARGET_S}"),
+                ("plan_cli_top_level_cumulative_s", "the same without the extension (what -X importtime shows)", ""),
+                ("highs_extension_load_s", "SciPy's HiGHS extension, loaded from its file (not seen by -X importtime)", ""),
+                ("plan_all_top_level_cumulative_s", "the plan's imports with the interpreter's start-up (site, encodings), "
+                 "without the extension", ""),
+                ("replay_wall_s", "(no -X importtime) the plan's top-level imports replayed in order + the extension, wall",
+                 f"<= {IMPORT_TARGET_S}"),
+                ("replay_cpu_s", "the same, CPU time (less sensitive to the load)", ""),
+                ("help_cli_top_level_cumulative_s", "uav-isac-plan --help, the CLI's imports", f"<= {IMPORT_TARGET_S}"),
+                ("floor_top_level_cumulative_s", f"`import {', '.join(FLOOR_MODULES)}` alone (the floor)", ""))
+        for key, label, target in rows:
+            f = r[key]
+            tool = "" if label.startswith(("(no", "the same, CPU", "SciPy's")) else "`-X importtime` "
+            print(f"| {tool}{label.removeprefix('(no -X importtime) ')} [s] | {f['min']:.3f} | {f['median']:.3f} | {target} | {n} |")
     if "wall" in results:
         r = results["wall"]
         for m in ("default", "paper"):
@@ -266,8 +379,13 @@ def main(argv=None) -> int:
             print(f"| `{name}` start to ready [s] | {w['min']:.2f} | {w['median']:.2f} | | {len(w['runs'])} |")
     if "imports" in results:
         r = results["imports"]
-        pk = ", ".join(f"{k} {v:.3f}" for k, v in r["packages_self_s"].items())
-        print(f"\nimports: {r['launcher']}; self time per package (fastest run) [s]: {pk}")
+        met = r["plan_cli_with_highs_s"]["median"] <= IMPORT_TARGET_S
+        print(f"\nimports: {r['launcher']}; bytecode {r['bytecode']['pyc']} "
+              f"{'cached' if r['bytecode']['cached'] else 'NOT cached'}; target {IMPORT_TARGET_S} s on the median: "
+              f"{'met' if met else 'not met'} (the machine's load: see the load averages)")
+        print("top-level imports of the plan, cumulative, median [s]: "
+              + ", ".join(f"{k} {v:.3f}" for k, v in r["top_level_modules_cumulative_median_s"].items()))
+        print("self time per package, median [s]: " + ", ".join(f"{k} {v:.3f}" for k, v in r["packages_self_median_s"].items()))
         print("loaded by the default run: " + ", ".join(f"{k} {'yes' if v else 'no'}" for k, v in r["loaded"].items()))
     if "wall" in results:
         r = results["wall"]
