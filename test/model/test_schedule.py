@@ -126,8 +126,8 @@ def test_the_lp_matrix_is_the_one_linprog_hands_highs():
 
 def test_best_schedule_is_linprogs_bit_for_bit_on_random_instances():
     """The shares and the value equal linprog(method='highs')'s to the last bit on 150 instances; the PyPI
-    highspy (HiGHS 1.16 against SciPy's 1.12) returned another optimal vertex on about a quarter of such
-    instances, which is why SciPy's build is loaded."""
+    highspy (HiGHS 1.16 against SciPy's 1.12) returned another optimal vertex on most of the degenerate
+    ones (zeros, ties), which is why SciPy's build is loaded."""
     from uav_isac_ros.model import schedule
 
     assert schedule._highs_core() is not None, "SciPy's HiGHS was not found: best_schedule is linprog itself"

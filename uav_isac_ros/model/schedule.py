@@ -11,9 +11,10 @@ own ``scipy.optimize._highspy._core``), with the model, the options and the acce
 them on random instances; test/planner/test_stored_plans.py on the stored plans). The extension is
 loaded from its file, without the package ``scipy.optimize`` (about 0.3 s of pure-Python imports, the
 largest part of a plan's start-up, for one LP). Not the PyPI ``highspy``: cvxpy needs highspy >= 1.14
-while SciPy 1.17 bundles HiGHS 1.12, and the two versions return other optimal vertices of this
-degenerate LP (about one random instance in four), so the stored plans would change. A SciPy without
-that module (before 1.15, or a new layout) falls back to ``linprog`` itself.
+while SciPy 1.17 bundles HiGHS 1.12, and with the same model and options the two versions return
+another optimal vertex of a degenerate LP (rates with zeros or ties: 31 and 52 of 60 random instances
+each, the value itself in 12 and 34; none of 180 smooth ones), so linprog's answer would no longer be
+guaranteed. A SciPy without that module (before 1.15, or a new layout) falls back to ``linprog`` itself.
 """
 from __future__ import annotations
 
