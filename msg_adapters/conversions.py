@@ -11,7 +11,7 @@ Times are integer nanoseconds (``builtin_interfaces/Time`` without loss).
 from __future__ import annotations
 
 import math
-from typing import Optional, Sequence, Union
+from typing import NamedTuple, Optional, Sequence, Union
 
 import numpy as np
 from builtin_interfaces.msg import Duration as RosDuration
@@ -413,12 +413,22 @@ def trajectory_timed_slot_s(msg: RosMultiDOFJointTrajectory) -> float:
     return float(slot_ns) / NS_PER_S
 
 
-def trajectory_timed_from_ros(msg: RosMultiDOFJointTrajectory, frame_id: Optional[str] = None,
-                              min_points: int = 3) -> TimedTrajectory:
-    """The loop of a ``trajectory_timed`` message; checks one joint, uniform times from 0, one altitude,
-    and, for the linear path (every acceleration zero), that each velocity is the leg to the next pose over the
-    slot. A message with accelerations is the commanded spline (CONTRACT section 6): its velocities are taken as
-    carried (``msg_adapters.setpoints.received_trajectory_from_ros`` checks them against the spline)."""
+class TimedPoints(NamedTuple):
+    """The arrays of a ``trajectory_timed`` message, validated once for every reader (``trajectory_timed_points``)."""
+    xy_m: np.ndarray  # (N, 2) poses
+    altitude_m: float
+    velocities_mps: np.ndarray  # (N, 2) as carried
+    accelerations_mps2: np.ndarray  # (N, 2) as carried (0 where a point has none)
+    slot_s: float
+    yaw_rad: np.ndarray
+    stamp_s: float
+
+
+def trajectory_timed_points(msg: RosMultiDOFJointTrajectory, frame_id: Optional[str] = None,
+                            min_points: int = 3) -> TimedPoints:
+    """The arrays of a ``trajectory_timed`` message; checks the frame, one joint, at least ``min_points`` points with
+    one transform, one velocity and at most one acceleration each, finite values, one altitude z > 0 and uniform
+    times from 0 (``trajectory_timed_slot_s``). What the path means (linear or spline) is the caller's check."""
     check_frame(msg.header.frame_id, frame_id, "trajectory_timed")
     if len(msg.joint_names) != 1:
         raise ValueError(f"trajectory_timed: needs exactly one joint, got {list(msg.joint_names)}")
@@ -426,25 +436,36 @@ def trajectory_timed_from_ros(msg: RosMultiDOFJointTrajectory, frame_id: Optiona
     if n < min_points:
         raise ValueError(f"trajectory_timed: needs at least {min_points} points, got {n}")
     for i, p in enumerate(msg.points):
-        if len(p.transforms) != 1 or len(p.velocities) != 1:
-            raise ValueError(f"trajectory_timed point {i}: needs one transform and one velocity (one joint)")
-    xyz = _finite(np.array([[p.transforms[0].translation.x, p.transforms[0].translation.y, p.transforms[0].translation.z]
-                            for p in msg.points]), "trajectory_timed point")
+        if len(p.transforms) != 1 or len(p.velocities) != 1 or len(p.accelerations) > 1:
+            raise ValueError(f"trajectory_timed point {i}: needs one transform, one velocity, at most one acceleration")
+    tr = [p.transforms[0].translation for p in msg.points]
+    xyz = _finite(np.array([[q.x, q.y, q.z] for q in tr]), "trajectory_timed point")
     vel = _finite(np.array([[p.velocities[0].linear.x, p.velocities[0].linear.y] for p in msg.points]),
                   "trajectory_timed velocity")
+    acc = _finite(np.array([[p.accelerations[0].linear.x, p.accelerations[0].linear.y] if p.accelerations else [0.0, 0.0]
+                            for p in msg.points]), "trajectory_timed acceleration")
     slot_s = trajectory_timed_slot_s(msg)
     z = xyz[:, 2]
     if not (z[0] > 0 and np.allclose(z, z[0], rtol=0, atol=1e-6)):
         raise ValueError(f"trajectory_timed: every point must have the same altitude z > 0, got {z.min():g}..{z.max():g} m")
-    legs = leg_velocities_mps(xyz[:, :2], slot_s)
-    spline = any(p.accelerations and (p.accelerations[0].linear.x != 0.0 or p.accelerations[0].linear.y != 0.0)
-                 for p in msg.points)
-    bad = np.flatnonzero(np.hypot(*(vel - legs).T) > 1e-6 * max(1.0, float(np.abs(legs).max())))
+    yaw = np.array([heading_from_ros(p.transforms[0].rotation) for p in msg.points])
+    return TimedPoints(xyz[:, :2].copy(), float(z[0]), vel, acc, slot_s, yaw, time_from_ros(msg.header.stamp))
+
+
+def trajectory_timed_from_ros(msg: RosMultiDOFJointTrajectory, frame_id: Optional[str] = None,
+                              min_points: int = 3) -> TimedTrajectory:
+    """The loop of a ``trajectory_timed`` message (``trajectory_timed_points``) and, for the linear path (every
+    acceleration zero), the check that each velocity is the leg to the next pose over the slot. A message with
+    accelerations is the commanded spline (CONTRACT section 6): its velocities are taken as carried
+    (``msg_adapters.setpoints.received_trajectory_from_ros`` checks them against the spline)."""
+    pts = trajectory_timed_points(msg, frame_id, min_points)
+    legs = leg_velocities_mps(pts.xy_m, pts.slot_s)
+    spline = bool(np.any(pts.accelerations_mps2 != 0.0))
+    bad = np.flatnonzero(np.hypot(*(pts.velocities_mps - legs).T) > 1e-6 * max(1.0, float(np.abs(legs).max())))
     if bad.size and not spline:
         raise ValueError(f"trajectory_timed point {int(bad[0])}: velocity is not the leg to the next pose over the slot")
-    yaw = np.array([heading_from_ros(p.transforms[0].rotation) for p in msg.points])
-    return TimedTrajectory(xyz[:, :2].copy(), float(z[0]), time_from_ros(msg.header.stamp), slot_s, yaw,
-                           velocities_mps=vel)
+    return TimedTrajectory(pts.xy_m, pts.altitude_m, pts.stamp_s, pts.slot_s, pts.yaw_rad,
+                           velocities_mps=pts.velocities_mps)
 
 
 def origin_to_ros(origin: Origin, frame_id: str, stamp_ns: int) -> RosNavSatFix:

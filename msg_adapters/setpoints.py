@@ -32,7 +32,7 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory as RosMultiDOFJointTraje
 from trajectory_msgs.msg import MultiDOFJointTrajectoryPoint as RosMultiDOFJointTrajectoryPoint
 
 from msg_adapters.conversions import (TRAJECTORY_JOINT, check_frame, duration_to_ros, header_to_ros, heading_from_ros,
-                                      heading_to_ros, time_from_ros, trajectory_timed_slot_s, trajectory_timed_to_ros)
+                                      heading_to_ros, time_from_ros, trajectory_timed_points, trajectory_timed_to_ros)
 from msg_adapters.diagnostics import status_to_ros
 from msg_adapters.tracking import TRACKING_STATUS, tracking_from_ros, tracking_status
 
@@ -84,25 +84,10 @@ def commanded_timed_to_ros(commanded: CommandedTrajectory, altitude_m: float, st
 
 def received_trajectory_from_ros(msg: RosMultiDOFJointTrajectory, frame_id: Optional[str] = None,
                                  min_points: int = 3) -> ReceivedTrajectory:
-    """The loop a ``trajectory_timed`` commands (interpolation from its accelerations, module docstring)."""
-    check_frame(msg.header.frame_id, frame_id, "trajectory_timed")
-    if len(msg.joint_names) != 1:
-        raise ValueError(f"trajectory_timed: needs exactly one joint, got {list(msg.joint_names)}")
-    if len(msg.points) < min_points:
-        raise ValueError(f"trajectory_timed: needs at least {min_points} points, got {len(msg.points)}")
-    for i, p in enumerate(msg.points):
-        if len(p.transforms) != 1 or len(p.velocities) != 1 or len(p.accelerations) > 1:
-            raise ValueError(f"trajectory_timed point {i}: needs one transform, one velocity, at most one acceleration")
-    tr = [p.transforms[0].translation for p in msg.points]
-    xyz = _finite(np.array([[q.x, q.y, q.z] for q in tr]), "trajectory_timed point")
-    vel = _finite(np.array([[p.velocities[0].linear.x, p.velocities[0].linear.y] for p in msg.points]),
-                  "trajectory_timed velocity")
-    acc = _finite(np.array([[p.accelerations[0].linear.x, p.accelerations[0].linear.y] if p.accelerations else [0.0, 0.0]
-                            for p in msg.points]), "trajectory_timed acceleration")
-    z = xyz[:, 2]
-    if not (z[0] > 0 and np.allclose(z, z[0], rtol=0, atol=1e-6)):
-        raise ValueError(f"trajectory_timed: every point must have the same altitude z > 0, got {z.min():g}..{z.max():g} m")
-    slot_s, xy = trajectory_timed_slot_s(msg), xyz[:, :2].copy()
+    """The loop a ``trajectory_timed`` commands (interpolation from its accelerations, module docstring); the
+    message's arrays come from ``conversions.trajectory_timed_points``."""
+    pts = trajectory_timed_points(msg, frame_id, min_points)
+    xy, vel, acc, slot_s = pts.xy_m, pts.velocities_mps, pts.accelerations_mps2, pts.slot_s
     kind = Interpolation.CUBIC_SPLINE if np.any(acc != 0.0) else Interpolation.LINEAR
     rebuilt = (CommandedTrajectory.hermite(xy, vel, slot_s) if kind is Interpolation.CUBIC_SPLINE
                else CommandedTrajectory.linear(xy, slot_s))
@@ -118,9 +103,8 @@ def received_trajectory_from_ros(msg: RosMultiDOFJointTrajectory, frame_id: Opti
         if bad.size:
             raise ValueError(f"trajectory_timed point {int(bad[0])}: the acceleration is not the spline's for the "
                              "carried positions and velocities")
-    loop = Loop(xy, time_from_ros(msg.header.stamp), slot_s, kind, vel if kind is Interpolation.CUBIC_SPLINE else None)
-    yaw = np.array([heading_from_ros(p.transforms[0].rotation) for p in msg.points])
-    return ReceivedTrajectory(loop, float(z[0]), msg.header.frame_id, yaw)
+    loop = Loop(xy, pts.stamp_s, slot_s, kind, vel if kind is Interpolation.CUBIC_SPLINE else None)
+    return ReceivedTrajectory(loop, pts.altitude_m, msg.header.frame_id, pts.yaw_rad)
 
 
 def setpoint_trajectory_to_ros(xy_m: Sequence[float], altitude_m: float, yaw_rad: float, velocity_mps: Sequence[float],
