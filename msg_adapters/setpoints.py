@@ -34,7 +34,7 @@ from trajectory_msgs.msg import MultiDOFJointTrajectoryPoint as RosMultiDOFJoint
 from msg_adapters.conversions import (TRAJECTORY_JOINT, check_frame, duration_to_ros, header_to_ros, heading_from_ros,
                                       heading_to_ros, time_from_ros, trajectory_timed_points, trajectory_timed_to_ros)
 from msg_adapters.diagnostics import status_to_ros
-from msg_adapters.tracking import TRACKING_STATUS, tracking_from_ros, tracking_status
+from msg_adapters.tracking import tracking_from_ros, tracking_status
 
 from uav_isac_ros.flight.tracking_monitor import TrackingReport
 from uav_isac_ros.model.commanded import CommandedTrajectory, Interpolation
@@ -157,15 +157,9 @@ def stream_status(mode: str, trajectory_stamp: str, level: bytes, message: str, 
 
 def server_tracking_status(report: TrackingReport, hardware_id: str = "") -> RosDiagnosticStatus:
     """``trajectory_server: tracking``: ``msg_adapters.tracking.tracking_status`` under the server's name."""
-    status = tracking_status(report, hardware_id)
-    status.name = SERVER_TRACKING_STATUS
-    return status
+    return tracking_status(report, hardware_id, SERVER_TRACKING_STATUS)
 
 
 def server_tracking_from_ros(status: RosDiagnosticStatus) -> TrackingReport:
     """The TrackingReport of a ``trajectory_server: tracking`` status (ValueError for another status)."""
-    if status.name != SERVER_TRACKING_STATUS:
-        raise ValueError(f"not a '{SERVER_TRACKING_STATUS}' status: '{status.name}'")
-    renamed = RosDiagnosticStatus(name=TRACKING_STATUS, level=status.level, message=status.message,
-                                  hardware_id=status.hardware_id, values=list(status.values))
-    return tracking_from_ros(renamed)
+    return tracking_from_ros(status, SERVER_TRACKING_STATUS)

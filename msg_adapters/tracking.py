@@ -56,22 +56,23 @@ def level_to_ros(level: TrackingLevel) -> bytes:
     return bytes([int(level)])
 
 
-def tracking_status(report: TrackingReport, hardware_id: str = "") -> RosDiagnosticStatus:
-    """``planner: tracking`` with the contract's keys (``slots_outside`` comma-separated, empty for none), then
-    ``poses_judged``."""
+def tracking_status(report: TrackingReport, hardware_id: str = "", name: str = TRACKING_STATUS) -> RosDiagnosticStatus:
+    """``planner: tracking`` (or the status ``name``: the trajectory server's) with the contract's keys
+    (``slots_outside`` comma-separated, empty for none), then ``poses_judged``."""
     values = {"error_m": report.error_m, "max_error_m": report.max_error_m, "tolerance_m": report.tolerance_m,
               "slots_outside": slots_text(report.slots_outside), "poses_judged": report.poses_judged}
-    return status_to_ros(TRACKING_STATUS, level_to_ros(report.level), report.message, values, hardware_id)
+    return status_to_ros(name, level_to_ros(report.level), report.message, values, hardware_id)
 
 
-def tracking_from_ros(status: RosDiagnosticStatus) -> TrackingReport:
-    """The TrackingReport a ``planner: tracking`` status carries (ValueError for another status or a missing key)."""
-    if status.name != TRACKING_STATUS:
-        raise ValueError(f"not a '{TRACKING_STATUS}' status: '{status.name}'")
+def tracking_from_ros(status: RosDiagnosticStatus, name: str = TRACKING_STATUS) -> TrackingReport:
+    """The TrackingReport a ``planner: tracking`` status (or the status ``name``) carries (ValueError for another
+    status or a missing key)."""
+    if status.name != name:
+        raise ValueError(f"not a '{name}' status: '{status.name}'")
     values = diagnostic_values(status)
     missing = [k for k in TRACKING_KEYS if k not in values]
     if missing:
-        raise ValueError(f"'{TRACKING_STATUS}' status lacks {', '.join(missing)}")
+        raise ValueError(f"'{name}' status lacks {', '.join(missing)}")
     level = int.from_bytes(status.level, "little") if isinstance(status.level, bytes) else int(status.level)
     slots = tuple(int(s) for s in values["slots_outside"].split(",") if s.strip())
     return TrackingReport(TrackingLevel(level), status.message, float(values["error_m"]), float(values["max_error_m"]),
