@@ -215,3 +215,33 @@ def test_a_position_on_the_disc_edge_or_within_rounding_of_it_is_inside():
         m.add_pose(m.loop.xy_m[0] + [0.0, offset], pose0, pose0)
         assert m.report(pose0).slots_outside == ((0,) if outside else ()), (tol, offset)
         assert bool(within_tolerance(np.array([[offset]]), tol)[0]) is (not outside), (tol, offset)
+
+
+def test_poses_outside_the_judged_span_are_not_judged():
+    """A transfer or a hold is not the loop: poses stamped outside ``set_judged_span`` count for staleness only, so a
+    vehicle far off the loop while it transfers raises no WARN, and one far off after the join does."""
+    m = monitor(1.0)
+    join_ns = START_NS + int(3 * SLOT_S * NS_PER_S)
+    m.set_judged_span(join_ns, None)
+    before = times_ns(0.0, 3 * SLOT_S)
+    feed(m, before, lambda t: np.tile([50.0, 0.0], (t.size, 1)))  # 50 m off: transferring
+    r = m.report(int(before[-1]))
+    assert r.level == TrackingLevel.OK and r.poses_judged == 0 and r.slots_outside == ()
+    assert "transfer or a hold is not judged" in r.message
+    after = times_ns(3 * SLOT_S, 5 * SLOT_S + 0.5)
+    feed(m, after)
+    r = m.report(int(after[-1]))
+    assert r.level == TrackingLevel.OK and r.poses_judged == after.size and r.max_error_m < 1e-9
+    held_ns = int(after[-1]) + 1
+    m.set_judged_span(join_ns, held_ns)  # a hold: later poses, wherever they are, are not judged
+    late = times_ns(5 * SLOT_S + 0.55, 7 * SLOT_S)
+    feed(m, late, lambda t: np.tile([50.0, 0.0], (t.size, 1)))
+    r = m.report(int(late[-1]))
+    assert r.level == TrackingLevel.OK and r.poses_judged == after.size
+    m.set_judged_span(None, None)  # open again: off the loop now warns
+    feed(m, times_ns(7 * SLOT_S, 8 * SLOT_S + 0.5), lambda t: np.tile([50.0, 0.0], (t.size, 1)))
+    assert m.report(START_NS + int(8.5 * SLOT_S * NS_PER_S)).level == TrackingLevel.WARN
+    m.set_judged_span(None, None, known=False)  # the loop not streamed at all: nothing judged
+    judged = m.poses_judged
+    feed(m, times_ns(8.6 * SLOT_S, 9 * SLOT_S))
+    assert m.poses_judged == judged

@@ -212,3 +212,30 @@ def test_limits_fall_back_to_the_loop_bound_and_the_default_acceleration():
     assert V == loop.commanded.max_speed_bound_mps and A == 1.5
     with pytest.raises(ValueError, match="transfer_acceleration_mps2"):
         Stream(0.0)
+
+
+def test_the_loop_span_excludes_transfers_and_holds():
+    """The span the tracking monitor judges: from a transfer's join (or the start on the loop) until a hold."""
+    stream, loop = Stream(2.0), circle_loop()
+    assert stream.loop_span_ns() == (None, None)  # nothing streamed yet
+    now = 100 * S
+    stream.take(target(loop), now, VehicleState(np.array([250.0, 0.0]), now))
+    join = stream.transfer.join_ns
+    assert join > now and stream.loop_span_ns() == (join, None)
+    stream.setpoint(join + 1)
+    assert stream.mode == StreamMode.LOOP and stream.loop_span_ns() == (join, None)
+    t_hold = join + 10 * S
+    stream.hold(t_hold)
+    assert stream.loop_span_ns() == (join, t_hold)
+    t_resume = stream.hold_piece.end_ns + S
+    stream.resume(t_resume, None)
+    assert stream.loop_span_ns() == (stream.transfer.join_ns, None) and stream.transfer.join_ns > t_resume
+    # held during a transfer: the loop was never streamed
+    held = Stream(2.0)
+    held.take(target(loop), now, VehicleState(np.array([250.0, 0.0]), now))
+    held.hold(now + S)
+    assert held.loop_span_ns() == (None, now + S)
+    # started on the loop without a pose: from then on
+    plain = Stream(2.0)
+    plain.take(target(loop), now, None)
+    assert plain.loop_span_ns() == (now, None)

@@ -19,7 +19,9 @@ during slot n, so a vehicle on its setpoint is a whole leg away from pose n at t
 Level: STALE once poses stopped arriving for ``stale_after_s`` (1 s) after one was seen; else WARN while a
 slot of the last period left its disc ("the guarantee does not cover slots ..."); else OK. Memory is one
 period: a few arrays of N entries, whatever the pose rate. A new plan starts a new record; poses stamped
-before its period start belong to the previous plan and are not judged.
+before its period start belong to the previous plan and are not judged. Poses stamped outside the span over which
+the loop is commanded (``set_judged_span``: the trajectory server's transfers and holds are not the loop) are not
+judged either: they count only for staleness.
 """
 from __future__ import annotations
 
@@ -73,7 +75,17 @@ class TrackingMonitor:
         self.loop: Optional[Loop] = None
         self.tolerance_m = float("nan")
         self.last_received_ns: Optional[int] = None  # when the last pose arrived (any plan, even none)
+        self._judged_from_ns: Optional[int] = None  # poses stamped before it are not judged (None: no bound)
+        self._judged_until_ns: Optional[int] = None  # poses stamped at or after it are not judged (None: no bound)
+        self._judge_none = False  # no span at all (the loop not commanded yet)
         self._reset(0)
+
+    def set_judged_span(self, from_ns: Optional[int], until_ns: Optional[int], known: bool = True) -> None:
+        """Judge only the poses stamped in ``[from_ns, until_ns)`` (None: that side open); ``known`` False: none
+        (the loop is not commanded at all yet). The record is kept: a span only filters the poses to come."""
+        self._judge_none = not known
+        self._judged_from_ns = None if from_ns is None else int(from_ns)
+        self._judged_until_ns = None if until_ns is None else int(until_ns)
 
     def _reset(self, num_slots: int) -> None:
         self._err_index = np.full(num_slots, _NONE, np.int64)  # absolute slot (floor) whose max error is kept
@@ -85,6 +97,7 @@ class TrackingMonitor:
         self._latest_stamp_ns: Optional[int] = None
         self._last_error_m = float("nan")
         self.poses_judged = 0
+        self.poses_not_judged = 0  # of this plan, stamped off the loop (a transfer, a hold)
 
     def set_plan(self, loop: Loop, tolerance_m: float) -> None:
         """Judge the poses from now on against ``loop`` with disc radius ``tolerance_m`` (>= 0); a new record."""
@@ -115,7 +128,13 @@ class TrackingMonitor:
         loop = self.loop
         if loop is None:
             return
-        keep = stamps >= loop.start_ns
+        of_plan = stamps >= loop.start_ns
+        keep = of_plan & (not self._judge_none)
+        if self._judged_from_ns is not None:
+            keep &= stamps >= self._judged_from_ns
+        if self._judged_until_ns is not None:
+            keep &= stamps < self._judged_until_ns
+        self.poses_not_judged += int(np.count_nonzero(of_plan) - np.count_nonzero(keep))
         xy, stamps = xy[keep], stamps[keep]
         if stamps.size == 0:
             return
@@ -191,7 +210,9 @@ class TrackingMonitor:
             return TrackingReport(TrackingLevel.OK, "no trajectory yet: vehicle poses are not judged", float("nan"),
                                   float("nan"), tol, (), 0)
         if self._latest_stamp_ns is None:
-            text = "no vehicle_pose of this trajectory yet" if self.last_received_ns is not None else "no vehicle_pose yet"
+            text = ("no vehicle_pose on the loop yet (a transfer or a hold is not judged)" if self.poses_not_judged
+                    else "no vehicle_pose of this trajectory yet" if self.last_received_ns is not None
+                    else "no vehicle_pose yet")
             return TrackingReport(TrackingLevel.OK, text, float("nan"), float("nan"), tol, (), 0)
         outside = self.slots_outside()
         worst = self.max_error_m()

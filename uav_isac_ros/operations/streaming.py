@@ -126,6 +126,18 @@ class Stream:
         self.stop_after_hold = False
         self.enabled = bool(enabled)  # False: trajectories are kept, nothing streams (an inactive node)
         self._yaw = 0.0
+        self._on_loop_from_ns: Optional[int] = None  # since when (or from when: a transfer's join) the loop is streamed
+        self._off_loop_at_ns: Optional[int] = None  # when a hold left the loop (None: not held)
+
+    def loop_span_ns(self) -> tuple[Optional[int], Optional[int]]:
+        """The times ``[from, until)`` over which the stream commands the active loop, as far as known now
+        (``until`` None: open; ``from`` None: not yet). The tracking monitor judges only the poses flown there: a
+        transfer or a hold is not the loop, so its poses say nothing about the plan's guarantee."""
+        if self.mode == StreamMode.TRANSFER:
+            return self.transfer.join_ns, None
+        if self.mode == StreamMode.LOOP:
+            return self._on_loop_from_ns, None
+        return self._on_loop_from_ns, self._off_loop_at_ns
 
     # -- limits ---------------------------------------------------------------------------------------
     def limits(self, target: StreamTarget) -> tuple[float, float]:
@@ -159,6 +171,9 @@ class Stream:
             return StreamEvent.HOLDING
         p, v, _ = self._state(now_ns)
         self.hold_piece = stop_piece(p, v, now_ns, self.limits(self.active)[1])
+        if self.mode == StreamMode.TRANSFER:  # held before joining: the loop was never streamed
+            self._on_loop_from_ns = None
+        self._off_loop_at_ns = int(now_ns)
         self.transfer = None
         self.mode = StreamMode.HOLD
         return StreamEvent.HOLDING
@@ -206,6 +221,7 @@ class Stream:
                     self._transfer_from(p, v, pend.loop.start_ns)
                 except ValueError:  # no proven transfer onto the new loop: onto it at once
                     self.mode, self.transfer = StreamMode.LOOP, None
+                    self._on_loop_from_ns, self._off_loop_at_ns = int(pend.loop.start_ns), None
             else:
                 self.active = pend
         if self.mode == StreamMode.TRANSFER and now_ns >= self.transfer.join_ns:
@@ -239,6 +255,7 @@ class Stream:
         self.transfer = plan_transfer(p, v, t_ns, self.active.loop, V, A)
         self.hold_piece = None
         self.mode = StreamMode.TRANSFER
+        self._on_loop_from_ns, self._off_loop_at_ns = int(self.transfer.join_ns), None
 
     def _start(self, now_ns: int, vehicle: Optional[VehicleState], resumed: bool = False) -> StreamEvent:
         """Onto the active loop: a transfer from the vehicle (fresh pose) or the commanded state, or the loop."""
@@ -253,6 +270,8 @@ class Stream:
                 return StreamEvent.RESUMED
         except ValueError:
             self.transfer, self.hold_piece, self.mode = None, None, StreamMode.LOOP
+            self._on_loop_from_ns, self._off_loop_at_ns = int(now_ns), None
             return StreamEvent.TRANSFER_FAILED
         self.mode = StreamMode.LOOP
+        self._on_loop_from_ns, self._off_loop_at_ns = int(now_ns), None
         return StreamEvent.STARTED_WITHOUT_POSE
