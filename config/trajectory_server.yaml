@@ -7,9 +7,9 @@
   ros__parameters:
     # frame of vehicle poses before the first trajectory (then the trajectory's frame)
     frame_id: map
-    # rate of setpoint, setpoint_velocity and setpoint_trajectory [Hz] (> 0); read at activation
+    # rate of setpoint, setpoint_velocity and setpoint_trajectory [Hz] (> 0); taken at the next activation
     setpoint_rate_hz: 10.0
-    # acceleration limit of transfers and holds when the plan has no max_acceleration_mps2 [m/s^2] (> 0); read at start
+    # acceleration limit of transfers and holds when the plan has no max_acceleration_mps2 [m/s^2] (> 0); taken by the next transfer or hold
     transfer_acceleration_mps2: 2.0
     # disc radius of the tracking monitor [m] (>= 0); .nan: the plan's tracking_tolerance_m (plan_parameters); read-only
     tracking_tolerance_m: .nan

@@ -24,6 +24,7 @@ from geometry_msgs.msg import TwistStamped as RosTwistStamped
 from rcl_interfaces.msg import ParameterDescriptor as RosParameterDescriptor
 from rcl_interfaces.msg import ParameterEvent as RosParameterEvent
 from rcl_interfaces.msg import ParameterType as RosParameterType
+from rcl_interfaces.msg import SetParametersResult
 from std_srvs.srv import Trigger as RosTrigger
 from trajectory_msgs.msg import MultiDOFJointTrajectory as RosMultiDOFJointTrajectory
 
@@ -56,6 +57,16 @@ EVENT_TEXT = {
 WARN_EVENTS = (StreamEvent.STARTED_WITHOUT_POSE, StreamEvent.TRANSFER_FAILED)
 
 
+POSITIVE_PARAMETERS = ("setpoint_rate_hz", "transfer_acceleration_mps2")
+
+
+def _positive_reason(name: str, value: Any) -> str:
+    """Why ``value`` is not a valid ``name`` (a finite double > 0); empty when it is."""
+    if isinstance(value, float) and math.isfinite(value) and value > 0:
+        return ""
+    return f"{name} must be a finite double > 0, got {value!r}"
+
+
 class TrajectoryServerNode(ManagedNode):
     """Streams the active trajectory as setpoints, with transfers, holds and the tracking monitor."""
 
@@ -82,8 +93,9 @@ class TrajectoryServerNode(ManagedNode):
             ``trajectory_server: tracking`` (section 5's ``planner: tracking`` keys: OK, WARN, STALE).
         Services (std_srvs/Trigger): ``~/hold`` (stop within the acceleration limit and hold, streaming on),
           ``~/resume`` (transfer back onto the loop); both answer "inactive" when not active.
-        Parameters: ``setpoint_rate_hz`` (double, 10, > 0, read at activation); ``transfer_acceleration_mps2``
-          (double, 2, > 0: A when the plan has no ``max_acceleration_mps2``); ``tracking_tolerance_m`` (double,
+        Parameters: ``setpoint_rate_hz`` (double, 10, > 0, taken at the next activation);
+          ``transfer_acceleration_mps2`` (double, 2, > 0: A when the plan has no ``max_acceleration_mps2``, taken by
+          the next transfer or hold); ``tracking_tolerance_m`` (double,
           NaN: the plan's; >= 0 overrides it); ``frame_id`` (string, "map": the frame of vehicle poses before a
           trajectory); ``autostart`` (bool, true, read-only).
         """
@@ -122,20 +134,37 @@ class TrajectoryServerNode(ManagedNode):
 
     def _declare(self) -> None:
         self.declare_parameter("setpoint_rate_hz", 10.0, positive_descriptor(
-            "setpoint_rate_hz", "rate of setpoint, setpoint_velocity and setpoint_trajectory [Hz] (read at activation)"))
+            "setpoint_rate_hz", "rate of setpoint, setpoint_velocity and setpoint_trajectory [Hz] (taken at the next activation)"))
         self.declare_parameter("transfer_acceleration_mps2", 2.0, positive_descriptor(
             "transfer_acceleration_mps2", "acceleration limit of transfers and holds when the plan has no "
-                                          "max_acceleration_mps2 [m/s^2] (read at start)"))
+                                          "max_acceleration_mps2 [m/s^2] (taken by the next transfer or hold)"))
         self.declare_parameter("tracking_tolerance_m", float("nan"), RosParameterDescriptor(
             name="tracking_tolerance_m", type=RosParameterType.PARAMETER_DOUBLE, read_only=True,
             description="disc radius of the tracking monitor [m]; NaN: the plan's tracking_tolerance_m",
             additional_constraints=">= 0, or NaN (the plan's)"))
         self.declare_parameter("frame_id", "map", text_descriptor("frame_id", "frame of vehicle poses before a trajectory"))
         self.declare_autostart()
-        for name in ("setpoint_rate_hz", "transfer_acceleration_mps2"):
-            value = self._param(name)
-            if not (isinstance(value, float) and math.isfinite(value) and value > 0):
-                raise ValueError(f"{name} must be a finite double > 0, got {value!r}")
+        for name in POSITIVE_PARAMETERS:
+            reason = _positive_reason(name, self._param(name))
+            if reason:
+                raise ValueError(reason)
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.add_post_set_parameters_callback(self._after_set_parameters)
+
+    def _on_set_parameters(self, params: list) -> SetParametersResult:
+        """Refuse a rate or an acceleration that is not a finite number > 0 (the reason names the parameter)."""
+        for p in params:
+            reason = _positive_reason(p.name, p.value) if p.name in POSITIVE_PARAMETERS else ""
+            if reason:
+                return SetParametersResult(successful=False, reason=reason)
+        return SetParametersResult(successful=True)
+
+    def _after_set_parameters(self, params: list) -> None:
+        """A new ``transfer_acceleration_mps2`` is the stream's from its next transfer or hold."""
+        for p in params:
+            if p.name == "transfer_acceleration_mps2":
+                with self._lock:
+                    self._stream.default_acceleration_mps2 = float(p.value)
 
     # -- lifecycle ----------------------------------------------------------------------------------
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
