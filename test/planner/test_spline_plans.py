@@ -21,6 +21,7 @@ from uav_isac_ros.model.spline_limits import fit_motion, motion_scale, spline_ro
 from uav_isac_ros.operations.switching import decide_switch
 from uav_isac_ros.model.loop import Loop
 from uav_isac_ros.planner.pipeline import plan
+from uav_isac_ros.plan_json import PlanFileError
 from uav_isac_ros.planner.restore import result_from_plan_json
 from uav_isac_ros.scenario import Scenario, ScenarioError, combination_error, model_of
 
@@ -86,6 +87,12 @@ def test_plan_json_carries_the_spline_and_round_trips(spline_plan, tmp_path):
     back = result_from_plan_json(doc)  # the kept-plan reader proves it again, the spline included
     np.testing.assert_array_equal(back.xy_m, spline_plan.xy_m)
     assert back.to_json_dict()["trajectory"] == traj
+    assert back.min_echo_snr_db == spline_plan.min_echo_snr_db  # the check's own minimum, the planner's figure
+    edited = json.loads(json.dumps(doc))
+    edited["trajectory"]["vx_mps"][3] += 0.5  # a velocity the republished spline would not command
+    with pytest.raises(PlanFileError) as err:
+        result_from_plan_json(edited)
+    assert err.value.field == "trajectory.vx_mps" and "pose 3" in str(err.value)
     path = tmp_path / "PLAN.json"
     path.write_text(json.dumps(doc))
     scen = tmp_path / "scenario.yaml"
