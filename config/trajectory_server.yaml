@@ -13,5 +13,7 @@
     transfer_acceleration_mps2: 2.0
     # disc radius of the tracking monitor [m] (>= 0); .nan: the plan's tracking_tolerance_m (plan_parameters); read-only
     tracking_tolerance_m: .nan
+    # niceness of the setpoint stream's thread (-20..19); below the process's needs root or CAP_SYS_NICE; read-only
+    stream_nice: -10
     # configure and activate the node at start (lifecycle); read at start only; read-only
     autostart: true

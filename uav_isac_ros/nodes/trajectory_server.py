@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
 import sys
 import threading
 import time
@@ -21,6 +22,7 @@ from rclpy.lifecycle import LifecycleState, TransitionCallbackReturn
 from diagnostic_msgs.msg import DiagnosticArray as RosDiagnosticArray
 from geometry_msgs.msg import PoseStamped as RosPoseStamped
 from geometry_msgs.msg import TwistStamped as RosTwistStamped
+from rcl_interfaces.msg import IntegerRange as RosIntegerRange
 from rcl_interfaces.msg import ParameterDescriptor as RosParameterDescriptor
 from rcl_interfaces.msg import ParameterEvent as RosParameterEvent
 from rcl_interfaces.msg import ParameterType as RosParameterType
@@ -58,6 +60,7 @@ WARN_EVENTS = (StreamEvent.STARTED_WITHOUT_POSE, StreamEvent.TRANSFER_FAILED)
 
 
 POSITIVE_PARAMETERS = ("setpoint_rate_hz", "transfer_acceleration_mps2")
+STREAM_NICE = -10  # the setpoint thread's niceness (``stream_nice``)
 
 
 def _positive_reason(name: str, value: Any) -> str:
@@ -97,7 +100,8 @@ class TrajectoryServerNode(ManagedNode):
           ``transfer_acceleration_mps2`` (double, 2, > 0: A when the plan has no ``max_acceleration_mps2``, taken by
           the next transfer or hold); ``tracking_tolerance_m`` (double,
           NaN: the plan's; >= 0 overrides it); ``frame_id`` (string, "map": the frame of vehicle poses before a
-          trajectory); ``autostart`` (bool, true, read-only).
+          trajectory); ``stream_nice`` (int, -10, read-only: the setpoint thread's niceness, applied where
+          permitted); ``autostart`` (bool, true, read-only).
         """
         super().__init__(node_name, **kwargs)
         self._lock = threading.Lock()
@@ -143,6 +147,13 @@ class TrajectoryServerNode(ManagedNode):
             description="disc radius of the tracking monitor [m]; NaN: the plan's tracking_tolerance_m",
             additional_constraints=">= 0, or NaN (the plan's)"))
         self.declare_parameter("frame_id", "map", text_descriptor("frame_id", "frame of vehicle poses before a trajectory"))
+        d = RosParameterDescriptor(
+            name="stream_nice", type=RosParameterType.PARAMETER_INTEGER, read_only=True,
+            description="niceness of the setpoint stream's thread (-20..19, lower runs first); below the process's "
+                        "needs root or CAP_SYS_NICE, else the thread keeps the process's (logged); read at activation",
+            additional_constraints="-20 to 19")
+        d.integer_range = [RosIntegerRange(from_value=-20, to_value=19, step=1)]
+        self.declare_parameter("stream_nice", STREAM_NICE, d)
         self.declare_autostart()
         for name in POSITIVE_PARAMETERS:
             reason = _positive_reason(name, self._param(name))
@@ -276,6 +287,7 @@ class TrajectoryServerNode(ManagedNode):
         """Tick every ``period_s`` on a monotonic grid, in this thread rather than an executor timer: a setpoint
         waits for no executor dispatch and no other callback (measured: the executor's timer let 0.27 s pass
         between two setpoints on a loaded 2-core machine while a planner process started beside the server)."""
+        self._raise_stream_priority(int(self._param("stream_nice")))
         next_s = time.monotonic()
         while not self._stream_stop.is_set():
             self._on_tick()
@@ -285,6 +297,15 @@ class TrajectoryServerNode(ManagedNode):
                 next_s += late_s
             if self._stream_stop.wait(max(next_s - time.monotonic(), 0.0)):
                 return
+
+    def _raise_stream_priority(self, nice: int) -> None:
+        """Give this thread (only: Linux applies a thread id's priority to that thread) the niceness ``nice``, so
+        a loaded computer runs the setpoints first (measured: with 12 runnable processes on 2 cores, a planner
+        starting beside the server held the stream up for 0.40 s at the default niceness)."""
+        try:
+            os.setpriority(os.PRIO_PROCESS, threading.get_native_id(), nice)
+        except (PermissionError, OSError) as exc:
+            self.get_logger().info(f"setpoint stream at the process's priority: niceness {nice} refused ({exc})")
 
     def _on_tick(self) -> None:
         try:
