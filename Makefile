@@ -20,7 +20,7 @@ lint: venv
 	$(VENV)/bin/ruff check .
 
 test: venv lint
-	$(PY) -m pytest -q
+	$(PY) -m pytest -q --durations=25
 
 demo: venv
 	$(PY) examples/run_demo.py
