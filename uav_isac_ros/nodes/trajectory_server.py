@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
 import sys
 import threading
 import time
@@ -21,9 +22,11 @@ from rclpy.lifecycle import LifecycleState, TransitionCallbackReturn
 from diagnostic_msgs.msg import DiagnosticArray as RosDiagnosticArray
 from geometry_msgs.msg import PoseStamped as RosPoseStamped
 from geometry_msgs.msg import TwistStamped as RosTwistStamped
+from rcl_interfaces.msg import IntegerRange as RosIntegerRange
 from rcl_interfaces.msg import ParameterDescriptor as RosParameterDescriptor
 from rcl_interfaces.msg import ParameterEvent as RosParameterEvent
 from rcl_interfaces.msg import ParameterType as RosParameterType
+from rcl_interfaces.msg import SetParametersResult
 from std_srvs.srv import Trigger as RosTrigger
 from trajectory_msgs.msg import MultiDOFJointTrajectory as RosMultiDOFJointTrajectory
 
@@ -56,6 +59,17 @@ EVENT_TEXT = {
 WARN_EVENTS = (StreamEvent.STARTED_WITHOUT_POSE, StreamEvent.TRANSFER_FAILED)
 
 
+POSITIVE_PARAMETERS = ("setpoint_rate_hz", "transfer_acceleration_mps2")
+STREAM_NICE = -10  # the setpoint thread's niceness (``stream_nice``)
+
+
+def _positive_reason(name: str, value: Any) -> str:
+    """Why ``value`` is not a valid ``name`` (a finite double > 0); empty when it is."""
+    if isinstance(value, float) and math.isfinite(value) and value > 0:
+        return ""
+    return f"{name} must be a finite double > 0, got {value!r}"
+
+
 class TrajectoryServerNode(ManagedNode):
     """Streams the active trajectory as setpoints, with transfers, holds and the tracking monitor."""
 
@@ -82,10 +96,12 @@ class TrajectoryServerNode(ManagedNode):
             ``trajectory_server: tracking`` (section 5's ``planner: tracking`` keys: OK, WARN, STALE).
         Services (std_srvs/Trigger): ``~/hold`` (stop within the acceleration limit and hold, streaming on),
           ``~/resume`` (transfer back onto the loop); both answer "inactive" when not active.
-        Parameters: ``setpoint_rate_hz`` (double, 10, > 0, read at activation); ``transfer_acceleration_mps2``
-          (double, 2, > 0: A when the plan has no ``max_acceleration_mps2``); ``tracking_tolerance_m`` (double,
+        Parameters: ``setpoint_rate_hz`` (double, 10, > 0, taken at the next activation);
+          ``transfer_acceleration_mps2`` (double, 2, > 0: A when the plan has no ``max_acceleration_mps2``, taken by
+          the next transfer or hold); ``tracking_tolerance_m`` (double,
           NaN: the plan's; >= 0 overrides it); ``frame_id`` (string, "map": the frame of vehicle poses before a
-          trajectory); ``autostart`` (bool, true, read-only).
+          trajectory); ``stream_nice`` (int, -10, read-only: the setpoint thread's niceness, applied where
+          permitted); ``autostart`` (bool, true, read-only).
         """
         super().__init__(node_name, **kwargs)
         self._lock = threading.Lock()
@@ -122,20 +138,44 @@ class TrajectoryServerNode(ManagedNode):
 
     def _declare(self) -> None:
         self.declare_parameter("setpoint_rate_hz", 10.0, positive_descriptor(
-            "setpoint_rate_hz", "rate of setpoint, setpoint_velocity and setpoint_trajectory [Hz] (read at activation)"))
+            "setpoint_rate_hz", "rate of setpoint, setpoint_velocity and setpoint_trajectory [Hz] (taken at the next activation)"))
         self.declare_parameter("transfer_acceleration_mps2", 2.0, positive_descriptor(
             "transfer_acceleration_mps2", "acceleration limit of transfers and holds when the plan has no "
-                                          "max_acceleration_mps2 [m/s^2] (read at start)"))
+                                          "max_acceleration_mps2 [m/s^2] (taken by the next transfer or hold)"))
         self.declare_parameter("tracking_tolerance_m", float("nan"), RosParameterDescriptor(
             name="tracking_tolerance_m", type=RosParameterType.PARAMETER_DOUBLE, read_only=True,
             description="disc radius of the tracking monitor [m]; NaN: the plan's tracking_tolerance_m",
             additional_constraints=">= 0, or NaN (the plan's)"))
         self.declare_parameter("frame_id", "map", text_descriptor("frame_id", "frame of vehicle poses before a trajectory"))
+        d = RosParameterDescriptor(
+            name="stream_nice", type=RosParameterType.PARAMETER_INTEGER, read_only=True,
+            description="niceness of the setpoint stream's thread (-20..19, lower runs first); below the process's "
+                        "needs root or CAP_SYS_NICE, else the thread keeps the process's (logged); read at activation",
+            additional_constraints="-20 to 19")
+        d.integer_range = [RosIntegerRange(from_value=-20, to_value=19, step=1)]
+        self.declare_parameter("stream_nice", STREAM_NICE, d)
         self.declare_autostart()
-        for name in ("setpoint_rate_hz", "transfer_acceleration_mps2"):
-            value = self._param(name)
-            if not (isinstance(value, float) and math.isfinite(value) and value > 0):
-                raise ValueError(f"{name} must be a finite double > 0, got {value!r}")
+        for name in POSITIVE_PARAMETERS:
+            reason = _positive_reason(name, self._param(name))
+            if reason:
+                raise ValueError(reason)
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.add_post_set_parameters_callback(self._after_set_parameters)
+
+    def _on_set_parameters(self, params: list) -> SetParametersResult:
+        """Refuse a rate or an acceleration that is not a finite number > 0 (the reason names the parameter)."""
+        for p in params:
+            reason = _positive_reason(p.name, p.value) if p.name in POSITIVE_PARAMETERS else ""
+            if reason:
+                return SetParametersResult(successful=False, reason=reason)
+        return SetParametersResult(successful=True)
+
+    def _after_set_parameters(self, params: list) -> None:
+        """A new ``transfer_acceleration_mps2`` is the stream's from its next transfer or hold."""
+        for p in params:
+            if p.name == "transfer_acceleration_mps2":
+                with self._lock:
+                    self._stream.default_acceleration_mps2 = float(p.value)
 
     # -- lifecycle ----------------------------------------------------------------------------------
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
@@ -247,6 +287,7 @@ class TrajectoryServerNode(ManagedNode):
         """Tick every ``period_s`` on a monotonic grid, in this thread rather than an executor timer: a setpoint
         waits for no executor dispatch and no other callback (measured: the executor's timer let 0.27 s pass
         between two setpoints on a loaded 2-core machine while a planner process started beside the server)."""
+        self._raise_stream_priority(int(self._param("stream_nice")))
         next_s = time.monotonic()
         while not self._stream_stop.is_set():
             self._on_tick()
@@ -257,6 +298,15 @@ class TrajectoryServerNode(ManagedNode):
             if self._stream_stop.wait(max(next_s - time.monotonic(), 0.0)):
                 return
 
+    def _raise_stream_priority(self, nice: int) -> None:
+        """Give this thread (only: Linux applies a thread id's priority to that thread) the niceness ``nice``, so
+        a loaded computer runs the setpoints first (measured: with 12 runnable processes on 2 cores, a planner
+        starting beside the server held the stream up for 0.40 s at the default niceness)."""
+        try:
+            os.setpriority(os.PRIO_PROCESS, threading.get_native_id(), nice)
+        except (PermissionError, OSError) as exc:
+            self.get_logger().info(f"setpoint stream at the process's priority: niceness {nice} refused ({exc})")
+
     def _on_tick(self) -> None:
         try:
             with self._lock:  # the time is read under the lock: a hold or resume never starts after it
@@ -266,6 +316,8 @@ class TrajectoryServerNode(ManagedNode):
                 if active is not None and active is not self._monitored:
                     self._monitored = active
                     self._monitor.set_plan(active.loop, active.tolerance_m)
+                span_from, span_until = self._stream.loop_span_ns()  # transfers and holds are not judged
+                self._monitor.set_judged_span(span_from, span_until, known=span_from is not None)
             if sp is None or not self.context.ok():
                 self._last_setpoint_s = None
                 return
