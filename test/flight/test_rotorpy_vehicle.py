@@ -143,3 +143,71 @@ def test_a_setpoint_moves_on_at_constant_acceleration_and_holds_without_feed_for
     held = sp.held()
     np.testing.assert_array_equal(held.position_m, sp.position_m)
     assert not held.velocity_mps.any() and not held.acceleration_mps2.any()
+
+
+# -- the integrator: fixed-step RK4 on RotorPy's own dynamics against RotorPy's solve_ivp ------------------------
+
+def test_the_state_derivative_is_rotorpys_at_random_states():
+    """``StateDerivative`` is ``Multirotor._s_dot_fn`` (every preset, aero on and off, random states including a
+    slightly non-unit quaternion as RK4's stages see it)."""
+    rng = np.random.default_rng(7)
+    for name in rv.AIRFRAMES:
+        for aero in (True, False):
+            multirotor = rv.RotorPyVehicle(airframe=name, aero=aero)._vehicle
+            derivative = rv.StateDerivative(multirotor)
+            n = multirotor.num_rotors
+            for _ in range(50):
+                q = rng.normal(size=4)
+                s = np.concatenate([rng.normal(size=3) * 10, rng.normal(size=3) * 8,
+                                    q / np.linalg.norm(q) * (1.0 + 1e-3 * rng.normal()), rng.normal(size=3) * 3,
+                                    rng.normal(size=3) * 5,
+                                    rng.uniform(multirotor.rotor_speed_min, multirotor.rotor_speed_max, n)])
+                cmd = rng.uniform(multirotor.rotor_speed_min, multirotor.rotor_speed_max, n)
+                expected = multirotor._s_dot_fn(0.0, s.copy(), cmd)
+                np.testing.assert_allclose(derivative(s, cmd), expected, rtol=1e-11, atol=1e-11 * np.abs(expected).max())
+
+
+def commanded_flight(integrator: str, airframe: str = "hummingbird", seconds: float = 5.0, wind=(5.0, 0.0),
+                     solve_ivp_kwargs=None) -> np.ndarray:
+    """Positions every 10 ms flying a 30 m circle at 9 m/s (position, velocity, acceleration feed-forward) with an
+    8 m step of the setpoint at 2 s (the tilt limit binds), in wind."""
+    radius, omega = 30.0, 0.3
+    v = rv.RotorPyVehicle(airframe=airframe, wind_mps=wind, initial_position_m=(radius, 0.0, ALT_M),
+                          initial_velocity_mps=(0.0, radius * omega, 0.0), integrator=integrator)
+    if solve_ivp_kwargs is not None:
+        v._vehicle.integrator_kwargs = dict(solve_ivp_kwargs)
+    out = []
+    for k in range(int(round(seconds / 0.01))):
+        t = k * 0.01
+        c, s = math.cos(omega * t), math.sin(omega * t)
+        sp = rv.VehicleSetpoint.horizontal((radius * c + (8.0 if t > 2.0 else 0.0), radius * s),
+                                           (-radius * omega * s, radius * omega * c),
+                                           (-radius * omega**2 * c, -radius * omega**2 * s), ALT_M)
+        out.append(v.step(sp, 0.01).position_m)
+    return np.array(out)
+
+
+TIGHT_RK45 = {"method": "RK45", "rtol": 1e-10, "atol": 1e-10}
+
+
+def test_rk4_flies_the_same_flight_as_solve_ivp():
+    """The Hummingbird (tau_m 5 ms: two RK4 substeps of 5 ms per 10 ms period) flies the same commanded 5 s within
+    1 mm of RotorPy's own solve_ivp at tight tolerances, and of the RK23 it used before (measured 3.8e-4 m and
+    4e-4 m); the other presets for 1.5 s likewise."""
+    rk4 = commanded_flight("rk4")
+    assert np.abs(rk4 - commanded_flight("solve_ivp", solve_ivp_kwargs=TIGHT_RK45)).max() < 1e-3
+    assert np.abs(rk4 - commanded_flight("solve_ivp")).max() < 1e-3
+    assert np.linalg.norm(np.diff(rk4, axis=0), axis=1).sum() > 30.0  # it flew (not a hover any integrator gets right)
+    for name in ("crazyflie", "crazyflie_brushless", "px4_sih_quadx"):
+        diff = np.abs(commanded_flight("rk4", name, 1.5) - commanded_flight("solve_ivp", name, 1.5, solve_ivp_kwargs=TIGHT_RK45))
+        assert diff.max() < 1e-3, name
+
+
+def test_rk4_substeps_follow_the_motor_time_constant():
+    assert rv.substeps_for(0.01, 0.005) == 2  # the Hummingbird: h = 5 ms = tau_m
+    assert rv.substeps_for(0.01, 0.002) == 5  # a faster motor: h = 2 ms
+    assert rv.substeps_for(0.01, 0.05) == 2  # a slow motor: h capped at 5 ms
+    assert rv.substeps_for(0.001, 0.05) == 1
+    assert rv.RotorPyVehicle().rk4_substeps == 2
+    with pytest.raises(ValueError):
+        rv.RotorPyVehicle(integrator="euler")

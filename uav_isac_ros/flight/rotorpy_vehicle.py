@@ -18,8 +18,26 @@ departures from RotorPy's defaults, both what a real autopilot does:
 
 The vehicle holds the altitude of its setpoint (the plan's fixed altitude). ``step`` advances by any time in
 control periods of ``1 / control_rate_hz`` (the controller runs once per period on the state at its start, the
-motor command is held over it and RotorPy integrates the period with ``solve_ivp``), so the flight does not
-depend on the caller's rate beyond rounding to whole periods. The motor noise of the preset is RotorPy's
+motor command is held over it and the period is integrated), so the flight does not depend on the caller's rate
+beyond rounding to whole periods.
+
+**The integrator** (``integrator``): ``"rk4"`` (the default) integrates RotorPy's own equations of motion
+(``Multirotor._s_dot_fn``, re-expressed in floats by ``StateDerivative``, which a test checks equal to it to
+1e-12 at random states: the same rigid body, motors, drag and lift) over each control period with the motor
+command held, as RotorPy does: the motor lag ``d omega/dt = (omega_cmd - omega) / tau_m`` (linear, decoupled,
+the stiff mode: tau_m = 5 ms for the Hummingbird) is solved exactly, ``omega(t) = omega_cmd + (omega_0 -
+omega_cmd) exp(-t / tau_m)``, and the rest by classic fixed-step RK4 in ``substeps_for`` substeps of at most
+``RK4_MAX_STEP_TAU`` tau_m and ``RK4_MAX_STEP_S``, with omega(t) exact at every stage; the quaternion is
+normalised after each substep, then RotorPy's motor noise and clip follow as in ``Multirotor.step``. With the
+motor lag exact the fastest remaining mode is slow (|lambda| at most 5.6 1/s over the presets, hover to
+15 m/s, numerical Jacobian: |lambda h| < 0.03 at h = 5 ms, far inside RK4's stability region, |lambda h| <
+2.78 on the real axis); the substep bounds the quadrature error of the motor transient in the thrust.
+``"solve_ivp"`` is RotorPy's ``Multirotor.step`` itself (``scipy.integrate.solve_ivp``, RK23 at its default
+tolerances). RK4 is this package's departure from RotorPy's integration, made for cost: the follower node steps
+RotorPy in real time, and on a 2-core machine ``solve_ivp`` with RotorPy's per-call dicts and scipy rotations
+made it fall behind. ``test/flight/test_rotorpy_vehicle.py`` flies the same commanded flight with both and
+with a tight RK45 reference and bounds the differences; docs/flight.md gives the measured cost per control
+period. The motor noise of the preset is RotorPy's
 (zero for every preset shipped); with it zero a flight is reproducible bit for bit.
 
 RotorPy is imported here only (lazily, when a vehicle is made), so nothing else in the package needs it.
@@ -49,6 +67,16 @@ GRAVITY_MPS2 = 9.81  # RotorPy's g
 # solve_ivp settings of every control period: RK23 (RotorPy's default is RK45) flies the same 3 s step within
 # 1e-6 m of RK45 and 1.7 times as fast (measured on the bench machine), which the bench's 300 to 600 s flights need
 INTEGRATOR_KWARGS = {"method": "RK23"}
+INTEGRATORS = ("rk4", "solve_ivp")
+DEFAULT_INTEGRATOR = "rk4"
+RK4_MAX_STEP_TAU = 1.0  # an RK4 substep is at most this many motor time constants tau_m (module docstring) ...
+RK4_MAX_STEP_S = 0.005  # ... and at most this long
+
+
+def substeps_for(control_period_s: float, tau_m_s: float) -> int:
+    """RK4 substeps per control period: the fewest with ``h <= min(RK4_MAX_STEP_TAU * tau_m, RK4_MAX_STEP_S)``
+    (at least one)."""
+    return max(1, math.ceil(control_period_s / min(RK4_MAX_STEP_TAU * tau_m_s, RK4_MAX_STEP_S) - 1e-9))
 
 
 def check_parameters(airframe: str, wind_mps, tilt_max_deg: float, control_rate_hz: float = DEFAULT_CONTROL_RATE_HZ) -> None:
@@ -85,6 +113,93 @@ def tilt_rad(quaternion_xyzw: np.ndarray) -> float:
     x, y, _, _ = (float(c) for c in quaternion_xyzw)
     r22 = 1.0 - 2.0 * (x * x + y * y)  # R[2, 2]
     return math.acos(max(-1.0, min(1.0, r22)))
+
+
+def rotation_matrix(quaternion_xyzw: np.ndarray) -> np.ndarray:
+    """The rotation matrix of a quaternion [x, y, z, w], normalised first (as ``scipy``'s ``Rotation.from_quat``,
+    which RotorPy's ``_s_dot_fn`` uses)."""
+    x, y, z, w = np.asarray(quaternion_xyzw, float) / np.linalg.norm(quaternion_xyzw)
+    return np.array([[1.0 - 2.0 * (y * y + z * z), 2.0 * (x * y - z * w), 2.0 * (x * z + y * w)],
+                     [2.0 * (x * y + z * w), 1.0 - 2.0 * (x * x + z * z), 2.0 * (y * z - x * w)],
+                     [2.0 * (x * z - y * w), 2.0 * (y * z + x * w), 1.0 - 2.0 * (x * x + y * y)]])
+
+
+class StateDerivative:
+    """RotorPy's ``Multirotor._s_dot_fn`` (rotorpy 3.0.0, ``enable_ground`` off), the same equations with the
+    constants taken from the ``Multirotor`` once and without its per-call dict, ``scipy`` rotation and
+    ``hat_map`` arrays (about 10 times cheaper; ``test_rotorpy_vehicle.py`` checks it equals ``_s_dot_fn`` at
+    random states): motor lag, quaternion kinematics, rotor thrust with translational lift, parasitic drag,
+    rotor (H-force) drag, flapping moment, yaw moments, rigid-body rotation. State vector and derivative in
+    RotorPy's packing ``[x(3), v(3), q(4) xyzw, w(3), wind(3), rotor_speeds(n)]``."""
+
+    def __init__(self, vehicle: Any):
+        if getattr(vehicle, "_enable_ground", False):
+            raise ValueError("StateDerivative: ground contact is not modelled (enable_ground must be off)")
+        self.n = int(vehicle.num_rotors)
+        self.mass_kg = float(vehicle.mass)
+        self.weight_n = [float(c) for c in vehicle.weight]
+        self.tau_m_s = float(vehicle.tau_m)
+        self.aero = bool(vehicle.aero)
+        self.rotors = [(float(x), float(y), float(z), float(d))  # hub in the body frame, yaw direction
+                       for (x, y, z), d in zip(np.asarray(vehicle.rotor_geometry, float), np.asarray(vehicle.rotor_dir, float))]
+        self.k_eta, self.k_m = float(vehicle.k_eta), float(vehicle.k_m)
+        self.k_d, self.k_z = float(vehicle.rotor_drag_matrix[0, 0]), float(vehicle.rotor_drag_matrix[2, 2])  # rotor drag
+        self.c_d = [float(c) for c in np.diag(vehicle.drag_matrix)]  # parasitic (c_Dx, c_Dy, c_Dz)
+        self.k_h, self.k_flap = float(vehicle.k_h), float(vehicle.k_flap)
+        self.inertia = np.asarray(vehicle.inertia, float)
+        self.inv_inertia = np.asarray(vehicle.inv_inertia, float)
+
+    def __call__(self, s: np.ndarray, cmd_rotor_speeds: np.ndarray) -> np.ndarray:
+        n = self.n
+        _, _, _, v0, v1, v2, q0, q1, q2, q3, wx, wy, wz, u0, u1, u2 = s[:16].tolist()  # floats: cheaper than numpy's
+        vx, vy, vz = v0 - u0, v1 - u1, v2 - u2  # airspeed (inertial)
+        qn = math.sqrt(q0 * q0 + q1 * q1 + q2 * q2 + q3 * q3)
+        qx, qy, qz, qw = q0 / qn, q1 / qn, q2 / qn, q3 / qn
+        omega = s[16:16 + n].tolist()
+        r00, r01, r02 = 1.0 - 2.0 * (qy * qy + qz * qz), 2.0 * (qx * qy - qz * qw), 2.0 * (qx * qz + qy * qw)
+        r10, r11, r12 = 2.0 * (qx * qy + qz * qw), 1.0 - 2.0 * (qx * qx + qz * qz), 2.0 * (qy * qz - qx * qw)
+        r20, r21, r22 = 2.0 * (qx * qz - qy * qw), 2.0 * (qy * qz + qx * qw), 1.0 - 2.0 * (qx * qx + qy * qy)
+        ax, ay, az = (r00 * vx + r10 * vy + r20 * vz, r01 * vx + r11 * vy + r21 * vz,  # R^T airspeed: body frame
+                      r02 * vx + r12 * vy + r22 * vz)
+        # the n rotors one by one in floats (n = 4: cheaper than numpy on arrays of 4): thrust with translational
+        # lift, rotor (H-force) drag at the hub; moments r x F, the yaw moment, the flapping moment
+        aero, k_eta, k_h, k_d, k_z, k_flap, k_m = self.aero, self.k_eta, self.k_h, self.k_d, self.k_z, self.k_flap, self.k_m
+        bx = by = bz = mx = my = mz = 0.0
+        for (px, py, pz, direction), om in zip(self.rotors, omega):
+            fx = fy = 0.0
+            fz = k_eta * om * om
+            if aero:
+                lx, ly, lz = ax + (wy * pz - wz * py), ay + (wz * px - wx * pz), az + (wx * py - wy * px)  # at the hub
+                fz += k_h * (lx * lx + ly * ly) - om * k_z * lz
+                fx, fy = -om * k_d * lx, -om * k_d * ly
+                mx -= k_flap * om * ly  # hat(l) e_z = l x e_z = (l_y, -l_x, 0)
+                my += k_flap * om * lx
+            bx, by, bz = bx + fx, by + fy, bz + fz
+            mx += py * fz - pz * fy
+            my += pz * fx - px * fz
+            mz += px * fy - py * fx + direction * k_m * om * om
+        if aero:  # parasitic drag at the centre of mass
+            speed = math.sqrt(ax * ax + ay * ay + az * az)
+            bx -= speed * self.c_d[0] * ax
+            by -= speed * self.c_d[1] * ay
+            bz -= speed * self.c_d[2] * az
+        out = np.empty_like(s)
+        out[0:3] = s[3:6]
+        m = self.mass_kg
+        out[3] = (self.weight_n[0] + r00 * bx + r01 * by + r02 * bz) / m
+        out[4] = (self.weight_n[1] + r10 * bx + r11 * by + r12 * bz) / m
+        out[5] = (self.weight_n[2] + r20 * bx + r21 * by + r22 * bz) / m
+        qx, qy, qz, qw = q0, q1, q2, q3  # the kinematics on the quaternion as it is (RotorPy's quat_dot)
+        out[6] = 0.5 * (qw * wx - qz * wy + qy * wz)
+        out[7] = 0.5 * (qz * wx + qw * wy - qx * wz)
+        out[8] = 0.5 * (-qy * wx + qx * wy + qw * wz)
+        out[9] = 0.5 * (-qx * wx - qy * wy - qz * wz)
+        iw0, iw1, iw2 = (self.inertia @ s[10:13]).tolist()
+        gyro = np.array([mx - (wy * iw2 - wz * iw1), my - (wz * iw0 - wx * iw2), mz - (wx * iw1 - wy * iw0)])
+        out[10:13] = self.inv_inertia @ gyro
+        out[13:16] = 0.0
+        out[16:] = (cmd_rotor_speeds - s[16:16 + n]) / self.tau_m_s
+        return out
 
 
 @dataclass(frozen=True)
@@ -140,11 +255,15 @@ class RotorPyVehicle:
 
     def __init__(self, airframe: str = DEFAULT_AIRFRAME, wind_mps=(0.0, 0.0), tilt_max_deg: float = DEFAULT_TILT_MAX_DEG,
                  initial_position_m=(0.0, 0.0, 0.0), initial_velocity_mps=(0.0, 0.0, 0.0),
-                 control_rate_hz: float = DEFAULT_CONTROL_RATE_HZ, aero: bool = True, yaw_rad: float = 0.0):
+                 control_rate_hz: float = DEFAULT_CONTROL_RATE_HZ, aero: bool = True, yaw_rad: float = 0.0,
+                 integrator: str = DEFAULT_INTEGRATOR):
         """A vehicle at rest attitude (level, rotors at hover speed) at ``initial_position_m`` moving with
-        ``initial_velocity_mps``. Raises ``ValueError`` for a parameter out of range (``check_parameters``)
-        and ``ImportError`` without RotorPy."""
+        ``initial_velocity_mps``, integrated by ``integrator`` (``INTEGRATORS``, module docstring). Raises
+        ``ValueError`` for a parameter out of range (``check_parameters``) and ``ImportError`` without RotorPy."""
         check_parameters(airframe, wind_mps, tilt_max_deg, control_rate_hz)
+        if integrator not in INTEGRATORS:
+            raise ValueError(f"integrator must be one of {', '.join(INTEGRATORS)}, got {integrator!r}")
+        self.integrator = integrator
         from rotorpy.controllers.quadrotor_control import SE3Control
         from rotorpy.vehicles.multirotor import Multirotor
         from rotorpy.wind.default_winds import ConstantWind
@@ -159,6 +278,8 @@ class RotorPyVehicle:
         self._wind = ConstantWind(float(w[0]), float(w[1]), 0.0)
         self._vehicle = Multirotor(params, control_abstraction="cmd_motor_speeds", aero=aero,
                                    integrator_kwargs=dict(INTEGRATOR_KWARGS))
+        self.rk4_substeps = substeps_for(self.control_period_s, float(params["tau_m"]))
+        self._derivative = StateDerivative(self._vehicle)
         self._time_s = 0.0
         self.reset(initial_position_m, initial_velocity_mps, yaw_rad)
         self._controller = SE3Control(params)
@@ -208,7 +329,47 @@ class RotorPyVehicle:
         for _ in range(periods):
             self._state["wind"] = self._wind.update(self._time_s, self._state["x"])
             control = self._controller.update(self._time_s, self._state, self.limited_flat_output(setpoint))
-            self._state = self._vehicle.step(self._state, control, self.control_period_s)
+            if self.integrator == "rk4":
+                self._state = self._step_rk4(control)
+            else:
+                self._state = self._vehicle.step(self._state, control, self.control_period_s)
             self._time_s += self.control_period_s
         return self.state
+
+    def _step_rk4(self, control: dict[str, Any]) -> dict[str, np.ndarray]:
+        """One control period of ``Multirotor.step`` with ``solve_ivp`` replaced by fixed-step RK4 on RotorPy's own
+        ``_s_dot_fn`` (module docstring): the motor command clipped as RotorPy does, held over the period."""
+        from rotorpy.vehicles.multirotor import Multirotor
+
+        vehicle = self._vehicle
+        cmd = np.clip(vehicle.get_cmd_motor_speeds(self._state, control), vehicle.rotor_speed_min, vehicle.rotor_speed_max)
+        f = self._derivative
+        s = Multirotor._pack_state(self._state)
+        omega0 = s[16:].copy()
+        tau_s = vehicle.tau_m
+        h = self.control_period_s / self.rk4_substeps
+
+        def rotor_speeds(t_s: float) -> np.ndarray:  # the motor lag with a held command, solved exactly
+            return cmd + (omega0 - cmd) * math.exp(-t_s / tau_s)
+
+        def derivative(t_s: float, y: np.ndarray) -> np.ndarray:
+            y = y.copy()
+            y[16:] = rotor_speeds(t_s)
+            return f(y, cmd)
+
+        t = 0.0
+        for _ in range(self.rk4_substeps):
+            k1 = derivative(t, s)
+            k2 = derivative(t + 0.5 * h, s + 0.5 * h * k1)
+            k3 = derivative(t + 0.5 * h, s + 0.5 * h * k2)
+            k4 = derivative(t + h, s + h * k3)
+            s = s + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+            t += h
+            s[6:10] /= np.linalg.norm(s[6:10])
+            s[16:] = rotor_speeds(t)
+        state = {k: np.array(v, copy=True) for k, v in Multirotor._unpack_state(s).items()}
+        if vehicle.motor_noise:  # RotorPy's motor-speed noise (zero for every preset shipped), as Multirotor.step
+            state["rotor_speeds"] += np.random.normal(scale=abs(vehicle.motor_noise), size=(vehicle.num_rotors,))
+        state["rotor_speeds"] = np.clip(state["rotor_speeds"], vehicle.rotor_speed_min, vehicle.rotor_speed_max)
+        return state
 
