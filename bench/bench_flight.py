@@ -108,6 +108,9 @@ def main(argv=None) -> int:
     ap.add_argument("--replan-rounds", type=int, default=3,
                     help="with wind, a spline whose error exceeds the tolerance it was planned at is planned again at "
                          "the picked tolerance and flown again, up to this many times (0: never)")
+    ap.add_argument("--tilt-budget", action="store_true",
+                    help="with wind, plan each spline at V_w = min(V, the largest ground speed the airframe holds in "
+                         "that wind with acceleration A within the tilt limit: flight/airframe_limits.py) instead of V")
     ap.add_argument("--output", default=str(ROOT / "bench" / "flight_results.json"))
     ap.add_argument("--table-from", nargs="+", metavar="RESULTS.json",
                     help="print the table of these result files (rows in order) and fly nothing")
@@ -132,7 +135,28 @@ def main(argv=None) -> int:
     header = {"date": str(date.today()), "machine": platform.platform(), "python": sys.version.split()[0],
               "command": " ".join(["bench/bench_flight.py", *(argv if argv is not None else sys.argv[1:])]),
               "airframe": args.airframe, "tilt_max_deg": args.tilt_max_deg, "periods": periods, "judged_from_period": 2,
-              "setpoint_rate_hz": 100.0, "tracking_tolerance_m": args.tracking_tolerance_m, "rows": rows}
+              "setpoint_rate_hz": 100.0, "tracking_tolerance_m": args.tracking_tolerance_m,
+              "tilt_budget": bool(args.tilt_budget), "rows": rows}
+    budget_cache: dict = {}
+
+    def budget_speed_mps(scenario, wind: float, a: float) -> tuple[float, float]:
+        """(V planned with, V_w): the scenario's V, or with --tilt-budget and wind min(V, V_w)."""
+        v = float(scenario.max_speed_mps)
+        if not args.tilt_budget or wind == 0.0:
+            return v, float("nan")
+        key = (wind, a)
+        if key not in budget_cache:
+            import importlib
+
+            from uav_isac_ros.flight import airframe_limits
+            from uav_isac_ros.flight.rotorpy_vehicle import AIRFRAMES
+
+            airframe = airframe_limits.Airframe.from_rotorpy(importlib.import_module(AIRFRAMES[args.airframe]).quad_params)
+            t0 = time.perf_counter()
+            budget_cache[key] = airframe_limits.max_ground_speed(airframe, abs(wind), args.tilt_max_deg, a)
+            print(f"tilt budget: {args.airframe} in {wind:g} m/s of wind, A = {a:g} m/s^2, tilt <= {args.tilt_max_deg:g} "
+                  f"deg: V_w = {budget_cache[key]:.3f} m/s ({time.perf_counter() - t0:.1f} s)", file=sys.stderr, flush=True)
+        return min(v, budget_cache[key]), budget_cache[key]
 
     def write() -> None:  # after every row: a long run leaves its finished rows
         Path(args.output).write_text(json.dumps(header, indent=1) + "\n")
@@ -162,7 +186,7 @@ def main(argv=None) -> int:
                 continue
             by_path["spline"].append((f"spline A={a:g}", "full", FeedForward.FULL, res, how,
                                       CommandedTrajectory.spline(res.xy_m, res.slot_s)))
-        def fly_row(path, feed_label, feed, res, how, traj, wind, tolerance_m):
+        def fly_row(path, feed_label, feed, res, how, traj, wind, tolerance_m, v_w=float("nan")):
             flight = fly(traj, feed, res.scenario.altitude_m, periods, (wind, 0.0), args.airframe, args.tilt_max_deg)
             verdict = judge(res.scenario, traj, flight)
             row = {"scenario": label, "path": path, "feed_forward": feed.value, "wind_mps": wind, "plan": how,
@@ -172,6 +196,7 @@ def main(argv=None) -> int:
                    "commanded_max_speed_bound_mps": traj.max_speed_bound_mps,
                    "commanded_max_acceleration_bound_mps2": traj.max_acceleration_bound_mps2,
                    "real_time_factor": flight.real_time_factor, "flight_wall_s": flight.wall_s,
+                   "tilt_budget_speed_mps": v_w,
                    **verdict.to_dict()}
             row["picked_tolerance_m"] = math.ceil(verdict.max_error_m / args.round_m) * args.round_m
             row["done_when"] = done_when(row, tolerance_m, args.tilt_max_deg)
@@ -187,7 +212,26 @@ def main(argv=None) -> int:
         cases = [c for p in paths for c in by_path[p]]
         for path, feed_label, feed, res, how, traj in cases:
             for wind in winds:
-                row = fly_row(path, feed_label, feed, res, how, traj, wind, args.tracking_tolerance_m)
+                speed, v_w = (budget_speed_mps(scenario, wind, float(path.split("=")[1])) if feed is FeedForward.FULL
+                              else (float(scenario.max_speed_mps), float("nan")))
+                res_w, how_w, traj_w = res, how, traj
+                if speed < float(scenario.max_speed_mps):  # the tilt budget: planned again at V_w
+                    a = float(path.split("=")[1])
+                    sc = scenario.with_updates(tracking_tolerance_m=args.tracking_tolerance_m, max_acceleration_mps2=a,
+                                               max_speed_mps=speed)
+                    t0 = time.perf_counter()
+                    res_w = plan(sc, method="default")
+                    how_w = f"planned here at V_w {speed:.3f} m/s ({time.perf_counter() - t0:.1f} s)"
+                    if not res_w.feasible:
+                        rows.append({"scenario": label, "path": path, "wind_mps": wind, "plan": how_w,
+                                     "planned_tolerance_m": args.tracking_tolerance_m, "plan_status": str(res_w.status),
+                                     "reason": res_w.reason[:160], "tilt_budget_speed_mps": v_w})
+                        write()
+                        print(f"{label} {path} wind {wind:g}: no plan at V_w {speed:.3f} m/s: {res_w.summary()}",
+                              file=sys.stderr, flush=True)
+                        continue
+                    traj_w = CommandedTrajectory.spline(res_w.xy_m, res_w.slot_s)
+                row = fly_row(path, feed_label, feed, res_w, how_w, traj_w, wind, args.tracking_tolerance_m, v_w)
                 # the tolerance the flight supports: plan the spline again at the picked tolerance and fly it again
                 # until its error stays within the tolerance it was planned at (or the rounds run out)
                 tolerance, rounds = args.tracking_tolerance_m, 0
@@ -196,20 +240,21 @@ def main(argv=None) -> int:
                     rounds += 1
                     tolerance = max(row["picked_tolerance_m"], tolerance + args.round_m)
                     a = float(path.split("=")[1])
-                    sc = scenario.with_updates(tracking_tolerance_m=tolerance, max_acceleration_mps2=a)
+                    sc = scenario.with_updates(tracking_tolerance_m=tolerance, max_acceleration_mps2=a, max_speed_mps=speed)
                     t0 = time.perf_counter()
                     res2 = plan(sc, method="default")
-                    how2 = f"planned here at {tolerance:g} m ({time.perf_counter() - t0:.1f} s)"
+                    how2 = (f"planned here at {tolerance:g} m{f', V_w {speed:.3f} m/s' if math.isfinite(v_w) else ''} "
+                            f"({time.perf_counter() - t0:.1f} s)")
                     if not res2.feasible:
                         rows.append({"scenario": label, "path": path, "wind_mps": wind, "plan": how2,
                                      "planned_tolerance_m": tolerance, "plan_status": str(res2.status),
-                                     "reason": res2.reason[:160]})
+                                     "reason": res2.reason[:160], "tilt_budget_speed_mps": v_w})
                         write()
                         print(f"{label} {path} wind {wind:g}: no plan at {tolerance:g} m: {res2.summary()}",
                               file=sys.stderr, flush=True)
                         break
                     row = fly_row(path, feed_label, feed, res2, how2, CommandedTrajectory.spline(res2.xy_m, res2.slot_s),
-                                  wind, tolerance)
+                                  wind, tolerance, v_w)
     write()
     print(table(rows))
     return 0

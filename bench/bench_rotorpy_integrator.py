@@ -1,17 +1,17 @@
 #!/usr/bin/env python3
-"""The cost of one RotorPy control period (10 ms at 100 Hz) with each integrator of
-``uav_isac_ros/flight/rotorpy_vehicle.py`` (``rk4``: fixed-step RK4 on RotorPy's own dynamics; ``solve_ivp``:
-RotorPy's ``Multirotor.step``), and how far apart they fly the same commanded flight (the test's: a 30 m circle at
-9 m/s with an 8 m setpoint step at 2 s, 5 m/s wind), also against RK45 at rtol = atol = 1e-10.
+"""The cost of one RotorPy control period (10 ms at 100 Hz) with each path of
+``uav_isac_ros/flight/rotorpy_vehicle.py`` (``rk4``: fixed-step RK4 on RotorPy's own dynamics and its SE(3) law
+in floats; ``solve_ivp``: RotorPy as shipped, ``SE3Control.update`` and ``Multirotor.step``), and how far apart
+they fly the same commanded flight (the test's: a 30 m circle at 9 m/s with an 8 m setpoint step at 2 s, 5 m/s
+wind), also against RK45 at rtol = atol = 1e-10.
 
     .venv/bin/python bench/bench_rotorpy_integrator.py [--seconds 5]
 
-Prints per integrator the CPU time (process time) and the wall time per control period, including RotorPy's SE(3)
-controller (kept as is: the same for both), and the max position difference. Under load the wall time is larger."""
+Prints per integrator the CPU time (process time) and the wall time per control period, including the SE(3)
+controller (the same law in both), and the max position difference. Under load the wall time is larger."""
 from __future__ import annotations
 
 import argparse
-import math
 import sys
 import time
 from pathlib import Path

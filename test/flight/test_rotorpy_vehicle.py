@@ -211,3 +211,21 @@ def test_rk4_substeps_follow_the_motor_time_constant():
     assert rv.RotorPyVehicle().rk4_substeps == 2
     with pytest.raises(ValueError):
         rv.RotorPyVehicle(integrator="euler")
+
+
+def test_the_motor_speeds_are_rotorpys_se3_controllers_at_random_states():
+    """``MotorSpeedsSE3`` is ``SE3Control.update``'s ``cmd_motor_speeds`` (every preset; random states, setpoints,
+    yaw and yaw rate)."""
+    rng = np.random.default_rng(11)
+    for name in rv.AIRFRAMES:
+        controller = rv.RotorPyVehicle(airframe=name)._controller
+        fast = rv.MotorSpeedsSE3(controller)
+        for _ in range(50):
+            q = rng.normal(size=4)
+            state = {"x": rng.normal(size=3) * 5, "v": rng.normal(size=3) * 5, "q": q / np.linalg.norm(q),
+                     "w": rng.normal(size=3) * 2}
+            flat = {"x": rng.normal(size=3) * 5, "x_dot": rng.normal(size=3) * 5, "x_ddot": rng.normal(size=3) * 2,
+                    "x_dddot": np.zeros(3), "x_ddddot": np.zeros(3), "yaw": rng.uniform(-3.0, 3.0), "yaw_dot": rng.normal()}
+            expected = controller.update(0.0, state, flat)["cmd_motor_speeds"]
+            np.testing.assert_allclose(fast.cmd_motor_speeds(state, flat), expected, rtol=1e-10,
+                                       atol=1e-10 * np.abs(expected).max())

@@ -32,10 +32,13 @@ normalised after each substep, then RotorPy's motor noise and clip follow as in 
 motor lag exact the fastest remaining mode is slow (|lambda| at most 5.6 1/s over the presets, hover to
 15 m/s, numerical Jacobian: |lambda h| < 0.03 at h = 5 ms, far inside RK4's stability region, |lambda h| <
 2.78 on the real axis); the substep bounds the quadrature error of the motor transient in the thrust.
-``"solve_ivp"`` is RotorPy's ``Multirotor.step`` itself (``scipy.integrate.solve_ivp``, RK23 at its default
-tolerances). RK4 is this package's departure from RotorPy's integration, made for cost: the follower node steps
-RotorPy in real time, and on a 2-core machine ``solve_ivp`` with RotorPy's per-call dicts and scipy rotations
-made it fall behind. ``test/flight/test_rotorpy_vehicle.py`` flies the same commanded flight with both and
+With ``"rk4"`` the controller's motor speeds are ``MotorSpeedsSE3``'s: RotorPy's ``SE3Control.update``, the same
+law and gains, in floats (a test checks it equal to ``SE3Control.update`` to 1e-10). ``"solve_ivp"`` is RotorPy
+as shipped: ``SE3Control.update`` and ``Multirotor.step`` (``scipy.integrate.solve_ivp``, RK23 at its default
+tolerances). The fast path is this package's departure from RotorPy's code (not from its model or control law), made for
+cost: the follower node steps RotorPy in real time, and on a 2-core machine under load the shipped code (about
+3 ms of CPU per 10 ms period, the controller's scipy rotations and ``solve_ivp``'s set-up most of it) made it fall
+behind. ``test/flight/test_rotorpy_vehicle.py`` flies the same commanded flight with both and
 with a tight RK45 reference and bounds the differences; docs/flight.md gives the measured cost per control
 period. The motor noise of the preset is RotorPy's
 (zero for every preset shipped); with it zero a flight is reproducible bit for bit.
@@ -202,6 +205,68 @@ class StateDerivative:
         return out
 
 
+class MotorSpeedsSE3:
+    """The motor speeds of RotorPy's ``SE3Control.update`` (rotorpy 3.0.0; Lee et al. 2010), the same law, gains
+    and mixing read from the controller once, computed in floats without its scipy rotations, unused outputs
+    (commanded attitude quaternion, velocity, ...) and per-call arrays (about 10 times cheaper; the controller
+    was most of a control period's cost). ``test_rotorpy_vehicle.py`` checks it equals ``SE3Control.update``'s
+    ``cmd_motor_speeds`` at random states and setpoints. Only ``cmd_motor_speeds`` is computed: the vehicle's
+    ``control_abstraction``."""
+
+    def __init__(self, controller: Any):
+        self.controller = controller  # RotorPy's, kept: its gains and mixing are read from it
+        c = controller
+        self.mass_kg, self.g = float(c.mass), float(c.g)
+        self.kp = [float(k) for k in c.kp_pos]
+        self.kd = [float(k) for k in c.kd_pos]
+        self.kp_att, self.kd_att = float(c.kp_att), float(c.kd_att)
+        self.inertia = np.asarray(c.inertia, float)
+        self.tm_to_f = np.asarray(c.TM_to_f, float)
+        self.k_eta = float(c.k_eta)
+
+    def cmd_motor_speeds(self, state: dict, flat_output: dict) -> np.ndarray:
+        x0, x1, x2 = np.asarray(state["x"], float).tolist()
+        v0, v1, v2 = np.asarray(state["v"], float).tolist()
+        q0, q1, q2, q3 = np.asarray(state["q"], float).tolist()
+        w0, w1, w2 = np.asarray(state["w"], float).tolist()
+        d0, d1, d2 = np.asarray(flat_output["x"], float).tolist()
+        e0, e1, e2 = np.asarray(flat_output["x_dot"], float).tolist()
+        a0, a1, a2 = np.asarray(flat_output["x_ddot"], float).tolist()
+        m, kp, kd = self.mass_kg, self.kp, self.kd
+        f0 = m * (-kp[0] * (x0 - d0) - kd[0] * (v0 - e0) + a0)  # F_des
+        f1 = m * (-kp[1] * (x1 - d1) - kd[1] * (v1 - e1) + a1)
+        f2 = m * (-kp[2] * (x2 - d2) - kd[2] * (v2 - e2) + a2 + self.g)
+        qn = math.sqrt(q0 * q0 + q1 * q1 + q2 * q2 + q3 * q3)  # scipy's from_quat normalises
+        qx, qy, qz, qw = q0 / qn, q1 / qn, q2 / qn, q3 / qn
+        r = ((1.0 - 2.0 * (qy * qy + qz * qz), 2.0 * (qx * qy - qz * qw), 2.0 * (qx * qz + qy * qw)),
+             (2.0 * (qx * qy + qz * qw), 1.0 - 2.0 * (qx * qx + qz * qz), 2.0 * (qy * qz - qx * qw)),
+             (2.0 * (qx * qz - qy * qw), 2.0 * (qy * qz + qx * qw), 1.0 - 2.0 * (qx * qx + qy * qy)))
+        u1 = f0 * r[0][2] + f1 * r[1][2] + f2 * r[2][2]  # F_des . b3
+        fn = math.sqrt(f0 * f0 + f1 * f1 + f2 * f2)
+        b3 = (f0 / fn, f1 / fn, f2 / fn)  # b3_des
+        yaw = float(flat_output["yaw"])
+        c1 = (math.cos(yaw), math.sin(yaw), 0.0)
+        b2 = (b3[1] * c1[2] - b3[2] * c1[1], b3[2] * c1[0] - b3[0] * c1[2], b3[0] * c1[1] - b3[1] * c1[0])
+        bn = math.sqrt(b2[0] * b2[0] + b2[1] * b2[1] + b2[2] * b2[2])
+        b2 = (b2[0] / bn, b2[1] / bn, b2[2] / bn)
+        b1 = (b2[1] * b3[2] - b2[2] * b3[1], b2[2] * b3[0] - b2[0] * b3[2], b2[0] * b3[1] - b2[1] * b3[0])
+        rd = ((b1[0], b2[0], b3[0]), (b1[1], b2[1], b3[1]), (b1[2], b2[2], b3[2]))  # R_des, columns b1, b2, b3
+
+        def rdt_r(i: int, j: int) -> float:  # (R_des^T R)[i, j]
+            return rd[0][i] * r[0][j] + rd[1][i] * r[1][j] + rd[2][i] * r[2][j]
+
+        # att_err = vee(0.5 (R_des^T R - R^T R_des)), vee(S) = (-S[1,2], S[0,2], -S[0,1])
+        att = (-0.5 * (rdt_r(1, 2) - rdt_r(2, 1)), 0.5 * (rdt_r(0, 2) - rdt_r(2, 0)), -0.5 * (rdt_r(0, 1) - rdt_r(1, 0)))
+        we = (w0, w1, w2 - float(flat_output["yaw_dot"]))
+        inertia = self.inertia
+        tau = np.array([-self.kp_att * att[0] - self.kd_att * we[0], -self.kp_att * att[1] - self.kd_att * we[1],
+                        -self.kp_att * att[2] - self.kd_att * we[2]])
+        iw0, iw1, iw2 = (inertia @ np.array([w0, w1, w2])).tolist()
+        u2 = inertia @ tau + np.array([w1 * iw2 - w2 * iw1, w2 * iw0 - w0 * iw2, w0 * iw1 - w1 * iw0])
+        f = self.tm_to_f @ np.array([u1, u2[0], u2[1], u2[2]]) / self.k_eta
+        return np.sign(f) * np.sqrt(np.abs(f))
+
+
 @dataclass(frozen=True)
 class VehicleSetpoint:
     """What the vehicle flies to: position (3,), velocity (3,), acceleration (3,) and yaw (the content of one
@@ -283,6 +348,7 @@ class RotorPyVehicle:
         self._time_s = 0.0
         self.reset(initial_position_m, initial_velocity_mps, yaw_rad)
         self._controller = SE3Control(params)
+        self._motor_speeds = MotorSpeedsSE3(self._controller)
         self.last_commanded_tilt_rad = 0.0
 
     def reset(self, position_m, velocity_mps=(0.0, 0.0, 0.0), yaw_rad: float = 0.0) -> None:
@@ -328,7 +394,11 @@ class RotorPyVehicle:
         self._carry_s = max(0.0, self._carry_s - periods * self.control_period_s)
         for _ in range(periods):
             self._state["wind"] = self._wind.update(self._time_s, self._state["x"])
-            control = self._controller.update(self._time_s, self._state, self.limited_flat_output(setpoint))
+            flat = self.limited_flat_output(setpoint)
+            if self.integrator == "rk4":  # the fast path: RotorPy's control law in floats (MotorSpeedsSE3)
+                control = {"cmd_motor_speeds": self._motor_speeds.cmd_motor_speeds(self._state, flat)}
+            else:  # RotorPy as shipped: its controller and solve_ivp
+                control = self._controller.update(self._time_s, self._state, flat)
             if self.integrator == "rk4":
                 self._state = self._step_rk4(control)
             else:

@@ -21,6 +21,7 @@ import numpy as np
 from rcl_interfaces.msg import ParameterDescriptor as RosParameterDescriptor
 from rcl_interfaces.msg import ParameterType as RosParameterType
 from rcl_interfaces.msg import SetParametersResult
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.node import Node
 
 from geometry_msgs.msg import PoseStamped as RosPoseStamped
@@ -152,11 +153,15 @@ class FollowerNode(Node):
         self._velocity: Optional[tuple[np.ndarray, int, str]] = None  # (velocity, stamp, frame)
         self._last_tick_ns: Optional[int] = None
         self._holding = False  # the setpoint stream stopped: the last setpoint is held without feed-forward
+        # the inputs in a callback group of their own (the timer is in the node's default one): with the executor's two
+        # threads a setpoint is taken while a long step runs (RotorPy catching up after the process was held up)
+        inputs = MutuallyExclusiveCallbackGroup()
         if self._model == "rotorpy":
-            self.create_subscription(RosMultiDOFJointTrajectory, "setpoint_trajectory", self._on_setpoint_trajectory, 10)
+            self.create_subscription(RosMultiDOFJointTrajectory, "setpoint_trajectory", self._on_setpoint_trajectory, 10,
+                                     callback_group=inputs)
         else:
-            self.create_subscription(RosPoseStamped, "setpoint", self._on_setpoint, 10)
-            self.create_subscription(RosTwistStamped, "setpoint_velocity", self._on_velocity, 10)
+            self.create_subscription(RosPoseStamped, "setpoint", self._on_setpoint, 10, callback_group=inputs)
+            self.create_subscription(RosTwistStamped, "setpoint_velocity", self._on_velocity, 10, callback_group=inputs)
         self._pub_pose = self.create_publisher(RosPoseStamped, "vehicle_pose", 10)
         self._timer = None
         self._start_timer()
