@@ -14,9 +14,12 @@ vehicle anywhere within 3 m of pose n in slot n), and the ground station sends t
 The ground station writes the plan it received (``demo_plan.json``) beside its plot, and ``uav-isac-export`` (the console script beside
 this Python) turns it into ``demo_plan.plan`` (QGroundControl), ``demo_plan.waypoints``
 (QGC WPL 110) and ``demo_plan.geojson``, printing its lap-time prediction. The ``follower`` (the simulated
-vehicle: ``bandwidth_hz`` 1, ``max_acceleration_mps2`` 5, ``noise_std_m`` 0.5) flies the setpoints of the
-``trajectory_server`` (which streams the planner's ``trajectory_timed``; the follower appears at the first setpoint,
-so the server starts on the loop and says so in a WARN) and publishes ``vehicle_pose``, so the ground station prints
+vehicle) flies the setpoints of the ``trajectory_server`` (which streams the planner's ``trajectory_timed``; the
+follower appears at the first setpoint, so the server starts on the loop and says so in a WARN) and publishes
+``vehicle_pose``: by default (``--vehicle rotorpy``) RotorPy's Hummingbird under RotorPy's SE(3) controller fed
+``setpoint_trajectory`` (the follower's ``vehicle_model:=rotorpy``), flying the spline plan of
+``max_acceleration_mps2:=3``; ``--vehicle second_order`` flies the linear plan with the fast second-order model
+(``bandwidth_hz`` 1, ``max_acceleration_mps2`` 5, ``noise_std_m`` 0.5). The ground station prints
 the server's tracking status (OK, or WARN naming the slots flown outside their discs) and the sensing node's
 answers from the flown positions beside the planned ones (``docs/flight.md``). Node logs go to
 ``demo_out/planner.log``, ``demo_out/sensing.log``, ``demo_out/trajectory_server.log`` and ``demo_out/follower.log``
@@ -53,8 +56,9 @@ TRACKING_TOLERANCE_M = 3.0
 # The flyable plan (CONTRACT section 6): the periodic cubic spline with |p''| <= A at every time, flown by RotorPy's
 # Hummingbird (the follower's vehicle_model rotorpy: SE(3) controller fed position, velocity and acceleration by
 # setpoint_trajectory, drag on, 45 deg tilt limit). docs/flight.md: at A = 3 it flies within about 1 m at the slot
-# times without wind; eps 3 m is the same margin as above. Not the default: in real time RotorPy's integration takes
-# about one core, and on this project's 2-core machine the follower fell behind (tracking errors up to 65 m).
+# times without wind; eps 3 m is the same margin as above. The demo's default: its fast path (RK4 on RotorPy's own
+# dynamics, RotorPy's SE(3) law in floats: flight/rotorpy_vehicle.py) costs about 0.3 ms of CPU per 10 ms control
+# period, where RotorPy as shipped took about 3 ms and made the follower fall behind on a loaded 2-core machine.
 MAX_ACCELERATION_MPS2 = 3.0
 ROTORPY_FOLLOWER = ("-p", "vehicle_model:=rotorpy")
 
@@ -162,11 +166,10 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description="start planner, sensing, trajectory_server and follower, run the ground station, "
                                                  "stop them")
     parser.add_argument("--out", type=Path, default=ROOT / "demo_out", help="folder of the plot and the node logs")
-    parser.add_argument("--vehicle", choices=("second_order", "rotorpy"), default="second_order",
-                        help="the follower's vehicle model: second_order (the fast model flying the linear plan, the "
-                             "default) or rotorpy (RotorPy's multirotor flying the spline plan of max_acceleration_mps2 "
-                             "3; in real time it needs about one core, and on a 2-core machine it falls behind while "
-                             "the ground station queries: see docs/flight.md)")
+    parser.add_argument("--vehicle", choices=("second_order", "rotorpy"), default="rotorpy",
+                        help="the follower's vehicle model: rotorpy (RotorPy's multirotor flying the spline plan of "
+                             "max_acceleration_mps2 3, the default) or second_order (the fast model flying the linear "
+                             "plan)")
     args = parser.parse_args(argv)
     out = args.out.resolve()
     out.mkdir(parents=True, exist_ok=True)

@@ -118,10 +118,10 @@ def flown_crb(scenario, flown_xy_m: np.ndarray, first_slot: int, last_start_slot
     ``flown_xy_m`` (K, 2) (global slot k at row k; a window uses rows k .. k+L-1, no wrap). The certificate works
     on an N-pose loop, so blocks of N flown rows are certified at the start slots whose windows do not wrap."""
     from uav_isac_ros.certificate import certify
-    from uav_isac_ros.model.system import Model
+    from uav_isac_ros.scenario import model_of
 
     sc = scenario.with_updates(tracking_tolerance_m=0.0)
-    model = Model.from_scenario(sc)
+    model = model_of(sc)
     n, window = model.num_slots, model.localization_slots
     starts = np.arange(first_slot, last_start_slot + 1)
     if starts.size == 0 or last_start_slot + window > flown_xy_m.shape[0]:
