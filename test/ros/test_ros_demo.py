@@ -1,6 +1,7 @@
 """``make demo`` end to end: nodes as subprocesses, the ground station, a clean stop, exit code 0, and the
 plan it received exported (issue 17: origin, trajectory_timed, .plan, WPL and GeoJSON beside the plot), and the
-follower's flight (setpoints of the trajectory server) judged by the server's tracking status (the flight issue)."""
+follower's flight (RotorPy's multirotor, the demo's default vehicle, on the trajectory server's setpoint_trajectory)
+judged by the server's tracking status (the flight issue)."""
 from __future__ import annotations
 
 import json
@@ -13,7 +14,7 @@ from .rostest_utils import ROOT
 
 def test_run_demo_plans_answers_and_stops_cleanly(tmp_path):
     run = subprocess.run([sys.executable, str(ROOT / "examples" / "run_demo.py"), "--out", str(tmp_path)],
-                         capture_output=True, text=True, timeout=180, cwd=ROOT)  # run_demo's own worst case ~111 s
+                         capture_output=True, text=True, timeout=300, cwd=ROOT)  # 92 to 125 s measured under load
     assert run.returncode == 0, f"run_demo failed:\n{run.stdout[-3000:]}\n{run.stderr[-3000:]}"
     out = run.stdout
     assert "plan: converged" in out or "plan: iteration_limit" in out or "plan: time_limit" in out, out
@@ -29,8 +30,8 @@ def test_run_demo_plans_answers_and_stops_cleanly(tmp_path):
     assert tracking.group(1) != "STALE", out
     covered = tracking.group(4).strip() == ""
     assert (tracking.group(1) == "OK") == covered, out
-    if covered:  # poses at 20 Hz for the ~16 s of the first window; up to ~10 m off between the slot times (corners)
-        assert int(tracking.group(5)) > 100 and float(tracking.group(3)) < 40.0, out
+    if covered:  # poses at 20 Hz for the ~16 s of the first window; RotorPy flies the spline about 1 m behind
+        assert int(tracking.group(5)) > 100 and float(tracking.group(3)) < 10.0, out
     else:  # an honest WARN: the demo must say why (a node held up on a loaded machine, setpoints that stopped)
         assert re.search(r"node warnings \(\d+\):\n(  .*\n)*  (trajectory_server|follower): \[WARN\].*(held up|no setpoint)", out), out
     assert ("flight: every slot judged so far was flown within 3 m" in out) == covered, out
