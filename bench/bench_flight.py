@@ -111,6 +111,9 @@ def main(argv=None) -> int:
     ap.add_argument("--tilt-budget", action="store_true",
                     help="with wind, plan each spline at V_w = min(V, the largest ground speed the airframe holds in "
                          "that wind with acceleration A within the tilt limit: flight/airframe_limits.py) instead of V")
+    ap.add_argument("--replan-at-picked", action="store_true",
+                    help="with wind, plan a spline that met the done-when again at the picked tolerance and fly it "
+                         "again (once), so the tolerance the flight picked is the one judged")
     ap.add_argument("--output", default=str(ROOT / "bench" / "flight_results.json"))
     ap.add_argument("--table-from", nargs="+", metavar="RESULTS.json",
                     help="print the table of these result files (rows in order) and fly nothing")
@@ -176,6 +179,9 @@ def main(argv=None) -> int:
             by_path["linear-velocity"].append(("linear", "position+velocity", FeedForward.VELOCITY, base, base_how,
                                                linear))
         for a in (accels if "spline" in paths else []):
+            if args.tilt_budget and 0.0 not in winds and f"{label}-A{a:g}" not in plans:  # every row plans at V_w
+                by_path["spline"].append((f"spline A={a:g}", "full", FeedForward.FULL, None, "", None))
+                continue
             if _supports_acceleration_limit(scenario) or f"{label}-A{a:g}" in plans:
                 res, how = _plan(label, scenario, plans, args.tracking_tolerance_m, a)
             else:
@@ -215,13 +221,13 @@ def main(argv=None) -> int:
                 speed, v_w = (budget_speed_mps(scenario, wind, float(path.split("=")[1])) if feed is FeedForward.FULL
                               else (float(scenario.max_speed_mps), float("nan")))
                 res_w, how_w, traj_w = res, how, traj
-                if speed < float(scenario.max_speed_mps):  # the tilt budget: planned again at V_w
+                if res is None or speed < float(scenario.max_speed_mps):  # the tilt budget: planned again at V_w
                     a = float(path.split("=")[1])
                     sc = scenario.with_updates(tracking_tolerance_m=args.tracking_tolerance_m, max_acceleration_mps2=a,
                                                max_speed_mps=speed)
                     t0 = time.perf_counter()
                     res_w = plan(sc, method="default")
-                    how_w = f"planned here at V_w {speed:.3f} m/s ({time.perf_counter() - t0:.1f} s)"
+                    how_w = f"planned here at V {speed:.3f} m/s ({time.perf_counter() - t0:.1f} s)"
                     if not res_w.feasible:
                         rows.append({"scenario": label, "path": path, "wind_mps": wind, "plan": how_w,
                                      "planned_tolerance_m": args.tracking_tolerance_m, "plan_status": str(res_w.status),
@@ -234,11 +240,16 @@ def main(argv=None) -> int:
                 row = fly_row(path, feed_label, feed, res_w, how_w, traj_w, wind, args.tracking_tolerance_m, v_w)
                 # the tolerance the flight supports: plan the spline again at the picked tolerance and fly it again
                 # until its error stays within the tolerance it was planned at (or the rounds run out)
+                # (--replan-at-picked: also when it met it, once, at the picked tolerance if that is another one)
                 tolerance, rounds = args.tracking_tolerance_m, 0
-                while (feed is FeedForward.FULL and wind != 0.0 and not row["done_when"]["meets"]
-                       and rounds < args.replan_rounds):
+                while feed is FeedForward.FULL and wind != 0.0 and rounds < args.replan_rounds:
+                    meets = row["done_when"]["meets"]
+                    if meets and not (args.replan_at_picked and rounds == 0
+                                      and row["picked_tolerance_m"] != tolerance):
+                        break
                     rounds += 1
-                    tolerance = max(row["picked_tolerance_m"], tolerance + args.round_m)
+                    tolerance = (row["picked_tolerance_m"] if meets
+                                 else max(row["picked_tolerance_m"], tolerance + args.round_m))
                     a = float(path.split("=")[1])
                     sc = scenario.with_updates(tracking_tolerance_m=tolerance, max_acceleration_mps2=a, max_speed_mps=speed)
                     t0 = time.perf_counter()
