@@ -24,3 +24,10 @@
     wind_mps: [0.0, 0.0]
     # tilt limit of the commanded thrust direction [deg] (as PX4's MPC_TILTMAX_AIR), in (0, 90); read-only
     tilt_max_deg: 45.0
+    # publish vehicle_pose from the start, the vehicle at rest at initial_position_m, and fly the first setpoint from
+    # there (false: the vehicle appears at the first setpoint); read-only
+    initial_pose: false
+    # [x, y, z] where the vehicle waits with initial_pose true [m]; read-only
+    initial_position_m: [0.0, 0.0, 20.0]
+    # frame of the initial pose (with initial_pose true; later poses are in the setpoint's frame); read-only
+    frame_id: map

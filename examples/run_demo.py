@@ -170,6 +170,10 @@ def main(argv: list[str] | None = None) -> int:
                         help="the follower's vehicle model: rotorpy (RotorPy's multirotor flying the spline plan of "
                              "max_acceleration_mps2 3, the default) or second_order (the fast model flying the linear "
                              "plan)")
+    parser.add_argument("--initial-pose", action="store_true",
+                        help="the follower waits at (0, 0) and publishes its pose from the start (initial_pose), so "
+                             "the trajectory server starts with a transfer onto the loop; the first window is then "
+                             "flown during the transfer, off the loop (docs/flight.md, the demo)")
     args = parser.parse_args(argv)
     out = args.out.resolve()
     out.mkdir(parents=True, exist_ok=True)
@@ -189,8 +193,10 @@ def main(argv: list[str] | None = None) -> int:
         # the one source of setpoints (CONTRACT section 6): it streams the planner's trajectory_timed and judges the
         # follower's poses against the plan's eps (its tracking_tolerance_m is NaN: the plan's)
         nodes.append(("trajectory_server", *start_node("trajectory_server", env, out)))
-        nodes.append(("follower", *start_node("follower", env, out,
-                                               ROTORPY_FOLLOWER if args.vehicle == "rotorpy" else FOLLOWER)))
+        follower = ROTORPY_FOLLOWER if args.vehicle == "rotorpy" else FOLLOWER
+        if args.initial_pose:
+            follower += ("-p", "initial_pose:=true", "-p", "initial_position_m:=[0.0, 0.0, 20.0]")
+        nodes.append(("follower", *start_node("follower", env, out, follower)))
         gs = subprocess.run([sys.executable, str(ROOT / "examples" / "ground_station.py"), "--scenario", str(SCENARIO),
                              "--plot", str(out / "demo_plan.png"), "--plan-json", str(plan_json), "--timeout", "40"],
                             env=env, cwd=ROOT, timeout=120)

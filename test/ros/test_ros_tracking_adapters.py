@@ -126,3 +126,42 @@ def test_the_follower_holds_the_last_setpoint_when_the_stream_stops(spinner):
     xy, _ = vehicle_pose_from_ros(last, "map")
     # back near the setpoint (the saturated response still swings about it); flying on would be 25 m away
     assert np.linalg.norm(xy) < 2.0, xy
+
+
+@pytest.mark.parametrize("model", ["second_order", "rotorpy"])
+def test_with_initial_pose_the_follower_publishes_before_a_setpoint_and_flies_from_there(spinner, model):
+    """``initial_pose``: poses at ``initial_position_m`` before any setpoint (so a trajectory server starts with a
+    transfer), and the first setpoint, 50 m away, is flown from there (no jump onto it)."""
+    if model == "rotorpy":
+        pytest.importorskip("rotorpy")
+    ns = f"/inproc_initial_{model}"
+    spinner.add(FollowerNode(context=spinner.context, namespace=ns, parameter_overrides=[
+        Parameter("rate_hz", value=50.0), Parameter("vehicle_model", value=model),
+        Parameter("initial_pose", value=True), Parameter("initial_position_m", value=[5.0, -3.0, 20.0])]))
+    client = spinner.node(f"follower_client_initial_{model}")
+    poses = Collector(client, PoseStamped, f"{ns}/vehicle_pose", vehicle_pose_qos())
+    if model == "rotorpy":
+        from msg_adapters.setpoints import setpoint_trajectory_to_ros
+        from trajectory_msgs.msg import MultiDOFJointTrajectory
+
+        pub = client.create_publisher(MultiDOFJointTrajectory, f"{ns}/setpoint_trajectory", 10)
+
+        def send(xy, t):
+            pub.publish(setpoint_trajectory_to_ros(np.asarray(xy, float), 20.0, 0.0, np.zeros(2), np.zeros(2), "map", t))
+    else:
+        pub = client.create_publisher(PoseStamped, f"{ns}/setpoint", 10)
+
+        def send(xy, t):
+            pub.publish(setpoint_to_ros(xy, 20.0, 0.0, "map", t))
+    wait_until(lambda: pub.get_subscription_count() >= 1 and poses.sub.get_publisher_count() >= 1, 10.0, "discovery")
+    before = poses.wait_for(lambda m: True, 5.0, "a pose before any setpoint")
+    xy, _ = vehicle_pose_from_ros(before, "map")
+    np.testing.assert_allclose(xy, [5.0, -3.0], atol=1e-3)
+    assert before.pose.position.z == pytest.approx(20.0, abs=1e-3)
+    t = client.get_clock().now().nanoseconds
+    send([55.0, -3.0], t)
+    after = poses.wait_for(lambda m: time_from_ros(m.header.stamp) > t + 50_000_000, 5.0, "a pose after the setpoint")
+    xy_after, _ = vehicle_pose_from_ros(after, "map")
+    assert np.linalg.norm(xy_after - [5.0, -3.0]) < 5.0  # flown from the initial position, not put on the setpoint
+    later = poses.wait_for(lambda m: vehicle_pose_from_ros(m, "map")[0][0] > 10.0, 10.0, "the vehicle moving to it")
+    assert abs(vehicle_pose_from_ros(later, "map")[0][1] + 3.0) < 2.0

@@ -131,6 +131,16 @@ class FollowerNode(Node):
                                       additional_constraints="> 0 and < 90")
         tilt.floating_point_range = [RosFloatingPointRange(from_value=0.0, to_value=90.0, step=0.0)]
         self.declare_parameter("tilt_max_deg", rotorpy_model.DEFAULT_TILT_MAX_DEG, tilt)
+        self.declare_parameter("initial_pose", False, RosParameterDescriptor(
+            name="initial_pose", type=RosParameterType.PARAMETER_BOOL, read_only=True,
+            description="publish vehicle_pose from the start, the vehicle at rest at initial_position_m, and fly the "
+                        "first setpoint from there (false: appear at the first setpoint); read at start"))
+        self.declare_parameter("initial_position_m", [0.0, 0.0, 20.0], RosParameterDescriptor(
+            name="initial_position_m", type=RosParameterType.PARAMETER_DOUBLE_ARRAY, read_only=True,
+            description="[x, y, z] where the vehicle waits with initial_pose true [m]"))
+        self.declare_parameter("frame_id", "map", text_descriptor(
+            "frame_id", "frame of the initial pose (with initial_pose true; later poses are in the setpoint's frame)",
+            read_only=True))
         self._model = str(self._param("vehicle_model"))
         try:
             if self._model not in VEHICLE_MODELS:
@@ -138,6 +148,7 @@ class FollowerNode(Node):
             if self._model == "rotorpy":
                 rotorpy_model.check_parameters(str(self._param("airframe")), list(self._param("wind_mps")),
                                                float(self._param("tilt_max_deg")))
+            self._initial = self._initial_pose()  # (xyz, frame) or None
         except ValueError:
             self.destroy_node()  # it cannot start: leave no node behind in the caller's context
             raise
@@ -150,6 +161,10 @@ class FollowerNode(Node):
         self._vehicle = SimulatedVehicle(float(self._param("bandwidth_hz")), float(self._param("max_acceleration_mps2")),
                                          float(self._param("noise_std_m")), int(self._param("random_seed")))
         self._setpoint: Optional[Setpoint] = None
+        if self._initial is not None:  # the vehicle waits at rest at its initial position
+            if self._rotorpy is not None:
+                self._rotorpy.reset(self._initial[0])
+            self._vehicle.start_at(self._initial[0][:2])
         self._velocity: Optional[tuple[np.ndarray, int, str]] = None  # (velocity, stamp, frame)
         self._last_tick_ns: Optional[int] = None
         self._holding = False  # the setpoint stream stopped: the last setpoint is held without feed-forward
@@ -176,6 +191,21 @@ class FollowerNode(Node):
 
     def _param(self, name: str) -> Any:
         return self.get_parameter(name).value
+
+    def _initial_pose(self) -> Optional[tuple[np.ndarray, str]]:
+        """(initial position (3,), frame) with ``initial_pose`` true, else None; ValueError when it is not three
+        finite numbers."""
+        if not bool(self._param("initial_pose")):
+            return None
+        xyz = np.asarray(list(self._param("initial_position_m")), float).reshape(-1)
+        if xyz.shape != (3,) or not np.all(np.isfinite(xyz)):
+            raise ValueError(f"initial_position_m must be three finite numbers [x, y, z], got {list(xyz)!r}")
+        return xyz, str(self._param("frame_id"))
+
+    def _publish_initial(self, xy_m: np.ndarray, now: int) -> None:
+        """Before the first setpoint with ``initial_pose``: the vehicle waiting at its initial position."""
+        xyz, frame = self._initial
+        self._pub_pose.publish(vehicle_pose_to_ros(xy_m, float(xyz[2]), 0.0, frame, now))
 
     # -- parameters ---------------------------------------------------------------------------------
     def _on_set_parameters(self, params: list) -> SetParametersResult:
@@ -241,7 +271,7 @@ class FollowerNode(Node):
         sp = rotorpy_model.VehicleSetpoint.horizontal(state.xy_m, state.velocity_mps, state.acceleration_mps2,
                                                       state.altitude_m, state.yaw_rad)
         first = self._trajectory_setpoint is None  # (one subscription: no other writer)
-        if first:  # the vehicle starts at the first setpoint, level, moving with its velocity (before a tick flies it)
+        if first and self._initial is None:  # the vehicle starts at the first setpoint, level, moving with its velocity
             with self._vehicle_lock:
                 self._rotorpy.reset(sp.position_m, sp.velocity_mps, sp.yaw_rad)
         with self._lock:
@@ -269,6 +299,9 @@ class FollowerNode(Node):
             with self._lock:
                 sp = self._setpoint
                 if sp is None:
+                    if self._initial is not None:  # waiting at rest at the initial position (noise on the pose)
+                        _, dt_s = self._step_s(now)
+                        self._publish_initial(self._vehicle.advance(self._initial[0][:2], None, dt_s), now)
                     return
                 age_s = (now - sp.stamp_ns) / NS_PER_S
                 stale = age_s > SETPOINT_TIMEOUT_S
@@ -306,7 +339,15 @@ class FollowerNode(Node):
             now = self.get_clock().now().nanoseconds
             with self._lock:  # the setpoint read together; RotorPy steps outside this lock, so a long step
                 latest, vehicle = self._trajectory_setpoint, self._rotorpy  # never holds up setpoint_trajectory
-                if latest is None or vehicle is None:
+                if vehicle is None:
+                    return
+                if latest is None:
+                    if self._initial is not None:  # hovering at the initial position
+                        _, dt_s = self._step_s(now)
+                        with self._vehicle_lock:
+                            state = vehicle.step(rotorpy_model.VehicleSetpoint(self._initial[0], np.zeros(3),
+                                                                               np.zeros(3)), dt_s)
+                        self._publish_initial(state.position_m[:2], now)
                     return
                 sp, stamp_ns, frame_id = latest
                 age_s = (now - stamp_ns) / NS_PER_S
