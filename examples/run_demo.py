@@ -15,7 +15,8 @@ The ground station writes the plan it received (``demo_plan.json``) beside its p
 this Python) turns it into ``demo_plan.plan`` (QGroundControl), ``demo_plan.waypoints``
 (QGC WPL 110) and ``demo_plan.geojson``, printing its lap-time prediction. The ``follower`` (the simulated
 vehicle) flies the setpoints of the ``trajectory_server`` (which streams the planner's ``trajectory_timed``; the
-follower appears at the first setpoint, so the server starts on the loop and says so in a WARN) and publishes
+follower appears at the first setpoint, so the server starts on the loop and says so in a WARN; with ``--initial-pose``
+it waits at (0, 0) publishing its pose, and the server starts with a transfer) and publishes
 ``vehicle_pose``: by default (``--vehicle rotorpy``) RotorPy's Hummingbird under RotorPy's SE(3) controller fed
 ``setpoint_trajectory`` (the follower's ``vehicle_model:=rotorpy``), flying the spline plan of
 ``max_acceleration_mps2:=3``; ``--vehicle second_order`` flies the linear plan with the fast second-order model

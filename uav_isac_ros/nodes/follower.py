@@ -98,6 +98,10 @@ class FollowerNode(Node):
             there, level and moving with its velocity; between messages the setpoint moves on at constant
             acceleration; after 1 s without one the last position is held without feed-forward. The published
             pose is the flown position (x, y and altitude) and heading, without noise.
+          ``initial_pose`` (bool, false, read-only): with true the vehicle waits at rest at ``initial_position_m``
+            ([x, y, z], [0, 0, 20], read-only) and publishes ``vehicle_pose`` there (in ``frame_id``, ``map``,
+            read-only) from the start, both models, so a trajectory server starts with a transfer from it; the
+            first setpoint is then flown from there instead of putting the vehicle on it.
         ``kwargs`` go to ``rclpy.node.Node`` (``context``, ``namespace``, ``parameter_overrides``, ...).
         """
         super().__init__(node_name, **kwargs)
