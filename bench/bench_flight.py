@@ -23,6 +23,10 @@ again (``--replan-rounds``, 3): where that stops is the tolerance the flight sup
 ``--plan LABEL=PATH`` (labels ``paper-linear``, ``paper-A3``, ``scale-A2``, ...). Writes
 ``bench/flight_results.json`` and prints a Markdown table; ``--quick`` flies the paper scenario only, A = 3, one
 period after the first. The real-time factor of each flight is reported (simulated s per wall s).
+``--tilt-budget``: each wind row's spline is planned at ``max_speed_mps`` V_w = min(V, the largest ground speed
+the airframe holds in that wind with acceleration A within the tilt limit, ``flight/airframe_limits.py``) instead
+of V; ``--replan-at-picked``: a wind row that met the done-when is planned again at the tolerance it picked and
+flown again (docs/flight.md, "Choosing V and A for wind").
 
     .venv/bin/python bench/bench_flight.py [--quick] [--plan paper-A3=PLAN.json ...]
     .venv/bin/python bench/bench_flight.py --table-from bench/flight_results*.json
