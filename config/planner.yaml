@@ -48,6 +48,9 @@
     tolerance: 0.0001
     # wall-clock limit of one plan [s] (> 0)
     time_limit_s: 120.0
+    # processes a plan may use (default: the machine's cores); the plan does not depend on it beyond its time
+    # (0 (default): the machine's cores; else >= 1)
+    workers: 0
     # tracking tolerance eps: the vehicle is anywhere within eps of pose n in slot n, and the plan is proven
     # for all such positions [m] (>= 0)
     tracking_tolerance_m: 0.0

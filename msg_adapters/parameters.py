@@ -10,7 +10,9 @@ lower bound as a range, and the exact bound (``> 0`` or ``>= 3``) in
 ``detection_snr_db`` is ``NaN`` (unused) by default, and a finite value makes it
 the detection threshold, with ``detection_radius_m`` then ignored. The optional keys without a
 default (``scenario.UNSET_KEYS``: ``max_acceleration_mps2``) are ``NaN`` when not given, and left
-out of the scenario then.
+out of the scenario then. The solver keys whose default is the machine's (``scenario.MACHINE_DEFAULT_KEYS``:
+``workers``) are integers; 0 (their default) says not given, left out of the scenario, which then takes the
+machine's value (the cores).
 """
 from __future__ import annotations
 
@@ -30,7 +32,8 @@ from rcl_interfaces.msg import ParameterValue as RosParameterValue
 from msg_adapters.conversions import time_from_ros, time_to_ros
 from uav_isac_ros.geo.origin import Origin
 from uav_isac_ros.operations.sensing import MODEL_KEYS  # noqa: F401 - what both nodes need (the adapters' users import it here)
-from uav_isac_ros.scenario import OPTIONAL_DEFAULTS, SCALAR_KEYS, SOLVER_DEFAULTS, UNSET_KEYS, ScenarioError, check_scalar
+from uav_isac_ros.scenario import (MACHINE_DEFAULT_KEYS, OPTIONAL_DEFAULTS, SCALAR_KEYS, SOLVER_DEFAULTS, UNSET_KEYS, ScenarioError,
+                                   check_scalar)
 
 INT64_MAX = 2**63 - 1
 PLANNER_KEYS = tuple(SCALAR_KEYS)  # the planner also takes the solver keys
@@ -45,6 +48,9 @@ def scalar_descriptor(key: str) -> RosParameterDescriptor:
     d = RosParameterDescriptor(name=key, type=_TYPES[kind], description=description)
     if key == "detection_snr_db":
         d.additional_constraints = "NaN (default): use detection_radius_m; a finite value overrides detection_radius_m"
+    elif key in MACHINE_DEFAULT_KEYS:  # 0: not given, the machine's value
+        d.additional_constraints = f"0 (default): the machine's cores; else {'>=' if inclusive else '>'} {lower:g}"
+        d.integer_range = [RosIntegerRange(from_value=0, to_value=INT64_MAX, step=1)]
     elif key in UNSET_KEYS:  # NaN: not given (no range: a range would refuse the NaN default)
         d.additional_constraints = f"NaN (default): not given; else {'>=' if inclusive else '>'} {lower:g}"
     elif lower is not None:
@@ -122,6 +128,8 @@ def parameter_defaults(params: Mapping[str, Any], keys: tuple[str, ...]) -> dict
         if key in params:
             value = params[key]
             out[key] = float(value) if kind == "float" and isinstance(value, int) and not isinstance(value, bool) else value
+        elif key in MACHINE_DEFAULT_KEYS:
+            out[key] = 0
         elif key in SOLVER_DEFAULTS:
             out[key] = SOLVER_DEFAULTS[key]
         elif key in OPTIONAL_DEFAULTS:
@@ -137,6 +145,8 @@ def check_parameter(key: str, value: Any) -> Optional[str]:
     """``None`` if ``value`` is valid for the scenario key, else the reason (naming the key)."""
     if (key == "detection_snr_db" or key in UNSET_KEYS) and isinstance(value, float) and math.isnan(value):
         return None
+    if key in MACHINE_DEFAULT_KEYS and isinstance(value, int) and not isinstance(value, bool) and value == 0:
+        return None
     try:
         check_scalar(key, value)
     except ScenarioError as exc:
@@ -146,7 +156,8 @@ def check_parameter(key: str, value: Any) -> Optional[str]:
 
 def scenario_values(values: Mapping[str, Any]) -> dict[str, Any]:
     """Parameter values as scenario keys: exactly one detection key (a finite detection_snr_db wins)."""
-    out = {k: v for k, v in values.items() if not (k in UNSET_KEYS and isinstance(v, float) and math.isnan(v))}
+    out = {k: v for k, v in values.items() if not (k in UNSET_KEYS and isinstance(v, float) and math.isnan(v))
+           and not (k in MACHINE_DEFAULT_KEYS and v == 0)}
     snr = out.pop("detection_snr_db", math.nan)
     if isinstance(snr, (int, float)) and not math.isnan(snr):
         out.pop("detection_radius_m", None)

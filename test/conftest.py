@@ -232,7 +232,7 @@ REQUIRED_KEYS = ["altitude_m", "period_s", "num_slots", "max_speed_mps", "locali
                  "frame_id", "random_seed", "users", "sensing_regions"]
 NUMBER_KEYS = ["altitude_m", "period_s", "max_speed_mps", "transmit_power_dbm", "channel_gain_db", "comm_noise_dbm",
                "sensing_noise_dbm", "rcs_gain_db", "range_noise_scale", "crb_max_m2", "detection_radius_m"]
-INT_KEYS = ["num_slots", "localization_slots", "random_seed"]
+INT_KEYS = ["num_slots", "localization_slots", "random_seed", "workers"]
 
 
 def _set(d, key, value):
@@ -293,6 +293,9 @@ def bad_scenario_cases(base=None):
         ("bad-method", _set(base, "method", "fastest"), "method"),
         ("zero-iterations", _set(base, "max_iterations", 0), "max_iterations"),
         ("negative-time-limit", _set(base, "time_limit_s", -1.0), "time_limit_s"),
+        ("zero-workers", _set(base, "workers", 0), "workers"),
+        ("fractional-workers", _set(base, "workers", 1.5), "workers"),
+        ("too-many-workers", _set(base, "workers", 10**6), "workers"),
     ]
     return out
 

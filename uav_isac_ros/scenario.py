@@ -10,6 +10,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+import os
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping, Optional
@@ -55,6 +56,8 @@ SCALAR_KEYS: dict[str, tuple[str, Optional[float], bool, str]] = {
     "max_acceleration_mps2": ("float", 0.0, False, "maximum UAV acceleration A: with it the commanded trajectory is the "
                                                    "periodic cubic spline through the poses, its speed and acceleration "
                                                    "bounded by max_speed_mps and A at every time [m/s^2]"),
+    "workers": ("int", 1, True, "processes a plan may use (default: the machine's cores); the plan does not depend on "
+                                "it beyond its time"),
 }
 # name -> (min, max), both inclusive: physically sane values, far beyond any UAV use, so that every value the model
 # computes from them is a finite double (10^(dB/10) of +-200 dB is 1e+-20; the radar constant stays within 1e+-80).
@@ -78,6 +81,7 @@ PHYSICAL_RANGES: dict[str, tuple[float, float]] = {
     "time_limit_s": (1e-9, 1e7),
     "tracking_tolerance_m": (0.0, 1e6),
     "max_acceleration_mps2": (1e-9, 1e4),
+    "workers": (1, 1024),
 }
 MAX_COORDINATE_M = 1e7  # (UTM northings reach 1e7 m) |x|, |y| of every user, vertex and circle centre; a circle radius is at most this too
 
@@ -112,7 +116,12 @@ MAX_POLYGON_VERTICES = 10_000
 MAX_TOTAL_VERTICES = 20_000
 MAX_SLOTS_X_VERTICES = 500_000
 DETECTION_KEYS = ("detection_radius_m", "detection_snr_db")
-SOLVER_DEFAULTS: dict[str, Any] = {"method": "default", "max_iterations": 100, "tolerance": 1e-4, "time_limit_s": 120.0}
+SOLVER_DEFAULTS: dict[str, Any] = {"method": "default", "max_iterations": 100, "tolerance": 1e-4, "time_limit_s": 120.0,
+                                   "workers": None}
+# solver keys whose default is a property of the machine (CONTRACT section 6: ``workers``, the machine's cores): None
+# in a ``Scenario`` and left out of its dict when not given, resolved when the plan runs (``machine_workers``); a ROS
+# integer parameter has no unset value, so the planner's parameter says "not given" with 0
+MACHINE_DEFAULT_KEYS = ("workers",)
 OPTIONAL_DEFAULTS: dict[str, Any] = {"tracking_tolerance_m": 0.0}  # model keys a scenario may leave out (CONTRACT section 5)
 # optional keys without a default: absent means the seed's model (CONTRACT section 6: without max_acceleration_mps2 the
 # commanded position is linear between poses and a plan is what it was)
@@ -265,6 +274,7 @@ class Scenario:
     max_iterations: int = SOLVER_DEFAULTS["max_iterations"]
     tolerance: float = SOLVER_DEFAULTS["tolerance"]
     time_limit_s: float = SOLVER_DEFAULTS["time_limit_s"]
+    workers: Optional[int] = None  # processes a plan may use; None: the machine's cores (``plan_workers``)
     tracking_tolerance_m: float = OPTIONAL_DEFAULTS["tracking_tolerance_m"]
     max_acceleration_mps2: Optional[float] = None  # A: the spline's limit (CONTRACT section 6); None: linear, the seed's
     origin: Optional[Origin] = None  # with it the frame is the ENU tangent plane at the origin (CONTRACT section 5)
@@ -325,6 +335,20 @@ class Scenario:
     @property
     def num_users(self) -> int:
         return int(self.users_m.shape[0])
+
+    @property
+    def plan_workers(self) -> int:
+        """How many processes a plan of this scenario may use: ``workers``, else the machine's cores."""
+        return self.workers if self.workers is not None else machine_workers()
+
+
+def machine_workers() -> int:
+    """The cores this process may run on (its CPU affinity, which a container or ``taskset`` narrows; else
+    ``os.cpu_count()``): the default of ``workers``."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):  # not Linux
+        return max(1, os.cpu_count() or 1)
 
 
 def _require(data: Mapping[str, Any], keys: tuple[str, ...]) -> None:

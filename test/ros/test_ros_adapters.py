@@ -19,7 +19,7 @@ from msg_adapters import diagnostics as dg
 from msg_adapters import parameters as pa
 from uav_isac_ros.planner.records import IterationRecord
 from uav_isac_ros.model.regions import Circle, Polygon, Region
-from uav_isac_ros.scenario import SCALAR_KEYS, UNSET_KEYS, load_scenario
+from uav_isac_ros.scenario import MACHINE_DEFAULT_KEYS, SCALAR_KEYS, UNSET_KEYS, load_scenario
 
 from .rostest_utils import PAPER, PARAMS
 
@@ -357,6 +357,8 @@ def test_every_scalar_key_has_a_descriptor_with_unit_and_range():
                           "str": ParameterType.PARAMETER_STRING}[kind]
         if key in UNSET_KEYS:  # NaN means not given: no range (it would refuse the NaN default), the bound in text
             assert not d.floating_point_range and d.additional_constraints.endswith(f"> {lower:g}")
+        elif key in MACHINE_DEFAULT_KEYS:  # 0 means not given (the machine's value): the range starts at 0
+            assert d.integer_range[0].from_value == 0 and d.additional_constraints.endswith(f">= {lower:g}")
         elif lower is not None and kind == "int":
             assert d.integer_range[0].from_value == lower and d.additional_constraints == f">= {lower:g}"
         elif lower is not None:
@@ -378,6 +380,10 @@ def test_check_parameter_names_the_key():
     assert "max_acceleration_mps2" in pa.check_parameter("max_acceleration_mps2", 0.0)
     assert pa.scenario_values({"max_acceleration_mps2": float("nan"), "altitude_m": 20.0}) == {"altitude_m": 20.0}
     assert pa.scenario_values({"max_acceleration_mps2": 3.0}) == {"max_acceleration_mps2": 3.0}
+    assert pa.check_parameter("workers", 0) is None  # not given: the machine's cores
+    assert "workers" in pa.check_parameter("workers", -1) and "workers" in pa.check_parameter("workers", 1.5)
+    assert pa.scenario_values({"workers": 0, "altitude_m": 20.0}) == {"altitude_m": 20.0}
+    assert pa.scenario_values({"workers": 3}) == {"workers": 3}
 
 
 def test_params_file_equals_the_paper_scenario():

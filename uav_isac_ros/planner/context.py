@@ -184,12 +184,14 @@ class PlanContext:
     # -- progress -----------------------------------------------------------------------------------
     def record(self, *, iteration: int, phase: Phase, iterate: Iterate | None, max_crb_m2: float, solve_s: float = 0.0,
                crb_rows: int = 0, solver_status: str = "", accepted: bool = False, note: str = "",
-               ipopt_solve: bool = False) -> None:
-        """Append one progress record (``records.IterationRecord``) and hand it to the caller's callback."""
+               ipopt_solve: bool = False, elapsed_s: Optional[float] = None) -> None:
+        """Append one progress record (``records.IterationRecord``) and hand it to the caller's callback.
+        ``elapsed_s``: when it happened on the plan clock (default: now; a start run in a worker process is
+        recorded here when its result is taken, with the time the worker recorded it)."""
         rec = IterationRecord(
             iteration=iteration, phase=Phase(phase),
             min_throughput_bits_per_hz=iterate.local_objective if iterate is not None else float("nan"),
-            max_crb_m2=float(max_crb_m2), elapsed_s=self.elapsed_s, solve_s=solve_s, crb_rows=crb_rows,
+            max_crb_m2=float(max_crb_m2), elapsed_s=self.elapsed_s if elapsed_s is None else elapsed_s, solve_s=solve_s, crb_rows=crb_rows,
             reference_targets=int(self.reference_m.shape[0]), solver_status=solver_status, accepted=accepted, note=note,
             best_min_throughput_bits_per_hz=self.best.min_throughput if self.best is not None else float("nan"),
             ipopt_solve=ipopt_solve)

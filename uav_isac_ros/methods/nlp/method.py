@@ -25,6 +25,7 @@ import numpy as np
 from uav_isac_ros.methods.nlp.continuation import PathEnd, continuation
 from uav_isac_ros.methods.nlp.exchange import MAX_MARGIN, run_exchange
 from uav_isac_ros.methods.nlp.instance import TrajectoryNlp
+from uav_isac_ros.methods.nlp.parallel import StartPool, one_start, replay, start_deadline_s
 from uav_isac_ros.methods.nlp.starts import starts
 from uav_isac_ros.methods.scp.initialization import initial_trajectory
 from uav_isac_ros.model.schedule import best_schedule
@@ -56,16 +57,6 @@ def _crb_slack(ctx: PlanContext, converged: bool) -> bool:
 ROBUST_RELAX_FLOOR = 0.75  # the margin floor the exchanges learned, times this, for the relaxed pass (0 without eps)
 
 
-def _behind_the_best(ctx: PlanContext, end: PathEnd) -> bool:
-    """With a tracking tolerance: a start whose continuation (at relaxed limits, where the throughput is at least what
-    the limit allows) already ends below the best accepted plan is not worth its exchange (a robust exchange costs
-    more certificates). Without one the starts run as they always did (the plans stay as they are)."""
-    if ctx.model.tracking_tolerance_m <= 0.0 or ctx.best is None:
-        return False
-    _, value = best_schedule(ctx.slot_rates(end.xy_m))
-    return value < ctx.best.min_throughput
-
-
 def plan_nlp(ctx: PlanContext, warm_xy_m: Optional[np.ndarray] = None) -> Outcome:
     """Run the exchange from every start within the time limit; ``ctx.best`` is the result."""
     nlp = TrajectoryNlp(ctx.model, ctx.users_m, ctx.omega, MARGIN, fixed_start_m=ctx.fixed_start_m, max_iterations=IPOPT_ITERATIONS)
@@ -73,39 +64,35 @@ def plan_nlp(ctx: PlanContext, warm_xy_m: Optional[np.ndarray] = None) -> Outcom
     todo = starts(ctx.model, ctx.omega, ctx.users_m, warm_xy_m, ctx.fixed_start_m)
     paths: list[PathEnd] = []  # the continuation paths of the earlier starts
     best_converged = False  # whether the exchange that found the best plan so far converged
-    for i, (label, xy0) in enumerate(todo):
-        if ctx.remaining_s() <= 0.0:
-            break
-        if label != "warm" and _crb_slack(ctx, best_converged):
-            ctx.record(iteration=0, phase=Phase.CONTINUATION, iterate=None, max_crb_m2=float("nan"), solver_status="skipped",
-                       accepted=False,
-                       note=f"{label}: skipped: the CRB does not bind at the best plan, which is then the communication optimum "
-                       f"the tour reaches")
-            break
-        deadline = ctx.elapsed_s + ctx.remaining_s() / (len(todo) - i)
-        stop = lambda deadline=deadline: ctx.remaining_s() <= 0.0 or ctx.elapsed_s > deadline  # noqa: E731
-        ctx.start_label = "warm" if label == "warm" else "cold"
-        before = ctx.best
-        if label == "warm":
-            st = run_exchange(ctx, nlp, xy0, label, deadline_s=deadline, tolerance=tol)
-            best_converged = st.converged if ctx.best is not before else best_converged
-            continue
-        end = continuation(ctx, nlp, xy0, label, stop, earlier=paths)
-        paths.append(end)
-        if end.same_as is not None:  # from here it would retrace an earlier start's path and exchange
-            ctx.record(iteration=0, phase=Phase.CONTINUATION, iterate=None, max_crb_m2=float("nan"), solver_status="skipped",
-                       accepted=False,
-                       note=f"{label}: its continuation path joined the path from "
-                            f"{todo[end.same_as + (1 if todo[0][0] == 'warm' else 0)][0]}")
-            continue
-        if _behind_the_best(ctx, end):
-            ctx.record(iteration=0, phase=Phase.CONTINUATION, iterate=None, max_crb_m2=float("nan"), solver_status="skipped",
-                       accepted=False, note=f"{label}: skipped: its relaxed path ends below the best plan's min throughput "
-                                            f"(robust planning: the exchange could only lose more)")
-            continue
-        st = run_exchange(ctx, nlp, end.xy_m, label, deadline_s=deadline, tolerance=tol, shares0=end.shares,
-                          duals0=end.duals, t_ref=end.t_ref)
-        best_converged = st.converged if ctx.best is not before else best_converged
+    pool = StartPool.open(ctx, nlp, todo, tol, ctx.scenario.plan_workers)  # the later starts on more processes, or None
+    try:
+        for i, (label, xy0) in enumerate(todo):
+            if ctx.remaining_s() <= 0.0:
+                break
+            if label != "warm" and _crb_slack(ctx, best_converged):
+                ctx.record(iteration=0, phase=Phase.CONTINUATION, iterate=None, max_crb_m2=float("nan"), solver_status="skipped",
+                           accepted=False,
+                           note=f"{label}: skipped: the CRB does not bind at the best plan, which is then the communication optimum "
+                           f"the tour reaches")
+                break
+            deadline = start_deadline_s(ctx, i, len(todo), pool)
+            ctx.start_label = "warm" if label == "warm" else "cold"
+            before = ctx.best
+            run = pool.take(ctx, i) if pool is not None else None  # start i as a pool process ran it (parallel.py)
+            end, converged = (replay(ctx, run, paths) if run is not None
+                              else one_start(ctx, nlp, label, xy0, deadline, tol, paths))
+            if end is not None:
+                paths.append(end)
+                if end.same_as is not None:  # from here it would retrace an earlier start's path and exchange
+                    ctx.record(iteration=0, phase=Phase.CONTINUATION, iterate=None, max_crb_m2=float("nan"),
+                               solver_status="skipped", accepted=False,
+                               note=f"{label}: its continuation path joined the path from "
+                                    f"{todo[end.same_as + (1 if todo[0][0] == 'warm' else 0)][0]}")
+            if converged is not None and ctx.best is not before:
+                best_converged = converged
+    finally:
+        if pool is not None:
+            pool.close()  # every pool process ended
     for _ in range(RELAX_ROUNDS):
         if ctx.best is None or ctx.remaining_s() <= 0.0 or _crb_slack(ctx, best_converged):
             break

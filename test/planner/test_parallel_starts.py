@@ -1,0 +1,117 @@
+"""``workers`` (CONTRACT section 6, issue 24 part 3): the starts of ``default`` on more processes give the same plan.
+
+The paper's scenario at xi 2.5 runs both starts (the star's path joins the tour's after its first stage, a rule
+the parent applies afterwards to the speculative run) and at xi 10 skips the star (the CRB does not bind:
+the speculative run is discarded); both plan bit for bit as with one process, the processes' records reach
+the plan's, and no process outlives a plan, also a cancelled one.
+"""
+from __future__ import annotations
+
+import multiprocessing
+import os
+import signal
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from uav_isac_ros.methods.nlp import parallel
+from uav_isac_ros.planner import plan
+from uav_isac_ros.planner.status import PlanStatus
+from uav_isac_ros.scenario import ScenarioError, load_scenario, machine_workers
+
+PAPER = Path(__file__).resolve().parents[2] / "config" / "paper.yaml"
+
+
+@pytest.fixture
+def taken(monkeypatch):
+    """Every start the pool ran that the plan took (its index), whatever the size (``MIN_POOL_SLOTS`` 0)."""
+    monkeypatch.setattr(parallel, "MIN_POOL_SLOTS", 0)
+    out: list[int] = []
+    take = parallel.StartPool.take
+
+    def spy(self, ctx, index):
+        run = take(self, ctx, index)
+        if run is not None:
+            out.append(run.index)
+        return run
+
+    monkeypatch.setattr(parallel.StartPool, "take", spy)
+    return out
+
+
+def _children() -> list:
+    """This process's children but multiprocessing's resource tracker (one per process, started with the first pool:
+    it removes the pool's semaphores should the process die, and ends with it)."""
+    try:
+        import psutil
+    except ImportError:
+        return multiprocessing.active_children()
+    procs = psutil.Process(os.getpid()).children(recursive=True)
+    return multiprocessing.active_children() + [p for p in procs if "resource_tracker" not in " ".join(p.cmdline())]
+
+
+def _records(res):
+    return [(r.phase, r.note, r.accepted, r.solver_status, r.crb_rows, r.reference_targets, r.min_throughput_bits_per_hz,
+             r.best_min_throughput_bits_per_hz) for r in res.iterations]
+
+
+@pytest.mark.parametrize("xi_m2, star", [(2.5, "its continuation path joined the path from tour"),
+                                         (10.0, "star: skipped: the CRB does not bind")])
+def test_two_workers_plan_bit_for_bit_as_one(taken, xi_m2, star):
+    sc = load_scenario(PAPER).with_updates(crb_max_m2=xi_m2, time_limit_s=1e4)
+    one = plan(sc.with_updates(workers=1))
+    assert taken == []  # one process: no pool
+    two = plan(sc.with_updates(workers=2))
+    assert _children() == []
+    assert one.status == two.status == PlanStatus.CONVERGED
+    np.testing.assert_array_equal(one.xy_m, two.xy_m)
+    np.testing.assert_array_equal(one.schedule, two.schedule)
+    assert one.min_throughput_bits_per_hz == two.min_throughput_bits_per_hz and one.start == two.start
+    np.testing.assert_array_equal(one.reference_targets_m, two.reference_targets_m)
+    # the same records (the pool process's records reach the plan's, cut where the sequential run stopped)
+    np.testing.assert_equal(_records(one), _records(two))
+    assert any(star in r.note for r in two.iterations)
+    if xi_m2 == 2.5:
+        assert taken == [1]  # the star ran in the pool process and its (cut) run was taken
+
+
+def test_workers_zero_is_refused_naming_the_key():
+    sc = load_scenario(PAPER)
+    for bad in (0, -2, 1.5, True, "two"):
+        with pytest.raises(ScenarioError) as exc:
+            sc.with_updates(workers=bad)
+        assert exc.value.key == "workers"
+    assert sc.workers is None and "workers" not in sc.to_dict()  # not given: the machine's cores
+    assert sc.plan_workers == machine_workers() == len(os.sched_getaffinity(0))
+    assert sc.with_updates(workers=3).plan_workers == 3 and sc.with_updates(workers=3).to_dict()["workers"] == 3
+
+
+def test_no_process_outlives_a_cancelled_plan(taken):
+    sc = load_scenario(PAPER).with_updates(crb_max_m2=2.5, time_limit_s=1e4, workers=2)
+    seen: list[str] = []
+    res = plan(sc, progress=lambda rec: seen.append(rec.note), should_stop=lambda: len(seen) >= 1)
+    assert res.status == PlanStatus.CANCELLED
+    assert _children() == []
+
+
+def test_a_pool_process_that_dies_costs_only_time(monkeypatch, taken):
+    """The pool's process is killed (a signal, the out-of-memory killer, an abort in IPOPT) before its start is
+    taken: the plan runs that start itself and returns the same plan."""
+    sc = load_scenario(PAPER).with_updates(crb_max_m2=2.5, time_limit_s=1e4)
+    one = plan(sc.with_updates(workers=1))
+    take = parallel.StartPool.take
+
+    def kill_then_take(self, ctx, index):
+        for proc in list(self.executor._processes.values()) if index in self.futures else []:
+            os.kill(proc.pid, signal.SIGKILL)
+            proc.join(5.0)
+        return take(self, ctx, index)
+
+    monkeypatch.setattr(parallel.StartPool, "take", kill_then_take)
+    two = plan(sc.with_updates(workers=2))
+    assert _children() == []
+    np.testing.assert_array_equal(one.xy_m, two.xy_m)
+    np.testing.assert_array_equal(one.schedule, two.schedule)
+    assert one.min_throughput_bits_per_hz == two.min_throughput_bits_per_hz
+    np.testing.assert_equal(_records(one), _records(two))
