@@ -6,6 +6,12 @@ whole-region max CRB (the certificate's upper bound) as one JSON line. The scena
 ``../shared/scenarios/scale_*.yaml`` (the paper's parameters, 4 s slots, 50 or 100 slots, 8 or
 10 users) and, with ``--stretch``, a generated 200-slot, 20-user scenario. Results go to
 ``bench/scale_results.json``. Compare methods as ratios of one run; the machine is noisy.
+
+``--workers 1,2`` plans each (scenario, method) once per value of the scenario key ``workers`` (CONTRACT
+section 6) and prints, per scenario, the ratios against the first value: wall time, CPU time over wall time
+(the CPU time of the child and of the pool processes it waited for: ``RUSAGE_SELF`` + ``RUSAGE_CHILDREN``),
+min throughput, and whether the trajectory is bit for bit the same (a digest of its poses and shares). The
+load average before and after is printed: on a shared machine run it under ``nice`` and read the ratios.
 """
 from __future__ import annotations
 
@@ -28,18 +34,25 @@ SCALE_NAMES = ("scale_n50_k8_xi10", "scale_n50_k8_xi2.5", "scale_n100_k10_xi10",
 METHODS = ("default", "scp")
 
 CHILD = r"""
-import json, resource, sys, time
+import hashlib, json, resource, sys, time
 from uav_isac_ros.scenario import load_scenario
 from uav_isac_ros.planner import plan
 sc = load_scenario(sys.argv[1])
-t0 = time.perf_counter()
+if len(sys.argv) > 3:
+    sc = sc.with_updates(workers=int(sys.argv[3]))
+def cpu_s():
+    own, kids = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+    return own.ru_utime + own.ru_stime + kids.ru_utime + kids.ru_stime
+t0, c0 = time.perf_counter(), cpu_s()
 res = plan(sc, method=sys.argv[2])
-wall = time.perf_counter() - t0
+wall, cpu = time.perf_counter() - t0, cpu_s() - c0
 cert = res.certificate
+digest = hashlib.sha256(res.xy_m.tobytes() + res.schedule.tobytes()).hexdigest()[:16] if res.feasible else None
 print(json.dumps({"status": res.status, "min_throughput_bits_per_hz": res.min_throughput_bits_per_hz if res.feasible else None,
                   "max_crb_m2": res.max_crb_m2 if res.feasible else None,
                   "proven_max_crb_m2": cert.max_upper_bound_m2 if cert is not None else None,
                   "proven": bool(cert is not None and cert.proven), "iterations": res.accepted_iterations, "wall_s": wall,
+                  "cpu_s": cpu, "workers": sc.plan_workers, "digest": digest,
                   "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0, "reason": res.reason}))
 """
 
@@ -56,16 +69,49 @@ def stretch_scenario(path: Path, scenario_dir: Path, num_slots: int = 200, num_u
     return path
 
 
-def run(scenario: Path, method: str, timeout_s: float) -> dict:
+def run(scenario: Path, method: str, timeout_s: float, workers: int | None = None) -> dict:
     try:
-        out = subprocess.run([sys.executable, "-c", CHILD, str(scenario), method], capture_output=True, text=True,
-                             timeout=timeout_s, cwd=ROOT)
+        out = subprocess.run([sys.executable, "-c", CHILD, str(scenario), method] + ([] if workers is None else [str(workers)]),
+                             capture_output=True, text=True, timeout=timeout_s, cwd=ROOT)
     except subprocess.TimeoutExpired:
         return {"status": f"killed after {timeout_s:g} s"}
     lines = [ln for ln in out.stdout.splitlines() if ln.startswith("{")]
     if out.returncode != 0 or not lines:
         return {"status": f"crashed (exit {out.returncode}): {out.stderr.strip().splitlines()[-1:]}"}
     return json.loads(lines[-1])
+
+
+def _workers_list(text: str) -> list[int]:
+    values = [int(v) for v in text.split(",") if v.strip()]
+    if not values or min(values) < 1:
+        raise argparse.ArgumentTypeError("a comma-separated list of integers >= 1, e.g. 1,2")
+    return values
+
+
+def _load() -> str:
+    return ", ".join(f"{v:.2f}" for v in os.getloadavg())
+
+
+def _workers_ratios(rows: list[dict], workers: list[int]) -> None:
+    """Per (scenario, method): each workers value against the first (wall, CPU / wall, min throughput, same plan)."""
+    print()
+    print(f"| scenario | method | workers | wall / wall at {workers[0]} | CPU / wall | CPU / wall at {workers[0]} | "
+          f"min throughput / at {workers[0]} | same trajectory |")
+    print("|---|---|---|---|---|---|---|---|")
+    groups: dict[tuple[str, str], list[dict]] = {}
+    for r in rows:
+        groups.setdefault((r["scenario"], r["method"]), []).append(r)
+    for (name, m), runs in groups.items():
+        base = runs[0]
+        for r in runs[1:]:
+            ok = all(x.get("wall_s") and x.get("cpu_s") and x.get("min_throughput_bits_per_hz") for x in (base, r))
+            if not ok:
+                print(f"| {name} | {m} | {fmt(r.get('workers'), 'd')} | - | - | - | - | - |")
+                continue
+            print(f"| {name} | {m} | {r['workers']} | {r['wall_s'] / base['wall_s']:.2f} | {r['cpu_s'] / r['wall_s']:.2f} | "
+                  f"{base['cpu_s'] / base['wall_s']:.2f} | "
+                  f"{r['min_throughput_bits_per_hz'] / base['min_throughput_bits_per_hz']:.6f} | "
+                  f"{'yes' if r['digest'] == base['digest'] else 'NO'} |", flush=True)
 
 
 def fmt(v, spec: str) -> str:
@@ -80,6 +126,8 @@ def main(argv=None) -> int:
     ap.add_argument("--stretch", action="store_true", help="also the generated 200-slot, 20-user scenario")
     ap.add_argument("--timeout", type=float, default=900.0, help="kill a child after this many seconds")
     ap.add_argument("--output", default=str(Path(__file__).with_name("scale_results.json")))
+    ap.add_argument("--workers", type=_workers_list, default=None, metavar="1,2",
+                    help="plan each run once per value of the scenario key workers; the ratios against the first value")
     args = ap.parse_args(argv)
     paths = [(n, Path(args.scenario_dir) / f"{n}.yaml") for n in args.scenarios]
     missing = [str(p) for _, p in paths if not p.is_file()]
@@ -88,20 +136,28 @@ def main(argv=None) -> int:
     if args.stretch:
         paths.append(("stretch_n200_k20_xi10", stretch_scenario(Path(__file__).with_name("stretch_n200_k20_xi10.yaml"),
                                                                     Path(args.scenario_dir))))
-    print(f"# scale benchmark, {date.today().isoformat()}, {platform.machine()}, python {platform.python_version()}")
-    print("| scenario | method | status | min throughput [bits/Hz] | proven max CRB [m^2] | iterations | wall [s] | peak RSS [MB] |")
-    print("|---|---|---|---|---|---|---|---|")
+    print(f"# scale benchmark, {date.today().isoformat()}, {platform.machine()}, python {platform.python_version()}, "
+          f"{len(os.sched_getaffinity(0))} cores, load average {_load()} (1, 5, 15 min) at the start")
+    print("| scenario | method | workers | status | min throughput [bits/Hz] | proven max CRB [m^2] | iterations | wall [s] | "
+          "CPU / wall | peak RSS [MB] |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
     rows = []
     for name, path in paths:
         for m in args.methods:
-            r = run(path, m, args.timeout)
-            r.update(scenario=name, method=m)
-            rows.append(r)
-            print(f"| {name} | {m} | {r['status']} | {fmt(r.get('min_throughput_bits_per_hz'), '.2f')} | "
-                  f"{fmt(r.get('proven_max_crb_m2'), '.4f')} | {fmt(r.get('iterations'), 'd')} | {fmt(r.get('wall_s'), '.1f')} | "
-                  f"{fmt(r.get('peak_rss_mb'), '.0f')} |", flush=True)
+            for w in args.workers or [None]:
+                r = run(path, m, args.timeout, w)
+                r.update(scenario=name, method=m)
+                rows.append(r)
+                cpu_wall = r["cpu_s"] / r["wall_s"] if r.get("cpu_s") and r.get("wall_s") else None
+                print(f"| {name} | {m} | {fmt(r.get('workers'), 'd')} | {r['status']} | "
+                      f"{fmt(r.get('min_throughput_bits_per_hz'), '.2f')} | {fmt(r.get('proven_max_crb_m2'), '.4f')} | "
+                      f"{fmt(r.get('iterations'), 'd')} | {fmt(r.get('wall_s'), '.1f')} | {fmt(cpu_wall, '.2f')} | "
+                      f"{fmt(r.get('peak_rss_mb'), '.0f')} |", flush=True)
+    print(f"# load average {_load()} at the end")
+    if args.workers and len(args.workers) > 1:
+        _workers_ratios(rows, args.workers)
     by = {(r["scenario"], r["method"]): r for r in rows}
-    if set(args.methods) >= {"default", "scp"}:
+    if set(args.methods) >= {"default", "scp"} and not args.workers:
         print()
         print("| scenario | default / scp throughput | scp wall / default wall |")
         print("|---|---|---|")

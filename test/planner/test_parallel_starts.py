@@ -76,6 +76,23 @@ def test_two_workers_plan_bit_for_bit_as_one(taken, xi_m2, star):
         assert taken == [1]  # the star ran in the pool process and its (cut) run was taken
 
 
+def test_a_replan_with_three_starts_on_two_workers_is_the_same(taken):
+    """A re-plan (warm start, first pose pinned): the warm start here, the tour in the pool, the star here while
+    the tour runs (speculative as well); the same plan as one process makes."""
+    sc = load_scenario(PAPER).with_updates(crb_max_m2=2.5, time_limit_s=1e4, workers=1)
+    warm = np.roll(plan(sc).xy_m, -3, axis=0)
+    one = plan(sc, initial_xy_m=warm, fixed_start_m=warm[0].copy())
+    taken.clear()
+    two = plan(sc.with_updates(workers=2), initial_xy_m=warm, fixed_start_m=warm[0].copy())
+    assert _children() == []
+    np.testing.assert_array_equal(one.xy_m, two.xy_m)
+    np.testing.assert_array_equal(one.schedule, two.schedule)
+    assert one.min_throughput_bits_per_hz == two.min_throughput_bits_per_hz and one.start == two.start
+    np.testing.assert_equal(_records(one), _records(two))
+    assert [r.note.split(":")[0] for r in two.iterations if r.phase == "nlp"][0] == "warm"
+    assert sorted(taken) == [1, 2]  # the tour from the pool, the star from this process's own speculative run
+
+
 def test_workers_zero_is_refused_naming_the_key():
     sc = load_scenario(PAPER)
     for bad in (0, -2, 1.5, True, "two"):

@@ -67,8 +67,9 @@ def test_both_workers_take_runs_and_each_equals_a_single_cli_plan(dask_cluster, 
     assert {r["worker"] for r in rows} == set(dask_cluster.worker_names())  # both workers took runs
     for run, row in zip(runs, rows):
         plan = json.loads(plan_path(out, run).read_text())
-        assert plan["scenario"] == run.scenario
-        single = single_plan(plan["scenario"], run.method, tmp_path)
+        assert plan["scenario"]["workers"] == 1  # one Dask task per plan keeps one process (CONTRACT section 6)
+        assert {k: v for k, v in plan["scenario"].items() if k != "workers"} == run.scenario
+        single = single_plan(run.scenario, run.method, tmp_path)  # the machine's workers: the same plan
         assert row["status"] == plan["status"] == single["status"]
         if single["status"] in ("infeasible", "failed"):
             assert plan["reason"] == single["reason"]

@@ -32,7 +32,7 @@ def _plan(job: dict) -> dict:
     from uav_isac_ros.planner import plan
     from uav_isac_ros.planner.problem import PlanProblem
 
-    sc = Scenario.from_dict(job["scenario"])
+    sc = Scenario.from_dict({**job["scenario"], "workers": 1})  # one process per job: the jobs are the parallelism
     problem = PlanProblem.from_scenario(sc)
     res = plan(problem, method=job["method"])
     recs = [r.to_dict() for r in res.iterations]

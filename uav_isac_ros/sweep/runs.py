@@ -5,6 +5,11 @@ The run writes its scenario mapping to a temporary file and calls ``uav_isac_ros
 sweep's plan is the CLI's plan by construction (same loading, same exit codes, same PLAN.json). The
 returned dict is that PLAN.json with ``scenario`` always present (the CLI leaves it out of an infeasible
 or failed plan) and a ``sweep`` entry: run id, grid values, drop, exit code, seconds, worker.
+
+A run plans on one process (``workers: 1``, CONTRACT section 6: one Dask task per plan keeps one process; the
+sweep's parallelism is its runs): the plan is the same for every ``workers``, only its time is not, and a
+Dask worker's cores are the cluster's. The run's id (the hash of its scenario) leaves ``workers`` out, so the
+plans kept before are still found.
 """
 from __future__ import annotations
 
@@ -18,6 +23,9 @@ import time
 from pathlib import Path
 
 import yaml
+
+ONE_PROCESS = 1  # ``workers`` of a run's plan
+
 
 def worker_name() -> str:
     """The Dask worker's address when running on one, else ``host:pid``."""
@@ -38,7 +46,8 @@ def plan_run(task: dict) -> dict:
     out, err = io.StringIO(), io.StringIO()
     with tempfile.TemporaryDirectory(prefix="uav-isac-sweep-") as tmp:
         scenario_path, plan_path = Path(tmp) / "scenario.yaml", Path(tmp) / "PLAN.json"
-        scenario_path.write_text(yaml.safe_dump(task["scenario"], sort_keys=False))  # floats round-trip exactly
+        scenario = {**task["scenario"], "workers": ONE_PROCESS}
+        scenario_path.write_text(yaml.safe_dump(scenario, sort_keys=False))  # floats round-trip exactly
         with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
             code = cli.main([str(scenario_path), "--method", task["method"], "--output", str(plan_path), "--quiet"])
         if plan_path.is_file():

@@ -72,7 +72,7 @@ from uav_isac_ros.planner.records import Phase
 
 MIN_POOL_SLOTS = 40  # smaller plans run on one process: a start takes about as long as starting a process (see below)
 POLL_S = 0.05  # the parent polls its cancel and clock this often while it waits for a process
-STOP_GRACE_S = 2.0  # processes still running this long after the stop are terminated
+STOP_GRACE_S = 0.5  # processes still running this long after the stop are terminated (their runs are not taken)
 PARENT_WATCH_S = 0.5  # a pool process checks this often that its parent is alive
 
 
@@ -253,36 +253,46 @@ def _main_module_hidden():
 
 class StartPool:
     """``workers - 1`` spawned processes (at most one per start after the first) that run the starts after the
-    first speculatively, while the plan's process runs the first (``plan_nlp``)."""
+    first speculatively, while the plan's process runs the first (``plan_nlp``); while it waits for a process, the
+    plan's process runs a later start that no process has, speculatively as well (a re-plan's three starts on two
+    cores: the warm start, then the star here, the tour in the pool)."""
 
     @classmethod
     def open(cls, ctx: PlanContext, nlp: TrajectoryNlp, todo: Sequence[tuple[str, np.ndarray]], tolerance: float,
              workers: int) -> Optional["StartPool"]:
-        """The pool with every start after the first given to it; None when one process plans (``workers`` 1, one
-        start, fewer than ``MIN_POOL_SLOTS`` slots, or starts that depend on each other: ``independent_starts``)."""
+        """The pool with the starts after the first given to its processes, one each; None when one process plans
+        (``workers`` 1, one start, fewer than ``MIN_POOL_SLOTS`` slots, or starts that depend on each other:
+        ``independent_starts``)."""
         processes = min(workers, len(todo)) - 1
         if processes <= 0 or ctx.model.num_slots < MIN_POOL_SLOTS or not independent_starts(ctx):
             return None
-        pool = cls(ctx, nlp, processes)
-        t0_wall = time.time() - ctx.elapsed_s
-        for i in range(1, len(todo)):
-            label, xy0 = todo[i]
-            pool.submit(StartTask(i, label, np.asarray(xy0, float), start_deadline_s(ctx, i, len(todo), pool), tolerance,
-                                  t0_wall))
+        pool = cls(ctx, nlp, todo, tolerance, processes)
+        for i in range(1, processes + 1):
+            pool.submit(pool.task(ctx, i))
         return pool
 
-    def __init__(self, ctx: PlanContext, nlp: TrajectoryNlp, processes: int):
+    def __init__(self, ctx: PlanContext, nlp: TrajectoryNlp, todo: Sequence[tuple[str, np.ndarray]], tolerance: float,
+                 processes: int):
         self.concurrent = processes + 1  # starts at once: the pool's and the plan's process
+        self.nlp, self.todo, self.tolerance = nlp, list(todo), tolerance
+        self.t0_wall_s = time.time() - ctx.elapsed_s  # the plan clock's zero on the wall clock
         mp = multiprocessing.get_context("spawn")
         self.stop = mp.Event()
         self.futures: dict[int, Future] = {}
+        self.runs: dict[int, StartRun] = {}  # speculative runs the plan's process made itself
+        self.given = set(range(1))  # the starts given to a process or run (the first: by plan_nlp)
         self.broken = False
-        self.started_s = time.perf_counter()
         self.executor = ProcessPoolExecutor(
             max_workers=processes, mp_context=mp, initializer=_process_init,
             initargs=(pickle.dumps(ctx.problem), nlp.margin, nlp.max_iterations, self.stop, os.getpid()))
 
+    def task(self, ctx: PlanContext, index: int) -> StartTask:
+        label, xy0 = self.todo[index]
+        return StartTask(index, label, np.asarray(xy0, float), start_deadline_s(ctx, index, len(self.todo), self),
+                         self.tolerance, self.t0_wall_s)
+
     def submit(self, task: StartTask) -> None:
+        self.given.add(task.index)
         try:
             with _main_module_hidden():  # the processes start here
                 self.futures[task.index] = self.executor.submit(_process_run, task)
@@ -292,9 +302,17 @@ class StartPool:
     def take(self, ctx: PlanContext, index: int) -> Optional[StartRun]:
         """The speculative run of start ``index`` (waiting for it, polling the plan's cancel and clock: past them the
         processes are told to stop, and the run ends early); None if it was not given to the pool or its process died."""
+        self.given.add(index)
+        if index in self.runs:
+            return self.runs.pop(index)
         fut = self.futures.pop(index, None)
         if fut is None:
             return None
+        later = [j for j in range(index + 1, len(self.todo)) if j not in self.given]
+        if later and not fut.done():  # a later start no process has: run it here meanwhile, speculatively too
+            self.given.add(later[0])
+            self.runs[later[0]] = shadow_run(ctx.problem, self.nlp, self.task(ctx, later[0]),
+                                             should_stop=lambda: ctx.remaining_s() <= 0.0)
         while not fut.done():
             if ctx.remaining_s() <= 0.0:
                 self.stop.set()
