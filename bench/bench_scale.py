@@ -38,8 +38,10 @@ import hashlib, json, resource, sys, time
 from uav_isac_ros.scenario import load_scenario
 from uav_isac_ros.planner import plan
 sc = load_scenario(sys.argv[1])
-if len(sys.argv) > 3:
+if sys.argv[3] != "-":
     sc = sc.with_updates(workers=int(sys.argv[3]))
+if sys.argv[4] != "-":
+    sc = sc.with_updates(time_limit_s=float(sys.argv[4]))
 def cpu_s():
     own, kids = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
     return own.ru_utime + own.ru_stime + kids.ru_utime + kids.ru_stime
@@ -69,9 +71,10 @@ def stretch_scenario(path: Path, scenario_dir: Path, num_slots: int = 200, num_u
     return path
 
 
-def run(scenario: Path, method: str, timeout_s: float, workers: int | None = None) -> dict:
+def run(scenario: Path, method: str, timeout_s: float, workers: int | None = None, time_limit_s: float | None = None) -> dict:
+    extra = ["-" if workers is None else str(workers), "-" if time_limit_s is None else repr(time_limit_s)]
     try:
-        out = subprocess.run([sys.executable, "-c", CHILD, str(scenario), method] + ([] if workers is None else [str(workers)]),
+        out = subprocess.run([sys.executable, "-c", CHILD, str(scenario), method] + extra,
                              capture_output=True, text=True, timeout=timeout_s, cwd=ROOT)
     except subprocess.TimeoutExpired:
         return {"status": f"killed after {timeout_s:g} s"}
@@ -128,6 +131,8 @@ def main(argv=None) -> int:
     ap.add_argument("--output", default=str(Path(__file__).with_name("scale_results.json")))
     ap.add_argument("--workers", type=_workers_list, default=None, metavar="1,2",
                     help="plan each run once per value of the scenario key workers; the ratios against the first value")
+    ap.add_argument("--time-limit", type=float, default=None, metavar="S",
+                    help="the scenarios' time_limit_s (e.g. 1e4: full runs, whatever the load)")
     args = ap.parse_args(argv)
     paths = [(n, Path(args.scenario_dir) / f"{n}.yaml") for n in args.scenarios]
     missing = [str(p) for _, p in paths if not p.is_file()]
@@ -145,7 +150,7 @@ def main(argv=None) -> int:
     for name, path in paths:
         for m in args.methods:
             for w in args.workers or [None]:
-                r = run(path, m, args.timeout, w)
+                r = run(path, m, args.timeout, w, args.time_limit)
                 r.update(scenario=name, method=m)
                 rows.append(r)
                 cpu_wall = r["cpu_s"] / r["wall_s"] if r.get("cpu_s") and r.get("wall_s") else None

@@ -23,6 +23,13 @@ from uav_isac_ros.scenario import ScenarioError, load_scenario, machine_workers
 PAPER = Path(__file__).resolve().parents[2] / "config" / "paper.yaml"
 
 
+@pytest.fixture(scope="module")
+def sequential() -> dict:
+    """The paper's plans with one process at xi 2.5 and 10 (no time limit binding), made once for the module."""
+    sc = load_scenario(PAPER).with_updates(time_limit_s=1e4, workers=1)
+    return {xi: plan(sc.with_updates(crb_max_m2=xi)) for xi in (2.5, 10.0)}
+
+
 @pytest.fixture
 def taken(monkeypatch):
     """Every start the pool ran that the plan took (its index), whatever the size (``MIN_POOL_SLOTS`` 0)."""
@@ -58,10 +65,9 @@ def _records(res):
 
 @pytest.mark.parametrize("xi_m2, star", [(2.5, "its continuation path joined the path from tour"),
                                          (10.0, "star: skipped: the CRB does not bind")])
-def test_two_workers_plan_bit_for_bit_as_one(taken, xi_m2, star):
+def test_two_workers_plan_bit_for_bit_as_one(sequential, taken, xi_m2, star):
     sc = load_scenario(PAPER).with_updates(crb_max_m2=xi_m2, time_limit_s=1e4)
-    one = plan(sc.with_updates(workers=1))
-    assert taken == []  # one process: no pool
+    one = sequential[xi_m2]
     two = plan(sc.with_updates(workers=2))
     assert _children() == []
     assert one.status == two.status == PlanStatus.CONVERGED
@@ -76,12 +82,13 @@ def test_two_workers_plan_bit_for_bit_as_one(taken, xi_m2, star):
         assert taken == [1]  # the star ran in the pool process and its (cut) run was taken
 
 
-def test_a_replan_with_three_starts_on_two_workers_is_the_same(taken):
+def test_a_replan_with_three_starts_on_two_workers_is_the_same(sequential, taken):
     """A re-plan (warm start, first pose pinned): the warm start here, the tour in the pool, the star here while
     the tour runs (speculative as well); the same plan as one process makes."""
     sc = load_scenario(PAPER).with_updates(crb_max_m2=2.5, time_limit_s=1e4, workers=1)
-    warm = np.roll(plan(sc).xy_m, -3, axis=0)
+    warm = np.roll(sequential[2.5].xy_m, -3, axis=0)
     one = plan(sc, initial_xy_m=warm, fixed_start_m=warm[0].copy())
+    assert taken == []  # one process: no pool
     taken.clear()
     two = plan(sc.with_updates(workers=2), initial_xy_m=warm, fixed_start_m=warm[0].copy())
     assert _children() == []
@@ -112,11 +119,11 @@ def test_no_process_outlives_a_cancelled_plan(taken):
     assert _children() == []
 
 
-def test_a_pool_process_that_dies_costs_only_time(monkeypatch, taken):
+def test_a_pool_process_that_dies_costs_only_time(monkeypatch, sequential, taken):
     """The pool's process is killed (a signal, the out-of-memory killer, an abort in IPOPT) before its start is
     taken: the plan runs that start itself and returns the same plan."""
     sc = load_scenario(PAPER).with_updates(crb_max_m2=2.5, time_limit_s=1e4)
-    one = plan(sc.with_updates(workers=1))
+    one = sequential[2.5]
     take = parallel.StartPool.take
 
     def kill_then_take(self, ctx, index):
@@ -127,7 +134,7 @@ def test_a_pool_process_that_dies_costs_only_time(monkeypatch, taken):
 
     monkeypatch.setattr(parallel.StartPool, "take", kill_then_take)
     two = plan(sc.with_updates(workers=2))
-    assert _children() == []
+    assert taken == [] and _children() == []  # nothing taken from the dead pool
     np.testing.assert_array_equal(one.xy_m, two.xy_m)
     np.testing.assert_array_equal(one.schedule, two.schedule)
     assert one.min_throughput_bits_per_hz == two.min_throughput_bits_per_hz
