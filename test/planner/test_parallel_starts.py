@@ -48,14 +48,24 @@ def taken(monkeypatch):
 
 
 def _children() -> list:
-    """This process's children but multiprocessing's resource tracker (one per process, started with the first pool:
-    it removes the pool's semaphores should the process die, and ends with it)."""
-    try:
-        import psutil
-    except ImportError:
-        return multiprocessing.active_children()
-    procs = psutil.Process(os.getpid()).children(recursive=True)
-    return multiprocessing.active_children() + [p for p in procs if "resource_tracker" not in " ".join(p.cmdline())]
+    """This process's live children (``multiprocessing``'s and any other, from /proc) but multiprocessing's resource
+    tracker (one per process, started with the first pool: it removes the pool's semaphores should the process die,
+    and ends with it)."""
+    out = list(multiprocessing.active_children())
+    for pid in (d for d in os.listdir("/proc") if d.isdigit()):
+        try:
+            stat = Path(f"/proc/{pid}/stat").read_text()
+            cmdline = Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ").decode()
+        except OSError:  # ended meanwhile
+            continue
+        fields = stat.rsplit(")", 1)[1].split()  # state, ppid, ...
+        if int(fields[1]) == os.getpid() and fields[0] != "Z" and "resource_tracker" not in cmdline:
+            out.append((int(pid), cmdline))
+    return out
+
+
+def _new_children(before: list) -> list:
+    return [c for c in _children() if c not in before]
 
 
 def _records(res):
@@ -68,8 +78,9 @@ def _records(res):
 def test_two_workers_plan_bit_for_bit_as_one(sequential, taken, xi_m2, star):
     sc = load_scenario(PAPER).with_updates(crb_max_m2=xi_m2, time_limit_s=1e4)
     one = sequential[xi_m2]
+    before = _children()
     two = plan(sc.with_updates(workers=2))
-    assert _children() == []
+    assert _new_children(before) == []
     assert one.status == two.status == PlanStatus.CONVERGED
     np.testing.assert_array_equal(one.xy_m, two.xy_m)
     np.testing.assert_array_equal(one.schedule, two.schedule)
@@ -90,8 +101,9 @@ def test_a_replan_with_three_starts_on_two_workers_is_the_same(sequential, taken
     one = plan(sc, initial_xy_m=warm, fixed_start_m=warm[0].copy())
     assert taken == []  # one process: no pool
     taken.clear()
+    before = _children()
     two = plan(sc.with_updates(workers=2), initial_xy_m=warm, fixed_start_m=warm[0].copy())
-    assert _children() == []
+    assert _new_children(before) == []
     np.testing.assert_array_equal(one.xy_m, two.xy_m)
     np.testing.assert_array_equal(one.schedule, two.schedule)
     assert one.min_throughput_bits_per_hz == two.min_throughput_bits_per_hz and one.start == two.start
@@ -111,12 +123,17 @@ def test_workers_zero_is_refused_naming_the_key():
     assert sc.with_updates(workers=3).plan_workers == 3 and sc.with_updates(workers=3).to_dict()["workers"] == 3
 
 
-def test_no_process_outlives_a_cancelled_plan(taken):
+def test_no_process_outlives_a_cancelled_plan(monkeypatch, taken):
     sc = load_scenario(PAPER).with_updates(crb_max_m2=2.5, time_limit_s=1e4, workers=2)
+    closed: list[int] = []  # the pool's processes when it was closed
+    close = parallel.StartPool.close
+    monkeypatch.setattr(parallel.StartPool, "close", lambda self: closed.append(len(self.executor._processes)) or close(self))
     seen: list[str] = []
+    before = _children()
     res = plan(sc, progress=lambda rec: seen.append(rec.note), should_stop=lambda: len(seen) >= 1)
     assert res.status == PlanStatus.CANCELLED
-    assert _children() == []
+    assert closed == [1]  # a pool with its process was running when the plan was cancelled
+    assert _new_children(before) == []
 
 
 def test_a_pool_process_that_dies_costs_only_time(monkeypatch, sequential, taken):
@@ -133,8 +150,9 @@ def test_a_pool_process_that_dies_costs_only_time(monkeypatch, sequential, taken
         return take(self, ctx, index)
 
     monkeypatch.setattr(parallel.StartPool, "take", kill_then_take)
+    before = _children()
     two = plan(sc.with_updates(workers=2))
-    assert taken == [] and _children() == []  # nothing taken from the dead pool
+    assert taken == [] and _new_children(before) == []  # nothing taken from the dead pool
     np.testing.assert_array_equal(one.xy_m, two.xy_m)
     np.testing.assert_array_equal(one.schedule, two.schedule)
     assert one.min_throughput_bits_per_hz == two.min_throughput_bits_per_hz
