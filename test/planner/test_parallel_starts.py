@@ -10,6 +10,9 @@ from __future__ import annotations
 import multiprocessing
 import os
 import signal
+import subprocess
+import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -157,3 +160,50 @@ def test_a_pool_process_that_dies_costs_only_time(monkeypatch, sequential, taken
     np.testing.assert_array_equal(one.schedule, two.schedule)
     assert one.min_throughput_bits_per_hz == two.min_throughput_bits_per_hz
     np.testing.assert_equal(_records(one), _records(two))
+
+
+KILLED_PLAN = """
+from uav_isac_ros.methods.nlp import parallel
+from uav_isac_ros.planner import plan
+from uav_isac_ros.scenario import load_scenario
+parallel.MIN_POOL_SLOTS = 0
+plan(load_scenario({paper!r}).with_updates(crb_max_m2=2.5, workers=2, time_limit_s=1e4))
+"""
+
+
+def test_the_pool_ends_when_the_plans_process_is_killed():
+    """SIGKILL to the plan's process (its ``close`` never runs): its pool process sees it and ends by itself."""
+    proc = subprocess.Popen([sys.executable, "-c", KILLED_PLAN.format(paper=str(PAPER))])
+    try:
+        deadline = time.monotonic() + 120.0
+        while not _pool_of(proc.pid) and time.monotonic() < deadline and proc.poll() is None:
+            time.sleep(0.1)
+        pool = _pool_of(proc.pid)
+        assert pool, "the plan started no pool process"
+    finally:
+        proc.kill()
+        proc.wait()
+    until = time.monotonic() + 10.0 * parallel.PARENT_WATCH_S
+    while any(_alive(pid) for pid in pool) and time.monotonic() < until:
+        time.sleep(0.1)
+    assert not any(_alive(pid) for pid in pool)
+
+
+def _pool_of(parent: int) -> list[int]:
+    out = []
+    for pid in (d for d in os.listdir("/proc") if d.isdigit()):
+        try:
+            fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+            cmdline = Path(f"/proc/{pid}/cmdline").read_bytes()
+        except OSError:
+            continue
+        if int(fields[1]) == parent and b"spawn_main" in cmdline and b"resource_tracker" not in cmdline:
+            out.append(int(pid))
+    return out
+
+
+def _alive(pid: int) -> bool:
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
+    except OSError:
+        return False

@@ -208,14 +208,10 @@ _PROCESS: dict[str, Any] = {}  # in a pool process: its problem, NLP, stop event
 
 
 def _watch_parent(parent_pid: int) -> None:
-    while True:
+    """End this process once the plan's process is gone (killed: its ``close`` never runs; nothing takes a start)."""
+    while os.getppid() == parent_pid:
         time.sleep(PARENT_WATCH_S)
-        try:
-            os.kill(parent_pid, 0)
-        except ProcessLookupError:
-            os._exit(3)  # the plan's process is gone: nothing will take this start
-        except PermissionError:
-            pass
+    os._exit(3)
 
 
 def _process_init(problem_pickle: bytes, margin: float, max_iterations: int, stop, parent_pid: int) -> None:
