@@ -2,8 +2,9 @@
 
 ``plan_nlp`` takes its starts (``starts.py``) in their order. ``one_start`` is one start as it always ran: the
 continuation (``continuation.py``, not for the warm start) and the exchange (``exchange.py``), on the plan's own
-``PlanContext``. With ``workers`` > 1 the parent runs the first start so, and a pool of
-``workers - 1`` spawned processes runs the others at the same time, each *speculatively*: on a
+``PlanContext``. With ``workers`` > 1 the parent runs the first start so, and a pool of up to
+``workers - 1`` spawned processes runs the next ones at the same time (a start no process has is run by the
+parent while it waits: a re-plan's star), each *speculatively*: on a
 ``ShadowContext`` (a ``PlanContext`` of the same ``PlanProblem`` and plan clock that logs what a start does to
 its context: the progress records, the reference points F, the accepted iterates) with no earlier path to
 join. Every accepted iterate there passed the exact check in that process. The parent then takes the starts
@@ -30,16 +31,19 @@ Speculation needs the starts to be independent apart from those two rules; two t
 on the earlier ones beyond them, and then the starts run one after the other here as before (no pool):
 
 * a tracking tolerance: the margin floor the exchanges learn (``TrajectoryNlp.margin_floor``) is kept from
-  start to start, and a start that falls behind the best plan is cut (``method._behind_the_best``);
+  start to start, and a start that falls behind the best plan is cut (``behind_the_best``, and the
+  continuation's own stop below the best);
 * an Omega of more than ``instance.ALL_DISCS`` discs: its working set (``TrajectoryNlp._discs``) grows
   from start to start.
 
 The pool (``StartPool``): ``concurrent.futures.ProcessPoolExecutor`` with the ``spawn`` context (no fork of a
-process that has loaded CasADi, BLAS threads or ROS), started per plan only when a second start exists. Each
+process that has loaded CasADi, BLAS threads or ROS; the caller's ``__main__`` is not run again there), started
+per plan when a second start exists and the plan has at least ``MIN_POOL_SLOTS`` slots (a smaller plan's
+start takes about as long as starting a process: 0.7 s CPU). Each
 process gets the pickled ``PlanProblem`` once (a few kB, cheaper than rebuilding it from the scenario) and
 builds its own ``TrajectoryNlp`` (CasADi objects do not pickle), reused for every start it runs. A shared
 event stops the processes' solves (the plan's cancel, its time limit, the skip rule, an error); a process
-whose parent is gone ends itself (a watch thread), and ``StartPool.close`` (always, in ``finally``) waits for
+whose parent is gone ends itself (a watch thread on ``getppid``: a killed plan), and ``StartPool.close`` (always, in ``finally``) waits for
 them a moment, then terminates what is left: no process outlives the plan. A process that dies (the pool
 breaks) costs only time: its start runs again in the parent. ``jobs/`` (the sweeps' engine) runs independent
 items to completion; this needs ordered, cancellable, stateful processes, so it has its own small pool.
@@ -48,17 +52,14 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
-import multiprocessing
 import os
 import pickle
 import signal
 import sys
 import threading
 import time
-from concurrent.futures import Future, ProcessPoolExecutor
-from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field
-from typing import Any, Callable, Optional, Sequence
+from typing import TYPE_CHECKING, Any, Callable, Optional, Sequence
 
 import numpy as np
 
@@ -69,6 +70,9 @@ from uav_isac_ros.model.schedule import best_schedule
 from uav_isac_ros.planner.context import Iterate, PlanContext
 from uav_isac_ros.planner.problem import PlanProblem
 from uav_isac_ros.planner.records import Phase
+
+if TYPE_CHECKING:
+    from concurrent.futures import Future
 
 MIN_POOL_SLOTS = 40  # smaller plans run on one process: a start takes about as long as starting a process (see below)
 POLL_S = 0.05  # the parent polls its cancel and clock this often while it waits for a process
@@ -272,6 +276,9 @@ class StartPool:
         self.concurrent = processes + 1  # starts at once: the pool's and the plan's process
         self.nlp, self.todo, self.tolerance = nlp, list(todo), tolerance
         self.t0_wall_s = time.time() - ctx.elapsed_s  # the plan clock's zero on the wall clock
+        import multiprocessing  # here: a plan on one process loads no process machinery
+        from concurrent.futures import ProcessPoolExecutor
+
         mp = multiprocessing.get_context("spawn")
         self.stop = mp.Event()
         self.futures: dict[int, Future] = {}
@@ -288,6 +295,8 @@ class StartPool:
                          self.tolerance, self.t0_wall_s)
 
     def submit(self, task: StartTask) -> None:
+        from concurrent.futures.process import BrokenProcessPool
+
         self.given.add(task.index)
         try:
             with _main_module_hidden():  # the processes start here
@@ -298,6 +307,8 @@ class StartPool:
     def take(self, ctx: PlanContext, index: int) -> Optional[StartRun]:
         """The speculative run of start ``index`` (waiting for it, polling the plan's cancel and clock: past them the
         processes are told to stop, and the run ends early); None if it was not given to the pool or its process died."""
+        from concurrent.futures.process import BrokenProcessPool
+
         self.given.add(index)
         if index in self.runs:
             return self.runs.pop(index)
