@@ -48,16 +48,12 @@
     tolerance: 0.0001
     # wall-clock limit of one plan [s] (> 0)
     time_limit_s: 120.0
-    # processes a plan may use (default: the machine's cores); the plan does not depend on it beyond its time
-    # (0 (default): the machine's cores; else >= 1)
+    # processes a plan may use; the plan does not depend on it beyond its time (0 (default): the machine's
+    # cores; else >= 1)
     workers: 0
     # tracking tolerance eps: the vehicle is anywhere within eps of pose n in slot n, and the plan is proven
     # for all such positions [m] (>= 0)
     tracking_tolerance_m: 0.0
-    # maximum UAV acceleration A: with it the commanded trajectory is the periodic cubic spline through the poses,
-    # its speed and acceleration bounded by max_speed_mps and A at every time [m/s^2] (NaN (default): unset, the
-    # seed's linear path; CONTRACT section 6)
-    max_acceleration_mps2: .nan
     # replan when users, sensing regions or scenario parameters change (after auto_replan_delay_s)
     auto_replan: false
     # debounce of auto_replan: quiet time after the last change [s] (> 0)
