@@ -18,7 +18,8 @@ of boundary cells' centres that lie outside. Decisions use a rigorous lower boun
 point; the value reported for the witness is the project's Phi there (``crb.crb_for_windows``). A slot whose cells
 would exceed the cell budget, or
 that needs cells smaller than ``MIN_HALF_FRACTION`` of the region (a maximum within the safety
-factor of the limit), is *undecided*: never proven.
+factor of the limit), or that is still open at the ``deadline_s`` (the plan clock's, checked after every
+level), is *undecided*: never proven.
 """
 from __future__ import annotations
 
@@ -50,7 +51,8 @@ _CHILDREN = np.array([[-0.5, -0.5], [0.5, -0.5], [-0.5, 0.5], [0.5, 0.5]])
 
 def certify(model: Model, region: Union[Region, RegionCells], xy_m: np.ndarray, limit_m2: Optional[float] = None,
             tolerance: Optional[float] = None, cell_budget: Optional[int] = None,
-            slots: Optional[np.ndarray] = None, tracking_tolerance_m: Optional[float] = None) -> Certificate:
+            slots: Optional[np.ndarray] = None, tracking_tolerance_m: Optional[float] = None,
+            deadline_s: Optional[float] = None) -> Certificate:
     """Bound the whole-region CRB of every start slot of the trajectory ``xy_m`` (N, 2).
 
     Give ``limit_m2`` (decide mode), ``tolerance`` (gap mode), or both; ``slots`` restricts the
@@ -64,6 +66,10 @@ def certify(model: Model, region: Union[Region, RegionCells], xy_m: np.ndarray, 
     independently per slot (CONTRACT section 5); the bounds then hold for every such flight (``robust.py``), the
     witnesses are displaced flights (``Certificate.per_slot_witness_positions_m``), and in gap mode cells stop
     splitting for the gap at ``ROBUST_GAP_HALF_FRACTION`` eps (the gap left is what the per-slot bounds show).
+
+    ``deadline_s`` (a ``time.perf_counter()`` value, the plan clock's): after every level, once it has passed, the
+    slots still open stop ``"undecided"`` (``Certificate.timed_out``), as at the cell budget: a candidate the
+    deadline cuts is refused, never accepted. The first level is always bounded.
     """
     t0 = time.perf_counter()
     xy = np.asarray(xy_m, float)
@@ -112,6 +118,7 @@ def certify(model: Model, region: Union[Region, RegionCells], xy_m: np.ndarray, 
     if eps > 0.0:  # with a tracking tolerance, finer cells barely shrink the bound (its excess is set by eps)
         half_min = max(half_min, ROBUST_MIN_HALF_FRACTION * eps)
     used = 0
+    timed_out = False
     while np.any(open_):
         kind, cut = geo.classify(centres, half)
         keep = kind != OUTSIDE
@@ -161,8 +168,10 @@ def certify(model: Model, region: Union[Region, RegionCells], xy_m: np.ndarray, 
         done = open_ & ~viol & (count == 0)
         status[viol], status[done] = VIOLATED, PROVEN
         stop = viol | done
-        if half * 0.5 < half_min:  # no finer cells: what is left cannot be decided
+        late = deadline_s is not None and bool(np.any(open_ & ~stop)) and time.perf_counter() > deadline_s
+        if half * 0.5 < half_min or late:  # no finer cells (or no time left): what is left cannot be decided
             stop = open_.copy()
+            timed_out = timed_out or (late and not half * 0.5 < half_min)
         elif used + 4 * int(count[open_ & ~stop].sum()) > cell_budget:
             stop |= _over_budget(count, open_ & ~stop, cell_budget - used)
         # a slot that stops with cells left: its bound covers them too
@@ -197,7 +206,7 @@ def certify(model: Model, region: Union[Region, RegionCells], xy_m: np.ndarray, 
         per_q[todo] = witness_q
     return Certificate(per_upper, per_lower, per_witness, per_status, None if limit_m2 is None else float(limit_m2),
                        None if tolerance is None else float(tolerance), used, time.perf_counter() - t0, per_half,
-                       tracking_tolerance_m=eps, per_slot_witness_positions_m=per_q)
+                       tracking_tolerance_m=eps, per_slot_witness_positions_m=per_q, timed_out=timed_out)
 
 
 def _points_of_d(model: Model, geo: RegionCells, xy_m: np.ndarray, start_slots: np.ndarray, centres_m: np.ndarray,

@@ -37,6 +37,7 @@ class Certificate:
     tracking_tolerance_m: float = 0.0  # eps: the bounds hold for every echo position within eps of its pose
     per_slot_witness_positions_m: Optional[np.ndarray] = None  # (N, L, 2) with eps > 0: the displaced echo positions
     # of the window at which ``per_slot_lower_bound_m2`` is attained (each within eps of its pose)
+    timed_out: bool = False  # the deadline (``certify``'s ``deadline_s``) left the undecided slots open
 
     @property
     def checked_slots(self) -> np.ndarray:

@@ -18,6 +18,7 @@ local maxima, as the search used to give.
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass
 from functools import cached_property
 from typing import Optional
@@ -166,7 +167,8 @@ class CheckReport:
                        f"start slot {m} ({viol.size} start slot{'s' if viol.size > 1 else ''} violated)"
                        + cert.displaced_text(m))
         if undecided.size:
-            out.append(f"CRB: undecided within the certificate's cell budget ({cert.cells} cells) for start slots "
+            within = "by the plan's deadline" if cert.timed_out else "within the certificate's cell budget"
+            out.append(f"CRB: undecided {within} ({cert.cells} cells) for start slots "
                        f"{undecided.tolist()}: whole-region max in [{cert.per_slot_lower_bound_m2[undecided].max():.9g}, "
                        f"{cert.per_slot_upper_bound_m2[undecided].max():.9g}] m^2, limit {self.crb_limit_m2:.9g} m^2")
         if not self.start_ok:
@@ -199,7 +201,7 @@ def worst_points(audit: RegionAudit, model: Model, xy_m: np.ndarray, cert: Certi
 def exact_check(model: Model, audit: RegionAudit, xy_m: np.ndarray, refine_above_m2: float = 0.0,
                 fixed_start_m: np.ndarray | None = None, tolerance: Optional[float] = None,
                 cell_budget: Optional[int] = None, interpolation: Optional[Interpolation] = None,
-                velocities_mps: Optional[np.ndarray] = None) -> CheckReport:
+                velocities_mps: Optional[np.ndarray] = None, deadline_s: Optional[float] = None) -> CheckReport:
     """Check speed, detection over D and the proven CRB over D for every start slot (and, with
     ``fixed_start_m``, that the first pose is that point: a continuous plan switch). With the model's
     ``max_acceleration_mps2`` the commanded spline's speed and acceleration bounds of every segment too
@@ -211,10 +213,15 @@ def exact_check(model: Model, audit: RegionAudit, xy_m: np.ndarray, refine_above
     plan, whose certificate goes to PLAN.json). ``refine_above_m2``: the slots whose best point is
     refined by pattern search for ``worst`` (all by default; ``math.inf``: none, so the certificate's own
     lower bounds and witnesses are reported, as ``uav-isac-verify`` does); it never changes the verdict.
-    ``CheckReport.verdicts`` holds the typed verdict of every constraint and slot.
+    ``CheckReport.verdicts`` holds the typed verdict of every constraint and slot. ``deadline_s`` (a
+    ``time.perf_counter()`` value: the plan clock's): the certificate's deadline (slots still open then are
+    undecided, so the check fails), and no pattern search for ``worst`` after it.
     """
     xy = np.asarray(xy_m, float)
-    cert = certify(model, audit.region, xy, limit_m2=model.crb_max_m2, tolerance=tolerance, cell_budget=cell_budget)
+    cert = certify(model, audit.region, xy, limit_m2=model.crb_max_m2, tolerance=tolerance, cell_budget=cell_budget,
+                   deadline_s=deadline_s)
+    if deadline_s is not None and time.perf_counter() > deadline_s:
+        refine_above_m2 = math.inf  # the candidates for F are the certificate's own points: no time to refine them
     worst = worst_points(audit, model, xy, cert, refine_above_m2)
     steps = model.step_lengths_m(xy)
     far_m, far_dist_m = farthest_points_m(audit.region, xy)

@@ -22,6 +22,7 @@ from uav_isac_ros.model.omega import Omega
 from uav_isac_ros.model.regions import Region
 from uav_isac_ros.model.schedule import best_schedule
 from uav_isac_ros.model.system import Model
+from uav_isac_ros.planner.clock import PlanClock
 from uav_isac_ros.planner.errors import PlanStopped, PlanTimeout
 from uav_isac_ros.planner.problem import PlanProblem
 from uav_isac_ros.planner.records import IterationRecord, Phase, ProgressCallback
@@ -64,8 +65,9 @@ class Outcome:
 
 @dataclass
 class PlanContext:
-    """The solve state of one plan of ``problem``: its clock starts at ``t0`` (default: now; ``plan()`` passes
-    the time it started, before the problem was built)."""
+    """The solve state of one plan of ``problem``: its clock (``planner.clock.PlanClock``: the deadlines of the
+    scenario's ``time_limit_s``) starts at ``t0`` (default: now; ``plan()`` passes the time it started, before
+    the problem was built)."""
 
     problem: PlanProblem
     progress: Optional[ProgressCallback] = None
@@ -73,7 +75,7 @@ class PlanContext:
     t0: float = field(default_factory=time.perf_counter)
 
     def __post_init__(self) -> None:
-        self.stopped = False  # set once ``should_stop`` returned True
+        self.clock = PlanClock(self.scenario.time_limit_s, self.t0, self.should_stop)
         self.start_label = "cold"  # the start the running iterations came from ("warm" or "cold")
         self.best_start = ""  # the start of ``best``
         self.rng = np.random.default_rng(self.scenario.random_seed)
@@ -117,12 +119,15 @@ class PlanContext:
     def elapsed_s(self) -> float:
         return time.perf_counter() - self.t0
 
+    @property
+    def stopped(self) -> bool:
+        """True once the caller's ``should_stop`` returned True (as of the last poll)."""
+        return self.clock.stopped
+
     def remaining_s(self) -> float:
-        """Seconds left of the time limit; 0 once the caller's ``should_stop`` said stop."""
-        if self.stopped or (self.should_stop is not None and self.should_stop()):
-            self.stopped = True
-            return 0.0
-        return self.scenario.time_limit_s - self.elapsed_s
+        """Seconds left for the method's work (``PlanClock.work_end``: the time limit, less the final check's
+        reserve when that needs more than the limit's slack); 0 once the caller's ``should_stop`` said stop."""
+        return self.clock.remaining_s()
 
     def check_time(self) -> None:
         if self.remaining_s() <= 0.0:
@@ -130,7 +135,13 @@ class PlanContext:
 
     # -- exact evaluation ---------------------------------------------------------------------------
     def check(self, xy_m: np.ndarray) -> CheckReport:
-        return exact_check(self.model, self.audit, xy_m, fixed_start_m=self.fixed_start_m)
+        """The exact check of an iteration's candidate, by ``PlanClock.check_end`` (a candidate the deadline leaves
+        undecided is refused); its cost sets the final check's reserve."""
+        t0 = time.perf_counter()
+        chk = exact_check(self.model, self.audit, xy_m, fixed_start_m=self.fixed_start_m,
+                          deadline_s=self.clock.check_end)
+        self.clock.note_check(time.perf_counter() - t0)
+        return chk
 
     def slot_rates(self, xy_m: np.ndarray) -> np.ndarray:
         """delta*R_{n,k}, (N, K)."""

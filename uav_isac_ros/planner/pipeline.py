@@ -48,10 +48,10 @@ def plan(scenario: Scenario | PlanProblem, method: Optional[str] = None, progres
     ``should_stop``: polled with the clock; once it returns True the plan ends with status
     ``cancelled`` and no trajectory.
     """
+    t0 = time.perf_counter()  # the plan's clock (``planner.clock``) includes loading the method and building the problem
     problem = scenario if isinstance(scenario, PlanProblem) else None
     name = method or (problem.scenario if problem is not None else scenario).method
     planner = method_for(name)  # an unknown name is a ValueError naming the known ones
-    t0 = time.perf_counter()  # the plan's clock includes building the problem
     if problem is None:
         problem = PlanProblem.from_scenario(scenario, fixed_start_m)  # a bad pin is a ValueError
     elif fixed_start_m is not None:
@@ -173,18 +173,33 @@ def _final(ctx: PlanContext, method: str, outcome: Outcome) -> PlanResult:
     iterations run the same decision, so this only fails if it is not reproducible; then the other
     accepted iterates are tried, latest first (``FINAL_FALLBACKS`` of them; a cancel stops the search).
     A trajectory that fails is never returned.
+
+    The final check runs against the plan clock (``PlanClock.final_end``, time the clock kept for it from the
+    measured cost of the checks). Should the deadline still cut it before a slot is violated, the candidate keeps
+    the certificate it was accepted with: the same exact check in decide mode (every slot proven at most
+    crb_max_m2), without the closed gap (its ``tolerance`` is null); a record says so. Never an unproven one.
     """
     best = ctx.best
     candidates = [best] + [it for it in reversed(ctx.accepted) if it is not best][:FINAL_FALLBACKS]
+    kept_certificate = False
     for i, it in enumerate(candidates):  # decide and close the gap in one certificate (PLAN.json ``certificate``)
         if i > 0 and ctx.remaining_s() <= 0.0 and ctx.stopped:  # a cancel between fallbacks: nothing returned
             return _result(ctx, method, PlanStatus.CANCELLED, CANCELLED_TEXT, ReasonCode.CANCELLED)
-        chk = exact_check(ctx.model, ctx.audit, it.xy_m, fixed_start_m=ctx.fixed_start_m, tolerance=CERTIFICATE_TOLERANCE)
+        chk = exact_check(ctx.model, ctx.audit, it.xy_m, fixed_start_m=ctx.fixed_start_m, tolerance=CERTIFICATE_TOLERANCE,
+                          deadline_s=ctx.clock.final_end)
         if chk.ok:
+            break
+        if _cut_by_the_deadline(chk) and it.check.ok:  # the iterate's own proof (decide mode, exact formulas)
+            chk, kept_certificate = it.check, True
             break
     else:
         return _result(ctx, method, PlanStatus.FAILED, "no iterate passes the final exact check: " + "; ".join(chk.failures()),
                        ReasonCode.FINAL_CHECK)
+    if kept_certificate:
+        ctx.record(iteration=ctx.records[-1].iteration if ctx.records else 0, phase=Phase.FINAL, iterate=it,
+                   max_crb_m2=chk.worst.max_crb_m2, accepted=True,
+                   note="the deadline cut the final check's gap: the plan keeps the certificate it was accepted with "
+                        "(decide mode, every start slot proven)")
     refused_best = "final check refused the best iterate; returned another accepted one"
     if it is not best:
         ctx.best = it
@@ -198,4 +213,11 @@ def _final(ctx: PlanContext, method: str, outcome: Outcome) -> PlanResult:
     res.attach_trajectory(it.xy_m, it.schedule, it.throughput_bits_per_hz, chk.certificate,
                           10.0 * np.log10(min_echo_snr(ctx.model, ctx.region, it.xy_m).min()))
     res.rejected_max_crb_m2 = outcome.rejected_max_crb_m2
+    res.elapsed_s = ctx.elapsed_s
     return res
+
+
+def _cut_by_the_deadline(chk) -> bool:
+    """The final check failed only because the plan's deadline stopped its certificate (nothing violated)."""
+    cert = chk.certificate
+    return bool(cert.timed_out and cert.violated_slots.size == 0 and chk.motion_ok and chk.detection_ok and chk.start_ok)

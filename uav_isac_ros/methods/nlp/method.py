@@ -22,6 +22,7 @@ from typing import Optional
 
 import numpy as np
 
+from uav_isac_ros.methods.nlp.budget import INSURANCE_SHARE, continuation_end_s, insurance, short_limit, start_end_s
 from uav_isac_ros.methods.nlp.continuation import PathEnd, continuation
 from uav_isac_ros.methods.nlp.exchange import MAX_MARGIN, run_exchange
 from uav_isac_ros.methods.nlp.instance import TrajectoryNlp
@@ -39,6 +40,7 @@ RELAX = (2.0,)  # the re-relaxation of the best plan: continuation at these mult
 RELAX_ROUNDS = 2
 IPOPT_ITERATIONS = 500  # per solve; a continuation stage that needs more ends its path (measured: 100 slots, xi 2.5:
                         # 30.6 s -> 21.2 s for two starts at 1000 -> 400, within 0.7 % of the value)
+FEASIBILITY_MIN_S = 1.0  # the last resort's feasibility phase (it loads CVXPY) only with this much time left
 SLACK = 0.99  # a best plan whose CRB stays below this fraction of xi (1 - MAX_MARGIN) has the CRB inactive
 
 
@@ -73,6 +75,9 @@ def plan_nlp(ctx: PlanContext, warm_xy_m: Optional[np.ndarray] = None) -> Outcom
     todo = starts(ctx.model, ctx.omega, ctx.users_m, warm_xy_m, ctx.fixed_start_m)
     paths: list[PathEnd] = []  # the continuation paths of the earlier starts
     best_converged = False  # whether the exchange that found the best plan so far converged
+    if short_limit(ctx):  # issue 24: a short limit looks for the seed's initial loop first (a proven plan to return)
+        ctx.start_label = "cold"
+        insurance(ctx, ctx.elapsed_s + INSURANCE_SHARE * max(ctx.remaining_s(), 0.0))
     for i, (label, xy0) in enumerate(todo):
         if ctx.remaining_s() <= 0.0:
             break
@@ -82,7 +87,7 @@ def plan_nlp(ctx: PlanContext, warm_xy_m: Optional[np.ndarray] = None) -> Outcom
                        note=f"{label}: skipped: the CRB does not bind at the best plan, which is then the communication optimum "
                        f"the tour reaches")
             break
-        deadline = ctx.elapsed_s + ctx.remaining_s() / (len(todo) - i)
+        deadline = start_end_s(ctx, i, len(todo))  # issue 24: an equal share, less the last resort's while none accepted
         stop = lambda deadline=deadline: ctx.remaining_s() <= 0.0 or ctx.elapsed_s > deadline  # noqa: E731
         ctx.start_label = "warm" if label == "warm" else "cold"
         before = ctx.best
@@ -90,7 +95,8 @@ def plan_nlp(ctx: PlanContext, warm_xy_m: Optional[np.ndarray] = None) -> Outcom
             st = run_exchange(ctx, nlp, xy0, label, deadline_s=deadline, tolerance=tol)
             best_converged = st.converged if ctx.best is not before else best_converged
             continue
-        end = continuation(ctx, nlp, xy0, label, stop, earlier=paths)
+        path_end = continuation_end_s(ctx, deadline)  # issue 24: the path may use only part of the start's share
+        end = continuation(ctx, nlp, xy0, label, lambda: stop() or ctx.elapsed_s > path_end, earlier=paths)
         paths.append(end)
         if end.same_as is not None:  # from here it would retrace an earlier start's path and exchange
             ctx.record(iteration=0, phase=Phase.CONTINUATION, iterate=None, max_crb_m2=float("nan"), solver_status="skipped",
@@ -122,15 +128,14 @@ def plan_nlp(ctx: PlanContext, warm_xy_m: Optional[np.ndarray] = None) -> Outcom
             break
     if ctx.best is None:  # no start gave a checked trajectory: the seed's initial loop (step a always completes,
         ctx.start_label = "cold"  # whatever the time limit), then its feasibility phase, then the exchange from there
-        xy0 = initial_trajectory(ctx)
+        xy0 = initial_trajectory(ctx, should_stop=lambda: ctx.remaining_s() <= 0.0)  # issue 24: the best loop by the deadline
         chk = ctx.check(xy0)
-        if ctx.remaining_s() > 0.0:  # the exchange accepts its start when the check passed
+        # the exchange accepts its start when the check passed (its rounds run only while time is left); issue 24:
+        # the feasibility phase only with FEASIBILITY_MIN_S left
+        if chk.ok or ctx.remaining_s() > FEASIBILITY_MIN_S:
             xy0 = xy0 if chk.ok else _feasibility_phase(ctx, xy0)
             run_exchange(ctx, nlp, xy0, "feasibility phase", deadline_s=ctx.scenario.time_limit_s, tolerance=tol,
                          check0=chk if chk.ok else None)
-        elif chk.ok:
-            shares0, _ = best_schedule(ctx.slot_rates(xy0))
-            ctx.accept(ctx.iterate(xy0, shares0, optimal_schedule=False, check=chk))
     if ctx.remaining_s() <= 0.0:
         return Outcome(PlanStatus.TIME_LIMIT)
     return Outcome(PlanStatus.CONVERGED)

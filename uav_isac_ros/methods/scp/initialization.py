@@ -15,12 +15,15 @@ Omega). With ``max_acceleration_mps2`` every loop is shrunk until its spline mee
 acceleration limits (``model.spline_limits.fit_motion``). The pick: the best max-min throughput (exact LP schedule) among candidates whose
 grid CRB meets the limit, else the smallest grid CRB, so that the feasibility
 phase starts as close to feasible as such a loop can. This step always completes
-(at most 10 * N/2 grid audits, no solver), whatever the time limit: a plan whose
-limit runs out right after it still returns a feasible start when there is one.
+(at most 10 * N/2 grid audits, no solver) unless its caller's ``should_stop`` says stop (the plan's
+deadline, issue 24): then the best loop seen so far is returned; with ``should_stop`` each k stops at its largest
+feasible radius (the loops are tried circle first, then the
+star polygons by k ascending, where the best ones lie on the scale scenarios: k = 3 to 5 of 50).
 """
 from __future__ import annotations
 
 import math
+from typing import Callable, Optional
 
 import numpy as np
 
@@ -32,7 +35,7 @@ from uav_isac_ros.model.schedule import best_schedule
 RADIUS_FRACTIONS = (1.0, 0.9, 0.8, 0.7, 0.6, 0.5, 0.4, 0.3, 0.2, 0.1)
 
 
-def _best(ctx: PlanContext, steps) -> tuple[np.ndarray, tuple[bool, float]]:
+def _best(ctx: PlanContext, steps, should_stop: Optional[Callable[[], bool]] = None) -> tuple[np.ndarray, tuple[bool, float]]:
     model = ctx.model
     c0, r_omega = ctx.omega.chebyshev()
     pin = ctx.fixed_start_m
@@ -41,6 +44,8 @@ def _best(ctx: PlanContext, steps) -> tuple[np.ndarray, tuple[bool, float]]:
     for k in steps:
         r_max = max(0.0, min(r_omega, model.max_step_m / (2.0 * math.sin(math.pi * k / model.num_slots)))) * (1.0 - 1e-3)
         for frac in RADIUS_FRACTIONS:
+            if should_stop is not None and should_stop():
+                return best, best_key
             if pin is None:
                 xy = regular_loop(c0, frac * r_max, model.num_slots, k)
             else:
@@ -54,13 +59,16 @@ def _best(ctx: PlanContext, steps) -> tuple[np.ndarray, tuple[bool, float]]:
             key = (feasible, best_schedule(ctx.slot_rates(xy))[1] if feasible else -grid_max)
             if key > best_key:
                 best, best_key = xy, key
+            if feasible and should_stop is not None:  # under a deadline: the largest feasible radius of this k
+                break  # (the throughput grows with the radius on the scale scenarios), then the next k
     return best, best_key
 
 
-def initial_trajectory(ctx: PlanContext) -> np.ndarray:
-    """The initial trajectory (N, 2) in metres; Omega must be non-empty."""
-    best, key = _best(ctx, (1,))
+def initial_trajectory(ctx: PlanContext, should_stop: Optional[Callable[[], bool]] = None) -> np.ndarray:
+    """The initial trajectory (N, 2) in metres; Omega must be non-empty. ``should_stop``: polled before every
+    loop; once True, the best loop so far is returned."""
+    best, key = _best(ctx, (1,), should_stop)
     if key[0] or ctx.model.num_slots < 4:
         return best
-    star, star_key = _best(ctx, range(2, ctx.model.num_slots // 2 + 1))
+    star, star_key = _best(ctx, range(2, ctx.model.num_slots // 2 + 1), should_stop)
     return star if star_key > key else best
