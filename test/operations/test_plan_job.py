@@ -274,3 +274,16 @@ def test_wait_idle_returns_once_the_plan_ended(scenario):
     assert not job.running
 
 
+
+
+def test_a_switch_that_misses_its_budget_is_planned_again_for_a_later_switch_and_published(scenario):
+    sc = scenario.with_updates(time_limit_s=30.0)
+    job, ports, _ = make(sc, [feasible(sc), failed(sc, ReasonCode.TIME_LIMIT), feasible(sc)])
+    ports.snapshot_value = (sc, "")
+    job.run()
+    out = job.run()
+    assert out.kind == JobOutcomeKind.PUBLISHED and out.switch_kind == SwitchKind.CONTINUOUS
+    budgets = [s["scenario"].time_limit_s for s in ports.solves[1:]]
+    assert budgets == [2.5, 5.0] and all(s["fixed"] is not None for s in ports.solves[1:])
+    assert any("flies on" in e.message for e in ports.events if not isinstance(e, tuple))
+    assert job.min_budget_s == 5.0  # the next re-plan starts from the budget this one needed

@@ -100,3 +100,43 @@ def test_a_plan_ready_within_10_ms_of_the_switch_time_is_late(scenario, loop):
     assert sw.late_by_s(s, s.time_ns - int(0.05 * NS_PER_S)) is None
     assert sw.late_by_s(s, s.time_ns - int(0.005 * NS_PER_S)) == pytest.approx(-0.005)
     assert sw.late_by_s(s, s.time_ns + NS_PER_S) == pytest.approx(1.0)
+
+
+def _time_limit_failure(sc) -> PlanResult:
+    return PlanResult(status=PlanStatus.FAILED, method=sc.method, scenario=sc, omega=None, reason="time limit",
+                      reason_code=ReasonCode.TIME_LIMIT)
+
+
+def test_the_lead_covers_the_plans_deadline(scenario, loop):
+    from uav_isac_ros.planner.clock import hard_limit_s
+
+    for lead_s in (0.5, 2.0, 5.0, 30.0):  # a short lead grows until the plan's deadline fits before the switch
+        s = sw.decide_switch(loop, scenario.frame_id, scenario, 0, lead_s, 0.0).switch
+        assert s.lead_s >= hard_limit_s(s.budget_s) + sw.PUBLISH_MARGIN_S - 1e-9
+
+
+def test_a_switch_missing_its_budget_takes_a_longer_budget_and_a_later_switch_time(scenario, loop):
+    sc = scenario.with_updates(time_limit_s=30.0)
+    first = sw.decide_switch(loop, sc.frame_id, sc, 0, 5.0, 0.0).switch
+    assert first.budget_s == 2.5
+    now_ns = 3 * NS_PER_S  # the pinned plan failed after its 2.5 s budget (and less than its deadline) had passed
+    later = sw.later_switch(loop, sc, now_ns, first, _time_limit_failure(sc), 0.0)
+    assert later is not None and later.budget_s == 2.0 * first.budget_s
+    assert later.time_ns > first.time_ns and later.asked_ns == now_ns
+    assert later.lead_s >= sw._lead_s(later.budget_s, 0.0)  # the longer plan still ends before its switch time
+    np.testing.assert_allclose(later.fixed_start_m, loop.position_at(later.time_ns))  # still continuous
+    assert "flies on" in sw.later_text(first, later)
+    # the budget grows up to the scenario's own limit, then a time-limit failure is the plan's own
+    capped = sw.later_switch(loop, sc, now_ns, sw.Switch(0, first.time_ns, first.fixed_start_m, first.warm_xy_m, 20.0),
+                             _time_limit_failure(sc), 0.0)
+    assert capped.budget_s == 30.0
+    assert sw.later_switch(loop, sc, now_ns, capped, _time_limit_failure(sc), 0.0) is None
+    # other failures are not the budget's: no later switch
+    infeasible = PlanResult(status=PlanStatus.INFEASIBLE, method=sc.method, scenario=sc, omega=None, reason="crb",
+                            reason_code=ReasonCode.CRB_LIMIT)
+    assert sw.later_switch(loop, sc, now_ns, first, infeasible, 0.0) is None
+
+
+def test_a_needed_budget_carries_to_the_next_switch(scenario, loop):
+    s = sw.decide_switch(loop, scenario.frame_id, scenario, 0, 5.0, 0.0, min_budget_s=10.0).switch
+    assert s.budget_s == 10.0 and s.lead_s >= 11.0 + sw.PUBLISH_MARGIN_S

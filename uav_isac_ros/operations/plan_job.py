@@ -7,7 +7,10 @@
    restarts the debounce when it ends, so the newer inputs are planned);
 2. the snapshot of the inputs (``NO_INPUT`` with the reason when there is no scenario);
 3. the continuous switch (``operations.switching``): the pinned plan, with the time limit cut to end
-   before the switch time ``t_s``; a pinned pose outside the new Omega plans again unpinned (a
+   before the switch time ``t_s``; a pinned plan with no proven trajectory within that budget
+   (``failed``, ``ReasonCode.TIME_LIMIT``) is made again for a later switch with a longer budget
+   (``later_switch``, at most ``SWITCH_RETRIES`` times) while the old loop flies on, and the next re-plan
+   starts from that budget; a pinned pose outside the new Omega plans again unpinned (a
    DISCONTINUOUS switch);
 4. a plan without a trajectory is ``FAILED`` with its ``ReasonCode``; the overrun of the time
    limit is remembered (the next lead allows twice that);
@@ -31,8 +34,9 @@ from typing import Any, Callable, Optional, Protocol
 import numpy as np
 
 from uav_isac_ros.model.loop import NS_PER_S, Loop
-from uav_isac_ros.operations.switching import (Switch, SwitchKind, decide_switch, failure_hint, late_by_s,
-                                               needs_unpinned_plan, next_overrun_s, planned_scenario, unpinned_text)
+from uav_isac_ros.operations.switching import (SWITCH_RETRIES, Switch, SwitchKind, decide_switch, failure_hint,
+                                               late_by_s, later_switch, later_text, needs_unpinned_plan, next_overrun_s,
+                                               planned_scenario, unpinned_text)
 from uav_isac_ros.planner.result import PlanResult
 from uav_isac_ros.planner.status import PlanStatus, ReasonCode
 from uav_isac_ros.scenario import Scenario
@@ -180,6 +184,7 @@ class PlanJob:
         self.pending = False  # an auto-replan refused as busy: the running plan restarts the debounce
         self.phase = JobPhase.IDLE
         self.overrun_s = 0.0  # how far recent re-plans ran past their time limit (decays by half per plan)
+        self.min_budget_s = 0.0  # the budget a recent switch needed after missing a shorter one (decays by half)
         self.last_record: Any = None  # the running plan's latest iteration record
         self.last_switch: dict[str, Any] = {"switch": "none"}
 
@@ -275,7 +280,7 @@ class PlanJob:
         began = clock.monotonic_s()
         prev = ports.published()
         decision = decide_switch(prev.loop if prev is not None else None, prev.frame_id if prev is not None else "",
-                                 scenario, clock.now_ns(), ports.switch_lead_s(), self.overrun_s)
+                                 scenario, clock.now_ns(), ports.switch_lead_s(), self.overrun_s, self.min_budget_s)
         switch, kind, why = decision.switch, decision.kind, decision.why
         planned = planned_scenario(scenario, switch)
         what = (f"planning for {scenario.num_users} users, {len(scenario.region.parts)} regions; " +
@@ -285,6 +290,19 @@ class PlanJob:
         result = self._solve(planned, switch)
         if result is None:
             return self._cancelled("cancelled")
+        moved = 0
+        while switch is not None and moved < SWITCH_RETRIES:  # no proven plan within the budget: a later switch
+            later = later_switch(prev.loop, scenario, clock.now_ns(), switch, result, self.overrun_s)
+            if later is None:
+                break
+            moved += 1
+            ports.report(JobEvent(JobState.STARTED, Level.WARN, later_text(switch, later)))
+            switch, planned, began = later, planned_scenario(scenario, later), clock.monotonic_s()
+            result = self._solve(planned, switch)
+            if result is None:
+                return self._cancelled("cancelled")
+        if switch is not None:  # the next re-plan starts from the budget this one needed
+            self.min_budget_s = switch.budget_s if moved and result.feasible else 0.5 * self.min_budget_s
         if needs_unpinned_plan(switch, result):
             why, kind = unpinned_text(switch, result), SwitchKind.DISCONTINUOUS
             ports.report(JobEvent(JobState.STARTED, Level.WARN, why))

@@ -3,11 +3,17 @@
 A re-plan continues the published loop: the new trajectory's period starts at ``t_s``, the first
 pose time of the old loop at least ``lead`` ahead of the request, and its pose 0 is pinned at the
 old loop's commanded position ``p_old(t_s)``; the old loop seen from ``t_s`` is the warm start. The
-plan's time limit is half of ``switch_lead_s`` (the core checks it between iterations, so a plan
-overruns by up to an iteration and its final check); the lead grows to twice the overrun recent
-plans showed. When no loop passes through the commanded position (``ReasonCode.FIXED_START_OUTSIDE``:
-it is outside the new Omega), the plan is made again without the pin: a DISCONTINUOUS switch,
-said loudly. A plan that ends after ``t_s`` is not published.
+plan's time limit is half of ``switch_lead_s`` (a deadline: the core ends within
+``planner.clock.hard_limit_s`` of it, CONTRACT section 6), and the lead is at least that bound plus
+``PUBLISH_MARGIN_S``; it grows to twice the overrun recent plans showed. When no loop passes through the
+commanded position (``ReasonCode.FIXED_START_OUTSIDE``: it is outside the new Omega), the plan is made
+again without the pin: a DISCONTINUOUS switch, said loudly. A plan that ends after ``t_s`` is not published.
+
+A switch that cannot be met within its budget (the pinned plan ended ``failed`` with
+``ReasonCode.TIME_LIMIT``: no proven trajectory in time) is not a failure while the old loop flies on:
+``later_switch`` gives the same re-plan a budget ``BUDGET_GROWTH`` times longer (up to the scenario's own
+``time_limit_s``) and the first old pose time far enough ahead for it, at most ``SWITCH_RETRIES`` times;
+``decide_switch``'s ``min_budget_s`` carries the budget such a retry needed to the next re-plan.
 """
 from __future__ import annotations
 
@@ -18,11 +24,15 @@ from typing import Optional
 import numpy as np
 
 from uav_isac_ros.model.loop import NS_PER_S, Loop
+from uav_isac_ros.planner.clock import hard_limit_s
 from uav_isac_ros.planner.result import PlanResult
 from uav_isac_ros.planner.status import PlanStatus, ReasonCode
 from uav_isac_ros.scenario import Scenario
 
 MISSED_SWITCH_S = -0.01  # a plan ready less than 10 ms before t_s counts as late (publishing takes about 1 ms)
+PUBLISH_MARGIN_S = 0.5  # the lead exceeds the plan's deadline (``hard_limit_s`` of its budget) by at least this
+SWITCH_RETRIES = 2  # a switch not met within its budget is moved later at most this many times
+BUDGET_GROWTH = 2.0  # ... each time with this many times the budget
 
 
 class SwitchKind(StrEnum):
@@ -58,22 +68,57 @@ class SwitchDecision:
 
 
 def decide_switch(published: Optional[Loop], published_frame: str, scenario: Scenario, now_ns: int,
-                  switch_lead_s: float, overrun_s: float) -> SwitchDecision:
-    """How a plan asked for at ``now_ns`` continues the published loop (None: the first plan)."""
+                  switch_lead_s: float, overrun_s: float, min_budget_s: float = 0.0) -> SwitchDecision:
+    """How a plan asked for at ``now_ns`` continues the published loop (None: the first plan). ``min_budget_s``:
+    the budget a recent switch needed (``later_switch``): the budget is at least that, the lead follows it."""
     if published is None:
         return SwitchDecision(None, SwitchKind.FIRST, "first plan")
     if published_frame != scenario.frame_id:
         return SwitchDecision(None, SwitchKind.DISCONTINUOUS, (
             f"DISCONTINUOUS switch: frame_id changed from '{published_frame}' to '{scenario.frame_id}', "
             f"so the new trajectory cannot continue the old one"))
-    budget_s = 0.5 * float(switch_lead_s)
-    lead_s = max(float(switch_lead_s), budget_s + 2.0 * overrun_s + 0.5 * (overrun_s > 0))
+    budget_s = max(0.5 * float(switch_lead_s), float(min_budget_s))
+    return SwitchDecision(_switch_at(published, scenario, now_ns, max(float(switch_lead_s), _lead_s(budget_s, overrun_s)),
+                                     budget_s), SwitchKind.CONTINUOUS)
+
+
+def _lead_s(budget_s: float, overrun_s: float) -> float:
+    """The shortest lead for a plan of this budget: its deadline plus the publishing margin, and twice the overrun
+    recent plans showed (a plan's own deadline bounds it; the worker and the messages add to it)."""
+    return max(hard_limit_s(budget_s) + PUBLISH_MARGIN_S, budget_s + 2.0 * overrun_s + 0.5 * (overrun_s > 0))
+
+
+def _switch_at(published: Loop, scenario: Scenario, now_ns: int, lead_s: float, budget_s: float) -> Switch:
+    """The switch at the first old pose time at least ``lead_s`` after ``now_ns``."""
     # at an old pose time: with the same slot the warm start is then the old poses themselves (it passed the
     # exact check), where a switch between poses would re-sample chords (a different CRB)
     t_s = published.next_pose_time(now_ns + int(round(lead_s * NS_PER_S)))
     slot_s = scenario.period_s / scenario.num_slots
-    switch = Switch(now_ns, t_s, published.position_at(t_s), published.resampled(t_s, scenario.num_slots, slot_s), budget_s)
-    return SwitchDecision(switch, SwitchKind.CONTINUOUS)
+    return Switch(now_ns, t_s, published.position_at(t_s), published.resampled(t_s, scenario.num_slots, slot_s), budget_s)
+
+
+def budget_missed(switch: Optional[Switch], result: PlanResult) -> bool:
+    """A pinned plan found no proven trajectory within its switch's budget (``failed``, ``ReasonCode.TIME_LIMIT``)."""
+    return (switch is not None and result.status == PlanStatus.FAILED and result.reason_code == ReasonCode.TIME_LIMIT)
+
+
+def later_switch(published: Loop, scenario: Scenario, now_ns: int, switch: Switch, result: PlanResult,
+                 overrun_s: float) -> Optional[Switch]:
+    """After a switch missed its budget (``budget_missed``): the same re-plan asked at ``now_ns`` with
+    ``BUDGET_GROWTH`` times the budget (at most the scenario's ``time_limit_s``) and the first old pose time far
+    enough ahead for it, while the old loop flies on. None when the failure was not the budget's, or the budget
+    already was the scenario's own limit (then the plan failed on its own terms)."""
+    if not budget_missed(switch, result) or switch.budget_s >= scenario.time_limit_s:
+        return None
+    budget_s = min(BUDGET_GROWTH * switch.budget_s, float(scenario.time_limit_s))
+    return _switch_at(published, scenario, now_ns, _lead_s(budget_s, overrun_s), budget_s)
+
+
+def later_text(old: Switch, new: Switch) -> str:
+    """The warning of a switch moved later."""
+    return (f"no proven trajectory within the switch's budget of {old.budget_s:g} s: the switch moves to "
+            f"{new.time_ns / 1e9:.3f} s with a budget of {new.budget_s:g} s (lead {new.lead_s:.2f} s); the current "
+            f"trajectory flies on meanwhile")
 
 
 def planned_scenario(scenario: Scenario, switch: Optional[Switch]) -> Scenario:
