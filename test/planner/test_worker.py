@@ -105,3 +105,17 @@ def test_a_worker_started_from_a_thread_that_ends_survives_it(scenario):
         assert res.feasible and w.pid == pid
     finally:
         w.close()
+
+
+def test_a_worker_stuck_past_the_plans_deadline_is_killed_and_the_plan_fails_on_time(worker, scenario):
+    from uav_isac_ros.planner.clock import hard_limit_s
+
+    short = scenario.with_updates(time_limit_s=0.5)
+    worker.start()
+    os.kill(worker.pid, signal.SIGSTOP)  # stuck in native code: its own clock cannot end the plan
+    t0 = time.monotonic()
+    res = worker.plan(short)
+    took = time.monotonic() - t0
+    assert res.status == PlanStatus.FAILED and res.reason_code == ReasonCode.TIME_LIMIT and not res.feasible
+    assert hard_limit_s(0.5) + 1.0 <= took < hard_limit_s(0.5) + 1.0 + 0.5  # its deadline, the grace, the kill
+    assert worker.plan(scenario).feasible

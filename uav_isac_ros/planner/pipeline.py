@@ -48,10 +48,10 @@ def plan(scenario: Scenario | PlanProblem, method: Optional[str] = None, progres
     ``should_stop``: polled with the clock; once it returns True the plan ends with status
     ``cancelled`` and no trajectory.
     """
-    t0 = time.perf_counter()  # the plan's clock (``planner.clock``) includes loading the method and building the problem
     problem = scenario if isinstance(scenario, PlanProblem) else None
     name = method or (problem.scenario if problem is not None else scenario).method
     planner = method_for(name)  # an unknown name is a ValueError naming the known ones
+    t0 = time.perf_counter()  # the plan's clock (``planner.clock``) includes building the problem, not the method's import
     if problem is None:
         problem = PlanProblem.from_scenario(scenario, fixed_start_m)  # a bad pin is a ValueError
     elif fixed_start_m is not None:

@@ -11,6 +11,9 @@ runs native solver code. CONTRACT section 5, "Faults":
 * ``should_stop`` returns True: the worker's plan is asked to stop (it polls a shared flag with
   its clock); one that has not answered within ``stop_grace_s`` (1 s) is killed, and the plan is
   ``cancelled``;
+* the plan's deadline (``time_limit_s``, CONTRACT section 6): the plan in the worker ends by its own clock
+  (``planner.clock``); one that has not answered ``stop_grace_s`` after ``hard_limit_s(time_limit_s)`` (a native
+  solver that does not return) is killed, and the plan is ``failed`` with ``ReasonCode.TIME_LIMIT``;
 * ``memory_limit_mb``: the worker's address space is capped (``RLIMIT_AS``), so a runaway plan
   ends in a ``MemoryError``, a clean ``failed`` plan (``ReasonCode.OUT_OF_MEMORY``), instead of
   the kernel killing a process.
@@ -38,6 +41,7 @@ from typing import Callable, Optional
 
 import numpy as np
 
+from uav_isac_ros.planner.clock import hard_limit_s
 from uav_isac_ros.planner.records import IterationRecord
 from uav_isac_ros.planner.result import PlanResult
 from uav_isac_ros.planner.status import PlanStatus, ReasonCode
@@ -182,7 +186,14 @@ class PlanWorker:
             self._jobs.send({"scenario": scenario, "method": method, "initial_xy_m": initial_xy_m,
                              "fixed_start_m": fixed_start_m})
             stop_asked_at = None
+            overdue_at = time.monotonic() + hard_limit_s(scenario.time_limit_s) + self.stop_grace_s
             while True:
+                if time.monotonic() > overdue_at:  # the plan's own clock should have ended it: a stuck solver
+                    self._discard()
+                    return self._failed(scenario, method, ReasonCode.TIME_LIMIT,
+                                        f"the planning worker did not answer within {hard_limit_s(scenario.time_limit_s):g} s "
+                                        f"(time_limit_s = {scenario.time_limit_s:g} s) and {self.stop_grace_s:g} s more: "
+                                        f"killed")
                 if should_stop is not None and stop_asked_at is None and should_stop():
                     stop_asked_at = time.monotonic()
                 if stop_asked_at is not None:
