@@ -36,7 +36,8 @@ LAYERS: dict[str, tuple[str, ...]] = {
     "planner": ("uav_isac_ros.planner",),
     # ... and the frame a method implements and works in, below them (a method never imports the pipeline)
     "planner frame": ("uav_isac_ros.planner.context", "uav_isac_ros.planner.registry", "uav_isac_ros.planner.errors",
-                      "uav_isac_ros.planner.records", "uav_isac_ros.planner.status", "uav_isac_ros.planner.problem"),
+                      "uav_isac_ros.planner.records", "uav_isac_ros.planner.status", "uav_isac_ros.planner.problem",
+                      "uav_isac_ros.planner.clock"),
     "methods/nlp": ("uav_isac_ros.methods.nlp",),
     "methods/scp": ("uav_isac_ros.methods.scp",),
     "method names": ("uav_isac_ros.methods",),  # methods/__init__.py: METHOD_MODULES, data only
