@@ -52,7 +52,8 @@ def insurance(ctx: PlanContext, until_s: float) -> None:
     from uav_isac_ros.model.schedule import best_schedule
     from uav_isac_ros.planner.records import Phase
 
-    xy0 = initial_trajectory(ctx, should_stop=lambda: ctx.remaining_s() <= 0.0 or ctx.elapsed_s > until_s)
+    xy0 = initial_trajectory(ctx, should_stop=lambda: ctx.remaining_s() <= 0.0 or ctx.elapsed_s > until_s,
+                             largest_feasible=True)
     chk = ctx.check(xy0)
     shares, _ = best_schedule(ctx.slot_rates(xy0))
     it = ctx.iterate(xy0, shares, optimal_schedule=False, check=chk)

@@ -102,7 +102,7 @@ class ScpFamilyMethod(PlanningMethod):
                 outcome = self.iterate_from(ctx, sub, selector, warm)
                 ctx.check_time()
             ctx.start_label = "cold"
-            cold = feasibility_phase(ctx, sub, initial_trajectory(ctx), selector)
+            cold = feasibility_phase(ctx, sub, initial_trajectory(ctx, should_stop=lambda: ctx.remaining_s() <= 0.0), selector)
             cold_outcome = self.iterate_from(ctx, sub, selector, cold)
             outcome = cold_outcome if outcome is None or ctx.best_start == "cold" else outcome
         except PlanStopped:
