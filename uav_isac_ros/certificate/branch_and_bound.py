@@ -67,9 +67,10 @@ def certify(model: Model, region: Union[Region, RegionCells], xy_m: np.ndarray, 
     witnesses are displaced flights (``Certificate.per_slot_witness_positions_m``), and in gap mode cells stop
     splitting for the gap at ``ROBUST_GAP_HALF_FRACTION`` eps (the gap left is what the per-slot bounds show).
 
-    ``deadline_s`` (a ``time.perf_counter()`` value, the plan clock's): after every level, once it has passed, the
-    slots still open stop ``"undecided"`` (``Certificate.timed_out``), as at the cell budget: a candidate the
-    deadline cuts is refused, never accepted. The first level is always bounded.
+    ``deadline_s`` (a ``time.perf_counter()`` value, the plan clock's): after every level, when the next one would
+    end after it (its cost estimated from this level's per cell), the slots still open stop ``"undecided"``
+    (``Certificate.timed_out``), as at the cell budget: a candidate the deadline cuts is refused, never accepted.
+    The first level is always bounded.
     """
     t0 = time.perf_counter()
     xy = np.asarray(xy_m, float)
@@ -120,6 +121,7 @@ def certify(model: Model, region: Union[Region, RegionCells], xy_m: np.ndarray, 
     used = 0
     timed_out = False
     while np.any(open_):
+        level_t0 = time.perf_counter()
         kind, cut = geo.classify(centres, half)
         keep = kind != OUTSIDE
         centres, cell_slot, kind, cut = centres[keep], cell_slot[keep], kind[keep], cut.subset(keep)
@@ -168,7 +170,9 @@ def certify(model: Model, region: Union[Region, RegionCells], xy_m: np.ndarray, 
         done = open_ & ~viol & (count == 0)
         status[viol], status[done] = VIOLATED, PROVEN
         stop = viol | done
-        late = deadline_s is not None and bool(np.any(open_ & ~stop)) and time.perf_counter() > deadline_s
+        # the deadline: the next level would end after it (its cost estimated from this level's, per cell)
+        late = deadline_s is not None and bool(np.any(open_ & ~stop)) and (time.perf_counter() + (
+            time.perf_counter() - level_t0) * 4.0 * int(count[open_ & ~stop].sum()) / max(cell_slot.size, 1) > deadline_s)
         if half * 0.5 < half_min or late:  # no finer cells (or no time left): what is left cannot be decided
             stop = open_.copy()
             timed_out = timed_out or (late and not half * 0.5 < half_min)

@@ -215,12 +215,13 @@ def exact_check(model: Model, audit: RegionAudit, xy_m: np.ndarray, refine_above
     lower bounds and witnesses are reported, as ``uav-isac-verify`` does); it never changes the verdict.
     ``CheckReport.verdicts`` holds the typed verdict of every constraint and slot. ``deadline_s`` (a
     ``time.perf_counter()`` value: the plan clock's): the certificate's deadline (slots still open then are
-    undecided, so the check fails), and no pattern search for ``worst`` after it.
+    undecided, so the check fails), and no pattern search for ``worst`` when less time than the certificate took is
+    left.
     """
     xy = np.asarray(xy_m, float)
     cert = certify(model, audit.region, xy, limit_m2=model.crb_max_m2, tolerance=tolerance, cell_budget=cell_budget,
                    deadline_s=deadline_s)
-    if deadline_s is not None and time.perf_counter() > deadline_s:
+    if deadline_s is not None and time.perf_counter() + cert.elapsed_s > deadline_s:
         refine_above_m2 = math.inf  # the candidates for F are the certificate's own points: no time to refine them
     worst = worst_points(audit, model, xy, cert, refine_above_m2)
     steps = model.step_lengths_m(xy)

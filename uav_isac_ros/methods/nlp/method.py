@@ -75,7 +75,8 @@ def plan_nlp(ctx: PlanContext, warm_xy_m: Optional[np.ndarray] = None) -> Outcom
     todo = starts(ctx.model, ctx.omega, ctx.users_m, warm_xy_m, ctx.fixed_start_m)
     paths: list[PathEnd] = []  # the continuation paths of the earlier starts
     best_converged = False  # whether the exchange that found the best plan so far converged
-    if short_limit(ctx):  # issue 24: a short limit looks for the seed's initial loop first (a proven plan to return)
+    if short_limit(ctx) and warm_xy_m is None:  # issue 24: a short limit looks for the seed's initial loop first (a
+        # proven plan to return); a warm start (a re-plan's old loop) is accepted first when it passes the check
         ctx.start_label = "cold"
         insurance(ctx, ctx.elapsed_s + INSURANCE_SHARE * max(ctx.remaining_s(), 0.0))
     for i, (label, xy0) in enumerate(todo):
@@ -126,8 +127,8 @@ def plan_nlp(ctx: PlanContext, warm_xy_m: Optional[np.ndarray] = None) -> Outcom
                      check0=ctx.best.check if unmoved else None)
         if ctx.best.min_throughput <= best_value * (1.0 + tol):
             break
-    if ctx.best is None:  # no start gave a checked trajectory: the seed's initial loop (step a always completes,
-        ctx.start_label = "cold"  # whatever the time limit), then its feasibility phase, then the exchange from there
+    if ctx.best is None:  # no start gave a checked trajectory: the seed's initial loop (step a, by the deadline: the
+        ctx.start_label = "cold"  # time kept for it), then its feasibility phase, then the exchange from there
         xy0 = initial_trajectory(ctx, should_stop=lambda: ctx.remaining_s() <= 0.0)  # issue 24: the best loop by the deadline
         chk = ctx.check(xy0)
         # the exchange accepts its start when the check passed (its rounds run only while time is left); issue 24:
