@@ -48,3 +48,20 @@ def test_a_star_polygon_is_chosen_when_no_circle_meets_the_crb(small_scenario_di
     assert min(ctx.check(c).worst.max_crb_m2 for c in circles) > 0.01  # no circle is feasible
     xy = initial_trajectory(ctx)
     assert ctx.check(xy).ok
+
+
+def test_the_quick_search_finds_a_feasible_star_no_better_than_the_full_one_and_a_stop_returns_at_once(small_scenario_dict):
+    """Issue 24: under a deadline the search stops when asked (the best loop so far), and the quick search (each k's
+    largest feasible radius, a few k past the best) returns a feasible loop from a subset of the full search's."""
+    from uav_isac_ros.model.schedule import best_schedule
+
+    small_scenario_dict.update(crb_max_m2=0.01, num_slots=16)  # no circle is feasible: the stars are searched
+    ctx = PlanContext(PlanProblem.from_scenario(Scenario.from_dict(small_scenario_dict)))
+    full = initial_trajectory(ctx)
+    quick = initial_trajectory(ctx, should_stop=lambda: False, largest_feasible=True)
+    assert ctx.check(quick).ok and ctx.check(full).ok
+    value = lambda xy: best_schedule(ctx.slot_rates(xy))[1]  # noqa: E731
+    assert value(quick) <= value(full)
+    polls = []
+    first = initial_trajectory(ctx, should_stop=lambda: polls.append(1) or True)
+    assert len(polls) <= 2 and np.allclose(first, first[0])  # stopped before any loop (the circles, the stars): the centre
