@@ -40,6 +40,7 @@ RELAX = (2.0,)  # the re-relaxation of the best plan: continuation at these mult
 RELAX_ROUNDS = 2
 IPOPT_ITERATIONS = 500  # per solve; a continuation stage that needs more ends its path (measured: 100 slots, xi 2.5:
                         # 30.6 s -> 21.2 s for two starts at 1000 -> 400, within 0.7 % of the value)
+INITIAL_LOOP = "initial loop"  # the start from the seed's initial loop under a short limit (``budget.insurance``)
 FEASIBILITY_MIN_S = 1.0  # the last resort's feasibility phase (it loads CVXPY) only with this much time left
 SLACK = 0.99  # a best plan whose CRB stays below this fraction of xi (1 - MAX_MARGIN) has the CRB inactive
 
@@ -79,6 +80,8 @@ def plan_nlp(ctx: PlanContext, warm_xy_m: Optional[np.ndarray] = None) -> Outcom
         # proven plan to return); a warm start (a re-plan's old loop) is accepted first when it passes the check
         ctx.start_label = "cold"
         insurance(ctx, ctx.elapsed_s + INSURANCE_SHARE * max(ctx.remaining_s(), 0.0))
+        if ctx.best is not None:  # ... and its exchange runs first, from a proven loop: improvements as they come
+            todo.insert(0, (INITIAL_LOOP, ctx.best.xy_m))
     for i, (label, xy0) in enumerate(todo):
         if ctx.remaining_s() <= 0.0:
             break
@@ -92,8 +95,9 @@ def plan_nlp(ctx: PlanContext, warm_xy_m: Optional[np.ndarray] = None) -> Outcom
         stop = lambda deadline=deadline: ctx.remaining_s() <= 0.0 or ctx.elapsed_s > deadline  # noqa: E731
         ctx.start_label = "warm" if label == "warm" else "cold"
         before = ctx.best
-        if label == "warm":
-            st = run_exchange(ctx, nlp, xy0, label, deadline_s=deadline, tolerance=tol)
+        if label in ("warm", INITIAL_LOOP):  # from a loop that passed the check: no continuation
+            st = run_exchange(ctx, nlp, xy0, label, deadline_s=deadline, tolerance=tol,
+                              check0=ctx.best.check if label == INITIAL_LOOP else None)
             best_converged = st.converged if ctx.best is not before else best_converged
             continue
         path_end = continuation_end_s(ctx, deadline)  # issue 24: the path may use only part of the start's share
@@ -103,7 +107,7 @@ def plan_nlp(ctx: PlanContext, warm_xy_m: Optional[np.ndarray] = None) -> Outcom
             ctx.record(iteration=0, phase=Phase.CONTINUATION, iterate=None, max_crb_m2=float("nan"), solver_status="skipped",
                        accepted=False,
                        note=f"{label}: its continuation path joined the path from "
-                            f"{todo[end.same_as + (1 if todo[0][0] == 'warm' else 0)][0]}")
+                            f"{todo[end.same_as + sum(1 for name, _ in todo if name in ('warm', INITIAL_LOOP))][0]}")
             continue
         if _behind_the_best(ctx, end):
             ctx.record(iteration=0, phase=Phase.CONTINUATION, iterate=None, max_crb_m2=float("nan"), solver_status="skipped",
