@@ -295,7 +295,10 @@ def test_a_time_limit_with_no_feasible_initial_loop_fails_naming_the_time_limit(
     import uav_isac_ros.methods.nlp.method as nm
 
     far = _far_loop(model_of(small), small.num_slots)
-    monkeypatch.setattr(nm, "initial_trajectory", lambda ctx: far)  # a loop that never passes the check
+    import uav_isac_ros.methods.scp.initialization as init
+
+    monkeypatch.setattr(nm, "initial_trajectory", lambda ctx, **kw: far)  # a loop that never passes the check
+    monkeypatch.setattr(init, "initial_trajectory", lambda ctx, **kw: far)  # ... also for the short limit's search first
     res = plan(small.with_updates(time_limit_s=1e-3), method="default")
     assert res.status == "failed" and not res.feasible and res.exit_code == 4
     assert "time limit" in res.reason, res.reason
