@@ -62,3 +62,13 @@ def insurance(ctx: PlanContext, until_s: float) -> None:
     ctx.record(iteration=0, phase=Phase.FEASIBILITY, iterate=it, max_crb_m2=chk.worst.max_crb_m2, solver_status="initial loop",
                accepted=chk.ok, note="the seed's initial loop first (a short time limit)" + (
                    "" if chk.ok else ": not feasible (" + "; ".join(chk.failures()) + ")"))
+
+
+ROUND_SHARE = 0.2  # the exchange from the seed's initial loop: one round's solve at most this part of its share
+
+
+def round_s(ctx: PlanContext, start_end: float) -> float:
+    """The most one IPOPT solve of the exchange from the seed's initial loop may take (``ROUND_SHARE`` of the
+    start's share): a solve stopped early is a short step from a proven loop, which the check (or a backtrack)
+    can accept, so the value rises from the first seconds instead of after a long solve the check refuses."""
+    return ROUND_SHARE * max(start_end - ctx.elapsed_s, 0.0)

@@ -88,7 +88,8 @@ def tracked_rows(ctx: PlanContext, st: ExchangeState) -> list[CrbRow]:
 def run_exchange(ctx: PlanContext, nlp: TrajectoryNlp, xy0_m: np.ndarray, label: str,
                  deadline_s: float, tolerance: float, shares0: Optional[np.ndarray] = None,
                  duals0: Optional[Duals] = None, t_ref: Optional[float] = None,
-                 stop_below: Optional[float] = None, check0: Optional[CheckReport] = None) -> ExchangeState:
+                 stop_below: Optional[float] = None, check0: Optional[CheckReport] = None,
+                 round_s: float = np.inf) -> ExchangeState:
     """Exchange rounds from ``xy0_m`` until converged, refused too often, or ``deadline_s`` (plan clock).
 
     The margin below xi starts at the NLP's own and adapts: a refused candidate that overshoots
@@ -100,7 +101,9 @@ def run_exchange(ctx: PlanContext, nlp: TrajectoryNlp, xy0_m: np.ndarray, label:
     second try from the best plan that does not beat it). ``check0``: the exact check of ``xy0_m`` when the
     caller has it (it is not certified again). Returns the exchange's final state: ``current`` is
     its best accepted iterate (None if none passed the check), ``converged`` whether it ended at a solution
-    IPOPT converged to.
+    IPOPT converged to. ``round_s``: the most one round's IPOPT solve may take (issue 24: from a loop that passed the
+    check, under a short limit, a solve stopped early is a short step whose candidate, or its backtracks, the check
+    can accept: improvements as they come).
     """
     xy0 = np.asarray(xy0_m, float)
     lp_shares, _ = best_schedule(ctx.slot_rates(xy0))
@@ -122,7 +125,7 @@ def run_exchange(ctx: PlanContext, nlp: TrajectoryNlp, xy0_m: np.ndarray, label:
             break
         st.rounds += 1
         rows = tracked_rows(ctx, st)
-        sol = solve_or_fail(nlp, st.xy_m, st.shares, rows, t_ref, time_limit_s=min(left, ctx.remaining_s()),
+        sol = solve_or_fail(nlp, st.xy_m, st.shares, rows, t_ref, time_limit_s=min(left, ctx.remaining_s(), round_s),
                         should_stop=lambda: ctx.remaining_s() <= 0.0, margin=st.margin, warm=st.duals,
                         trust_region_m=st.trust_m)
         note = f"{label}: IPOPT {sol.status}, {sol.iterations} it, {sol.rows_used} rows" + (

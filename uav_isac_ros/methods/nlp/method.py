@@ -22,7 +22,8 @@ from typing import Optional
 
 import numpy as np
 
-from uav_isac_ros.methods.nlp.budget import INSURANCE_SHARE, continuation_end_s, insurance, short_limit, start_end_s
+from uav_isac_ros.methods.nlp.budget import (INSURANCE_SHARE, continuation_end_s, insurance, round_s, short_limit,
+                                             start_end_s)
 from uav_isac_ros.methods.nlp.continuation import PathEnd, continuation
 from uav_isac_ros.methods.nlp.exchange import MAX_MARGIN, run_exchange
 from uav_isac_ros.methods.nlp.instance import TrajectoryNlp
@@ -91,13 +92,16 @@ def plan_nlp(ctx: PlanContext, warm_xy_m: Optional[np.ndarray] = None) -> Outcom
                        note=f"{label}: skipped: the CRB does not bind at the best plan, which is then the communication optimum "
                        f"the tour reaches")
             break
-        deadline = start_end_s(ctx, i, len(todo))  # issue 24: an equal share, less the last resort's while none accepted
+        # issue 24: an equal share, less the last resort's while none accepted; the exchange from the initial loop
+        # (a short limit) may use all the time: its rounds are proven improvements, until it converges
+        deadline = start_end_s(ctx, i, len(todo) if label != INITIAL_LOOP else i + 1)
         stop = lambda deadline=deadline: ctx.remaining_s() <= 0.0 or ctx.elapsed_s > deadline  # noqa: E731
         ctx.start_label = "warm" if label == "warm" else "cold"
         before = ctx.best
         if label in ("warm", INITIAL_LOOP):  # from a loop that passed the check: no continuation
             st = run_exchange(ctx, nlp, xy0, label, deadline_s=deadline, tolerance=tol,
-                              check0=ctx.best.check if label == INITIAL_LOOP else None)
+                              check0=ctx.best.check if label == INITIAL_LOOP else None,
+                              round_s=round_s(ctx, start_end_s(ctx, i, len(todo))) if label == INITIAL_LOOP else np.inf)
             best_converged = st.converged if ctx.best is not before else best_converged
             continue
         path_end = continuation_end_s(ctx, deadline)  # issue 24: the path may use only part of the start's share
