@@ -22,8 +22,8 @@ from typing import Optional
 
 import numpy as np
 
-from uav_isac_ros.methods.nlp.budget import (INSURANCE_SHARE, continuation_end_s, insurance, round_s, short_limit,
-                                             start_end_s)
+from uav_isac_ros.methods.nlp.budget import (INSURANCE_SHARE, continuation_end_s, insurance, promising_first, round_s,
+                                             short_limit, start_end_s)
 from uav_isac_ros.methods.nlp.continuation import PathEnd, continuation
 from uav_isac_ros.methods.nlp.exchange import MAX_MARGIN, run_exchange
 from uav_isac_ros.methods.nlp.instance import TrajectoryNlp
@@ -74,7 +74,7 @@ def plan_nlp(ctx: PlanContext, warm_xy_m: Optional[np.ndarray] = None) -> Outcom
     """Run the exchange from every start within the time limit; ``ctx.best`` is the result."""
     nlp = TrajectoryNlp(ctx.model, ctx.users_m, ctx.omega, MARGIN, fixed_start_m=ctx.fixed_start_m, max_iterations=IPOPT_ITERATIONS)
     tol = ctx.scenario.tolerance
-    todo = starts(ctx.model, ctx.omega, ctx.users_m, warm_xy_m, ctx.fixed_start_m)
+    todo = promising_first(ctx, starts(ctx.model, ctx.omega, ctx.users_m, warm_xy_m, ctx.fixed_start_m))  # issue 24
     paths: list[PathEnd] = []  # the continuation paths of the earlier starts
     best_converged = False  # whether the exchange that found the best plan so far converged
     if short_limit(ctx) and warm_xy_m is None:  # issue 24: a short limit looks for the seed's initial loop first (a
@@ -92,16 +92,14 @@ def plan_nlp(ctx: PlanContext, warm_xy_m: Optional[np.ndarray] = None) -> Outcom
                        note=f"{label}: skipped: the CRB does not bind at the best plan, which is then the communication optimum "
                        f"the tour reaches")
             break
-        # issue 24: an equal share, less the last resort's while none accepted; the exchange from the initial loop
-        # (a short limit) may use all the time: its rounds are proven improvements, until it converges
-        deadline = start_end_s(ctx, i, len(todo) if label != INITIAL_LOOP else i + 1)
+        deadline = start_end_s(ctx, i, len(todo))  # issue 24: an equal share, less the last resort's while none accepted
         stop = lambda deadline=deadline: ctx.remaining_s() <= 0.0 or ctx.elapsed_s > deadline  # noqa: E731
         ctx.start_label = "warm" if label == "warm" else "cold"
         before = ctx.best
         if label in ("warm", INITIAL_LOOP):  # from a loop that passed the check: no continuation
             st = run_exchange(ctx, nlp, xy0, label, deadline_s=deadline, tolerance=tol,
                               check0=ctx.best.check if label == INITIAL_LOOP else None,
-                              round_s=round_s(ctx, start_end_s(ctx, i, len(todo))) if label == INITIAL_LOOP else np.inf)
+                              round_s=round_s(ctx, deadline) if label == INITIAL_LOOP else np.inf)
             best_converged = st.converged if ctx.best is not before else best_converged
             continue
         path_end = continuation_end_s(ctx, deadline)  # issue 24: the path may use only part of the start's share
