@@ -22,13 +22,13 @@ from typing import Optional
 
 import numpy as np
 
+from uav_isac_ros.methods.nlp.budget import INITIAL_LOOP, INSURANCE_SHARE, insurance, promising_first, short_limit
 from uav_isac_ros.methods.nlp.continuation import PathEnd, continuation
 from uav_isac_ros.methods.nlp.exchange import MAX_MARGIN, run_exchange
 from uav_isac_ros.methods.nlp.instance import TrajectoryNlp
 from uav_isac_ros.methods.nlp.parallel import StartPool, one_start, replay, start_deadline_s
 from uav_isac_ros.methods.nlp.starts import starts
 from uav_isac_ros.methods.scp.initialization import initial_trajectory
-from uav_isac_ros.model.schedule import best_schedule
 from uav_isac_ros.planner.context import Outcome, PlanContext
 from uav_isac_ros.planner.errors import Infeasible, PlanEnded, PlanStopped, PlanTimeout, SolverFailure
 from uav_isac_ros.planner.records import Phase
@@ -40,6 +40,7 @@ RELAX = (2.0,)  # the re-relaxation of the best plan: continuation at these mult
 RELAX_ROUNDS = 2
 IPOPT_ITERATIONS = 500  # per solve; a continuation stage that needs more ends its path (measured: 100 slots, xi 2.5:
                         # 30.6 s -> 21.2 s for two starts at 1000 -> 400, within 0.7 % of the value)
+FEASIBILITY_MIN_S = 1.0  # the last resort's feasibility phase (it loads CVXPY) only with this much time left
 SLACK = 0.99  # a best plan whose CRB stays below this fraction of xi (1 - MAX_MARGIN) has the CRB inactive
 
 
@@ -61,9 +62,15 @@ def plan_nlp(ctx: PlanContext, warm_xy_m: Optional[np.ndarray] = None) -> Outcom
     """Run the exchange from every start within the time limit; ``ctx.best`` is the result."""
     nlp = TrajectoryNlp(ctx.model, ctx.users_m, ctx.omega, MARGIN, fixed_start_m=ctx.fixed_start_m, max_iterations=IPOPT_ITERATIONS)
     tol = ctx.scenario.tolerance
-    todo = starts(ctx.model, ctx.omega, ctx.users_m, warm_xy_m, ctx.fixed_start_m)
+    todo = promising_first(ctx, starts(ctx.model, ctx.omega, ctx.users_m, warm_xy_m, ctx.fixed_start_m))  # issue 24
     paths: list[PathEnd] = []  # the continuation paths of the earlier starts
     best_converged = False  # whether the exchange that found the best plan so far converged
+    if short_limit(ctx) and warm_xy_m is None:  # issue 24: a short limit looks for the seed's initial loop first (a
+        # proven plan to return); a warm start (a re-plan's old loop) is accepted first when it passes the check
+        ctx.start_label = "cold"
+        insurance(ctx, ctx.elapsed_s + INSURANCE_SHARE * max(ctx.remaining_s(), 0.0))
+        if ctx.best is not None:  # ... and its exchange runs first, from a proven loop: improvements as they come
+            todo.insert(0, (INITIAL_LOOP, ctx.best.xy_m))
     pool = StartPool.open(ctx, nlp, todo, tol, ctx.scenario.plan_workers)  # the later starts on more processes, or None
     try:
         for i, (label, xy0) in enumerate(todo):
@@ -87,7 +94,7 @@ def plan_nlp(ctx: PlanContext, warm_xy_m: Optional[np.ndarray] = None) -> Outcom
                     ctx.record(iteration=0, phase=Phase.CONTINUATION, iterate=None, max_crb_m2=float("nan"),
                                solver_status="skipped", accepted=False,
                                note=f"{label}: its continuation path joined the path from "
-                                    f"{todo[end.same_as + (1 if todo[0][0] == 'warm' else 0)][0]}")
+                                    f"{todo[end.same_as + sum(1 for name, _ in todo if name in ('warm', INITIAL_LOOP))][0]}")
             if converged is not None and ctx.best is not before:
                 best_converged = converged
     finally:
@@ -107,17 +114,16 @@ def plan_nlp(ctx: PlanContext, warm_xy_m: Optional[np.ndarray] = None) -> Outcom
                      check0=ctx.best.check if unmoved else None)
         if ctx.best.min_throughput <= best_value * (1.0 + tol):
             break
-    if ctx.best is None:  # no start gave a checked trajectory: the seed's initial loop (step a always completes,
-        ctx.start_label = "cold"  # whatever the time limit), then its feasibility phase, then the exchange from there
-        xy0 = initial_trajectory(ctx)
+    if ctx.best is None:  # no start gave a checked trajectory: the seed's initial loop (step a, by the deadline: the
+        ctx.start_label = "cold"  # time kept for it), then its feasibility phase, then the exchange from there
+        xy0 = initial_trajectory(ctx, should_stop=lambda: ctx.remaining_s() <= 0.0)  # issue 24: the best loop by the deadline
         chk = ctx.check(xy0)
-        if ctx.remaining_s() > 0.0:  # the exchange accepts its start when the check passed
+        # the exchange accepts its start when the check passed (its rounds run only while time is left); issue 24:
+        # the feasibility phase only with FEASIBILITY_MIN_S left
+        if chk.ok or ctx.remaining_s() > FEASIBILITY_MIN_S:
             xy0 = xy0 if chk.ok else _feasibility_phase(ctx, xy0)
             run_exchange(ctx, nlp, xy0, "feasibility phase", deadline_s=ctx.scenario.time_limit_s, tolerance=tol,
                          check0=chk if chk.ok else None)
-        elif chk.ok:
-            shares0, _ = best_schedule(ctx.slot_rates(xy0))
-            ctx.accept(ctx.iterate(xy0, shares0, optimal_schedule=False, check=chk))
     if ctx.remaining_s() <= 0.0:
         return Outcome(PlanStatus.TIME_LIMIT)
     return Outcome(PlanStatus.CONVERGED)

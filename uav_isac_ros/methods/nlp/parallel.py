@@ -63,6 +63,7 @@ from typing import TYPE_CHECKING, Any, Callable, Optional, Sequence
 
 import numpy as np
 
+from uav_isac_ros.methods.nlp.budget import INITIAL_LOOP, continuation_end_s, round_s, start_end_s
 from uav_isac_ros.methods.nlp.continuation import SAME_LOOP, PathEnd, continuation, same_loop
 from uav_isac_ros.methods.nlp.exchange import run_exchange
 from uav_isac_ros.methods.nlp.instance import ALL_DISCS, TrajectoryNlp
@@ -96,10 +97,14 @@ def one_start(ctx: PlanContext, nlp: TrajectoryNlp, label: str, xy0_m: np.ndarra
     """One start as ``plan_nlp`` runs it: the continuation from ``xy0_m`` (none for ``warm``), stopping where it
     joins an ``earlier`` path, then the exchange until ``deadline_s`` (plan clock). Returns the path's end (None
     for ``warm``; the caller records a join) and whether the exchange converged (None when none ran)."""
-    if label == "warm":
-        st = run_exchange(ctx, nlp, xy0_m, label, deadline_s=deadline_s, tolerance=tolerance)
+    if label in ("warm", INITIAL_LOOP):  # from a loop that passed the check (the initial loop: accepted) no continuation
+        initial = label == INITIAL_LOOP
+        st = run_exchange(ctx, nlp, xy0_m, label, deadline_s=deadline_s, tolerance=tolerance,
+                          check0=ctx.best.check if initial else None,
+                          round_s=round_s(ctx, deadline_s) if initial else np.inf)
         return None, st.converged
-    stop = lambda: ctx.remaining_s() <= 0.0 or ctx.elapsed_s > deadline_s  # noqa: E731
+    path_end = continuation_end_s(ctx, deadline_s)  # issue 24: the path may use only part of the start's share
+    stop = lambda: ctx.remaining_s() <= 0.0 or ctx.elapsed_s > deadline_s or ctx.elapsed_s > path_end  # noqa: E731
     end = continuation(ctx, nlp, xy0_m, label, stop, earlier=earlier)
     if end.same_as is not None:  # from here it would retrace an earlier start's path and exchange
         return end, None
@@ -355,8 +360,7 @@ class StartPool:
 
 # -- the deadline of a start -----------------------------------------------------------------------------------
 def start_deadline_s(ctx: PlanContext, index: int, count: int, pool: Optional[StartPool]) -> float:
-    """The plan-clock deadline of start ``index`` of ``count``: an equal share of the time left among the starts left,
-    as many at once as there are processes (one at a time: ``1 / (count - index)`` of it, as before)."""
-    left, starts_left = ctx.remaining_s(), max(count - index, 1)
+    """The plan-clock deadline of start ``index`` of ``count`` (``budget.start_end_s``: an equal share of the time left
+    among the starts left, less the last resort's while none is accepted), as many at once as there are processes."""
     concurrent = pool.concurrent if pool is not None and not pool.broken else 1
-    return ctx.elapsed_s + left / starts_left * min(concurrent, starts_left)
+    return start_end_s(ctx, index, count, concurrent)
