@@ -33,12 +33,15 @@ from uav_isac_ros.model.regions import Region
 from uav_isac_ros.certificate.bounds import SAFETY, cell_bounds
 from uav_isac_ros.certificate.geometry import BOUNDARY, INSIDE, OUTSIDE, RegionCells
 from uav_isac_ros.certificate.result import PROVEN, UNCHECKED, UNDECIDED, VIOLATED, Certificate
-from uav_isac_ros.certificate.robust import robust_cell_bounds, taylor_below_level, worst_displacements
+from uav_isac_ros.certificate.robust import (robust_cell_bounds, split_displacements_below_level, taylor_below_level,
+                                            worst_displacements)
 from uav_isac_ros.certificate.terms import EPS, crb_bounds, crb_bounds_of_positions, window_positions
 
 ROBUST_GAP_HALF_FRACTION = 1.0 / 8.0  # with a tracking tolerance eps, cells of half-width <= this times eps stop
 # splitting for the gap (the bound's excess from the displacement discs does not shrink with the cells)
 ROBUST_MIN_HALF_FRACTION = 1.0 / 32.0  # ... and cells are not split below this times eps (what is left: undecided)
+DISC_SPLIT_HALF_FRACTION = 1.0 / 4.0  # ... and cells of half-width <= this times eps still open are decided by
+# branch and bound over the displacement discs (``robust.split_displacements_below_level``)
 ROBUST_LADDER = (1.0, 1.001, 1.002, 1.005, 1.01, 1.02, 1.05, 1.1, 1.2, 1.5, 2.0)  # levels tried there, x LB (1 + tol)
 
 CELLS_PER_SLOT = 4000  # default cell budget per start slot checked (the reference plans use 20 to 450)
@@ -152,6 +155,13 @@ def certify(model: Model, region: Union[Region, RegionCells], xy_m: np.ndarray, 
                                         cut.subset(idx))
                 upper[idx[ok]] = np.minimum(upper[idx[ok]], lvl[ok])
                 idx = idx[~ok]
+        if eps > 0.0 and half <= DISC_SPLIT_HALF_FRACTION * eps:
+            # branch and bound over the displacement discs on the cells still open (robust.py)
+            idx = np.flatnonzero(live & ~cb.below_level & (upper > level) & (lower[cell_slot] <= limit))
+            if idx.size:
+                ok = split_displacements_below_level(model, q_cells[idx], centres[idx], half * (1.0 + 1e-12) + grow,
+                                                     eps, level[idx], cut.subset(idx))
+                upper[idx[ok]] = np.minimum(upper[idx[ok]], level[idx[ok]])
         drop = live & (cb.below_level | (upper <= threshold(lower, half)[cell_slot]))
         rest = live & ~drop
         upper_done = np.maximum(upper_done, _segment_max(cell_slot[drop], upper[drop], ns))

@@ -48,6 +48,9 @@ from uav_isac_ros.model.crb import (crb_position_gradient, fim_position_slopes, 
 
 INSIDE_DISC = 1.0 - 1e-9  # displaced positions are put this fraction of eps from their poses (rounding stays inside)
 ASCENT_STEPS = 4  # fixed-point steps of ``worst_displacements``
+PIECES_PER_CELL = 256  # ``split_displacements_below_level``: most open pieces of one cell
+PIECE_DEPTH = 12  # ... and most splits of the displacement discs
+_QUARTERS = np.array([[-1.0, -1.0], [1.0, -1.0], [-1.0, 1.0], [1.0, 1.0]])  # centres of a box's quarters / half
 
 
 def robust_cell_bounds(model: Model, q_m: np.ndarray, centres_m: np.ndarray, half_m: float, tolerance_m: float,
@@ -197,6 +200,121 @@ def taylor_below_level(model: Model, q_m: np.ndarray, centres_m: np.ndarray, hal
     return out
 
 
+def split_displacements_below_level(model: Model, q_m: np.ndarray, centres_m: np.ndarray, half_m: float,
+                                    tolerance_m: float, level_m2: np.ndarray, cut: Cut | None = None,
+                                    piece_budget: int = PIECES_PER_CELL, max_depth: int = PIECE_DEPTH) -> np.ndarray:
+    """Per cell, True where ``Phi <= level`` is proven for every target of the cell (or its cut) and every choice of
+    the window's L echo positions in their discs, by branch and bound over the displacement discs.
+
+    A *piece* is one box per slot, ``delta_n in c_n + [-b_n, b_n]^2``, intersected with the slot's disc ``|delta_n|
+    <= eps``; the first piece of a cell is the whole disc (``c = 0``, ``b = eps``). Each piece is judged by
+    ``_piece_below_level`` (the second-order Taylor model of ``taylor_below_level`` expanded at the piece's
+    centres, with per-slot radii); a piece not proven is split in four on the slot whose term contributes the
+    widest remainder (``b -> b / 2``, the four quarter boxes), children whose box misses the disc are dropped (the
+    others still cover the parent's part of the disc), until every piece of the cell is proven, the cell would
+    hold more than ``piece_budget`` open pieces, or ``max_depth`` splits were made (then False: undecided).
+    Whole-array numpy over cells x pieces; the loop is over depths only."""
+    e = float(tolerance_m)
+    nc, window = q_m.shape[0], q_m.shape[1]
+    proven = np.zeros(nc, bool)
+    if nc == 0 or e <= 0.0:
+        return proven
+    p = np.asarray(centres_m, float)
+    lam_all = np.asarray(level_m2, float)
+    owner = np.arange(nc)
+    pc = np.zeros((nc, window, 2))
+    pb = np.full((nc, window), e)
+    for depth in range(max_depth + 1):
+        ok, contrib = _piece_below_level(model, q_m[owner], p[owner], half_m, e, lam_all[owner], pc, pb,
+                                         None if cut is None else cut.subset(owner))
+        open_ = ~ok
+        n_open = np.bincount(owner[open_], minlength=nc)
+        had = np.bincount(owner, minlength=nc) > 0
+        done = had & (n_open == 0)
+        proven |= done
+        if depth == max_depth or not np.any(open_):
+            break
+        owner, pc, pb, contrib = owner[open_], pc[open_], pb[open_], contrib[open_]
+        k = np.argmax(np.where(np.isfinite(contrib), contrib, np.inf), axis=1)  # the slot to split, per piece
+        rows = np.arange(owner.size)
+        half_new = 0.5 * pb[rows, k]
+        owner = np.repeat(owner, 4)
+        pc = np.repeat(pc, 4, axis=0)
+        pb = np.repeat(pb, 4, axis=0)
+        k4, rows4 = np.repeat(k, 4), np.arange(owner.size)
+        pc[rows4, k4] += np.tile(_QUARTERS, (rows.size, 1)) * np.repeat(half_new, 4)[:, None]
+        pb[rows4, k4] = np.repeat(half_new, 4)
+        # keep the children whose box meets the disc |delta| <= eps (the nearest point of the box to the pose)
+        near = np.maximum(np.abs(pc[rows4, k4]) - pb[rows4, k4, None], 0.0)
+        meets = np.hypot(near[:, 0], near[:, 1]) <= e * (1.0 + 1e-12)
+        owner, pc, pb = owner[meets], pc[meets], pb[meets]
+        over = np.bincount(owner, minlength=nc) > piece_budget  # too many pieces: the cell stays undecided
+        keep = ~over[owner]
+        owner, pc, pb = owner[keep], pc[keep], pb[keep]
+        if owner.size == 0:
+            break
+    return proven
+
+
+def _piece_below_level(model: Model, q_m: np.ndarray, centres_m: np.ndarray, half_m: float, tolerance_m: float,
+                       level_m2: np.ndarray, piece_centre_m: np.ndarray, piece_half_m: np.ndarray,
+                       cut: Cut | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """``taylor_below_level`` on pieces: per row, the cell ``|s - centres| <= half`` and the echo positions
+    ``q_n + delta_n`` with ``delta_n`` in the box ``piece_centre[n] +- piece_half[n]`` and in the disc ``|delta_n|
+    <= eps``. Returns (proven (P,), the slots' shares of the remainder (P, L)).
+
+    Expanded at the offsets ``u_n = q_n + c_n - p`` (c the piece's centre, as rounded: ``d = fl(q + c) - q``):
+    ``f <= f(u) + max_sigma grad_sigma f . sigma + sum_n max_{delta_n} grad_n f . (delta_n - d_n) + 1/2 sum_{n,m}
+    rho_n rho_m |H_nm|``, where the displacement's linear term is the smaller of its maximum over the box
+    (``b_n (|g_x| + |g_y|)``) and over the disc (``eps |g_n| - g_n . d_n``), ``rho_n = min(sqrt(2) b_n, eps + |d_n|)
+    + sqrt(2) r`` bounds how far slot n's offset moves, and the Hessian blocks are bounded over the box ``a_n in
+    u_n +- rho_n`` (``_hessian_interval``; the spectral form ``lambda_max(M)^+ sum rho_n^2 + rho^T |Rad| rho`` when
+    smaller). b and eps are widened by the rounding of the shifted positions. The share of slot n is ``(rho_n -
+    sqrt(2) r) (|H| rho)_n``: what halving its box removes, roughly."""
+    r, e = float(half_m), float(tolerance_m)
+    p = np.asarray(centres_m, float)
+    lam = np.asarray(level_m2, float)
+    qs = q_m + piece_centre_m
+    d = qs - q_m
+    slack = 8.0 * EPS * (np.abs(q_m).max(axis=(1, 2)) + e)[:, None]  # (P, 1): rounding of q + c and of d
+    e_s = e + slack
+    b_s = piece_half_m + slack
+    u = qs[:, :, 0] - p[:, 0:1]
+    v = qs[:, :, 1] - p[:, 1:2]
+    window = model.localization_slots
+    rel = 64.0 * EPS * window**2
+    i, j = pair_indices(window)
+    tr_c, det_c = _point(model, u, v, i, j, rel)
+    dtr, ddet = fim_position_slopes(model, u, v)  # (P, L, 2) each
+    gf = dtr - lam[:, None, None] * ddet
+    gs = -gf.sum(1)
+    verts = _cut_vertices(r, p, cut)
+    lin = _linear_max([(gs[:, 0], gs[:, 0]), (gs[:, 1], gs[:, 1])], r, verts)
+    box_lin = b_s * (np.abs(gf[..., 0]) + np.abs(gf[..., 1]))
+    disc_lin = e_s * np.linalg.norm(gf, axis=-1) - (gf * d).sum(-1) + np.linalg.norm(gf, axis=-1) * slack
+    moves = np.minimum(box_lin, disc_lin).sum(1)
+    first = tr_c * (1.0 + rel) - lam * det_c[0] + lin + moves
+    rho = np.minimum(math.sqrt(2.0) * b_s, e_s + np.hypot(d[..., 0], d[..., 1])) + math.sqrt(2.0) * r
+    lo, hi = _hessian_interval(model, u, v, rho, lam)
+    nc = u.shape[0]
+    mid, rad = 0.5 * (lo + hi), 0.5 * (hi - lo)
+    mag = np.maximum(np.abs(lo), np.abs(hi))
+    blocks = lambda x: np.sqrt((x.reshape(nc, window, 2, window, 2) ** 2).sum(axis=(2, 4)))  # noqa: E731 (P, L, L)
+    b_mag, b_rad = blocks(mag), blocks(rad)
+    quad = lambda b: np.einsum("pn,pnm,pm->p", rho, b, rho)  # noqa: E731 (rho^T B rho)
+    with np.errstate(invalid="ignore"):
+        top = np.linalg.eigvalsh(0.5 * (mid + np.swapaxes(mid, 1, 2)))[:, -1]
+        spectral = np.maximum(top, 0.0) * (rho * rho).sum(1) + quad(b_rad)
+    second = 0.5 * np.minimum(np.where(np.isfinite(spectral), spectral, np.inf), quad(b_mag))
+    second = np.where(np.isfinite(second), second, np.inf)
+    scale = tr_c + lam * det_c[1] + r * np.abs(gs).sum(1) + moves + second  # rounding
+    f_hi = first + second
+    with np.errstate(invalid="ignore"):
+        ok = np.isfinite(f_hi) & (f_hi + 1e3 * SAFETY * scale <= 0.0) & ~verts.empty
+        contrib = (rho - math.sqrt(2.0) * r) * np.einsum("pnm,pm->pn", b_mag, rho)
+    return ok, contrib
+
+
 def _quadratic_bound(model: Model, u: np.ndarray, v: np.ndarray, rho: float, lam: np.ndarray) -> np.ndarray:
     """An upper bound of ``e^T H e / 2`` for the Hessian H of ``f = trace J - lam det J`` in the offsets, over every
     offsets within ``rho`` of (u, v) (each ``|a_n - (u_n, v_n)| <= rho``) and every ``|e_n| <= rho``, (C,).
@@ -208,6 +326,21 @@ def _quadratic_bound(model: Model, u: np.ndarray, v: np.ndarray, rho: float, lam
     ``c = cross(a_i, a_j)``, ``p_i = grad_i c = (a_j,y, -a_j,x)``, ``p_j = (-a_i,y, a_i,x)``, ``R = [[0, 1], [-1, 0]]``:
     ``H_ii = w_j (c^2 (4 w_i'' a_i a_i^T + 2 w_i' I) + 4 w_i' c (a_i p_i^T + p_i a_i^T)) + 2 w_i w_j p_i p_i^T``,
     ``H_ij = 4 w_i' w_j' c^2 a_i a_j^T + 4 w_i w_j' c p_i a_j^T + 4 w_i' w_j c a_i p_j^T + 2 w_i w_j (p_i p_j^T + c R)``."""
+    lo, hi = _hessian_interval(model, u, v, rho, lam)
+    nc, window = u.shape
+    mid, rad = 0.5 * (lo + hi), 0.5 * (hi - lo)
+    mag = np.maximum(np.abs(lo), np.abs(hi))
+    blocks = lambda x: np.sqrt((x.reshape(nc, window, 2, window, 2) ** 2).sum(axis=(2, 4))).sum(axis=(1, 2))  # noqa: E731
+    with np.errstate(invalid="ignore"):
+        top = np.linalg.eigvalsh(0.5 * (mid + np.swapaxes(mid, 1, 2)))[:, -1]
+    spectral = window * np.maximum(top, 0.0) + blocks(rad)
+    out = 0.5 * rho * rho * np.minimum(np.where(np.isfinite(spectral), spectral, np.inf), blocks(mag))
+    return np.where(np.isfinite(out), out, np.inf)
+
+
+def _hessian_interval(model: Model, u: np.ndarray, v: np.ndarray, rho, lam: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The interval Hessian (lo, hi), (C, 2L, 2L), of ``f = trace J - lam det J`` in the offsets over the box
+    ``a_n in (u_n, v_n) +- rho_n`` (``rho`` a number or (C, L) per slot; the formulas of ``_quadratic_bound``)."""
     h2 = model.altitude_m**2
     window = model.localization_slots
     norm_u = np.hypot(u, v)
@@ -244,7 +377,11 @@ def _quadratic_bound(model: Model, u: np.ndarray, v: np.ndarray, rho: float, lam
     pi = (aj[1], (-aj[0][1], -aj[0][0]))
     pj = ((-ai[1][1], -ai[1][0]), ai[0])
     c0 = u[:, i] * v[:, j] - u[:, j] * v[:, i]
-    crad = rho * (norm_u[:, i] + norm_u[:, j]) + rho * rho + 4.0 * EPS * (np.abs(u[:, i] * v[:, j]) + np.abs(u[:, j] * v[:, i]))
+    if np.ndim(rho) == 0:
+        crad = rho * (norm_u[:, i] + norm_u[:, j]) + rho * rho
+    else:  # |cross(u_i + e_i, u_j + e_j) - cross(u_i, u_j)| <= |e_i| |u_j| + |u_i| |e_j| + |e_i| |e_j|
+        crad = rho[:, i] * norm_u[:, j] + norm_u[:, i] * rho[:, j] + rho[:, i] * rho[:, j]
+    crad = crad + 4.0 * EPS * (np.abs(u[:, i] * v[:, j]) + np.abs(u[:, j] * v[:, i]))
     c = (c0 - crad, c0 + crad)
     c2 = iv.square(c)
     wi, wj, w1i, w1j, w2i, w2j = (sub(x, k) for x, k in ((w, i), (w, j), (w1, i), (w1, j), (w2, i), (w2, j)))
@@ -278,14 +415,7 @@ def _quadratic_bound(model: Model, u: np.ndarray, v: np.ndarray, rho: float, lam
             o_lo, o_hi = -lam_ * h_ij[r_][c_][1], -lam_ * h_ij[r_][c_][0]
             lo[:, 2 * i + r_, 2 * j + c_], hi[:, 2 * i + r_, 2 * j + c_] = o_lo, o_hi
             lo[:, 2 * j + c_, 2 * i + r_], hi[:, 2 * j + c_, 2 * i + r_] = o_lo, o_hi  # the block (j, i) = (i, j)^T
-    mid, rad = 0.5 * (lo + hi), 0.5 * (hi - lo)
-    mag = np.maximum(np.abs(lo), np.abs(hi))
-    blocks = lambda x: np.sqrt((x.reshape(nc, window, 2, window, 2) ** 2).sum(axis=(2, 4))).sum(axis=(1, 2))  # noqa: E731
-    with np.errstate(invalid="ignore"):
-        top = np.linalg.eigvalsh(0.5 * (mid + np.swapaxes(mid, 1, 2)))[:, -1]
-    spectral = window * np.maximum(top, 0.0) + blocks(rad)
-    out = 0.5 * rho * rho * np.minimum(np.where(np.isfinite(spectral), spectral, np.inf), blocks(mag))
-    return np.where(np.isfinite(out), out, np.inf)
+    return lo, hi
 
 
 def _neg(x: iv.Interval) -> iv.Interval:
