@@ -488,3 +488,143 @@ def test_tiny_sets_rounding_is_covered_at_relative_margins_of_1e_9(base_model, q
         if a or b:
             assert found <= Fraction(lvl), ("UNSOUND level (tiny)", q.tolist(), p.tolist(), half, eps, lvl, a, b)
     assert ok_b[-1] and ok_t[-1]  # 1e-4 above the maximum is proven by both tests
+
+
+# -- 7. branch and bound over the displacement discs ---------------------------------------------------
+
+
+def _exact_f(q, s, h, eta, lam):
+    """trace J - lam det J at one window (L, 2) and target (2,), exactly on the float inputs (matrix form)."""
+    h2, e = Fraction(h) ** 2, Fraction(eta)
+    sx, sy = Fraction(float(s[0])), Fraction(float(s[1]))
+    jxx = jyy = jxy = Fraction(0)
+    for x, y in q:
+        u, v = Fraction(float(x)) - sx, Fraction(float(y)) - sy
+        t = u * u + v * v + h2
+        w = e / (t * t * t) + 8 / (t * t)
+        jxx, jyy, jxy = jxx + w * u * u, jyy + w * v * v, jxy + w * u * v
+    return (jxx + jyy) - Fraction(lam) * (jxx * jyy - jxy * jxy)
+
+
+def _random_piece(rng, L, eps):
+    """One piece as ``split_displacements_below_level`` makes them: per slot a box of half eps / 2^k (k = 0..3)
+    on the dyadic grid of the disc's bounding box, meeting the disc."""
+    pc, pb = np.zeros((L, 2)), np.full(L, eps)
+    for n in range(L):
+        k = int(rng.integers(0, 4))
+        while True:
+            b = eps / 2.0**k
+            cells = 2**k
+            idx = rng.integers(0, cells, 2)
+            c = -eps + b + 2.0 * b * idx
+            near = np.maximum(np.abs(c) - b, 0.0)
+            if np.hypot(*near) <= eps:
+                pc[n], pb[n] = c, b
+                break
+    return pc, pb
+
+
+def _piece_samples(rng, pc, pb, eps, count):
+    """Displacements (count, L, 2) in each slot's box intersected with its disc: uniform in the box (rejected
+    outside the disc), the box's corners inside the disc, and points of the disc's circle inside the box."""
+    L = pc.shape[0]
+    out = np.zeros((count, L, 2))
+    for n in range(L):
+        pts = pc[n] + pb[n] * rng.uniform(-1.0, 1.0, (8 * count, 2))
+        corners = pc[n] + pb[n] * np.array([[-1, -1], [1, -1], [1, 1], [-1, 1]], float)
+        ang = rng.uniform(0.0, 2.0 * np.pi, 8 * count)
+        circle = eps * SHRINK * np.column_stack((np.cos(ang), np.sin(ang)))
+        circle = circle[np.all(np.abs(circle - pc[n]) <= pb[n], axis=1)]
+        cand = np.vstack((corners, circle, pts))
+        cand = cand[np.linalg.norm(cand, axis=1) <= eps * SHRINK]
+        if cand.shape[0] == 0:  # the box only touches the disc: its point nearest the pose
+            cand = (np.clip(np.zeros(2), pc[n] - pb[n], pc[n] + pb[n]) * SHRINK)[None]
+        pick = np.concatenate((np.arange(min(cand.shape[0], count // 4)), rng.integers(0, cand.shape[0], count)))
+        out[:, n] = cand[pick[:count]]
+    return out
+
+
+@settings(max_examples=60, deadline=None, derandomize=True)
+@given(case=windows(), half=st.sampled_from((1.0, 0.1, 0.0)), eps=st.sampled_from(EPS_CHOICES), kind=st.integers(0, 3),
+       k_level=st.sampled_from((0.9, 1.0, 1.1, 1.5)))
+def test_piece_bound_is_at_least_f_at_dense_samples_of_the_piece(base_model, case, half, eps, kind, k_level):
+    """``_piece_below_level``'s bound of ``trace - level det`` over a piece (a box per slot meeting its disc) is
+    never below the exact value at samples of the piece: inside, on the disc's circle, at the box's corners."""
+    from uav_isac_ros.certificate.robust import _piece_below_level
+
+    L, h, eta, q, rng = case
+    model = _model(base_model, L, h, eta)
+    p = _cell_centre(q, rng, kind)
+    phi_c = exact_phi(q, p, h, eta)
+    if phi_c == float("inf"):
+        return
+    lam = float(phi_c) * k_level
+    pc, pb = _random_piece(rng, L, eps)
+    ok, share, f_hi = _piece_below_level(model, q[None], p[None], half, eps, np.array([lam]), pc[None], pb[None])
+    assert share.shape == (1, L) and np.all(share >= 0.0)
+    samples = 400
+    deltas = _piece_samples(rng, pc, pb, eps, samples)
+    targets = p + half * SHRINK * rng.uniform(-1.0, 1.0, (samples, 2))
+    qs = q[None] + deltas
+    phi, _ = phi_and_grad(qs, targets, h, eta)
+    # the float f of the samples, then the best few exactly
+    a = qs - targets[:, None, :]
+    t = (a * a).sum(-1) + h * h
+    w = eta / t**3 + 8.0 / t**2
+    jm = np.einsum("rl,rli,rlj->rij", w, a, a)
+    f = jm[:, 0, 0] + jm[:, 1, 1] - lam * (jm[:, 0, 0] * jm[:, 1, 1] - jm[:, 0, 1] ** 2)
+    for r in np.argsort(-f)[:3]:
+        assert within_exactly(qs[r], q, eps)
+        ex = _exact_f(qs[r], targets[r], h, eta, lam)
+        scale = abs(float(ex)) + float(jm[r, 0, 0] + jm[r, 1, 1]) + lam * abs(float(jm[r, 0, 0] * jm[r, 1, 1]))
+        assert ex <= Fraction(float(f_hi[0])) + Fraction(1e-9 * scale), (
+            "UNSOUND piece bound", q.tolist(), p.tolist(), half, eps, lam, pc.tolist(), pb.tolist(), float(ex), f_hi[0])
+        if ok[0]:
+            assert ex <= 0, ("UNSOUND piece proven", q.tolist(), p.tolist(), half, eps, lam, float(ex))
+    if np.isfinite(f_hi[0]):
+        STATS[("piece bound - best sample", eps)].append(float(f_hi[0]) - float(f.max()))
+
+
+def test_displacement_branch_and_bound_proves_only_levels_above_the_found_maximum(base_model):
+    """``split_displacements_below_level`` against the independent search (targets x all L displacements, exact
+    Phi at the best point found) and ``worst_displacements`` (an attained value): the smallest level of a ladder
+    that it proves is an upper bound, so ``worst <= found <= proven level``; and at 2 to 5 m it proves levels that
+    the whole-disc Taylor test (``taylor_below_level``) cannot."""
+    from uav_isac_ros.certificate.robust import split_displacements_below_level
+
+    counts = {"cases": 0, "split_only": 0}
+
+    @settings(max_examples=40, deadline=None, derandomize=True)
+    @given(case=windows(), half=st.sampled_from((0.5, 0.05)), eps=st.sampled_from((1.0, 2.0, 5.0)),
+           kind=st.integers(0, 3))
+    def run(case, half, eps, kind):
+        L, h, eta, q, rng = case
+        model = _model(base_model, L, h, eta)
+        p = _cell_centre(q, rng, kind)
+        found, qb, sb = _search_cell(model, q, p, half, eps, rng)
+        if found == float("inf"):
+            return
+        _, worst = worst_displacements(model, q[None], p[None], eps)
+        assert worst[0] <= found
+        ks = np.array([-1e-3, 1e-3, 1e-2, 3e-2, 0.1, 0.3])
+        levels = float(found) * (1.0 + ks)
+        n = ks.size
+        reps = (np.repeat(q[None], n, 0), np.repeat(p[None], n, 0))
+        ok = split_displacements_below_level(model, *reps, half, eps, levels, piece_budget=64, max_depth=8)
+        ok_t = taylor_below_level(model, *reps, half, eps, levels)
+        counts["cases"] += 1
+        assert not ok[0], ("UNSOUND: a level below the found maximum proven", q.tolist(), p.tolist(), half, eps)
+        for lvl, yes in zip(levels, ok):
+            if yes:
+                assert found <= Fraction(lvl), ("UNSOUND split_displacements_below_level", q.tolist(), p.tolist(),
+                                                half, eps, h, eta, lvl, float(found), qb.tolist(), sb.tolist())
+        if np.any(ok):
+            upper = levels[np.argmax(ok)]
+            assert worst[0] <= found <= upper
+            STATS[("split: proven level / found", eps, half)].append(upper / float(found))
+        if np.any(ok & ~ok_t):
+            counts["split_only"] += 1
+
+    run()
+    STATS[("split: cases, with a level only the split proves", counts["cases"], counts["split_only"])].append(1.0)
+    assert counts["split_only"] >= 5, counts  # not vacuous: the split decides where the whole-disc test cannot

@@ -225,8 +225,9 @@ def split_displacements_below_level(model: Model, q_m: np.ndarray, centres_m: np
     pc = np.zeros((nc, window, 2))
     pb = np.full((nc, window), e)
     for depth in range(max_depth + 1):
-        ok, contrib = _piece_below_level(model, q_m[owner], p[owner], half_m, e, lam_all[owner], pc, pb,
-                                         None if cut is None else cut.subset(owner))
+        # depth 0, the whole discs: ``taylor_below_level``'s test (what the caller already tried), the shares only
+        ok, contrib, _ = _piece_below_level(model, q_m[owner], p[owner], half_m, e, lam_all[owner], pc, pb,
+                                         None if cut is None else cut.subset(owner), shares_only=depth == 0)
         open_ = ~ok
         n_open = np.bincount(owner[open_], minlength=nc)
         had = np.bincount(owner, minlength=nc) > 0
@@ -258,10 +259,11 @@ def split_displacements_below_level(model: Model, q_m: np.ndarray, centres_m: np
 
 def _piece_below_level(model: Model, q_m: np.ndarray, centres_m: np.ndarray, half_m: float, tolerance_m: float,
                        level_m2: np.ndarray, piece_centre_m: np.ndarray, piece_half_m: np.ndarray,
-                       cut: Cut | None = None) -> tuple[np.ndarray, np.ndarray]:
+                       cut: Cut | None = None, shares_only: bool = False) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``taylor_below_level`` on pieces: per row, the cell ``|s - centres| <= half`` and the echo positions
     ``q_n + delta_n`` with ``delta_n`` in the box ``piece_centre[n] +- piece_half[n]`` and in the disc ``|delta_n|
-    <= eps``. Returns (proven (P,), the slots' shares of the remainder (P, L)).
+    <= eps``. Returns (proven (P,), the slots' shares of the remainder (P, L), the bound of ``f = trace - level det``
+    over the piece (P,), before the rounding allowance that ``proven`` adds).
 
     Expanded at the offsets ``u_n = q_n + c_n - p`` (c the piece's centre, as rounded: ``d = fl(q + c) - q``):
     ``f <= f(u) + max_sigma grad_sigma f . sigma + sum_n max_{delta_n} grad_n f . (delta_n - d_n) + 1/2 sum_{n,m}
@@ -270,7 +272,7 @@ def _piece_below_level(model: Model, q_m: np.ndarray, centres_m: np.ndarray, hal
     + sqrt(2) r`` bounds how far slot n's offset moves, and the Hessian blocks are bounded over the box ``a_n in
     u_n +- rho_n`` (``_hessian_interval``; the spectral form ``lambda_max(M)^+ sum rho_n^2 + rho^T |Rad| rho`` when
     smaller). b and eps are widened by the rounding of the shifted positions. The share of slot n is ``(rho_n -
-    sqrt(2) r) (|H| rho)_n``: what halving its box removes, roughly."""
+    sqrt(2) r) (|H| rho)_n``: what halving its box removes, roughly. ``shares_only``: the shares, nothing proven."""
     r, e = float(half_m), float(tolerance_m)
     p = np.asarray(centres_m, float)
     lam = np.asarray(level_m2, float)
@@ -297,22 +299,34 @@ def _piece_below_level(model: Model, q_m: np.ndarray, centres_m: np.ndarray, hal
     rho = np.minimum(math.sqrt(2.0) * b_s, e_s + np.hypot(d[..., 0], d[..., 1])) + math.sqrt(2.0) * r
     lo, hi = _hessian_interval(model, u, v, rho, lam)
     nc = u.shape[0]
-    mid, rad = 0.5 * (lo + hi), 0.5 * (hi - lo)
-    mag = np.maximum(np.abs(lo), np.abs(hi))
-    blocks = lambda x: np.sqrt((x.reshape(nc, window, 2, window, 2) ** 2).sum(axis=(2, 4)))  # noqa: E731 (P, L, L)
-    b_mag, b_rad = blocks(mag), blocks(rad)
-    quad = lambda b: np.einsum("pn,pnm,pm->p", rho, b, rho)  # noqa: E731 (rho^T B rho)
+    blocks = lambda x: np.sqrt((x.reshape(x.shape[0], window, 2, window, 2) ** 2).sum(axis=(2, 4)))  # noqa: E731
+    quad = lambda b, k: np.einsum("pn,pnm,pm->p", rho[k], b, rho[k])  # noqa: E731 (rho^T B rho, rows k)
+    b_mag = blocks(np.maximum(np.abs(lo), np.abs(hi)))  # (P, L, L) norms of the blocks' magnitudes
     with np.errstate(invalid="ignore"):
-        top = np.linalg.eigvalsh(0.5 * (mid + np.swapaxes(mid, 1, 2)))[:, -1]
-        spectral = np.maximum(top, 0.0) * (rho * rho).sum(1) + quad(b_rad)
-    second = 0.5 * np.minimum(np.where(np.isfinite(spectral), spectral, np.inf), quad(b_mag))
-    second = np.where(np.isfinite(second), second, np.inf)
-    scale = tr_c + lam * det_c[1] + r * np.abs(gs).sum(1) + moves + second  # rounding
-    f_hi = first + second
-    with np.errstate(invalid="ignore"):
-        ok = np.isfinite(f_hi) & (f_hi + 1e3 * SAFETY * scale <= 0.0) & ~verts.empty
         contrib = (rho - math.sqrt(2.0) * r) * np.einsum("pnm,pm->pn", b_mag, rho)
-    return ok, contrib
+    ok = np.zeros(nc, bool)
+    if shares_only:
+        return ok, contrib, np.full(nc, np.inf)
+    every = np.arange(nc)
+    second = 0.5 * quad(b_mag, every)
+    second = np.where(np.isfinite(second), second, np.inf)
+    base = tr_c + lam * det_c[1] + r * np.abs(gs).sum(1) + moves  # rounding scale, without the remainder
+    with np.errstate(invalid="ignore"):
+        # the spectral form (an eigenvalue per row) only where the magnitudes do not prove it and could:
+        # spectral >= rho^T |Rad| rho / 2
+        k = np.flatnonzero(np.isfinite(first) & ~verts.empty & ~(first + second + 1e3 * SAFETY * (base + second) <= 0.0))
+        if k.size:
+            mid, rad = 0.5 * (lo[k] + hi[k]), 0.5 * (hi[k] - lo[k])
+            part = 0.5 * quad(blocks(rad), k)
+            k2 = np.flatnonzero(first[k] + part < 0.0)
+            if k2.size:
+                top = np.linalg.eigvalsh(0.5 * (mid[k2] + np.swapaxes(mid[k2], 1, 2)))[:, -1]
+                spectral = 0.5 * np.maximum(top, 0.0) * (rho[k[k2]] ** 2).sum(1) + part[k2]
+                rows = k[k2]
+                second[rows] = np.minimum(second[rows], np.where(np.isfinite(spectral), spectral, np.inf))
+        f_hi = first + second
+        ok = np.isfinite(f_hi) & (f_hi + 1e3 * SAFETY * (base + second) <= 0.0) & ~verts.empty
+    return ok, contrib, np.where(verts.empty, -np.inf, np.where(np.isnan(f_hi), np.inf, f_hi))
 
 
 def _quadratic_bound(model: Model, u: np.ndarray, v: np.ndarray, rho: float, lam: np.ndarray) -> np.ndarray:
@@ -351,8 +365,8 @@ def _hessian_interval(model: Model, u: np.ndarray, v: np.ndarray, rho, lam: np.n
     w1 = (slot_weight_slopes(model, t_lo), slot_weight_slopes(model, t_hi))
     w2 = (slot_weight_curvatures(model, t_hi), slot_weight_curvatures(model, t_lo))
     s2 = (t_lo - h2, t_hi - h2)  # |a|^2
-    g1 = iv.add(iv.mul(w1, s2), w)
-    g2 = iv.add(iv.mul(w2, s2), iv.scale(w1, 2.0))
+    g1 = iv.add(iv.mul_pos(w1, s2), w)  # (mul_pos: the second factor is >= 0, the same products as mul)
+    g2 = iv.add(iv.mul_pos(w2, s2), iv.scale(w1, 2.0))
     ax, ay = (u - rho, u + rho), (v - rho, v + rho)
     mul = iv.mul
 
@@ -364,6 +378,9 @@ def _hessian_interval(model: Model, u: np.ndarray, v: np.ndarray, rho, lam: np.n
 
     def mscale(x, k):  # k an interval
         return [[mul(x[r][c], k) for c in (0, 1)] for r in (0, 1)]
+
+    def mscale_pos(x, k):  # k an interval >= 0
+        return [[iv.mul_pos(x[r][c], k) for c in (0, 1)] for r in (0, 1)]
 
     def eye(k):  # k I for an interval k
         zero = (np.zeros_like(k[0]), np.zeros_like(k[0]))
@@ -388,17 +405,18 @@ def _hessian_interval(model: Model, u: np.ndarray, v: np.ndarray, rho, lam: np.n
     wij = iv.mul_pos(wi, wj)
 
     def diag_block(w_self, w1_self, w2_self, w_other, a_self, p_self):
-        inner = madd(mscale(outer(a_self, a_self), iv.scale(mul(c2, w2_self), 4.0)), eye(iv.scale(mul(c2, w1_self), 2.0)))
+        inner = madd(mscale(outer(a_self, a_self), iv.scale(iv.mul_pos(w2_self, c2), 4.0)),
+                     eye(iv.scale(iv.mul_pos(w1_self, c2), 2.0)))
         cross_terms = mscale(madd(outer(a_self, p_self), outer(p_self, a_self)), iv.scale(mul(w1_self, c), 4.0))
-        return madd(mscale(madd(inner, cross_terms), w_other), mscale(outer(p_self, p_self), iv.scale(wij, 2.0)))
+        return madd(mscale_pos(madd(inner, cross_terms), w_other), mscale_pos(outer(p_self, p_self), iv.scale(wij, 2.0)))
 
     h_ii = diag_block(wi, w1i, w2i, wj, ai, pi)
     h_jj = diag_block(wj, w1j, w2j, wi, aj, pj)
     rot = [[zero_p := (np.zeros_like(c0), np.zeros_like(c0)), c], [(-c[1], -c[0]), zero_p]]
-    h_ij = madd(madd(mscale(outer(ai, aj), iv.scale(mul(mul(w1i, w1j), c2), 4.0)),
-                     mscale(outer(pi, aj), iv.scale(mul(mul(wi, w1j), c), 4.0))),
-                madd(mscale(outer(ai, pj), iv.scale(mul(mul(w1i, wj), c), 4.0)),
-                     mscale(madd(outer(pi, pj), rot), iv.scale(wij, 2.0))))
+    h_ij = madd(madd(mscale(outer(ai, aj), iv.scale(iv.mul_pos(mul(w1i, w1j), c2), 4.0)),
+                     mscale(outer(pi, aj), iv.scale(mul(iv.mul_pos(w1j, wi), c), 4.0))),
+                madd(mscale(outer(ai, pj), iv.scale(mul(iv.mul_pos(w1i, wj), c), 4.0)),
+                     mscale_pos(madd(outer(pi, pj), rot), iv.scale(wij, 2.0))))
     # assemble the interval Hessian of f = trace - lam det, (C, 2L, 2L), slot n at rows 2n, 2n+1: a diagonal block
     # sums the pairs of its slot (incidence products), an off-diagonal block is one pair's
     nc = u.shape[0]
