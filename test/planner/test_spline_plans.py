@@ -237,6 +237,18 @@ def test_motion_scale_shrinks_a_loop_onto_the_limits(small_scenario_dict):
     assert fit_motion(linear, xy, anchor) is xy or np.array_equal(fit_motion(linear, xy, anchor), xy)
 
 
+def test_motion_scale_widens_the_bounds_once():
+    """The spline's bounds carry ``BOUND_SAFETY`` already: ``motion_scale`` puts them at ``SHRINK`` times the limits,
+    not ``SHRINK / BOUND_SAFETY`` (a second widening only makes the loop smaller)."""
+    from uav_isac_ros.model.spline_limits import SHRINK
+
+    rng = np.random.default_rng(5)
+    xy = rng.uniform(-200, 200, (10, 2))
+    traj = CommandedTrajectory.spline(xy, 4.0)
+    lam = motion_scale(xy, 4.0, 10.0, 3.0)
+    assert lam == min(SHRINK * 10.0 / traj.max_speed_bound_mps, SHRINK * 3.0 / traj.max_acceleration_bound_mps2)
+
+
 def test_the_nlp_spline_rows_have_exact_derivatives():
     """The hand-assembled Jacobian and Hessian given to IPOPT equal CasADi's automatic ones (spline rows on)."""
     lay = Layout(7, 2, 3, 1, (), (), spline=True)

@@ -20,7 +20,7 @@ import functools
 
 import numpy as np
 
-from uav_isac_ros.model.commanded import (BOUND_SAFETY, CommandedTrajectory, hodograph_middle_matrix,
+from uav_isac_ros.model.commanded import (CommandedTrajectory, hodograph_middle_matrix,
                                           spline_acceleration_matrix, spline_velocity_matrix)
 
 SHRINK = 0.999  # a start shrunk onto the limits keeps this margin inside them
@@ -40,7 +40,8 @@ def motion_scale(xy_m: np.ndarray, slot_s: float, max_speed_mps: float, max_acce
     """The largest factor <= 1 by which ``xy_m`` shrunk about any point has its spline within ``SHRINK`` of the
     speed and acceleration limits (the proven bounds of ``CommandedTrajectory``; 1 if they hold already)."""
     traj = CommandedTrajectory.spline(xy_m, slot_s)
-    speed, accel = traj.max_speed_bound_mps * BOUND_SAFETY, traj.max_acceleration_bound_mps2 * BOUND_SAFETY
+    # the bounds are widened by commanded.BOUND_SAFETY already (``CommandedTrajectory``): not once more
+    speed, accel = traj.max_speed_bound_mps, traj.max_acceleration_bound_mps2
     lam = 1.0
     if speed > 0.0:
         lam = min(lam, SHRINK * max_speed_mps / speed)
