@@ -10,6 +10,11 @@ times, on the same trajectories in one process (best of ``--repeat`` runs: the m
   from the certificate's best points, which feeds F);
 * the certificate in gap mode at 1e-3 with the limit (what PLAN.json carries), and its cells.
 
+With ``--eps 0,1,2,5`` it times only the robust certificate (``certify(limit_m2=xi_l, tracking_tolerance_m=eps)``,
+decide mode) on one fixed trajectory: ``config/paper.yaml`` at xi_l 2.5 planned at eps 0 below xi_l (1 - c) with
+Omega shrunk by the largest eps (``planner/naive_robust.py``'s scenario; c ``--robust-margin``, default 0.28: the
+margin whose plan holds at 5 m), with the slots' statuses and the cells used.
+
 With ``--baseline DIR`` (a checkout of the code before the certificate, e.g.
 ``git archive 95c01d3 | tar -x -C DIR``) it also plans ``config/paper.yaml`` with ``default`` at
 xi_l in {2.5, 5, 10}, alternating this code and the baseline in fresh processes, and prints the
@@ -110,6 +115,39 @@ def reference_cases(scale_scenario: str, scale_time_limit_s: float):
     return cases
 
 
+def robust_rows(eps_list: list[float], margin: float, repeat: int) -> list[dict]:
+    """The robust certificate's time on one fixed trajectory at each eps (module docstring)."""
+    import numpy as np
+
+    from uav_isac_ros.certificate import RegionCells, certify
+    from uav_isac_ros.paths import default_scenario_path
+    from uav_isac_ros.planner import plan
+    from uav_isac_ros.planner.naive_robust import naive_scenario
+    from uav_isac_ros.planner.problem import PlanProblem
+    from uav_isac_ros.scenario import load_scenario
+
+    base = load_scenario(default_scenario_path()).with_updates(crb_max_m2=2.5, tracking_tolerance_m=max(eps_list))
+    problem = PlanProblem.from_scenario(base)
+    res = plan(naive_scenario(problem, margin))
+    if res.xy_m is None:
+        raise SystemExit(f"the eps-0 plan at margin {margin:g} failed: {res.reason}")
+    xy, model, cells = res.xy_m, problem.model, RegionCells(problem.region)
+    print(f"# trajectory: paper.yaml at xi_l 2.5 (1 - {margin:g}), eps 0, Omega shrunk by {max(eps_list):g} m: "
+          f"{res.status.value}, min throughput {res.min_throughput_bits_per_hz:.4f} bits/Hz", flush=True)
+    print("| eps [m] | certificate (decide, xi_l 2.5) [s] | cells | slots proven / violated / undecided | "
+          "largest attained CRB [m^2] | proven bound [m^2] |")
+    print("|---|---|---|---|---|---|")
+    rows = []
+    for eps in eps_list:
+        t, cert = _best_time(lambda: certify(model, cells, xy, limit_m2=2.5, tracking_tolerance_m=eps), repeat)
+        st = {k: int(np.sum(cert.per_slot_status == k)) for k in ("proven", "violated", "undecided")}
+        rows.append({"eps_m": eps, "time_s": t, "cells": cert.cells, **st, "lower_m2": cert.max_lower_bound_m2,
+                     "upper_m2": cert.max_upper_bound_m2})
+        print(f"| {eps:g} | {t:.3f} | {cert.cells} | {st['proven']} / {st['violated']} / {st['undecided']} | "
+              f"{cert.max_lower_bound_m2:.4f} | {cert.max_upper_bound_m2:.4f} |", flush=True)
+    return rows
+
+
 def planning_ratios(baseline: str, repeat: int) -> list[dict]:
     """Plan paper.yaml at xi_l in {2.5, 5, 10} with this code and the baseline, alternating fresh processes."""
     xis = ["2.5", "5", "10"]
@@ -141,10 +179,19 @@ def main(argv=None) -> int:
     ap.add_argument("--scale-time-limit", type=float, default=30.0, help="time limit of the 100-slot plan [s]")
     ap.add_argument("--baseline", metavar="DIR", help="code before the certificate: also compare planning times")
     ap.add_argument("--baseline-repeat", type=int, default=3)
+    ap.add_argument("--eps", default=None, help="tracking tolerances [m], comma separated: time only the robust "
+                                                "certificate on one fixed trajectory (module docstring)")
+    ap.add_argument("--robust-margin", type=float, default=0.28, help="with --eps: the trajectory's margin c")
     ap.add_argument("--output", default=str(Path(__file__).with_name("certificate_results.json")))
     args = ap.parse_args(argv)
     print(f"# bench_certificate, {date.today().isoformat()}, {platform.processor() or platform.machine()}, "
           f"python {platform.python_version()}", flush=True)
+    if args.eps is not None:
+        out = robust_rows([float(e) for e in args.eps.split(",")], args.robust_margin, args.repeat)
+        Path(args.output).with_name("certificate_robust_results.json").write_text(
+            json.dumps({"date": date.today().isoformat(), "cpus": os.cpu_count(), "robust_margin": args.robust_margin,
+                        "rows": out}, indent=1) + "\n")
+        return 0 if all(r["undecided"] == 0 for r in out) else 1
     rows = bench_trajectories(reference_cases(args.scale_scenario, args.scale_time_limit), args.repeat)
     result = {"trajectories": rows}
     if args.baseline:

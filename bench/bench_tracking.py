@@ -1,6 +1,6 @@
 """Benchmark of the tracking tolerance (``make bench``): plans proven at eps, beside the naive robust baseline.
 
-For each scenario and eps in ``--eps`` (default 0, 0.5, 1, 2, 5 m):
+For each scenario and eps in ``--eps`` (default 0, 0.5, 1, 2, 3, 5 m):
 
 * ``default`` (and ``scp`` with ``--methods default,scp``) plans with ``tracking_tolerance_m = eps``: min
   throughput, wall time, and the proven whole-region bound at eps (the certificate's largest upper bound);
@@ -10,7 +10,9 @@ For each scenario and eps in ``--eps`` (default 0, 0.5, 1, 2, 5 m):
 
 Every plan runs in this process one after the other (the same machine state for the methods of one row); the
 time ratio ``default at eps / default at 0`` is the issue's target (<= 2). Scenarios: ``config/paper.yaml`` at
-xi_l 2.5 and 10, and the shared scale scenarios (``--scale``; ``$UAV_ISAC_SCENARIOS``). Results:
+xi_l 2.5 and 10, and the shared scale scenarios (``--scale``) from ``--scenarios DIR``: by default
+``$UAV_ISAC_SCENARIOS``, else the first of ``shared/scenarios`` beside the checkout or beside its parent (a
+worktree) that exists, else the repository's own copies in ``test/data/stored_plans``. Results:
 ``bench/tracking_results.json`` and a Markdown table on stdout. The machine is noisy: compare within one run.
 """
 from __future__ import annotations
@@ -25,17 +27,30 @@ from datetime import date
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-SHARED = Path(os.environ.get("UAV_ISAC_SCENARIOS", ROOT.parent / "shared" / "scenarios"))
 SCALE_NAMES = ("scale_n50_k8_xi2.5", "scale_n50_k8_xi10", "scale_n100_k10_xi2.5", "scale_n100_k10_xi10")
 
 
-def _scenarios(scale: bool):
+def default_scenarios_dir() -> Path:
+    """Where the scale scenarios are looked for (module docstring): the first folder that exists."""
+    if os.environ.get("UAV_ISAC_SCENARIOS"):
+        return Path(os.environ["UAV_ISAC_SCENARIOS"])
+    for d in (ROOT.parent / "shared" / "scenarios", ROOT.parent.parent / "shared" / "scenarios",
+              ROOT / "test" / "data" / "stored_plans"):
+        if d.is_dir() and any((d / f"{name}.yaml").exists() for name in SCALE_NAMES):
+            return d
+    return ROOT / "test" / "data" / "stored_plans"
+
+
+def _scenarios(scale: bool, folder: Path):
     from uav_isac_ros.scenario import load_scenario
 
     paper = load_scenario(ROOT / "config" / "paper.yaml")
     out = [("paper xi 2.5", paper.with_updates(crb_max_m2=2.5)), ("paper xi 10", paper.with_updates(crb_max_m2=10.0))]
     if scale:
-        out += [(name, load_scenario(SHARED / f"{name}.yaml")) for name in SCALE_NAMES if (SHARED / f"{name}.yaml").exists()]
+        found = [name for name in SCALE_NAMES if (folder / f"{name}.yaml").exists()]
+        if not found:
+            raise SystemExit(f"--scale: no scale scenario ({', '.join(SCALE_NAMES)}) in {folder} (see --scenarios)")
+        out += [(name, load_scenario(folder / f"{name}.yaml")) for name in found]
     return out
 
 
@@ -54,9 +69,12 @@ def _one(scenario, method: str) -> dict:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--eps", default="0,0.5,1,2,5", help="tracking tolerances [m], comma separated")
+    ap.add_argument("--eps", default="0,0.5,1,2,3,5", help="tracking tolerances [m], comma separated")
     ap.add_argument("--methods", default="default", help="robust planners, comma separated (default, scp)")
     ap.add_argument("--scale", action="store_true", help="also the shared scale scenarios")
+    ap.add_argument("--scenarios", type=Path, default=None,
+                    help="folder of the scale scenarios (default: $UAV_ISAC_SCENARIOS, shared/scenarios beside the "
+                         "checkout or its parent, else test/data/stored_plans)")
     ap.add_argument("--no-naive", action="store_true", help="skip the naive baseline")
     ap.add_argument("--only", default=None, help="run only the scenarios whose label contains this text")
     ap.add_argument("--output", default=str(ROOT / "bench" / "tracking_results.json"))
@@ -67,7 +85,7 @@ def main(argv=None) -> int:
     eps_list = [float(e) for e in args.eps.split(",")]
     methods = [m.strip() for m in args.methods.split(",") if m.strip()]
     rows = []
-    for label, base in _scenarios(args.scale):
+    for label, base in _scenarios(args.scale, args.scenarios or default_scenarios_dir()):
         if args.only and args.only not in label:
             continue
         t0_by_method: dict[str, float] = {}
