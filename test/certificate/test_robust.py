@@ -560,8 +560,9 @@ def test_piece_bound_is_at_least_f_at_dense_samples_of_the_piece(base_model, cas
         return
     lam = float(phi_c) * k_level
     pc, pb = _random_piece(rng, L, eps)
-    ok, share, f_hi = _piece_below_level(model, q[None], p[None], half, eps, np.array([lam]), pc[None], pb[None])
+    ok, share, f_hi, probe = _piece_below_level(model, q[None], p[None], half, eps, np.array([lam]), pc[None], pb[None])
     assert share.shape == (1, L) and np.all(share >= 0.0)
+    assert probe.shape == (1, L, 2) and np.all(np.linalg.norm(probe[0], axis=1) <= eps)  # the probe flight: in the discs
     samples = 400
     deltas = _piece_samples(rng, pc, pb, eps, samples)
     targets = p + half * SHRINK * rng.uniform(-1.0, 1.0, (samples, 2))
@@ -588,8 +589,9 @@ def test_piece_bound_is_at_least_f_at_dense_samples_of_the_piece(base_model, cas
 def test_displacement_branch_and_bound_proves_only_levels_above_the_found_maximum(base_model):
     """``split_displacements_below_level`` against the independent search (targets x all L displacements, exact
     Phi at the best point found) and ``worst_displacements`` (an attained value): the smallest level of a ladder
-    that it proves is an upper bound, so ``worst <= found <= proven level``; and at 2 to 5 m it proves levels that
-    the whole-disc Taylor test (``taylor_below_level``) cannot."""
+    that it proves is an upper bound, so ``worst <= found <= proven level``; its attained values are flights in the
+    discs with Phi above them; and at 1 to 5 m it proves levels that the whole-disc Taylor test
+    (``taylor_below_level``) cannot."""
     from uav_isac_ros.certificate.robust import split_displacements_below_level
 
     counts = {"cases": 0, "split_only": 0}
@@ -610,7 +612,12 @@ def test_displacement_branch_and_bound_proves_only_levels_above_the_found_maximu
         levels = float(found) * (1.0 + ks)
         n = ks.size
         reps = (np.repeat(q[None], n, 0), np.repeat(p[None], n, 0))
-        ok = split_displacements_below_level(model, *reps, half, eps, levels, piece_budget=64, max_depth=8)
+        ok, att, att_q = split_displacements_below_level(model, *reps, half, eps, levels, piece_budget=64, max_depth=8,
+                                                         centre_in_d=np.ones(n, bool))
+        for r in np.flatnonzero(np.isfinite(att)):  # the attained values: flights in the discs, Phi there above them
+            assert within_exactly(att_q[r], q, eps)
+            assert att[r] <= exact_phi(att_q[r], p, h, eta)
+            assert not ok[r] or att[r] <= levels[r]
         ok_t = taylor_below_level(model, *reps, half, eps, levels)
         counts["cases"] += 1
         assert not ok[0], ("UNSOUND: a level below the found maximum proven", q.tolist(), p.tolist(), half, eps)

@@ -66,7 +66,9 @@ def certify(model: Model, region: Union[Region, RegionCells], xy_m: np.ndarray, 
     ``tracking_tolerance_m`` (default: the model's): every echo position may lie anywhere within it of its pose,
     independently per slot (CONTRACT section 5); the bounds then hold for every such flight (``robust.py``), the
     witnesses are displaced flights (``Certificate.per_slot_witness_positions_m``), and in gap mode cells stop
-    splitting for the gap at ``ROBUST_GAP_HALF_FRACTION`` eps (the gap left is what the per-slot bounds show).
+    splitting for the gap at ``ROBUST_GAP_HALF_FRACTION`` eps (the gap left is what the per-slot bounds show). Cells
+    of half-width <= ``DISC_SPLIT_HALF_FRACTION`` eps that neither test decides go through the branch and bound over
+    the displacement discs (``robust.split_displacements_below_level``) at the level of the step.
     """
     t0 = time.perf_counter()
     xy = np.asarray(xy_m, float)
@@ -135,6 +137,21 @@ def certify(model: Model, region: Union[Region, RegionCells], xy_m: np.ndarray, 
             q_seen = q_cells.copy()
             if np.any(seen_pts):
                 q_seen[seen_pts], val[seen_pts] = worst_displacements(model, q_cells[seen_pts], pts[seen_pts], eps)
+        split_idx = np.zeros(0, int)
+        if eps > 0.0 and half <= DISC_SPLIT_HALF_FRACTION * eps:
+            # branch and bound over the displacement discs on the cells still open (robust.py); its flights are
+            # attained values at the cells' centres (where those are points of D)
+            # (at the limit only: a gap level below it is the gap ladder's, ROBUST_GAP_HALF_FRACTION)
+            idx = np.flatnonzero((cb.upper_m2 > -np.inf) & ~cb.below_level & (cb.upper_m2 > level)
+                                 & (lower[cell_slot] <= limit) & ~(val > level) & (level >= limit))
+            if idx.size:
+                in_d = np.isfinite(val[idx]) & np.all(pts[idx] == centres[idx], axis=1)
+                ok, att, att_q = split_displacements_below_level(model, q_cells[idx], centres[idx],
+                                                                 half * (1.0 + 1e-12) + grow, eps, level[idx],
+                                                                 cut.subset(idx), centre_in_d=in_d)
+                gain = in_d & (att > val[idx])
+                val[idx[gain]], q_seen[idx[gain]] = att[gain], att_q[gain]
+                split_idx = idx[ok]
         best, arg = _segment_argmax(cell_slot, val, ns)
         better = best > lower
         lower[better], witness[better], witness_half[better] = best[better], pts[arg[better]], half
@@ -155,13 +172,7 @@ def certify(model: Model, region: Union[Region, RegionCells], xy_m: np.ndarray, 
                                         cut.subset(idx))
                 upper[idx[ok]] = np.minimum(upper[idx[ok]], lvl[ok])
                 idx = idx[~ok]
-        if eps > 0.0 and half <= DISC_SPLIT_HALF_FRACTION * eps:
-            # branch and bound over the displacement discs on the cells still open (robust.py)
-            idx = np.flatnonzero(live & ~cb.below_level & (upper > level) & (lower[cell_slot] <= limit))
-            if idx.size:
-                ok = split_displacements_below_level(model, q_cells[idx], centres[idx], half * (1.0 + 1e-12) + grow,
-                                                     eps, level[idx], cut.subset(idx))
-                upper[idx[ok]] = np.minimum(upper[idx[ok]], level[idx[ok]])
+        upper[split_idx] = np.minimum(upper[split_idx], level[split_idx])  # proven by the displacement split
         drop = live & (cb.below_level | (upper <= threshold(lower, half)[cell_slot]))
         rest = live & ~drop
         upper_done = np.maximum(upper_done, _segment_max(cell_slot[drop], upper[drop], ns))

@@ -28,6 +28,13 @@ and its excess is O(eps (r + eps)): splitting cells shrinks the r part only, so 
 within about ``eps^2 |Hessian|`` of the limit stays undecided (never proven). A proof, not a sample: the tests
 compare it with local maximisers over targets and displacements.
 
+``taylor_below_level`` narrows that excess to second order over the whole discs, which at eps of a quarter of the
+altitude (5 m at 20 m) is still too wide near the limit. ``split_displacements_below_level`` then branches over the
+displacement discs (issue 24): the discs of the window's L slots are split into quarter boxes, one slot at a time
+where the remainder's share is widest, and the Taylor model is expanded at each piece's centres with per-slot
+radii (``_piece_below_level``), so its remainder shrinks with the pieces; the pieces of a cell cover its discs
+(a box that misses its disc is the only piece dropped), and the cell is decided when all of them are.
+
 ``worst_displacements`` gives the other side: displacements delta_n on the discs that (locally) maximise Phi at
 given targets, by a few fixed-point steps ``delta_n = eps G_n / |G_n|`` (the maximiser of the linearisation);
 the value there is attained by an allowed flight, so it is a lower bound of the robust maximum.
@@ -42,7 +49,8 @@ from uav_isac_ros.model.system import Model
 from uav_isac_ros.certificate import intervals as iv
 from uav_isac_ros.certificate.bounds import SAFETY, CellBounds, _cut_vertices, _linear_max, _point
 from uav_isac_ros.certificate.geometry import Cut
-from uav_isac_ros.certificate.terms import EPS, pair_indices, peak_t_m2, trace_slope_parts, trace_term, weight, weight_slope
+from uav_isac_ros.certificate.terms import (EPS, crb_bounds_of_positions, pair_indices, peak_t_m2, trace_slope_parts,
+                                           trace_term, weight, weight_slope)
 from uav_isac_ros.model.crb import (crb_position_gradient, fim_position_slopes, pair_incidence, slot_weight_curvatures,
                                     slot_weight_slopes, slot_weights)
 
@@ -50,6 +58,8 @@ INSIDE_DISC = 1.0 - 1e-9  # displaced positions are put this fraction of eps fro
 ASCENT_STEPS = 4  # fixed-point steps of ``worst_displacements``
 PIECES_PER_CELL = 256  # ``split_displacements_below_level``: most open pieces of one cell
 PIECE_DEPTH = 12  # ... and most splits of the displacement discs
+EVALUATIONS_PER_PIECE_BUDGET = 1  # ... and most pieces judged for one cell, times PIECES_PER_CELL
+HOPELESS_FRACTION = 1e-3  # ... and a cell stops (undecided) once a flight attains this fraction below the level
 _QUARTERS = np.array([[-1.0, -1.0], [1.0, -1.0], [-1.0, 1.0], [1.0, 1.0]])  # centres of a box's quarters / half
 
 
@@ -202,7 +212,9 @@ def taylor_below_level(model: Model, q_m: np.ndarray, centres_m: np.ndarray, hal
 
 def split_displacements_below_level(model: Model, q_m: np.ndarray, centres_m: np.ndarray, half_m: float,
                                     tolerance_m: float, level_m2: np.ndarray, cut: Cut | None = None,
-                                    piece_budget: int = PIECES_PER_CELL, max_depth: int = PIECE_DEPTH) -> np.ndarray:
+                                    piece_budget: int = PIECES_PER_CELL, max_depth: int = PIECE_DEPTH,
+                                    centre_in_d: np.ndarray | None = None
+                                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Per cell, True where ``Phi <= level`` is proven for every target of the cell (or its cut) and every choice of
     the window's L echo positions in their discs, by branch and bound over the displacement discs.
 
@@ -212,13 +224,24 @@ def split_displacements_below_level(model: Model, q_m: np.ndarray, centres_m: np
     centres, with per-slot radii); a piece not proven is split in four on the slot whose term contributes the
     widest remainder (``b -> b / 2``, the four quarter boxes), children whose box misses the disc are dropped (the
     others still cover the parent's part of the disc), until every piece of the cell is proven, the cell would
-    hold more than ``piece_budget`` open pieces, or ``max_depth`` splits were made (then False: undecided).
-    Whole-array numpy over cells x pieces; the loop is over depths only."""
+    hold more than ``piece_budget`` open pieces, have judged ``EVALUATIONS_PER_PIECE_BUDGET`` times that many, or
+    ``max_depth`` splits were made (then False: undecided). Whole-array numpy over cells x pieces; the loop is over
+    depths only.
+
+    Where ``centre_in_d`` (C,) says the cell's centre is a point of D, each open piece also gives a flight: its
+    boxes' corners that the linearisation favours, pulled into the discs; a rigorous lower bound of Phi there is an
+    attained value, and a cell whose attained value exceeds the level stops (it cannot be proven), as does one
+    within ``HOPELESS_FRACTION`` below it (its proof would need pieces finer than the budget allows). Returns (proven
+    (C,), the best attained value per cell (C,) (-inf: none), its echo positions (C, L, 2))."""
     e = float(tolerance_m)
     nc, window = q_m.shape[0], q_m.shape[1]
     proven = np.zeros(nc, bool)
+    best = np.full(nc, -np.inf)
+    best_q = np.array(q_m, float)
     if nc == 0 or e <= 0.0:
-        return proven
+        return proven, best, best_q
+    in_d = np.zeros(nc, bool) if centre_in_d is None else np.asarray(centre_in_d, bool)
+    judged = np.zeros(nc, int)
     p = np.asarray(centres_m, float)
     lam_all = np.asarray(level_m2, float)
     owner = np.arange(nc)
@@ -226,15 +249,27 @@ def split_displacements_below_level(model: Model, q_m: np.ndarray, centres_m: np
     pb = np.full((nc, window), e)
     for depth in range(max_depth + 1):
         # depth 0, the whole discs: ``taylor_below_level``'s test (what the caller already tried), the shares only
-        ok, contrib, _ = _piece_below_level(model, q_m[owner], p[owner], half_m, e, lam_all[owner], pc, pb,
-                                         None if cut is None else cut.subset(owner), shares_only=depth == 0)
+        ok, contrib, _, probe = _piece_below_level(model, q_m[owner], p[owner], half_m, e, lam_all[owner], pc, pb,
+                                                   None if cut is None else cut.subset(owner), shares_only=depth == 0)
+        judged += np.bincount(owner, minlength=nc)
         open_ = ~ok
+        look = np.flatnonzero(open_ & in_d[owner] & (depth > 0))
+        if look.size:  # the flights the open pieces point at: attained values
+            q_look = q_m[owner[look]] + probe[look]
+            val = crb_bounds_of_positions(model, q_look, p[owner[look]])[0]
+            top, arg = _segment_argmax(owner[look], val, nc)
+            better = top > best
+            best[better], best_q[better] = top[better], q_look[arg[better]]
+        hopeless = (best > lam_all * (1.0 - HOPELESS_FRACTION)) | (judged > EVALUATIONS_PER_PIECE_BUDGET * piece_budget)
+        open_ &= ~hopeless[owner]
+        ok &= ~hopeless[owner]
         n_open = np.bincount(owner[open_], minlength=nc)
         had = np.bincount(owner, minlength=nc) > 0
         done = had & (n_open == 0)
         proven |= done
         if depth == max_depth or not np.any(open_):
             break
+        open_ = ~ok & ~hopeless[owner]
         owner, pc, pb, contrib = owner[open_], pc[open_], pb[open_], contrib[open_]
         k = np.argmax(np.where(np.isfinite(contrib), contrib, np.inf), axis=1)  # the slot to split, per piece
         rows = np.arange(owner.size)
@@ -254,16 +289,31 @@ def split_displacements_below_level(model: Model, q_m: np.ndarray, centres_m: np
         owner, pc, pb = owner[keep], pc[keep], pb[keep]
         if owner.size == 0:
             break
-    return proven
+    return proven & ~(best > lam_all), best, best_q
+
+
+def _segment_argmax(keys: np.ndarray, vals: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Per key, the largest value and the index of one row that has it (-inf, 0 for absent keys)."""
+    best = np.full(n, -np.inf)
+    arg = np.zeros(n, int)
+    if keys.size:
+        order = np.lexsort((vals, keys))
+        ks = keys[order]
+        last = order[np.r_[ks[1:] != ks[:-1], True]]
+        best[keys[last]] = vals[last]
+        arg[keys[last]] = last
+    return best, arg
 
 
 def _piece_below_level(model: Model, q_m: np.ndarray, centres_m: np.ndarray, half_m: float, tolerance_m: float,
                        level_m2: np.ndarray, piece_centre_m: np.ndarray, piece_half_m: np.ndarray,
-                       cut: Cut | None = None, shares_only: bool = False) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                       cut: Cut | None = None, shares_only: bool = False
+                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """``taylor_below_level`` on pieces: per row, the cell ``|s - centres| <= half`` and the echo positions
     ``q_n + delta_n`` with ``delta_n`` in the box ``piece_centre[n] +- piece_half[n]`` and in the disc ``|delta_n|
     <= eps``. Returns (proven (P,), the slots' shares of the remainder (P, L), the bound of ``f = trace - level det``
-    over the piece (P,), before the rounding allowance that ``proven`` adds).
+    over the piece (P,), before the rounding allowance that ``proven`` adds, and a displacement (P, L, 2) in the
+    discs: per slot the corner of its box that the linearisation of f favours, pulled into the disc).
 
     Expanded at the offsets ``u_n = q_n + c_n - p`` (c the piece's centre, as rounded: ``d = fl(q + c) - q``):
     ``f <= f(u) + max_sigma grad_sigma f . sigma + sum_n max_{delta_n} grad_n f . (delta_n - d_n) + 1/2 sum_{n,m}
@@ -306,7 +356,7 @@ def _piece_below_level(model: Model, q_m: np.ndarray, centres_m: np.ndarray, hal
         contrib = (rho - math.sqrt(2.0) * r) * np.einsum("pnm,pm->pn", b_mag, rho)
     ok = np.zeros(nc, bool)
     if shares_only:
-        return ok, contrib, np.full(nc, np.inf)
+        return ok, contrib, np.full(nc, np.inf), np.zeros_like(piece_centre_m)
     every = np.arange(nc)
     second = 0.5 * quad(b_mag, every)
     second = np.where(np.isfinite(second), second, np.inf)
@@ -326,7 +376,11 @@ def _piece_below_level(model: Model, q_m: np.ndarray, centres_m: np.ndarray, hal
                 second[rows] = np.minimum(second[rows], np.where(np.isfinite(spectral), spectral, np.inf))
         f_hi = first + second
         ok = np.isfinite(f_hi) & (f_hi + 1e3 * SAFETY * (base + second) <= 0.0) & ~verts.empty
-    return ok, contrib, np.where(verts.empty, -np.inf, np.where(np.isnan(f_hi), np.inf, f_hi))
+    # the flight this piece points at: per slot the box corner that the linearisation of f favours, in the disc
+    probe = piece_centre_m + piece_half_m[..., None] * np.sign(gf)
+    norm = np.hypot(probe[..., 0], probe[..., 1])
+    probe = probe * np.minimum(1.0, e * INSIDE_DISC / np.where(norm > 0.0, norm, 1.0))[..., None]
+    return ok, contrib, np.where(verts.empty, -np.inf, np.where(np.isnan(f_hi), np.inf, f_hi)), probe
 
 
 def _quadratic_bound(model: Model, u: np.ndarray, v: np.ndarray, rho: float, lam: np.ndarray) -> np.ndarray:
@@ -447,8 +501,6 @@ def worst_displacements(model: Model, q_m: np.ndarray, targets_m: np.ndarray, to
                         steps: int = ASCENT_STEPS) -> tuple[np.ndarray, np.ndarray]:
     """Displaced echo positions (R, L, 2), each within ``tolerance_m`` of ``q_m``, that locally maximise Phi at the
     targets, and a rigorous lower bound of Phi there (R,) (module docstring; the best of the steps is kept)."""
-    from uav_isac_ros.certificate.terms import crb_bounds_of_positions
-
     e = float(tolerance_m) * INSIDE_DISC
     best_q = np.array(q_m, float)
     best = crb_bounds_of_positions(model, best_q, targets_m)[0]
