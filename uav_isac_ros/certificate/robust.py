@@ -260,16 +260,14 @@ def split_displacements_below_level(model: Model, q_m: np.ndarray, centres_m: np
             top, arg = _segment_argmax(owner[look], val, nc)
             better = top > best
             best[better], best_q[better] = top[better], q_look[arg[better]]
-        hopeless = (best > lam_all * (1.0 - HOPELESS_FRACTION)) | (judged > EVALUATIONS_PER_PIECE_BUDGET * piece_budget)
-        open_ &= ~hopeless[owner]
-        ok &= ~hopeless[owner]
         n_open = np.bincount(owner[open_], minlength=nc)
         had = np.bincount(owner, minlength=nc) > 0
-        done = had & (n_open == 0)
-        proven |= done
+        proven |= had & (n_open == 0)  # every piece of the cell proven at this depth (the others were before)
+        # a cell with open pieces stops (undecided) when a flight comes near the level or its budget is spent
+        hopeless = (best > lam_all * (1.0 - HOPELESS_FRACTION)) | (judged >= EVALUATIONS_PER_PIECE_BUDGET * piece_budget)
+        open_ &= ~hopeless[owner]
         if depth == max_depth or not np.any(open_):
             break
-        open_ = ~ok & ~hopeless[owner]
         owner, pc, pb, contrib = owner[open_], pc[open_], pb[open_], contrib[open_]
         k = np.argmax(np.where(np.isfinite(contrib), contrib, np.inf), axis=1)  # the slot to split, per piece
         rows = np.arange(owner.size)
