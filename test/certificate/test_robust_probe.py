@@ -347,3 +347,33 @@ def test_small_scenario_random_loops_upper_bound_covers_the_probe(scenario_dict_
         _check_witnesses(cert, model, wins, eps, centre, radius, range(model.num_slots))
         if lim == limit:  # every slot the probe shows above the limit is refused
             assert np.all(cert.per_slot_status[vals > lim * (1 + 1e-6)] != "proven")
+
+
+def test_at_5_m_the_naive_robust_loop_is_proven_on_its_worst_slots_and_covers_the_probe(paper):
+    """Issue 24: at eps = 5 m (a quarter of the altitude) the certificate decides by branching over the
+    displacement discs: the eps-0 plan below xi_l (1 - 0.28) with Omega shrunk by 5 m (the naive robust plan, which
+    holds at 5 m with about 7 % margin) is *proven* at the limit on its two worst slots, where the whole-disc
+    bounds alone left it undecided; its bounds cover the held-out probe and its witnesses are attained."""
+    from uav_isac_ros.planner.naive_robust import naive_scenario
+    from uav_isac_ros.planner.problem import PlanProblem
+
+    sc, _, centre, radius = paper
+    eps = 5.0
+    problem = PlanProblem.from_scenario(sc.with_updates(tracking_tolerance_m=eps))
+    model = problem.model
+    res = plan(naive_scenario(problem, 0.28))
+    assert res.xy_m is not None
+    xy = np.array(res.xy_m, float)
+    at0 = certify(model, sc.region, xy, limit_m2=LIMIT, tracking_tolerance_m=0.0)
+    worst = np.argsort(-at0.per_slot_lower_bound_m2)[:2]
+    cert = certify(model, sc.region, xy, limit_m2=LIMIT, slots=worst, tracking_tolerance_m=eps)
+    assert np.all(cert.per_slot_status[worst] == "proven"), cert.per_slot_status[worst]
+    assert np.all(cert.per_slot_upper_bound_m2[worst] <= LIMIT)
+    found, wins = probe_max(model, xy, eps, centre, radius)
+    for m in worst:
+        val = found[m][0]
+        assert cert.per_slot_upper_bound_m2[m] >= val
+        assert cert.per_slot_lower_bound_m2[m] <= val * (1.0 + 1e-9)
+        assert val <= LIMIT  # the probe agrees: the plan holds at 5 m
+        STATS[("naive 5 m: LB/probe", eps)].append(cert.per_slot_lower_bound_m2[m] / float(val))
+    _check_witnesses(cert, model, wins, eps, centre, radius, worst)
