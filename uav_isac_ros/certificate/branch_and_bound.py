@@ -34,12 +34,19 @@ from uav_isac_ros.model.regions import Region
 from uav_isac_ros.certificate.bounds import SAFETY, cell_bounds
 from uav_isac_ros.certificate.geometry import BOUNDARY, INSIDE, OUTSIDE, RegionCells
 from uav_isac_ros.certificate.result import PROVEN, UNCHECKED, UNDECIDED, VIOLATED, Certificate
-from uav_isac_ros.certificate.robust import robust_cell_bounds, taylor_below_level, worst_displacements
+from uav_isac_ros.certificate.robust import (robust_cell_bounds, split_displacements_below_level, taylor_below_level,
+                                            worst_displacements)
 from uav_isac_ros.certificate.terms import EPS, crb_bounds, crb_bounds_of_positions, window_positions
 
 ROBUST_GAP_HALF_FRACTION = 1.0 / 8.0  # with a tracking tolerance eps, cells of half-width <= this times eps stop
 # splitting for the gap (the bound's excess from the displacement discs does not shrink with the cells)
 ROBUST_MIN_HALF_FRACTION = 1.0 / 32.0  # ... and cells are not split below this times eps (what is left: undecided)
+DISC_SPLIT_HALF_FRACTION = 1.0 / 4.0  # ... and cells of half-width <= this times eps still open are decided by
+# branch and bound over the displacement discs (``robust.split_displacements_below_level``), ...
+DISC_SPLIT_MIN_EPS_M = 2.5  # ... from this tolerance on: below it the cell bounds alone decided the paper's plans
+# (1 and 2 m) and the split, which spends its piece budget on the cells it cannot prove, made the plans slower
+# (measured under load, paper xi 2.5: 2 m took 59 to 104 s with the split against 15 s without); from 3 m on the
+# cell bounds alone leave the plans near the limit undecided (5 m: 22 of 25 slots of the naive robust plan)
 ROBUST_LADDER = (1.0, 1.001, 1.002, 1.005, 1.01, 1.02, 1.05, 1.1, 1.2, 1.5, 2.0)  # levels tried there, x LB (1 + tol)
 
 CELLS_PER_SLOT = 4000  # default cell budget per start slot checked (the reference plans use 20 to 450)
@@ -65,7 +72,10 @@ def certify(model: Model, region: Union[Region, RegionCells], xy_m: np.ndarray, 
     ``tracking_tolerance_m`` (default: the model's): every echo position may lie anywhere within it of its pose,
     independently per slot (CONTRACT section 5); the bounds then hold for every such flight (``robust.py``), the
     witnesses are displaced flights (``Certificate.per_slot_witness_positions_m``), and in gap mode cells stop
-    splitting for the gap at ``ROBUST_GAP_HALF_FRACTION`` eps (the gap left is what the per-slot bounds show).
+    splitting for the gap at ``ROBUST_GAP_HALF_FRACTION`` eps (the gap left is what the per-slot bounds show). From
+    ``DISC_SPLIT_MIN_EPS_M`` on, cells of half-width <= ``DISC_SPLIT_HALF_FRACTION`` eps that neither test decides go
+    through the branch and bound over the displacement discs (``robust.split_displacements_below_level``) at the
+    level of the step.
 
     ``deadline_s`` (a ``time.perf_counter()`` value, the plan clock's): after every level, when the next one would
     end after it (its cost estimated from this level's per cell), the slots still open stop ``"undecided"``
@@ -141,6 +151,21 @@ def certify(model: Model, region: Union[Region, RegionCells], xy_m: np.ndarray, 
             q_seen = q_cells.copy()
             if np.any(seen_pts):
                 q_seen[seen_pts], val[seen_pts] = worst_displacements(model, q_cells[seen_pts], pts[seen_pts], eps)
+        split_idx = np.zeros(0, int)
+        if eps >= DISC_SPLIT_MIN_EPS_M and half <= DISC_SPLIT_HALF_FRACTION * eps:
+            # branch and bound over the displacement discs on the cells still open (robust.py); its flights are
+            # attained values at the cells' centres (where those are points of D)
+            # (at the limit only: a gap level below it is the gap ladder's, ROBUST_GAP_HALF_FRACTION)
+            idx = np.flatnonzero((cb.upper_m2 > -np.inf) & ~cb.below_level & (cb.upper_m2 > level)
+                                 & (lower[cell_slot] <= limit) & ~(val > level) & (level >= limit))
+            if idx.size:
+                in_d = np.isfinite(val[idx]) & np.all(pts[idx] == centres[idx], axis=1)
+                ok, att, att_q = split_displacements_below_level(model, q_cells[idx], centres[idx],
+                                                                 half * (1.0 + 1e-12) + grow, eps, level[idx],
+                                                                 cut.subset(idx), centre_in_d=in_d)
+                gain = in_d & (att > val[idx])
+                val[idx[gain]], q_seen[idx[gain]] = att[gain], att_q[gain]
+                split_idx = idx[ok]
         best, arg = _segment_argmax(cell_slot, val, ns)
         better = best > lower
         lower[better], witness[better], witness_half[better] = best[better], pts[arg[better]], half
@@ -161,6 +186,7 @@ def certify(model: Model, region: Union[Region, RegionCells], xy_m: np.ndarray, 
                                         cut.subset(idx))
                 upper[idx[ok]] = np.minimum(upper[idx[ok]], lvl[ok])
                 idx = idx[~ok]
+        upper[split_idx] = np.minimum(upper[split_idx], level[split_idx])  # proven by the displacement split
         drop = live & (cb.below_level | (upper <= threshold(lower, half)[cell_slot]))
         rest = live & ~drop
         upper_done = np.maximum(upper_done, _segment_max(cell_slot[drop], upper[drop], ns))

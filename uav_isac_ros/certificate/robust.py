@@ -28,6 +28,13 @@ and its excess is O(eps (r + eps)): splitting cells shrinks the r part only, so 
 within about ``eps^2 |Hessian|`` of the limit stays undecided (never proven). A proof, not a sample: the tests
 compare it with local maximisers over targets and displacements.
 
+``taylor_below_level`` narrows that excess to second order over the whole discs, which at eps of a quarter of the
+altitude (5 m at 20 m) is still too wide near the limit. ``split_displacements_below_level`` then branches over the
+displacement discs (issue 24): the discs of the window's L slots are split into quarter boxes, one slot at a time
+where the remainder's share is widest, and the Taylor model is expanded at each piece's centres with per-slot
+radii (``_piece_below_level``), so its remainder shrinks with the pieces; the pieces of a cell cover its discs
+(a box that misses its disc is the only piece dropped), and the cell is decided when all of them are.
+
 ``worst_displacements`` gives the other side: displacements delta_n on the discs that (locally) maximise Phi at
 given targets, by a few fixed-point steps ``delta_n = eps G_n / |G_n|`` (the maximiser of the linearisation);
 the value there is attained by an allowed flight, so it is a lower bound of the robust maximum.
@@ -42,12 +49,18 @@ from uav_isac_ros.model.system import Model
 from uav_isac_ros.certificate import intervals as iv
 from uav_isac_ros.certificate.bounds import SAFETY, CellBounds, _cut_vertices, _linear_max, _point
 from uav_isac_ros.certificate.geometry import Cut
-from uav_isac_ros.certificate.terms import EPS, pair_indices, peak_t_m2, trace_slope_parts, trace_term, weight, weight_slope
+from uav_isac_ros.certificate.terms import (EPS, crb_bounds_of_positions, pair_indices, peak_t_m2, trace_slope_parts,
+                                           trace_term, weight, weight_slope)
 from uav_isac_ros.model.crb import (crb_position_gradient, fim_position_slopes, pair_incidence, slot_weight_curvatures,
                                     slot_weight_slopes, slot_weights)
 
 INSIDE_DISC = 1.0 - 1e-9  # displaced positions are put this fraction of eps from their poses (rounding stays inside)
 ASCENT_STEPS = 4  # fixed-point steps of ``worst_displacements``
+PIECES_PER_CELL = 256  # ``split_displacements_below_level``: most open pieces of one cell
+PIECE_DEPTH = 12  # ... and most splits of the displacement discs
+EVALUATIONS_PER_PIECE_BUDGET = 1  # ... and most pieces judged for one cell, times PIECES_PER_CELL
+HOPELESS_FRACTION = 1e-3  # ... and a cell stops (undecided) once a flight attains this fraction below the level
+_QUARTERS = np.array([[-1.0, -1.0], [1.0, -1.0], [-1.0, 1.0], [1.0, 1.0]])  # centres of a box's quarters / half
 
 
 def robust_cell_bounds(model: Model, q_m: np.ndarray, centres_m: np.ndarray, half_m: float, tolerance_m: float,
@@ -197,6 +210,177 @@ def taylor_below_level(model: Model, q_m: np.ndarray, centres_m: np.ndarray, hal
     return out
 
 
+def split_displacements_below_level(model: Model, q_m: np.ndarray, centres_m: np.ndarray, half_m: float,
+                                    tolerance_m: float, level_m2: np.ndarray, cut: Cut | None = None,
+                                    piece_budget: int = PIECES_PER_CELL, max_depth: int = PIECE_DEPTH,
+                                    centre_in_d: np.ndarray | None = None
+                                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per cell, True where ``Phi <= level`` is proven for every target of the cell (or its cut) and every choice of
+    the window's L echo positions in their discs, by branch and bound over the displacement discs.
+
+    A *piece* is one box per slot, ``delta_n in c_n + [-b_n, b_n]^2``, intersected with the slot's disc ``|delta_n|
+    <= eps``; the first piece of a cell is the whole disc (``c = 0``, ``b = eps``). Each piece is judged by
+    ``_piece_below_level`` (the second-order Taylor model of ``taylor_below_level`` expanded at the piece's
+    centres, with per-slot radii); a piece not proven is split in four on the slot whose term contributes the
+    widest remainder (``b -> b / 2``, the four quarter boxes), children whose box misses the disc are dropped (the
+    others still cover the parent's part of the disc), until every piece of the cell is proven, the cell would
+    hold more than ``piece_budget`` open pieces, have judged ``EVALUATIONS_PER_PIECE_BUDGET`` times that many, or
+    ``max_depth`` splits were made (then False: undecided). Whole-array numpy over cells x pieces; the loop is over
+    depths only.
+
+    Where ``centre_in_d`` (C,) says the cell's centre is a point of D, each open piece also gives a flight: its
+    boxes' corners that the linearisation favours, pulled into the discs; a rigorous lower bound of Phi there is an
+    attained value, and a cell whose attained value exceeds the level stops (it cannot be proven), as does one
+    within ``HOPELESS_FRACTION`` below it (its proof would need pieces finer than the budget allows). Returns (proven
+    (C,), the best attained value per cell (C,) (-inf: none), its echo positions (C, L, 2))."""
+    e = float(tolerance_m)
+    nc, window = q_m.shape[0], q_m.shape[1]
+    proven = np.zeros(nc, bool)
+    best = np.full(nc, -np.inf)
+    best_q = np.array(q_m, float)
+    if nc == 0 or e <= 0.0:
+        return proven, best, best_q
+    in_d = np.zeros(nc, bool) if centre_in_d is None else np.asarray(centre_in_d, bool)
+    judged = np.zeros(nc, int)
+    p = np.asarray(centres_m, float)
+    lam_all = np.asarray(level_m2, float)
+    owner = np.arange(nc)
+    pc = np.zeros((nc, window, 2))
+    pb = np.full((nc, window), e)
+    for depth in range(max_depth + 1):
+        # depth 0, the whole discs: ``taylor_below_level``'s test (what the caller already tried), the shares only
+        ok, contrib, _, probe = _piece_below_level(model, q_m[owner], p[owner], half_m, e, lam_all[owner], pc, pb,
+                                                   None if cut is None else cut.subset(owner), shares_only=depth == 0)
+        judged += np.bincount(owner, minlength=nc)
+        open_ = ~ok
+        look = np.flatnonzero(open_ & in_d[owner] & (depth > 0))
+        if look.size:  # the flights the open pieces point at: attained values
+            q_look = q_m[owner[look]] + probe[look]
+            val = crb_bounds_of_positions(model, q_look, p[owner[look]])[0]
+            top, arg = _segment_argmax(owner[look], val, nc)
+            better = top > best
+            best[better], best_q[better] = top[better], q_look[arg[better]]
+        n_open = np.bincount(owner[open_], minlength=nc)
+        had = np.bincount(owner, minlength=nc) > 0
+        proven |= had & (n_open == 0)  # every piece of the cell proven at this depth (the others were before)
+        # a cell with open pieces stops (undecided) when a flight comes near the level or its budget is spent
+        hopeless = (best > lam_all * (1.0 - HOPELESS_FRACTION)) | (judged >= EVALUATIONS_PER_PIECE_BUDGET * piece_budget)
+        open_ &= ~hopeless[owner]
+        if depth == max_depth or not np.any(open_):
+            break
+        owner, pc, pb, contrib = owner[open_], pc[open_], pb[open_], contrib[open_]
+        k = np.argmax(np.where(np.isfinite(contrib), contrib, np.inf), axis=1)  # the slot to split, per piece
+        rows = np.arange(owner.size)
+        half_new = 0.5 * pb[rows, k]
+        owner = np.repeat(owner, 4)
+        pc = np.repeat(pc, 4, axis=0)
+        pb = np.repeat(pb, 4, axis=0)
+        k4, rows4 = np.repeat(k, 4), np.arange(owner.size)
+        pc[rows4, k4] += np.tile(_QUARTERS, (rows.size, 1)) * np.repeat(half_new, 4)[:, None]
+        pb[rows4, k4] = np.repeat(half_new, 4)
+        # keep the children whose box meets the disc |delta| <= eps (the nearest point of the box to the pose)
+        near = np.maximum(np.abs(pc[rows4, k4]) - pb[rows4, k4, None], 0.0)
+        meets = np.hypot(near[:, 0], near[:, 1]) <= e * (1.0 + 1e-12)
+        owner, pc, pb = owner[meets], pc[meets], pb[meets]
+        over = np.bincount(owner, minlength=nc) > piece_budget  # too many pieces: the cell stays undecided
+        keep = ~over[owner]
+        owner, pc, pb = owner[keep], pc[keep], pb[keep]
+        if owner.size == 0:
+            break
+    return proven & ~(best > lam_all), best, best_q
+
+
+def _segment_argmax(keys: np.ndarray, vals: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Per key, the largest value and the index of one row that has it (-inf, 0 for absent keys)."""
+    best = np.full(n, -np.inf)
+    arg = np.zeros(n, int)
+    if keys.size:
+        order = np.lexsort((vals, keys))
+        ks = keys[order]
+        last = order[np.r_[ks[1:] != ks[:-1], True]]
+        best[keys[last]] = vals[last]
+        arg[keys[last]] = last
+    return best, arg
+
+
+def _piece_below_level(model: Model, q_m: np.ndarray, centres_m: np.ndarray, half_m: float, tolerance_m: float,
+                       level_m2: np.ndarray, piece_centre_m: np.ndarray, piece_half_m: np.ndarray,
+                       cut: Cut | None = None, shares_only: bool = False
+                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """``taylor_below_level`` on pieces: per row, the cell ``|s - centres| <= half`` and the echo positions
+    ``q_n + delta_n`` with ``delta_n`` in the box ``piece_centre[n] +- piece_half[n]`` and in the disc ``|delta_n|
+    <= eps``. Returns (proven (P,), the slots' shares of the remainder (P, L), the bound of ``f = trace - level det``
+    over the piece (P,), before the rounding allowance that ``proven`` adds, and a displacement (P, L, 2) in the
+    discs: per slot the corner of its box that the linearisation of f favours, pulled into the disc).
+
+    Expanded at the offsets ``u_n = q_n + c_n - p`` (c the piece's centre, as rounded: ``d = fl(q + c) - q``):
+    ``f <= f(u) + max_sigma grad_sigma f . sigma + sum_n max_{delta_n} grad_n f . (delta_n - d_n) + 1/2 sum_{n,m}
+    rho_n rho_m |H_nm|``, where the displacement's linear term is the smaller of its maximum over the box
+    (``b_n (|g_x| + |g_y|)``) and over the disc (``eps |g_n| - g_n . d_n``), ``rho_n = min(sqrt(2) b_n, eps + |d_n|)
+    + sqrt(2) r`` bounds how far slot n's offset moves, and the Hessian blocks are bounded over the box ``a_n in
+    u_n +- rho_n`` (``_hessian_interval``; the spectral form ``lambda_max(M)^+ sum rho_n^2 + rho^T |Rad| rho`` when
+    smaller). b and eps are widened by the rounding of the shifted positions. The share of slot n is ``(rho_n -
+    sqrt(2) r) (|H| rho)_n``: what halving its box removes, roughly. ``shares_only``: the shares, nothing proven."""
+    r, e = float(half_m), float(tolerance_m)
+    p = np.asarray(centres_m, float)
+    lam = np.asarray(level_m2, float)
+    qs = q_m + piece_centre_m
+    d = qs - q_m
+    slack = 8.0 * EPS * (np.abs(q_m).max(axis=(1, 2)) + e)[:, None]  # (P, 1): rounding of q + c and of d
+    e_s = e + slack
+    b_s = piece_half_m + slack
+    u = qs[:, :, 0] - p[:, 0:1]
+    v = qs[:, :, 1] - p[:, 1:2]
+    window = model.localization_slots
+    rel = 64.0 * EPS * window**2
+    i, j = pair_indices(window)
+    tr_c, det_c = _point(model, u, v, i, j, rel)
+    dtr, ddet = fim_position_slopes(model, u, v)  # (P, L, 2) each
+    gf = dtr - lam[:, None, None] * ddet
+    gs = -gf.sum(1)
+    verts = _cut_vertices(r, p, cut)
+    lin = _linear_max([(gs[:, 0], gs[:, 0]), (gs[:, 1], gs[:, 1])], r, verts)
+    box_lin = b_s * (np.abs(gf[..., 0]) + np.abs(gf[..., 1]))
+    disc_lin = e_s * np.linalg.norm(gf, axis=-1) - (gf * d).sum(-1) + np.linalg.norm(gf, axis=-1) * slack
+    moves = np.minimum(box_lin, disc_lin).sum(1)
+    first = tr_c * (1.0 + rel) - lam * det_c[0] + lin + moves
+    rho = np.minimum(math.sqrt(2.0) * b_s, e_s + np.hypot(d[..., 0], d[..., 1])) + math.sqrt(2.0) * r
+    lo, hi = _hessian_interval(model, u, v, rho, lam)
+    nc = u.shape[0]
+    blocks = lambda x: np.sqrt((x.reshape(x.shape[0], window, 2, window, 2) ** 2).sum(axis=(2, 4)))  # noqa: E731
+    quad = lambda b, k: np.einsum("pn,pnm,pm->p", rho[k], b, rho[k])  # noqa: E731 (rho^T B rho, rows k)
+    b_mag = blocks(np.maximum(np.abs(lo), np.abs(hi)))  # (P, L, L) norms of the blocks' magnitudes
+    with np.errstate(invalid="ignore"):
+        contrib = (rho - math.sqrt(2.0) * r) * np.einsum("pnm,pm->pn", b_mag, rho)
+    ok = np.zeros(nc, bool)
+    if shares_only:
+        return ok, contrib, np.full(nc, np.inf), np.zeros_like(piece_centre_m)
+    every = np.arange(nc)
+    second = 0.5 * quad(b_mag, every)
+    second = np.where(np.isfinite(second), second, np.inf)
+    base = tr_c + lam * det_c[1] + r * np.abs(gs).sum(1) + moves  # rounding scale, without the remainder
+    with np.errstate(invalid="ignore"):
+        # the spectral form (an eigenvalue per row) only where the magnitudes do not prove it and could:
+        # spectral >= rho^T |Rad| rho / 2
+        k = np.flatnonzero(np.isfinite(first) & ~verts.empty & ~(first + second + 1e3 * SAFETY * (base + second) <= 0.0))
+        if k.size:
+            mid, rad = 0.5 * (lo[k] + hi[k]), 0.5 * (hi[k] - lo[k])
+            part = 0.5 * quad(blocks(rad), k)
+            k2 = np.flatnonzero(first[k] + part < 0.0)
+            if k2.size:
+                top = np.linalg.eigvalsh(0.5 * (mid[k2] + np.swapaxes(mid[k2], 1, 2)))[:, -1]
+                spectral = 0.5 * np.maximum(top, 0.0) * (rho[k[k2]] ** 2).sum(1) + part[k2]
+                rows = k[k2]
+                second[rows] = np.minimum(second[rows], np.where(np.isfinite(spectral), spectral, np.inf))
+        f_hi = first + second
+        ok = np.isfinite(f_hi) & (f_hi + 1e3 * SAFETY * (base + second) <= 0.0) & ~verts.empty
+    # the flight this piece points at: per slot the box corner that the linearisation of f favours, in the disc
+    probe = piece_centre_m + piece_half_m[..., None] * np.sign(gf)
+    norm = np.hypot(probe[..., 0], probe[..., 1])
+    probe = probe * np.minimum(1.0, e * INSIDE_DISC / np.where(norm > 0.0, norm, 1.0))[..., None]
+    return ok, contrib, np.where(verts.empty, -np.inf, np.where(np.isnan(f_hi), np.inf, f_hi)), probe
+
+
 def _quadratic_bound(model: Model, u: np.ndarray, v: np.ndarray, rho: float, lam: np.ndarray) -> np.ndarray:
     """An upper bound of ``e^T H e / 2`` for the Hessian H of ``f = trace J - lam det J`` in the offsets, over every
     offsets within ``rho`` of (u, v) (each ``|a_n - (u_n, v_n)| <= rho``) and every ``|e_n| <= rho``, (C,).
@@ -208,6 +392,21 @@ def _quadratic_bound(model: Model, u: np.ndarray, v: np.ndarray, rho: float, lam
     ``c = cross(a_i, a_j)``, ``p_i = grad_i c = (a_j,y, -a_j,x)``, ``p_j = (-a_i,y, a_i,x)``, ``R = [[0, 1], [-1, 0]]``:
     ``H_ii = w_j (c^2 (4 w_i'' a_i a_i^T + 2 w_i' I) + 4 w_i' c (a_i p_i^T + p_i a_i^T)) + 2 w_i w_j p_i p_i^T``,
     ``H_ij = 4 w_i' w_j' c^2 a_i a_j^T + 4 w_i w_j' c p_i a_j^T + 4 w_i' w_j c a_i p_j^T + 2 w_i w_j (p_i p_j^T + c R)``."""
+    lo, hi = _hessian_interval(model, u, v, rho, lam)
+    nc, window = u.shape
+    mid, rad = 0.5 * (lo + hi), 0.5 * (hi - lo)
+    mag = np.maximum(np.abs(lo), np.abs(hi))
+    blocks = lambda x: np.sqrt((x.reshape(nc, window, 2, window, 2) ** 2).sum(axis=(2, 4))).sum(axis=(1, 2))  # noqa: E731
+    with np.errstate(invalid="ignore"):
+        top = np.linalg.eigvalsh(0.5 * (mid + np.swapaxes(mid, 1, 2)))[:, -1]
+    spectral = window * np.maximum(top, 0.0) + blocks(rad)
+    out = 0.5 * rho * rho * np.minimum(np.where(np.isfinite(spectral), spectral, np.inf), blocks(mag))
+    return np.where(np.isfinite(out), out, np.inf)
+
+
+def _hessian_interval(model: Model, u: np.ndarray, v: np.ndarray, rho, lam: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The interval Hessian (lo, hi), (C, 2L, 2L), of ``f = trace J - lam det J`` in the offsets over the box
+    ``a_n in (u_n, v_n) +- rho_n`` (``rho`` a number or (C, L) per slot; the formulas of ``_quadratic_bound``)."""
     h2 = model.altitude_m**2
     window = model.localization_slots
     norm_u = np.hypot(u, v)
@@ -218,8 +417,8 @@ def _quadratic_bound(model: Model, u: np.ndarray, v: np.ndarray, rho: float, lam
     w1 = (slot_weight_slopes(model, t_lo), slot_weight_slopes(model, t_hi))
     w2 = (slot_weight_curvatures(model, t_hi), slot_weight_curvatures(model, t_lo))
     s2 = (t_lo - h2, t_hi - h2)  # |a|^2
-    g1 = iv.add(iv.mul(w1, s2), w)
-    g2 = iv.add(iv.mul(w2, s2), iv.scale(w1, 2.0))
+    g1 = iv.add(iv.mul_pos(w1, s2), w)  # (mul_pos: the second factor is >= 0, the same products as mul)
+    g2 = iv.add(iv.mul_pos(w2, s2), iv.scale(w1, 2.0))
     ax, ay = (u - rho, u + rho), (v - rho, v + rho)
     mul = iv.mul
 
@@ -231,6 +430,9 @@ def _quadratic_bound(model: Model, u: np.ndarray, v: np.ndarray, rho: float, lam
 
     def mscale(x, k):  # k an interval
         return [[mul(x[r][c], k) for c in (0, 1)] for r in (0, 1)]
+
+    def mscale_pos(x, k):  # k an interval >= 0
+        return [[iv.mul_pos(x[r][c], k) for c in (0, 1)] for r in (0, 1)]
 
     def eye(k):  # k I for an interval k
         zero = (np.zeros_like(k[0]), np.zeros_like(k[0]))
@@ -244,24 +446,29 @@ def _quadratic_bound(model: Model, u: np.ndarray, v: np.ndarray, rho: float, lam
     pi = (aj[1], (-aj[0][1], -aj[0][0]))
     pj = ((-ai[1][1], -ai[1][0]), ai[0])
     c0 = u[:, i] * v[:, j] - u[:, j] * v[:, i]
-    crad = rho * (norm_u[:, i] + norm_u[:, j]) + rho * rho + 4.0 * EPS * (np.abs(u[:, i] * v[:, j]) + np.abs(u[:, j] * v[:, i]))
+    if np.ndim(rho) == 0:
+        crad = rho * (norm_u[:, i] + norm_u[:, j]) + rho * rho
+    else:  # |cross(u_i + e_i, u_j + e_j) - cross(u_i, u_j)| <= |e_i| |u_j| + |u_i| |e_j| + |e_i| |e_j|
+        crad = rho[:, i] * norm_u[:, j] + norm_u[:, i] * rho[:, j] + rho[:, i] * rho[:, j]
+    crad = crad + 4.0 * EPS * (np.abs(u[:, i] * v[:, j]) + np.abs(u[:, j] * v[:, i]))
     c = (c0 - crad, c0 + crad)
     c2 = iv.square(c)
     wi, wj, w1i, w1j, w2i, w2j = (sub(x, k) for x, k in ((w, i), (w, j), (w1, i), (w1, j), (w2, i), (w2, j)))
     wij = iv.mul_pos(wi, wj)
 
     def diag_block(w_self, w1_self, w2_self, w_other, a_self, p_self):
-        inner = madd(mscale(outer(a_self, a_self), iv.scale(mul(c2, w2_self), 4.0)), eye(iv.scale(mul(c2, w1_self), 2.0)))
+        inner = madd(mscale(outer(a_self, a_self), iv.scale(iv.mul_pos(w2_self, c2), 4.0)),
+                     eye(iv.scale(iv.mul_pos(w1_self, c2), 2.0)))
         cross_terms = mscale(madd(outer(a_self, p_self), outer(p_self, a_self)), iv.scale(mul(w1_self, c), 4.0))
-        return madd(mscale(madd(inner, cross_terms), w_other), mscale(outer(p_self, p_self), iv.scale(wij, 2.0)))
+        return madd(mscale_pos(madd(inner, cross_terms), w_other), mscale_pos(outer(p_self, p_self), iv.scale(wij, 2.0)))
 
     h_ii = diag_block(wi, w1i, w2i, wj, ai, pi)
     h_jj = diag_block(wj, w1j, w2j, wi, aj, pj)
     rot = [[zero_p := (np.zeros_like(c0), np.zeros_like(c0)), c], [(-c[1], -c[0]), zero_p]]
-    h_ij = madd(madd(mscale(outer(ai, aj), iv.scale(mul(mul(w1i, w1j), c2), 4.0)),
-                     mscale(outer(pi, aj), iv.scale(mul(mul(wi, w1j), c), 4.0))),
-                madd(mscale(outer(ai, pj), iv.scale(mul(mul(w1i, wj), c), 4.0)),
-                     mscale(madd(outer(pi, pj), rot), iv.scale(wij, 2.0))))
+    h_ij = madd(madd(mscale(outer(ai, aj), iv.scale(iv.mul_pos(mul(w1i, w1j), c2), 4.0)),
+                     mscale(outer(pi, aj), iv.scale(mul(iv.mul_pos(w1j, wi), c), 4.0))),
+                madd(mscale(outer(ai, pj), iv.scale(mul(iv.mul_pos(w1i, wj), c), 4.0)),
+                     mscale_pos(madd(outer(pi, pj), rot), iv.scale(wij, 2.0))))
     # assemble the interval Hessian of f = trace - lam det, (C, 2L, 2L), slot n at rows 2n, 2n+1: a diagonal block
     # sums the pairs of its slot (incidence products), an off-diagonal block is one pair's
     nc = u.shape[0]
@@ -278,14 +485,7 @@ def _quadratic_bound(model: Model, u: np.ndarray, v: np.ndarray, rho: float, lam
             o_lo, o_hi = -lam_ * h_ij[r_][c_][1], -lam_ * h_ij[r_][c_][0]
             lo[:, 2 * i + r_, 2 * j + c_], hi[:, 2 * i + r_, 2 * j + c_] = o_lo, o_hi
             lo[:, 2 * j + c_, 2 * i + r_], hi[:, 2 * j + c_, 2 * i + r_] = o_lo, o_hi  # the block (j, i) = (i, j)^T
-    mid, rad = 0.5 * (lo + hi), 0.5 * (hi - lo)
-    mag = np.maximum(np.abs(lo), np.abs(hi))
-    blocks = lambda x: np.sqrt((x.reshape(nc, window, 2, window, 2) ** 2).sum(axis=(2, 4))).sum(axis=(1, 2))  # noqa: E731
-    with np.errstate(invalid="ignore"):
-        top = np.linalg.eigvalsh(0.5 * (mid + np.swapaxes(mid, 1, 2)))[:, -1]
-    spectral = window * np.maximum(top, 0.0) + blocks(rad)
-    out = 0.5 * rho * rho * np.minimum(np.where(np.isfinite(spectral), spectral, np.inf), blocks(mag))
-    return np.where(np.isfinite(out), out, np.inf)
+    return lo, hi
 
 
 def _neg(x: iv.Interval) -> iv.Interval:
@@ -299,8 +499,6 @@ def worst_displacements(model: Model, q_m: np.ndarray, targets_m: np.ndarray, to
                         steps: int = ASCENT_STEPS) -> tuple[np.ndarray, np.ndarray]:
     """Displaced echo positions (R, L, 2), each within ``tolerance_m`` of ``q_m``, that locally maximise Phi at the
     targets, and a rigorous lower bound of Phi there (R,) (module docstring; the best of the steps is kept)."""
-    from uav_isac_ros.certificate.terms import crb_bounds_of_positions
-
     e = float(tolerance_m) * INSIDE_DISC
     best_q = np.array(q_m, float)
     best = crb_bounds_of_positions(model, best_q, targets_m)[0]
