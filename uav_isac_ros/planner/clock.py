@@ -12,6 +12,10 @@ gives every phase its end as an absolute ``time.perf_counter()`` value:
   and PLAN.json). A final check the deadline cuts falls back on the certificate the accepted iterate already
   holds (decide mode, exact formulas: it proves the plan, without the closed gap).
 * ``hard_end``: t0 + max(1.1 L, L + 1 s): the call returns before it.
+* ``last_resort_end``: while no plan is proven, the seed's initial loop (the last resort) may be searched beyond
+  ``work_end``, until halfway to ``check_end``: the slack the contract grants the call is better spent on a proven
+  loop than on returning ``failed`` (a limit far below a plan's cost, even 1e-6 s, still gets the loop the seed's
+  step a finds first, as before the deadline); its check still ends by ``check_end``.
 
 The final check's reserve is budgeted from the measured cost of the checks so far (``note_check``): the
 largest check seen, times ``FINAL_CHECK_FACTOR`` (the gap mode costs about 1.5 times the decide mode on the
@@ -67,6 +71,10 @@ class PlanClock:
     @property
     def work_end(self) -> float:
         return min(self.t0 + self.time_limit_s, self.check_end)
+
+    @property
+    def last_resort_end(self) -> float:
+        return self.work_end + 0.5 * max(self.check_end - self.work_end, 0.0)
 
     # -- reading it -----------------------------------------------------------------------------------
     @property

@@ -18,6 +18,7 @@ start and the exchange runs from it.
 """
 from __future__ import annotations
 
+import time
 from typing import Optional
 
 import numpy as np
@@ -116,7 +117,8 @@ def plan_nlp(ctx: PlanContext, warm_xy_m: Optional[np.ndarray] = None) -> Outcom
             break
     if ctx.best is None:  # no start gave a checked trajectory: the seed's initial loop (step a, by the deadline: the
         ctx.start_label = "cold"  # time kept for it), then its feasibility phase, then the exchange from there
-        xy0 = initial_trajectory(ctx, should_stop=lambda: ctx.remaining_s() <= 0.0)  # issue 24: the best loop by the deadline
+        xy0 = initial_trajectory(ctx, should_stop=lambda: ctx.clock.cancelled() or time.perf_counter() > ctx.clock.last_resort_end)
+        # issue 24: the best loop by the deadline's slack for the last resort (``PlanClock.last_resort_end``)
         chk = ctx.check(xy0)
         # the exchange accepts its start when the check passed (its rounds run only while time is left); issue 24:
         # the feasibility phase only with FEASIBILITY_MIN_S left

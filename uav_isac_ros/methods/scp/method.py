@@ -34,6 +34,8 @@ surrogates are tight there), so that sequence never decreases; the returned valu
 """
 from __future__ import annotations
 
+import time
+
 from abc import abstractmethod
 from dataclasses import dataclass
 from typing import ClassVar, Optional
@@ -102,7 +104,10 @@ class ScpFamilyMethod(PlanningMethod):
                 outcome = self.iterate_from(ctx, sub, selector, warm)
                 ctx.check_time()
             ctx.start_label = "cold"
-            cold = feasibility_phase(ctx, sub, initial_trajectory(ctx, should_stop=lambda: ctx.remaining_s() <= 0.0), selector)
+            # the seed's loop by the deadline; with nothing proven yet, by the last resort's end (``PlanClock``)
+            loop_end = ctx.clock.last_resort_end if ctx.best is None else ctx.clock.work_end
+            cold = feasibility_phase(ctx, sub, initial_trajectory(
+                ctx, should_stop=lambda: ctx.clock.cancelled() or time.perf_counter() > loop_end), selector)
             cold_outcome = self.iterate_from(ctx, sub, selector, cold)
             outcome = cold_outcome if outcome is None or ctx.best_start == "cold" else outcome
         except PlanStopped:
