@@ -238,10 +238,10 @@ def test_poses_outside_the_judged_span_are_not_judged():
     feed(m, late, lambda t: np.tile([50.0, 0.0], (t.size, 1)))
     r = m.report(int(late[-1]))
     assert r.level == TrackingLevel.OK and r.poses_judged == after.size
-    m.set_judged_span(None, None)  # open again: off the loop now warns
+    m.set_judged_span(0, None)  # open again: off the loop now warns
     feed(m, times_ns(7 * SLOT_S, 8 * SLOT_S + 0.5), lambda t: np.tile([50.0, 0.0], (t.size, 1)))
     assert m.report(START_NS + int(8.5 * SLOT_S * NS_PER_S)).level == TrackingLevel.WARN
-    m.set_judged_span(None, None, known=False)  # the loop not streamed at all: nothing judged
+    m.set_judged_span(None, None)  # the loop not streamed at all: nothing judged
     judged = m.poses_judged
     feed(m, times_ns(8.6 * SLOT_S, 9 * SLOT_S))
     assert m.poses_judged == judged

@@ -75,15 +75,14 @@ class TrackingMonitor:
         self.loop: Optional[Loop] = None
         self.tolerance_m = float("nan")
         self.last_received_ns: Optional[int] = None  # when the last pose arrived (any plan, even none)
-        self._judged_from_ns: Optional[int] = None  # poses stamped before it are not judged (None: no bound)
+        self._judged_from_ns: Optional[int] = _NONE  # poses stamped before it are not judged (None: none is)
         self._judged_until_ns: Optional[int] = None  # poses stamped at or after it are not judged (None: no bound)
-        self._judge_none = False  # no span at all (the loop not commanded yet)
         self._reset(0)
 
-    def set_judged_span(self, from_ns: Optional[int], until_ns: Optional[int], known: bool = True) -> None:
-        """Judge only the poses stamped in ``[from_ns, until_ns)`` (None: that side open); ``known`` False: none
-        (the loop is not commanded at all yet). The record is kept: a span only filters the poses to come."""
-        self._judge_none = not known
+    def set_judged_span(self, from_ns: Optional[int], until_ns: Optional[int]) -> None:
+        """Judge only the poses stamped in ``[from_ns, until_ns)``, the stream's ``loop_span_ns`` (``from_ns`` None:
+        the loop is not commanded yet, nothing is judged; ``until_ns`` None: open). Until it is first called every
+        pose of the plan is judged. The record is kept: a span only filters the poses to come."""
         self._judged_from_ns = None if from_ns is None else int(from_ns)
         self._judged_until_ns = None if until_ns is None else int(until_ns)
 
@@ -129,9 +128,8 @@ class TrackingMonitor:
         if loop is None:
             return
         of_plan = stamps >= loop.start_ns
-        keep = of_plan & (not self._judge_none)
-        if self._judged_from_ns is not None:
-            keep &= stamps >= self._judged_from_ns
+        judged_from = self._judged_from_ns
+        keep = of_plan & (stamps >= judged_from) if judged_from is not None else np.zeros_like(of_plan)
         if self._judged_until_ns is not None:
             keep &= stamps < self._judged_until_ns
         self.poses_not_judged += int(np.count_nonzero(of_plan) - np.count_nonzero(keep))

@@ -316,8 +316,7 @@ class TrajectoryServerNode(ManagedNode):
                 if active is not None and active is not self._monitored:
                     self._monitored = active
                     self._monitor.set_plan(active.loop, active.tolerance_m)
-                span_from, span_until = self._stream.loop_span_ns()  # transfers and holds are not judged
-                self._monitor.set_judged_span(span_from, span_until, known=span_from is not None)
+                self._monitor.set_judged_span(*self._stream.loop_span_ns())  # transfers and holds are not judged
             if sp is None or not self.context.ok():
                 self._last_setpoint_s = None
                 return

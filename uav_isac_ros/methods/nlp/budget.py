@@ -15,7 +15,10 @@ Neither binds unless the time limit does: with the stored plans' limit (1e4 s) t
 """
 from __future__ import annotations
 
+from uav_isac_ros.methods.scp.initialization import initial_trajectory
+from uav_isac_ros.model.schedule import best_schedule
 from uav_isac_ros.planner.context import PlanContext
+from uav_isac_ros.planner.records import Phase
 
 INITIAL_LOOP = "initial loop"  # the start from the seed's initial loop under a short limit (``insurance``)
 INSURANCE_SHARE = 0.3  # while nothing is accepted: this fraction of the time left waits for the last resort
@@ -51,10 +54,6 @@ def short_limit(ctx: PlanContext) -> bool:
 def insurance(ctx: PlanContext, until_s: float) -> None:
     """The seed's initial loop (Algorithm 1 a, ``initial_trajectory``) searched until plan time ``until_s``,
     exactly checked and accepted if it passes: a proven plan to return should the NLP's starts not reach one."""
-    from uav_isac_ros.methods.scp.initialization import initial_trajectory
-    from uav_isac_ros.model.schedule import best_schedule
-    from uav_isac_ros.planner.records import Phase
-
     xy0 = initial_trajectory(ctx, should_stop=lambda: ctx.remaining_s() <= 0.0 or ctx.elapsed_s > until_s,
                              largest_feasible=True)
     chk = ctx.check(xy0)
