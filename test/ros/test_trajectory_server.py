@@ -140,7 +140,11 @@ def test_transfer_from_a_vehicle_200_m_off_the_loop(world):
     first = sp.setpoint_trajectory_from_ros(first, "map")
     assert np.linalg.norm(first.xy_m - vehicle) <= 0.5 and first.altitude_m == ALTITUDE_M
     assert "transfer from the vehicle's position onto the loop" in w.server.text()
-    info = wait_until(lambda: stream_values(w, lambda v: v["mode"] == "transfer"), 5.0, "the transfer's status")[-1]
+    # trajectory_timed and plan_parameters are two latched topics: their order is not given, and a trajectory that
+    # comes first streams at the fallback limits until its plan_parameters arrive (then the server gives it them)
+    info = wait_until(lambda: stream_values(w, lambda v: v["mode"] == "transfer"
+                                                 and float(v.get("max_speed_mps", "nan")) == V_MPS),
+                      5.0, "the transfer's status with the plan's limits")[-1]
     assert float(info["transfer_speed_bound_mps"]) <= V_MPS
     assert float(info["transfer_acceleration_bound_mps2"]) <= A_MPS2
     assert float(info["max_speed_mps"]) == V_MPS and float(info["max_acceleration_mps2"]) == A_MPS2
