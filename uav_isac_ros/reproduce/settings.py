@@ -69,7 +69,9 @@ class Settings:
             scenario_updates={"num_slots": 8, "localization_slots": 3, "max_iterations": 2},
             xi_sweep=(2.5, 5.0), radius_sweep=(30.0, 50.0), convergence_xis=(2.5, 5.0), trajectory_xis=(2.5, 5.0),
             inset_xis=(2.5, 5.0), reference_seeds=2, miss_xis=(2.5, 5.0), miss_seeds=1, miss_trajectories=120,
-            time_limit_s={"paper": 6.0, "default": 6.0, "scp": 6.0, "taylor-adaptive": 6.0, "taylor-fixed": 6.0},
+            # 20 s: the runs end at max_iterations (2) long before it; since time_limit_s is a deadline, 6 s left the
+            # paper method no accepted iterate on a loaded machine (measured: a fresh-clone CI beside other jobs)
+            time_limit_s={"paper": 20.0, "default": 20.0, "scp": 20.0, "taylor-adaptive": 20.0, "taylor-fixed": 20.0},
             dense_audit_samples=2500, truth_samples=5000,
         )
 
