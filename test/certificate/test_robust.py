@@ -635,3 +635,46 @@ def test_displacement_branch_and_bound_proves_only_levels_above_the_found_maximu
     run()
     STATS[("split: cases, with a level only the split proves", counts["cases"], counts["split_only"])].append(1.0)
     assert counts["split_only"] >= 5, counts  # not vacuous: the split decides where the whole-disc test cannot
+
+
+# -- the interval Hessian of f = trace J - lambda det J ----------------------------------------------
+
+
+def _f_of_offsets(a: np.ndarray, h: float, eta: float, lam: float) -> float:
+    """f = trace J - lam det J at offsets a (L, 2), J = sum_n w(t_n) a_n a_n^T (independent of the module)."""
+    t = (a * a).sum(-1) + h * h
+    w = eta / t**3 + 8.0 / t**2
+    jm = np.einsum("l,li,lj->ij", w, a, a)
+    return float(jm[0, 0] + jm[1, 1] - lam * (jm[0, 0] * jm[1, 1] - jm[0, 1] ** 2))
+
+
+def test_the_interval_hessian_holds_the_hessian_at_every_sampled_point_of_its_box(base_model):
+    """``_hessian_interval`` (lo, hi) over the box ``a_n in (u_n, v_n) +- rho_n`` contains the Hessian of f at
+    points of the box (central second differences of an independent f, to their rounding). Boxes from 6 m down to
+    0.1 mm: on the small ones the interval is tight, so a wrong term (a factor 2 of any one) falls outside."""
+    from uav_isac_ros.certificate.robust import _hessian_interval
+
+    rng = np.random.default_rng(24)
+    for case in range(16):
+        L = int(rng.integers(3, 6))
+        model = _model(base_model, L, float(rng.uniform(10.0, 40.0)), base_model.eta_m2)
+        u, v = rng.normal(0.0, 40.0, (1, L)), rng.normal(0.0, 40.0, (1, L))
+        rho = rng.uniform(0.1, 6.0, (1, L)) if case % 2 else 10.0 ** rng.uniform(-4.0, -2.0, (1, L))
+        lam = np.array([rng.uniform(0.5, 5.0)])
+        lo, hi = _hessian_interval(model, u, v, rho, lam)
+        scale = float(np.max(np.maximum(np.abs(lo), np.abs(hi))))
+        for _ in range(6):
+            a = np.column_stack((u[0], v[0])) + rng.uniform(-1.0, 1.0, (L, 2)) * rho[0][:, None]
+            step = 1e-2
+            hess = np.zeros((2 * L, 2 * L))
+            for k in range(2 * L):
+                for m in range(2 * L):
+                    vals = []
+                    for sk, sm in ((1, 1), (1, -1), (-1, 1), (-1, -1)):
+                        b = a.copy().ravel()
+                        b[k] += sk * step
+                        b[m] += sm * step
+                        vals.append(sk * sm * _f_of_offsets(b.reshape(L, 2), model.altitude_m, model.eta_m2, lam[0]))
+                    hess[k, m] = sum(vals) / (4.0 * step * step)
+            slack = 1e-7 * scale
+            assert np.all(hess >= lo[0] - slack) and np.all(hess <= hi[0] + slack)

@@ -9,7 +9,8 @@ import pytest
 from uav_isac_ros.certificate import certify
 from uav_isac_ros.check.exact import exact_check
 from uav_isac_ros.planner import PlanStatus, ReasonCode, plan
-from uav_isac_ros.planner.clock import FINAL_CHECK_FACTOR, PACKAGING_S, PlanClock, hard_limit_s
+from uav_isac_ros.planner.clock import (CHECK_SHARE, FINAL_CHECK_FACTOR, MIN_FINAL_RESERVE_S, PACKAGING_S,
+                                       UNCAPPED_CHECK_S, PlanClock, hard_limit_s)
 from uav_isac_ros.planner.context import PlanContext
 from uav_isac_ros.planner.problem import PlanProblem
 from uav_isac_ros.scenario import Scenario
@@ -38,6 +39,23 @@ def test_the_clock_keeps_the_final_checks_reserve_from_the_measured_checks():
     assert clock.final_reserve_s == pytest.approx(FINAL_CHECK_FACTOR * 0.6)
     assert clock.check_end == pytest.approx(111.0 - PACKAGING_S - FINAL_CHECK_FACTOR * 0.6)
     assert clock.work_end == pytest.approx(clock.check_end) and clock.work_end < 110.0  # ends early enough for it
+
+
+def test_a_refused_candidates_check_does_not_set_the_final_checks_reserve():
+    clock = PlanClock(10.0, t0=100.0)
+    clock.note_check(5.0, passed=False)  # stopped at its witness or its budget: says nothing of the final check
+    assert clock.final_reserve_s == pytest.approx(MIN_FINAL_RESERVE_S)
+    clock.note_check(0.4, passed=True)
+    assert clock.final_reserve_s == pytest.approx(FINAL_CHECK_FACTOR * 0.4)
+
+
+def test_one_candidates_check_may_take_half_the_time_left_unless_little_is_left():
+    clock = PlanClock(100.0, t0=0.0)
+    end = clock.check_end
+    assert clock.candidate_check_end(10.0) == pytest.approx(10.0 + CHECK_SHARE * (end - 10.0))
+    near = end - 0.5 * UNCAPPED_CHECK_S
+    assert clock.candidate_check_end(near) == end  # at the end of the budget a check may use all that is left
+    assert clock.candidate_check_end(end + 1.0) == end
 
 
 @pytest.mark.parametrize("limit_s", [0.05, 0.5, 1.5])

@@ -59,7 +59,7 @@ _CHILDREN = np.array([[-0.5, -0.5], [0.5, -0.5], [-0.5, 0.5], [0.5, 0.5]])
 def certify(model: Model, region: Union[Region, RegionCells], xy_m: np.ndarray, limit_m2: Optional[float] = None,
             tolerance: Optional[float] = None, cell_budget: Optional[int] = None,
             slots: Optional[np.ndarray] = None, tracking_tolerance_m: Optional[float] = None,
-            deadline_s: Optional[float] = None) -> Certificate:
+            deadline_s: Optional[float] = None, stop_at_violation: bool = False) -> Certificate:
     """Bound the whole-region CRB of every start slot of the trajectory ``xy_m`` (N, 2).
 
     Give ``limit_m2`` (decide mode), ``tolerance`` (gap mode), or both; ``slots`` restricts the
@@ -81,6 +81,10 @@ def certify(model: Model, region: Union[Region, RegionCells], xy_m: np.ndarray, 
     end after it (its cost estimated from this level's per cell), the slots still open stop ``"undecided"``
     (``Certificate.timed_out``), as at the cell budget: a candidate the deadline cuts is refused, never accepted.
     The first level is always bounded.
+
+    ``stop_at_violation``: once a level shows a violated slot, the slots still open stop ``"undecided"`` (a
+    candidate that is refused anyway is refused after that level: the exchange's checks at a tracking tolerance,
+    where proving the other slots takes seconds).
     """
     t0 = time.perf_counter()
     xy = np.asarray(xy_m, float)
@@ -199,7 +203,9 @@ def certify(model: Model, region: Union[Region, RegionCells], xy_m: np.ndarray, 
         # the deadline: the next level would end after it (its cost estimated from this level's, per cell)
         late = deadline_s is not None and bool(np.any(open_ & ~stop)) and (time.perf_counter() + (
             time.perf_counter() - level_t0) * 4.0 * int(count[open_ & ~stop].sum()) / max(cell_slot.size, 1) > deadline_s)
-        if half * 0.5 < half_min or late:  # no finer cells (or no time left): what is left cannot be decided
+        if stop_at_violation and bool(np.any(viol)):
+            stop = open_.copy()
+        elif half * 0.5 < half_min or late:  # no finer cells (or no time left): what is left cannot be decided
             stop = open_.copy()
             timed_out = timed_out or (late and not half * 0.5 < half_min)
         elif used + 4 * int(count[open_ & ~stop].sum()) > cell_budget:

@@ -22,7 +22,12 @@ def sub(x: Interval, y: Interval) -> Interval:
 def mul(x: Interval, y: Interval) -> Interval:
     """Product of two signed intervals (the extremes are among the four corner products)."""
     a, b, c, d = x[0] * y[0], x[0] * y[1], x[1] * y[0], x[1] * y[1]
-    return np.minimum(np.minimum(a, b), np.minimum(c, d)), np.maximum(np.maximum(a, b), np.maximum(c, d))
+    lo, hi = np.minimum(a, b), np.maximum(a, b)  # then in place: fewer temporaries, the same values
+    if lo.shape == c.shape == d.shape:
+        np.minimum(lo, c, out=lo), np.minimum(lo, d, out=lo)
+        np.maximum(hi, c, out=hi), np.maximum(hi, d, out=hi)
+        return lo, hi
+    return np.minimum(np.minimum(lo, c), d), np.maximum(np.maximum(hi, c), d)
 
 
 def mul_pos(x: Interval, p: Interval) -> Interval:

@@ -420,26 +420,38 @@ def _hessian_interval(model: Model, u: np.ndarray, v: np.ndarray, rho, lam: np.n
     g1 = iv.add(iv.mul_pos(w1, s2), w)  # (mul_pos: the second factor is >= 0, the same products as mul)
     g2 = iv.add(iv.mul_pos(w2, s2), iv.scale(w1, 2.0))
     ax, ay = (u - rho, u + rho), (v - rho, v + rho)
-    mul = iv.mul
+    mul, add = iv.mul, iv.add
+    # symmetric 2 x 2 interval matrices as (xx, xy, yy); squares where an entry is one (tighter, and cheaper)
+
+    def sym_self(p):  # p p^T
+        return iv.square(p[0]), mul(p[0], p[1]), iv.square(p[1])
+
+    def sym_pair(p, q):  # p q^T + q p^T
+        return iv.scale(mul(p[0], q[0]), 2.0), add(mul(p[0], q[1]), mul(p[1], q[0])), iv.scale(mul(p[1], q[1]), 2.0)
+
+    def sym_scale(x, k):  # k an interval
+        return tuple(mul(e, k) for e in x)
+
+    def sym_scale_pos(x, k):  # k an interval >= 0
+        return tuple(iv.mul_pos(e, k) for e in x)
+
+    def sym_add(x, y):
+        return tuple(add(a, b) for a, b in zip(x, y))
+
+    def sym_eye(k):  # k I
+        return k, (np.zeros_like(k[0]), np.zeros_like(k[0])), k
 
     def outer(p, q):  # 2 x 2 interval matrix p q^T, entries [[xx, xy], [yx, yy]]
         return [[mul(p[0], q[0]), mul(p[0], q[1])], [mul(p[1], q[0]), mul(p[1], q[1])]]
 
     def madd(x, y):
-        return [[iv.add(x[r][c], y[r][c]) for c in (0, 1)] for r in (0, 1)]
+        return [[add(x[r][c], y[r][c]) for c in (0, 1)] for r in (0, 1)]
 
     def mscale(x, k):  # k an interval
         return [[mul(x[r][c], k) for c in (0, 1)] for r in (0, 1)]
 
-    def mscale_pos(x, k):  # k an interval >= 0
-        return [[iv.mul_pos(x[r][c], k) for c in (0, 1)] for r in (0, 1)]
-
-    def eye(k):  # k I for an interval k
-        zero = (np.zeros_like(k[0]), np.zeros_like(k[0]))
-        return [[k, zero], [zero, k]]
-
     a_vec = (ax, ay)
-    h_tr = madd(mscale(outer(a_vec, a_vec), iv.scale(g2, 4.0)), eye(iv.scale(g1, 2.0)))  # (C, L) entries
+    h_tr = sym_add(sym_scale(sym_self(a_vec), iv.scale(g2, 4.0)), sym_eye(iv.scale(g1, 2.0)))  # (C, L) entries
     i, j = pair_indices(window)
     sub = lambda x, k: (x[0][:, k], x[1][:, k])  # noqa: E731
     ai, aj = (sub(ax, i), sub(ay, i)), (sub(ax, j), sub(ay, j))
@@ -456,19 +468,21 @@ def _hessian_interval(model: Model, u: np.ndarray, v: np.ndarray, rho, lam: np.n
     wi, wj, w1i, w1j, w2i, w2j = (sub(x, k) for x, k in ((w, i), (w, j), (w1, i), (w1, j), (w2, i), (w2, j)))
     wij = iv.mul_pos(wi, wj)
 
-    def diag_block(w_self, w1_self, w2_self, w_other, a_self, p_self):
-        inner = madd(mscale(outer(a_self, a_self), iv.scale(iv.mul_pos(w2_self, c2), 4.0)),
-                     eye(iv.scale(iv.mul_pos(w1_self, c2), 2.0)))
-        cross_terms = mscale(madd(outer(a_self, p_self), outer(p_self, a_self)), iv.scale(mul(w1_self, c), 4.0))
-        return madd(mscale_pos(madd(inner, cross_terms), w_other), mscale_pos(outer(p_self, p_self), iv.scale(wij, 2.0)))
+    def diag_block(w1_self, w2_self, w_other, a_self, p_self):  # symmetric (xx, xy, yy)
+        inner = sym_add(sym_scale(sym_self(a_self), iv.scale(iv.mul_pos(w2_self, c2), 4.0)),
+                        sym_eye(iv.scale(iv.mul_pos(w1_self, c2), 2.0)))
+        cross_terms = sym_scale(sym_pair(a_self, p_self), iv.scale(mul(w1_self, c), 4.0))
+        return sym_add(sym_scale_pos(sym_add(inner, cross_terms), w_other),
+                       sym_scale_pos(sym_self(p_self), iv.scale(wij, 2.0)))
 
-    h_ii = diag_block(wi, w1i, w2i, wj, ai, pi)
-    h_jj = diag_block(wj, w1j, w2j, wi, aj, pj)
+    h_ii = diag_block(w1i, w2i, wj, ai, pi)
+    h_jj = diag_block(w1j, w2j, wi, aj, pj)
     rot = [[zero_p := (np.zeros_like(c0), np.zeros_like(c0)), c], [(-c[1], -c[0]), zero_p]]
     h_ij = madd(madd(mscale(outer(ai, aj), iv.scale(iv.mul_pos(mul(w1i, w1j), c2), 4.0)),
                      mscale(outer(pi, aj), iv.scale(mul(iv.mul_pos(w1j, wi), c), 4.0))),
                 madd(mscale(outer(ai, pj), iv.scale(mul(iv.mul_pos(w1i, wj), c), 4.0)),
-                     mscale_pos(madd(outer(pi, pj), rot), iv.scale(wij, 2.0))))
+                     [[iv.mul_pos(e, iv.scale(wij, 2.0)) for e in row] for row in madd(outer(pi, pj), rot)]))
+    sym_at = ((0, 1), (1, 2))  # the (xx, xy, yy) entry of row r, column c
     # assemble the interval Hessian of f = trace - lam det, (C, 2L, 2L), slot n at rows 2n, 2n+1: a diagonal block
     # sums the pairs of its slot (incidence products), an off-diagonal block is one pair's
     nc = u.shape[0]
@@ -479,8 +493,9 @@ def _hessian_interval(model: Model, u: np.ndarray, v: np.ndarray, rho, lam: np.n
     diag = 2 * np.arange(window)
     for r_ in (0, 1):
         for c_ in (0, 1):
-            d_lo = h_tr[r_][c_][0] - lam_ * (h_ii[r_][c_][1] @ inc_i + h_jj[r_][c_][1] @ inc_j)
-            d_hi = h_tr[r_][c_][1] - lam_ * (h_ii[r_][c_][0] @ inc_i + h_jj[r_][c_][0] @ inc_j)
+            e_ = sym_at[r_][c_]
+            d_lo = h_tr[e_][0] - lam_ * (h_ii[e_][1] @ inc_i + h_jj[e_][1] @ inc_j)
+            d_hi = h_tr[e_][1] - lam_ * (h_ii[e_][0] @ inc_i + h_jj[e_][0] @ inc_j)
             lo[:, diag + r_, diag + c_], hi[:, diag + r_, diag + c_] = d_lo, d_hi
             o_lo, o_hi = -lam_ * h_ij[r_][c_][1], -lam_ * h_ij[r_][c_][0]
             lo[:, 2 * i + r_, 2 * j + c_], hi[:, 2 * i + r_, 2 * j + c_] = o_lo, o_hi

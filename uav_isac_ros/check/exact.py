@@ -25,7 +25,8 @@ from typing import Optional
 
 import numpy as np
 
-from uav_isac_ros.certificate import Certificate, certify
+from uav_isac_ros.certificate import Certificate
+from uav_isac_ros.certificate.slot_groups import certify_in_groups
 from uav_isac_ros.model.system import Model
 from uav_isac_ros.check.audit import RegionAudit, WorstCase
 from uav_isac_ros.check.motion import MotionCheck, check_motion
@@ -201,7 +202,8 @@ def worst_points(audit: RegionAudit, model: Model, xy_m: np.ndarray, cert: Certi
 def exact_check(model: Model, audit: RegionAudit, xy_m: np.ndarray, refine_above_m2: float = 0.0,
                 fixed_start_m: np.ndarray | None = None, tolerance: Optional[float] = None,
                 cell_budget: Optional[int] = None, interpolation: Optional[Interpolation] = None,
-                velocities_mps: Optional[np.ndarray] = None, deadline_s: Optional[float] = None) -> CheckReport:
+                velocities_mps: Optional[np.ndarray] = None, deadline_s: Optional[float] = None,
+                workers: int = 1, stop_at_violation: bool = False) -> CheckReport:
     """Check speed, detection over D and the proven CRB over D for every start slot (and, with
     ``fixed_start_m``, that the first pose is that point: a continuous plan switch). With the model's
     ``max_acceleration_mps2`` the commanded spline's speed and acceleration bounds of every segment too
@@ -216,11 +218,14 @@ def exact_check(model: Model, audit: RegionAudit, xy_m: np.ndarray, refine_above
     ``CheckReport.verdicts`` holds the typed verdict of every constraint and slot. ``deadline_s`` (a
     ``time.perf_counter()`` value: the plan clock's): the certificate's deadline (slots still open then are
     undecided, so the check fails), and no pattern search for ``worst`` when less time than the certificate took is
-    left.
+    left. ``workers``: threads for a robust certificate (eps > 0: its start slots in fixed groups,
+    ``certificate.slot_groups``; the verdict does not depend on it). ``stop_at_violation``: the certificate stops
+    at the first level that shows a violation (``certify``): a refused candidate's report then names the violations
+    found by then.
     """
     xy = np.asarray(xy_m, float)
-    cert = certify(model, audit.region, xy, limit_m2=model.crb_max_m2, tolerance=tolerance, cell_budget=cell_budget,
-                   deadline_s=deadline_s)
+    cert = certify_in_groups(model, audit.region, xy, workers=workers, limit_m2=model.crb_max_m2, tolerance=tolerance,
+                             cell_budget=cell_budget, deadline_s=deadline_s, stop_at_violation=stop_at_violation)
     if deadline_s is not None and time.perf_counter() + cert.elapsed_s > deadline_s:
         refine_above_m2 = math.inf  # the candidates for F are the certificate's own points: no time to refine them
     worst = worst_points(audit, model, xy, cert, refine_above_m2)

@@ -73,7 +73,8 @@ def verify(scenario: Scenario, xy_m: np.ndarray, tolerance: float = 1e-3, cell_b
         scenario = scenario.with_updates(tracking_tolerance_m=tracking_tolerance_m)
     model = model_of(scenario)
     chk = exact_check(model, RegionAudit(scenario.region), xy_m, refine_above_m2=math.inf, tolerance=tolerance,
-                      cell_budget=cell_budget, interpolation=interpolation, velocities_mps=velocities_mps)
+                      cell_budget=cell_budget, interpolation=interpolation, velocities_mps=velocities_mps,
+                      workers=scenario.plan_workers)
     return report_of(chk)
 
 

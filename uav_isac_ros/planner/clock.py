@@ -30,6 +30,9 @@ from typing import Callable, Optional
 
 FINAL_CHECK_FACTOR = 3.0  # the final check's reserve: this times the largest check measured so far
 MIN_FINAL_RESERVE_S = 0.05  # ... and at least this
+CHECK_SHARE = 0.5  # one candidate's check may take at most this share of the time left for the checks ...
+UNCAPPED_CHECK_S = 4.0  # ... when more than this is left (issue 24, robust planning at 5 m: a candidate the certificate
+# could not decide took 75 s of a 120 s limit, and the plan ended with none proven)
 PACKAGING_S = 0.05  # the result, its records and PLAN.json after the final check (measured: < 10 ms for 200 slots)
 
 
@@ -68,6 +71,13 @@ class PlanClock:
     def check_end(self) -> float:
         return self.final_end - self.final_reserve_s
 
+    def candidate_check_end(self, now: float) -> float:
+        """The end of one candidate's check started at ``now``: ``check_end``, but at most ``CHECK_SHARE`` of the
+        time left until it, unless that is under ``UNCAPPED_CHECK_S`` (a candidate the certificate cannot decide
+        is refused at its end and leaves time for another, planned further below the limit)."""
+        left = self.check_end - now
+        return self.check_end if left <= UNCAPPED_CHECK_S else now + CHECK_SHARE * left
+
     @property
     def work_end(self) -> float:
         return min(self.t0 + self.time_limit_s, self.check_end)
@@ -93,6 +103,9 @@ class PlanClock:
             return 0.0
         return self.work_end - time.perf_counter()
 
-    def note_check(self, seconds: float) -> None:
-        """Record what one exact check took (the final check's reserve follows the largest)."""
-        self.longest_check_s = max(self.longest_check_s, float(seconds))
+    def note_check(self, seconds: float, passed: bool = True) -> None:
+        """Record what one exact check took (the final check's reserve follows the largest that passed: the final
+        check runs on an accepted plan, and a refused candidate's check, stopped at its witness or its budget, says
+        nothing of what that costs)."""
+        if passed:
+            self.longest_check_s = max(self.longest_check_s, float(seconds))

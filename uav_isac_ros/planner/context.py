@@ -141,12 +141,14 @@ class PlanContext:
 
     # -- exact evaluation ---------------------------------------------------------------------------
     def check(self, xy_m: np.ndarray) -> CheckReport:
-        """The exact check of an iteration's candidate, by ``PlanClock.check_end`` (a candidate the deadline leaves
-        undecided is refused); its cost sets the final check's reserve."""
+        """The exact check of an iteration's candidate, by ``PlanClock.candidate_check_end`` (a candidate the
+        deadline leaves undecided is refused; with a tracking tolerance it stops at the first violation found); a
+        passed check's cost sets the final check's reserve."""
         t0 = time.perf_counter()
         chk = exact_check(self.model, self.audit, xy_m, fixed_start_m=self.fixed_start_m,
-                          deadline_s=self.clock.check_end)
-        self.clock.note_check(time.perf_counter() - t0)
+                          deadline_s=self.clock.candidate_check_end(t0), workers=self.scenario.plan_workers,
+                          stop_at_violation=self.model.tracking_tolerance_m > 0.0)
+        self.clock.note_check(time.perf_counter() - t0, passed=chk.ok)
         return chk
 
     def slot_rates(self, xy_m: np.ndarray) -> np.ndarray:
@@ -174,6 +176,12 @@ class PlanContext:
         returned = best_schedule(self.slot_rates(it.xy_m))[0]
         u = self.model.throughput_bits_per_hz(it.xy_m, returned, self.users_m)
         return Iterate(it.xy_m, returned, it.local_schedule, u, it.local_objective, it.check)
+
+    def lp_min_throughput(self, xy_m: np.ndarray) -> float:
+        """The min throughput of ``xy_m`` with the exact LP shares (what ``iterate(..., optimal_schedule=True)`` would
+        report), without its exact check."""
+        shares = best_schedule(self.slot_rates(xy_m))[0]
+        return float(self.model.throughput_bits_per_hz(xy_m, shares, self.users_m).min())
 
     # -- reference targets F ------------------------------------------------------------------------
     def add_reference(self, points_m: np.ndarray, tolerance_m: float | None = None) -> np.ndarray:

@@ -63,7 +63,8 @@ def naive_robust_plan(problem: PlanProblem, progress: Callable[[str], None] = la
         res = plan(naive_scenario(problem, c))
         chk = None
         if res.xy_m is not None:
-            chk = exact_check(problem.model, problem.audit, res.xy_m, tolerance=PUBLISHED_TOLERANCE)
+            chk = exact_check(problem.model, problem.audit, res.xy_m, tolerance=PUBLISHED_TOLERANCE,
+                              workers=problem.scenario.plan_workers)
         ok = chk is not None and chk.ok
         tried[c] = (res if ok else None, chk if ok else None)
         worst = "-" if chk is None else f"{chk.worst.max_crb_m2:.4f}"

@@ -186,7 +186,7 @@ def _final(ctx: PlanContext, method: str, outcome: Outcome) -> PlanResult:
         if i > 0 and ctx.remaining_s() <= 0.0 and ctx.stopped:  # a cancel between fallbacks: nothing returned
             return _result(ctx, method, PlanStatus.CANCELLED, CANCELLED_TEXT, ReasonCode.CANCELLED)
         chk = exact_check(ctx.model, ctx.audit, it.xy_m, fixed_start_m=ctx.fixed_start_m, tolerance=CERTIFICATE_TOLERANCE,
-                          deadline_s=ctx.clock.final_end)
+                          deadline_s=ctx.clock.final_end, workers=ctx.scenario.plan_workers)
         if chk.ok:
             break
         if _cut_by_the_deadline(chk) and it.check.ok:  # the iterate's own proof (decide mode, exact formulas)

@@ -36,7 +36,7 @@ def result_from_plan_json(plan: Mapping[str, Any]) -> PlanResult:
     problem = PlanProblem.from_scenario(kept.scenario)
     xy, schedule = kept.trajectory.xy_m, kept.schedule
     _check_carried_velocities(problem, kept.trajectory)
-    chk = exact_check(problem.model, problem.audit, xy, tolerance=PUBLISHED_TOLERANCE)
+    chk = exact_check(problem.model, problem.audit, xy, tolerance=PUBLISHED_TOLERANCE, workers=problem.scenario.plan_workers)
     if not chk.ok:
         raise PlanFileError("trajectory", "fails the exact check: " + "; ".join(chk.failures()))
     res = PlanResult(status=PlanStatus(status), method=kept.method or kept.scenario.method, scenario=kept.scenario,

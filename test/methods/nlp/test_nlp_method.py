@@ -489,3 +489,31 @@ def test_working_set_adds_the_violated_discs_and_hands_their_multipliers_over(sm
             assert np.array_equal(new[:, col], old[:, list(seeded).index(disc)])
         else:
             assert np.all(new[:, col] == 0.0)
+
+
+def test_robust_relaxed_passes_bisect_the_margin_between_the_proven_and_the_undecided_one():
+    from types import SimpleNamespace
+
+    from uav_isac_ros.methods.nlp.method import ROBUST_RELAX_FLOOR, _bracket_open, relaxed_floor
+
+    nlp = SimpleNamespace(proven_margin=0.10, undecided_margin=0.0, margin_floor=0.12)
+    assert relaxed_floor(nlp) == pytest.approx(ROBUST_RELAX_FLOOR * 0.10)  # nothing undecided below: step down
+    nlp.undecided_margin = 0.08
+    assert relaxed_floor(nlp) == pytest.approx(0.09)  # halfway to the undecided margin
+    assert _bracket_open(nlp)
+    nlp.undecided_margin = 0.095
+    assert not _bracket_open(nlp)  # within ROBUST_BRACKET of the proven margin: done
+    nlp = SimpleNamespace(proven_margin=np.inf, undecided_margin=0.0, margin_floor=0.04)
+    assert relaxed_floor(nlp) == pytest.approx(ROBUST_RELAX_FLOOR * 0.04) and not _bracket_open(nlp)
+
+
+def test_the_first_robust_margin_grows_with_the_square_of_eps_over_the_altitude(paper_model):
+    from dataclasses import replace
+
+    from uav_isac_ros.methods.nlp.instance import ROBUST_FIRST_MARGIN, ROBUST_MARGIN_PER_EPS2, first_robust_margin
+
+    assert first_robust_margin(replace(paper_model, tracking_tolerance_m=0.0)) == 0.0
+    assert first_robust_margin(replace(paper_model, tracking_tolerance_m=0.1)) == ROBUST_FIRST_MARGIN
+    at5 = first_robust_margin(replace(paper_model, tracking_tolerance_m=5.0))
+    assert at5 == pytest.approx(ROBUST_MARGIN_PER_EPS2 * (5.0 / paper_model.altitude_m) ** 2)
+    assert first_robust_margin(replace(paper_model, tracking_tolerance_m=5.0, altitude_m=40.0)) == pytest.approx(at5 / 4)

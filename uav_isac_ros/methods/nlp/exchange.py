@@ -33,7 +33,8 @@ NEAR_BINDING = 0.9  # maxima at least this fraction of xi enter F
 MARGIN_GAIN = 1.5  # a refused round's overshoot times this is the next round's margin ...
 MAX_MARGIN = 0.05  # ... up to this
 ROBUST_MARGIN_GAIN = 1.0  # robust rows: the overshoot is added to the margin they were planned at (once)
-ROBUST_MARGIN_GROWTH = 1.5  # ... and an undecided candidate multiplies the margin floor by this
+ROBUST_MARGIN_GROWTH = 2.0  # ... and an undecided candidate multiplies the margin floor by this ...
+ROBUST_MAX_MARGIN = 0.15  # ... up to this (robust rows at 5 m: the certificate's excess is several per cent)
 UNDECIDED_MARGIN = 0.002  # the first margin floor after an undecided robust candidate (then doubled)
 MARGIN_DECAY = 0.0  # an accepted round keeps this fraction of the raised margin (0: back to the base)
 TRUST_SHRINK = 0.5  # after a solve that broke the speed limit or left Omega: trust region = this times its step
@@ -137,6 +138,14 @@ def run_exchange(ctx: PlanContext, nlp: TrajectoryNlp, xy0_m: np.ndarray, label:
                        crb_rows=sol.rows_used, solver_status=sol.status, accepted=False,
                        note=note + "; no finite solution: nothing to check", ipopt_solve=True)
             continue
+        if sol.success and st.current is not None and ctx.lp_min_throughput(sol.xy_m) <= st.current.min_throughput:
+            # IPOPT converged to no better value than the accepted iterate: the exchange converged, and the candidate
+            # is not checked (issue 24: at 5 m that check took 5 to 9 s, for nothing it could change)
+            st.converged = True
+            ctx.record(iteration=st.rounds, phase=Phase.NLP, iterate=None, max_crb_m2=float("nan"), solve_s=sol.solve_s,
+                       crb_rows=sol.rows_used, solver_status=sol.status, accepted=False,
+                       note=note + "; no improvement: converged (not checked)", ipopt_solve=True)
+            break
         chk = ctx.check(sol.xy_m)
         if chk.ok:
             it = ctx.iterate(sol.xy_m, sol.shares, optimal_schedule=True, check=chk)
@@ -157,6 +166,8 @@ def run_exchange(ctx: PlanContext, nlp: TrajectoryNlp, xy0_m: np.ndarray, label:
                            note=note + "; IPOPT did not converge and did not improve: retried within a trust region", ipopt_solve=True)
                 continue
             st.current = ctx.accept(it)
+            if ctx.model.tracking_tolerance_m > 0.0:
+                nlp.proven_margin = min(nlp.proven_margin, st.margin)
             at_base = st.margin <= nlp.margin
             st.xy_m, st.shares, st.duals, st.refused, st.least_over = sol.xy_m, sol.shares, sol.duals, 0, np.inf
             st.trust_m = None
@@ -186,7 +197,11 @@ def run_exchange(ctx: PlanContext, nlp: TrajectoryNlp, xy0_m: np.ndarray, label:
         if robust and chk.motion_ok and chk.detection_ok and chk.crb_undecided:
             # within the robust bound's excess of the limit (its second-order part, certificate/robust.py): plan
             # further below it from now on (kept after an accepted round; doubled while undecided)
-            st.margin_floor = min(MAX_MARGIN, max(ROBUST_MARGIN_GROWTH * st.margin_floor, UNDECIDED_MARGIN))
+            grown = max(ROBUST_MARGIN_GROWTH * st.margin_floor, UNDECIDED_MARGIN)
+            if st.margin < nlp.proven_margin:  # below a margin that gave an accepted iterate: halfway up to it
+                nlp.undecided_margin = max(nlp.undecided_margin, st.margin)
+                grown = min(grown, 0.5 * (st.margin + nlp.proven_margin))
+            st.margin_floor = min(ROBUST_MAX_MARGIN, grown)
             st.margin = max(st.margin, st.margin_floor)
             nlp.margin_floor = max(nlp.margin_floor, st.margin_floor)
         viol = chk.worst.violations(ctx.model.crb_max_m2)

@@ -88,7 +88,20 @@ def solve_or_fail(nlp: "TrajectoryNlp", *args, **kwargs) -> NlpSolution:
 
 
 ROBUST_FIRST_MARGIN = 0.002  # with a tracking tolerance, the first margin floor: the certificate's second-order excess
-# at eps 0.5-1 m on the paper's scenario is 0.1-0.3 %, so a plan at the very limit would be undecided
+# at eps 0.5-1 m on the paper's scenario is 0.1-0.3 %, so a plan at the very limit would be undecided; ...
+ROBUST_MARGIN_PER_EPS2 = 2.0  # ... and at least this times (eps / altitude)^2 (``first_robust_margin``)
+
+
+def first_robust_margin(model: Model) -> float:
+    """The first margin floor of robust CRB rows: ``max(ROBUST_FIRST_MARGIN, ROBUST_MARGIN_PER_EPS2 (eps / H)^2)``.
+
+    The certificate proves a window's worst case over the displacement discs with an excess of second order in
+    eps relative to the distances (``certificate/robust.py``), so a candidate planned closer to the limit than that
+    is undecided, and each undecided candidate costs a whole certificate. Measured on the paper's scenario at xi 2.5
+    (H = 20 m): the first accepted candidates lay 2.5 % below the limit at 2 m, 1.1 % at 3 m (with the displacement
+    split), and at 5 m a candidate 6.7 % below it was still undecided."""
+    ratio = model.tracking_tolerance_m / model.altitude_m
+    return max(ROBUST_FIRST_MARGIN, ROBUST_MARGIN_PER_EPS2 * ratio * ratio) if ratio > 0.0 else 0.0
 
 
 class TrajectoryNlp:
@@ -104,7 +117,11 @@ class TrajectoryNlp:
         # a tracking tolerance: the CRB rows are the robust ones (``kernels._crb_core``), except inside
         # ``nominal_rows``; ``margin_floor``: the margin undecided robust candidates showed (kept across exchanges)
         self.robust_rows = model.tracking_tolerance_m > 0.0
-        self.margin_floor = ROBUST_FIRST_MARGIN if self.robust_rows else 0.0
+        self.margin_floor = first_robust_margin(model) if self.robust_rows else 0.0
+        # robust rows: the smallest margin an accepted iterate was planned at, and the largest below it whose
+        # candidate the certificate left undecided (``exchange.py``; the re-relaxation bisects between them)
+        self.proven_margin = np.inf
+        self.undecided_margin = 0.0
         self.fixed_start_m = None if fixed_start_m is None else np.asarray(fixed_start_m, float)
         self.max_iterations = max_iterations
         self.penalty = penalty  # weight of the CRB rows' elastic slack (log units) against tau (t_ref units)
