@@ -9,7 +9,10 @@ exact check and the best of all starts is returned. Then the best plan is relaxe
 tightened again (``RELAX``: one continuation stage at twice the limit from the best plan,
 then the exchange), as long as that raises the objective (at most ``RELAX_ROUNDS`` times):
 the exchange stops at a local optimum whose binding windows the relaxed solve may trade for
-others, and measured on the scale scenarios this gained 0.2 to 1 % in one or two seconds.
+others, and measured on the scale scenarios this gained 0.2 to 1 % in one or two seconds. With a tracking
+tolerance each relaxed pass also plans at a smaller margin floor (``relaxed_floor``), and from
+``DISC_SPLIT_MIN_EPS_M`` on the passes bisect the margin the certificate proves (issue 24: at 5 m on the paper's
+scenario the first margin floor is 12.5 %, and the plans the bisection finds below it beat the naive baseline).
 Once the best plan leaves the CRB slack, the remaining starts and the re-relaxation are
 skipped: (OP) is then the communication problem alone, whose optimum the tour reaches.
 Each start gets at most an equal share of the time left. If no
