@@ -15,7 +15,6 @@ call, 0.58 s for four groups on two threads), and at eps 0 the stored plans depe
 """
 from __future__ import annotations
 
-from concurrent.futures import ThreadPoolExecutor
 from typing import Optional, Union
 
 import numpy as np
@@ -52,6 +51,8 @@ def certify_in_groups(model: Model, region: Union[Region, RegionCells], xy_m: np
     if threads == 1:
         parts = [one(k) for k in range(len(groups))]
     else:
+        from concurrent.futures import ThreadPoolExecutor  # here: only a robust certificate on threads loads it
+
         with ThreadPoolExecutor(max_workers=threads, thread_name_prefix="certify") as pool:
             parts = list(pool.map(one, range(len(groups))))
     return merge_certificates(parts, groups)
