@@ -34,8 +34,8 @@ from uav_isac_ros.model.regions import Region
 from uav_isac_ros.certificate.bounds import SAFETY, cell_bounds
 from uav_isac_ros.certificate.geometry import BOUNDARY, INSIDE, OUTSIDE, RegionCells
 from uav_isac_ros.certificate.result import PROVEN, UNCHECKED, UNDECIDED, VIOLATED, Certificate
-from uav_isac_ros.certificate.robust import (robust_cell_bounds, split_displacements_below_level, taylor_below_level,
-                                            worst_displacements)
+from uav_isac_ros.certificate.robust import (robust_cell_bounds, segment_argmax, split_displacements_below_level,
+                                            taylor_below_level, worst_displacements)
 from uav_isac_ros.certificate.terms import EPS, crb_bounds, crb_bounds_of_positions, window_positions
 
 ROBUST_GAP_HALF_FRACTION = 1.0 / 8.0  # with a tracking tolerance eps, cells of half-width <= this times eps stop
@@ -170,7 +170,7 @@ def certify(model: Model, region: Union[Region, RegionCells], xy_m: np.ndarray, 
                 gain = in_d & (att > val[idx])
                 val[idx[gain]], q_seen[idx[gain]] = att[gain], att_q[gain]
                 split_idx = idx[ok]
-        best, arg = _segment_argmax(cell_slot, val, ns)
+        best, arg = segment_argmax(cell_slot, val, ns)
         better = best > lower
         lower[better], witness[better], witness_half[better] = best[better], pts[arg[better]], half
         witness_q[better] = q_seen[arg[better]]
@@ -278,19 +278,6 @@ def _segment_max(keys: np.ndarray, vals: np.ndarray, n: int) -> np.ndarray:
     if keys.size:
         np.maximum.at(out, keys, vals)
     return out
-
-
-def _segment_argmax(keys: np.ndarray, vals: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
-    """Per key, the largest value and the index of one row that has it (-inf, 0 for absent keys)."""
-    best = np.full(n, -np.inf)
-    arg = np.zeros(n, int)
-    if keys.size:
-        order = np.lexsort((vals, keys))
-        ks = keys[order]
-        last = order[np.r_[ks[1:] != ks[:-1], True]]
-        best[keys[last]] = vals[last]
-        arg[keys[last]] = last
-    return best, arg
 
 
 def _over_budget(count: np.ndarray, open_: np.ndarray, remaining: int) -> np.ndarray:

@@ -257,7 +257,7 @@ def split_displacements_below_level(model: Model, q_m: np.ndarray, centres_m: np
         if look.size:  # the flights the open pieces point at: attained values
             q_look = q_m[owner[look]] + probe[look]
             val = crb_bounds_of_positions(model, q_look, p[owner[look]])[0]
-            top, arg = _segment_argmax(owner[look], val, nc)
+            top, arg = segment_argmax(owner[look], val, nc)
             better = top > best
             best[better], best_q[better] = top[better], q_look[arg[better]]
         n_open = np.bincount(owner[open_], minlength=nc)
@@ -290,7 +290,7 @@ def split_displacements_below_level(model: Model, q_m: np.ndarray, centres_m: np
     return proven & ~(best > lam_all), best, best_q
 
 
-def _segment_argmax(keys: np.ndarray, vals: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
+def segment_argmax(keys: np.ndarray, vals: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
     """Per key, the largest value and the index of one row that has it (-inf, 0 for absent keys)."""
     best = np.full(n, -np.inf)
     arg = np.zeros(n, int)

@@ -164,24 +164,24 @@ class PlanContext:
             self.best, self.best_start = it, self.start_label
         return it
 
-    def iterate(self, xy_m: np.ndarray, schedule: np.ndarray, optimal_schedule: bool, check: CheckReport | None = None) -> Iterate:
-        """Evaluate a trajectory exactly; with ``optimal_schedule`` the returned shares are the LP optimum."""
+    def iterate(self, xy_m: np.ndarray, schedule: np.ndarray, optimal_schedule: bool, check: CheckReport | None = None,
+                lp: tuple[np.ndarray, np.ndarray] | None = None) -> Iterate:
+        """Evaluate a trajectory exactly; with ``optimal_schedule`` the returned shares are the LP optimum (``lp``: its
+        ``lp_schedule`` when the caller has it)."""
         check = check if check is not None else self.check(xy_m)
         u = self.model.throughput_bits_per_hz(xy_m, schedule, self.users_m)
         it = Iterate(np.asarray(xy_m, float), schedule, schedule, u, float(u.min()), check)
-        return self.with_lp_shares(it) if optimal_schedule else it
+        return self.with_lp_shares(it, lp) if optimal_schedule else it
 
-    def with_lp_shares(self, it: Iterate) -> Iterate:
+    def with_lp_shares(self, it: Iterate, lp: tuple[np.ndarray, np.ndarray] | None = None) -> Iterate:
         """The same iterate returning the exact LP shares for its trajectory (its SCP shares and check kept)."""
-        returned = best_schedule(self.slot_rates(it.xy_m))[0]
-        u = self.model.throughput_bits_per_hz(it.xy_m, returned, self.users_m)
+        returned, u = self.lp_schedule(it.xy_m) if lp is None else lp
         return Iterate(it.xy_m, returned, it.local_schedule, u, it.local_objective, it.check)
 
-    def lp_min_throughput(self, xy_m: np.ndarray) -> float:
-        """The min throughput of ``xy_m`` with the exact LP shares (what ``iterate(..., optimal_schedule=True)`` would
-        report), without its exact check."""
+    def lp_schedule(self, xy_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The exact LP shares of ``xy_m`` and the users' throughput with them (no exact check)."""
         shares = best_schedule(self.slot_rates(xy_m))[0]
-        return float(self.model.throughput_bits_per_hz(xy_m, shares, self.users_m).min())
+        return shares, self.model.throughput_bits_per_hz(xy_m, shares, self.users_m)
 
     # -- reference targets F ------------------------------------------------------------------------
     def add_reference(self, points_m: np.ndarray, tolerance_m: float | None = None) -> np.ndarray:

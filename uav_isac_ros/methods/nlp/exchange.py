@@ -138,7 +138,8 @@ def run_exchange(ctx: PlanContext, nlp: TrajectoryNlp, xy0_m: np.ndarray, label:
                        crb_rows=sol.rows_used, solver_status=sol.status, accepted=False,
                        note=note + "; no finite solution: nothing to check", ipopt_solve=True)
             continue
-        if sol.success and st.current is not None and ctx.lp_min_throughput(sol.xy_m) <= st.current.min_throughput:
+        lp = ctx.lp_schedule(sol.xy_m)  # the candidate's value with the LP shares, before its check
+        if sol.success and st.current is not None and float(lp[1].min()) <= st.current.min_throughput:
             # IPOPT converged to no better value than the accepted iterate: the exchange converged, and the candidate
             # is not checked (issue 24: at 5 m that check took 5 to 9 s, for nothing it could change)
             st.converged = True
@@ -148,7 +149,7 @@ def run_exchange(ctx: PlanContext, nlp: TrajectoryNlp, xy0_m: np.ndarray, label:
             break
         chk = ctx.check(sol.xy_m)
         if chk.ok:
-            it = ctx.iterate(sol.xy_m, sol.shares, optimal_schedule=True, check=chk)
+            it = ctx.iterate(sol.xy_m, sol.shares, optimal_schedule=True, check=chk, lp=lp)
             base = st.current.min_throughput if st.current is not None else -np.inf
             gain = (it.min_throughput - base) / max(abs(base), 1e-12) if np.isfinite(base) else np.inf
             if gain <= 0.0 and sol.success:
