@@ -256,8 +256,11 @@ def test_motion_scale_widens_the_bounds_once():
     assert lam == min(SHRINK * 10.0 / traj.max_speed_bound_mps, SHRINK * 3.0 / traj.max_acceleration_bound_mps2)
 
 
-def test_the_nlp_spline_rows_have_exact_derivatives():
-    """The hand-assembled Jacobian and Hessian given to IPOPT equal CasADi's automatic ones (spline rows on)."""
+def test_the_nlp_spline_rows_have_exact_derivatives(monkeypatch):
+    """The hand-assembled Jacobian and Hessian given to IPOPT equal CasADi's automatic ones (spline rows on). The
+    graph is built with the SX kernels (``UAV_ISAC_NATIVE_KERNELS=0``): CasADi differentiates it here, and a
+    compiled kernel has no derivatives (``methods/nlp/native.py``)."""
+    monkeypatch.setenv("UAV_ISAC_NATIVE_KERNELS", "0")
     lay = Layout(7, 2, 3, 1, (), (), spline=True)
     comp = build(lay)
     rng = np.random.default_rng(0)

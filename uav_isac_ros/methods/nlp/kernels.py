@@ -13,16 +13,19 @@ iteration evaluates each row's second derivatives once. All lengths are in the s
 * ``arc`` row: the same at ``s = c + rho (cos theta, sin theta)``, ``theta = theta_0 + b . q_w``.
 
 Derivative outputs: the gradient in the kernel's own variables, and lambda times the upper
-triangle (row-major, diagonal included) of the Hessian.
+triangle (row-major, diagonal included) of the Hessian. ``Kernel.evaluators`` gives them as compiled C
+when the machine has a C compiler (``native.py``), which is what the NLP evaluates.
 """
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import lru_cache
 
 import casadi as ca
 import numpy as np
+
+from uav_isac_ros.methods.nlp.native import NativeKernel
 
 
 @dataclass(frozen=True)
@@ -31,6 +34,19 @@ class Kernel:
     jacobian: ca.Function  # -> gradient / Jacobian entries
     hessian: ca.Function  # (vars, params..., lam) -> lam-weighted upper-triangle Hessian entries
     num_vars: int
+    native: NativeKernel = field(init=False, compare=False, repr=False)
+
+    def __post_init__(self):
+        object.__setattr__(self, "native", NativeKernel((self.jacobian, self.hessian)))
+
+    def evaluators(self) -> tuple[ca.Function, ca.Function, ca.Function]:
+        """(value, jacobian, hessian): the derivatives as compiled C once the kernel's library is built
+        (``native.py``: the same results bit for bit), else the SX functions above. The value stays SX: CasADi
+        differentiates the constraints' graph when it builds the IPOPT interface (it never evaluates that
+        derivative: the NLP hands IPOPT its own ``jac_g`` and ``hess_lag``), and a compiled function has no
+        derivatives."""
+        jacobian, hessian = self.native.functions()
+        return self.value, jacobian, hessian
 
 
 def triu_indices(n: int) -> tuple[np.ndarray, np.ndarray]:

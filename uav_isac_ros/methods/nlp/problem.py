@@ -290,18 +290,18 @@ def build(lay: Layout, max_iterations: int = 3000, warm_start: bool = False) -> 
     ia = 2 * n + slots[:, None] * k + np.arange(k)  # (N, K)
 
     # throughput (per slot kernel, mapped over the N slots)
-    ker = slot_kernel(k)
+    value, jacobian, hessian = slot_kernel(k).evaluators()
     v = ca.vertcat(x.T, y.T, a_kn)  # (2 + K, N)
     prm = (users, g0, alt, slot_s, t_ref)
-    c = ker.value.map(n)(v, *prm)  # (K, N)
+    c = value.map(n)(v, *prm)  # (K, N)
     g_blocks.append(ca.sum2(c) - tau)
-    jc = ker.jacobian.map(n)(v, *prm)  # (3K, N): dc/dx, dc/dy, dc_k/da_k
+    jc = jacobian.map(n)(v, *prm)  # (3K, N): dc/dx, dc/dy, dc_k/da_k
     kk = np.arange(k)
     jac.add(np.repeat(kk[None, :], n, 0), ix[:, None], jc[:k, :].T)
     jac.add(np.repeat(kk[None, :], n, 0), iy[:, None], jc[k:2 * k, :].T)
     jac.add(np.repeat(kk[None, :], n, 0), ia, jc[2 * k:, :].T)
     jac.add(kk, lay.tau, ca.MX(-np.ones(k)))
-    hc = ker.hessian.map(n)(v, *prm, lam_g[lay.g_throughput])  # (3 + 2K, N)
+    hc = hessian.map(n)(v, *prm, lam_g[lay.g_throughput])  # (3 + 2K, N)
     hess.add(ix, ix, hc[0, :])
     hess.add(ix, iy, hc[1, :])
     hess.add(iy, iy, hc[2, :])
@@ -349,18 +349,18 @@ def build(lay: Layout, max_iterations: int = 3000, warm_start: bool = False) -> 
         r = len(rows_slots)
         if r == 0:
             continue
-        ker = kernel_of(l, True) if lay.robust else kernel_of(l)
+        value, jacobian, hessian = (kernel_of(l, True) if lay.robust else kernel_of(l)).evaluators()
         extra = [eps] if lay.robust else []
         cols = lay.window_columns(rows_slots)  # (R, 2L)
         qw = ca.reshape(z[cols.ravel().tolist()], 2 * l, r)  # column r: the row's window coordinates
         prm_r = ca.reshape(p[p_slice], point.width(l), r)
-        g_blocks.append(ker.value.map(r)(qw, prm_r, alt, eta, xi, *extra).T - rho[row_offset:row_offset + r])
+        g_blocks.append(value.map(r)(qw, prm_r, alt, eta, xi, *extra).T - rho[row_offset:row_offset + r])
         grow = g_slice.start + np.arange(r)
-        jac.add(np.repeat(grow[:, None], 2 * l, 1), cols, ker.jacobian.map(r)(qw, prm_r, alt, eta, xi, *extra).T)
+        jac.add(np.repeat(grow[:, None], 2 * l, 1), cols, jacobian.map(r)(qw, prm_r, alt, eta, xi, *extra).T)
         jac.add(grow, lay.rho.start + row_offset + np.arange(r), ca.MX(-np.ones(r)))
         row_offset += r
         iu, ju = triu_indices(2 * l)
-        hr = ker.hessian.map(r)(qw, prm_r, alt, eta, xi, *extra, lam_g[g_slice].T)  # (#triu, R)
+        hr = hessian.map(r)(qw, prm_r, alt, eta, xi, *extra, lam_g[g_slice].T)  # (#triu, R)
         hess.add(cols[:, iu], cols[:, ju], hr.T)
 
     g = ca.vertcat(*g_blocks)
