@@ -138,8 +138,9 @@ def run_exchange(ctx: PlanContext, nlp: TrajectoryNlp, xy0_m: np.ndarray, label:
                        crb_rows=sol.rows_used, solver_status=sol.status, accepted=False,
                        note=note + "; no finite solution: nothing to check", ipopt_solve=True)
             continue
-        lp = ctx.lp_schedule(sol.xy_m)  # the candidate's value with the LP shares, before its check
-        if sol.success and st.current is not None and float(lp[1].min()) <= st.current.min_throughput:
+        # the candidate's value with the LP shares, before its check (only where it decides; ``iterate`` reuses it)
+        lp = ctx.lp_schedule(sol.xy_m) if sol.success and st.current is not None else None
+        if lp is not None and float(lp[1].min()) <= st.current.min_throughput:
             # IPOPT converged to no better value than the accepted iterate: the exchange converged, and the candidate
             # is not checked (issue 24: at 5 m that check took 5 to 9 s, for nothing it could change)
             st.converged = True
