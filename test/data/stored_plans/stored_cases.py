@@ -1,12 +1,15 @@
 """The cases of the stored-plan test: a scenario, a method, and (for a re-plan) a warm, pinned start."""
 from __future__ import annotations
 
+import platform
+import re
 from pathlib import Path
 
 import numpy as np
 
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parents[2]
+MACHINES = HERE / "machines"  # machines/<machine_key()>/<case>.json: the plans as made on that machine
 
 CASES = {
     "paper_default": ("config/paper.yaml", "default", {}),
@@ -53,3 +56,28 @@ def run_case(name: str) -> dict:
     res = plan(sc, **kwargs)
     return {"status": res.status, "x_m": res.xy_m[:, 0].tolist(), "y_m": res.xy_m[:, 1].tolist(),
             "schedule": res.schedule.tolist(), "min_throughput_bits_per_hz": res.min_throughput_bits_per_hz}
+
+
+def machine_key() -> str:
+    """What a plan's last bits depend on besides the code and the pinned libraries (``constraints.txt``): the CPU
+    (vendor, family, model) and the SIMD targets numpy dispatches to on it. The same code plans the same loops on
+    another CPU only to about 1e-4 relative (measured: the stored plans of an earlier machine against an AMD EPYC
+    family 26: SCP trajectories 2 mm apart, NLP ones in the last bits), through numpy's and OpenBLAS's
+    CPU-specific kernels."""
+    fields = {}
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            key, _, value = line.partition(":")
+            key = key.strip()
+            if key in ("vendor_id", "cpu family", "model", "CPU implementer", "CPU part") and key not in fields:
+                fields[key] = value.strip()
+    except OSError:
+        pass
+    cpu = "-".join(fields.values()) or platform.processor() or "unknown"
+    try:
+        from numpy._core import _multiarray_umath as umath
+        simd = [t for t in umath.__cpu_dispatch__ if umath.__cpu_features__.get(t)]
+    except (ImportError, AttributeError):
+        simd = []
+    key = "-".join([platform.machine(), cpu] + simd[-1:])
+    return re.sub(r"[^A-Za-z0-9_.-]+", "_", key).lower()
