@@ -144,9 +144,12 @@ def run_exchange(ctx: PlanContext, nlp: TrajectoryNlp, xy0_m: np.ndarray, label:
             # IPOPT converged to no better value than the accepted iterate: the exchange converged, and the candidate
             # is not checked (issue 24: at 5 m that check took 5 to 9 s, for nothing it could change)
             st.converged = True
-            ctx.record(iteration=st.rounds, phase=Phase.NLP, iterate=None, max_crb_m2=float("nan"), solve_s=sol.solve_s,
-                       crb_rows=sol.rows_used, solver_status=sol.status, accepted=False,
-                       note=note + "; no improvement: converged (not checked)", ipopt_solve=True)
+            # the round's numbers are the accepted iterate's, which stands (PLAN.json ``iterations``: every number)
+            ctx.record(iteration=st.rounds, phase=Phase.NLP, iterate=st.current,
+                       max_crb_m2=st.current.check.worst.max_crb_m2, solve_s=sol.solve_s, crb_rows=sol.rows_used,
+                       solver_status=sol.status, accepted=False,
+                       note=note + "; no improvement: converged (the candidate not checked; the accepted iterate "
+                                   "stands)", ipopt_solve=True)
             break
         chk = ctx.check(sol.xy_m)
         if chk.ok:
