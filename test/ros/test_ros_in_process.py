@@ -286,7 +286,9 @@ def test_an_empty_polygon_removes_its_region(world):
 def test_auto_replan_debounces_and_warm_starts(world):
     w = world
     before = cv.time_from_ros(w.path.messages[-1].header.stamp)
-    assert set_param(w, w.planner_params, "auto_replan_delay_s", 0.5).successful
+    # the burst's messages are 0.05 s apart; a debounce of 1.5 s keeps them one burst even when the machine stalls
+    # the test for most of a second (0.5 s split it once in a loaded CI run: the plan took the burst's second users)
+    assert set_param(w, w.planner_params, "auto_replan_delay_s", 1.5).successful
     assert set_param(w, w.planner_params, "auto_replan", True).successful
     try:
         w.diag.clear()
