@@ -182,7 +182,7 @@ def taylor_below_level(model: Model, q_m: np.ndarray, centres_m: np.ndarray, hal
     ``f(sigma, delta) = trace - lambda det`` at offsets ``a_n = u_n - sigma + delta_n`` is at most ``f(0) +
     max_sigma grad_sigma f(0) . sigma + eps sum_n |grad_n f(0)| + rho^2 / 2 sum_{n,m} |H_nm|`` with exact slopes at
     the centre, ``rho = eps + sqrt(2) r`` (every offset moves at most rho) and ``|H_nm|`` bounds of the norms of the
-    2 x 2 Hessian blocks over the whole set (``_quadratic_bound``): the Lagrange remainder along the segment, and
+    2 x 2 Hessian blocks over the whole set (``_second_order_proves``): the Lagrange remainder along the segment, and
     ``|e^T H e| <= sum |e_n| |H_nm| |e_m|``. Its excess over the true worst case is second order in rho, where
     the interval slopes of ``robust_cell_bounds`` leave a first-order excess."""
     r, e = float(half_m), float(tolerance_m)
@@ -203,10 +203,8 @@ def taylor_below_level(model: Model, q_m: np.ndarray, centres_m: np.ndarray, hal
     out = np.zeros(p.shape[0], bool)
     todo = np.flatnonzero(np.isfinite(first) & (first < 0.0) & ~verts.empty)  # the second-order part only adds
     if todo.size:
-        second = _quadratic_bound(model, u[todo], v[todo], rho, lam[todo])
-        scale = tr_c[todo] + lam[todo] * det_c[1][todo] + r * np.abs(gs[todo]).sum(1) + moves[todo] + second  # rounding
-        f_hi = first[todo] + second
-        out[todo] = np.isfinite(f_hi) & (f_hi + 1e3 * SAFETY * scale <= 0.0)
+        base = tr_c[todo] + lam[todo] * det_c[1][todo] + r * np.abs(gs[todo]).sum(1) + moves[todo]  # rounding scale
+        out[todo] = _second_order_proves(model, u[todo], v[todo], rho, lam[todo], first[todo], base)
     return out
 
 
@@ -381,32 +379,56 @@ def _piece_below_level(model: Model, q_m: np.ndarray, centres_m: np.ndarray, hal
     return ok, contrib, np.where(verts.empty, -np.inf, np.where(np.isnan(f_hi), np.inf, f_hi)), probe
 
 
-def _quadratic_bound(model: Model, u: np.ndarray, v: np.ndarray, rho: float, lam: np.ndarray) -> np.ndarray:
-    """An upper bound of ``e^T H e / 2`` for the Hessian H of ``f = trace J - lam det J`` in the offsets, over every
-    offsets within ``rho`` of (u, v) (each ``|a_n - (u_n, v_n)| <= rho``) and every ``|e_n| <= rho``, (C,).
+def _second_order_proves(model: Model, u: np.ndarray, v: np.ndarray, rho: float, lam: np.ndarray,
+                         first: np.ndarray, base: np.ndarray) -> np.ndarray:
+    """Per row, True where ``first + Q + 1e3 SAFETY (base + Q) <= 0`` (finite) for ``Q`` the bound of
+    ``e^T H e / 2`` below: ``taylor_below_level``'s test, ``first`` its first-order part, ``base`` its rounding
+    scale without the remainder.
 
+    ``Q`` is an upper bound of ``e^T H e / 2`` for the Hessian H of ``f = trace J - lam det J`` in the offsets, over
+    every offsets within ``rho`` of (u, v) (each ``|a_n - (u_n, v_n)| <= rho``) and every ``|e_n| <= rho``.
     The 2 x 2 blocks of H are evaluated in interval arithmetic over the box ``a_n in (u_n, v_n) +- rho`` (the
     formulas below), H = M + [-Rad, Rad] with M the midpoint, and ``e^T H e <= L rho^2 max(lambda_max(M), 0) +
     rho^2 sum_{n,m} |Rad_nm|_F`` or, by the triangle inequality on the blocks, ``rho^2 sum_{n,m} |H_nm|_F``: the
-    smaller. trace: ``H_nn = 4 g'' a a^T + 2 g' I`` (g = w (t - H^2)). det, pair ``P = w_i w_j c^2``,
-    ``c = cross(a_i, a_j)``, ``p_i = grad_i c = (a_j,y, -a_j,x)``, ``p_j = (-a_i,y, a_i,x)``, ``R = [[0, 1], [-1, 0]]``:
+    smaller. The test is monotone in Q, so the block form is tried first and the spectral form (an eigenvalue per
+    row, most of the cost) only on the rows it leaves and could prove (it is at least ``rho^2 sum |Rad_nm|_F / 2``):
+    the same decisions as the smaller of the two everywhere. trace: ``H_nn = 4 g'' a a^T + 2 g' I`` (g = w (t - H^2)).
+    det, pair ``P = w_i w_j c^2``, ``c = cross(a_i, a_j)``, ``p_i = grad_i c = (a_j,y, -a_j,x)``, ``p_j = (-a_i,y,
+    a_i,x)``, ``R = [[0, 1], [-1, 0]]``:
     ``H_ii = w_j (c^2 (4 w_i'' a_i a_i^T + 2 w_i' I) + 4 w_i' c (a_i p_i^T + p_i a_i^T)) + 2 w_i w_j p_i p_i^T``,
     ``H_ij = 4 w_i' w_j' c^2 a_i a_j^T + 4 w_i w_j' c p_i a_j^T + 4 w_i' w_j c a_i p_j^T + 2 w_i w_j (p_i p_j^T + c R)``."""
     lo, hi = _hessian_interval(model, u, v, rho, lam)
     nc, window = u.shape
-    mid, rad = 0.5 * (lo + hi), 0.5 * (hi - lo)
-    mag = np.maximum(np.abs(lo), np.abs(hi))
-    blocks = lambda x: np.sqrt((x.reshape(nc, window, 2, window, 2) ** 2).sum(axis=(2, 4))).sum(axis=(1, 2))  # noqa: E731
-    with np.errstate(invalid="ignore"):
-        top = np.linalg.eigvalsh(0.5 * (mid + np.swapaxes(mid, 1, 2)))[:, -1]
-    spectral = window * np.maximum(top, 0.0) + blocks(rad)
-    out = 0.5 * rho * rho * np.minimum(np.where(np.isfinite(spectral), spectral, np.inf), blocks(mag))
-    return np.where(np.isfinite(out), out, np.inf)
+    blocks = lambda x: np.sqrt((x.reshape(x.shape[0], window, 2, window, 2) ** 2).sum(axis=(2, 4))).sum(axis=(1, 2))  # noqa: E731
+    coef = 0.5 * rho * rho
+
+    def proves(rows: np.ndarray, second: np.ndarray) -> np.ndarray:
+        second = np.where(np.isfinite(second), second, np.inf)
+        f_hi = first[rows] + second
+        return np.isfinite(f_hi) & (f_hi + 1e3 * SAFETY * (base[rows] + second) <= 0.0)
+
+    every = np.arange(nc)
+    by_blocks = coef * blocks(np.maximum(np.abs(lo), np.abs(hi)))
+    ok = proves(every, by_blocks)
+    k = np.flatnonzero(~ok)
+    if k.size:
+        rad_k = blocks(0.5 * (hi[k] - lo[k]))
+        with np.errstate(invalid="ignore"):
+            could = ~(first[k] + coef * rad_k > 0.0)  # the spectral form is at least this: it cannot prove the others
+        k, rad_k = k[could], rad_k[could]
+    if k.size:
+        mid = 0.5 * (lo[k] + hi[k])
+        with np.errstate(invalid="ignore"):
+            top = np.linalg.eigvalsh(0.5 * (mid + np.swapaxes(mid, 1, 2)))[:, -1]
+        spectral = window * np.maximum(top, 0.0) + rad_k
+        # coef * min(spectral, blocks) is min(coef * spectral, coef * blocks) exactly (rounding is monotone)
+        ok[k] = proves(k, np.minimum(coef * np.where(np.isfinite(spectral), spectral, np.inf), by_blocks[k]))
+    return ok
 
 
 def _hessian_interval(model: Model, u: np.ndarray, v: np.ndarray, rho, lam: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The interval Hessian (lo, hi), (C, 2L, 2L), of ``f = trace J - lam det J`` in the offsets over the box
-    ``a_n in (u_n, v_n) +- rho_n`` (``rho`` a number or (C, L) per slot; the formulas of ``_quadratic_bound``)."""
+    ``a_n in (u_n, v_n) +- rho_n`` (``rho`` a number or (C, L) per slot; the formulas of ``_second_order_proves``)."""
     h2 = model.altitude_m**2
     window = model.localization_slots
     norm_u = np.hypot(u, v)

@@ -13,7 +13,7 @@ from functools import cached_property
 
 import numpy as np
 
-from uav_isac_ros.model.crb import crb_for_windows, crb_m2, window_positions
+from uav_isac_ros.model.crb import crb_for_positions, crb_for_windows, crb_m2, window_positions
 from uav_isac_ros.model.system import Model
 from uav_isac_ros.model.regions import Region
 
@@ -164,14 +164,15 @@ class RegionAudit:
         last = np.zeros_like(pts)  # last successful displacement per candidate
         active = np.arange(pts.shape[0])
         k = _DIRECTIONS.shape[0] + 1
+        win = window_positions(model, xy_m, slots)  # (P, L, 2): each candidate's echo positions, gathered once
         rounds = 0
         while active.size and (max_rounds is None or rounds < max_rounds):
             rounds += 1
-            p, sl = pts[active], slots[active]
+            p = pts[active]
             cand = np.concatenate((p[:, None, :] + step[active, None, None] * _DIRECTIONS[None, :, :],
                                    (p + 2.0 * last[active])[:, None, :]), axis=1)
             cand = self.region.project(cand.reshape(-1, 2)).reshape(cand.shape)
-            cval = crb_for_windows(model, xy_m, np.repeat(sl, k), cand.reshape(-1, 2)).reshape(-1, k)
+            cval = crb_for_positions(model, np.repeat(win[active], k, axis=0), cand.reshape(-1, 2)).reshape(-1, k)
             cval = np.where(np.isnan(cval), -np.inf, cval)
             j = np.argmax(cval, axis=1)
             r = np.arange(active.size)
