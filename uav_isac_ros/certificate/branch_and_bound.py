@@ -150,13 +150,16 @@ def certify(model: Model, region: Union[Region, RegionCells], xy_m: np.ndarray, 
 
         pts, val = _points_of_d(model, geo, xy, todo[cell_slot], centres, kind, cb.centre_lower_m2)
         q_seen = q_cells
+        disc_split = eps >= DISC_SPLIT_MIN_EPS_M and half <= DISC_SPLIT_HALF_FRACTION * eps
         if eps > 0.0:  # the worst flight at each point seen: a displaced window, an attained (lower) value
             seen_pts = np.isfinite(val)
             q_seen = q_cells.copy()
+            if not disc_split:  # only a slot's best value counts (the split below also reads every cell's)
+                seen_pts &= ~_below_an_attained_value(cb, pts, centres, val, lower, cell_slot, ns)
             if np.any(seen_pts):
                 q_seen[seen_pts], val[seen_pts] = worst_displacements(model, q_cells[seen_pts], pts[seen_pts], eps)
         split_idx = np.zeros(0, int)
-        if eps >= DISC_SPLIT_MIN_EPS_M and half <= DISC_SPLIT_HALF_FRACTION * eps:
+        if disc_split:
             # branch and bound over the displacement discs on the cells still open (robust.py); its flights are
             # attained values at the cells' centres (where those are points of D)
             # (at the limit only: a gap level below it is the gap ladder's, ROBUST_GAP_HALF_FRACTION)
@@ -243,6 +246,19 @@ def certify(model: Model, region: Union[Region, RegionCells], xy_m: np.ndarray, 
     return Certificate(per_upper, per_lower, per_witness, per_status, None if limit_m2 is None else float(limit_m2),
                        None if tolerance is None else float(tolerance), used, time.perf_counter() - t0, per_half,
                        tracking_tolerance_m=eps, per_slot_witness_positions_m=per_q, timed_out=timed_out)
+
+
+def _below_an_attained_value(cb, pts: np.ndarray, centres: np.ndarray, val: np.ndarray, lower: np.ndarray,
+                             cell_slot: np.ndarray, ns: int) -> np.ndarray:
+    """Cells whose robust bound is below a value its slot already attains (an earlier level's ``lower``, or a
+    centre's value at the poses, an allowed flight, less 1e-9 relative for the rounding of the two lower bounds of
+    it), for cells whose point seen is their centre: no flight at their centre can be the slot's best, so the
+    search for the worst displacements skips them (the same witness and ``lower``; their value stays the one at
+    the poses, below the bound)."""
+    at_centre = np.isfinite(val) & np.all(pts == centres, axis=1)
+    attained = np.where(at_centre & np.isfinite(cb.centre_lower_m2), cb.centre_lower_m2, -np.inf)
+    floor = np.maximum(lower, _segment_max(cell_slot, attained, ns) * (1.0 - 1e-9))
+    return at_centre & (cb.upper_m2 < floor[cell_slot])
 
 
 def _points_of_d(model: Model, geo: RegionCells, xy_m: np.ndarray, start_slots: np.ndarray, centres_m: np.ndarray,

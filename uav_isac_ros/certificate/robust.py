@@ -345,7 +345,7 @@ def _piece_below_level(model: Model, q_m: np.ndarray, centres_m: np.ndarray, hal
     rho = np.minimum(math.sqrt(2.0) * b_s, e_s + np.hypot(d[..., 0], d[..., 1])) + math.sqrt(2.0) * r
     lo, hi = _hessian_interval(model, u, v, rho, lam)
     nc = u.shape[0]
-    blocks = lambda x: np.sqrt((x.reshape(x.shape[0], window, 2, window, 2) ** 2).sum(axis=(2, 4)))  # noqa: E731
+    blocks = _block_norms
     quad = lambda b, k: np.einsum("pn,pnm,pm->p", rho[k], b, rho[k])  # noqa: E731 (rho^T B rho, rows k)
     b_mag = blocks(np.maximum(np.abs(lo), np.abs(hi)))  # (P, L, L) norms of the blocks' magnitudes
     with np.errstate(invalid="ignore"):
@@ -399,7 +399,7 @@ def _second_order_proves(model: Model, u: np.ndarray, v: np.ndarray, rho: float,
     ``H_ij = 4 w_i' w_j' c^2 a_i a_j^T + 4 w_i w_j' c p_i a_j^T + 4 w_i' w_j c a_i p_j^T + 2 w_i w_j (p_i p_j^T + c R)``."""
     lo, hi = _hessian_interval(model, u, v, rho, lam)
     nc, window = u.shape
-    blocks = lambda x: np.sqrt((x.reshape(x.shape[0], window, 2, window, 2) ** 2).sum(axis=(2, 4))).sum(axis=(1, 2))  # noqa: E731
+    blocks = lambda x: _block_norms(x).sum(axis=(1, 2))  # noqa: E731
     coef = 0.5 * rho * rho
 
     def proves(rows: np.ndarray, second: np.ndarray) -> np.ndarray:
@@ -424,6 +424,14 @@ def _second_order_proves(model: Model, u: np.ndarray, v: np.ndarray, rho: float,
         # coef * min(spectral, blocks) is min(coef * spectral, coef * blocks) exactly (rounding is monotone)
         ok[k] = proves(k, np.minimum(coef * np.where(np.isfinite(spectral), spectral, np.inf), by_blocks[k]))
     return ok
+
+
+def _block_norms(x: np.ndarray) -> np.ndarray:
+    """The Frobenius norms of the 2 x 2 blocks of (C, 2L, 2L) matrices, (C, L, L): ``sqrt((x_00^2 + x_01^2) +
+    (x_10^2 + x_11^2))`` per block, in the order numpy's reduction over both block axes adds them (the same bits as
+    ``(x.reshape(C, L, 2, L, 2) ** 2).sum(axis=(2, 4))``, several times faster on these small blocks)."""
+    sq = x * x
+    return np.sqrt((sq[:, 0::2, 0::2] + sq[:, 0::2, 1::2]) + (sq[:, 1::2, 0::2] + sq[:, 1::2, 1::2]))
 
 
 def _hessian_interval(model: Model, u: np.ndarray, v: np.ndarray, rho, lam: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -81,10 +81,17 @@ def slot_weights_by_powers(model: Model, d2_m2) -> tuple[np.ndarray, np.ndarray]
     return eta / d2_m2**3 + 8.0 / d2_m2**2, -3.0 * eta / d2_m2**4 - 16.0 / d2_m2**3
 
 
+_PAIRS: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+
+
 def pair_indices(window: int) -> tuple[np.ndarray, np.ndarray]:
-    """Positions (i, j), i < j, inside a window of L slots: L(L-1)/2 pairs (the terms of det J)."""
-    i, j = np.triu_indices(window, k=1)
-    return i, j
+    """Positions (i, j), i < j, inside a window of L slots: L(L-1)/2 pairs (the terms of det J); made once per L
+    (the certificate asks for them at every level) and read-only."""
+    if window not in _PAIRS:
+        i, j = np.triu_indices(window, k=1)
+        i.flags.writeable = j.flags.writeable = False
+        _PAIRS[window] = (i, j)
+    return _PAIRS[window]
 
 
 _INCIDENCE: dict[int, tuple[np.ndarray, np.ndarray]] = {}

@@ -86,6 +86,19 @@ def tracked_rows(ctx: PlanContext, st: ExchangeState) -> list[CrbRow]:
     return rows
 
 
+def _converged_unchecked(ctx: PlanContext, st: ExchangeState, candidate_min_throughput: float, tolerance: float) -> bool:
+    """Whether a candidate IPOPT converged to ends the exchange without its exact check: its value (the LP shares')
+    is no better than the accepted iterate's, or, with a tracking tolerance, better by less than ``tolerance``
+    (relative): accepted, it would end the exchange (``gain < tolerance``) for a gain below the tolerance, after a
+    robust certificate (0.1 s at 2 m on the paper's scenario, seconds at 5 m). At eps = 0 the check is cheap and
+    the gain is kept (the plans stay as they were)."""
+    base = st.current.min_throughput
+    if candidate_min_throughput <= base:
+        return True
+    gain = (candidate_min_throughput - base) / max(abs(base), 1e-12)
+    return ctx.model.tracking_tolerance_m > 0.0 and gain < tolerance
+
+
 def run_exchange(ctx: PlanContext, nlp: TrajectoryNlp, xy0_m: np.ndarray, label: str,
                  deadline_s: float, tolerance: float, shares0: Optional[np.ndarray] = None,
                  duals0: Optional[Duals] = None, t_ref: Optional[float] = None,
@@ -140,7 +153,7 @@ def run_exchange(ctx: PlanContext, nlp: TrajectoryNlp, xy0_m: np.ndarray, label:
             continue
         # the candidate's value with the LP shares, before its check (only where it decides; ``iterate`` reuses it)
         lp = ctx.lp_schedule(sol.xy_m) if sol.success and st.current is not None else None
-        if lp is not None and float(lp[1].min()) <= st.current.min_throughput:
+        if lp is not None and _converged_unchecked(ctx, st, float(lp[1].min()), tolerance):
             # IPOPT converged to no better value than the accepted iterate: the exchange converged, and the candidate
             # is not checked (issue 24: at 5 m that check took 5 to 9 s, for nothing it could change)
             st.converged = True
@@ -148,7 +161,7 @@ def run_exchange(ctx: PlanContext, nlp: TrajectoryNlp, xy0_m: np.ndarray, label:
             ctx.record(iteration=st.rounds, phase=Phase.NLP, iterate=st.current,
                        max_crb_m2=st.current.check.worst.max_crb_m2, solve_s=sol.solve_s, crb_rows=sol.rows_used,
                        solver_status=sol.status, accepted=False,
-                       note=note + "; no improvement: converged (the candidate not checked; the accepted iterate "
+                       note=note + "; no improvement above the tolerance: converged (the candidate not checked; the accepted iterate "
                                    "stands)", ipopt_solve=True)
             break
         chk = ctx.check(sol.xy_m)
