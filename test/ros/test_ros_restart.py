@@ -154,10 +154,16 @@ def test_a_killed_planning_worker_fails_its_plan_and_the_node_and_its_setpoint_g
     children = _children(node.proc.pid)
     assert len(children) == 1, f"the planner should have one planning worker process, has {children}"
     w.diag.clear()
-    pending = w.plan.call_async(Trigger.Request())
-    wait_until(lambda: any(s.name == "planner: default" and dg.diagnostic_values(s)["state"] == "planning"
-                           for m in w.diag.messages for s in m.status), 30.0, "the worker's first iteration")
-    os.kill(children[0], signal.SIGKILL)  # during the solve, as the OOM killer or an abort in IPOPT would
+    # the worker is stopped before the plan is asked for, so it is killed with the plan in its hands whatever the
+    # machine's speed (killed once it reported its first iteration, the paper's warm plan, 0.19 s on a fast machine,
+    # had already answered); SIGKILL ends a stopped process as the OOM killer or an abort in IPOPT would
+    os.kill(children[0], signal.SIGSTOP)
+    try:
+        pending = w.plan.call_async(Trigger.Request())
+        wait_until(lambda: any(s.name == "planner: default" and dg.diagnostic_values(s)["state"] == "started"
+                               for m in w.diag.messages for s in m.status), 30.0, "the plan handed to the worker")
+    finally:
+        os.kill(children[0], signal.SIGKILL)
     wait_until(pending.done, 60.0, "the plan's answer")
     res = pending.result()
     assert not res.success and "planning worker died (killed by SIGKILL)" in res.message, res.message

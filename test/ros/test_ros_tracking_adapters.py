@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import time
 
 import numpy as np
 import pytest
@@ -116,16 +117,22 @@ def test_the_follower_holds_the_last_setpoint_when_the_stream_stops(spinner):
     poses = Collector(client, PoseStamped, "/inproc3/vehicle_pose", vehicle_pose_qos())
     wait_until(lambda: pub.get_subscription_count() >= 1 and pub_v.get_subscription_count() >= 1
                and poses.sub.get_publisher_count() >= 1, 10.0, "discovery")
-    t = client.get_clock().now().nanoseconds
-    pub_v.publish(tr.setpoint_velocity_to_ros([5.0, 0.0], "map", t))  # one setpoint moving at 5 m/s, then nothing
-    pub.publish(setpoint_to_ros([0.0, 0.0], 20.0, 0.0, "map", t))
-    poses.wait_for(lambda m: True, 5.0, "a pose")
-    # first it flies along the feed-forward, then (1 s after the setpoint) holds the setpoint: it comes back
-    poses.wait_for(lambda m: vehicle_pose_from_ros(m)[0][0] > 1.0, 3.0, "the vehicle moving along the feed-forward")
-    last = poses.wait_for(lambda m: time_from_ros(m.header.stamp) > t + 5 * 10**9, 10.0, "5 s of flight")
+    # a stream of 1 s at 10 Hz moving at 5 m/s along x, then nothing (a stream, not one setpoint: a first step of
+    # the follower later than the one setpoint's 1 s would find it stale already, and nothing to fly along)
+    t0 = client.get_clock().now().nanoseconds
+    t, x = t0, 0.0
+    while t - t0 < 10**9:
+        t = client.get_clock().now().nanoseconds
+        x = 5.0 * (t - t0) / 10**9
+        pub_v.publish(tr.setpoint_velocity_to_ros([5.0, 0.0], "map", t))
+        pub.publish(setpoint_to_ros([x, 0.0], 20.0, 0.0, "map", t))
+        time.sleep(0.1)
+    poses.wait_for(lambda m: vehicle_pose_from_ros(m)[0][0] > 1.0, 5.0, "the vehicle moving along the stream")
+    # then it flies on along the last feed-forward for 1 s and holds the last setpoint: it comes back to it
+    last = poses.wait_for(lambda m: time_from_ros(m.header.stamp) > t + 5 * 10**9, 10.0, "5 s after the stream")
     xy, _ = vehicle_pose_from_ros(last, "map")
-    # back near the setpoint (the saturated response still swings about it); flying on would be 25 m away
-    assert np.linalg.norm(xy) < 2.0, xy
+    # near the last setpoint (the saturated response still swings about it); flying on would be 25 m past it
+    assert np.linalg.norm(xy - np.array([x, 0.0])) < 2.0, (xy, x)
 
 
 @pytest.mark.parametrize("model", ["second_order", "rotorpy"])
