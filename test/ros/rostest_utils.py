@@ -11,7 +11,8 @@ from pathlib import Path
 from typing import Any, Callable, Optional
 
 import rclpy
-from rclpy.executors import MultiThreadedExecutor
+from rclpy._rclpy_pybind11 import InvalidHandle
+from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor, ShutdownException
 from rclpy.node import Node
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -54,8 +55,23 @@ class Spinner:
         rclpy.init(context=self.context)
         self.executor = MultiThreadedExecutor(num_threads=num_threads, context=self.context)
         self.nodes: list[Node] = []
-        self._thread = threading.Thread(target=self.executor.spin, daemon=True)
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._spin, daemon=True)
         self._thread.start()
+
+    def _spin(self) -> None:
+        """``executor.spin`` that survives rclpy's race of a test destroying a publisher or subscription while this
+        thread builds its wait set (``InvalidHandle: cannot use Destroyable because destruction was requested``, seen
+        once in a CI run: it ended the spin thread, and every later test of the module timed out): the next turn
+        goes on without the destroyed entity."""
+        while not self._stop.is_set() and self.context.ok():
+            try:
+                self.executor.spin()  # returns at shutdown (spin_once with a timeout starves a 50 Hz timer here)
+                return
+            except InvalidHandle:
+                continue
+            except (ShutdownException, ExternalShutdownException):
+                return
 
     def add(self, node: Node) -> Node:
         self.nodes.append(node)
@@ -69,6 +85,7 @@ class Spinner:
         """Stop spinning, destroy the nodes (a planner cancels and waits for its running plan), wait for
         callbacks still running, then shut the context down: every rcl node of this world ends here, not
         later (a late end unregisters the /rosout publisher of a same-named node of the next world)."""
+        self._stop.set()
         self.executor.shutdown(timeout_sec=10.0)  # rclpy 7.1 does not wait for running callbacks here
         self._thread.join(timeout=10.0)  # spin() has returned: no wait set holds a node any more
         for node in reversed(self.nodes):

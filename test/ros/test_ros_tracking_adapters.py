@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-import time
 
 import numpy as np
 import pytest
@@ -17,7 +16,7 @@ from uav_isac_ros.flight.tracking_monitor import TrackingLevel, TrackingReport
 from uav_isac_ros.nodes.base import vehicle_pose_qos
 from uav_isac_ros.nodes.follower import FollowerNode
 
-from .rostest_utils import Collector, Spinner, wait_until
+from .rostest_utils import Collector, Spinner, repeat_until, wait_until
 
 
 def test_setpoint_velocity_round_trip_and_by_hand():
@@ -72,7 +71,7 @@ def test_a_tracking_status_built_by_hand_is_read():
 
 @pytest.fixture
 def spinner():
-    s = Spinner(num_threads=3)
+    s = Spinner(num_threads=6)  # 3 threads starved the 50 Hz follower timer here (5 to 10 steps in 1.7 s)
     yield s
     s.close()
 
@@ -117,22 +116,22 @@ def test_the_follower_holds_the_last_setpoint_when_the_stream_stops(spinner):
     poses = Collector(client, PoseStamped, "/inproc3/vehicle_pose", vehicle_pose_qos())
     wait_until(lambda: pub.get_subscription_count() >= 1 and pub_v.get_subscription_count() >= 1
                and poses.sub.get_publisher_count() >= 1, 10.0, "discovery")
-    # a stream of 1 s at 10 Hz moving at 5 m/s along x, then nothing (a stream, not one setpoint: a first step of
-    # the follower later than the one setpoint's 1 s would find it stale already, and nothing to fly along)
-    t0 = client.get_clock().now().nanoseconds
-    t, x = t0, 0.0
-    while t - t0 < 10**9:
+    sent = []
+
+    def send():  # one setpoint moving at 5 m/s, stamped now (sent again until the vehicle moves: on a loaded machine
+        # the follower's first steps can come after the setpoint's 1 s, when it is held without its feed-forward)
         t = client.get_clock().now().nanoseconds
-        x = 5.0 * (t - t0) / 10**9
+        sent.append(t)
         pub_v.publish(tr.setpoint_velocity_to_ros([5.0, 0.0], "map", t))
-        pub.publish(setpoint_to_ros([x, 0.0], 20.0, 0.0, "map", t))
-        time.sleep(0.1)
-    poses.wait_for(lambda m: vehicle_pose_from_ros(m)[0][0] > 1.0, 5.0, "the vehicle moving along the stream")
-    # then it flies on along the last feed-forward for 1 s and holds the last setpoint: it comes back to it
-    last = poses.wait_for(lambda m: time_from_ros(m.header.stamp) > t + 5 * 10**9, 10.0, "5 s after the stream")
+        pub.publish(setpoint_to_ros([0.0, 0.0], 20.0, 0.0, "map", t))
+    # first it flies along the feed-forward, then (1 s after the last setpoint) holds the setpoint: it comes back
+    repeat_until(send, lambda: any(vehicle_pose_from_ros(m)[0][0] > 1.0 for m in poses.messages), 15.0,
+                 "the vehicle moving along the feed-forward", every_s=1.5)
+    t = sent[-1]
+    last = poses.wait_for(lambda m: time_from_ros(m.header.stamp) > t + 5 * 10**9, 10.0, "5 s of flight")
     xy, _ = vehicle_pose_from_ros(last, "map")
-    # near the last setpoint (the saturated response still swings about it); flying on would be 25 m past it
-    assert np.linalg.norm(xy - np.array([x, 0.0])) < 2.0, (xy, x)
+    # back near the setpoint (the saturated response still swings about it); flying on would be 25 m away
+    assert np.linalg.norm(xy) < 2.0, xy
 
 
 @pytest.mark.parametrize("model", ["second_order", "rotorpy"])
