@@ -12,6 +12,7 @@ same status, and a warning says to store this machine's plans.
 from __future__ import annotations
 
 import json
+import platform
 import sys
 import warnings
 from pathlib import Path
@@ -48,4 +49,4 @@ def test_the_plan_equals_the_stored_plan_bit_for_bit(name):
 def test_the_machine_key_names_the_cpu():
     key = machine_key()
     assert key and "/" not in key and key == key.lower()
-    assert key.startswith(__import__("platform").machine().lower())
+    assert key.startswith(platform.machine().lower())

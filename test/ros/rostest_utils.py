@@ -66,7 +66,7 @@ class Spinner:
         goes on without the destroyed entity."""
         while not self._stop.is_set() and self.context.ok():
             try:
-                self.executor.spin()  # returns at shutdown (spin_once with a timeout starves a 50 Hz timer here)
+                self.executor.spin()  # returns at shutdown
                 return
             except InvalidHandle:
                 continue

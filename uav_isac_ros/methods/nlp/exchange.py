@@ -95,8 +95,12 @@ def _converged_unchecked(ctx: PlanContext, st: ExchangeState, candidate_min_thro
     base = st.current.min_throughput
     if candidate_min_throughput <= base:
         return True
-    gain = (candidate_min_throughput - base) / max(abs(base), 1e-12)
-    return ctx.model.tracking_tolerance_m > 0.0 and gain < tolerance
+    return ctx.model.tracking_tolerance_m > 0.0 and _relative_gain(candidate_min_throughput, base) < tolerance
+
+
+def _relative_gain(value: float, base: float) -> float:
+    """(value - base) / |base|: an iterate's improvement over the accepted one (+inf when there is none)."""
+    return (value - base) / max(abs(base), 1e-12) if np.isfinite(base) else np.inf
 
 
 def run_exchange(ctx: PlanContext, nlp: TrajectoryNlp, xy0_m: np.ndarray, label: str,
@@ -168,7 +172,7 @@ def run_exchange(ctx: PlanContext, nlp: TrajectoryNlp, xy0_m: np.ndarray, label:
         if chk.ok:
             it = ctx.iterate(sol.xy_m, sol.shares, optimal_schedule=True, check=chk, lp=lp)
             base = st.current.min_throughput if st.current is not None else -np.inf
-            gain = (it.min_throughput - base) / max(abs(base), 1e-12) if np.isfinite(base) else np.inf
+            gain = _relative_gain(it.min_throughput, base)
             if gain <= 0.0 and sol.success:
                 st.converged = True
                 ctx.record(iteration=st.rounds, phase=Phase.NLP, iterate=it, max_crb_m2=chk.worst.max_crb_m2,
