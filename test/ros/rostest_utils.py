@@ -15,6 +15,8 @@ from rclpy._rclpy_pybind11 import InvalidHandle
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor, ShutdownException
 from rclpy.node import Node
 
+from uav_isac_ros.nodes.base import QuietEvents
+
 ROOT = Path(__file__).resolve().parents[2]
 BIN = Path(sys.executable).parent
 PARAMS = ROOT / "config" / "params.yaml"
@@ -45,6 +47,10 @@ def repeat_until(act: Callable[[], Any], found: Callable[[], Any], timeout_s: fl
         act()
         return wait_until(found, every_s, what, raise_on_timeout=False)
     return wait_until(attempt, timeout_s, what)
+
+
+class TestNode(QuietEvents, Node):
+    """A plain node whose publishers and subscriptions have no QoS event handlers."""
 
 
 class Spinner:
@@ -78,8 +84,11 @@ class Spinner:
         self.executor.add_node(node)
         return node
 
-    def node(self, name: str) -> Node:
-        return self.add(rclpy.create_node(name, context=self.context))
+    def node(self, name: str, **kwargs: Any) -> Node:
+        """A test node of this world, without QoS event handlers as the project's nodes (``QuietEvents``: with
+        them, Fast DDS' wait can spin for seconds while a node process starts or dies, and starve this
+        process' other threads of the GIL)."""
+        return self.add(TestNode(name, context=self.context, **kwargs))
 
     def close(self) -> None:
         """Stop spinning, destroy the nodes (a planner cancels and waits for its running plan), wait for

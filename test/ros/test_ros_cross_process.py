@@ -11,7 +11,6 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PointStamped, PolygonInstanceStamped, PoseArray, PoseWithCovarianceStamped
 from nav_msgs.msg import Path
@@ -54,7 +53,7 @@ def procs(tmp_path_factory):
 def world(procs):
     spinner = Spinner()
     try:
-        client = spinner.add(rclpy.create_node("cross_process_client", namespace=NS, context=spinner.context))
+        client = spinner.node("cross_process_client", namespace=NS)
         w = SimpleNamespace(
             procs=procs, client=client, sc=load_scenario(PAPER),
             pub_users=client.create_publisher(PoseArray, "users", latched_qos(1)),

@@ -16,7 +16,6 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
-import rclpy
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PointStamped, PoseStamped
@@ -82,7 +81,7 @@ def world(proc):
     xy = 60.0 * np.column_stack((np.cos(ang), np.sin(ang)))
     spinner = Spinner()
     try:
-        client = spinner.add(rclpy.create_node("flown_client", namespace=NS, context=spinner.context))
+        client = spinner.node("flown_client", namespace=NS)
         w = SimpleNamespace(
             proc=proc, client=client, sc=sc, model=model, xy=xy, slot_ns=round(model.slot_s * 1e9), stamp=0,
             pub_path=client.create_publisher(Path, "trajectory", latched_qos(1)),

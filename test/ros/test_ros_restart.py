@@ -17,7 +17,6 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PolygonInstanceStamped, PoseArray, PoseStamped
 from nav_msgs.msg import Path
@@ -48,7 +47,7 @@ def world(tmp_path_factory):
     server = NodeProcess("trajectory_server", ["--ros-args", "--params-file", str(PARAMS)], logs,
                          exe=console_script("trajectory_server", logs))
     try:
-        client = spinner.add(rclpy.create_node("restart_client", context=spinner.context))
+        client = spinner.node("restart_client")
         w = SimpleNamespace(
             logs=logs, state_dir=state_dir, procs=procs, sc=load_scenario(PAPER),
             pub_users=client.create_publisher(PoseArray, "users", latched_qos(1)),

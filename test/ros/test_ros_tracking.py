@@ -16,7 +16,6 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PolygonInstanceStamped, PoseArray, PoseStamped, TwistStamped
 from nav_msgs.msg import Path
@@ -77,7 +76,7 @@ def procs(tmp_path_factory):
 def world(procs):
     spinner = Spinner()
     try:
-        client = spinner.add(rclpy.create_node("tracking_client", namespace=NS, context=spinner.context))
+        client = spinner.node("tracking_client", namespace=NS)
         w = SimpleNamespace(
             procs=procs, client=client, sc=load_scenario(PAPER),
             pub_users=client.create_publisher(PoseArray, "users", latched_qos(1)),

@@ -12,7 +12,6 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PolygonInstanceStamped, PoseArray, PoseStamped, TwistStamped
 from rcl_interfaces.msg import ParameterEvent
@@ -36,9 +35,9 @@ ROS_ARGS = ["--ros-args", "--params-file", str(PARAMS), "-r", f"__ns:={NS}"]
 V_MPS, A_MPS2 = 25.0, 6.0  # the hand-made plan's limits
 ALTITUDE_M = 30.0
 MAX_GAP_S = 0.45  # between two setpoints at 10 Hz: below PX4's 0.5 s OFFBOARD timeout (the server's
-# SETPOINT_GAP_WARN_S). It was 0.25 s; on this 2-core VM the stream thread (niceness -10) woke up to 0.33 s late at
-# random moments, with the lock, the setpoint and the publish each under 6 ms and no garbage collection over 20 ms
-# (instrumented runs of this module): the machine's scheduling, not a code path of the restart
+# SETPOINT_GAP_WARN_S). Gaps of 0.6 to 2.4 s around a planner's kill or restart (1 CI run in 5) were the executor
+# thread spinning in Fast DDS' wait, which the QoS event handlers set off, and starving the stream thread of the GIL
+# (nodes.base.QuietEvents); without the handlers 28 kills and restarts in a row kept every gap at 0.10 s
 VEHICLE_START_M = (250.0, 0.0)  # 200 m outside the circle of 50 m the first trajectory flies
 
 
@@ -73,8 +72,8 @@ def world(tmp_path_factory):
     w = SimpleNamespace(planner=None)
     try:
         server.wait_for_log("trajectory_server ready", 60.0)
-        client = spinner.add(rclpy.create_node("server_client", namespace=NS, context=spinner.context))
-        vehicle_node = spinner.add(rclpy.create_node("vehicle", namespace=NS, context=spinner.context))
+        client = spinner.node("server_client", namespace=NS)
+        vehicle_node = spinner.node("vehicle", namespace=NS)
         w = SimpleNamespace(
             server=server, client=client, logs=logs, planner=None,  # the planner of the kill test
             pub_timed=client.create_publisher(MultiDOFJointTrajectory, "trajectory_timed", latched_qos()),

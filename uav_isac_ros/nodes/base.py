@@ -10,6 +10,7 @@ from pathlib import Path
 from typing import Any, Callable, Optional
 
 import rclpy
+from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.node import Node
@@ -69,7 +70,31 @@ def take_pending(subscription, limit: int = TAKE_AT_ONCE) -> list:
     return out
 
 
-class ManagedNode(LifecycleNode):
+class QuietEvents:
+    """Publishers and subscriptions without QoS event handlers (a node passes its own ``event_callbacks`` to
+    watch one).
+
+    rclpy gives every publisher and subscription two default handlers: incompatible QoS and incompatible type.
+    With any handler attached, Fast DDS' wait (rmw_fastrtps 8.4, Jazzy) can return at once, thousands of times
+    a second, for seconds on end, while another participant joins or leaves the domain. Measured around a
+    planner's ``kill -9`` and restart (14 cycles each): the trajectory server's executor thread at 80 to 98 % of
+    a core for 2 to 7 s with the default handlers and with the incompatible-QoS handler alone, 1 to 3 % with
+    none. That loop releases the GIL and takes it again within microseconds, and a Python thread waiting for the
+    GIL then loses it as long: the setpoint thread (niceness -10) woke up to 2.4 s late, past PX4's 0.5 s
+    OFFBOARD timeout. What the handlers told is not lost: a QoS mismatch shows in the graph
+    (``get_publishers_info_by_topic``) and as a subscriber that never receives; the QoS of every topic is in
+    docs/ros_interfaces.md."""
+
+    def create_publisher(self, msg_type, topic: str, qos_profile, **kwargs):
+        kwargs.setdefault("event_callbacks", PublisherEventCallbacks(use_default_callbacks=False))
+        return super().create_publisher(msg_type, topic, qos_profile, **kwargs)
+
+    def create_subscription(self, msg_type, topic: str, callback, qos_profile, **kwargs):
+        kwargs.setdefault("event_callbacks", SubscriptionEventCallbacks(use_default_callbacks=False))
+        return super().create_subscription(msg_type, topic, callback, qos_profile, **kwargs)
+
+
+class ManagedNode(QuietEvents, LifecycleNode):
     """A lifecycle node whose ``destroy_node`` really ends it.
 
     rclpy's ``LifecycleNode`` keeps its state machine (which holds the rcl node) until the garbage

@@ -38,7 +38,7 @@ from msg_adapters.tracking import setpoint_velocity_from_ros, vehicle_pose_to_ro
 from uav_isac_ros.flight import rotorpy_vehicle as rotorpy_model
 from uav_isac_ros.flight.follower_dynamics import SimulatedVehicle, check_parameters
 from uav_isac_ros.model.loop import NS_PER_S
-from uav_isac_ros.nodes.base import DROPPED, convert_input, run_node
+from uav_isac_ros.nodes.base import DROPPED, QuietEvents, convert_input, run_node
 
 FEEDFORWARD_MATCH_S = 0.5  # a setpoint_velocity is the feed-forward of a setpoint stamped within this of it
 SETPOINT_TIMEOUT_S = 1.0  # a setpoint older than this is held, without feed-forward (the stream stopped)
@@ -58,7 +58,7 @@ class Setpoint:
     frame_id: str
 
 
-class FollowerNode(Node):
+class FollowerNode(QuietEvents, Node):
     """A simulated vehicle that follows ``setpoint`` (and ``setpoint_velocity``) and publishes ``vehicle_pose``.
 
     A plain node, not a managed one: it stands in for a vehicle (or MAVROS), which no lifecycle manager
