@@ -14,6 +14,7 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -50,6 +51,21 @@ def taken(monkeypatch):
     return out
 
 
+@pytest.fixture
+def relaxed(monkeypatch):
+    """For every plan with a pool: whether the plan took the pool process's speculative relaxed pass."""
+    out: list[bool] = []
+    take_relaxed = parallel.StartPool.take_relaxed
+
+    def spy(self, ctx, best_converged):
+        run = take_relaxed(self, ctx, best_converged)
+        out.append(run is not None)
+        return run
+
+    monkeypatch.setattr(parallel.StartPool, "take_relaxed", spy)
+    return out
+
+
 def _children() -> list:
     """This process's live children (``multiprocessing``'s and any other, from /proc) but multiprocessing's resource
     tracker (one per process, started with the first pool: it removes the pool's semaphores should the process die,
@@ -78,7 +94,7 @@ def _records(res):
 
 @pytest.mark.parametrize("xi_m2, star", [(2.5, "its continuation path joined the path from tour"),
                                          (10.0, "star: skipped: the CRB does not bind")])
-def test_two_workers_plan_bit_for_bit_as_one(sequential, taken, xi_m2, star):
+def test_two_workers_plan_bit_for_bit_as_one(sequential, taken, relaxed, xi_m2, star):
     sc = load_scenario(PAPER).with_updates(crb_max_m2=xi_m2, time_limit_s=1e4)
     one = sequential[xi_m2]
     before = _children()
@@ -94,11 +110,13 @@ def test_two_workers_plan_bit_for_bit_as_one(sequential, taken, xi_m2, star):
     assert any(star in r.note for r in two.iterations)
     if xi_m2 == 2.5:
         assert taken == [1]  # the star ran in the pool process and its (cut) run was taken
+    assert relaxed == [False]  # its relaxed pass began from the star's best plan, not the plan's: dropped
 
 
-def test_a_replan_with_three_starts_on_two_workers_is_the_same(sequential, taken):
+def test_a_replan_with_three_starts_on_two_workers_is_the_same(sequential, taken, relaxed):
     """A re-plan (warm start, first pose pinned): the warm start here, the tour in the pool, the star here while
-    the tour runs (speculative as well); the same plan as one process makes."""
+    the tour runs (speculative as well), and the relaxed pass from the tour's best plan in the pool; the same plan
+    and the same records as one process makes."""
     sc = load_scenario(PAPER).with_updates(crb_max_m2=2.5, time_limit_s=1e4, workers=1)
     warm = np.roll(sequential[2.5].xy_m, -3, axis=0)
     one = plan(sc, initial_xy_m=warm, fixed_start_m=warm[0].copy())
@@ -113,6 +131,16 @@ def test_a_replan_with_three_starts_on_two_workers_is_the_same(sequential, taken
     np.testing.assert_equal(_records(one), _records(two))
     assert [r.note.split(":")[0] for r in two.iterations if r.phase == "nlp"][0] == "warm"
     assert sorted(taken) == [1, 2]  # the tour from the pool, the star from this process's own speculative run
+    assert relaxed == [True]  # the best plan was the tour's: its relaxed pass was the pool process's
+    assert any(r.note.startswith("relaxed best") and r.accepted for r in two.iterations)
+
+
+def test_a_runs_best_plan_is_the_first_of_the_highest_value():
+    it = [SimpleNamespace(min_throughput=v) for v in (1.0, 3.0, 2.0, 3.0)]
+    run = parallel.StartRun(1, events=[("record", {}, 0.0)] + [("accept", x, None) for x in it])
+    assert parallel.run_best(run) is it[1]
+    assert parallel.run_best(parallel.StartRun(1)) is None
+    assert parallel.run_converged(parallel.StartRun(1, converged=None)) is False
 
 
 def test_workers_zero_is_refused_naming_the_key():

@@ -494,7 +494,7 @@ def test_working_set_adds_the_violated_discs_and_hands_their_multipliers_over(sm
 def test_robust_relaxed_passes_bisect_the_margin_between_the_proven_and_the_undecided_one():
     from types import SimpleNamespace
 
-    from uav_isac_ros.methods.nlp.method import ROBUST_RELAX_FLOOR, _bracket_open, relaxed_floor
+    from uav_isac_ros.methods.nlp.relax import ROBUST_RELAX_FLOOR, _bracket_open, relaxed_floor
 
     nlp = SimpleNamespace(proven_margin=0.10, undecided_margin=0.0, margin_floor=0.12)
     assert relaxed_floor(nlp) == pytest.approx(ROBUST_RELAX_FLOOR * 0.10)  # nothing undecided below: step down

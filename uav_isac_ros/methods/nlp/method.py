@@ -26,12 +26,12 @@ from typing import Optional
 
 import numpy as np
 
-from uav_isac_ros.certificate.branch_and_bound import DISC_SPLIT_MIN_EPS_M
 from uav_isac_ros.methods.nlp.budget import INITIAL_LOOP, INSURANCE_SHARE, insurance, promising_first, short_limit
-from uav_isac_ros.methods.nlp.continuation import PathEnd, continuation
-from uav_isac_ros.methods.nlp.exchange import MAX_MARGIN, run_exchange
+from uav_isac_ros.methods.nlp.continuation import PathEnd
+from uav_isac_ros.methods.nlp.exchange import run_exchange
 from uav_isac_ros.methods.nlp.instance import TrajectoryNlp
-from uav_isac_ros.methods.nlp.parallel import StartPool, one_start, replay, start_deadline_s
+from uav_isac_ros.methods.nlp.parallel import StartPool, apply_events, one_start, replay, start_deadline_s
+from uav_isac_ros.methods.nlp.relax import crb_slack, relax_best
 from uav_isac_ros.methods.nlp.starts import starts
 from uav_isac_ros.methods.scp.initialization import initial_trajectory
 from uav_isac_ros.planner.context import Outcome, PlanContext
@@ -41,47 +41,9 @@ from uav_isac_ros.planner.registry import PlanningMethod
 from uav_isac_ros.planner.status import PlanStatus, ReasonCode
 
 MARGIN = 2e-4  # the NLP plans against xi (1 - MARGIN); the exact check judges against xi
-RELAX = (2.0,)  # the re-relaxation of the best plan: continuation at these multiples of xi
-RELAX_ROUNDS = 2
 IPOPT_ITERATIONS = 500  # per solve; a continuation stage that needs more ends its path (measured: 100 slots, xi 2.5:
                         # 30.6 s -> 21.2 s for two starts at 1000 -> 400, within 0.7 % of the value)
 FEASIBILITY_MIN_S = 1.0  # the last resort's feasibility phase (it loads CVXPY) only with this much time left
-SLACK = 0.99  # a best plan whose CRB stays below this fraction of xi (1 - MAX_MARGIN) has the CRB inactive
-
-
-def _crb_slack(ctx: PlanContext, converged: bool, margin_floor: float = 0.0) -> bool:
-    """The best plan so far came from an exchange that converged and leaves the CRB slack (below ``SLACK``
-    xi (1 - MAX_MARGIN) at every point of D): then it is a local optimum of the communication problem alone.
-    The exchange plans against xi (1 - margin) with margins up to ``MAX_MARGIN``, so a plan whose CRB rows
-    bound it ends near xi (1 - margin): only a maximum below the smallest such value shows the CRB inactive
-    (measured: a 300-gon plan at 0.988 xi, bound by a raised margin, was taken for slack and the better
-    start skipped, 96.26 instead of 102.11 bits/Hz). ``margin_floor``: robust rows' floor, which may exceed
-    ``MAX_MARGIN`` (``exchange.ROBUST_MAX_MARGIN``)."""
-    limit = SLACK * (1.0 - max(MAX_MARGIN, margin_floor)) * ctx.model.crb_max_m2
-    return converged and ctx.best is not None and ctx.best.check.worst.max_crb_m2 < limit
-
-
-ROBUST_RELAX_FLOOR = 0.75  # robust rows: the relaxed pass plans at this times the smallest proven margin, ...
-ROBUST_RELAX_ROUNDS = 4  # ... or halfway down to the largest undecided one, for up to this many rounds while the
-ROBUST_BRACKET = 0.15  # bracket between them is wider than this fraction of the proven margin (or the pass gains),
-# from ``DISC_SPLIT_MIN_EPS_M`` on (below it the certificate's excess is small: ``RELAX_ROUNDS``, while they gain;
-# measured on the paper's scenario at 2 m: the rounds after the first gained 0.02 %, and took a second)
-
-
-def relaxed_floor(nlp: TrajectoryNlp) -> float:
-    """The margin floor of a robust relaxed pass: ``ROBUST_RELAX_FLOOR`` times the smallest margin an accepted iterate
-    was planned at, or halfway to the largest margin left undecided below it when that is higher (a bisection of
-    the margin the certificate proves, as the naive baseline bisects its c, but with the robust rows)."""
-    hi = nlp.proven_margin if np.isfinite(nlp.proven_margin) else nlp.margin_floor
-    return max(ROBUST_RELAX_FLOOR * hi, 0.5 * (nlp.undecided_margin + hi))
-
-
-def _bracket_open(nlp: TrajectoryNlp) -> bool:
-    """Robust rows: the bisection of ``relaxed_floor`` is not done (the bracket is wider than ``ROBUST_BRACKET``)."""
-    hi = nlp.proven_margin
-    return bool(np.isfinite(hi)) and hi - nlp.undecided_margin > ROBUST_BRACKET * hi
-
-
 def plan_nlp(ctx: PlanContext, warm_xy_m: Optional[np.ndarray] = None) -> Outcome:
     """Run the exchange from every start within the time limit; ``ctx.best`` is the result."""
     nlp = TrajectoryNlp(ctx.model, ctx.users_m, ctx.omega, MARGIN, fixed_start_m=ctx.fixed_start_m, max_iterations=IPOPT_ITERATIONS)
@@ -95,12 +57,13 @@ def plan_nlp(ctx: PlanContext, warm_xy_m: Optional[np.ndarray] = None) -> Outcom
         insurance(ctx, ctx.elapsed_s + INSURANCE_SHARE * max(ctx.remaining_s(), 0.0))
         if ctx.best is not None:  # ... and its exchange runs first, from a proven loop: improvements as they come
             todo.insert(0, (INITIAL_LOOP, ctx.best.xy_m))
+    relaxed = None
     pool = StartPool.open(ctx, nlp, todo, tol, ctx.scenario.plan_workers)  # the later starts on more processes, or None
     try:
         for i, (label, xy0) in enumerate(todo):
             if ctx.remaining_s() <= 0.0:
                 break
-            if label != "warm" and _crb_slack(ctx, best_converged, nlp.margin_floor):
+            if label != "warm" and crb_slack(ctx, best_converged, nlp.margin_floor):
                 ctx.record(iteration=0, phase=Phase.CONTINUATION, iterate=None, max_crb_m2=float("nan"), solver_status="skipped",
                            accepted=False,
                            note=f"{label}: skipped: the CRB does not bind at the best plan, which is then the communication optimum "
@@ -121,30 +84,17 @@ def plan_nlp(ctx: PlanContext, warm_xy_m: Optional[np.ndarray] = None) -> Outcom
                                     f"{todo[end.same_as + sum(1 for name, _ in todo if name in ('warm', INITIAL_LOOP))][0]}")
             if converged is not None and ctx.best is not before:
                 best_converged = converged
+        relaxed = pool.take_relaxed(ctx, best_converged) if pool is not None else None  # parallel.py
+        if relaxed is not None:  # a pool process relaxed this best plan: its run, as ``relax_best`` here makes it
+            ctx.start_label = ctx.best_start
+            apply_events(ctx, relaxed.events)
+            if relaxed.error is not None:
+                raise relaxed.error
     finally:
         if pool is not None:
             pool.close()  # every pool process ended
-    robust = ctx.model.tracking_tolerance_m > 0.0
-    bisect = ctx.model.tracking_tolerance_m >= DISC_SPLIT_MIN_EPS_M  # where the certificate's excess is large
-    tried_floor = None
-    for _ in range(ROBUST_RELAX_ROUNDS if bisect else RELAX_ROUNDS):
-        if ctx.best is None or ctx.remaining_s() <= 0.0 or _crb_slack(ctx, best_converged, nlp.margin_floor):
-            break
-        if robust:  # the relaxed pass tries a smaller margin (it grows back on an undecided candidate)
-            floor = relaxed_floor(nlp)
-            if floor == tried_floor:  # the last pass planned at this floor and gained nothing: it would repeat
-                break
-            nlp.margin_floor = tried_floor = floor
-        best_value = ctx.best.min_throughput
-        ctx.start_label = ctx.best_start
-        stop = lambda: ctx.remaining_s() <= 0.0  # noqa: E731
-        end = continuation(ctx, nlp, ctx.best.xy_m, "relaxed best", stop, schedule=RELAX)
-        unmoved = end.xy_m is ctx.best.xy_m  # the relaxed stage did not run or failed: the best plan, checked
-        run_exchange(ctx, nlp, end.xy_m, "relaxed best", deadline_s=ctx.scenario.time_limit_s, tolerance=tol,
-                     shares0=end.shares, duals0=end.duals, t_ref=end.t_ref, stop_below=best_value,
-                     check0=ctx.best.check if unmoved else None)
-        if ctx.best.min_throughput <= best_value * (1.0 + tol) and not (bisect and _bracket_open(nlp)):
-            break
+    if relaxed is None:
+        relax_best(ctx, nlp, best_converged, tol)
     if ctx.best is None:  # no start gave a checked trajectory: the seed's initial loop (step a, by the deadline: the
         ctx.start_label = "cold"  # time kept for it), then its feasibility phase, then the exchange from there
         xy0 = initial_trajectory(ctx, should_stop=lambda: ctx.clock.cancelled() or time.perf_counter() > ctx.clock.last_resort_end)

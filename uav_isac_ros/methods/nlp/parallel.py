@@ -11,7 +11,7 @@ join. Every accepted iterate there passed the exact check in that process. The p
 in their order and applies the rules that make start k depend on the earlier ones, as ``plan_nlp`` applies
 them one start after the other:
 
-* ``crb_slack`` (``method._crb_slack``) before a start: the remaining starts are skipped (the pool is
+* ``crb_slack`` (``relax.crb_slack``) before a start: the remaining starts are skipped (the pool is
   stopped, its results discarded);
 * the path join (``continuation(earlier=...)``): a speculative path ran without the earlier paths, and a
   path's stages do not depend on them (the join is only a stop), so the first stage where it is on an
@@ -35,6 +35,14 @@ on the earlier ones beyond them, and then the starts run one after the other her
   continuation's own stop below the best);
 * an Omega of more than ``instance.ALL_DISCS`` discs: its working set (``TrajectoryNlp._discs``) grows
   from start to start.
+
+The relaxed pass (``relax.relax_best``) after the starts reads only the best plan (and whether its exchange
+converged): with one pool process, that process goes on after its start with the relaxed pass from its own best
+plan, speculatively too (``RelaxTask``), while the plan's process still runs the first start (measured on the
+100-slot scenario: the star ended at 3.5 s, the tour at 7.3 s, and the relaxed pass took 2.3 s after it). The
+plan takes that run (``StartPool.take_relaxed``) only when its best plan after every start *is* the iterate the
+speculation began from (the same object, replayed from that start's run) and its exchange's convergence is the
+same; otherwise the run is dropped and the plan's process relaxes its best plan itself, as before.
 
 The pool (``StartPool``): ``concurrent.futures.ProcessPoolExecutor`` with the ``spawn`` context (no fork of a
 process that has loaded CasADi, BLAS threads or ROS; the caller's ``__main__`` is not run again there), started
@@ -67,6 +75,7 @@ from uav_isac_ros.methods.nlp.budget import INITIAL_LOOP, continuation_end_s, ro
 from uav_isac_ros.methods.nlp.continuation import SAME_LOOP, PathEnd, continuation, same_loop
 from uav_isac_ros.methods.nlp.exchange import run_exchange
 from uav_isac_ros.methods.nlp.instance import ALL_DISCS, TrajectoryNlp
+from uav_isac_ros.methods.nlp.relax import relax_best
 from uav_isac_ros.model.schedule import best_schedule
 from uav_isac_ros.planner.context import Iterate, PlanContext
 from uav_isac_ros.planner.problem import PlanProblem
@@ -166,8 +175,29 @@ class StartTask:
     t0_wall_s: float  # the plan clock's zero as ``time.time()`` (the processes' perf_counter differ)
 
 
-def shadow_run(problem: PlanProblem, nlp: TrajectoryNlp, task: StartTask, should_stop: Callable[[], bool]) -> StartRun:
-    """``one_start`` of ``task`` on a ``ShadowContext`` of ``problem`` on the same plan clock, without earlier paths."""
+@dataclass(frozen=True)
+class RelaxTask:
+    """The relaxed pass from the best plan of start ``index``, in the process that ran it (``_PROCESS["last"]``)."""
+
+    index: int
+    tolerance: float
+
+
+@dataclass
+class RelaxRun:
+    """What a speculative relaxed pass did to its context, in order (``events`` as ``StartRun.events``); ``events``
+    None when the process had no best plan of that start to relax."""
+
+    index: int
+    events: Optional[list[tuple[str, Any, Any]]] = None
+    error: Optional[BaseException] = None
+    cpu_s: float = 0.0
+
+
+def shadow_run(problem: PlanProblem, nlp: TrajectoryNlp, task: StartTask, should_stop: Callable[[], bool],
+               keep: Optional[Callable[[ShadowContext, StartRun], None]] = None) -> StartRun:
+    """``one_start`` of ``task`` on a ``ShadowContext`` of ``problem`` on the same plan clock, without earlier paths;
+    ``keep`` gets the context and the run (a pool process keeps them for the relaxed pass)."""
     cpu0 = time.process_time()
     t0 = time.perf_counter() - (time.time() - task.t0_wall_s)
     ctx = ShadowContext(problem, None, should_stop=should_stop, t0=t0)
@@ -179,7 +209,40 @@ def shadow_run(problem: PlanProblem, nlp: TrajectoryNlp, task: StartTask, should
         run.error = exc
     run.events = ctx.events
     run.cpu_s = time.process_time() - cpu0
+    if keep is not None:
+        keep(ctx, run)
     return run
+
+
+def run_best(run: StartRun) -> Optional[Iterate]:
+    """The best plan of a start's run alone: its accepted iterates as ``PlanContext.accept`` ranks them (the first of
+    the highest min throughput), the objects of ``run.events``."""
+    best = None
+    for kind, body, _ in run.events:
+        if kind == "accept" and (best is None or body.min_throughput > best.min_throughput):
+            best = body
+    return best
+
+
+def run_converged(run: StartRun) -> bool:
+    """``plan_nlp``'s ``best_converged`` after this start alone (False when its exchange did not run)."""
+    return bool(run.converged) if run.converged is not None else False
+
+
+def shadow_relax(ctx: ShadowContext, run: StartRun, nlp: TrajectoryNlp, task: RelaxTask) -> RelaxRun:
+    """``relax_best`` from the best plan of ``run`` on its own context ``ctx`` (the events from here on only)."""
+    cpu0 = time.process_time()
+    out = RelaxRun(task.index)
+    if run.error is not None or ctx.best is None or ctx.best is not run_best(run):
+        return out
+    ctx.events = out.events = []
+    ctx.start_label = ctx.best_start
+    try:
+        relax_best(ctx, nlp, run_converged(run), task.tolerance)
+    except Exception as exc:  # noqa: BLE001 - raised again where the sequential run would have raised it
+        out.error = exc
+    out.cpu_s = time.process_time() - cpu0
+    return out
 
 
 def replay(ctx: PlanContext, run: StartRun, paths: Sequence[PathEnd]) -> tuple[Optional[PathEnd], Optional[bool]]:
@@ -200,6 +263,14 @@ def replay(ctx: PlanContext, run: StartRun, paths: Sequence[PathEnd]) -> tuple[O
             end = dataclasses.replace(end, xy_m=end.stage_loops[i], stage_loops=end.stage_loops[:i + 1], same_as=j)
             converged, error = None, None
             break
+    apply_events(ctx, events)
+    if error is not None:
+        raise error
+    return end, converged
+
+
+def apply_events(ctx: PlanContext, events: Sequence[tuple[str, Any, Any]]) -> None:
+    """A speculative run's reference points, accepted iterates and records, applied to the plan's context in order."""
     for kind, body, extra in events:
         if kind == "reference":
             ctx.add_reference(body, extra)
@@ -207,9 +278,6 @@ def replay(ctx: PlanContext, run: StartRun, paths: Sequence[PathEnd]) -> tuple[O
             ctx.accept(body)
         else:
             ctx.record(**body, elapsed_s=extra)
-    if error is not None:
-        raise error
-    return end, converged
 
 
 # -- the pool's processes ----------------------------------------------------------------------------------------
@@ -235,7 +303,16 @@ def _process_init(problem_pickle: bytes, margin: float, max_iterations: int, sto
 
 def _process_run(task: StartTask) -> StartRun:
     stop = _PROCESS["stop"]
-    return shadow_run(_PROCESS["problem"], _PROCESS["nlp"], task, should_stop=stop.is_set)
+    _PROCESS.pop("last", None)
+    return shadow_run(_PROCESS["problem"], _PROCESS["nlp"], task, should_stop=stop.is_set,
+                      keep=lambda ctx, run: _PROCESS.update(last=(task.index, ctx, run)))
+
+
+def _process_relax(task: RelaxTask) -> RelaxRun:
+    index, ctx, run = _PROCESS.pop("last", (None, None, None))
+    if index != task.index:  # another process ran that start
+        return RelaxRun(task.index)
+    return shadow_relax(ctx, run, _PROCESS["nlp"], task)
 
 
 @contextlib.contextmanager
@@ -274,6 +351,8 @@ class StartPool:
         pool = cls(ctx, nlp, todo, tolerance, processes)
         for i in range(1, processes + 1):
             pool.submit(pool.task(ctx, i))
+        if processes == 1:  # the process goes on with the relaxed pass from its start's best plan (taken or not)
+            pool.submit_relax(RelaxTask(1, tolerance))
         return pool
 
     def __init__(self, ctx: PlanContext, nlp: TrajectoryNlp, todo: Sequence[tuple[str, np.ndarray]], tolerance: float,
@@ -288,6 +367,8 @@ class StartPool:
         self.stop = mp.Event()
         self.futures: dict[int, Future] = {}
         self.runs: dict[int, StartRun] = {}  # speculative runs the plan's process made itself
+        self.taken: dict[int, StartRun] = {}  # the pool processes' runs the plan took (replayed)
+        self.relax_future: Optional[Future] = None  # the speculative relaxed pass (``RelaxTask``)
         self.given = set(range(1))  # the starts given to a process or run (the first: by plan_nlp)
         self.broken = False
         self.executor = ProcessPoolExecutor(
@@ -309,22 +390,35 @@ class StartPool:
         except (BrokenProcessPool, RuntimeError):
             self.broken = True
 
-    def take(self, ctx: PlanContext, index: int) -> Optional[StartRun]:
-        """The speculative run of start ``index`` (waiting for it, polling the plan's cancel and clock: past them the
-        processes are told to stop, and the run ends early); None if it was not given to the pool or its process died."""
+    def submit_relax(self, task: RelaxTask) -> None:
         from concurrent.futures.process import BrokenProcessPool
 
-        self.given.add(index)
-        if index in self.runs:
-            return self.runs.pop(index)
-        fut = self.futures.pop(index, None)
+        try:
+            with _main_module_hidden():
+                self.relax_future = self.executor.submit(_process_relax, task)
+        except (BrokenProcessPool, RuntimeError):
+            self.broken = True
+
+    def take_relaxed(self, ctx: PlanContext, best_converged: bool) -> Optional[RelaxRun]:
+        """The speculative relaxed pass, when it began from the plan's best plan: ``ctx.best`` is the best iterate of
+        the start it continued (the object replayed from that run) and ``best_converged`` is that run's; None
+        otherwise (the pass is cancelled or left to ``close``) or when the process had none to give."""
+        fut, self.relax_future = self.relax_future, None
         if fut is None:
             return None
-        later = [j for j in range(index + 1, len(self.todo)) if j not in self.given]
-        if later and not fut.done():  # a later start no process has: run it here meanwhile, speculatively too
-            self.given.add(later[0])
-            self.runs[later[0]] = shadow_run(ctx.problem, self.nlp, self.task(ctx, later[0]),
-                                             should_stop=lambda: ctx.remaining_s() <= 0.0)
+        task_run = self.taken.get(1)
+        if (task_run is None or ctx.best is None or ctx.best is not run_best(task_run)
+                or best_converged != run_converged(task_run)):
+            fut.cancel()
+            return None
+        run = self._wait(ctx, fut)
+        return run if run is not None and run.events is not None else None
+
+    def _wait(self, ctx: PlanContext, fut: "Future") -> Any:
+        """``fut``'s result, polling the plan's clock (past it the processes are told to stop); None if its process
+        died."""
+        from concurrent.futures.process import BrokenProcessPool
+
         while not fut.done():
             if ctx.remaining_s() <= 0.0:
                 self.stop.set()
@@ -339,6 +433,26 @@ class StartPool:
         except BrokenProcessPool:  # the process died (a signal, the out-of-memory killer): the parent runs it
             self.broken = True
             return None
+
+    def take(self, ctx: PlanContext, index: int) -> Optional[StartRun]:
+        """The speculative run of start ``index`` (waiting for it, polling the plan's cancel and clock: past them the
+        processes are told to stop, and the run ends early); None if it was not given to the pool or its process died."""
+
+        self.given.add(index)
+        if index in self.runs:
+            return self.runs.pop(index)
+        fut = self.futures.pop(index, None)
+        if fut is None:
+            return None
+        later = [j for j in range(index + 1, len(self.todo)) if j not in self.given]
+        if later and not fut.done():  # a later start no process has: run it here meanwhile, speculatively too
+            self.given.add(later[0])
+            self.runs[later[0]] = shadow_run(ctx.problem, self.nlp, self.task(ctx, later[0]),
+                                             should_stop=lambda: ctx.remaining_s() <= 0.0)
+        run = self._wait(ctx, fut)
+        if run is not None:
+            self.taken[index] = run
+        return run
 
     def close(self) -> None:
         """Stop every process and wait for them (then terminate what is left): none outlives the plan."""
