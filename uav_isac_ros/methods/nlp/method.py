@@ -44,6 +44,8 @@ MARGIN = 2e-4  # the NLP plans against xi (1 - MARGIN); the exact check judges a
 IPOPT_ITERATIONS = 500  # per solve; a continuation stage that needs more ends its path (measured: 100 slots, xi 2.5:
                         # 30.6 s -> 21.2 s for two starts at 1000 -> 400, within 0.7 % of the value)
 FEASIBILITY_MIN_S = 1.0  # the last resort's feasibility phase (it loads CVXPY) only with this much time left
+
+
 def plan_nlp(ctx: PlanContext, warm_xy_m: Optional[np.ndarray] = None) -> Outcome:
     """Run the exchange from every start within the time limit; ``ctx.best`` is the result."""
     nlp = TrajectoryNlp(ctx.model, ctx.users_m, ctx.omega, MARGIN, fixed_start_m=ctx.fixed_start_m, max_iterations=IPOPT_ITERATIONS)
