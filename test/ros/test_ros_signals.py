@@ -59,7 +59,12 @@ def test_a_stop_signal_at_any_moment_exits_0_without_a_traceback(name, delay_s, 
         _wait_for_handlers(proc.pid)
         time.sleep(delay_s)
         proc.send_signal(sig)
-        code = proc.wait(timeout=30)
+        try:
+            code = proc.wait(timeout=30)
+        except subprocess.TimeoutExpired:  # still running: its threads' stacks into the log (nodes.launch), then fail
+            proc.send_signal(signal.SIGQUIT)
+            time.sleep(1.0)
+            raise AssertionError(f"{name} did not end within 30 s of {sig.name}: {log.read_text()[-6000:]}") from None
     finally:
         if proc.poll() is None:
             proc.kill()
@@ -67,3 +72,24 @@ def test_a_stop_signal_at_any_moment_exits_0_without_a_traceback(name, delay_s, 
     text = log.read_text()
     assert "Traceback" not in text and "RCLError" not in text, text[-3000:]
     assert code == 0, (code, sig.name, text[-3000:])
+
+
+def test_sigquit_prints_every_threads_stack_and_the_node_goes_on(tmp_path):
+    log = tmp_path / "sensing.log"
+    with open(log, "w") as fh:
+        proc = subprocess.Popen([*node_command("sensing"), "--ros-args", "--params-file", str(PARAMS)],
+                                stdout=fh, stderr=subprocess.STDOUT)
+    try:
+        _wait_for_handlers(proc.pid)
+        proc.send_signal(signal.SIGQUIT)
+        end = time.monotonic() + 20.0
+        while "most recent call first" not in log.read_text() and time.monotonic() < end:
+            time.sleep(0.05)
+        assert "most recent call first" in log.read_text(), log.read_text()[-3000:]
+        assert proc.poll() is None  # it goes on
+        proc.send_signal(signal.SIGTERM)
+        assert proc.wait(timeout=30) == 0
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()

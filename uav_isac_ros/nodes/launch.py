@@ -6,10 +6,12 @@ load: a SIGINT or SIGTERM during those imports ends the process at once with cod
 (CONTRACT section 5, "Faults"; ``os._exit``: nothing has started yet that needs a cleanup, and an
 exception raised inside an extension module's initialisation would come out as an ImportError
 with a traceback). ``nodes.base.run_node`` then replaces them with handlers that shut the ROS
-context down.
+context down. SIGQUIT prints the stack of every thread to stderr (the node's log) and the node goes on: what a
+node that does not stop is doing (``faulthandler``, which needs neither the GIL nor a running interpreter loop).
 """
 from __future__ import annotations
 
+import faulthandler
 import os
 import signal
 from typing import Optional
@@ -22,6 +24,7 @@ def _quiet_exit(signum, frame) -> None:  # noqa: ARG001 - the signal handler's s
 def _quiet_signals() -> None:
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, _quiet_exit)
+    faulthandler.register(signal.SIGQUIT, all_threads=True)
 
 
 def planner(args: Optional[list[str]] = None) -> int:
