@@ -191,7 +191,6 @@ class RelaxRun:
     index: int
     events: Optional[list[tuple[str, Any, Any]]] = None
     error: Optional[BaseException] = None
-    cpu_s: float = 0.0
 
 
 def shadow_run(problem: PlanProblem, nlp: TrajectoryNlp, task: StartTask, should_stop: Callable[[], bool],
@@ -231,9 +230,8 @@ def run_converged(run: StartRun) -> bool:
 
 def shadow_relax(ctx: ShadowContext, run: StartRun, nlp: TrajectoryNlp, task: RelaxTask) -> RelaxRun:
     """``relax_best`` from the best plan of ``run`` on its own context ``ctx`` (the events from here on only)."""
-    cpu0 = time.process_time()
     out = RelaxRun(task.index)
-    if run.error is not None or ctx.best is None or ctx.best is not run_best(run):
+    if run.error is not None or ctx.best is None:  # (ctx.best is ``run_best(run)``: the context saw only this start)
         return out
     ctx.events = out.events = []
     ctx.start_label = ctx.best_start
@@ -241,7 +239,6 @@ def shadow_relax(ctx: ShadowContext, run: StartRun, nlp: TrajectoryNlp, task: Re
         relax_best(ctx, nlp, run_converged(run), task.tolerance)
     except Exception as exc:  # noqa: BLE001 - raised again where the sequential run would have raised it
         out.error = exc
-    out.cpu_s = time.process_time() - cpu0
     return out
 
 
@@ -352,7 +349,8 @@ class StartPool:
         for i in range(1, processes + 1):
             pool.submit(pool.task(ctx, i))
         if processes == 1:  # the process goes on with the relaxed pass from its start's best plan (taken or not)
-            pool.submit_relax(RelaxTask(1, tolerance))
+            pool.relax_task = RelaxTask(1, tolerance)
+            pool.relax_future = pool._submit(_process_relax, pool.relax_task)
         return pool
 
     def __init__(self, ctx: PlanContext, nlp: TrajectoryNlp, todo: Sequence[tuple[str, np.ndarray]], tolerance: float,
@@ -368,7 +366,8 @@ class StartPool:
         self.futures: dict[int, Future] = {}
         self.runs: dict[int, StartRun] = {}  # speculative runs the plan's process made itself
         self.taken: dict[int, StartRun] = {}  # the pool processes' runs the plan took (replayed)
-        self.relax_future: Optional[Future] = None  # the speculative relaxed pass (``RelaxTask``)
+        self.relax_task: Optional[RelaxTask] = None  # the speculative relaxed pass, and its future
+        self.relax_future: Optional[Future] = None
         self.given = set(range(1))  # the starts given to a process or run (the first: by plan_nlp)
         self.broken = False
         self.executor = ProcessPoolExecutor(
@@ -381,23 +380,21 @@ class StartPool:
                          self.tolerance, self.t0_wall_s)
 
     def submit(self, task: StartTask) -> None:
+        self.given.add(task.index)
+        fut = self._submit(_process_run, task)
+        if fut is not None:
+            self.futures[task.index] = fut
+
+    def _submit(self, fn: Callable[[Any], Any], task: Any) -> Optional["Future"]:
+        """``fn(task)`` on a pool process (None, and the pool marked broken, if it cannot take it)."""
         from concurrent.futures.process import BrokenProcessPool
 
-        self.given.add(task.index)
         try:
             with _main_module_hidden():  # the processes start here
-                self.futures[task.index] = self.executor.submit(_process_run, task)
+                return self.executor.submit(fn, task)
         except (BrokenProcessPool, RuntimeError):
             self.broken = True
-
-    def submit_relax(self, task: RelaxTask) -> None:
-        from concurrent.futures.process import BrokenProcessPool
-
-        try:
-            with _main_module_hidden():
-                self.relax_future = self.executor.submit(_process_relax, task)
-        except (BrokenProcessPool, RuntimeError):
-            self.broken = True
+            return None
 
     def take_relaxed(self, ctx: PlanContext, best_converged: bool) -> Optional[RelaxRun]:
         """The speculative relaxed pass, when it began from the plan's best plan: ``ctx.best`` is the best iterate of
@@ -406,7 +403,7 @@ class StartPool:
         fut, self.relax_future = self.relax_future, None
         if fut is None:
             return None
-        task_run = self.taken.get(1)
+        task_run = self.taken.get(self.relax_task.index)
         if (task_run is None or ctx.best is None or ctx.best is not run_best(task_run)
                 or best_converged != run_converged(task_run)):
             fut.cancel()
@@ -437,7 +434,6 @@ class StartPool:
     def take(self, ctx: PlanContext, index: int) -> Optional[StartRun]:
         """The speculative run of start ``index`` (waiting for it, polling the plan's cancel and clock: past them the
         processes are told to stop, and the run ends early); None if it was not given to the pool or its process died."""
-
         self.given.add(index)
         if index in self.runs:
             return self.runs.pop(index)
