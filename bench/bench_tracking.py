@@ -9,7 +9,10 @@ For each scenario and eps in ``--eps`` (default 0, 0.5, 1, 2, 3, 5 m):
   throughput, the plans it took and their total time.
 
 Every plan runs in this process one after the other (the same machine state for the methods of one row); the
-time ratio ``default at eps / default at 0`` is the issue's target (<= 2). Scenarios: ``config/paper.yaml`` at
+time ratio ``default at eps / default at 0`` is the issue's target (<= 2). Before a scenario's rows each method plans
+it once at eps 0 untimed (``--no-warm-up`` skips it), so the eps-0 row is a warm plan like the others, not the one
+that pays the process's one-off costs (lazy imports, the compiled kernels' loading: 0.5 s against 0.4 s for the paper's
+scenario at xi 2.5); ``--repeat N`` times every plan N times and keeps the median. Scenarios: ``config/paper.yaml`` at
 xi_l 2.5 and 10, and the shared scale scenarios (``--scale``) from ``--scenarios DIR``: by default
 ``$UAV_ISAC_SCENARIOS``, else the first of ``shared/scenarios`` beside the checkout or beside its parent (a
 worktree) that exists, else the repository's own copies in ``test/data/stored_plans``. Results:
@@ -25,6 +28,8 @@ import sys
 import time
 from datetime import date
 from pathlib import Path
+
+import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 SCALE_NAMES = ("scale_n50_k8_xi2.5", "scale_n50_k8_xi10", "scale_n100_k10_xi2.5", "scale_n100_k10_xi10")
@@ -54,12 +59,15 @@ def _scenarios(scale: bool, folder: Path):
     return out
 
 
-def _one(scenario, method: str) -> dict:
+def _one(scenario, method: str, repeat: int = 1) -> dict:
     from uav_isac_ros.planner import plan
 
-    t0 = time.perf_counter()
-    res = plan(scenario, method=method)
-    wall = time.perf_counter() - t0
+    walls = []
+    for _ in range(max(1, repeat)):
+        t0 = time.perf_counter()
+        res = plan(scenario, method=method)
+        walls.append(time.perf_counter() - t0)
+    wall = float(np.median(walls))
     cert = res.certificate
     return {"status": res.status.value, "time_s": wall,
             "min_throughput_bits_per_hz": res.min_throughput_bits_per_hz if res.feasible else None,
@@ -77,6 +85,8 @@ def main(argv=None) -> int:
                          "checkout or its parent, else test/data/stored_plans)")
     ap.add_argument("--no-naive", action="store_true", help="skip the naive baseline")
     ap.add_argument("--only", default=None, help="run only the scenarios whose label contains this text")
+    ap.add_argument("--no-warm-up", action="store_true", help="no untimed eps-0 plan before a scenario's rows")
+    ap.add_argument("--repeat", type=int, default=1, help="time every plan this many times, keep the median")
     ap.add_argument("--output", default=str(ROOT / "bench" / "tracking_results.json"))
     args = ap.parse_args(argv)
     from uav_isac_ros.planner.naive_robust import naive_robust_plan
@@ -89,11 +99,14 @@ def main(argv=None) -> int:
         if args.only and args.only not in label:
             continue
         t0_by_method: dict[str, float] = {}
+        for method in methods if not args.no_warm_up else ():
+            warm = _one(base.with_updates(tracking_tolerance_m=0.0), method)
+            print(f"[{label}] warm-up (eps 0, untimed) {method}: {warm['time_s']:.2f} s", flush=True)
         for eps in eps_list:
             sc = base.with_updates(tracking_tolerance_m=eps)
             row = {"scenario": label, "eps_m": eps}
             for method in methods:
-                r = _one(sc, method)
+                r = _one(sc, method, args.repeat)
                 if eps == 0.0:
                     t0_by_method[method] = r["time_s"]
                 r["time_ratio_to_eps0"] = r["time_s"] / t0_by_method[method] if method in t0_by_method else None
@@ -110,7 +123,8 @@ def main(argv=None) -> int:
                                 "plans": nv.plans, "time_s": nv.elapsed_s}
             rows.append(row)
             Path(args.output).write_text(json.dumps({"date": str(date.today()), "machine": platform.processor() or platform.machine(),
-                                                     "cpus": os.cpu_count(), "rows": rows}, indent=1) + "\n")
+                                                     "cpus": os.cpu_count(), "warm_up": not args.no_warm_up,
+                                                     "repeat": args.repeat, "rows": rows}, indent=1) + "\n")
     print()
     head = "| scenario | eps [m] | " + " | ".join(f"{m}: min throughput [bits/Hz] | time [s] (x eps 0) | proven bound [m^2]"
                                                   for m in methods) + " | naive c | naive min throughput | naive plans, time [s] |"

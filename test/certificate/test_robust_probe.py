@@ -377,3 +377,55 @@ def test_at_5_m_the_naive_robust_loop_is_proven_on_its_worst_slots_and_covers_th
         assert val <= LIMIT  # the probe agrees: the plan holds at 5 m
         STATS[("naive 5 m: LB/probe", eps)].append(cert.per_slot_lower_bound_m2[m] / float(val))
     _check_witnesses(cert, model, wins, eps, centre, radius, worst)
+
+
+@pytest.mark.parametrize("which,eps", [("plan", 2.0), ("loop90", 1.0), ("loop60", 2.0)])
+def test_the_gap_floor_probe_bounds_fewer_cells_for_about_the_same_bound(paper, planned, which, eps, monkeypatch):
+    """Gap mode at eps > 0 (``branch_and_bound._floor_level``): a cell whose bound is already below what a floor cell
+    at its slot's best point proves is not split for the gap. Against the same certificate without it (the probe
+    switched off): no more cells, every slot proven as before, the largest bound within 0.5 % of the one without
+    (measured: equal on the paper's plan at 2 m), and every bound at least the slot's attained value. (Its
+    soundness against the held-out probe is the test above: these are the same certificates.)"""
+    import uav_isac_ros.certificate.branch_and_bound as bb
+
+    sc, model, centre, radius = paper
+    xy = planned if which == "plan" else _loop(model, 90.0 if which == "loop90" else 60.0)
+    with_probe = certify(model, sc.region, xy, limit_m2=OPEN_LIMIT, tolerance=TOL, tracking_tolerance_m=eps)
+    monkeypatch.setattr(bb, "FLOOR_PROBE_LEVELS", 0.0)  # the probe never runs
+    without = certify(model, sc.region, xy, limit_m2=OPEN_LIMIT, tolerance=TOL, tracking_tolerance_m=eps)
+    assert with_probe.cells <= without.cells
+    assert np.all(with_probe.per_slot_status == "proven") and np.all(without.per_slot_status == "proven")
+    assert with_probe.max_upper_bound_m2 <= without.max_upper_bound_m2 * 1.005
+    assert np.all(with_probe.per_slot_upper_bound_m2 >= with_probe.per_slot_lower_bound_m2)
+    STATS[(f"cells with/without the floor probe {which}", eps)].append(with_probe.cells / without.cells)
+
+
+def test_the_floor_level_is_a_ladder_level_the_taylor_test_proves_or_none(paper, planned):
+    """``_floor_level``: per slot the lowest of the ladder's levels (base x ``ROBUST_LADDER``, at most the limit) that
+    the Taylor test proves on the floor cell at the point; -inf where none is (a base far below the CRB there)."""
+    from uav_isac_ros.certificate.branch_and_bound import ROBUST_LADDER, _floor_level
+    from uav_isac_ros.certificate.geometry import RegionCells
+    from uav_isac_ros.certificate.robust import taylor_below_level
+    from uav_isac_ros.certificate.terms import crb_bounds_of_positions, window_positions
+
+    sc, model, _, _ = paper
+    eps, half = 2.0, 0.25
+    geo = RegionCells(sc.region)
+    q = window_positions(model, planned, np.arange(model.num_slots))
+    points = np.tile([[0.0, 0.0], [30.0, -20.0], [-49.0, 5.0]], (9, 1))[: model.num_slots]
+    value = crb_bounds_of_positions(model, q, points)[1]
+    base = value * np.where(np.arange(model.num_slots) % 2 == 0, 1.0, 0.2)  # odd slots: the ladder ends below the CRB
+    level = _floor_level(model, geo, q, points, base, half, 0.0, eps, 1e3)
+    ladder = np.asarray(ROBUST_LADDER)
+    assert np.all(np.isinf(level[1::2]))
+    found = np.flatnonzero(np.isfinite(level))
+    assert found.size >= model.num_slots // 4
+    _, cut = geo.classify(points[found], half)
+    assert np.all(taylor_below_level(model, q[found], points[found], half * (1.0 + 1e-12), eps, level[found], cut))
+    k = np.array([np.flatnonzero(np.isclose(ladder * b, lv, rtol=1e-15))[0] for b, lv in zip(base[found], level[found])])
+    below = np.where(k > 0, base[found] * ladder[np.maximum(k - 1, 0)], np.nan)
+    rows = np.flatnonzero(k > 0)
+    if rows.size:  # the level below it is not proven
+        _, cut_r = geo.classify(points[found][rows], half)
+        assert not np.any(taylor_below_level(model, q[found][rows], points[found][rows], half * (1.0 + 1e-12), eps,
+                                             below[rows], cut_r))

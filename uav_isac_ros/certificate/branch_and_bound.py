@@ -31,11 +31,12 @@ import numpy as np
 from uav_isac_ros.model.crb import crb_for_windows
 from uav_isac_ros.model.system import Model
 from uav_isac_ros.model.regions import Region
+from uav_isac_ros.certificate.allocator import tune_allocator
 from uav_isac_ros.certificate.bounds import SAFETY, cell_bounds
 from uav_isac_ros.certificate.geometry import BOUNDARY, INSIDE, OUTSIDE, RegionCells
 from uav_isac_ros.certificate.result import PROVEN, UNCHECKED, UNDECIDED, VIOLATED, Certificate
 from uav_isac_ros.certificate.robust import (robust_cell_bounds, segment_argmax, split_displacements_below_level,
-                                            taylor_below_level, worst_displacements)
+                                            taylor_ladder, worst_displacements)
 from uav_isac_ros.certificate.terms import EPS, crb_bounds, crb_bounds_of_positions, window_positions
 
 ROBUST_GAP_HALF_FRACTION = 1.0 / 8.0  # with a tracking tolerance eps, cells of half-width <= this times eps stop
@@ -47,6 +48,9 @@ DISC_SPLIT_MIN_EPS_M = 2.5  # ... from this tolerance on: below it the cell boun
 # (1 and 2 m) and the split, which spends its piece budget on the cells it cannot prove, made the plans slower
 # (measured under load, paper xi 2.5: 2 m took 59 to 104 s with the split against 15 s without); from 3 m on the
 # cell bounds alone leave the plans near the limit undecided (5 m: 22 of 25 slots of the naive robust plan)
+FLOOR_PROBE_LEVELS = 64.0  # ... and from cells this many times the floor's half-width on, a slot's gap threshold is at least
+# what a floor cell at its best point proves (``_floor_level``): the cells below that are not split for a gap that the
+# robust bound cannot close (measured on the paper's plans at 2 m: the final certificate 0.22 -> 0.12 s, the same bound)
 ROBUST_LADDER = (1.0, 1.001, 1.002, 1.005, 1.01, 1.02, 1.05, 1.1, 1.2, 1.5, 2.0)  # levels tried there, x LB (1 + tol)
 
 CELLS_PER_SLOT = 4000  # default cell budget per start slot checked (the reference plans use 20 to 450)
@@ -87,6 +91,7 @@ def certify(model: Model, region: Union[Region, RegionCells], xy_m: np.ndarray, 
     where proving the other slots takes seconds).
     """
     t0 = time.perf_counter()
+    tune_allocator()  # once per process (allocator.py)
     xy = np.asarray(xy_m, float)
     n = model.num_slots
     if xy.shape != (n, 2) or not np.all(np.isfinite(xy)):
@@ -120,11 +125,13 @@ def certify(model: Model, region: Union[Region, RegionCells], xy_m: np.ndarray, 
     q_all = window_positions(model, xy, np.arange(n))  # (N, L, 2)
     limit = np.inf if limit_m2 is None else float(limit_m2)
 
+    floor_level = np.full(ns, -np.inf)  # eps > 0, gap mode: per slot, what a floor cell at its best point proves
+
     def threshold(low: np.ndarray, half_m: float = np.inf) -> np.ndarray:
         """Per slot: a cell whose bound is at most this is discarded."""
         if tolerance is None or (eps > 0.0 and half_m <= ROBUST_GAP_HALF_FRACTION * eps):
             return np.full(ns, limit)
-        return np.minimum(limit, low * (1.0 + tolerance))
+        return np.minimum(limit, np.maximum(low * (1.0 + tolerance), floor_level))
 
     centres, half = _initial_grid(geo)
     cell_slot = np.repeat(np.arange(ns), centres.shape[0])
@@ -177,6 +184,11 @@ def certify(model: Model, region: Union[Region, RegionCells], xy_m: np.ndarray, 
         better = best > lower
         lower[better], witness[better], witness_half[better] = best[better], pts[arg[better]], half
         witness_q[better] = q_seen[arg[better]]
+        if (eps > 0.0 and tolerance is not None and ROBUST_GAP_HALF_FRACTION * eps < half <= FLOOR_PROBE_LEVELS * _floor_half(half, eps)
+                and np.any(better & open_)):
+            moved = np.flatnonzero(better & open_)
+            floor_level[moved] = _floor_level(model, geo, q_all[todo[moved]], witness[moved], lower[moved] * (1.0 + tolerance),
+                                              _floor_half(half, eps), grow, eps, limit)
 
         # discard a cell when Phi <= threshold is proven on it (by its bound, or by trace - level det <= 0)
         upper = np.where(cb.below_level, np.minimum(cb.upper_m2, level), cb.upper_m2)
@@ -185,14 +197,12 @@ def certify(model: Model, region: Union[Region, RegionCells], xy_m: np.ndarray, 
             # the gap at the floor: the smallest level of a ladder above LB (1 + tolerance) that the Taylor test
             # proves on the cell bounds it (the bound of Phi itself keeps a first-order excess there)
             idx = np.flatnonzero(live & (upper > lower[cell_slot] * (1.0 + tolerance)))
-            for factor in ROBUST_LADDER:
-                if idx.size == 0:
-                    break
-                lvl = np.minimum(limit, lower[cell_slot[idx]] * (1.0 + tolerance) * factor)
-                ok = taylor_below_level(model, q_cells[idx], centres[idx], half * (1.0 + 1e-12) + grow, eps, lvl,
-                                        cut.subset(idx))
-                upper[idx[ok]] = np.minimum(upper[idx[ok]], lvl[ok])
-                idx = idx[~ok]
+            if idx.size:
+                lvl = np.minimum(limit, lower[cell_slot[idx], None] * (1.0 + tolerance) * np.asarray(ROBUST_LADDER))
+                first = taylor_ladder(model, q_cells[idx], centres[idx], half * (1.0 + 1e-12) + grow, eps, lvl,
+                                      cut.subset(idx))
+                ok = first >= 0
+                upper[idx[ok]] = np.minimum(upper[idx[ok]], lvl[ok, first[ok]])
         upper[split_idx] = np.minimum(upper[split_idx], level[split_idx])  # proven by the displacement split
         drop = live & (cb.below_level | (upper <= threshold(lower, half)[cell_slot]))
         rest = live & ~drop
@@ -246,6 +256,30 @@ def certify(model: Model, region: Union[Region, RegionCells], xy_m: np.ndarray, 
     return Certificate(per_upper, per_lower, per_witness, per_status, None if limit_m2 is None else float(limit_m2),
                        None if tolerance is None else float(tolerance), used, time.perf_counter() - t0, per_half,
                        tracking_tolerance_m=eps, per_slot_witness_positions_m=per_q, timed_out=timed_out)
+
+
+def _floor_half(half_m: float, eps_m: float) -> float:
+    """The half-width of the first level at or below the gap floor (``ROBUST_GAP_HALF_FRACTION`` eps)."""
+    while half_m > ROBUST_GAP_HALF_FRACTION * eps_m:
+        half_m *= 0.5
+    return half_m
+
+
+def _floor_level(model: Model, geo: RegionCells, q_m: np.ndarray, points_m: np.ndarray, base_m2: np.ndarray, half_m: float,
+                 grow_m: float, eps_m: float, limit_m2: float) -> np.ndarray:
+    """Per slot (rows of ``q_m`` (S, L, 2) and ``points_m`` (S, 2)): the lowest level of the gap ladder
+    (``ROBUST_LADDER`` times ``base_m2``, at most ``limit_m2``) that the Taylor test proves on the cell of half-width
+    ``half_m`` (the gap floor) centred at the slot's best point, cut by D as the grid's cells are; -inf where none
+    is proven.
+
+    With a tracking tolerance the gap cannot close below the robust bound's own excess, which is what the floor
+    cells at a slot's maximum prove (about 2 % at 2 m on the paper's scenario). A cell whose bound is already below
+    that level cannot lower the slot's bound by being split: the gap mode keeps it whole (``threshold``). This
+    only chooses which cells are split; every bound reported is still a bound of the cells discarded."""
+    levels = np.minimum(limit_m2, base_m2[:, None] * np.asarray(ROBUST_LADDER)[None, :])  # (S, K), increasing
+    _, cut = geo.classify(points_m, half_m)
+    first = taylor_ladder(model, q_m, points_m, half_m * (1.0 + 1e-12) + grow_m, eps_m, levels, cut)
+    return np.where(first >= 0, levels[np.arange(q_m.shape[0]), np.maximum(first, 0)], -np.inf)
 
 
 def _below_an_attained_value(cb, pts: np.ndarray, centres: np.ndarray, val: np.ndarray, lower: np.ndarray,

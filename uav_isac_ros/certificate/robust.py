@@ -49,10 +49,10 @@ from uav_isac_ros.model.system import Model
 from uav_isac_ros.certificate import intervals as iv
 from uav_isac_ros.certificate.bounds import SAFETY, CellBounds, _cut_vertices, _linear_max, _point
 from uav_isac_ros.certificate.geometry import Cut
+from uav_isac_ros.certificate.hessian import assemble, hessian_interval as _hessian_interval, hessian_parts
 from uav_isac_ros.certificate.terms import (EPS, crb_bounds_of_positions, pair_indices, peak_t_m2, trace_slope_parts,
                                            trace_term, weight, weight_slope)
-from uav_isac_ros.model.crb import (crb_position_gradient, fim_position_slopes, pair_incidence, slot_weight_curvatures,
-                                    slot_weight_slopes, slot_weights)
+from uav_isac_ros.model.crb import (crb_position_gradient, fim_position_slopes, pair_incidence)
 
 INSIDE_DISC = 1.0 - 1e-9  # displaced positions are put this fraction of eps from their poses (rounding stays inside)
 ASCENT_STEPS = 4  # fixed-point steps of ``worst_displacements``
@@ -185,26 +185,51 @@ def taylor_below_level(model: Model, q_m: np.ndarray, centres_m: np.ndarray, hal
     2 x 2 Hessian blocks over the whole set (``_second_order_proves``): the Lagrange remainder along the segment, and
     ``|e^T H e| <= sum |e_n| |H_nm| |e_m|``. Its excess over the true worst case is second order in rho, where
     the interval slopes of ``robust_cell_bounds`` leave a first-order excess."""
+    lam = np.asarray(level_m2, float)
+    return taylor_ladder(model, q_m, centres_m, half_m, tolerance_m, lam[:, None], cut) == 0
+
+
+def taylor_ladder(model: Model, q_m: np.ndarray, centres_m: np.ndarray, half_m: float, tolerance_m: float,
+                  levels_m2: np.ndarray, cut: Cut | None = None) -> np.ndarray:
+    """``taylor_below_level`` at the levels ``levels_m2`` (C, K) of each cell, tried in their order: per cell the
+    index of the first level proven, -1 where none is. The same test at every level; what does not depend on the
+    level (the values and slopes at the centre, the cut's vertices, the interval Hessian's parts: ``hessian.py``)
+    is evaluated once, so a ladder of K levels costs little more than one (the gap's ladder in ``certify``)."""
     r, e = float(half_m), float(tolerance_m)
     rho = e + math.sqrt(2.0) * r
     p = np.asarray(centres_m, float)
-    lam = np.asarray(level_m2, float)
+    levels = np.asarray(levels_m2, float)
     u = q_m[:, :, 0] - p[:, 0:1]
     v = q_m[:, :, 1] - p[:, 1:2]
+    rel = 64.0 * EPS * model.localization_slots**2
     i, j = pair_indices(model.localization_slots)
-    tr_c, det_c = _point(model, u, v, i, j, 64.0 * EPS * model.localization_slots**2)
+    tr_c, det_c = _point(model, u, v, i, j, rel)
     dtr, ddet = fim_position_slopes(model, u, v)  # (C, L, 2) each
-    gf = dtr - lam[:, None, None] * ddet
-    gs = -gf.sum(1)  # d f / d sigma (C, 2)
     verts = _cut_vertices(r, p, cut)
-    lin = _linear_max([(gs[:, 0], gs[:, 0]), (gs[:, 1], gs[:, 1])], r, verts)
-    moves = e * np.linalg.norm(gf, axis=-1).sum(1)
-    first = tr_c * (1.0 + 64.0 * EPS * model.localization_slots**2) - lam * det_c[0] + lin + moves
-    out = np.zeros(p.shape[0], bool)
-    todo = np.flatnonzero(np.isfinite(first) & (first < 0.0) & ~verts.empty)  # the second-order part only adds
-    if todo.size:
+    out = np.full(p.shape[0], -1)
+    parts, at = None, np.full(p.shape[0], -1)  # the Hessian's parts of the rows that needed them; row -> its index
+    for k in range(levels.shape[1]):
+        lam = levels[:, k]
+        gf = dtr - lam[:, None, None] * ddet
+        gs = -gf.sum(1)  # d f / d sigma (C, 2)
+        lin = _linear_max([(gs[:, 0], gs[:, 0]), (gs[:, 1], gs[:, 1])], r, verts)
+        moves = e * np.linalg.norm(gf, axis=-1).sum(1)
+        first = tr_c * (1.0 + rel) - lam * det_c[0] + lin + moves
+        # the second-order part only adds: rows whose first-order part is negative (and not yet proven)
+        todo = np.flatnonzero(np.isfinite(first) & (first < 0.0) & ~verts.empty & (out < 0))
+        if not todo.size:
+            continue
+        new = todo[at[todo] < 0]
+        if new.size:  # the Hessian's parts, once per row (the first level whose first-order part lets it prove)
+            fresh = hessian_parts(model, u[new], v[new], rho)
+            at[new] = np.arange(new.size) + (0 if parts is None else parts.size)
+            parts = fresh if parts is None else parts.joined(fresh)
         base = tr_c[todo] + lam[todo] * det_c[1][todo] + r * np.abs(gs[todo]).sum(1) + moves[todo]  # rounding scale
-        out[todo] = _second_order_proves(model, u[todo], v[todo], rho, lam[todo], first[todo], base)
+        idx = at[todo]
+        whole = idx.size == parts.size and np.array_equal(idx, np.arange(idx.size))  # one level: no copy
+        lo, hi = assemble(parts if whole else parts.rows(idx), lam[todo])
+        proven = _second_order_proves(lo, hi, model.localization_slots, rho, first[todo], base)
+        out[todo[proven]] = k
     return out
 
 
@@ -379,26 +404,21 @@ def _piece_below_level(model: Model, q_m: np.ndarray, centres_m: np.ndarray, hal
     return ok, contrib, np.where(verts.empty, -np.inf, np.where(np.isnan(f_hi), np.inf, f_hi)), probe
 
 
-def _second_order_proves(model: Model, u: np.ndarray, v: np.ndarray, rho: float, lam: np.ndarray,
-                         first: np.ndarray, base: np.ndarray) -> np.ndarray:
+def _second_order_proves(lo: np.ndarray, hi: np.ndarray, window: int, rho: float, first: np.ndarray,
+                         base: np.ndarray) -> np.ndarray:
     """Per row, True where ``first + Q + 1e3 SAFETY (base + Q) <= 0`` (finite) for ``Q`` the bound of
     ``e^T H e / 2`` below: ``taylor_below_level``'s test, ``first`` its first-order part, ``base`` its rounding
     scale without the remainder.
 
     ``Q`` is an upper bound of ``e^T H e / 2`` for the Hessian H of ``f = trace J - lam det J`` in the offsets, over
     every offsets within ``rho`` of (u, v) (each ``|a_n - (u_n, v_n)| <= rho``) and every ``|e_n| <= rho``.
-    The 2 x 2 blocks of H are evaluated in interval arithmetic over the box ``a_n in (u_n, v_n) +- rho`` (the
-    formulas below), H = M + [-Rad, Rad] with M the midpoint, and ``e^T H e <= L rho^2 max(lambda_max(M), 0) +
-    rho^2 sum_{n,m} |Rad_nm|_F`` or, by the triangle inequality on the blocks, ``rho^2 sum_{n,m} |H_nm|_F``: the
-    smaller. The test is monotone in Q, so the block form is tried first and the spectral form (an eigenvalue per
-    row, most of the cost) only on the rows it leaves and could prove (it is at least ``rho^2 sum |Rad_nm|_F / 2``):
-    the same decisions as the smaller of the two everywhere. trace: ``H_nn = 4 g'' a a^T + 2 g' I`` (g = w (t - H^2)).
-    det, pair ``P = w_i w_j c^2``, ``c = cross(a_i, a_j)``, ``p_i = grad_i c = (a_j,y, -a_j,x)``, ``p_j = (-a_i,y,
-    a_i,x)``, ``R = [[0, 1], [-1, 0]]``:
-    ``H_ii = w_j (c^2 (4 w_i'' a_i a_i^T + 2 w_i' I) + 4 w_i' c (a_i p_i^T + p_i a_i^T)) + 2 w_i w_j p_i p_i^T``,
-    ``H_ij = 4 w_i' w_j' c^2 a_i a_j^T + 4 w_i w_j' c p_i a_j^T + 4 w_i' w_j c a_i p_j^T + 2 w_i w_j (p_i p_j^T + c R)``."""
-    lo, hi = _hessian_interval(model, u, v, rho, lam)
-    nc, window = u.shape
+    (lo, hi), (C, 2L, 2L) for windows of L = ``window`` slots, is H in interval arithmetic over the box ``a_n in
+    (u_n, v_n) +- rho`` (``hessian.py``, which also gives its formulas), H = M + [-Rad, Rad] with M the midpoint, and
+    ``e^T H e <= L rho^2 max(lambda_max(M), 0) + rho^2 sum_{n,m} |Rad_nm|_F`` or, by the triangle inequality on the
+    blocks, ``rho^2 sum_{n,m} |H_nm|_F``: the smaller. The test is monotone in Q, so the block form is tried first
+    and the spectral form (an eigenvalue per row, most of the cost) only on the rows it leaves and could prove (it
+    is at least ``rho^2 sum |Rad_nm|_F / 2``): the same decisions as the smaller of the two everywhere."""
+    nc = lo.shape[0]
     blocks = lambda x: _block_norms(x).sum(axis=(1, 2))  # noqa: E731
     coef = 0.5 * rho * rho
 
@@ -432,105 +452,6 @@ def _block_norms(x: np.ndarray) -> np.ndarray:
     ``(x.reshape(C, L, 2, L, 2) ** 2).sum(axis=(2, 4))``, several times faster on these small blocks)."""
     sq = x * x
     return np.sqrt((sq[:, 0::2, 0::2] + sq[:, 0::2, 1::2]) + (sq[:, 1::2, 0::2] + sq[:, 1::2, 1::2]))
-
-
-def _hessian_interval(model: Model, u: np.ndarray, v: np.ndarray, rho, lam: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The interval Hessian (lo, hi), (C, 2L, 2L), of ``f = trace J - lam det J`` in the offsets over the box
-    ``a_n in (u_n, v_n) +- rho_n`` (``rho`` a number or (C, L) per slot; the formulas of ``_second_order_proves``)."""
-    h2 = model.altitude_m**2
-    window = model.localization_slots
-    norm_u = np.hypot(u, v)
-    t_lo = np.maximum(norm_u - rho, 0.0) ** 2 + h2
-    t_hi = (norm_u + rho) ** 2 + h2
-    # the model's w, w', w'' at the ends of the range of t (w decreasing, w' < 0 increasing, w'' > 0 decreasing)
-    w = (slot_weights(model, t_hi), slot_weights(model, t_lo))
-    w1 = (slot_weight_slopes(model, t_lo), slot_weight_slopes(model, t_hi))
-    w2 = (slot_weight_curvatures(model, t_hi), slot_weight_curvatures(model, t_lo))
-    s2 = (t_lo - h2, t_hi - h2)  # |a|^2
-    g1 = iv.add(iv.mul_pos(w1, s2), w)  # (mul_pos: the second factor is >= 0, the same products as mul)
-    g2 = iv.add(iv.mul_pos(w2, s2), iv.scale(w1, 2.0))
-    ax, ay = (u - rho, u + rho), (v - rho, v + rho)
-    mul, add = iv.mul, iv.add
-    # symmetric 2 x 2 interval matrices as (xx, xy, yy); squares where an entry is one (tighter, and cheaper)
-
-    def sym_self(p):  # p p^T
-        return iv.square(p[0]), mul(p[0], p[1]), iv.square(p[1])
-
-    def sym_pair(p, q):  # p q^T + q p^T
-        return iv.scale(mul(p[0], q[0]), 2.0), add(mul(p[0], q[1]), mul(p[1], q[0])), iv.scale(mul(p[1], q[1]), 2.0)
-
-    def sym_scale(x, k):  # k an interval
-        return tuple(mul(e, k) for e in x)
-
-    def sym_scale_pos(x, k):  # k an interval >= 0
-        return tuple(iv.mul_pos(e, k) for e in x)
-
-    def sym_add(x, y):
-        return tuple(add(a, b) for a, b in zip(x, y))
-
-    def sym_eye(k):  # k I
-        return k, (np.zeros_like(k[0]), np.zeros_like(k[0])), k
-
-    def outer(p, q):  # 2 x 2 interval matrix p q^T, entries [[xx, xy], [yx, yy]]
-        return [[mul(p[0], q[0]), mul(p[0], q[1])], [mul(p[1], q[0]), mul(p[1], q[1])]]
-
-    def madd(x, y):
-        return [[add(x[r][c], y[r][c]) for c in (0, 1)] for r in (0, 1)]
-
-    def mscale(x, k):  # k an interval
-        return [[mul(x[r][c], k) for c in (0, 1)] for r in (0, 1)]
-
-    a_vec = (ax, ay)
-    h_tr = sym_add(sym_scale(sym_self(a_vec), iv.scale(g2, 4.0)), sym_eye(iv.scale(g1, 2.0)))  # (C, L) entries
-    i, j = pair_indices(window)
-    sub = lambda x, k: (x[0][:, k], x[1][:, k])  # noqa: E731
-    ai, aj = (sub(ax, i), sub(ay, i)), (sub(ax, j), sub(ay, j))
-    pi = (aj[1], (-aj[0][1], -aj[0][0]))
-    pj = ((-ai[1][1], -ai[1][0]), ai[0])
-    c0 = u[:, i] * v[:, j] - u[:, j] * v[:, i]
-    if np.ndim(rho) == 0:
-        crad = rho * (norm_u[:, i] + norm_u[:, j]) + rho * rho
-    else:  # |cross(u_i + e_i, u_j + e_j) - cross(u_i, u_j)| <= |e_i| |u_j| + |u_i| |e_j| + |e_i| |e_j|
-        crad = rho[:, i] * norm_u[:, j] + norm_u[:, i] * rho[:, j] + rho[:, i] * rho[:, j]
-    crad = crad + 4.0 * EPS * (np.abs(u[:, i] * v[:, j]) + np.abs(u[:, j] * v[:, i]))
-    c = (c0 - crad, c0 + crad)
-    c2 = iv.square(c)
-    wi, wj, w1i, w1j, w2i, w2j = (sub(x, k) for x, k in ((w, i), (w, j), (w1, i), (w1, j), (w2, i), (w2, j)))
-    wij = iv.mul_pos(wi, wj)
-
-    def diag_block(w1_self, w2_self, w_other, a_self, p_self):  # symmetric (xx, xy, yy)
-        inner = sym_add(sym_scale(sym_self(a_self), iv.scale(iv.mul_pos(w2_self, c2), 4.0)),
-                        sym_eye(iv.scale(iv.mul_pos(w1_self, c2), 2.0)))
-        cross_terms = sym_scale(sym_pair(a_self, p_self), iv.scale(mul(w1_self, c), 4.0))
-        return sym_add(sym_scale_pos(sym_add(inner, cross_terms), w_other),
-                       sym_scale_pos(sym_self(p_self), iv.scale(wij, 2.0)))
-
-    h_ii = diag_block(w1i, w2i, wj, ai, pi)
-    h_jj = diag_block(w1j, w2j, wi, aj, pj)
-    rot = [[zero_p := (np.zeros_like(c0), np.zeros_like(c0)), c], [(-c[1], -c[0]), zero_p]]
-    h_ij = madd(madd(mscale(outer(ai, aj), iv.scale(iv.mul_pos(mul(w1i, w1j), c2), 4.0)),
-                     mscale(outer(pi, aj), iv.scale(mul(iv.mul_pos(w1j, wi), c), 4.0))),
-                madd(mscale(outer(ai, pj), iv.scale(mul(iv.mul_pos(w1i, wj), c), 4.0)),
-                     [[iv.mul_pos(e, iv.scale(wij, 2.0)) for e in row] for row in madd(outer(pi, pj), rot)]))
-    sym_at = ((0, 1), (1, 2))  # the (xx, xy, yy) entry of row r, column c
-    # assemble the interval Hessian of f = trace - lam det, (C, 2L, 2L), slot n at rows 2n, 2n+1: a diagonal block
-    # sums the pairs of its slot (incidence products), an off-diagonal block is one pair's
-    nc = u.shape[0]
-    inc_i, inc_j = pair_incidence(window)
-    lo = np.zeros((nc, 2 * window, 2 * window))
-    hi = np.zeros_like(lo)
-    lam_ = lam[:, None]
-    diag = 2 * np.arange(window)
-    for r_ in (0, 1):
-        for c_ in (0, 1):
-            e_ = sym_at[r_][c_]
-            d_lo = h_tr[e_][0] - lam_ * (h_ii[e_][1] @ inc_i + h_jj[e_][1] @ inc_j)
-            d_hi = h_tr[e_][1] - lam_ * (h_ii[e_][0] @ inc_i + h_jj[e_][0] @ inc_j)
-            lo[:, diag + r_, diag + c_], hi[:, diag + r_, diag + c_] = d_lo, d_hi
-            o_lo, o_hi = -lam_ * h_ij[r_][c_][1], -lam_ * h_ij[r_][c_][0]
-            lo[:, 2 * i + r_, 2 * j + c_], hi[:, 2 * i + r_, 2 * j + c_] = o_lo, o_hi
-            lo[:, 2 * j + c_, 2 * i + r_], hi[:, 2 * j + c_, 2 * i + r_] = o_lo, o_hi  # the block (j, i) = (i, j)^T
-    return lo, hi
 
 
 def _neg(x: iv.Interval) -> iv.Interval:
