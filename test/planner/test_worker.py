@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import os
 import signal
+import sys
 import time
 
 import numpy as np
@@ -119,3 +120,37 @@ def test_a_worker_stuck_past_the_plans_deadline_is_killed_and_the_plan_fails_on_
     assert res.status == PlanStatus.FAILED and res.reason_code == ReasonCode.TIME_LIMIT and not res.feasible
     assert hard_limit_s(0.5) + 1.0 <= took < hard_limit_s(0.5) + 1.0 + 0.5  # its deadline, the grace, the kill
     assert worker.plan(scenario).feasible
+
+
+def test_close_ends_a_start_that_waits_for_a_worker_that_never_says_ready():
+    """A node stopped while its worker starts (``warm_up`` on a thread holds the lock while it waits up to
+    ``START_TIMEOUT_S`` for "ready"): ``close`` does not wait for that, the start gives up, the process is gone, and
+    the closed worker plans no more."""
+    import threading
+
+    w = PlanWorker()
+    w.command = [sys.executable, "-c", "import time; time.sleep(120)"]  # a worker that never says ready
+    errors = []
+
+    def warm():
+        try:
+            w.warm_up()
+        except RuntimeError as exc:
+            errors.append(str(exc))
+
+    th = threading.Thread(target=warm)
+    th.start()
+    deadline = time.monotonic() + 30.0
+    while w._proc is None and time.monotonic() < deadline:  # the start has spawned its process
+        time.sleep(0.01)
+    proc = w._proc
+    assert proc is not None and proc.poll() is None
+    t0 = time.monotonic()
+    w.close()
+    closed_in = time.monotonic() - t0
+    th.join(10.0)
+    assert not th.is_alive() and errors and "closed while it started" in errors[0]
+    assert proc.poll() is not None  # killed
+    assert closed_in < 5.0, closed_in  # not the 60 s of START_TIMEOUT_S
+    with pytest.raises(RuntimeError, match="closed"):
+        w.start()

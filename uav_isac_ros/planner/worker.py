@@ -49,6 +49,7 @@ from uav_isac_ros.scenario import Scenario
 
 STOP_GRACE_S = 1.0  # a worker that has not stopped this long after the stop flag is killed
 START_TIMEOUT_S = 60.0  # a worker that has not said it is ready by then is killed (its plan fails)
+POLL_START_S = 0.05  # a start checks this often whether ``close`` was called meanwhile
 _READY, _RECORD, _RESULT, _ERROR = "ready", "record", "result", "error"
 
 
@@ -123,6 +124,8 @@ class PlanWorker:
         self._jobs: Optional[Connection] = None
         self._answers: Optional[Connection] = None
         self._lock = threading.Lock()  # one plan at a time
+        self._closed = threading.Event()  # ``close`` was called: no new worker, a start waiting for "ready" gives up
+        self.command = [sys.executable, "-m", "uav_isac_ros.planner.worker"]  # the worker's program (then its fds)
 
     @property
     def pid(self) -> Optional[int]:
@@ -133,13 +136,16 @@ class PlanWorker:
         return self._proc is not None and self._proc.poll() is None
 
     def start(self, timeout_s: float = START_TIMEOUT_S) -> None:
-        """Start the worker now (else the first plan starts it) and wait until it has imported the planner."""
+        """Start the worker now (else the first plan starts it) and wait until it has imported the planner
+        (``RuntimeError`` when it does not, or once ``close`` was called)."""
+        if self._closed.is_set():
+            raise RuntimeError("the planning worker was closed")
         if self._alive():
             return
         self._discard()
         job_r, job_w = os.pipe()
         ans_r, ans_w = os.pipe()
-        args = [sys.executable, "-m", "uav_isac_ros.planner.worker", str(job_r), str(ans_w)]
+        args = [*self.command, str(job_r), str(ans_w)]
         if self.memory_limit_mb is not None:
             args.append(repr(float(self.memory_limit_mb)))
         # SIGINT blocked in the worker from its first instruction (the mask survives exec)
@@ -151,13 +157,18 @@ class PlanWorker:
             os.close(job_r)
             os.close(ans_w)
         self._jobs, self._answers = Connection(job_w, readable=False), Connection(ans_r, writable=False)
-        try:
-            ready = self._answers.poll(timeout_s)
-            kind = self._answers.recv()[0] if ready else None
+        end = time.monotonic() + timeout_s
+        kind = None
+        try:  # in short waits, so that ``close`` (a node's shutdown) need not wait for the worker's imports
+            while not self._closed.is_set() and time.monotonic() < end:
+                if self._answers.poll(min(POLL_START_S, max(end - time.monotonic(), 0.0))):
+                    kind = self._answers.recv()[0]
+                    break
         except (EOFError, OSError):
             kind = None
         if kind != _READY:
-            why = _signal_name(self._proc.poll()) if self._proc.poll() is not None else f"not ready within {timeout_s:g} s"
+            why = ("closed while it started" if self._closed.is_set() else _signal_name(self._proc.poll())
+                   if self._proc.poll() is not None else f"not ready within {timeout_s:g} s")
             self._discard()
             raise RuntimeError(f"the planning worker did not start ({why})")
 
@@ -236,7 +247,10 @@ class PlanWorker:
                 pass
 
     def close(self) -> None:
-        """End the worker (asked first, then killed)."""
+        """End the worker (asked first, then killed), for good: a later plan fails ("closed"). A start still waiting
+        for the worker's "ready" (``warm_up`` on its thread, a node stopped while it starts) gives up at once rather
+        than hold the lock for up to ``START_TIMEOUT_S``."""
+        self._closed.set()
         with self._lock:
             if self._alive():
                 try:
