@@ -56,6 +56,7 @@ from typing import Callable, Optional
 
 import numpy as np
 import rclpy
+from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
@@ -104,10 +105,16 @@ class GroundStation:
 
     def __init__(self, node: Node):
         self.node = node
-        self.pub_users = node.create_publisher(PoseArray, "users", latched(1))
-        self.pub_regions = node.create_publisher(PolygonInstanceStamped, "sensing_regions", latched(32))
-        self.pub_detection = node.create_publisher(PointStamped, "detection_requests", requests())
-        self.pub_localization = node.create_publisher(PointStamped, "localization_requests", requests())
+        # no QoS event handlers: with rclpy's default ones (incompatible QoS and type) Fast DDS' wait can spin a core
+        # for seconds whenever another process joins or leaves the domain (docs/ros_interfaces.md, "QoS")
+        publisher = lambda *a: node.create_publisher(  # noqa: E731
+            *a, event_callbacks=PublisherEventCallbacks(use_default_callbacks=False))
+        subscribe = lambda *a: node.create_subscription(  # noqa: E731
+            *a, event_callbacks=SubscriptionEventCallbacks(use_default_callbacks=False))
+        self.pub_users = publisher(PoseArray, "users", latched(1))
+        self.pub_regions = publisher(PolygonInstanceStamped, "sensing_regions", latched(32))
+        self.pub_detection = publisher(PointStamped, "detection_requests", requests())
+        self.pub_localization = publisher(PointStamped, "localization_requests", requests())
         self.latest: dict[str, object] = {}
         self.results: list = []
         self.estimates: list = []
@@ -116,12 +123,12 @@ class GroundStation:
         for name, kind in (("trajectory", PathMsg), ("schedule", Float64MultiArray), ("deployment_region", PolygonStamped),
                            ("reference_targets", PoseArray), ("trajectory_timed", MultiDOFJointTrajectory),
                            ("origin", NavSatFix), (PLAN_PARAMETERS_TOPIC, ParameterEvent)):
-            node.create_subscription(kind, name, lambda msg, n=name: self.latest.__setitem__(n, msg), latched(1))
-        node.create_subscription(DiagnosticArray, "detection_results", self.results.append, requests())
-        node.create_subscription(DiagnosticArray, "localization_results", self.results.append, requests())
-        node.create_subscription(PoseWithCovarianceStamped, "localization_estimates", self.estimates.append, requests())
+            subscribe(kind, name, lambda msg, n=name: self.latest.__setitem__(n, msg), latched(1))
+        subscribe(DiagnosticArray, "detection_results", self.results.append, requests())
+        subscribe(DiagnosticArray, "localization_results", self.results.append, requests())
+        subscribe(PoseWithCovarianceStamped, "localization_estimates", self.estimates.append, requests())
         self.tracking: list = []  # the trajectory server's ``trajectory_server: tracking`` statuses
-        node.create_subscription(DiagnosticArray, "/diagnostics", self._on_diagnostics, 50)
+        subscribe(DiagnosticArray, "/diagnostics", self._on_diagnostics, 50)
         self.plan_client = node.create_client(Trigger, "planner/plan")
         self.check_client = node.create_client(Trigger, "sensing/check_region")
 

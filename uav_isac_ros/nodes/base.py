@@ -19,11 +19,13 @@ from rclpy.signals import SignalHandlerOptions
 
 from msg_adapters.parameters import flag_descriptor, load_params_file, parameter_defaults, scalar_descriptor
 
+from uav_isac_ros.operations.qos_match import Endpoint, unmatched_publishers
 from uav_isac_ros.paths import default_params_path
 
 DROPPED = object()  # what ``convert_input`` returns for a message it dropped
 RESULTS_DEPTH = 2000  # answers kept for a slow reader (a burst of 1000 requests fits twice)
 TAKE_AT_ONCE = 256  # requests answered together in one callback (vectorized)
+QOS_WATCH_S = 2.0  # how often a node reads the graph for publishers its subscriptions cannot match (QuietEvents)
 
 
 def latched_qos(depth: int = 1) -> QoSProfile:
@@ -92,6 +94,37 @@ class QuietEvents:
     def create_subscription(self, msg_type, topic: str, callback, qos_profile, **kwargs):
         kwargs.setdefault("event_callbacks", SubscriptionEventCallbacks(use_default_callbacks=False))
         return super().create_subscription(msg_type, topic, callback, qos_profile, **kwargs)
+
+    def watch_publisher_qos(self, period_s: float = QOS_WATCH_S, callback_group=None) -> None:
+        """What the event handlers told, from the graph: every ``period_s`` a warning, once, for each publisher
+        that cannot match one of this node's subscriptions (``report_unmatched_publishers``)."""
+        self.create_timer(period_s, self.report_unmatched_publishers, callback_group=callback_group)
+
+    def report_unmatched_publishers(self) -> list[str]:
+        """The publishers that cannot match a subscription of this node (``operations/qos_match.py``), one line each;
+        a line not reported before is logged as a warning (again after it went away and came back)."""
+        me = self.get_fully_qualified_name()
+        lines: list[str] = []
+        try:
+            for sub in list(self.subscriptions):
+                qos = sub.qos_profile
+                mine = Endpoint(me, qos.reliability.name.lower(), qos.durability.name.lower())
+                offers = [Endpoint(_full_name(info.node_namespace, info.node_name), info.qos_profile.reliability.name.lower(),
+                                   info.qos_profile.durability.name.lower())
+                          for info in self.get_publishers_info_by_topic(sub.topic_name)]
+                lines += unmatched_publishers(sub.topic_name, mine, offers)
+        except Exception:  # noqa: BLE001 - the node is shutting down: nothing to report
+            return []
+        reported = getattr(self, "_unmatched_reported", set())
+        for line in lines:
+            if line not in reported:
+                self.get_logger().warning(line + " (its QoS cannot match: see docs/ros_interfaces.md, \"QoS that clients need\")")
+        self._unmatched_reported = set(lines)
+        return lines
+
+
+def _full_name(namespace: str, name: str) -> str:
+    return f"{namespace.rstrip('/')}/{name}"
 
 
 class ManagedNode(QuietEvents, LifecycleNode):

@@ -184,6 +184,7 @@ class FollowerNode(QuietEvents, Node):
         self._pub_pose = self.create_publisher(RosPoseStamped, "vehicle_pose", 10)
         self._timer = None
         self._start_timer()
+        self.watch_publisher_qos(callback_group=MutuallyExclusiveCallbackGroup())
         if self._model == "rotorpy":
             self.ready_text = (f"follower ready: RotorPy {self._param('airframe')}, tilt limit {self._param('tilt_max_deg'):g} "
                                f"deg, wind {list(self._param('wind_mps'))} m/s, {self._param('rate_hz'):g} Hz; waiting for "

@@ -98,6 +98,7 @@ class PlannerNode(ManagedNode):
         self.create_service(RosTrigger, "~/plan", self._on_plan, callback_group=self._plan_group)
         self.create_service(RosTrigger, "~/cancel", self._on_cancel, callback_group=cancel_group)
         self.create_timer(1.0, self._publish_heartbeat, callback_group=status_group)
+        self.watch_publisher_qos(callback_group=status_group)
         self.ready_text = f"planner ready (defaults from {self._defaults_path}); call {self.resolve_service_name('~/plan')}"
         self.start_lifecycle()
 

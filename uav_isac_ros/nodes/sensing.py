@@ -98,6 +98,7 @@ class SensingNode(ManagedNode):
         self._pub_diag = self.create_publisher(RosDiagnosticArray, "/diagnostics", 10)
         self.create_service(RosTrigger, "~/check_region", self._on_check_region, callback_group=audit_group)
         self.create_timer(1.0, self._publish_status, callback_group=status_group)
+        self.watch_publisher_qos(callback_group=status_group)
         self.ready_text = f"sensing ready (defaults from {self._defaults_path}); waiting for {self.resolve_topic_name('trajectory')}"
         self.start_lifecycle()
 

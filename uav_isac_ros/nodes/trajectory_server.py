@@ -130,6 +130,7 @@ class TrajectoryServerNode(ManagedNode):
         self.create_service(RosTrigger, "~/hold", self._on_hold, callback_group=srv)
         self.create_service(RosTrigger, "~/resume", self._on_resume, callback_group=srv)
         self.create_timer(1.0, self._publish_status, callback_group=status)
+        self.watch_publisher_qos(callback_group=status)
         self.ready_text = "trajectory_server ready: streaming setpoints of trajectory_timed"
         self.start_lifecycle()
 
