@@ -9,7 +9,9 @@ loop is over levels only: all cells of all slots of a level are one array.
   *proven* when no cell is left, *violated* as soon as a point of D with Phi > limit is seen (a
   witness: the slot stops there, so a far-from-feasible trajectory is refused after a level or two).
 * Gap mode (``tolerance``): a cell is discarded when its bound is <= ``LB (1 + tolerance)``, LB the
-  best value seen at a point of D; the slot ends with ``UB - LB <= tolerance * LB``.
+  best value seen at a point of D; the slot ends with ``UB - LB <= tolerance * LB``. With a tracking tolerance
+  the gap closes only as far as the robust bound allows (``ROBUST_GAP_HALF_FRACTION``), and a cell is also
+  discarded below what a floor-sized cell at the slot's best point proves (``_floor_level``).
 * Both: a cell is discarded only below both thresholds, so the slot ends decided *and* within the
   tolerance (what PLAN.json reports).
 
@@ -76,7 +78,8 @@ def certify(model: Model, region: Union[Region, RegionCells], xy_m: np.ndarray, 
     ``tracking_tolerance_m`` (default: the model's): every echo position may lie anywhere within it of its pose,
     independently per slot (CONTRACT section 5); the bounds then hold for every such flight (``robust.py``), the
     witnesses are displaced flights (``Certificate.per_slot_witness_positions_m``), and in gap mode cells stop
-    splitting for the gap at ``ROBUST_GAP_HALF_FRACTION`` eps (the gap left is what the per-slot bounds show). From
+    splitting for the gap at ``ROBUST_GAP_HALF_FRACTION`` eps (the gap left is what the per-slot bounds show), or
+    earlier when their bound is below what a cell of that size at the slot's best point proves (``_floor_level``). From
     ``DISC_SPLIT_MIN_EPS_M`` on, cells of half-width <= ``DISC_SPLIT_HALF_FRACTION`` eps that neither test decides go
     through the branch and bound over the displacement discs (``robust.split_displacements_below_level``) at the
     level of the step.
