@@ -137,6 +137,7 @@ def certify(model: Model, region: Union[Region, RegionCells], xy_m: np.ndarray, 
         return np.minimum(limit, np.maximum(low * (1.0 + tolerance), floor_level))
 
     centres, half = _initial_grid(geo)
+    floor_half = _floor_half(half, eps) if eps > 0.0 else 0.0  # the gap floor's level (the halves halve from here)
     cell_slot = np.repeat(np.arange(ns), centres.shape[0])
     centres = np.tile(centres, (ns, 1))
     half_min = max(MIN_HALF_FRACTION * geo.extent_m, 1e4 * EPS * geo.scale_m)  # finer cells: rounding, not geometry
@@ -187,11 +188,10 @@ def certify(model: Model, region: Union[Region, RegionCells], xy_m: np.ndarray, 
         better = best > lower
         lower[better], witness[better], witness_half[better] = best[better], pts[arg[better]], half
         witness_q[better] = q_seen[arg[better]]
-        if (eps > 0.0 and tolerance is not None and ROBUST_GAP_HALF_FRACTION * eps < half <= FLOOR_PROBE_LEVELS * _floor_half(half, eps)
-                and np.any(better & open_)):
+        if eps > 0.0 and tolerance is not None and floor_half < half <= FLOOR_PROBE_LEVELS * floor_half and np.any(better & open_):
             moved = np.flatnonzero(better & open_)
             floor_level[moved] = _floor_level(model, geo, q_all[todo[moved]], witness[moved], lower[moved] * (1.0 + tolerance),
-                                              _floor_half(half, eps), grow, eps, limit)
+                                              floor_half, grow, eps, limit)
 
         # discard a cell when Phi <= threshold is proven on it (by its bound, or by trace - level det <= 0)
         upper = np.where(cb.below_level, np.minimum(cb.upper_m2, level), cb.upper_m2)

@@ -81,14 +81,14 @@ def hessian_parts(model: Model, u: np.ndarray, v: np.ndarray, rho) -> HessianPar
     w1 = (slot_weight_slopes(model, t_lo), slot_weight_slopes(model, t_hi))
     w2 = (slot_weight_curvatures(model, t_hi), slot_weight_curvatures(model, t_lo))
     s2 = (t_lo - h2, t_hi - h2)  # |a|^2 >= 0
-    g1 = iv.add(_neg_pos(w1, s2), w)
-    g2 = iv.add(_pos_pos(w2, s2), _times(w1, 2.0))
+    g1 = iv.add(iv.mul_neg_pos(w1, s2), w)
+    g2 = iv.add(iv.mul_pos_pos(w2, s2), iv.times(w1, 2.0))
     ax, ay = (u - rho, u + rho), (v - rho, v + rho)
     mul, add = iv.mul, iv.add
     # per slot: a a^T (squares where an entry is one: tighter), and the plain self products p q^T uses
     sxx, sxy, syy = iv.square(ax), mul(ax, ay), iv.square(ay)
     gxx, gyy = mul(ax, ax), mul(ay, ay)
-    k4, k2 = _times(g2, 4.0), _times(g1, 2.0)
+    k4, k2 = iv.times(g2, 4.0), iv.times(g1, 2.0)
     trace = (add(iv.mul_pos(k4, sxx), k2), mul(sxy, k4), add(iv.mul_pos(k4, syy), k2))
     i, j = pair_indices(window)
     sub = lambda x, k: (x[0][:, k], x[1][:, k])  # noqa: E731
@@ -103,37 +103,37 @@ def hessian_parts(model: Model, u: np.ndarray, v: np.ndarray, rho) -> HessianPar
     c = (c0 - crad, c0 + crad)
     c2 = iv.square(c)
     wi, wj, w1i, w1j, w2i, w2j = (sub(x, k) for x, k in ((w, i), (w, j), (w1, i), (w1, j), (w2, i), (w2, j)))
-    e2 = _times(_pos_pos(wi, wj), 2.0)  # 2 w_i w_j
+    e2 = iv.times(iv.mul_pos_pos(wi, wj), 2.0)  # 2 w_i w_j
     s_i = (sub(sxx, i), sub(sxy, i), sub(syy, i))
     s_j = (sub(sxx, j), sub(sxy, j), sub(syy, j))
 
     def diag_block(w1_self, w2_self, w_other, s_self, pair: Sym, p_own: Sym) -> Sym:
         """``w_other (c^2 (4 w'' a a^T + 2 w' I) + 4 w' c pair) + 2 w_i w_j p_own``, pair = a p^T + p a^T."""
-        a = _times(_pos_pos(w2_self, c2), 4.0)
-        b = _times(_neg_pos(w1_self, c2), 2.0)
-        d = _times(_mul_neg(c, w1_self), 4.0)
-        inner = (add(_pos_pos(s_self[0], a), b), iv.mul_pos(s_self[1], a), add(_pos_pos(s_self[2], a), b))
+        a = iv.times(iv.mul_pos_pos(w2_self, c2), 4.0)
+        b = iv.times(iv.mul_neg_pos(w1_self, c2), 2.0)
+        d = iv.times(iv.mul_neg(c, w1_self), 4.0)
+        inner = (add(iv.mul_pos_pos(s_self[0], a), b), iv.mul_pos(s_self[1], a), add(iv.mul_pos_pos(s_self[2], a), b))
         total = tuple(iv.mul_pos(add(x, mul(y, d)), w_other) for x, y in zip(inner, pair))
-        own = (_pos_pos(p_own[0], e2), _neg(iv.mul_pos(p_own[1], e2)), _pos_pos(p_own[2], e2))  # xy: -(sxy) e2
+        own = (iv.mul_pos_pos(p_own[0], e2), iv.neg(iv.mul_pos(p_own[1], e2)), iv.mul_pos_pos(p_own[2], e2))  # xy: -(sxy) e2
         return tuple(add(x, y) for x, y in zip(total, own))
 
     # a_i p_i^T + p_i a_i^T = (2 Xxy, -Xxx + Xyy, -2 Xyx); p_i p_i^T = (Syy_j, -Sxy_j, Sxx_j)
-    h_ii = diag_block(w1i, w2i, wj, s_i, (_times(xxy, 2.0), add(_neg(xxx), xyy), _times(_neg(xyx), 2.0)),
+    h_ii = diag_block(w1i, w2i, wj, s_i, (iv.times(xxy, 2.0), add(iv.neg(xxx), xyy), iv.times(iv.neg(xyx), 2.0)),
                       (s_j[2], s_j[1], s_j[0]))
     # a_j p_j^T + p_j a_j^T = (-2 Xyx, Xxx - Xyy, 2 Xxy); p_j p_j^T = (Syy_i, -Sxy_i, Sxx_i)
-    h_jj = diag_block(w1j, w2j, wi, s_j, (_times(_neg(xyx), 2.0), add(xxx, _neg(xyy)), _times(xxy, 2.0)),
+    h_jj = diag_block(w1j, w2j, wi, s_j, (iv.times(iv.neg(xyx), 2.0), add(xxx, iv.neg(xyy)), iv.times(xxy, 2.0)),
                       (s_i[2], s_i[1], s_i[0]))
-    f1 = _times(_pos_pos(mul(w1i, w1j), c2), 4.0)  # 4 w_i' w_j' c^2 >= 0
-    f2 = _times(_mul_neg(c, _neg_pos(w1j, wi)), 4.0)  # 4 w_i w_j' c
-    f3 = _times(_mul_neg(c, _neg_pos(w1i, wj)), 4.0)  # 4 w_i' w_j c
+    f1 = iv.times(iv.mul_pos_pos(mul(w1i, w1j), c2), 4.0)  # 4 w_i' w_j' c^2 >= 0
+    f2 = iv.times(iv.mul_neg(c, iv.mul_neg_pos(w1j, wi)), 4.0)  # 4 w_i w_j' c
+    f3 = iv.times(iv.mul_neg(c, iv.mul_neg_pos(w1i, wj)), 4.0)  # 4 w_i' w_j c
     o2_xy, o2_yy, o2_xx = mul(sub(sxy, j), f2), mul(sub(gyy, j), f2), mul(sub(gxx, j), f2)
     o3_xy, o3_xx, o3_yy = mul(sub(sxy, i), f3), mul(sub(gxx, i), f3), mul(sub(gyy, i), f3)
     terms = (
         ((iv.mul_pos(xxx, f1), iv.mul_pos(xxy, f1)), (iv.mul_pos(xyx, f1), iv.mul_pos(xyy, f1))),  # a_i a_j^T
-        ((o2_xy, o2_yy), (_neg(o2_xx), _neg(o2_xy))),  # p_i a_j^T
-        ((_neg(o3_xy), o3_xx), (_neg(o3_yy), o3_xy)),  # a_i p_j^T
-        ((_neg(iv.mul_pos(xyy, e2)), iv.mul_pos(add(xxy, c), e2)),  # p_i p_j^T + c R
-         (iv.mul_pos(add(xyx, _neg(c)), e2), _neg(iv.mul_pos(xxx, e2)))),
+        ((o2_xy, o2_yy), (iv.neg(o2_xx), iv.neg(o2_xy))),  # p_i a_j^T
+        ((iv.neg(o3_xy), o3_xx), (iv.neg(o3_yy), o3_xy)),  # a_i p_j^T
+        ((iv.neg(iv.mul_pos(xyy, e2)), iv.mul_pos(add(xxy, c), e2)),  # p_i p_j^T + c R
+         (iv.mul_pos(add(xyx, iv.neg(c)), e2), iv.neg(iv.mul_pos(xxx, e2)))),
     )
     pairs = tuple(tuple(add(add(terms[0][r][k], terms[1][r][k]), add(terms[2][r][k], terms[3][r][k])) for k in (0, 1))
                   for r in (0, 1))
@@ -160,28 +160,3 @@ def assemble(parts: HessianParts, lam: np.ndarray) -> tuple[np.ndarray, np.ndarr
             lo[:, 2 * i + r, 2 * j + k], hi[:, 2 * i + r, 2 * j + k] = o_lo, o_hi
             lo[:, 2 * j + k, 2 * i + r], hi[:, 2 * j + k, 2 * i + r] = o_lo, o_hi  # the block (j, i) = (i, j)^T
     return lo, hi
-
-
-# -- interval products whose factors' signs are known (the same corners ``iv.mul`` picks, without comparing all four)
-def _neg(x: iv.Interval) -> iv.Interval:
-    return -x[1], -x[0]
-
-
-def _times(x: iv.Interval, k: float) -> iv.Interval:
-    """k x for a number k > 0."""
-    return k * x[0], k * x[1]
-
-
-def _pos_pos(x: iv.Interval, p: iv.Interval) -> iv.Interval:
-    """x p for x >= 0 and p >= 0."""
-    return x[0] * p[0], x[1] * p[1]
-
-
-def _neg_pos(x: iv.Interval, p: iv.Interval) -> iv.Interval:
-    """x p for x <= 0 and p >= 0."""
-    return x[0] * p[1], x[1] * p[0]
-
-
-def _mul_neg(x: iv.Interval, n: iv.Interval) -> iv.Interval:
-    """x n for a signed x and n <= 0."""
-    return np.minimum(x[1] * n[0], x[1] * n[1]), np.maximum(x[0] * n[0], x[0] * n[1])

@@ -30,6 +30,31 @@ def mul(x: Interval, y: Interval) -> Interval:
     return np.minimum(np.minimum(lo, c), d), np.maximum(np.maximum(hi, c), d)
 
 
+def neg(x: Interval) -> Interval:
+    """-x (exact)."""
+    return -x[1], -x[0]
+
+
+def times(x: Interval, k: float) -> Interval:
+    """k x for a number k > 0 (``scale`` without comparing the ends)."""
+    return k * x[0], k * x[1]
+
+
+def mul_pos_pos(x: Interval, p: Interval) -> Interval:
+    """x p for x >= 0 and p >= 0 (the corners ``mul`` would pick, without comparing them)."""
+    return x[0] * p[0], x[1] * p[1]
+
+
+def mul_neg_pos(x: Interval, p: Interval) -> Interval:
+    """x p for x <= 0 and p >= 0."""
+    return x[0] * p[1], x[1] * p[0]
+
+
+def mul_neg(x: Interval, n: Interval) -> Interval:
+    """x n for a signed x and n <= 0."""
+    return np.minimum(x[1] * n[0], x[1] * n[1]), np.maximum(x[0] * n[0], x[0] * n[1])
+
+
 def mul_pos(x: Interval, p: Interval) -> Interval:
     """Product of a signed interval x and a non-negative interval p."""
     return np.minimum(x[0] * p[0], x[0] * p[1]), np.maximum(x[1] * p[0], x[1] * p[1])

@@ -88,7 +88,7 @@ def robust_cell_bounds(model: Model, q_m: np.ndarray, centres_m: np.ndarray, hal
     (pos_lo, neg_lo), (pos_hi, neg_hi) = trace_slope_parts(model, inv_lo), trace_slope_parts(model, inv_hi)
     gp = (pos_lo - neg_hi, pos_hi - neg_lo)  # g' = pos - neg, both parts decreasing in t (as in bounds.py)
     dtr_a = [iv.mul(gp, iv.scale(a_int[k], 2.0)) for k in (0, 1)]  # (C, L) per slot
-    dtr_s = [_neg(iv.sum_last(dtr_a[k])) for k in (0, 1)]
+    dtr_s = [iv.neg(iv.sum_last(dtr_a[k])) for k in (0, 1)]
 
     # det J: pair terms with the widened cross products
     i, j = pair_indices(model.localization_slots)
@@ -113,7 +113,7 @@ def robust_cell_bounds(model: Model, q_m: np.ndarray, centres_m: np.ndarray, hal
     dcs = [(vi - vj - 2.0 * e, vi - vj + 2.0 * e), (uj - ui - 2.0 * e, uj - ui + 2.0 * e)]
     ddet_s = []
     for k in (0, 1):
-        first = _neg(iv.sum_last(iv.mul(wpa, iv.scale(a_int[k], 2.0))))
+        first = iv.neg(iv.sum_last(iv.mul(wpa, iv.scale(a_int[k], 2.0))))
         second = iv.sum_last(iv.mul_pos(iv.mul(c_int, dcs[k]), ww))
         ddet_s.append(iv.add(first, iv.scale(second, 2.0)))
     # d det/d a_n: w'_n A_n 2 a_n + 2 sum_{pairs with n} w_i w_j c_ij dc_ij/da_n
@@ -121,8 +121,8 @@ def robust_cell_bounds(model: Model, q_m: np.ndarray, centres_m: np.ndarray, hal
     aiy, aix = (a_int[1][0][:, i], a_int[1][1][:, i]), (a_int[0][0][:, i], a_int[0][1][:, i])
     wc = lambda d: iv.mul_pos(iv.mul(c_int, d), ww)  # noqa: E731 (w_i w_j c_ij times a slope, per pair)
     to_slots = lambda x_i, x_j: (x_i[0] @ inc_i + x_j[0] @ inc_j, x_i[1] @ inc_i + x_j[1] @ inc_j)  # noqa: E731
-    pair_x = to_slots(wc(ajy), wc(_neg(aiy)))  # dc/da_i,x = a_j,y; dc/da_j,x = -a_i,y
-    pair_y = to_slots(wc(_neg(ajx)), wc(aix))  # dc/da_i,y = -a_j,x; dc/da_j,y = a_i,x
+    pair_x = to_slots(wc(ajy), wc(iv.neg(aiy)))  # dc/da_i,x = a_j,y; dc/da_j,x = -a_i,y
+    pair_y = to_slots(wc(iv.neg(ajx)), wc(aix))  # dc/da_i,y = -a_j,x; dc/da_j,y = a_i,x
     ddet_a = [iv.add(iv.mul(wpa, iv.scale(a_int[k], 2.0)), iv.scale(pair, 2.0)) for k, pair in ((0, pair_x), (1, pair_y))]
 
     # ranges (natural intersected with mean-value), gradients of Phi, the bound
@@ -452,10 +452,6 @@ def _block_norms(x: np.ndarray) -> np.ndarray:
     ``(x.reshape(C, L, 2, L, 2) ** 2).sum(axis=(2, 4))``, several times faster on these small blocks)."""
     sq = x * x
     return np.sqrt((sq[:, 0::2, 0::2] + sq[:, 0::2, 1::2]) + (sq[:, 1::2, 0::2] + sq[:, 1::2, 1::2]))
-
-
-def _neg(x: iv.Interval) -> iv.Interval:
-    return -x[1], -x[0]
 
 
 position_slopes = crb_position_gradient  # Phi and dPhi/dq_n of windows of echo positions (``model.crb``)

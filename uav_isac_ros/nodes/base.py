@@ -107,12 +107,9 @@ class QuietEvents:
         lines: list[str] = []
         try:
             for sub in list(self.subscriptions):
-                qos = sub.qos_profile
-                mine = Endpoint(me, qos.reliability.name.lower(), qos.durability.name.lower())
-                offers = [Endpoint(_full_name(info.node_namespace, info.node_name), info.qos_profile.reliability.name.lower(),
-                                   info.qos_profile.durability.name.lower())
+                offers = [_endpoint(f"{info.node_namespace.rstrip('/')}/{info.node_name}", info.qos_profile)
                           for info in self.get_publishers_info_by_topic(sub.topic_name)]
-                lines += unmatched_publishers(sub.topic_name, mine, offers)
+                lines += unmatched_publishers(sub.topic_name, _endpoint(me, sub.qos_profile), offers)
         except Exception:  # noqa: BLE001 - the node is shutting down: nothing to report
             return []
         reported = getattr(self, "_unmatched_reported", set())
@@ -123,8 +120,8 @@ class QuietEvents:
         return lines
 
 
-def _full_name(namespace: str, name: str) -> str:
-    return f"{namespace.rstrip('/')}/{name}"
+def _endpoint(node: str, qos: QoSProfile) -> Endpoint:
+    return Endpoint(node, qos.reliability.name.lower(), qos.durability.name.lower())
 
 
 class ManagedNode(QuietEvents, LifecycleNode):
