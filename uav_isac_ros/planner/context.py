@@ -17,7 +17,7 @@ from typing import Callable, Optional
 import numpy as np
 
 from uav_isac_ros.check.audit import RegionAudit
-from uav_isac_ros.check.exact import CheckReport, exact_check
+from uav_isac_ros.check.exact import PUBLISHED_TOLERANCE, CheckReport, exact_check
 from uav_isac_ros.model.crb import crb_m2
 from uav_isac_ros.model.omega import Omega
 from uav_isac_ros.model.regions import Region
@@ -140,16 +140,29 @@ class PlanContext:
             raise PlanStopped() if self.stopped else PlanTimeout()
 
     # -- exact evaluation ---------------------------------------------------------------------------
-    def check(self, xy_m: np.ndarray) -> CheckReport:
+    def check(self, xy_m: np.ndarray, close_gap: bool = False) -> CheckReport:
         """The exact check of an iteration's candidate, by ``PlanClock.candidate_check_end`` (a candidate the
         deadline leaves undecided is refused; with a tracking tolerance it stops at the first violation found); a
-        passed check's cost sets the final check's reserve."""
+        passed check's cost sets the final check's reserve.
+
+        ``close_gap`` (with a tracking tolerance only): the same decision, and the same certificate also closes its gap
+        to ``PUBLISHED_TOLERANCE``, as the final check does (``pipeline._final`` then takes this check for it, should
+        this iterate be the plan: the same call on the same trajectory). A gap check the deadline cuts before a slot
+        is violated is run again in decide mode, so that the gap never refuses a candidate the decision accepts."""
         t0 = time.perf_counter()
-        chk = exact_check(self.model, self.audit, xy_m, fixed_start_m=self.fixed_start_m,
-                          deadline_s=self.clock.candidate_check_end(t0), workers=self.scenario.plan_workers,
-                          stop_at_violation=self.model.tracking_tolerance_m > 0.0)
+        robust = self.model.tracking_tolerance_m > 0.0
+        tolerance = PUBLISHED_TOLERANCE if close_gap and robust else None
+        chk = self._exact_check(xy_m, t0, tolerance)
+        cert = chk.certificate
+        if tolerance is not None and cert.timed_out and cert.violated_slots.size == 0:
+            chk = self._exact_check(xy_m, time.perf_counter(), None)
         self.clock.note_check(time.perf_counter() - t0, passed=chk.ok)
         return chk
+
+    def _exact_check(self, xy_m: np.ndarray, t0: float, tolerance: Optional[float]) -> CheckReport:
+        return exact_check(self.model, self.audit, xy_m, fixed_start_m=self.fixed_start_m, tolerance=tolerance,
+                           deadline_s=self.clock.candidate_check_end(t0), workers=self.scenario.plan_workers,
+                           stop_at_violation=self.model.tracking_tolerance_m > 0.0)
 
     def slot_rates(self, xy_m: np.ndarray) -> np.ndarray:
         """delta*R_{n,k}, (N, K)."""

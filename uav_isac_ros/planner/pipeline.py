@@ -185,8 +185,12 @@ def _final(ctx: PlanContext, method: str, outcome: Outcome) -> PlanResult:
     for i, it in enumerate(candidates):  # decide and close the gap in one certificate (PLAN.json ``certificate``)
         if i > 0 and ctx.remaining_s() <= 0.0 and ctx.stopped:  # a cancel between fallbacks: nothing returned
             return _result(ctx, method, PlanStatus.CANCELLED, CANCELLED_TEXT, ReasonCode.CANCELLED)
-        chk = exact_check(ctx.model, ctx.audit, it.xy_m, fixed_start_m=ctx.fixed_start_m, tolerance=CERTIFICATE_TOLERANCE,
-                          deadline_s=ctx.clock.final_end, workers=ctx.scenario.plan_workers)
+        if _gap_closed(it.check):  # its own check was this one (``PlanContext.check(close_gap=True)``)
+            chk = it.check
+        else:
+            chk = exact_check(ctx.model, ctx.audit, it.xy_m, fixed_start_m=ctx.fixed_start_m,
+                              tolerance=CERTIFICATE_TOLERANCE, deadline_s=ctx.clock.final_end,
+                              workers=ctx.scenario.plan_workers)
         if chk.ok:
             break
         if _cut_by_the_deadline(chk) and it.check.ok:  # the iterate's own proof (decide mode, exact formulas)
@@ -215,6 +219,15 @@ def _final(ctx: PlanContext, method: str, outcome: Outcome) -> PlanResult:
     res.rejected_max_crb_m2 = outcome.rejected_max_crb_m2
     res.elapsed_s = ctx.elapsed_s
     return res
+
+
+def _gap_closed(chk) -> bool:
+    """An iterate's check that already is its final check: passed, with a tracking tolerance (where ``worst`` is the
+    certificate's own points, whatever the deadline), and its certificate's gap closed to ``CERTIFICATE_TOLERANCE``
+    (decide and gap mode in one call, on the same trajectory, fixed start and workers: the final check's call)."""
+    cert = chk.certificate
+    return bool(chk.ok and cert.tracking_tolerance_m > 0.0 and cert.tolerance is not None
+                and cert.tolerance <= CERTIFICATE_TOLERANCE)
 
 
 def _cut_by_the_deadline(chk) -> bool:

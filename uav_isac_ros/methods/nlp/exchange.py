@@ -107,7 +107,7 @@ def run_exchange(ctx: PlanContext, nlp: TrajectoryNlp, xy0_m: np.ndarray, label:
                  deadline_s: float, tolerance: float, shares0: Optional[np.ndarray] = None,
                  duals0: Optional[Duals] = None, t_ref: Optional[float] = None,
                  stop_below: Optional[float] = None, check0: Optional[CheckReport] = None,
-                 round_s: float = np.inf) -> ExchangeState:
+                 round_s: float = np.inf, close_gap: bool = False) -> ExchangeState:
     """Exchange rounds from ``xy0_m`` until converged, refused too often, or ``deadline_s`` (plan clock).
 
     The margin below xi starts at the NLP's own and adapts: a refused candidate that overshoots
@@ -121,7 +121,9 @@ def run_exchange(ctx: PlanContext, nlp: TrajectoryNlp, xy0_m: np.ndarray, label:
     its best accepted iterate (None if none passed the check), ``converged`` whether it ended at a solution
     IPOPT converged to. ``round_s``: the most one round's IPOPT solve may take (issue 24: from a loop that passed the
     check, under a short limit, a solve stopped early is a short step whose candidate, or its backtracks, the check
-    can accept: improvements as they come).
+    can accept: improvements as they come). ``close_gap``: the checks of candidates that would be the best plan so far
+    also close the certificate's gap (``PlanContext.check``; the final check then takes that certificate instead of
+    certifying the plan again): the last relaxed pass with a tracking tolerance, whose accepted iterate is the plan.
     """
     xy0 = np.asarray(xy0_m, float)
     lp_shares, _ = best_schedule(ctx.slot_rates(xy0))
@@ -156,8 +158,8 @@ def run_exchange(ctx: PlanContext, nlp: TrajectoryNlp, xy0_m: np.ndarray, label:
                        note=note + "; no finite solution: nothing to check", ipopt_solve=True)
             continue
         # the candidate's value with the LP shares, before its check (only where it decides; ``iterate`` reuses it)
-        lp = ctx.lp_schedule(sol.xy_m) if sol.success and st.current is not None else None
-        if lp is not None and _converged_unchecked(ctx, st, float(lp[1].min()), tolerance):
+        lp = ctx.lp_schedule(sol.xy_m) if sol.success and (st.current is not None or close_gap) else None
+        if lp is not None and st.current is not None and _converged_unchecked(ctx, st, float(lp[1].min()), tolerance):
             # IPOPT converged to no better value than the accepted iterate: the exchange converged, and the candidate
             # is not checked (issue 24: at 5 m that check took 5 to 9 s, for nothing it could change)
             st.converged = True
@@ -168,7 +170,9 @@ def run_exchange(ctx: PlanContext, nlp: TrajectoryNlp, xy0_m: np.ndarray, label:
                        note=note + "; no improvement above the tolerance: converged (the candidate not checked; the accepted iterate "
                                    "stands)", ipopt_solve=True)
             break
-        chk = ctx.check(sol.xy_m)
+        # the gap closed only for a candidate that, accepted, is the best plan so far (its LP value is ``accept``'s)
+        chk = ctx.check(sol.xy_m, close_gap=close_gap and lp is not None and (
+            ctx.best is None or float(lp[1].min()) > ctx.best.min_throughput))
         if chk.ok:
             it = ctx.iterate(sol.xy_m, sol.shares, optimal_schedule=True, check=chk, lp=lp)
             base = st.current.min_throughput if st.current is not None else -np.inf

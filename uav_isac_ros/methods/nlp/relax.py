@@ -3,7 +3,10 @@ from the best plan (``RELAX``), then the exchange, as long as that raises the ob
 times). The exchange stops at a local optimum whose binding windows the relaxed solve may trade for others
 (measured on the scale scenarios: 0.2 to 1 % in one or two seconds). With a tracking tolerance each pass also plans
 at a smaller margin floor (``relaxed_floor``), and from ``DISC_SPLIT_MIN_EPS_M`` on the passes bisect the margin
-the certificate proves. ``crb_slack`` is the rule that skips it (and the starts left): the best plan leaves the CRB
+the certificate proves; the passes after the first start from the first's relaxed point (its continuation and check
+not run again: from the later best plans the stage at twice the limit ends where it ended, within 5e-5 m at 2 m and
+0.006 m at 3 m on the paper's plans, starts that moved by 1 to 2.3 m; only the margin floor differs; measured on the paper's scenario at xi 2.5: 2 m the same value, 3 m
+150.9566 -> 150.9690 bits/Hz in 0.7 to 0.8 of the time). ``crb_slack`` is the rule that skips it (and the starts left): the best plan leaves the CRB
 slack.
 
 ``relax_best`` reads and changes only the context's best plan (and what the exchange records, accepts and adds to F)
@@ -64,7 +67,9 @@ def relax_best(ctx: PlanContext, nlp: TrajectoryNlp, best_converged: bool, tol: 
     robust = ctx.model.tracking_tolerance_m > 0.0
     bisect = ctx.model.tracking_tolerance_m >= DISC_SPLIT_MIN_EPS_M  # where the certificate's excess is large
     tried_floor = None
-    for _ in range(ROBUST_RELAX_ROUNDS if bisect else RELAX_ROUNDS):
+    relaxed = None
+    rounds = ROBUST_RELAX_ROUNDS if bisect else RELAX_ROUNDS
+    for k in range(rounds):
         if ctx.best is None or ctx.remaining_s() <= 0.0 or crb_slack(ctx, best_converged, nlp.margin_floor):
             break
         if robust:  # the relaxed pass tries a smaller margin (it grows back on an undecided candidate)
@@ -75,10 +80,15 @@ def relax_best(ctx: PlanContext, nlp: TrajectoryNlp, best_converged: bool, tol: 
         best_value = ctx.best.min_throughput
         ctx.start_label = ctx.best_start
         stop = lambda: ctx.remaining_s() <= 0.0  # noqa: E731
-        end = continuation(ctx, nlp, ctx.best.xy_m, "relaxed best", stop, schedule=RELAX)
-        unmoved = end.xy_m is ctx.best.xy_m  # the relaxed stage did not run or failed: the best plan, checked
+        if not (robust and relaxed is not None):  # the first pass's relaxed point (robust: only the floor differs)
+            end = continuation(ctx, nlp, ctx.best.xy_m, "relaxed best", stop, schedule=RELAX)
+            unmoved = end.xy_m is ctx.best.xy_m  # the relaxed stage did not run or failed: the best plan, checked
+            check0 = ctx.best.check if unmoved else ctx.check(end.xy_m)
+            relaxed = None if unmoved else (end, check0)
+        else:
+            end, check0 = relaxed
         run_exchange(ctx, nlp, end.xy_m, "relaxed best", deadline_s=ctx.scenario.time_limit_s, tolerance=tol,
                      shares0=end.shares, duals0=end.duals, t_ref=end.t_ref, stop_below=best_value,
-                     check0=ctx.best.check if unmoved else None)
+                     check0=check0, close_gap=robust and k == rounds - 1)
         if ctx.best.min_throughput <= best_value * (1.0 + tol) and not (bisect and _bracket_open(nlp)):
             break
