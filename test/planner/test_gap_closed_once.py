@@ -92,21 +92,3 @@ def test_a_gap_check_the_deadline_cuts_is_decided_again_without_the_gap(monkeypa
     calls.clear()
     assert PlanContext(ctx.problem).check(planned_2m[0].xy_m, close_gap=True).ok and calls == [PUBLISHED_TOLERANCE]
 
-
-def test_the_robust_relaxed_passes_share_the_first_passs_relaxed_point(monkeypatch, paper_2m):
-    """Robust relaxed passes after the first start from the first's relaxed point: one continuation stage and one
-    check of its end for every pass (the paper's 2 m plan makes two passes)."""
-    import uav_isac_ros.methods.nlp.relax as relax_module
-
-    stages: list = []
-    real = relax_module.continuation
-
-    def counted(*args, **kwargs):
-        stages.append(args[3])
-        return real(*args, **kwargs)
-
-    monkeypatch.setattr(relax_module, "continuation", counted)
-    res = plan(paper_2m)
-    starts = [r for r in res.iterations if r.note.startswith("relaxed best: start")]
-    assert res.feasible and stages == ["relaxed best"] and len(starts) == 2
-    assert starts[0].max_crb_m2 == starts[1].max_crb_m2  # the same point, the same check

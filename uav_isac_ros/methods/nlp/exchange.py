@@ -98,6 +98,12 @@ def _converged_unchecked(ctx: PlanContext, st: ExchangeState, candidate_min_thro
     return ctx.model.tracking_tolerance_m > 0.0 and _relative_gain(candidate_min_throughput, base) < tolerance
 
 
+def _returned(candidate_min_throughput: float, base: float, tolerance: float) -> bool:
+    """IPOPT's solution from the accepted iterate is within ``tolerance`` (relative) below its value or above it:
+    it came back to the accepted iterate (a local optimum of the NLP there), not to a worse point elsewhere."""
+    return _relative_gain(candidate_min_throughput, base) >= -tolerance
+
+
 def _relative_gain(value: float, base: float) -> float:
     """(value - base) / |base|: an iterate's improvement over the accepted one (+inf when there is none)."""
     return (value - base) / max(abs(base), 1e-12) if np.isfinite(base) else np.inf
@@ -160,15 +166,19 @@ def run_exchange(ctx: PlanContext, nlp: TrajectoryNlp, xy0_m: np.ndarray, label:
         # the candidate's value with the LP shares, before its check (only where it decides; ``iterate`` reuses it)
         lp = ctx.lp_schedule(sol.xy_m) if sol.success and (st.current is not None or close_gap) else None
         if lp is not None and st.current is not None and _converged_unchecked(ctx, st, float(lp[1].min()), tolerance):
-            # IPOPT converged to no better value than the accepted iterate: the exchange converged, and the candidate
-            # is not checked (issue 24: at 5 m that check took 5 to 9 s, for nothing it could change)
-            st.converged = True
+            # IPOPT converged to no better value than the accepted iterate: the exchange ends, and the candidate is not
+            # checked (issue 24: at 5 m that check took 5 to 9 s, for nothing it could change). It *converged* (a local
+            # optimum: ``crb_slack`` may then skip the other starts) only where IPOPT came back to the accepted value
+            # (``_returned``); a solution below it says nothing of the accepted iterate (measured: a warm start inside
+            # the cold plan's loop, accepted at 99.89 bits/Hz, IPOPT's solution 98.97, skipped the cold starts' 102.21)
+            st.converged = _returned(float(lp[1].min()), st.current.min_throughput, tolerance)
             # the round's numbers are the accepted iterate's, which stands (PLAN.json ``iterations``: every number)
             ctx.record(iteration=st.rounds, phase=Phase.NLP, iterate=st.current,
                        max_crb_m2=st.current.check.worst.max_crb_m2, solve_s=sol.solve_s, crb_rows=sol.rows_used,
                        solver_status=sol.status, accepted=False,
-                       note=note + "; no improvement above the tolerance: converged (the candidate not checked; the accepted iterate "
-                                   "stands)", ipopt_solve=True)
+                       note=note + ("; no improvement above the tolerance: converged" if st.converged else
+                                    "; IPOPT's solution below the accepted iterate's value: the exchange ends, not converged")
+                       + " (the candidate not checked; the accepted iterate stands)", ipopt_solve=True)
             break
         # the gap closed only for a candidate that, accepted, is the best plan so far (its LP value is ``accept``'s)
         chk = ctx.check(sol.xy_m, close_gap=close_gap and lp is not None and (

@@ -7,7 +7,8 @@ warm start, which is already where the plan is), then the semi-infinite exchange
 (``exchange.py``) runs until its objective stops rising; every accepted iterate passed the
 exact check and the best of all starts is returned. Then the best plan is relaxed and
 tightened again (``relax.py``; ``RELAX``: one continuation stage at twice the limit from the best plan,
-then the exchange), as long as that raises the objective (at most ``RELAX_ROUNDS`` times):
+then the exchange; at eps = 0 then ``WIDER_RELAX``, three times the limit), as long as that raises the objective
+(at most ``RELAX_ROUNDS`` times each):
 the exchange stops at a local optimum whose binding windows the relaxed solve may trade for
 others, and measured on the scale scenarios this gained 0.2 to 1 % in one or two seconds. With a tracking
 tolerance each relaxed pass also plans at a smaller margin floor (``relaxed_floor``), and from

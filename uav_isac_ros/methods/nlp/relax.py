@@ -1,13 +1,15 @@
 """The re-relaxation of the best plan (``plan_nlp`` after its starts): one continuation stage at twice the limit
 from the best plan (``RELAX``), then the exchange, as long as that raises the objective (at most ``RELAX_ROUNDS``
-times). The exchange stops at a local optimum whose binding windows the relaxed solve may trade for others
-(measured on the scale scenarios: 0.2 to 1 % in one or two seconds). With a tracking tolerance each pass also plans
-at a smaller margin floor (``relaxed_floor``), and from ``DISC_SPLIT_MIN_EPS_M`` on the passes bisect the margin
-the certificate proves; the passes after the first start from the first's relaxed point (its continuation and check
-not run again: from the later best plans the stage at twice the limit ends where it ended, within 5e-5 m at 2 m and
-0.006 m at 3 m on the paper's plans, starts that moved by 1 to 2.3 m; only the margin floor differs; measured on the paper's scenario at xi 2.5: 2 m the same value, 3 m
-150.9566 -> 150.9690 bits/Hz in 0.7 to 0.8 of the time). ``crb_slack`` is the rule that skips it (and the starts left): the best plan leaves the CRB
-slack.
+times); at eps = 0 then the same at three times the limit (``WIDER_RELAX``). The exchange stops at a local optimum
+whose binding windows the relaxed solve may trade for others (measured on the scale scenarios: 0.2 to 1 % in one or
+two seconds). ``crb_slack`` is the rule that skips it (and the starts left): the best plan leaves the CRB slack.
+
+With a tracking tolerance each pass also plans at a smaller margin floor (``relaxed_floor``), and from
+``DISC_SPLIT_MIN_EPS_M`` on the passes bisect the margin the certificate proves. The passes after the first start
+from the first's relaxed point (its continuation and check not run again): from the later best plans the stage at
+twice the limit ends where it ended (within 5e-5 m at 2 m and 0.006 m at 3 m on the paper's plans, from starts
+1 to 2.3 m apart), and only the margin floor differs. Measured on the paper's scenario at xi 2.5: 2 m the same
+value, 3 m 150.9566 -> 150.9690 bits/Hz in 0.7 to 0.8 of the time.
 
 ``relax_best`` reads and changes only the context's best plan (and what the exchange records, accepts and adds to F)
 and the NLP's margins, so a pool process can run it speculatively from the best plan of its own start
@@ -25,6 +27,7 @@ from uav_isac_ros.planner.context import PlanContext
 
 RELAX = (2.0,)  # the re-relaxation of the best plan: continuation at these multiples of xi
 RELAX_ROUNDS = 2
+WIDER_RELAX = (3.0,)  # at eps = 0, then passes from the best plan at this wider relaxation (``relax_best``)
 SLACK = 0.99  # a best plan whose CRB stays below this fraction of xi (1 - MAX_MARGIN) has the CRB inactive
 
 
@@ -63,7 +66,25 @@ def _bracket_open(nlp: TrajectoryNlp) -> bool:
 
 def relax_best(ctx: PlanContext, nlp: TrajectoryNlp, best_converged: bool, tol: float) -> None:
     """The relaxed passes from ``ctx.best`` (none when there is none, no time is left or ``crb_slack``);
-    ``best_converged``: whether the exchange that found ``ctx.best`` converged."""
+    ``best_converged``: whether the exchange that found ``ctx.best`` converged.
+
+    At eps = 0 the passes at ``RELAX`` are followed by passes at ``WIDER_RELAX`` from the best plan they leave (the
+    same rule: at most ``RELAX_ROUNDS``, while they gain): the stage at three times the limit frees windows that
+    the one at twice the limit keeps binding, and the exchange from there ends at another local optimum, kept only
+    when it is better (``PlanContext.accept``). Measured (this AMD EPYC, 2 workers, one run each, the shared
+    scenarios and the 200-slot, 20-user stretch of ``bench_scale.py``): 100 slots xi 2.5 342.8134 -> 344.3166
+    bits/Hz, 50 slots xi 2.5 222.8364 -> 224.2338, the others the same (paper xi 2.5 and 10, 50 and 100 slots xi 10,
+    200 slots); alone instead of ``RELAX`` it lost 0.1 % on 50 slots xi 10. With a tracking tolerance the passes
+    bisect the margin floor instead, and a robust check costs far more: ``RELAX`` only."""
+    _relax_passes(ctx, nlp, best_converged, tol, RELAX)
+    if ctx.model.tracking_tolerance_m == 0.0:
+        _relax_passes(ctx, nlp, best_converged, tol, WIDER_RELAX)
+
+
+def _relax_passes(ctx: PlanContext, nlp: TrajectoryNlp, best_converged: bool, tol: float,
+                  schedule: tuple[float, ...]) -> None:
+    """Up to ``RELAX_ROUNDS`` (robust, from ``DISC_SPLIT_MIN_EPS_M`` on: ``ROBUST_RELAX_ROUNDS``) relaxed passes
+    from ``ctx.best``: a continuation at ``schedule`` (multiples of xi), then the exchange, while they gain."""
     robust = ctx.model.tracking_tolerance_m > 0.0
     bisect = ctx.model.tracking_tolerance_m >= DISC_SPLIT_MIN_EPS_M  # where the certificate's excess is large
     tried_floor = None
@@ -81,7 +102,7 @@ def relax_best(ctx: PlanContext, nlp: TrajectoryNlp, best_converged: bool, tol: 
         ctx.start_label = ctx.best_start
         stop = lambda: ctx.remaining_s() <= 0.0  # noqa: E731
         if not (robust and relaxed is not None):  # the first pass's relaxed point (robust: only the floor differs)
-            end = continuation(ctx, nlp, ctx.best.xy_m, "relaxed best", stop, schedule=RELAX)
+            end = continuation(ctx, nlp, ctx.best.xy_m, "relaxed best", stop, schedule=schedule)
             unmoved = end.xy_m is ctx.best.xy_m  # the relaxed stage did not run or failed: the best plan, checked
             check0 = ctx.best.check if unmoved else ctx.check(end.xy_m)
             relaxed = None if unmoved else (end, check0)
