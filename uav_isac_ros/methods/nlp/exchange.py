@@ -58,7 +58,8 @@ class ExchangeState:
     margin_floor: float = 0.0  # with a tracking tolerance: the margin an undecided candidate showed it needs
     duals: Optional[Duals] = None  # the last solve's multipliers (its solution is ``xy_m``): a warm start
     trust_m: Optional[float] = None  # a trust region on the trajectory after IPOPT failed to converge
-    converged: bool = False  # the rounds ended at a solution IPOPT converged to that could not be improved
+    converged: bool = False  # the rounds ended at a solution IPOPT converged to that could not be improved (and IPOPT
+    # came back to its value: ``_returned``)
 
 
 def _shrunk_trust(ctx: PlanContext, trust_m: Optional[float], xy_m: np.ndarray, base_xy_m: np.ndarray) -> float:

@@ -69,13 +69,13 @@ def relax_best(ctx: PlanContext, nlp: TrajectoryNlp, best_converged: bool, tol: 
     ``best_converged``: whether the exchange that found ``ctx.best`` converged.
 
     At eps = 0 the passes at ``RELAX`` are followed by passes at ``WIDER_RELAX`` from the best plan they leave (the
-    same rule: at most ``RELAX_ROUNDS``, while they gain): the stage at three times the limit frees windows that
-    the one at twice the limit keeps binding, and the exchange from there ends at another local optimum, kept only
-    when it is better (``PlanContext.accept``). Measured (this AMD EPYC, 2 workers, one run each, the shared
+    same rule: at most ``RELAX_ROUNDS``, while they gain): the exchange from the wider relaxation may end at another
+    local optimum, kept only when it is better (``PlanContext.accept``). Measured (this AMD EPYC, 2 workers, one run each, the shared
     scenarios and the 200-slot, 20-user stretch of ``bench_scale.py``): 100 slots xi 2.5 342.8134 -> 344.3166
-    bits/Hz, 50 slots xi 2.5 222.8364 -> 224.2338, the others the same (paper xi 2.5 and 10, 50 and 100 slots xi 10,
-    200 slots); alone instead of ``RELAX`` it lost 0.1 % on 50 slots xi 10. With a tracking tolerance the passes
-    bisect the margin floor instead, and a robust check costs far more: ``RELAX`` only."""
+    bits/Hz, 50 slots xi 2.5 222.8364 -> 224.2338, the others the same to four decimals (paper xi 2.5 and 10, 50 and
+    100 slots xi 10, 200 slots), at up to a quarter more time where nothing is gained (docs/benchmarks.md); alone
+    instead of ``RELAX`` it lost 0.1 % on 50 slots xi 10. With a tracking tolerance the passes bisect the margin floor
+    instead, and a robust check costs far more: ``RELAX`` only."""
     _relax_passes(ctx, nlp, best_converged, tol, RELAX)
     if ctx.model.tracking_tolerance_m == 0.0:
         _relax_passes(ctx, nlp, best_converged, tol, WIDER_RELAX)
