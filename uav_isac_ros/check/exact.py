@@ -149,6 +149,14 @@ class CheckReport:
         return not self.crb_ok and self.certificate.violated_slots.size == 0
 
     @property
+    def cut_by_the_deadline(self) -> bool:
+        """Failed only because the deadline stopped its certificate (nothing violated, motion, detection and the
+        fixed start met): the same trajectory may pass with more time."""
+        cert = self.certificate
+        return bool(cert.timed_out and cert.violated_slots.size == 0 and self.motion_ok and self.detection_ok
+                    and self.start_ok)
+
+    @property
     def ok(self) -> bool:
         return self.motion_ok and self.detection_ok and self.crb_ok and self.start_ok
 

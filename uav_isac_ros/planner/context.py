@@ -148,13 +148,13 @@ class PlanContext:
         ``close_gap`` (with a tracking tolerance only): the same decision, and the same certificate also closes its gap
         to ``PUBLISHED_TOLERANCE``, as the final check does (``pipeline._final`` then takes this check for it, should
         this iterate be the plan: the same call on the same trajectory). A gap check the deadline cuts before a slot
-        is violated is run again in decide mode, so that the gap never refuses a candidate the decision accepts."""
+        is violated (``CheckReport.cut_by_the_deadline``) is run again in decide mode, so that the gap never refuses
+        a candidate the decision accepts."""
         t0 = time.perf_counter()
         robust = self.model.tracking_tolerance_m > 0.0
         tolerance = PUBLISHED_TOLERANCE if close_gap and robust else None
         chk = self._exact_check(xy_m, t0, tolerance)
-        cert = chk.certificate
-        if tolerance is not None and cert.timed_out and cert.violated_slots.size == 0:
+        if tolerance is not None and chk.cut_by_the_deadline:
             chk = self._exact_check(xy_m, time.perf_counter(), None)
         self.clock.note_check(time.perf_counter() - t0, passed=chk.ok)
         return chk

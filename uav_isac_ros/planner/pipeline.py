@@ -193,7 +193,7 @@ def _final(ctx: PlanContext, method: str, outcome: Outcome) -> PlanResult:
                               workers=ctx.scenario.plan_workers)
         if chk.ok:
             break
-        if _cut_by_the_deadline(chk) and it.check.ok:  # the iterate's own proof (decide mode, exact formulas)
+        if chk.cut_by_the_deadline and it.check.ok:  # the iterate's own proof (decide mode, exact formulas)
             chk, kept_certificate = it.check, True
             break
     else:
@@ -228,9 +228,3 @@ def _gap_closed(chk) -> bool:
     cert = chk.certificate
     return bool(chk.ok and cert.tracking_tolerance_m > 0.0 and cert.tolerance is not None
                 and cert.tolerance <= CERTIFICATE_TOLERANCE)
-
-
-def _cut_by_the_deadline(chk) -> bool:
-    """The final check failed only because the plan's deadline stopped its certificate (nothing violated)."""
-    cert = chk.certificate
-    return bool(cert.timed_out and cert.violated_slots.size == 0 and chk.motion_ok and chk.detection_ok and chk.start_ok)

@@ -166,13 +166,14 @@ def run_exchange(ctx: PlanContext, nlp: TrajectoryNlp, xy0_m: np.ndarray, label:
             continue
         # the candidate's value with the LP shares, before its check (only where it decides; ``iterate`` reuses it)
         lp = ctx.lp_schedule(sol.xy_m) if sol.success and (st.current is not None or close_gap) else None
-        if lp is not None and st.current is not None and _converged_unchecked(ctx, st, float(lp[1].min()), tolerance):
+        lp_value = float(lp[1].min()) if lp is not None else -np.inf
+        if lp is not None and st.current is not None and _converged_unchecked(ctx, st, lp_value, tolerance):
             # IPOPT converged to no better value than the accepted iterate: the exchange ends, and the candidate is not
             # checked (issue 24: at 5 m that check took 5 to 9 s, for nothing it could change). It *converged* (a local
             # optimum: ``crb_slack`` may then skip the other starts) only where IPOPT came back to the accepted value
             # (``_returned``); a solution below it says nothing of the accepted iterate (measured: a warm start inside
             # the cold plan's loop, accepted at 99.89 bits/Hz, IPOPT's solution 98.97, skipped the cold starts' 102.21)
-            st.converged = _returned(float(lp[1].min()), st.current.min_throughput, tolerance)
+            st.converged = _returned(lp_value, st.current.min_throughput, tolerance)
             # the round's numbers are the accepted iterate's, which stands (PLAN.json ``iterations``: every number)
             ctx.record(iteration=st.rounds, phase=Phase.NLP, iterate=st.current,
                        max_crb_m2=st.current.check.worst.max_crb_m2, solve_s=sol.solve_s, crb_rows=sol.rows_used,
@@ -183,7 +184,7 @@ def run_exchange(ctx: PlanContext, nlp: TrajectoryNlp, xy0_m: np.ndarray, label:
             break
         # the gap closed only for a candidate that, accepted, is the best plan so far (its LP value is ``accept``'s)
         chk = ctx.check(sol.xy_m, close_gap=close_gap and lp is not None and (
-            ctx.best is None or float(lp[1].min()) > ctx.best.min_throughput))
+            ctx.best is None or lp_value > ctx.best.min_throughput))
         if chk.ok:
             it = ctx.iterate(sol.xy_m, sol.shares, optimal_schedule=True, check=chk, lp=lp)
             base = st.current.min_throughput if st.current is not None else -np.inf
