@@ -154,3 +154,26 @@ def test_close_ends_a_start_that_waits_for_a_worker_that_never_says_ready():
     assert closed_in < 5.0, closed_in  # not the 60 s of START_TIMEOUT_S
     with pytest.raises(RuntimeError, match="closed"):
         w.start()
+
+
+def test_a_worker_whose_parent_closed_its_end_before_ready_exits_0_without_a_traceback():
+    """A parent that goes away while its worker imports (a node stopped at start-up): the worker's "ready" meets a
+    closed pipe. It ends with code 0 and writes nothing to the log it shares with the node (a CI failure: a
+    ``BrokenPipeError`` traceback in the planner's log)."""
+    import subprocess
+
+    job_r, job_w = os.pipe()
+    ans_r, ans_w = os.pipe()
+    proc = subprocess.Popen([*PlanWorker().command, str(job_r), str(ans_w)], pass_fds=(job_r, ans_w),
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+    os.close(job_r)
+    os.close(ans_w)
+    os.close(ans_r)  # the reader is gone before the worker says "ready"
+    try:
+        out, _ = proc.communicate(timeout=60)
+    finally:
+        os.close(job_w)
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 0 and out == b"", (proc.returncode, out.decode()[-2000:])

@@ -43,3 +43,49 @@ def test_a_destroyed_node_does_not_silence_the_rosout_of_its_successor(node_clas
         logged("after the old node is collected")
     finally:
         second.close()
+
+
+def _worker_children() -> set[int]:
+    """This process's children that run the planning worker (``python -m uav_isac_ros.planner.worker``)."""
+    import os
+    from pathlib import Path
+
+    pids = set()
+    for proc in Path("/proc").iterdir():
+        try:
+            if not proc.name.isdigit() or int((proc / "stat").read_text().rsplit(")", 1)[1].split()[1]) != os.getpid():
+                continue
+            if b"uav_isac_ros.planner.worker" in (proc / "cmdline").read_bytes():
+                pids.add(int(proc.name))
+        except (OSError, ValueError, IndexError):
+            continue
+    return pids
+
+
+def test_a_planner_stopped_at_its_activation_leaves_no_worker_process_behind():
+    """A stop signal at activation shuts the context down: rclpy then raises from ``trigger_activate`` after
+    ``on_activate`` ran, so the constructor raises and ``run_node`` has no node to destroy. Before the fix the worker
+    that configure started outlived the node (a CI failure: its "ready" hit a closed pipe, and its traceback reached
+    the node's log)."""
+    import threading
+
+    from rclpy.parameter import Parameter
+
+    class StoppedAtActivation(PlannerNode):
+        def on_activate(self, state):
+            result = super().on_activate(state)
+            self.context.try_shutdown()  # what the node's SIGINT handler does
+            return result
+
+    before = _worker_children()
+    spinner = Spinner()
+    try:
+        with pytest.raises(Exception, match="context is invalid"):
+            StoppedAtActivation(context=spinner.context, parameter_overrides=[Parameter("restore_plan", value=False)])
+        for th in threading.enumerate():  # the worker's start, if it has begun, gives up once the worker is closed
+            if th.name == "planner-worker-start":
+                th.join(30.0)
+                assert not th.is_alive()
+        assert _worker_children() - before == set()
+    finally:
+        spinner.close()

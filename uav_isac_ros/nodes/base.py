@@ -150,10 +150,20 @@ class ManagedNode(QuietEvents, LifecycleNode):
             self.get_logger().info("autostart is false: the node is unconfigured; configure and activate it with "
                                    f"{self.resolve_service_name('~/change_state')}")
             return
-        for transition, name in ((self.trigger_configure, "configure"), (self.trigger_activate, "activate")):
-            ret = transition()
-            if ret != TransitionCallbackReturn.SUCCESS:
-                raise RuntimeError(f"autostart: the {name} transition returned {ret.to_label()}")
+        try:
+            for transition, name in ((self.trigger_configure, "configure"), (self.trigger_activate, "activate")):
+                ret = transition()
+                if ret != TransitionCallbackReturn.SUCCESS:
+                    raise RuntimeError(f"autostart: the {name} transition returned {ret.to_label()}")
+        except BaseException:
+            # The constructor raises, so ``run_node`` has no node to destroy: what configure started (the
+            # planner's worker process, the trajectory server's stream) ends here. A stop signal at activation
+            # makes rclpy raise after ``on_activate`` ran (the transition event has no valid context to go to).
+            try:
+                self.destroy_node()
+            except Exception:  # noqa: BLE001 - the constructor's own error is the one to report
+                pass
+            raise
 
     def inactive_text(self, what: str) -> str:
         """The answer of a node that is not active: ``inactive: the <what> is <state>; activate it (<change_state>)``."""

@@ -116,7 +116,8 @@ class PlannerNode(ManagedNode):
         try:
             self._worker.warm_up()
         except Exception as exc:  # noqa: BLE001 - the first plan tries again and fails with the reason
-            self.get_logger().warning(f"planning worker did not start: {exc}")
+            if not self._worker.closed:  # closed: the node is going away, nothing to warn about
+                self.get_logger().warning(f"planning worker did not start: {exc}")
 
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
         self._serving = True

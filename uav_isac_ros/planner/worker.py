@@ -23,7 +23,8 @@ multi-threaded ROS process) that imports only the planner; jobs, records and res
 pickles over two pipes, and the stop flag is SIGUSR1 (sent again at every poll until the plan ends,
 so no stop is lost between two jobs). It starts with SIGINT blocked (a Ctrl-C to the process group
 is the parent's to handle). When its parent dies it ends too: the job pipe reaches its end, and a
-running plan stops at its next poll (its parent id changed). (Not ``PR_SET_PDEATHSIG``: Linux sends
+running plan stops at its next poll (its parent id changed); an answer it cannot send (the parent's end
+is closed, also before "ready") ends it quietly, with code 0 and no traceback in the node's log. (Not ``PR_SET_PDEATHSIG``: Linux sends
 that when the *thread* that started the child exits, and the node starts it from a short-lived one.)
 """
 from __future__ import annotations
@@ -110,7 +111,10 @@ def _serve(jobs: Connection, answers: Connection, memory_limit_mb: Optional[floa
 def _main(argv: list[str]) -> int:
     """``python -m uav_isac_ros.planner.worker JOBS_FD ANSWERS_FD [MEMORY_LIMIT_MB]``."""
     limit = float(argv[2]) if len(argv) > 2 else None
-    _serve(Connection(int(argv[0]), writable=False), Connection(int(argv[1]), readable=False), limit)
+    try:
+        _serve(Connection(int(argv[0]), writable=False), Connection(int(argv[1]), readable=False), limit)
+    except BrokenPipeError:  # the parent closed its end (it ended or discarded this worker): no one to tell
+        pass
     return 0
 
 
@@ -131,6 +135,11 @@ class PlanWorker:
     def pid(self) -> Optional[int]:
         """The worker's process id (None before the first plan or after it died)."""
         return self._proc.pid if self._alive() else None
+
+    @property
+    def closed(self) -> bool:
+        """``close`` was called: this worker plans no more."""
+        return self._closed.is_set()
 
     def _alive(self) -> bool:
         return self._proc is not None and self._proc.poll() is None
