@@ -93,3 +93,32 @@ def test_sigquit_prints_every_threads_stack_and_the_node_goes_on(tmp_path):
         if proc.poll() is None:
             proc.kill()
             proc.wait()
+
+
+STOP_UNDER_THE_CONTEXT_LOCK = """
+import os, signal, sys, time
+import rclpy
+from uav_isac_ros.nodes.base import _StopSignals
+
+context = rclpy.Context()
+rclpy.init(context=context)
+stop = _StopSignals(context)
+with context._lock:  # where a node's main thread mostly is: the executor's loop inside Context.ok
+    os.kill(os.getpid(), signal.SIGINT)  # its handler runs here, on this thread, under the lock
+    time.sleep(0.2)
+end = time.monotonic() + 10.0
+while context.ok() and time.monotonic() < end:
+    time.sleep(0.01)
+stop.close()
+print("ok" if not context.ok() else "still up", signal.Signals(stop.received).name)
+"""
+
+
+def test_a_stop_signal_that_lands_inside_context_ok_shuts_the_context_down():
+    """A SIGINT while the main thread holds the context's lock (``Context.ok``, at every turn of the executor): the
+    handler must not take that lock itself. Before the fix it did (``rclpy.try_shutdown`` in the handler) and the
+    node hung for ever (a stress run of the test above: the follower did not end within 30 s of SIGINT)."""
+    proc = subprocess.run([sys.executable, "-c", STOP_UNDER_THE_CONTEXT_LOCK], capture_output=True, text=True,
+                          timeout=60)
+    assert proc.returncode == 0 and proc.stdout.split() == ["ok", "SIGINT"], (proc.returncode, proc.stdout, proc.stderr)
+    assert "Traceback" not in proc.stderr, proc.stderr

@@ -4,8 +4,10 @@ conversion that drops a bad message with a warning, taking a burst of pending re
 and ``main()`` (init, spin, clean shutdown)."""
 from __future__ import annotations
 
+import os
 import signal
 import sys
+import threading
 from pathlib import Path
 from typing import Any, Callable, Optional
 
@@ -215,16 +217,60 @@ def convert_input(node: Node, topic: str, keeping: str, convert: Callable[[], An
 
 class _StopSignals:
     """SIGINT and SIGTERM shut the ROS context down (the executor then returns); no handler raises, so a
-    signal at any moment of start-up, spinning or shutdown ends the node without a traceback."""
+    signal at any moment of start-up, spinning or shutdown ends the node without a traceback.
 
-    def __init__(self) -> None:
+    The handler itself only writes a byte to a pipe; a thread started here reads it and shuts the context down.
+    A handler runs on the main thread wherever that thread was, and rclpy's ``Context.ok`` (which the executor's
+    loop calls at every turn) holds the context's lock, a ``threading.Lock``: a ``try_shutdown`` in the handler
+    waited for that lock under its own holder for ever (a CI stress run: the follower did not end within 30 s
+    of SIGINT, its main thread in ``try_shutdown`` inside ``ok``). ``os.write`` takes no Python lock.
+    """
+
+    def __init__(self, context: Optional[rclpy.context.Context] = None) -> None:
         self.received: Optional[int] = None
+        self._context = context
+        read_fd, write_fd = os.pipe()
+        os.set_blocking(write_fd, False)  # a handler never waits (the pipe holds 64 KiB of signals)
+        self._read_fd: Optional[int] = read_fd
+        self._write_fd: Optional[int] = write_fd
+        self._thread = threading.Thread(target=self._shut_down_at_a_signal, name="stop-signals", daemon=True)
+        self._thread.start()
         for sig in (signal.SIGINT, signal.SIGTERM):
             signal.signal(sig, self._handle)
 
     def _handle(self, signum, frame) -> None:  # noqa: ARG002 - the signal handler's signature
         self.received = signum
-        rclpy.try_shutdown()
+        fd = self._write_fd  # None once closed (``close`` runs on this same thread: it cannot be half done here)
+        if fd is not None:
+            try:
+                os.write(fd, b"s")
+            except OSError:  # a full pipe: a shutdown is already asked
+                pass
+
+    def _shut_down_at_a_signal(self) -> None:
+        try:
+            asked = os.read(self._read_fd, 1)
+        except OSError:
+            return
+        if asked == b"s":
+            try:
+                rclpy.try_shutdown(context=self._context)
+            except Exception:  # noqa: BLE001 - a context already gone: the node is ending anyway, without a traceback
+                pass
+
+    def close(self) -> None:
+        """End the thread (a later signal is then ignored, as one after the shutdown always was) and the pipe."""
+        fd, self._write_fd = self._write_fd, None
+        if fd is None:
+            return
+        try:
+            os.write(fd, b"q")
+        except OSError:
+            pass
+        self._thread.join(5.0)
+        os.close(fd)
+        if not self._thread.is_alive():
+            os.close(self._read_fd)
 
 
 def run_node(make_node: Callable[[], Node], name: str, num_threads: int, args: Optional[list[str]] = None) -> int:
@@ -272,4 +318,5 @@ def run_node(make_node: Callable[[], Node], name: str, num_threads: int, args: O
             if stop.received is None:
                 print(f"{name}: error at shutdown: {type(exc).__name__}: {exc}", file=sys.stderr)
         rclpy.try_shutdown()
+        stop.close()
     return code

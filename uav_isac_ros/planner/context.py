@@ -52,6 +52,11 @@ class Iterate:
         return float(np.min(self.throughput_bits_per_hz))
 
 
+def ranks_above(it: Iterate, best: Optional[Iterate]) -> bool:
+    """Whether ``it`` becomes the best plan over ``best``: a higher min throughput (on a tie the earlier one stays)."""
+    return best is None or it.min_throughput > best.min_throughput
+
+
 @dataclass
 class Outcome:
     """Why a method's iterations ended (the iterate to return is ``PlanContext.best``)."""
@@ -173,7 +178,7 @@ class PlanContext:
         if not it.check.ok:
             raise AssertionError("PlanContext.accept: the iterate failed the exact check: " + "; ".join(it.check.failures()))
         self.accepted.append(it)
-        if self.best is None or it.min_throughput > self.best.min_throughput:
+        if ranks_above(it, self.best):
             self.best, self.best_start = it, self.start_label
         return it
 

@@ -77,7 +77,7 @@ from uav_isac_ros.methods.nlp.exchange import run_exchange
 from uav_isac_ros.methods.nlp.instance import ALL_DISCS, TrajectoryNlp
 from uav_isac_ros.methods.nlp.relax import relax_best
 from uav_isac_ros.model.schedule import best_schedule
-from uav_isac_ros.planner.context import Iterate, PlanContext
+from uav_isac_ros.planner.context import Iterate, PlanContext, ranks_above
 from uav_isac_ros.planner.problem import PlanProblem
 from uav_isac_ros.planner.records import Phase
 
@@ -142,7 +142,6 @@ class StartRun:
     end: Optional[PathEnd] = None
     converged: Optional[bool] = None
     error: Optional[BaseException] = None  # raised when the start is taken (replayed up to there)
-    cpu_s: float = 0.0  # the process's CPU time for this start
 
 
 class ShadowContext(PlanContext):
@@ -197,7 +196,6 @@ def shadow_run(problem: PlanProblem, nlp: TrajectoryNlp, task: StartTask, should
                keep: Optional[Callable[[ShadowContext, StartRun], None]] = None) -> StartRun:
     """``one_start`` of ``task`` on a ``ShadowContext`` of ``problem`` on the same plan clock, without earlier paths;
     ``keep`` gets the context and the run (a pool process keeps them for the relaxed pass)."""
-    cpu0 = time.process_time()
     t0 = time.perf_counter() - (time.time() - task.t0_wall_s)
     ctx = ShadowContext(problem, None, should_stop=should_stop, t0=t0)
     ctx.start_label = "warm" if task.label == "warm" else "cold"
@@ -207,18 +205,17 @@ def shadow_run(problem: PlanProblem, nlp: TrajectoryNlp, task: StartTask, should
     except Exception as exc:  # noqa: BLE001 - raised again where the sequential run would have raised it
         run.error = exc
     run.events = ctx.events
-    run.cpu_s = time.process_time() - cpu0
     if keep is not None:
         keep(ctx, run)
     return run
 
 
 def run_best(run: StartRun) -> Optional[Iterate]:
-    """The best plan of a start's run alone: its accepted iterates as ``PlanContext.accept`` ranks them (the first of
-    the highest min throughput), the objects of ``run.events``."""
+    """The best plan of a start's run alone: its accepted iterates as ``PlanContext.accept`` ranks them
+    (``context.ranks_above``), the objects of ``run.events``."""
     best = None
     for kind, body, _ in run.events:
-        if kind == "accept" and (best is None or body.min_throughput > best.min_throughput):
+        if kind == "accept" and ranks_above(body, best):
             best = body
     return best
 
