@@ -122,3 +122,36 @@ def test_a_stop_signal_that_lands_inside_context_ok_shuts_the_context_down():
                           timeout=60)
     assert proc.returncode == 0 and proc.stdout.split() == ["ok", "SIGINT"], (proc.returncode, proc.stdout, proc.stderr)
     assert "Traceback" not in proc.stderr, proc.stderr
+
+
+class _Logger:
+    def __init__(self):
+        self.lines = []
+
+    def error(self, text, **options):
+        self.lines.append(("error", text, options))
+
+    def debug(self, text, **options):
+        self.lines.append(("debug", text, options))
+
+
+class _Node:
+    def __init__(self, up: bool):
+        self.context = type("Context", (), {"ok": lambda _self: up})()
+        self.logger = _Logger()
+
+    def get_logger(self):
+        return self.logger
+
+
+def test_a_callbacks_error_is_an_error_while_the_context_is_up_and_debug_once_it_is_shut_down():
+    """A publish that a stop signal's shutdown cuts (a timer on an executor thread) is the node ending: no ERROR line
+    (the stress run of the test above: "status failed: RCLError(... context is invalid)" in the sensing node's log)."""
+    from uav_isac_ros.nodes.base import log_callback_error
+
+    up, down = _Node(True), _Node(False)
+    exc = RuntimeError("Failed to publish: publisher's context is invalid")
+    log_callback_error(up, "status", exc, throttle_duration_sec=5.0)
+    log_callback_error(down, "status", exc, throttle_duration_sec=5.0)
+    assert up.logger.lines == [("error", f"status failed: {exc!r}", {"throttle_duration_sec": 5.0})]
+    assert down.logger.lines == [("debug", f"status not done at shutdown: {exc!r}", {})]

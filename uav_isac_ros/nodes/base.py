@@ -202,6 +202,16 @@ def declare_scenario_parameters(node: Node, keys: tuple[str, ...]) -> Path:
     return path
 
 
+def log_callback_error(node: Node, what: str, exc: BaseException, **log_options: Any) -> None:
+    """A callback's error, logged as ``<what> failed: <exc>`` while the context is up. Once a stop signal has shut
+    the context down, a publish under way fails with "context is invalid": that is the node ending, not an error,
+    and it is logged at debug level only (a node stopped by a signal logs no error; CONTRACT section 5)."""
+    if node.context.ok():
+        node.get_logger().error(f"{what} failed: {exc!r}", **log_options)
+    else:
+        node.get_logger().debug(f"{what} not done at shutdown: {exc!r}")
+
+
 def convert_input(node: Node, topic: str, keeping: str, convert: Callable[[], Any]) -> Any:
     """``convert()`` an input message; a bad one (``ValueError``, which ``ScenarioError`` is) is dropped
     with a warning naming the problem, any other error is logged; both return ``DROPPED`` (a callback
@@ -211,7 +221,7 @@ def convert_input(node: Node, topic: str, keeping: str, convert: Callable[[], An
     except ValueError as exc:
         node.get_logger().warning(f"dropped a {topic} message: {exc}; keeping the previous {keeping}")
     except Exception as exc:
-        node.get_logger().error(f"{topic} callback failed: {exc!r}")
+        log_callback_error(node, f"{topic} callback", exc)
     return DROPPED
 
 

@@ -38,7 +38,7 @@ from msg_adapters.tracking import setpoint_velocity_from_ros, vehicle_pose_to_ro
 from uav_isac_ros.flight import rotorpy_vehicle as rotorpy_model
 from uav_isac_ros.flight.follower_dynamics import SimulatedVehicle, check_parameters
 from uav_isac_ros.model.loop import NS_PER_S
-from uav_isac_ros.nodes.base import DROPPED, QuietEvents, convert_input, run_node
+from uav_isac_ros.nodes.base import DROPPED, QuietEvents, convert_input, log_callback_error, run_node
 
 FEEDFORWARD_MATCH_S = 0.5  # a setpoint_velocity is the feed-forward of a setpoint stamped within this of it
 SETPOINT_TIMEOUT_S = 1.0  # a setpoint older than this is held, without feed-forward (the stream stopped)
@@ -330,7 +330,7 @@ class FollowerNode(QuietEvents, Node):
                 else:
                     self.get_logger().info("setpoints resumed: flying them")
         except Exception as exc:  # never raise out of a timer
-            self.get_logger().error(f"follower step failed: {exc!r}")
+            log_callback_error(self, "follower step", exc)
 
     def _step_s(self, now: int) -> tuple[Optional[float], float]:
         """(gap since the previous tick or None, the time to integrate: the gap capped at MAX_STEP_S)."""
@@ -380,7 +380,7 @@ class FollowerNode(QuietEvents, Node):
             elif holding_changed:
                 self.get_logger().info("setpoint_trajectory resumed: flying it")
         except Exception as exc:  # never raise out of a timer
-            self.get_logger().error(f"follower step failed: {exc!r}")
+            log_callback_error(self, "follower step", exc)
 
     @property
     def rotorpy_vehicle(self) -> Optional[rotorpy_model.RotorPyVehicle]:

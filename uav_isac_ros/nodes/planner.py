@@ -39,7 +39,8 @@ from msg_adapters.planner_status import event_status, heartbeat_status
 from msg_adapters.scenario_inputs import scenario_from_inputs
 
 from uav_isac_ros.geo.origin import ORIGIN_KEYS
-from uav_isac_ros.nodes.base import DROPPED, ManagedNode, convert_input, declare_scenario_parameters, latched_qos, run_node
+from uav_isac_ros.nodes.base import (DROPPED, ManagedNode, convert_input, declare_scenario_parameters, latched_qos,
+                                     log_callback_error, run_node)
 from uav_isac_ros.operations.plan_job import (JobEvent, JobOutcomeKind, JobPorts, JobState, Level, PlanJob, PublishedLoop,
                                               PublishReport, SystemClock)
 from uav_isac_ros.operations.plan_inputs import PlanInputs
@@ -215,7 +216,7 @@ class PlannerNode(ManagedNode):
         try:
             outcome = self._job.run(replan=True)
         except Exception as exc:
-            self.get_logger().error(f"auto replan failed: {exc!r}")
+            log_callback_error(self, "auto replan", exc)
             return
         busy = outcome.kind == JobOutcomeKind.BUSY
         self.get_logger().info(f"auto replan: {outcome.message}" + (" (replans when the running plan ends)" if busy else ""))
@@ -232,7 +233,7 @@ class PlannerNode(ManagedNode):
             outcome = self._job.run()
             response.success, response.message = outcome.success, outcome.message
         except Exception as exc:  # never raise out of a callback
-            self.get_logger().error(f"~/plan failed: {exc!r}")
+            log_callback_error(self, "~/plan", exc)
             response.success, response.message = False, f"failed: internal error: {exc!r}"
         return response
 
@@ -323,7 +324,7 @@ class PlannerNode(ManagedNode):
                                                 self._job.last_record, self._job.last_switch,
                                                 self.get_fully_qualified_name(), str(self._param("method"))))
         except Exception as exc:  # a status must never take the node down
-            self.get_logger().error(f"status failed: {exc!r}")
+            log_callback_error(self, "status", exc)
 
     @property
     def active_result(self) -> Optional[PlanResult]:

@@ -37,7 +37,7 @@ from msg_adapters.sensing_answers import detection_rows, localization_rows, node
 
 from uav_isac_ros.model.loop import TimedTrajectory
 from uav_isac_ros.nodes.base import (DROPPED, ManagedNode, convert_input, declare_scenario_parameters, latched_qos,
-                                     request_qos, results_qos, run_node, take_pending, vehicle_pose_qos)
+                                     log_callback_error, request_qos, results_qos, run_node, take_pending, vehicle_pose_qos)
 from uav_isac_ros.operations.audit import audit_for, audit_region, audit_summary
 from uav_isac_ros.operations.flown import FlownRecord
 from uav_isac_ros.operations.sensing_batch import judge_batch
@@ -236,7 +236,7 @@ class SensingNode(ManagedNode):
                 return
             self._poses.add(flown_key(active) if active is not None else None, stamp_ns, xy)
         except Exception as exc:  # never raise out of a callback
-            self.get_logger().error(f"vehicle_pose callback failed: {exc!r}")
+            log_callback_error(self, "vehicle_pose callback", exc)
 
     # -- requests -----------------------------------------------------------------------------------
     def _answer_all(self, kind: str, msgs: list) -> None:
@@ -246,7 +246,7 @@ class SensingNode(ManagedNode):
         try:
             answers = self._answers(kind, msgs, active, region, frame)
         except Exception as exc:  # never raise out of a callback; still one answer per request
-            self.get_logger().error(f"{kind} requests failed: {exc!r}")
+            log_callback_error(self, f"{kind} requests", exc)
             answers = [(self._error(kind, m, (m.point.x, m.point.y), f"internal error: {exc!r}"), None) for m in msgs]
         pub = self._pub_detection if kind == "detection" else self._pub_localization
         for m, (status, estimate) in zip(msgs, answers):
@@ -317,7 +317,7 @@ class SensingNode(ManagedNode):
                 self.regions.keep_audit(region, audit)
                 response.success, response.message = audit_summary(audit_region(active.model, audit, active.trajectory.xy_m))
         except Exception as exc:
-            self.get_logger().error(f"~/check_region failed: {exc!r}")
+            log_callback_error(self, "~/check_region", exc)
             response.success, response.message = False, f"fail: internal error: {exc!r}"
         return response
 
@@ -339,7 +339,7 @@ class SensingNode(ManagedNode):
                                  self._waiting_note(), stamp, self._hw)
             self._pub_diag.publish(diag.array_to_ros([status], self.get_clock().now().to_msg()))
         except Exception as exc:  # a status must never take the node down
-            self.get_logger().error(f"status failed: {exc!r}")
+            log_callback_error(self, "status", exc)
 
 
 def main(args: Optional[list[str]] = None) -> int:

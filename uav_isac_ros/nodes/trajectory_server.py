@@ -38,7 +38,8 @@ from msg_adapters.setpoints import (received_trajectory_from_ros, server_trackin
 from msg_adapters.tracking import setpoint_velocity_to_ros
 
 from uav_isac_ros.flight.tracking_monitor import TrackingLevel, TrackingMonitor
-from uav_isac_ros.nodes.base import DROPPED, ManagedNode, convert_input, latched_qos, run_node, vehicle_pose_qos
+from uav_isac_ros.nodes.base import (DROPPED, ManagedNode, convert_input, latched_qos, log_callback_error, run_node,
+                                     vehicle_pose_qos)
 from uav_isac_ros.operations.streaming import Stream, StreamEvent, StreamMode, StreamTarget, VehicleState
 
 SETPOINT_GAP_WARN_S = 0.5  # a longer pause between two setpoints is logged (PX4 leaves OFFBOARD below 2 Hz)
@@ -331,7 +332,7 @@ class TrajectoryServerNode(ManagedNode):
                 self.get_logger().warning(f"setpoint: {mono - last:.2f} s since the previous one: the stream was held up",
                                           throttle_duration_sec=5.0)
         except Exception as exc:  # never raise out of a timer
-            self.get_logger().error(f"setpoint failed: {exc!r}", throttle_duration_sec=5.0)
+            log_callback_error(self, "setpoint", exc, throttle_duration_sec=5.0)
 
     def _publish_status(self) -> None:
         try:
@@ -361,7 +362,7 @@ class TrajectoryServerNode(ManagedNode):
             if self.context.ok():
                 self._pub_diag.publish(diag.array_to_ros(statuses, self.get_clock().now().to_msg()))
         except Exception as exc:  # a status must never take the node down
-            self.get_logger().error(f"status failed: {exc!r}", throttle_duration_sec=5.0)
+            log_callback_error(self, "status", exc, throttle_duration_sec=5.0)
 
 
 def main(args: Optional[list[str]] = None) -> int:
