@@ -23,6 +23,22 @@ PARAMS = ROOT / "config" / "params.yaml"
 PAPER = ROOT / "config" / "paper.yaml"
 
 
+def child_pids(parent_pid: int, command_has: Optional[bytes] = None) -> list[int]:
+    """The processes whose parent is ``parent_pid`` (any of its threads), read from /proc; with ``command_has``
+    only those whose command line holds it (``b"uav_isac_ros.planner.worker"``: the planning workers)."""
+    out = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            if int(stat.read_text().rsplit(")", 1)[1].split()[1]) != parent_pid:
+                continue
+            if command_has is not None and command_has not in (stat.parent / "cmdline").read_bytes():
+                continue
+        except (OSError, ValueError, IndexError):  # ended meanwhile
+            continue
+        out.append(int(stat.parent.name))
+    return out
+
+
 def wait_until(predicate: Callable[[], Any], timeout_s: float, what: str, poll_s: float = 0.02,
                raise_on_timeout: bool = True) -> Any:
     """Poll ``predicate`` (the executor spins in its own thread) until truthy; fail naming ``what``

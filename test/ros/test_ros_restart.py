@@ -12,7 +12,6 @@ from __future__ import annotations
 import os
 import signal
 import time
-import pathlib
 from types import SimpleNamespace
 
 import numpy as np
@@ -28,7 +27,7 @@ from uav_isac_ros.model.loop import NS_PER_S
 from uav_isac_ros.nodes.base import latched_qos
 from uav_isac_ros.scenario import load_scenario
 
-from .rostest_utils import PAPER, PARAMS, Collector, NodeProcess, Spinner, call, console_script, wait_until
+from .rostest_utils import PAPER, PARAMS, Collector, NodeProcess, Spinner, call, child_pids, console_script, wait_until
 
 
 def _start(logs, state_dir, tag):
@@ -65,19 +64,6 @@ def world(tmp_path_factory):
         for p in procs:
             p.stop()
         server.stop()
-
-
-def _children(pid: int) -> list[int]:
-    """The processes whose parent is ``pid`` (any of its threads)."""
-    out = []
-    for stat in pathlib.Path("/proc").glob("[0-9]*/stat"):
-        try:
-            fields = stat.read_text().rsplit(")", 1)[1].split()
-        except OSError:
-            continue
-        if int(fields[1]) == pid:
-            out.append(int(stat.parent.name))
-    return out
 
 
 def _plan_once_inputs_arrived(w):
@@ -150,7 +136,7 @@ def test_the_next_re_plan_continues_the_restored_plan(world):
 def test_a_killed_planning_worker_fails_its_plan_and_the_node_and_its_setpoint_go_on(world):
     w = world
     node = w.procs[-1]
-    children = _children(node.proc.pid)
+    children = child_pids(node.proc.pid)
     assert len(children) == 1, f"the planner should have one planning worker process, has {children}"
     w.diag.clear()
     # the worker is stopped before the plan is asked for, so it is killed with the plan in its hands whatever the

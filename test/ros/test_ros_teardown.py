@@ -9,6 +9,7 @@ operations tests' "DISCONTINUOUS switch" warning never reached /rosout).
 from __future__ import annotations
 
 import gc
+import os
 
 import pytest
 from rcl_interfaces.msg import Log
@@ -16,7 +17,9 @@ from rcl_interfaces.msg import Log
 from uav_isac_ros.nodes.planner import PlannerNode
 from uav_isac_ros.nodes.sensing import SensingNode
 
-from .rostest_utils import Collector, Spinner, repeat_until, wait_until
+from .rostest_utils import Collector, Spinner, child_pids, repeat_until, wait_until
+
+WORKER = b"uav_isac_ros.planner.worker"  # the planning worker's command line (python -m ...)
 
 
 @pytest.mark.parametrize("node_class, name", [(PlannerNode, "planner"), (SensingNode, "sensing")])
@@ -45,23 +48,6 @@ def test_a_destroyed_node_does_not_silence_the_rosout_of_its_successor(node_clas
         second.close()
 
 
-def _worker_children() -> set[int]:
-    """This process's children that run the planning worker (``python -m uav_isac_ros.planner.worker``)."""
-    import os
-    from pathlib import Path
-
-    pids = set()
-    for proc in Path("/proc").iterdir():
-        try:
-            if not proc.name.isdigit() or int((proc / "stat").read_text().rsplit(")", 1)[1].split()[1]) != os.getpid():
-                continue
-            if b"uav_isac_ros.planner.worker" in (proc / "cmdline").read_bytes():
-                pids.add(int(proc.name))
-        except (OSError, ValueError, IndexError):
-            continue
-    return pids
-
-
 def test_a_planner_stopped_at_its_activation_leaves_no_worker_process_behind():
     """A stop signal at activation shuts the context down: rclpy then raises from ``trigger_activate`` after
     ``on_activate`` ran, so the constructor raises and ``run_node`` has no node to destroy. Before the fix the worker
@@ -77,7 +63,7 @@ def test_a_planner_stopped_at_its_activation_leaves_no_worker_process_behind():
             self.context.try_shutdown()  # what the node's SIGINT handler does
             return result
 
-    before = _worker_children()
+    before = set(child_pids(os.getpid(), WORKER))
     spinner = Spinner()
     try:
         with pytest.raises(Exception, match="context is invalid"):
@@ -86,6 +72,6 @@ def test_a_planner_stopped_at_its_activation_leaves_no_worker_process_behind():
             if th.name == "planner-worker-start":
                 th.join(30.0)
                 assert not th.is_alive()
-        assert _worker_children() - before == set()
+        assert set(child_pids(os.getpid(), WORKER)) - before == set()
     finally:
         spinner.close()
